@@ -1,0 +1,218 @@
+"""Contact sets: the question the solver answers.
+
+A contact set is n points on an object's contour, in the robot's base frame (metres),
+each with its outward surface normal, and optionally the object's contour (a closed
+polygon) and centre of mass. The model is planar: points must lie in z = 0 within a
+tolerance. Construction validates everything and raises
+:class:`~grasp_ik_ros.errors.InvalidContactsError` with a reason a person can act on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from grasp_ik_ros.errors import InvalidContactsError
+
+#: Default tolerance (m) on |z| for points of a planar contact set.
+Z_TOLERANCE = 1e-3
+#: Two contacts closer than this (m) are coincident.
+MIN_CONTACT_SEPARATION = 1e-4
+#: A normal shorter than this is treated as zero-length.
+MIN_NORMAL_LENGTH = 1e-9
+
+
+def _as_array(name: str, value, width: tuple[int, ...]) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidContactsError(f'{name} must be a list of numeric coordinates: {exc}') from None
+    if arr.ndim != 2 or arr.shape[1] not in width:
+        raise InvalidContactsError(
+            f'{name} must have shape (k, {" or ".join(map(str, width))}), got {arr.shape}'
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.argwhere(~np.isfinite(arr))[0][0])
+        raise InvalidContactsError(f'{name}[{bad}] has a NaN or infinite coordinate: {arr[bad].tolist()}')
+    return arr
+
+
+def polygon_signed_area(contour: np.ndarray) -> float:
+    """Signed area of a closed polygon (positive when counter-clockwise)."""
+    x, y = contour[:, 0], contour[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def polygon_centroid(contour: np.ndarray) -> np.ndarray:
+    """Area centroid of a simple closed polygon (the object's centre of mass)."""
+    x, y = contour[:, 0], contour[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = 0.5 * cross.sum()
+    if abs(area) < 1e-15:
+        return contour.mean(axis=0)
+    cx = ((x + xn) * cross).sum() / (6.0 * area)
+    cy = ((y + yn) * cross).sum() / (6.0 * area)
+    return np.array([cx, cy])
+
+
+@dataclass(frozen=True)
+class ContactSet:
+    """n contact points with outward normals, in the robot's base frame (planar, metres).
+
+    Use :meth:`create` to build one from untrusted data; it validates and normalizes.
+
+    Attributes:
+        points: (n, 2) contact positions in the base frame.
+        normals: (n, 2) unit outward surface normals.
+        contour: (k, 2) object contour, counter-clockwise, not repeating the first vertex;
+            or None when unknown.
+        com: (2,) object centre of mass (area centroid of the contour, or as given); or None.
+        frame_id: the frame the points are expressed in.
+        stamp: time of the contact set in seconds (ROS header stamp), or None.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    contour: np.ndarray | None = None
+    com: np.ndarray | None = None
+    frame_id: str = 'base_link'
+    stamp: float | None = None
+    meta: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def n(self) -> int:
+        """Number of contacts."""
+        return int(self.points.shape[0])
+
+    @classmethod
+    def create(
+        cls,
+        points,
+        normals,
+        contour=None,
+        com=None,
+        frame_id: str = 'base_link',
+        stamp: float | None = None,
+        z_tolerance: float = Z_TOLERANCE,
+        meta: dict | None = None,
+    ) -> ContactSet:
+        """Validate and build a contact set.
+
+        Args:
+            points: (n, 2) or (n, 3) positions; z must be within ``z_tolerance`` of 0.
+            normals: (n, 2) or (n, 3) outward normals (any non-zero length; normalized here).
+            contour: optional (k, 2) or (k, 3) closed polygon, k >= 3; re-oriented to
+                counter-clockwise; a repeated closing vertex is dropped.
+            com: optional (2,) or (3,) centre of mass; defaults to the contour's centroid.
+            frame_id: frame of the coordinates.
+            stamp: optional time in seconds.
+            z_tolerance: largest accepted |z| for a planar contact set.
+            meta: free-form information carried along (not compared).
+
+        Raises:
+            InvalidContactsError: on any malformed input, with the reason.
+        """
+        pts = _as_array('points', points, (2, 3))
+        nrm = _as_array('normals', normals, (2, 3))
+        if pts.shape[0] == 0:
+            raise InvalidContactsError('the contact set is empty: give at least one point')
+        if nrm.shape[0] != pts.shape[0]:
+            raise InvalidContactsError(
+                f'{pts.shape[0]} points but {nrm.shape[0]} normals: give one outward normal per point'
+            )
+        for name, arr in (('points', pts), ('normals', nrm)):
+            if arr.shape[1] == 3:
+                off = np.abs(arr[:, 2]) > z_tolerance
+                if np.any(off):
+                    i = int(np.argmax(off))
+                    raise InvalidContactsError(
+                        f'{name}[{i}] has z = {arr[i, 2]:.6g}, off the plane of this planar robot '
+                        f'(|z| must be <= {z_tolerance:g})'
+                    )
+        pts = np.ascontiguousarray(pts[:, :2])
+        nrm = np.ascontiguousarray(nrm[:, :2])
+        lengths = np.linalg.norm(nrm, axis=1)
+        if np.any(lengths < MIN_NORMAL_LENGTH):
+            i = int(np.argmin(lengths))
+            raise InvalidContactsError(
+                f'normals[{i}] has zero length in the x-y plane: give a non-zero outward normal'
+            )
+        nrm = nrm / lengths[:, None]
+        if pts.shape[0] > 1:
+            d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+            d[np.diag_indices_from(d)] = np.inf
+            if d.min() < MIN_CONTACT_SEPARATION:
+                i, j = np.unravel_index(np.argmin(d), d.shape)
+                raise InvalidContactsError(
+                    f'contacts {min(i, j)} and {max(i, j)} coincide (distance {d.min():.3g} m): '
+                    f'contacts must be at least {MIN_CONTACT_SEPARATION:g} m apart'
+                )
+        poly = None
+        if contour is not None:
+            poly = _as_array('contour', contour, (2, 3))[:, :2]
+            if poly.shape[0] >= 2 and np.allclose(poly[0], poly[-1]):
+                poly = poly[:-1]
+            if poly.shape[0] < 3:
+                raise InvalidContactsError(
+                    f'contour has {poly.shape[0]} distinct vertices: a closed polygon needs at least 3'
+                )
+            area = polygon_signed_area(poly)
+            if abs(area) < 1e-10:
+                raise InvalidContactsError('contour encloses no area: give a closed polygon around the object')
+            if area < 0:
+                poly = poly[::-1].copy()
+            poly = np.ascontiguousarray(poly)
+        centre = None
+        if com is not None:
+            c = np.asarray(com, dtype=float).reshape(-1)
+            if c.shape[0] not in (2, 3) or not np.all(np.isfinite(c)):
+                raise InvalidContactsError(f'com must be a finite (x, y[, z]) point, got {c.tolist()}')
+            centre = c[:2].copy()
+        elif poly is not None:
+            centre = polygon_centroid(poly)
+        if stamp is not None and not np.isfinite(stamp):
+            raise InvalidContactsError(f'stamp must be finite, got {stamp}')
+        return cls(pts, nrm, poly, centre, str(frame_id), stamp, dict(meta or {}))
+
+    def require_count(self, n_fingers: int) -> None:
+        """Raise unless there is exactly one contact per finger."""
+        if self.n != n_fingers:
+            raise InvalidContactsError(
+                f'{self.n} contacts given but the hand has {n_fingers} fingers: '
+                f'give exactly {n_fingers} contact points (one per finger)'
+            )
+
+    def permuted(self, order) -> ContactSet:
+        """The same contacts, reordered: new[i] = old[order[i]]."""
+        order = np.asarray(order, dtype=int)
+        return ContactSet(self.points[order], self.normals[order], self.contour, self.com,
+                          self.frame_id, self.stamp, self.meta)
+
+    def to_dict(self) -> dict:
+        """JSON-friendly form (the CLI's contacts-file format)."""
+        out = {
+            'frame_id': self.frame_id,
+            'points': [[float(x), float(y), 0.0] for x, y in self.points],
+            'normals': [[float(x), float(y), 0.0] for x, y in self.normals],
+        }
+        if self.contour is not None:
+            out['contour'] = [[float(x), float(y)] for x, y in self.contour]
+        if self.com is not None:
+            out['com'] = [float(self.com[0]), float(self.com[1])]
+        if self.stamp is not None:
+            out['stamp'] = float(self.stamp)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict, **kwargs) -> ContactSet:
+        """Build from the CLI's contacts-file format (see README)."""
+        if not isinstance(data, dict):
+            raise InvalidContactsError('a contacts document must be a JSON object with "points" and "normals"')
+        missing = [k for k in ('points', 'normals') if k not in data]
+        if missing:
+            raise InvalidContactsError(f'contacts document lacks {", ".join(missing)}: '
+                                       'give "points" [[x, y, z], ...] and "normals" [[x, y, z], ...]')
+        return cls.create(data['points'], data['normals'], data.get('contour'), data.get('com'),
+                          data.get('frame_id', 'base_link'), data.get('stamp'), **kwargs)

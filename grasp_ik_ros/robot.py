@@ -1,0 +1,505 @@
+"""The robot model: a planar SCARA arm with a multi-finger gripper, read from its URDF.
+
+The model is a ROS-free value object built from the robot description (URDF), which is the
+source of truth. It supports the family of robots of the paper's Sec. V example:
+
+* an arm of three revolute joints about z (``shoulder``, ``elbow``, ``wrist``) whose links lie
+  along their frames' x axes, ending in a fixed palm frame (x = approach, y = left);
+* a hand of n prismatic fingers; each finger either has a fixed closing direction or is turned
+  by the single abduction joint (directly, or through a ``<mimic>`` joint with a multiplier).
+
+Conventions (REP 103): metres, radians, z up; everything lies in the x-y plane of
+``base_link``. A joint vector ``q`` always lists the actuated joints in
+:attr:`RobotModel.joint_names` order: the arm joints from the base, the abduction joint, then
+the finger slides in finger order. Mimic joints are never part of ``q``.
+
+Posture: ``elbow up`` means the elbow joint is negative, i.e. the elbow point lies to the left
+of the line from the shoulder to the wrist (seen from above, z toward the viewer);
+``elbow down`` means elbow >= 0.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from grasp_ik_ros.errors import RobotDescriptionError
+
+_PLANAR_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Joint:
+    """An actuated joint.
+
+    Attributes:
+        name: URDF joint name.
+        kind: ``'revolute'`` (rad) or ``'prismatic'`` (m).
+        lower: lower limit.
+        upper: upper limit.
+    """
+
+    name: str
+    kind: str
+    lower: float
+    upper: float
+
+
+@dataclass(frozen=True)
+class Finger:
+    """A prismatic finger of the hand, in the palm frame.
+
+    At abduction ``a`` the finger's base is ``pivot + R(gain * a) @ offset`` and its closing
+    direction has angle ``angle0 + gain * a``; the fingertip is ``base + slide * direction``.
+
+    Attributes:
+        name: finger name (``finger_1`` ...).
+        slide_joint: name of its prismatic joint.
+        tip_link: name of the fingertip link.
+        pivot: (2,) point the finger turns about (its base when it does not turn).
+        offset: (2,) base minus pivot at abduction 0.
+        angle0: closing-direction angle at abduction 0 (rad, palm frame).
+        abduction_gain: d(angle)/d(abduction): 0 for a fixed finger, +1, -1 or a mimic multiplier.
+    """
+
+    name: str
+    slide_joint: str
+    tip_link: str
+    pivot: tuple[float, float]
+    offset: tuple[float, float]
+    angle0: float
+    abduction_gain: float
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Forward kinematics of one or many configurations (leading dimensions ``...``).
+
+    Attributes:
+        tips: (..., n, 2) fingertip positions, base frame.
+        bases: (..., n, 2) finger base points, base frame.
+        directions: (..., n, 2) unit closing directions, base frame.
+        palm: (..., 3) palm frame pose (x, y, phi).
+        wrist_point: (..., 2) position of the wrist joint.
+        elbow_point: (..., 2) position of the elbow joint.
+    """
+
+    tips: np.ndarray
+    bases: np.ndarray
+    directions: np.ndarray
+    palm: np.ndarray
+    wrist_point: np.ndarray
+    elbow_point: np.ndarray
+
+
+@dataclass(frozen=True)
+class ArmIK:
+    """Arm inverse kinematics for palm poses; last axis = (elbow up, elbow down).
+
+    Attributes:
+        shoulder: (..., 2) shoulder angles.
+        elbow: (..., 2) elbow angles (index 0: elbow up, < 0; index 1: elbow down, >= 0).
+        wrist: (..., 2) wrist angles wrapped to [-pi, pi].
+        reachable: (..., 2) True where the wrist point is within reach (limits not checked).
+    """
+
+    shoulder: np.ndarray
+    elbow: np.ndarray
+    wrist: np.ndarray
+    reachable: np.ndarray
+
+
+def wrap_angle(x):
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(x) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _floats(text: str | None, count: int, default: float = 0.0) -> list[float]:
+    if text is None:
+        return [default] * count
+    vals = [float(v) for v in text.split()]
+    if len(vals) != count:
+        raise RobotDescriptionError(f'expected {count} numbers, got {text!r}')
+    return vals
+
+
+@dataclass
+class _UrdfJoint:
+    name: str
+    kind: str
+    parent: str
+    child: str
+    xyz: list[float]
+    rpy: list[float]
+    axis: list[float]
+    lower: float
+    upper: float
+    mimic: tuple[str, float, float] | None
+
+
+def _parse_urdf(text: str, source: str) -> tuple[str, dict[str, _UrdfJoint], set[str]]:
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise RobotDescriptionError(f'{source}: not valid XML: {exc}') from None
+    if root.tag != 'robot':
+        raise RobotDescriptionError(f'{source}: root element is <{root.tag}>, expected <robot>')
+    links = {link.get('name') for link in root.findall('link')}
+    joints: dict[str, _UrdfJoint] = {}
+    for j in root.findall('joint'):
+        name, kind = j.get('name'), j.get('type')
+        parent, child = j.find('parent'), j.find('child')
+        if name is None or kind is None or parent is None or child is None:
+            raise RobotDescriptionError(f'{source}: a <joint> lacks name, type, parent or child')
+        origin = j.find('origin')
+        axis = j.find('axis')
+        limit = j.find('limit')
+        mimic = j.find('mimic')
+        lower = upper = 0.0
+        if kind in ('revolute', 'prismatic'):
+            if limit is None or limit.get('lower') is None or limit.get('upper') is None:
+                raise RobotDescriptionError(f'{source}: joint {name!r} needs <limit lower upper>')
+            lower, upper = float(limit.get('lower')), float(limit.get('upper'))
+        elif kind != 'fixed':
+            raise RobotDescriptionError(
+                f'{source}: joint {name!r} has type {kind!r}; this planar model supports '
+                'revolute, prismatic and fixed joints'
+            )
+        joints[name] = _UrdfJoint(
+            name, kind, parent.get('link'), child.get('link'),
+            _floats(origin.get('xyz') if origin is not None else None, 3),
+            _floats(origin.get('rpy') if origin is not None else None, 3),
+            _floats(axis.get('xyz') if axis is not None else None, 3, 0.0) if axis is not None else [1.0, 0, 0],
+            lower, upper,
+            (mimic.get('joint'), float(mimic.get('multiplier', 1.0)), float(mimic.get('offset', 0.0)))
+            if mimic is not None else None,
+        )
+        for j2 in (joints[name],):
+            if abs(j2.xyz[2]) > _PLANAR_TOL or abs(j2.rpy[0]) > _PLANAR_TOL or abs(j2.rpy[1]) > _PLANAR_TOL:
+                raise RobotDescriptionError(
+                    f'{source}: joint {name!r} leaves the x-y plane (origin z, roll and pitch must be 0)'
+                )
+    return root.get('name', 'robot'), joints, links
+
+
+def _rot(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A planar SCARA arm with an n-finger gripper (see the module docstring).
+
+    Build it with :meth:`from_urdf`. All arrays follow :attr:`joint_names` order.
+    """
+
+    name: str
+    joints: tuple[Joint, ...]
+    fingers: tuple[Finger, ...]
+    link_lengths: tuple[float, float]
+    palm_offset: float
+    palm_half_width: float
+    abduction_joint: str
+    hierarchy: tuple[str, ...]
+    base_frame: str = 'base_link'
+    palm_link: str = 'palm'
+    source: str = ''
+    _index: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self):
+        """Index joints and validate the hierarchy."""
+        self._index.clear()
+        self._index.update({j.name: i for i, j in enumerate(self.joints)})
+        if sorted(self.hierarchy) != sorted(self.joint_names):
+            raise RobotDescriptionError(
+                f'hierarchy {list(self.hierarchy)} must list every actuated joint exactly once: '
+                f'{list(self.joint_names)}'
+            )
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(cls, path: str | Path | None = None, hierarchy=None, palm_half_width: float = 0.07,
+                  text: str | None = None) -> RobotModel:
+        """Read the model from a URDF file (default: the shipped ``urdf/scara_gripper.urdf``).
+
+        Args:
+            path: URDF file; None for the package's robot description.
+            hierarchy: joint names in relevance order; None for the default (abduction, the
+                turning fingers' slides, the fixed fingers' slides, then the arm from the wrist).
+            palm_half_width: half the palm plate's length along palm y (m).
+            text: URDF text instead of a file (``path`` is then only used in messages).
+
+        Raises:
+            RobotDescriptionError: when the file is missing or describes another kind of robot.
+        """
+        if text is None:
+            if path is None:
+                from grasp_ik_ros.resources import default_robot_description
+
+                path = default_robot_description()
+            p = Path(path)
+            if not p.is_file():
+                raise RobotDescriptionError(f'robot description {p} does not exist (give a URDF file)')
+            text = p.read_text()
+        source = str(path) if path is not None else '<urdf text>'
+        name, joints, links = _parse_urdf(text, source)
+        by_child = {j.child: j for j in joints.values()}
+        children: dict[str, list[_UrdfJoint]] = {}
+        for j in joints.values():
+            children.setdefault(j.parent, []).append(j)
+        base = 'base_link'
+        if base not in links:
+            raise RobotDescriptionError(f'{source}: no base_link')
+
+        # Arm: follow the single chain from base_link until the link with several children.
+        arm: list[_UrdfJoint] = []
+        link = base
+        while len(children.get(link, [])) == 1:
+            j = children[link][0]
+            if j.kind == 'prismatic':
+                break
+            arm.append(j)
+            link = j.child
+        palm = link
+        revs = [j for j in arm if j.kind == 'revolute']
+        if len(revs) != 3:
+            raise RobotDescriptionError(
+                f'{source}: the arm from base_link to the palm must have 3 revolute joints, found '
+                f'{[j.name for j in revs]}'
+            )
+        for j in arm:
+            if abs(j.xyz[1]) > _PLANAR_TOL or abs(j.rpy[2]) > _PLANAR_TOL:
+                raise RobotDescriptionError(
+                    f'{source}: arm joint {j.name!r} must be offset along its parent x axis with no yaw'
+                )
+            if j.kind == 'revolute' and (abs(j.axis[0]) > _PLANAR_TOL or abs(j.axis[1]) > _PLANAR_TOL
+                                         or j.axis[2] <= 0):
+                raise RobotDescriptionError(f'{source}: arm joint {j.name!r} must turn about +z')
+        # link lengths: offsets between revolute joints, then wrist to palm.
+        offsets = [j.xyz[0] for j in arm]
+        rev_idx = [i for i, j in enumerate(arm) if j.kind == 'revolute']
+        if any(abs(offsets[i]) > _PLANAR_TOL for i in range(rev_idx[0] + 1)):
+            raise RobotDescriptionError(f'{source}: the shoulder must sit at the base_link origin')
+        l1 = sum(offsets[rev_idx[0] + 1: rev_idx[1] + 1])
+        l2 = sum(offsets[rev_idx[1] + 1: rev_idx[2] + 1])
+        lp = sum(offsets[rev_idx[2] + 1:])
+
+        # Hand: every link ending in _tip below the palm.
+        tips = sorted(lk for lk in links if lk.endswith('_tip'))
+        if not tips:
+            raise RobotDescriptionError(f'{source}: no fingertip links (<finger>_tip)')
+        fingers: list[Finger] = []
+        abduction: str | None = None
+        slides: list[Joint] = []
+        for tip in tips:
+            chain: list[_UrdfJoint] = []
+            lk = tip
+            while lk != palm:
+                if lk not in by_child:
+                    raise RobotDescriptionError(f'{source}: fingertip {tip!r} is not below the palm {palm!r}')
+                j = by_child[lk]
+                chain.append(j)
+                lk = j.parent
+            chain.reverse()
+            prism = [j for j in chain if j.kind == 'prismatic']
+            if len(prism) != 1 or chain[-1] is not prism[0]:
+                raise RobotDescriptionError(
+                    f'{source}: finger {tip!r} must end in exactly one prismatic joint whose child is the tip'
+                )
+            rot_joints = [j for j in chain if j.kind == 'revolute']
+            if len(rot_joints) > 1:
+                raise RobotDescriptionError(f'{source}: finger {tip!r} has more than one revolute joint')
+            gain, extra = 0.0, 0.0
+            if rot_joints:
+                rj = rot_joints[0]
+                sign = 1.0 if rj.axis[2] > 0 else -1.0
+                if abs(rj.axis[0]) > _PLANAR_TOL or abs(rj.axis[1]) > _PLANAR_TOL:
+                    raise RobotDescriptionError(f'{source}: joint {rj.name!r} must turn about z')
+                if rj.mimic is None:
+                    driver, mult, off = rj.name, 1.0, 0.0
+                else:
+                    driver, mult, off = rj.mimic
+                if abduction is None:
+                    abduction = driver
+                elif driver != abduction:
+                    raise RobotDescriptionError(
+                        f'{source}: fingers are turned by {abduction!r} and {driver!r}; one abduction joint only'
+                    )
+                gain, extra = sign * mult, sign * off
+            # Walk the chain in the palm frame at abduction 0.
+            pos = np.zeros(2)
+            yaw = 0.0
+            pivot = None
+            for j in chain:
+                pos = pos + _rot(yaw) @ np.array(j.xyz[:2])
+                yaw += j.rpy[2]
+                if j.kind == 'revolute':
+                    pivot = pos.copy()
+                    yaw += extra
+                    pivot_yaw_pos = pos.copy()
+            ax = np.array(prism[0].axis[:2])
+            if abs(prism[0].axis[2]) > _PLANAR_TOL or np.linalg.norm(ax) < 1e-12:
+                raise RobotDescriptionError(f'{source}: slide {prism[0].name!r} must move in the x-y plane')
+            angle0 = yaw + math.atan2(ax[1], ax[0])
+            if pivot is None:
+                pivot, offset = pos, np.zeros(2)
+            else:
+                offset = pos - pivot_yaw_pos
+            fname = tip[: -len('_tip')]
+            fingers.append(Finger(fname, prism[0].name, tip, (float(pivot[0]), float(pivot[1])),
+                                  (float(offset[0]), float(offset[1])), float(wrap_angle(angle0)), float(gain)))
+            slides.append(Joint(prism[0].name, 'prismatic', prism[0].lower, prism[0].upper))
+        if abduction is None:
+            raise RobotDescriptionError(f'{source}: no abduction joint turns any finger')
+        aj = joints[abduction]
+        arm_joints = [Joint(j.name, 'revolute', j.lower, j.upper) for j in revs]
+        all_joints = tuple(arm_joints + [Joint(aj.name, 'revolute', aj.lower, aj.upper)] + slides)
+        if hierarchy is None:
+            turning = [f.slide_joint for f in fingers if f.abduction_gain != 0.0]
+            fixed = [f.slide_joint for f in fingers if f.abduction_gain == 0.0]
+            hierarchy = [abduction] + turning + fixed + [j.name for j in reversed(arm_joints)]
+        return cls(name, all_joints, tuple(fingers), (float(l1), float(l2)), float(lp), float(palm_half_width),
+                   abduction, tuple(hierarchy), base, palm, source)
+
+    def with_hierarchy(self, hierarchy) -> RobotModel:
+        """The same robot with another joint hierarchy (relevance order)."""
+        return replace(self, hierarchy=tuple(hierarchy), _index={})
+
+    # ------------------------------------------------------------------ accessors
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Actuated joint names, the order of every joint vector."""
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def arm_joint_names(self) -> tuple[str, str, str]:
+        """(shoulder, elbow, wrist) joint names."""
+        return tuple(j.name for j in self.joints[:3])
+
+    @property
+    def finger_names(self) -> tuple[str, ...]:
+        """Finger names in finger order."""
+        return tuple(f.name for f in self.fingers)
+
+    @property
+    def n_fingers(self) -> int:
+        """Number of fingers."""
+        return len(self.fingers)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower joint limits."""
+        return np.array([j.lower for j in self.joints])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper joint limits."""
+        return np.array([j.upper for j in self.joints])
+
+    def index(self, joint: str) -> int:
+        """Position of a joint in the joint vector."""
+        try:
+            return self._index[joint]
+        except KeyError:
+            raise RobotDescriptionError(
+                f'unknown joint {joint!r}; the robot has {list(self.joint_names)}'
+            ) from None
+
+    def vector(self, joints: dict) -> np.ndarray:
+        """Joint vector from a name-to-value mapping (every actuated joint required)."""
+        missing = [n for n in self.joint_names if n not in joints]
+        if missing:
+            raise RobotDescriptionError(f'joint values missing for {missing}')
+        return np.array([float(joints[n]) for n in self.joint_names])
+
+    def as_dict(self, q) -> dict[str, float]:
+        """Name-to-value mapping of a joint vector."""
+        return {n: float(v) for n, v in zip(self.joint_names, np.asarray(q, dtype=float))}
+
+    def within_limits(self, q, tol: float = 1e-9) -> np.ndarray:
+        """True where every joint of ``q`` (..., m) is within its limits (+- tol)."""
+        q = np.asarray(q, dtype=float)
+        return np.all((q >= self.lower - tol) & (q <= self.upper + tol), axis=-1)
+
+    # ------------------------------------------------------------------ hand geometry
+    def finger_lines(self, abduction):
+        """Finger bases and closing directions in the palm frame.
+
+        Args:
+            abduction: array (...,) of abduction values.
+
+        Returns:
+            (bases (..., n, 2), directions (..., n, 2)).
+        """
+        a = np.asarray(abduction, dtype=float)[..., None]
+        gains = np.array([f.abduction_gain for f in self.fingers])
+        ang = np.array([f.angle0 for f in self.fingers]) + gains * a
+        rot = gains * a
+        off = np.array([f.offset for f in self.fingers])
+        piv = np.array([f.pivot for f in self.fingers])
+        c, s = np.cos(rot), np.sin(rot)
+        bx = piv[:, 0] + c * off[:, 0] - s * off[:, 1]
+        by = piv[:, 1] + s * off[:, 0] + c * off[:, 1]
+        bases = np.stack([bx, by], axis=-1)
+        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+        return bases, dirs
+
+    # ------------------------------------------------------------------ kinematics
+    def fk(self, q) -> Kinematics:
+        """Forward kinematics, vectorized over leading dimensions of ``q`` (..., m)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape[-1] != len(self.joints):
+            raise RobotDescriptionError(f'a joint vector has {len(self.joints)} values, got shape {q.shape}')
+        l1, l2 = self.link_lengths
+        sh, el, wr = q[..., 0], q[..., 1], q[..., 2]
+        a = q[..., 3]
+        slides = q[..., 4:]
+        elbow_pt = np.stack([l1 * np.cos(sh), l1 * np.sin(sh)], axis=-1)
+        se = sh + el
+        wrist_pt = elbow_pt + np.stack([l2 * np.cos(se), l2 * np.sin(se)], axis=-1)
+        phi = se + wr
+        cph, sph = np.cos(phi), np.sin(phi)
+        palm_xy = wrist_pt + self.palm_offset * np.stack([cph, sph], axis=-1)
+        bases_p, dirs_p = self.finger_lines(a)
+        tips_p = bases_p + slides[..., None] * dirs_p
+
+        def to_world(v, translate):
+            x = cph[..., None] * v[..., 0] - sph[..., None] * v[..., 1]
+            y = sph[..., None] * v[..., 0] + cph[..., None] * v[..., 1]
+            out = np.stack([x, y], axis=-1)
+            return out + palm_xy[..., None, :] if translate else out
+
+        return Kinematics(
+            tips=to_world(tips_p, True),
+            bases=to_world(bases_p, True),
+            directions=to_world(dirs_p, False),
+            palm=np.concatenate([palm_xy, phi[..., None]], axis=-1),
+            wrist_point=wrist_pt,
+            elbow_point=elbow_pt,
+        )
+
+    def arm_ik(self, palm) -> ArmIK:
+        """Arm joints that put the palm frame at ``palm`` (..., 3) = (x, y, phi).
+
+        Returns both postures (last axis: elbow up, elbow down); joint limits are not checked.
+        """
+        palm = np.asarray(palm, dtype=float)
+        l1, l2 = self.link_lengths
+        phi = palm[..., 2]
+        wx = palm[..., 0] - self.palm_offset * np.cos(phi)
+        wy = palm[..., 1] - self.palm_offset * np.sin(phi)
+        r2 = wx * wx + wy * wy
+        ce = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        reach = np.abs(ce) <= 1.0 + 1e-12
+        e = np.arccos(np.clip(ce, -1.0, 1.0))
+        elbow = np.stack([-e, e], axis=-1)
+        base_ang = np.arctan2(wy, wx)[..., None]
+        shoulder = base_ang - np.arctan2(l2 * np.sin(elbow), l1 + l2 * np.cos(elbow))
+        shoulder = wrap_angle(shoulder)
+        wrist = wrap_angle(phi[..., None] - shoulder - elbow)
+        return ArmIK(shoulder, elbow, wrist, np.stack([reach, reach], axis=-1))
