@@ -18,7 +18,9 @@ from grasp_ik_ros.errors import GraspIKError
 PROG = 'grasp-ik'
 
 #: Subcommands: name -> (module with ``add_arguments`` and ``run``, one-line help).
-COMMANDS: dict[str, tuple[str, str]] = {}
+COMMANDS: dict[str, tuple[str, str]] = {
+    'solve': ('grasp_ik_ros.cli_solve', 'solve one contact set (JSON) with the examples of a bag'),
+}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,72 @@
+"""``grasp-ik solve``: answer one contact set from a JSON file with the examples of a bag."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``grasp-ik solve``."""
+    parser.add_argument('--examples', metavar='BAG',
+                        help='examples bag, or folder of bags (default: the shipped default bag)')
+    parser.add_argument('--contacts', metavar='FILE.json', required=True,
+                        help='contact set: {"frame_id", "points": [[x,y,z],...], "normals": [[x,y,z],...], '
+                             '"contour": [[x,y],...] (optional)}; "-" reads standard input')
+    parser.add_argument('--robot', metavar='URDF', help='robot description (default: the shipped URDF)')
+    parser.add_argument('--search', choices=('hybrid', 'heuristic', 'full'), default='hybrid',
+                        help='search mode (default: hybrid, the paper\'s)')
+    parser.add_argument('--resolution', '-R', type=int, default=20, help='values per discretized range (>= 2)')
+    parser.add_argument('--examples-count', '-T', type=int, default=5, help='nearest examples used (>= 1)')
+    parser.add_argument('--alpha', type=float, default=0.5, help='feature vs contact weight in d_T, in [0, 1]')
+    parser.add_argument('--friction', type=float, default=0.5, help='friction coefficient (default 0.5)')
+    parser.add_argument('--k-best', type=int, default=1, help='return up to K distinct solutions')
+    parser.add_argument('--json', action='store_true', help='print the whole result as JSON')
+
+
+def read_contacts(path: str):
+    """Read a contacts JSON document (see the README) into a ContactSet."""
+    from grasp_ik_ros.contacts import ContactSet
+
+    try:
+        text = sys.stdin.read() if path == '-' else Path(path).read_text()
+    except OSError as exc:
+        raise InvalidContactsError(f'cannot read contacts file {path}: {exc.strerror}') from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidContactsError(f'{path} is not valid JSON: {exc}') from None
+    return ContactSet.from_dict(data)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Solve and print; exit status 0 on success, 3 when no solution exists."""
+    from grasp_ik_ros.robot import RobotModel
+    from grasp_ik_ros.solver import SolverParams, load_solver
+
+    params = SolverParams(mode=args.search, resolution=args.resolution, examples_count=args.examples_count,
+                          alpha=args.alpha, friction=args.friction, k_best=args.k_best).validated()
+    contacts = read_contacts(args.contacts)
+    robot = RobotModel.from_urdf(args.robot)
+    solver, report = load_solver(args.examples, robot, params)
+    for warning in report.warnings:
+        print(f'warning: {warning}', file=sys.stderr)
+    try:
+        result = solver.solve(contacts)
+    except GraspIKError as exc:
+        if args.json:
+            print(json.dumps({'success': False, 'reason': str(exc)}, indent=2))
+            return 3
+        raise
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2))
+    else:
+        print(result.summary())
+        if result.success:
+            for name, value in result.joints.items():
+                print(f'  {name:16s} {value: .6f}')
+    return 0 if result.success else 3

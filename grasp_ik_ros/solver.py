@@ -1,0 +1,507 @@
+"""The grasp IK solver: features, the T nearest examples, and the search of the IK tree (Sec. IV-B2).
+
+Search rules (the paper's, with the choices it leaves open made explicit):
+
+* Level 1 (finger 1's contact): for each of the T nearest examples e and each candidate contact
+  c, ``d_T = alpha / (n f_L + f_G) * d_F(S, e) + (1 - alpha) / f_L * d_C(c, e_1)`` (eq. 11),
+  where ``d_F(S, e)`` is the order-free set distance (the minimum over the n! orderings, see
+  :mod:`grasp_ik_ros.database`) and ``e_1`` the contact finger 1 holds in e. The pair with the
+  smallest d_T is chosen and its example is kept for every deeper level.
+* Deeper assignment levels (finger k): the free contact with the smallest ``d_C(c, e_k)`` (eq. 10).
+* Joint levels: the value with the smallest ``d_j = |q_j - e_j|`` (eq. 12) to the kept example.
+* Ties are broken by the tree's order (lower contact index, lower joint value): deterministic.
+
+Total cost of a leaf (the path's assignment sigma and joints q) with example e, the quantity
+``hybrid`` minimizes over the assignment leaves and ``full`` minimizes over every leaf and every
+one of the T examples::
+
+    cost = alpha / (n f_L + f_G) * d_F(S, e)
+         + (1 - alpha) / f_L * sum_{k=1..n-1} d_C(sigma_k, e_k)
+         + joint_weight * sum_j decay^rank(j) * |q_j - e_j| / span_j
+
+``rank(j)`` is the joint's place in the hierarchy (0 = most relevant) and ``span_j`` its range
+(upper - lower limit), so the joint term is unit-free and weighs relevant joints more, as the
+hierarchy intends. ``heuristic`` makes one greedy descent (no backtracking); ``hybrid`` (the
+paper's choice) searches all assignment leaves fully and descends greedily below each, choosing
+the example at level 1 for that leaf's first node; ``full`` is exhaustive.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.database import ExampleDatabase, QueryFeatures
+from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
+from grasp_ik_ros.kinematics import DEFAULT_FRICTION, PartialIK, PlanarHandIK, violations
+from grasp_ik_ros.robot import RobotModel
+from grasp_ik_ros.tree import IKTree, Node
+
+MODES = ('heuristic', 'hybrid', 'full')
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """Search parameters.
+
+    Attributes:
+        mode: ``'heuristic'``, ``'hybrid'`` (default, the paper's) or ``'full'``.
+        resolution: R, values per discretized range (>= 2; the paper used 20).
+        examples_count: T, nearest examples used (>= 1, at most the database size).
+        alpha: weight of the feature distance against the contact distance in d_T, in [0, 1].
+        joint_weight: weight of the joint term of the total cost (>= 0).
+        decay: weight ratio between successive joints of the hierarchy in the cost, in (0, 1].
+        friction: friction coefficient of the contacts (>= 0).
+        tolerance: largest fingertip-to-contact error (m) accepted when an answer is verified.
+        k_best: how many distinct solutions to return (the best first), >= 1.
+    """
+
+    mode: str = 'hybrid'
+    resolution: int = 20
+    examples_count: int = 5
+    alpha: float = 0.5
+    joint_weight: float = 1.0
+    decay: float = 0.5
+    friction: float = DEFAULT_FRICTION
+    tolerance: float = 1e-6
+    k_best: int = 1
+
+    def validated(self) -> SolverParams:
+        """Return self after checking every field (InvalidParameterError names the bad one)."""
+        def num(name, v, lo=None, hi=None, lo_open=False):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+                raise InvalidParameterError(f'{name} must be a finite number, got {v!r}')
+            if lo is not None and (v < lo or (lo_open and v == lo)):
+                raise InvalidParameterError(f'{name} must be {">" if lo_open else ">="} {lo}, got {v!r}')
+            if hi is not None and v > hi:
+                raise InvalidParameterError(f'{name} must be <= {hi}, got {v!r}')
+
+        def integer(name, v, lo):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise InvalidParameterError(f'{name} must be an integer >= {lo}, got {v!r}')
+            if v < lo:
+                raise InvalidParameterError(f'{name} must be >= {lo}, got {v}')
+
+        if self.mode not in MODES:
+            raise InvalidParameterError(f'search mode must be one of {", ".join(MODES)}; got {self.mode!r}')
+        integer('resolution R', self.resolution, 2)
+        integer('examples_count T', self.examples_count, 1)
+        integer('k_best', self.k_best, 1)
+        num('alpha', self.alpha, 0.0, 1.0)
+        num('joint_weight', self.joint_weight, 0.0)
+        num('decay', self.decay, 0.0, 1.0, lo_open=True)
+        num('friction', self.friction, 0.0)
+        num('tolerance', self.tolerance, 0.0, lo_open=True)
+        return self
+
+
+@dataclass
+class Candidate:
+    """A leaf reached by the search, with its cost."""
+
+    assignment: tuple[int, ...]
+    q: np.ndarray
+    example_index: int
+    cost: float
+    terms: dict
+    leaf: Node | None = None
+
+
+@dataclass
+class SolveResult:
+    """The answer to one contact set.
+
+    Attributes:
+        success: True when a verified solution was found.
+        reason: why it failed ('' on success), a sentence a person can act on.
+        assignment: ``assignment[i]`` = index of the contact held by finger i.
+        joint_names: the robot's actuated joints (URDF names).
+        positions: joint values, same order.
+        fingertips: (n, 2) fingertip positions from FK, finger order.
+        max_error: largest fingertip-to-contact distance (m), from FK.
+        example: the chosen example: id, object, class, bag, stamp, d_F, d_T.
+        cost: total cost (see module docstring), with its terms in ``cost_terms``.
+        stats: tree statistics and times.
+        alternatives: further distinct solutions (assignment, joints, cost, posture), best first.
+        missing_features: features the query lacked (e.g. no contour).
+        mode: the search mode used.
+    """
+
+    success: bool
+    reason: str = ''
+    assignment: tuple[int, ...] | None = None
+    joint_names: tuple[str, ...] = ()
+    positions: tuple[float, ...] = ()
+    fingertips: np.ndarray | None = None
+    max_error: float = float('nan')
+    example: dict | None = None
+    cost: float = float('nan')
+    cost_terms: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
+    alternatives: list = field(default_factory=list)
+    missing_features: tuple[str, ...] = ()
+    mode: str = ''
+
+    @property
+    def joints(self) -> dict[str, float]:
+        """Joint name to value."""
+        return dict(zip(self.joint_names, self.positions))
+
+    def summary(self) -> str:
+        """One line a person can read (the node's service message)."""
+        if not self.success:
+            return f'failed: {self.reason}'
+        ex = self.example or {}
+        t = self.stats.get('time_ms', float('nan'))
+        asg = ', '.join(f'finger_{i + 1}->contact {c}' for i, c in enumerate(self.assignment))
+        return (f'solved: {asg}; like example {ex.get("id", "?")} ({ex.get("object_class") or "?"}); '
+                f'cost {self.cost:.4f}; max error {self.max_error:.1e} m; {t:.1f} ms ({self.mode})')
+
+    def to_dict(self) -> dict:
+        """JSON-friendly form (the CLI's ``--json`` answer)."""
+        def clean(v):
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            return v
+
+        return {
+            'success': bool(self.success),
+            'reason': self.reason,
+            'mode': self.mode,
+            'assignment': list(self.assignment) if self.assignment is not None else None,
+            'joints': {k: float(v) for k, v in self.joints.items()},
+            'joint_names': list(self.joint_names),
+            'positions': [float(v) for v in self.positions],
+            'fingertips': self.fingertips.tolist() if self.fingertips is not None else None,
+            'max_error': clean(float(self.max_error)),
+            'cost': clean(float(self.cost)),
+            'cost_terms': {k: float(v) for k, v in self.cost_terms.items()},
+            'example': self.example,
+            'stats': self.stats,
+            'alternatives': self.alternatives,
+            'missing_features': list(self.missing_features),
+        }
+
+
+class GraspSolver:
+    """Answers contact sets with the examples' way of grasping (see the module docstring).
+
+    Args:
+        robot: the robot model.
+        database: the example database (may be None or replaced later; solving then fails
+            with a reason).
+        params: search parameters.
+        ik: the robot's partial IK; default :class:`PlanarHandIK` with ``params.friction``.
+    """
+
+    def __init__(self, robot: RobotModel, database: ExampleDatabase | None, params: SolverParams | None = None,
+                 ik: PartialIK | None = None):
+        """Validate the parameters and set up the partial IK."""
+        self.robot = robot
+        self.params = (params or SolverParams()).validated()
+        self.ik = ik or PlanarHandIK(robot, friction=self.params.friction)
+        self.database = None
+        if database is not None:
+            self.set_database(database)
+        self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
+        self._rank = np.zeros(len(robot.joints))
+        for r, name in enumerate(robot.hierarchy):
+            self._rank[robot.index(name)] = r
+
+    def set_database(self, database: ExampleDatabase) -> None:
+        """Use another example database (checks its joints and fingers match the robot)."""
+        if database is not None:
+            if tuple(database.joint_names) != tuple(self.robot.joint_names):
+                raise InvalidParameterError(
+                    f'the examples have joints {list(database.joint_names)} but the robot has '
+                    f'{list(self.robot.joint_names)}')
+            if database.n_fingers != self.robot.n_fingers:
+                raise InvalidParameterError(
+                    f'the examples have {database.n_fingers} fingers but the robot has {self.robot.n_fingers}')
+        self.database = database
+
+    def with_params(self, **changes) -> GraspSolver:
+        """A solver sharing the robot and database with some parameters changed (validated)."""
+        params = replace(self.params, **changes).validated()
+        ik = self.ik if params.friction == self.params.friction else None
+        return GraspSolver(self.robot, self.database, params, ik)
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, contacts: ContactSet, **overrides) -> SolveResult:
+        """Solve one contact set.
+
+        Args:
+            contacts: the contacts (any order), in the robot's base frame.
+            **overrides: SolverParams fields to change for this call only.
+
+        Returns:
+            A :class:`SolveResult`; infeasible or unanswerable queries give ``success=False``
+            with the reason.
+
+        Raises:
+            InvalidParameterError: for invalid overrides.
+            InvalidContactsError: when the contacts are not one per finger or not in the base frame.
+        """
+        t0 = time.perf_counter()
+        params = replace(self.params, **overrides).validated() if overrides else self.params
+        if not isinstance(contacts, ContactSet):
+            raise InvalidContactsError(f'contacts must be a ContactSet, got {type(contacts).__name__}')
+        contacts.require_count(self.robot.n_fingers)
+        if contacts.frame_id and contacts.frame_id != self.robot.base_frame:
+            raise InvalidContactsError(
+                f'contacts are in frame {contacts.frame_id!r}; give them in the robot base frame '
+                f'{self.robot.base_frame!r} (transform them first)')
+        ik = self.ik if params.friction == self.params.friction else PlanarHandIK(self.robot, params.friction)
+        db = self.database
+        if db is None or len(db) == 0:
+            return self._fail('no examples loaded: load an examples bag first', params, t0)
+        if params.examples_count > len(db):
+            return self._fail(f'T (examples_count) = {params.examples_count} is larger than the database '
+                              f'({len(db)} examples): use T <= {len(db)}', params, t0)
+        tf = time.perf_counter()
+        query = db.prepare(contacts)
+        neighbours = db.nearest(query, params.examples_count)
+        idx = np.array([nb.index for nb in neighbours])
+        d_f = np.array([nb.distance for nb in neighbours])
+        dc = db.contact_distances(query, idx)  # (n_q, T, n): [c, t, i]
+        feat_ms = (time.perf_counter() - tf) * 1e3
+        ts = time.perf_counter()
+        tree = IKTree(ik, contacts, params.resolution)
+        feasible = tree.feasible_assignments
+        if not feasible:
+            res = self._fail(self._infeasible_reason(contacts, ik), params, t0, tree)
+            res.missing_features = query.missing
+            return res
+        ctx = _Context(self, db, params, tree, neighbours, idx, d_f, dc, query)
+        cands = ctx.search()
+        search_ms = (time.perf_counter() - ts) * 1e3
+        return self._result(ctx, cands, params, t0, feat_ms, search_ms)
+
+    def _fail(self, reason, params, t0, tree: IKTree | None = None) -> SolveResult:
+        stats = tree.stats.to_dict() if tree is not None else {}
+        stats['time_ms'] = (time.perf_counter() - t0) * 1e3
+        return SolveResult(False, reason, joint_names=self.robot.joint_names, stats=stats, mode=params.mode)
+
+    def _infeasible_reason(self, contacts: ContactSet, ik) -> str:
+        r = self.robot
+        l1, l2 = r.link_lengths
+        slide_max = float(max(r.upper[4:]))
+        reach = l1 + l2 + r.palm_offset + max(np.hypot(*f.pivot) for f in r.fingers) + slide_max
+        dist = np.linalg.norm(contacts.points, axis=1)
+        if dist.max() > reach:
+            i = int(np.argmax(dist))
+            return (f'contacts out of reach: contact {i} is {dist[i]:.3f} m from the base, the fingertips '
+                    f'reach at most {reach:.3f} m')
+        span = float(np.max(np.linalg.norm(contacts.points[:, None] - contacts.points[None], axis=2)))
+        bases = np.array([f.pivot for f in r.fingers])
+        hand = float(np.max(np.linalg.norm(bases[:, None] - bases[None], axis=2))) + 2 * slide_max
+        if span > hand:
+            return f'contacts {span:.3f} m apart: wider than the hand can span ({hand:.3f} m)'
+        ctx = tree_ctx = ik.for_contacts(contacts)
+        del tree_ctx
+        from grasp_ik_ros.kinematics import all_assignments
+
+        aiks = ctx.assignments(all_assignments(r.n_fingers))
+        if all(a.pruned for a in aiks):
+            return (f'no finger assignment fits the friction cones (mu = {ik.friction:g}, half-angle '
+                    f'{math.degrees(math.atan(ik.friction)):.1f} deg): check the contact normals point out '
+                    f'of the object')
+        return ('no assignment is kinematically feasible: every finger-to-contact assignment breaks a joint '
+                'limit, a finger stroke, a friction cone or collides with the object')
+
+    def _result(self, ctx: _Context, cands: list[Candidate], params, t0, feat_ms, search_ms) -> SolveResult:
+        tree = ctx.tree
+        r = self.robot
+        stats = tree.stats.to_dict()
+        stats.update(features_ms=feat_ms, search_ms=search_ms, examples=len(ctx.db), T=params.examples_count,
+                     resolution=params.resolution, alpha=params.alpha)
+        verified = []
+        for c in cands:
+            v = violations(r, c.q, ctx.query.contacts, c.assignment, friction=self.ik.friction if params.friction ==
+                           self.params.friction else params.friction, tol=params.tolerance)
+            if not v:
+                verified.append(c)
+        stats['time_ms'] = (time.perf_counter() - t0) * 1e3
+        if not verified:
+            return SolveResult(False, 'internal error: no candidate passed the forward-kinematics check',
+                               joint_names=r.joint_names, stats=stats, mode=params.mode,
+                               missing_features=ctx.query.missing)
+        best = verified[0]
+        k = r.fk(best.q)
+        pts = ctx.query.contacts.points[list(best.assignment)]
+        err = float(np.max(np.linalg.norm(k.tips - pts, axis=1)))
+        nb = ctx.neighbour(best.example_index)
+        ex = nb.example
+        example = {'id': ex.source.id, 'object_name': ex.source.object_name, 'object_class': ex.source.object_class,
+                   'bag': ex.source.bag, 'stamp': ex.source.stamp, 'index': int(nb.index),
+                   'd_F': float(nb.distance), 'd_T': float(best.terms.get('d_T', float('nan')))}
+        alts = []
+        seen = {(best.assignment, bool(best.q[1] < 0))}
+        for c in verified[1:]:
+            key = (c.assignment, bool(c.q[1] < 0))
+            if key in seen:
+                continue
+            seen.add(key)
+            alts.append({'assignment': list(c.assignment), 'joints': r.as_dict(c.q), 'cost': float(c.cost),
+                         'posture': 'elbow_up' if c.q[1] < 0 else 'elbow_down',
+                         'example': ctx.neighbour(c.example_index).example.source.id})
+            if len(alts) >= params.k_best - 1:
+                break
+        return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), k.tips, err,
+                           example, float(best.cost), best.terms, stats, alts, ctx.query.missing, params.mode)
+
+
+class _Context:
+    """One search: the query, its T examples and the tree."""
+
+    def __init__(self, solver: GraspSolver, db: ExampleDatabase, params: SolverParams, tree: IKTree,
+                 neighbours, idx, d_f, dc, query: QueryFeatures):
+        self.solver = solver
+        self.db = db
+        self.params = params
+        self.tree = tree
+        self.neighbours = neighbours
+        self.idx = idx
+        self.d_f = d_f
+        self.dc = dc  # [contact, t, finger]
+        self.query = query
+        robot = solver.robot
+        self.n = robot.n_fingers
+        f_l, f_g = db.f_local, db.f_global
+        self.w_f = params.alpha / (self.n * f_l + f_g)
+        self.w_c = (1.0 - params.alpha) / max(f_l, 1)
+        self.ex_q = db.joints[idx] if hasattr(db, 'joints') else np.array(
+            [nb.example.joint_vector(robot.joint_names) for nb in neighbours])
+        self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
+
+    def neighbour(self, t: int):
+        return self.neighbours[t]
+
+    # -- costs
+    def d_t(self, contact: int) -> np.ndarray:
+        """Eq. 11 for finger 1 on ``contact`` against each of the T examples."""
+        return self.w_f * self.d_f + self.w_c * self.dc[contact, :, 0]
+
+    def total(self, assignment, q, t: int) -> tuple[float, dict]:
+        a_term = self.w_c * float(sum(self.dc[assignment[k], t, k] for k in range(self.n - 1)))
+        j_term = float(np.sum(self.w_j * np.abs(q - self.ex_q[t])))
+        f_term = self.w_f * float(self.d_f[t])
+        terms = {'features': f_term, 'assignment': a_term, 'joints': j_term,
+                 'd_T': float(self.d_t(assignment[0])[t])}
+        return f_term + a_term + j_term, terms
+
+    # -- search
+    def search(self) -> list[Candidate]:
+        mode = self.params.mode
+        if mode == 'heuristic':
+            cands = self._heuristic()
+        elif mode == 'hybrid':
+            cands = self._hybrid()
+        else:
+            cands = self._full()
+        cands.sort(key=lambda c: (c.cost, c.assignment))
+        return cands
+
+    def _descend_joints(self, node: Node, t: int, alternatives: bool) -> list[Candidate]:
+        """Greedy descent of the joint levels towards example t; optional runner-up branches."""
+        tree = self.tree
+        robot = self.solver.robot
+        target = self.ex_q[t]
+        out = []
+        stack = [(node, alternatives)]
+        while stack:
+            cur, alt = stack.pop()
+            while not tree.is_leaf(cur):
+                kids = tree.children(cur)
+                assert kids, f'dead end at level {cur.level}: every node must have a completion'
+                j = robot.index(tree.level_joint(cur.level + 1))
+                d = np.array([abs(k.value - target[j]) for k in kids])
+                order = np.argsort(d, kind='stable')
+                if alt and len(kids) > 1 and len(kids) <= 4:
+                    stack.append((kids[order[1]], False))
+                cur = kids[order[0]]
+            q = tree.solution(cur)
+            cost, terms = self.total(cur.assignment, q, t)
+            out.append(Candidate(cur.assignment, q, t, cost, terms, cur))
+        return out
+
+    def _assignment_descent(self, t: int, first: Node) -> Node:
+        """Greedy descent of the assignment levels below ``first`` with d_C to example t."""
+        tree = self.tree
+        cur = first
+        while cur.level < self.n - 1:
+            kids = tree.children(cur)
+            assert kids, 'dead end in the assignment levels'
+            k = cur.level  # finger index (0-based) of the children
+            d = [self.dc[c.value, t, k] for c in kids]
+            cur = kids[int(np.argmin(d))]
+        return cur
+
+    def _heuristic(self) -> list[Candidate]:
+        tree = self.tree
+        level1 = tree.children(tree.root)
+        assert level1, 'no feasible first-level node'
+        best = None
+        for node in level1:
+            dt = self.d_t(node.value)
+            t = int(np.argmin(dt))
+            if best is None or dt[t] < best[0]:
+                best = (dt[t], node, t)
+        _, node, t = best
+        leaf_parent = self._assignment_descent(t, node)
+        return self._descend_joints(leaf_parent, t, self.params.k_best > 1)
+
+    def _assignment_leaves(self) -> list[Node]:
+        tree = self.tree
+        out = []
+        stack = [tree.root]
+        while stack:
+            cur = stack.pop()
+            if cur.level == self.n - 1:
+                out.append(cur)
+                continue
+            stack.extend(reversed(tree.children(cur)))
+        return out
+
+    def _hybrid(self) -> list[Candidate]:
+        cands = []
+        for leaf in self._assignment_leaves():
+            t = int(np.argmin(self.d_t(leaf.assignment[0])))
+            cands.extend(self._descend_joints(leaf, t, self.params.k_best > 1))
+        return cands
+
+    def _full(self) -> list[Candidate]:
+        tree = self.tree
+        cands = []
+        for leaf in tree.leaves():
+            q = tree.solution(leaf)
+            best = None
+            for t in range(len(self.neighbours)):
+                cost, terms = self.total(leaf.assignment, q, t)
+                if best is None or cost < best.cost:
+                    best = Candidate(leaf.assignment, q, t, cost, terms, leaf)
+            cands.append(best)
+        return cands
+
+
+def load_solver(examples=None, robot: RobotModel | None = None, params: SolverParams | None = None,
+                **load_kwargs) -> tuple[GraspSolver, object]:
+    """Build a solver from an examples bag (or folder of bags) and the robot description.
+
+    Returns:
+        (solver, load report).
+    """
+    from grasp_ik_ros import bags
+    from grasp_ik_ros.resources import default_examples_bag
+
+    robot = robot or RobotModel.from_urdf()
+    path = examples or default_examples_bag()
+    report = bags.load_examples(path, robot, **load_kwargs)
+    if not report.examples:
+        raise GraspIKError(f'no usable examples in {path}')
+    db = ExampleDatabase(report.examples, joint_names=robot.joint_names)
+    return GraspSolver(robot, db, params), report
