@@ -61,11 +61,19 @@ contact sets can be used raise :class:`~grasp_ik_ros.errors.BagError` naming the
 topic and the problem. A bad message among good ones (wrong pose count, NaN, wrong frame,
 undecodable bytes, an invalid assignment or info) skips that one example; it is listed in
 :attr:`LoadReport.skipped` and counted in :attr:`LoadReport.warnings`. Reading never modifies
-a bag (sqlite3 storage is opened read-only and immutable).
+a bag (sqlite3 storage is opened read-only and immutable). Up to 8 bytes of padding after a
+message's CDR payload, which rclpy's ``serialize_message`` emits for some types (e.g. a
+JointState with empty velocity/effort) and rosbags' strict decoder refuses, are ignored.
 
 Writing. :func:`write_examples` and :class:`ExampleBagWriter` write the bag under a temporary
-hidden sibling name and rename it into place when complete, so the requested name never
-holds a half-written bag; an existing bag is replaced only with ``force=True``.
+hidden sibling name (``.<name>.partial-<hex>/<name>``) and rename it into place when complete,
+so the requested name never holds a half-written bag (:class:`ExampleBagWriter` makes its
+examples visible on ``close()``). An existing bag is replaced only with ``force=True``, and
+only if it is a bag directory (has ``metadata.yaml``): the new bag is finished first, then the
+old one is renamed aside, the new one renamed into place, and the old one deleted.
+Every message of an example is written at its stamp: ``contacts.stamp``, else
+``source.stamp`` if non-zero, else one second after the previous example (1 s for the first);
+stamps must be unique within a bag.
 """
 
 from __future__ import annotations
@@ -475,7 +483,9 @@ class ExampleBagWriter:
             The bag's path.
 
         Raises:
-            BagError: finishing or renaming failed (the temporary bag is removed; an old bag is kept).
+            BagError: finishing failed (the temporary bag is removed), or the finished bag could not be
+                moved to its name (it is kept at :attr:`temporary_path`, which the error names; an old
+                bag is kept too).
         """
         with self._lock:
             if self._closed:
@@ -488,13 +498,17 @@ class ExampleBagWriter:
             except Exception as exc:
                 self._discard()
                 raise BagError(f'cannot finish bag {self.path}: {exc}') from exc
+            kept = f'; the finished bag with {self._count} example(s) is kept at {tmp_bag}'
             old = None
             try:
                 if os.path.lexists(self.path):
                     if not self.force:
                         raise BagError(f'cannot write bag {self.path}: it was created by someone else while '
-                                       'writing; refusing to overwrite it (use --force, or force=True)')
-                    _check_target(self.path, True)
+                                       f'writing; refusing to overwrite it (use --force, or force=True){kept}')
+                    try:
+                        _check_target(self.path, True)
+                    except BagError as exc:
+                        raise BagError(f'{exc}{kept}') from None
                     old = self.path.parent / f'.{self.path.name}.old-{uuid.uuid4().hex[:8]}'
                     os.rename(self.path, old)
                 try:
@@ -504,12 +518,8 @@ class ExampleBagWriter:
                         os.rename(old, self.path)
                         old = None
                     raise
-            except BagError:
-                self._discard()
-                raise
             except OSError as exc:
-                self._discard()
-                raise BagError(f'cannot move the finished bag to {self.path}: {exc}') from exc
+                raise BagError(f'cannot move the finished bag to {self.path}: {exc}{kept}') from exc
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
             shutil.rmtree(self._tmpdir, ignore_errors=True)
@@ -523,7 +533,7 @@ class ExampleBagWriter:
             self._closed = True
             try:
                 self._writer.abort()
-            except Exception:  # noqa: BLE001 - best effort, the files are removed next
+            except Exception:  # best effort, the files are removed next
                 pass
             self._discard()
 
@@ -596,13 +606,13 @@ def find_bags(path) -> list[Path]:
     if (path / 'metadata.yaml').is_file():
         return [path]
     bags: list[Path] = []
-    _scan(path, bags, top=True)
+    _scan(path, bags)
     if not bags:
         raise BagError(f'{path} holds no rosbag2 bags (directories with metadata.yaml)')
     return bags
 
 
-def _scan(folder: Path, bags: list[Path], top: bool) -> None:
+def _scan(folder: Path, bags: list[Path]) -> None:
     entries = sorted(folder.iterdir(), key=lambda p: p.name)
     storage_files = [p for p in entries if p.is_file() and p.suffix in _STORAGE_SUFFIXES]
     if storage_files:
@@ -615,8 +625,8 @@ def _scan(folder: Path, bags: list[Path], top: bool) -> None:
             continue
         if (entry / 'metadata.yaml').is_file():
             bags.append(entry)
-        else:
-            _scan(entry, bags, top=False)
+        elif not entry.is_symlink():
+            _scan(entry, bags)
 
 
 # ---------------------------------------------------------------------------------------- decoding
@@ -838,13 +848,13 @@ class _BagLoader:
         finally:
             try:
                 reader.close()
-            except Exception:  # noqa: BLE001 - closing a reader that failed to read
+            except Exception:  # closing a reader that failed to read
                 pass
         for msgtype, (topic, conns) in chosen.items():
             declared, read = sum(int(c.msgcount or 0) for c in conns), len(raw[msgtype])
             if read < declared:
-                self.warnings.append(f'bag {self.bag}: its metadata declares {declared} messages on {topic} but '
-                                     f'only {read} could be read: the bag may be truncated')
+                self.warnings.append(f'bag {self.bag}: its metadata declares {declared} messages on {topic} '
+                                     f'but only {read} could be read: the bag may be truncated')
         for records in raw.values():
             records.sort(key=lambda r: r[0])
         return self._build(chosen, raw)
@@ -854,7 +864,7 @@ class _BagLoader:
         for log, data in raw.get(msgtype, []):
             try:
                 msg = _deserialize(data, msgtype)
-            except Exception as exc:  # noqa: BLE001 - any decoding failure is this message's problem
+            except Exception as exc:  # any decoding failure is this message's problem
                 out.append(_Record(log, log, error=f'cannot decode the message ({exc})'))
                 continue
             stamp = log
@@ -919,8 +929,9 @@ class _BagLoader:
             t = rec.stamp
             ctopic = topic_of[POSE_ARRAY]
 
-            def skip(topic: str, problem: str, t=t) -> None:
-                self.skipped.append((f'bag {self.bag}: {topic} at {_fmt_time(t)}: {problem}', ns_to_stamp(t)))
+            def skip(topic: str, problem: str, at: int | None = None, t=t) -> None:
+                where = _fmt_time(t if at is None else at)
+                self.skipped.append((f'bag {self.bag}: {topic} at {where}: {problem}', ns_to_stamp(t)))
 
             if rec.error:
                 skip(ctopic, rec.error)
@@ -964,11 +975,11 @@ class _BagLoader:
             # assignment and info (paired by log time)
             arec = self._by_log(assignments, assignment_logs, rec.log)
             if arec is not None and arec.error:
-                skip(topic_of[INT32_MULTI_ARRAY], arec.error, t=arec.log)
+                skip(topic_of[INT32_MULTI_ARRAY], arec.error, at=arec.log)
                 continue
             irec = self._by_log(infos, info_logs, rec.log)
             if irec is not None and irec.error:
-                skip(topic_of[STRING], irec.error, t=irec.log)
+                skip(topic_of[STRING], irec.error, at=irec.log)
                 continue
             info = irec.value if irec is not None else {}
             frame, pts, normals = rec.value
@@ -985,7 +996,7 @@ class _BagLoader:
                 try:
                     q = np.array([joints[j] for j in self.joint_names], dtype=float)
                     tips = np.asarray(self.robot.fk(q).tips, dtype=float).reshape(self.n_fingers, 2)
-                except Exception as exc:  # noqa: BLE001 - the robot's own error, reported with the example
+                except Exception as exc:  # the robot's own error, reported with the example
                     skip(js_topic, f'forward kinematics failed: {exc}')
                     continue
                 assignment, dmax = best_assignment(tips, cs.points)

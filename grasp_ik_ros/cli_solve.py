@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '"contour": [[x,y],...] (optional)}; "-" reads standard input')
     parser.add_argument('--robot', metavar='URDF', help='robot description (default: the shipped URDF)')
     parser.add_argument('--search', choices=('hybrid', 'heuristic', 'full'), default='hybrid',
-                        help='search mode (default: hybrid, the paper\'s)')
+                        help="search mode (default: hybrid, the paper's)")
     parser.add_argument('--resolution', '-R', type=int, default=20, help='values per discretized range (>= 2)')
     parser.add_argument('--examples-count', '-T', type=int, default=5, help='nearest examples used (>= 1)')
     parser.add_argument('--alpha', type=float, default=0.5, help='feature vs contact weight in d_T, in [0, 1]')

@@ -146,10 +146,21 @@ def _joint_names(joint_names) -> tuple[str, ...] | None:
     try:
         names = tuple(str(name) for name in names)
     except TypeError:
-        raise ExampleError(f'joint_names must be a sequence of names or a robot model, got {joint_names!r}') from None
+        raise ExampleError(
+            f'joint_names must be a sequence of names or a robot model, got {joint_names!r}') from None
     if len(set(names)) != len(names):
         raise ExampleError(f'joint_names has duplicates: {list(names)}')
     return names
+
+
+def assignment_rows(example: Example) -> list[int]:
+    """Row i = the contact finger i holds: local features of ``example.contacts`` put in finger order.
+
+    The same rows as the features of ``example.contacts_in_finger_order()`` (local features are per
+    contact and global ones per set), computed without re-evaluating the permuted set, so a query
+    made of an example's own contacts matches it exactly.
+    """
+    return [int(a) for a in example.assignment]
 
 
 def _min_max_scale(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -213,8 +224,8 @@ class ExampleDatabase:
         local_mask = np.zeros((count, f_l), dtype=bool)
         global_mask = np.zeros((count, f_g), dtype=bool)
         for e, example in enumerate(examples):
-            values = evaluate(feature_set, example.contacts_in_finger_order())
-            local[e] = values.local
+            values = evaluate(feature_set, example.contacts)
+            local[e] = values.local[assignment_rows(example)]
             glob[e] = values.global_
             local_mask[e] = values.local_mask
             global_mask[e] = values.global_mask
@@ -301,12 +312,25 @@ class ExampleDatabase:
         self._global_weight = global_mask & self._global_used
         self.example_local_hat = np.where(self._local_weight[:, None, :],
                                           (local - self.local_min) * self.local_scale, 0.0)
-        self.example_global_hat = np.where(self._global_weight, (glob - self.global_min) * self.global_scale, 0.0)
+        self.example_global_hat = np.where(self._global_weight,
+                                           (glob - self.global_min) * self.global_scale, 0.0)
         self._uniform_local = bool(np.all(self._local_weight == self._local_used))
-        # (n, f_L, N) finger-major layout for the batched product, and |l_hat|^2 per finger.
-        self._local_t = np.ascontiguousarray(self.example_local_hat.transpose(1, 2, 0))
+        self._uniform_global = bool(np.all(self._global_weight == self._global_used))
+        # Finger-major layout (n, f_L + 2, N) for one batched product: rows l_hat, 1, |l_hat|^2, so
+        # that [-2 q, |q|^2, 1] . [l_hat, 1, |l_hat|^2] = |q - l_hat|^2.
+        local_t = self.example_local_hat.transpose(1, 2, 0)
+        self._local_t = np.ascontiguousarray(local_t)
         self._local_sq_t = self._local_t * self._local_t
-        self._local_norm_t = self._local_sq_t.sum(axis=1)
+        self._local_aug_t = np.concatenate(
+            (local_t, np.ones((n, 1, count)), self._local_sq_t.sum(axis=1, keepdims=True)), axis=1)
+        g_hat = self.example_global_hat
+        self._global_aug = np.concatenate(
+            (g_hat, (g_hat * g_hat).sum(axis=1, keepdims=True), np.ones((count, 1))), axis=1)
+        # Row s of the selection sums the (finger i, query contact sigma_s[i]) rows.
+        selection = np.zeros((self.orderings.shape[0], n * n))
+        rows = np.arange(self.orderings.shape[0])[:, None]
+        selection[rows, np.arange(n) * n + self.orderings] = 1.0
+        self._selection = selection
 
     @staticmethod
     def _joint_matrix(examples, names: tuple[str, ...] | None) -> tuple[tuple[str, ...], np.ndarray]:
@@ -321,17 +345,20 @@ class ExampleDatabase:
             if given != wanted:
                 missing = sorted(wanted - given)
                 extra = sorted(given - wanted)
-                parts = ([f'missing {missing}'] if missing else []) + ([f'unexpected {extra}'] if extra else [])
+                parts = [f'missing {missing}'] if missing else []
+                parts += [f'unexpected {extra}'] if extra else []
                 raise ExampleError(
-                    f'example {example.source.id!r}: joint names do not match the robot ({"; ".join(parts)}); '
-                    f'expected exactly {list(names)}')
+                    f'example {example.source.id!r}: joint names do not match the robot '
+                    f'({"; ".join(parts)}); expected exactly {list(names)}')
             try:
                 rows[e] = [float(example.joints[name]) for name in names]
             except (TypeError, ValueError):
-                raise ExampleError(f'example {example.source.id!r} has a joint value that is not a number') from None
+                raise ExampleError(
+                    f'example {example.source.id!r} has a joint value that is not a number') from None
             if not np.all(np.isfinite(rows[e])):
                 bad = [name for name, v in zip(names, rows[e], strict=True) if not np.isfinite(v)]
-                raise ExampleError(f'example {example.source.id!r} has NaN or infinite values for joints {bad}')
+                raise ExampleError(
+                    f'example {example.source.id!r} has NaN or infinite values for joints {bad}')
         return names, rows
 
     def __len__(self) -> int:
@@ -382,47 +409,45 @@ class ExampleDatabase:
         global_mask = values.global_mask & self._global_used
         local_hat = np.where(local_mask, self.normalize_local(values.local), 0.0)
         global_hat = np.where(global_mask, self.normalize_global(values.global_), 0.0)
-        missing = tuple([name for name, ok in zip(self.features.local_names, values.local_mask, strict=True)
-                         if not ok] + [name for name, ok in zip(self.features.global_names, values.global_mask,
-                                                                strict=True) if not ok])
+        names = tuple(self.features.local_names) + tuple(self.features.global_names)
+        have = np.concatenate((values.local_mask, values.global_mask))
+        missing = tuple(name for name, ok in zip(names, have, strict=True) if not ok)
         return QueryFeatures(contacts, values.local, values.global_, local_hat, global_hat, local_mask,
                              global_mask, missing)
 
     def _contact_sq_all(self, q: QueryFeatures) -> np.ndarray:
-        """``(n, n_q, N)``: squared d_C between finger i of every example and every query contact."""
+        """``(n, n_q, N)``: squared d_C (expanded form) between finger i of every example and each query contact."""
         lq = q.local_hat
-        mask = q.local_mask
-        cross = np.matmul(lq[None, :, :], self._local_t)
-        if mask.all():
-            norm_e = self._local_norm_t
-        else:
-            norm_e = np.tensordot(mask.astype(float), self._local_sq_t, axes=([0], [1]))
-        if self._uniform_local:
-            norm_q = (lq * lq).sum(axis=1)
-            sq = norm_e[:, None, :] + norm_q[None, :, None]
-        else:
-            weight = (self._local_weight & mask).astype(float)
-            sq = norm_e[:, None, :] + (weight @ (lq * lq).T).T[None, :, :]
-        sq -= 2.0 * cross
-        np.maximum(sq, 0.0, out=sq)
+        norm_q = (lq * lq).sum(axis=1)
+        if self._uniform_local and np.array_equal(q.local_mask, self._local_used):
+            q_aug = np.concatenate((-2.0 * lq, norm_q[:, None], np.ones((lq.shape[0], 1))), axis=1)
+            return np.matmul(q_aug, self._local_aug_t)
+        mask = q.local_mask.astype(float)
+        sq = np.matmul(-2.0 * lq, self._local_t)
+        sq += np.tensordot(mask, self._local_sq_t, axes=([0], [1]))[:, None, :]
+        weight = (self._local_weight & q.local_mask).astype(float)
+        sq += (weight @ (lq * lq).T).T[None, :, :]
         return sq
 
     def _global_sq(self, q: QueryFeatures, index=None) -> np.ndarray:
+        """``(N,)`` or ``(len(index),)`` squared global part of d_F; exact unless ``expanded``."""
         g_hat = self.example_global_hat if index is None else self.example_global_hat[index]
         weight = self._global_weight if index is None else self._global_weight[index]
         diff = g_hat - q.global_hat
-        return np.where(weight & q.global_mask, diff * diff, 0.0).sum(axis=1)
+        diff *= diff
+        if self._uniform_global:
+            return diff @ (self._global_used & q.global_mask).astype(float)
+        return (diff * (weight & q.global_mask)).sum(axis=1)
 
     def _squared_all(self, q: QueryFeatures) -> np.ndarray:
         """``(n!, N)`` squared d_F (expanded form) for every ordering and example."""
-        sq = self._contact_sq_all(q)
-        total = np.empty((self.orderings.shape[0], self.size))
-        g = self._global_sq(q)
-        for row, sigma in enumerate(self.orderings):
-            acc = total[row]
-            np.add(g, sq[0, sigma[0]], out=acc)
-            for i in range(1, self.n_fingers):
-                acc += sq[i, sigma[i]]
+        n = self.n_fingers
+        total = self._selection @ self._contact_sq_all(q).reshape(n * n, self.size)
+        if self._uniform_global and np.array_equal(q.global_mask, self._global_used):
+            g = q.global_hat
+            total += self._global_aug @ np.concatenate((-2.0 * g, [1.0, float(g @ g)]))
+        else:
+            total += self._global_sq(q)
         return total
 
     def _squared_exact(self, q: QueryFeatures, index: np.ndarray) -> np.ndarray:
@@ -476,7 +501,8 @@ class ExampleDatabase:
             raise InvalidParameterError(f'indices must be a 1-D sequence of example indices, got {indices!r}')
         index = index.astype(np.intp)
         if index.size and (index.min() < 0 or index.max() >= self.size):
-            raise InvalidParameterError(f'example indices must be in 0..{self.size - 1}, got {index.tolist()}')
+            raise InvalidParameterError(
+                f'example indices must be in 0..{self.size - 1}, got {index.tolist()}')
         return index
 
     def check_count(self, count) -> int:
@@ -555,7 +581,7 @@ def benchmark_nearest(sizes: Sequence[int] = (50, 1000, 100_000), T: int = 5, qu
 
     def random_contacts() -> ContactSet:
         obj = random_object(rng)
-        s = rng.uniform(0.0, obj.geometry.perimeter, 3)
+        s = obj.geometry.perimeter * (rng.uniform() + np.arange(3) / 3.0 + rng.uniform(-0.1, 0.1, 3))
         return obj.contact_set(obj.geometry.point_at(s))
 
     pool = []

@@ -214,7 +214,7 @@ class ContourGeometry:
         return self._edge_normals
 
     def point_complex(self, s) -> np.ndarray:
-        """Points at arc lengths ``s`` (wrapped modulo the perimeter) as complex ``x + iy``."""
+        """Points at arc lengths ``s`` (a 1-D or n-D array, wrapped modulo the perimeter) as ``x + iy``."""
         s = np.mod(s, self.perimeter)
         idx = np.searchsorted(self.cumulative, s, side='right')
         idx -= 1
@@ -224,8 +224,9 @@ class ContourGeometry:
 
     def point_at(self, s) -> np.ndarray:
         """Points at arc lengths ``s`` (any shape, wrapped modulo the perimeter) -> ``(..., 2)``."""
-        z = np.ascontiguousarray(self.point_complex(np.asarray(s, dtype=float)))
-        return z.view(np.float64).reshape(z.shape + (2,))
+        s = np.asarray(s, dtype=float)
+        z = self.point_complex(s.reshape(-1))
+        return z.view(np.float64).reshape(s.shape + (2,))
 
     def project(self, points) -> Projection:
         """Nearest contour point of each of ``points`` (``(m, 2)`` or ``(2,)``); see :class:`Projection`."""

@@ -602,6 +602,8 @@ class ContactIK:
     # ------------------------------------------------------------------ scanning
     def _scan_spread(self, aiks):
         """Scan the spread family of several assignments at once and store their valid sets."""
+        if not aiks:
+            return
         grid = self.ik.scan_grid
         g = len(grid)
         npa = len(aiks)

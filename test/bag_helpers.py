@@ -100,14 +100,15 @@ def pose_array(ns: int, points, normals, frame: str = 'base_link'):
     poses = []
     for (x, y), (nx, ny) in zip(np.asarray(points, float), np.asarray(normals, float), strict=True):
         t = math.atan2(ny, nx)
+        orientation = T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=math.sin(t / 2), w=math.cos(t / 2))
         poses.append(T['geometry_msgs/msg/Pose'](
-            position=T['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=0.0),
-            orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=math.sin(t / 2), w=math.cos(t / 2))))
+            position=T['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=0.0), orientation=orientation))
     return T['geometry_msgs/msg/PoseArray'](header=header(ns, frame), poses=poses)
 
 
 def polygon(ns: int, contour, frame: str = 'base_link'):
-    pts = [T['geometry_msgs/msg/Point32'](x=float(x), y=float(y), z=0.0) for x, y in np.asarray(contour, float)]
+    point = T['geometry_msgs/msg/Point32']
+    pts = [point(x=float(x), y=float(y), z=0.0) for x, y in np.asarray(contour, float)]
     return T['geometry_msgs/msg/PolygonStamped'](header=header(ns, frame),
                                                  polygon=T['geometry_msgs/msg/Polygon'](points=pts))
 
@@ -121,8 +122,8 @@ def joint_state(ns: int, names, positions):
 def assignment_msg(data):
     n = len(data)
     dim = T['std_msgs/msg/MultiArrayDimension'](label='finger', size=n, stride=n)
-    return T['std_msgs/msg/Int32MultiArray'](layout=T['std_msgs/msg/MultiArrayLayout'](dim=[dim], data_offset=0),
-                                             data=np.asarray(data, dtype=np.int32))
+    layout = T['std_msgs/msg/MultiArrayLayout'](dim=[dim], data_offset=0)
+    return T['std_msgs/msg/Int32MultiArray'](layout=layout, data=np.asarray(data, dtype=np.int32))
 
 
 def string_msg(text: str):

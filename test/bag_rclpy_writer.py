@@ -1,9 +1,10 @@
 """Write a bag "another way": messages built with rclpy classes, serialized by rclpy.
 
 Run as a subprocess by test_bags.py (so rclpy never loads into the pytest process):
-``python bag_rclpy_writer.py SPEC.json``. The spec lists every message; ``mode`` is
-``'reencode'`` (rclpy bytes decoded by rosbags and re-serialized with rosbags' serializer) or
-``'raw'`` (rclpy's bytes stored as they are). Either way rosbags' Writer writes the bag.
+``python bag_rclpy_writer.py SPEC.json``; ``python bag_rclpy_writer.py --check BAG`` instead decodes
+every message of a bag with rclpy's own deserializer and prints a JSON summary. The spec lists every
+message; ``mode`` is ``'reencode'`` (rclpy bytes decoded by rosbags and re-serialized with rosbags'
+serializer) or ``'raw'`` (rclpy's bytes stored as they are). Either way rosbags' Writer writes the bag.
 
 rclpy's serialize_message may append padding after the CDR payload (8 bytes for a JointState
 whose velocity/effort are empty), which rosbags' strict deserializer rejects ("CDR message size
@@ -16,12 +17,16 @@ import json
 import math
 import sys
 
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
-from rclpy.serialization import serialize_message
-from rosbags.rosbag2 import StoragePlugin, Writer
+from geometry_msgs.msg import Point, PolygonStamped, Pose, PoseArray, PoseStamped, Quaternion
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Int32MultiArray, String
+
+CLASSES = {'geometry_msgs/msg/PoseArray': PoseArray, 'geometry_msgs/msg/PolygonStamped': PolygonStamped,
+           'sensor_msgs/msg/JointState': JointState, 'std_msgs/msg/Int32MultiArray': Int32MultiArray,
+           'std_msgs/msg/String': String}
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 NS = 10**9
@@ -64,10 +69,11 @@ def main(spec_path: str) -> int:
     for item in spec['messages']:
         kind = item['kind']
         if kind == 'contacts':
-            msg, msgtype = contacts_msg(item['stamp'], item['points'], item['normals'], item['frame']), \
-                'geometry_msgs/msg/PoseArray'
+            msg = contacts_msg(item['stamp'], item['points'], item['normals'], item['frame'])
+            msgtype = 'geometry_msgs/msg/PoseArray'
         elif kind == 'joints':
-            msg, msgtype = joint_msg(item['stamp'], item['names'], item['positions']), 'sensor_msgs/msg/JointState'
+            msg = joint_msg(item['stamp'], item['names'], item['positions'])
+            msgtype = 'sensor_msgs/msg/JointState'
         elif kind == 'string':
             msg, msgtype = String(data=item['data']), 'std_msgs/msg/String'
         elif kind == 'pose':
@@ -91,5 +97,26 @@ def main(spec_path: str) -> int:
     return 0
 
 
+def check(bag: str) -> int:
+    """Decode every message with rclpy; print counts per topic and the first contact set and joint state."""
+    out = {'counts': {}, 'contacts': None, 'joints': None, 'assignment': None, 'info': None}
+    with Reader(bag) as reader:
+        for conn, log, data in reader.messages():
+            msg = deserialize_message(bytes(data), CLASSES[conn.msgtype])
+            out['counts'][conn.topic] = out['counts'].get(conn.topic, 0) + 1
+            if conn.msgtype == 'geometry_msgs/msg/PoseArray' and out['contacts'] is None:
+                out['contacts'] = {'stamp': [msg.header.stamp.sec, msg.header.stamp.nanosec], 'log': log,
+                                   'frame': msg.header.frame_id,
+                                   'points': [[p.position.x, p.position.y, p.position.z] for p in msg.poses]}
+            elif conn.msgtype == 'sensor_msgs/msg/JointState' and out['joints'] is None:
+                out['joints'] = dict(zip(msg.name, [float(v) for v in msg.position], strict=True))
+            elif conn.msgtype == 'std_msgs/msg/Int32MultiArray' and out['assignment'] is None:
+                out['assignment'] = [int(v) for v in msg.data]
+            elif conn.msgtype == 'std_msgs/msg/String' and out['info'] is None:
+                out['info'] = msg.data
+    print(json.dumps(out))
+    return 0
+
+
 if __name__ == '__main__':
-    sys.exit(main(sys.argv[1]))
+    sys.exit(check(sys.argv[2]) if sys.argv[1] == '--check' else main(sys.argv[1]))

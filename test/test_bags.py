@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
-import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -20,6 +20,7 @@ from bag_helpers import (
     JOINTS,
     NS,
     assert_examples_equal,
+    assignment_msg,
     example_entries,
     joint_state,
     make_example,
@@ -64,9 +65,11 @@ def test_round_trip_is_exact(tmp_path, robot, storage):
     examples = make_examples(robot, 8, extra={'posture': 'elbow_up', 'abduction': np.float64(0.25),
                                               'spread': np.array([1.0, 2.0]), 'unserializable': object()})
     examples.append(make_example(robot, np.random.default_rng(9), 8, stamp=12.5, contour=False))
-    examples.append(make_example(robot, np.random.default_rng(10), 9, stamp=13.0, contour=False, com=[0.5, 0.1]))
+    examples.append(make_example(robot, np.random.default_rng(10), 9, stamp=13.0, contour=False,
+                                 com=[0.5, 0.1]))
     calls = []
-    out = write_examples(tmp_path / 'bag', examples, storage=storage, progress=lambda d, n: calls.append((d, n)))
+    out = write_examples(tmp_path / 'bag', examples, storage=storage,
+                         progress=lambda d, n: calls.append((d, n)))
     assert out == tmp_path / 'bag'
     assert calls == [(i + 1, len(examples)) for i in range(len(examples))]
     assert (out / 'metadata.yaml').is_file() and storage_file(out, storage).is_file()
@@ -98,7 +101,7 @@ def test_metadata_and_messages_follow_the_convention(tmp_path, robot, storage):
         msgs = [(c.topic, t, bags._TYPESTORE.deserialize_cdr(d, c.msgtype)) for c, t, d in reader.messages()]
     meta = (out / 'metadata.yaml').read_text()
     assert 'version: 9' in meta and f'storage_identifier: {storage}' in meta
-    for topic, log, msg in msgs:
+    for _, log, msg in msgs:
         if hasattr(msg, 'header'):
             assert msg.header.stamp.sec * NS + msg.header.stamp.nanosec == log
             assert msg.header.frame_id == 'base_link'
@@ -108,7 +111,8 @@ def test_metadata_and_messages_follow_the_convention(tmp_path, robot, storage):
         assert (pose.position.x, pose.position.y, pose.position.z) == (p[0], p[1], 0.0)
         q = pose.orientation
         assert q.x == 0.0 and q.y == 0.0
-        assert math.isclose(math.atan2(2 * q.w * q.z, 1 - 2 * q.z * q.z), math.atan2(n[1], n[0]), abs_tol=1e-12)
+        x_axis = math.atan2(2 * q.w * q.z, 1 - 2 * q.z * q.z)
+        assert math.isclose(x_axis, math.atan2(n[1], n[0]), abs_tol=1e-12)
     arr = next(m for t, _, m in msgs if t == ASSIGNMENT)
     assert arr.data.tolist() == list(ex.assignment)
     assert (arr.layout.dim[0].label, arr.layout.dim[0].size, arr.layout.dim[0].stride) == ('finger', 3, 3)
@@ -128,7 +132,8 @@ def test_hand_built_bag_of_the_convention_loads(tmp_path, robot, storage):
     for exp, got in zip(examples, report.examples, strict=True):
         assert np.array_equal(exp.contacts.points, got.contacts.points)
         assert np.allclose(exp.contacts.normals, got.contacts.normals, atol=1e-12, rtol=0)
-        assert np.allclose(exp.contacts.contour, got.contacts.contour, atol=1e-6, rtol=0)  # Point32 is float32
+        # Point32 is float32
+        assert np.allclose(exp.contacts.contour, got.contacts.contour, atol=1e-6, rtol=0)
         assert exp.assignment == got.assignment and exp.joints == got.joints
         assert got.source.stamp == exp.contacts.stamp
 
@@ -193,26 +198,51 @@ def _trajectory(holds, ts):
     return qa + w * (qb - qa)
 
 
-def _run_rclpy_writer(tmp_path: Path, spec: dict) -> None:
+def _run_rclpy_helper(env: dict[str, str], *args: str) -> str:
+    """Run bag_rclpy_writer.py in its own process (rclpy stays out of the pytest process).
+
+    ``env`` is conftest's ``ros_env``: DDS on loopback, in the session's own ROS domain.
+    """
     if importlib.util.find_spec('rclpy') is None:
         pytest.skip('rclpy is not installed')
-    spec_path = tmp_path / 'spec.json'
-    spec_path.write_text(json.dumps(spec), encoding='utf-8')
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(1 + (os.getpid() * 7 + 13) % 100))
-    proc = subprocess.run([sys.executable, str(HERE / 'bag_rclpy_writer.py'), str(spec_path)], env=env,
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_DOMAIN_ID']
+    proc = subprocess.run([sys.executable, str(HERE / 'bag_rclpy_writer.py'), *args], env=env,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def _run_rclpy_writer(env: dict[str, str], tmp_path: Path, spec: dict) -> None:
+    spec_path = tmp_path / 'spec.json'
+    spec_path.write_text(json.dumps(spec), encoding='utf-8')
+    _run_rclpy_helper(env, str(spec_path))
+
+
+def test_our_bags_decode_with_rclpy(tmp_path, robot, storage, ros_env):
+    """The deserializer of rclpy (what ros2 bag play hands to subscribers) reads every message we write."""
+    examples = make_examples(robot, 3)
+    bag = write_examples(tmp_path / 'bag', examples, storage=storage)
+    out = json.loads(_run_rclpy_helper(ros_env, '--check', str(bag)))
+    assert out['counts'] == {CONTACTS: 3, CONTOUR: 3, JOINTS: 3, ASSIGNMENT: 3, INFO: 3}
+    assert out['contacts']['stamp'] == [10, 0] and out['contacts']['log'] == 10 * NS
+    assert out['contacts']['frame'] == 'base_link'
+    assert out['contacts']['points'] == [[x, y, 0.0] for x, y in examples[0].contacts.points.tolist()]
+    assert out['joints'] == examples[0].joints
+    assert out['assignment'] == list(examples[0].assignment)
+    assert json.loads(out['info'])['id'] == 'demo:0'
 
 
 @pytest.mark.parametrize('mode', ['reencode', 'raw'])
 @pytest.mark.parametrize('joints_topic', ['/joint_states', '/arm/joint_states'])
-def test_bag_written_with_rclpy_streaming_joint_states(tmp_path, robot, storage, mode, joints_topic):
-    """rclpy messages, joint states at 100 Hz off the contact stamps, no assignment/contour/info,
-    extra topics, renamed topics: loads with the documented pairing (nearest joint state, FK assignment)."""
+def test_bag_written_with_rclpy_streaming_joint_states(tmp_path, robot, storage, mode, joints_topic, ros_env):
+    """A bag written with rclpy messages loads with the documented pairing.
+
+    Joint states at 100 Hz off the contact stamps, no assignment/contour/info, extra topics, renamed
+    topics: the nearest joint state is used and the assignment is derived by FK.
+    """
     out = tmp_path / 'teleop'
     spec, truth = _teleop_spec(robot, out, storage, mode, '/teleop/grasp_contacts', joints_topic)
-    _run_rclpy_writer(tmp_path, spec)
+    _run_rclpy_writer(ros_env, tmp_path, spec)
     topics = BagTopics(contacts='/teleop/grasp_contacts')
     if joints_topic != '/joint_states':  # '/joint_states' is found by the fallback, others are mapped
         with pytest.raises(BagError, match='no joint_states topic'):
@@ -265,15 +295,16 @@ def test_exact_copies_are_ignored_when_the_standard_message_disagrees(tmp_path, 
         for conn, log, data in reader.messages():
             msg = bags._TYPESTORE.deserialize_cdr(data, conn.msgtype)
             if conn.topic == CONTACTS and log == round(ex[1].contacts.stamp * NS):
-                rotated = ex[1].contacts.normals @ np.array([[np.cos(0.1), np.sin(0.1)], [-np.sin(0.1), np.cos(0.1)]])
+                rot = np.array([[np.cos(0.1), np.sin(0.1)], [-np.sin(0.1), np.cos(0.1)]])
+                rotated = ex[1].contacts.normals @ rot
                 msg = pose_array(log, ex[1].contacts.points, rotated)
             entries.append((conn.topic, conn.msgtype, msg, log))
     report = load_examples(write_raw_bag(tmp_path / 'edited', storage, entries), robot)
     assert_examples_equal(ex[0], report.examples[0])
     got = report.examples[1].contacts.normals
     assert not np.allclose(got, ex[1].contacts.normals, atol=1e-3)
-    assert np.allclose(np.arctan2(got[:, 1], got[:, 0]),
-                       np.arctan2(ex[1].contacts.normals[:, 1], ex[1].contacts.normals[:, 0]) + 0.1, atol=1e-9)
+    want = ex[1].contacts.normals
+    assert np.allclose(np.arctan2(got[:, 1], got[:, 0]), np.arctan2(want[:, 1], want[:, 0]) + 0.1, atol=1e-9)
     assert any('float64 copies' in w for w in report.warnings)
 
 
@@ -321,7 +352,8 @@ def test_corrupt_bag(tmp_path, robot, storage, damage):
 
 
 def test_bag_with_none_of_the_expected_topics(tmp_path, robot, storage):
-    bag = write_raw_bag(tmp_path / 'other', storage, [('/chatter', 'std_msgs/msg/String', string_msg('x'), 5)])
+    entries = [('/chatter', 'std_msgs/msg/String', string_msg('x'), 5)]
+    bag = write_raw_bag(tmp_path / 'other', storage, entries)
     with pytest.raises(BagError, match=r'bag .*other: it has none of the expected topics .*/chatter '
                                        r'\(std_msgs/msg/String\).*map them'):
         load_examples(bag, robot)
@@ -391,8 +423,8 @@ def test_pose_array_size_differs_from_finger_count(tmp_path, robot, storage):
         return type(e)(two, (1, 0), e.joints, e.source)
 
     bag = write_examples(tmp_path / 'all2', [two_contacts(e) for e in good], storage=storage)
-    with pytest.raises(BagError, match=f'all2: none of its 3 contact sets can be used: .*{CONTACTS} at t=10.0+ s: '
-                                       'PoseArray has 2 poses but the robot has 3 fingers'):
+    with pytest.raises(BagError, match=f'all2: none of its 3 contact sets can be used: .*{CONTACTS} at '
+                                       't=10.0+ s: PoseArray has 2 poses but the robot has 3 fingers'):
         load_examples(bag, robot)
     mixed = [good[0], two_contacts(good[1]), good[2], make_example(robot, rng, 7, stamp=20.0)]
     report = load_examples(write_examples(tmp_path / 'mixed', mixed, storage=storage), robot)
@@ -420,13 +452,13 @@ def test_bad_messages_among_good_ones_skip_their_example(tmp_path, robot, storag
         elif i == 3:  # undecodable bytes on the contacts topic
             parts[0] = (CONTACTS, parts[0][1], b'\x00\x01\x00\x00\xff\xff', ns)
         elif i == 4:  # an assignment that is not a permutation
-            from bag_helpers import assignment_msg
-
-            parts = [p if p[0] != ASSIGNMENT else (ASSIGNMENT, p[1], assignment_msg([0, 0, 1]), ns) for p in parts]
+            parts = [p if p[0] != ASSIGNMENT else (ASSIGNMENT, p[1], assignment_msg([0, 0, 1]), ns)
+                     for p in parts]
         elif i == 5:  # info that is not JSON
             parts = [p if p[0] != INFO else (INFO, p[1], string_msg('{not json'), ns) for p in parts]
         elif i == 6:  # contact set in another frame
-            parts[0] = (CONTACTS, parts[0][1], pose_array(ns, e.contacts.points, e.contacts.normals, 'map'), ns)
+            moved = pose_array(ns, e.contacts.points, e.contacts.normals, 'map')
+            parts[0] = (CONTACTS, parts[0][1], moved, ns)
         elif i == 7:  # NaN in the contour
             poly = e.contacts.contour.copy()
             poly[0, 1] = np.inf
@@ -437,8 +469,9 @@ def test_bad_messages_among_good_ones_skip_their_example(tmp_path, robot, storag
     assert [e.source.id for e in report.examples] == ['demo:0', 'demo:8']
     reasons = [r for r, _ in report.skipped]
     assert [s for _, s in report.skipped] == [e.contacts.stamp for e in ex[1:8]]
-    expected = [(CONTACTS, 'NaN'), (JOINTS, 'NaN'), (CONTACTS, 'cannot decode'), (ASSIGNMENT, 'not a permutation'),
-                (INFO, 'not JSON'), (CONTACTS, "frame_id is 'map'"), (CONTOUR, 'NaN or infinite')]
+    expected = [(CONTACTS, 'NaN'), (JOINTS, 'NaN'), (CONTACTS, 'cannot decode'),
+                (ASSIGNMENT, 'not a permutation'), (INFO, 'not JSON'), (CONTACTS, "frame_id is 'map'"),
+                (CONTOUR, 'NaN or infinite')]
     for reason, (topic, words) in zip(reasons, expected, strict=True):
         assert f'bag {bag}: {topic} at t=' in reason and words in reason, reason
     assert any('skipped 7 of 9 contact sets' in w for w in report.warnings)
@@ -590,6 +623,17 @@ def test_incremental_writer(tmp_path, robot, storage):
             w.add(examples[0])
             raise KeyError('shutdown')
     assert sorted(p.name for p in tmp_path.iterdir()) == ['session']
+    # A name taken while the session was written: the finished bag is kept, and the error says where.
+    writer = ExampleBagWriter(tmp_path / 'taken', storage=storage)
+    writer.add(examples[0])
+    (tmp_path / 'taken').mkdir()
+    with pytest.raises(BagError, match='created by someone else while writing.*kept at') as info:
+        writer.close()
+    kept = writer.temporary_path
+    assert str(kept) in str(info.value)
+    assert_examples_equal(examples[0], load_examples(kept, robot).examples[0])
+    shutil.rmtree(kept.parent)
+    (tmp_path / 'taken').rmdir()
     # An empty session is a valid bag that loads with a warning (no examples) in a folder with others.
     with ExampleBagWriter(tmp_path / 'empty', storage=storage):
         pass
@@ -600,7 +644,8 @@ def test_incremental_writer(tmp_path, robot, storage):
 def test_folder_of_bags(tmp_path, robot):
     folder = tmp_path / 'recordings'
     write_examples(folder / 'a_mcap', make_examples(robot, 3, id_prefix='a'), storage='mcap')
-    write_examples(folder / 'day2' / 'b_sqlite', make_examples(robot, 2, seed=5, id_prefix='b'), storage='sqlite3')
+    write_examples(folder / 'day2' / 'b_sqlite', make_examples(robot, 2, seed=5, id_prefix='b'),
+                   storage='sqlite3')
     (folder / 'README.txt').write_text('not a bag')
     (folder / '.c.partial-1234abcd').mkdir()  # a writer's temporary: ignored
     report = load_examples(folder, robot)
@@ -608,8 +653,6 @@ def test_folder_of_bags(tmp_path, robot):
     assert [e.source.id for e in report.examples] == ['a:0', 'a:1', 'a:2', 'b:0', 'b:1']
     assert [Path(e.source.bag).name for e in report.examples] == ['a_mcap'] * 3 + ['b_sqlite'] * 2
     # The same bag twice: the second copy's examples are duplicates, skipped with a warning.
-    import shutil
-
     shutil.copytree(folder / 'a_mcap', folder / 'z_copy')
     report = load_examples(folder, robot)
     assert len(report.examples) == 5 and len(report.skipped) == 3
