@@ -30,11 +30,15 @@ Distances, with ``w`` the features both sets have:
 
 Speed: all examples are compared at once. The squared d_C of every (finger, query contact,
 example) triple comes from one batched matrix product, by expanding
-``|a - b|^2 = |a|^2 - 2 a.b + |b|^2`` (the ``|b|^2`` terms are precomputed); the n! orderings
-are sums of n of those rows; ``np.argpartition`` picks the candidates; the candidates within
-1e-9 (squared distance) of the T-th are then re-measured exactly with differences, so the
-expansion's rounding (about 1e-7 in distance near 0) never changes the answer and an example's own
-contacts are at distance exactly 0. See :func:`benchmark_nearest` for timings.
+``|a - b|^2 = |a|^2 - 2 a.b + |b|^2`` (the ``|b|^2`` terms are precomputed, so the product is
+``[-2 a, |a|^2, 1] . [b, 1, |b|^2]``); the n! orderings are sums of n of those rows (one more
+product, with a 0/1 selection matrix), plus the global term; ``np.partition`` finds the T-th
+smallest set distance, and every example within 1e-9 (squared distance) of it is re-measured
+exactly with differences, so the expansion's rounding (about 1e-7 in distance near 0) never
+changes the answer and an example's own contacts are at distance exactly 0. Measured on the
+project's 2-core machine (n = 3, T = 5, :func:`benchmark_nearest`): about 0.2 ms at N = 50,
+0.4 ms at N = 1000 and 3-4 ms at N = 100 000 (BLAS on 2 threads), plus about 0.1 ms for the
+query's features.
 """
 
 from __future__ import annotations
@@ -66,6 +70,8 @@ CANDIDATE_SLACK = 1e-9
 #: Absolute and relative thresholds below which a feature's range counts as zero.
 RANGE_ATOL = 1e-12
 RANGE_RTOL = 1e-9
+#: Examples per block of the stacked product (see ``ExampleDatabase._blocks``).
+BLOCK_EXAMPLES = 2048
 
 
 def orderings(n: int) -> np.ndarray:
@@ -314,23 +320,47 @@ class ExampleDatabase:
                                           (local - self.local_min) * self.local_scale, 0.0)
         self.example_global_hat = np.where(self._global_weight,
                                            (glob - self.global_min) * self.global_scale, 0.0)
-        self._uniform_local = bool(np.all(self._local_weight == self._local_used))
-        self._uniform_global = bool(np.all(self._global_weight == self._global_used))
-        # Finger-major layout (n, f_L + 2, N) for one batched product: rows l_hat, 1, |l_hat|^2, so
-        # that [-2 q, |q|^2, 1] . [l_hat, 1, |l_hat|^2] = |q - l_hat|^2.
-        local_t = self.example_local_hat.transpose(1, 2, 0)
-        self._local_t = np.ascontiguousarray(local_t)
-        self._local_sq_t = self._local_t * self._local_t
-        self._local_aug_t = np.concatenate(
-            (local_t, np.ones((n, 1, count)), self._local_sq_t.sum(axis=1, keepdims=True)), axis=1)
-        g_hat = self.example_global_hat
-        self._global_aug = np.concatenate(
-            (g_hat, (g_hat * g_hat).sum(axis=1, keepdims=True), np.ones((count, 1))), axis=1)
-        # Row s of the selection sums the (finger i, query contact sigma_s[i]) rows.
-        selection = np.zeros((self.orderings.shape[0], n * n))
-        rows = np.arange(self.orderings.shape[0])[:, None]
-        selection[rows, np.arange(n) * n + self.orderings] = 1.0
-        self._selection = selection
+        self._uniform = bool(np.all(self._local_weight == self._local_used)
+                             and np.all(self._global_weight == self._global_used))
+        self._fast_blocks = self._blocks(self._fast_columns()) if self._uniform else None
+        self._general_blocks = None
+
+    def _fast_columns(self) -> np.ndarray:
+        """``(n (f_L + 2) + f_G + 2, N)``: per finger [l_hat, 1, |l_hat|^2], then [g_hat, |g_hat|^2, 1]."""
+        count, n, f_l = self.example_local_hat.shape
+        parts = []
+        for i in range(n):
+            e = self.example_local_hat[:, i, :].T
+            parts += [e, np.ones((1, count)), (e * e).sum(axis=0, keepdims=True)]
+        g = self.example_global_hat.T
+        parts += [g, (g * g).sum(axis=0, keepdims=True), np.ones((1, count))]
+        return np.concatenate(parts, axis=0)
+
+    def _general_columns(self) -> np.ndarray:
+        """``(3 (n f_L + f_G), N)``: per finger [l_hat, l_hat^2, has], then [g_hat, g_hat^2, has]."""
+        n = self.n_fingers
+        parts = []
+        for i in range(n):
+            e = self.example_local_hat[:, i, :].T
+            parts += [e, e * e, self._local_weight.T.astype(float)]
+        g = self.example_global_hat.T
+        parts += [g, g * g, self._global_weight.T.astype(float)]
+        return np.concatenate(parts, axis=0)
+
+    @staticmethod
+    def _blocks(columns: np.ndarray) -> np.ndarray:
+        """Split ``(K, N)`` columns into zero-padded ``(blocks, K, B)`` for a stacked product.
+
+        A stacked product over blocks of B examples makes one small BLAS call per block; on this
+        project's 2-core machine, with the other core busy, that measured 1.2-1.5 ms at N = 100 000
+        against 10-40 ms for one large product that OpenBLAS splits over both cores.
+        """
+        k, count = columns.shape
+        width = min(BLOCK_EXAMPLES, count)
+        nb = -(-count // width)
+        padded = np.zeros((k, nb * width))
+        padded[:, :count] = columns
+        return np.ascontiguousarray(padded.reshape(k, nb, width).transpose(1, 0, 2))
 
     @staticmethod
     def _joint_matrix(examples, names: tuple[str, ...] | None) -> tuple[tuple[str, ...], np.ndarray]:
@@ -415,40 +445,43 @@ class ExampleDatabase:
         return QueryFeatures(contacts, values.local, values.global_, local_hat, global_hat, local_mask,
                              global_mask, missing)
 
-    def _contact_sq_all(self, q: QueryFeatures) -> np.ndarray:
-        """``(n, n_q, N)``: squared d_C (expanded form) between finger i of every example and each query contact."""
-        lq = q.local_hat
-        norm_q = (lq * lq).sum(axis=1)
-        if self._uniform_local and np.array_equal(q.local_mask, self._local_used):
-            q_aug = np.concatenate((-2.0 * lq, norm_q[:, None], np.ones((lq.shape[0], 1))), axis=1)
-            return np.matmul(q_aug, self._local_aug_t)
-        mask = q.local_mask.astype(float)
-        sq = np.matmul(-2.0 * lq, self._local_t)
-        sq += np.tensordot(mask, self._local_sq_t, axes=([0], [1]))[:, None, :]
-        weight = (self._local_weight & q.local_mask).astype(float)
-        sq += (weight @ (lq * lq).T).T[None, :, :]
-        return sq
+    def _global_sq(self, q: QueryFeatures, index: np.ndarray) -> np.ndarray:
+        """``(len(index),)`` squared global part of d_F, from differences."""
+        diff = self.example_global_hat[index] - q.global_hat
+        return (diff * diff * (self._global_weight[index] & q.global_mask)).sum(axis=1)
 
-    def _global_sq(self, q: QueryFeatures, index=None) -> np.ndarray:
-        """``(N,)`` or ``(len(index),)`` squared global part of d_F; exact unless ``expanded``."""
-        g_hat = self.example_global_hat if index is None else self.example_global_hat[index]
-        weight = self._global_weight if index is None else self._global_weight[index]
-        diff = g_hat - q.global_hat
-        diff *= diff
-        if self._uniform_global:
-            return diff @ (self._global_used & q.global_mask).astype(float)
-        return (diff * (weight & q.global_mask)).sum(axis=1)
+    def _query_rows(self, q: QueryFeatures) -> tuple[np.ndarray, np.ndarray]:
+        """``(Q (n!, K), blocks)``: ``Q @ column`` is the squared d_F of each ordering (expanded)."""
+        lq, g = q.local_hat, q.global_hat
+        ordered = lq[self.orderings]
+        if self._uniform and np.array_equal(q.local_mask, self._local_used) and np.array_equal(
+                q.global_mask, self._global_used):
+            per = np.concatenate((-2.0 * ordered, (ordered * ordered).sum(axis=2, keepdims=True),
+                                  np.ones(ordered.shape[:2] + (1,))), axis=2)
+            tail = np.concatenate((-2.0 * g, [1.0, float(g @ g)]))
+            blocks = self._fast_blocks
+        else:
+            if self._general_blocks is None:
+                self._general_blocks = self._blocks(self._general_columns())
+            lm, gm = q.local_mask.astype(float), q.global_mask.astype(float)
+            per = np.concatenate((-2.0 * ordered, np.broadcast_to(lm, ordered.shape), lm * ordered * ordered),
+                                 axis=2)
+            tail = np.concatenate((-2.0 * g, gm, gm * g * g))
+            blocks = self._general_blocks
+        rows = np.concatenate((per.reshape(per.shape[0], -1),
+                               np.broadcast_to(tail, (per.shape[0], tail.shape[0]))), axis=1)
+        return rows, blocks
 
     def _squared_all(self, q: QueryFeatures) -> np.ndarray:
         """``(n!, N)`` squared d_F (expanded form) for every ordering and example."""
-        n = self.n_fingers
-        total = self._selection @ self._contact_sq_all(q).reshape(n * n, self.size)
-        if self._uniform_global and np.array_equal(q.global_mask, self._global_used):
-            g = q.global_hat
-            total += self._global_aug @ np.concatenate((-2.0 * g, [1.0, float(g @ g)]))
-        else:
-            total += self._global_sq(q)
-        return total
+        rows, blocks = self._query_rows(q)
+        out = np.matmul(rows, blocks)
+        return out.transpose(1, 0, 2).reshape(rows.shape[0], -1)[:, :self.size]
+
+    def _best_squared(self, q: QueryFeatures) -> np.ndarray:
+        """``(N,)`` squared set distance (expanded form): the minimum over the orderings."""
+        rows, blocks = self._query_rows(q)
+        return np.matmul(rows, blocks).min(axis=1).reshape(-1)[:self.size]
 
     def _squared_exact(self, q: QueryFeatures, index: np.ndarray) -> np.ndarray:
         """``(n!, len(index))`` squared d_F computed from differences (exact) for some examples."""
@@ -475,7 +508,7 @@ class ExampleDatabase:
         """
         q = self.prepare(contacts)
         if indices is None:
-            return self.orderings, np.sqrt(self._squared_all(q))
+            return self.orderings, np.sqrt(np.maximum(self._squared_all(q), 0.0))
         index = self._check_indices(indices)
         return self.orderings, np.sqrt(self._squared_exact(q, index))
 
@@ -540,7 +573,7 @@ class ExampleDatabase:
         """
         count = self.check_count(T)
         q = self.prepare(contacts)
-        best = self._squared_all(q).min(axis=0)
+        best = self._best_squared(q)
         if count < self.size:
             kth = np.partition(best, count - 1)[count - 1]
             candidates = np.flatnonzero(best <= kth + CANDIDATE_SLACK)

@@ -54,6 +54,7 @@ __all__ = [
 DEGENERATE_AREA_RTOL = 1e-9
 #: Parametric slack (fraction of an edge) accepted when a ray hits an edge end exactly.
 EDGE_PARAM_TOL = 1e-12
+_TINY = float(np.finfo(float).tiny)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -196,13 +197,13 @@ class ContourGeometry:
         self._last_index = v.shape[0] - 1
         if not self.perimeter > 0.0:
             raise InvalidParameterError('contour has zero perimeter: all vertices coincide')
-        if self.lengths.min() > 0.0:
+        if self.lengths_sq.min() >= _TINY:
             self._safe_lengths = self.lengths
             self._inv_lengths_sq = 1.0 / self.lengths_sq
         else:
-            positive = self.lengths > 0.0
-            self._safe_lengths = np.where(positive, self.lengths, 1.0)
-            self._inv_lengths_sq = np.where(positive, 1.0 / self._safe_lengths ** 2, 0.0)
+            positive = self.lengths_sq >= _TINY
+            self._safe_lengths = np.where(self.lengths > 0.0, self.lengths, 1.0)
+            self._inv_lengths_sq = np.where(positive, 1.0 / np.where(positive, self.lengths_sq, 1.0), 0.0)
         self._edge_normals = None
 
     @property

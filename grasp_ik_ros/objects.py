@@ -39,6 +39,11 @@ of c, ``|w|^2 = rho^2 + D^2 - 2 rho D cos(psi)``. For rho in [0.35, 0.62] a radi
 (psi = 0) puts the wrist at 0.21-0.48 m, inside the reach with a margin of at least 0.05 m for
 the stand-off varying from grasp to grasp; :func:`approach_deviation_limit` gives the largest
 psi still reachable (any direction up to rho ~ 0.41 m, about 54 degrees at rho = 0.62 m).
+Checked with the shipped robot model (``RobotModel.arm_ik`` and the joint limits) on 5000 random
+poses: with the nominal 0.08 m palm-to-centre stand-off, an approach along the radial direction or
+0.5 rad off it reaches every pose in at least one arm posture (stand-offs 0.05-0.12 m: at least
+99.8% of the poses), and about 79% in both postures (behind the base, near polar angle +-pi, the
+shoulder limit of +-2.8 rad leaves only one).
 """
 
 from __future__ import annotations

@@ -67,7 +67,7 @@ def test_circle_convexity_is_uniform_positive_and_analytic(radius):
 def test_circle_symmetric_grasp_global_features():
     r = 0.03
     c = circle(r, 120)
-    s = 2 * np.pi * r * np.array([0.0, 1 / 3, 2 / 3])  # three contacts 120 degrees apart, on vertices
+    s = ContourGeometry(c).cumulative[[0, 40, 80]]  # three contacts 120 degrees apart, on vertices
     values = FEATURES.compute(on_contour(c, s))
     assert values.global_[0] == pytest.approx(0.0, abs=1e-9)  # hull centre at the COM
     # The outward normal points away from the hull centre: the angle is pi.
