@@ -78,11 +78,11 @@
     <visual><geometry><sphere radius="0.006"/></geometry><material name="finger"/></visual>
   </link>
 
-  <!-- finger_2: base at (0.10, 0.06), closes along -pi/2 + abduction. -->
+  <!-- finger_2: base at (0.06, 0.06), closes along -pi/2 + abduction (tilts toward finger_3). -->
   <joint name="abduction" type="revolute">
     <parent link="palm"/>
     <child link="finger_2_base"/>
-    <origin xyz="0.10 0.06 0" rpy="0 0 -1.5707963267948966"/>
+    <origin xyz="0.06 0.06 0" rpy="0 0 -1.5707963267948966"/>
     <axis xyz="0 0 1"/>
     <limit lower="0" upper="0.5" effort="5" velocity="1.0"/>
   </joint>
@@ -98,11 +98,11 @@
     <visual><geometry><sphere radius="0.006"/></geometry><material name="finger"/></visual>
   </link>
 
-  <!-- finger_3: base at (0.06, 0.06), closes along -pi/2 - abduction (coupled). -->
+  <!-- finger_3: base at (0.10, 0.06), closes along -pi/2 - abduction (coupled, tilts toward finger_2). -->
   <joint name="finger_3_abduction" type="revolute">
     <parent link="palm"/>
     <child link="finger_3_base"/>
-    <origin xyz="0.06 0.06 0" rpy="0 0 -1.5707963267948966"/>
+    <origin xyz="0.10 0.06 0" rpy="0 0 -1.5707963267948966"/>
     <axis xyz="0 0 1"/>
     <limit lower="-0.5" upper="0" effort="5" velocity="1.0"/>
     <mimic joint="abduction" multiplier="-1" offset="0"/>
