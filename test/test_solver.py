@@ -76,7 +76,7 @@ def test_self_consistency(solvers, mode):
 
 
 def test_modes_ordering_and_full_is_optimal(solvers):
-    """full <= hybrid <= heuristic in total cost on the same queries (same cost function)."""
+    """Total cost: full <= hybrid <= heuristic on the same queries (same cost function)."""
     rng = np.random.default_rng(5)
     queries = random_examples(10, seed=99)
     agree = 0
