@@ -31,6 +31,7 @@ rerun the same queries with one parameter changed. No ROS imports.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.util
 import math
 import pickle
@@ -207,7 +208,7 @@ class DemonstratorSource:
 
     def __init__(self, robot: RobotModel, cache_dir: str | Path | None = None, demonstrator_seed: int = 0):
         """Import the demonstrator (ImportError when it is not installed)."""
-        from grasp_ik_ros import demonstrator
+        demonstrator = importlib.import_module('grasp_ik_ros.demonstrator')
 
         self.module = demonstrator
         self.robot = robot
