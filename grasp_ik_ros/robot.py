@@ -118,12 +118,15 @@ def wrap_angle(x):
     return (np.asarray(x) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _floats(text: str | None, count: int, default: float = 0.0) -> list[float]:
+def _floats(text: str | None, count: int, default: float = 0.0, what: str = 'a value') -> list[float]:
     if text is None:
         return [default] * count
-    vals = [float(v) for v in text.split()]
-    if len(vals) != count:
-        raise RobotDescriptionError(f'expected {count} numbers, got {text!r}')
+    try:
+        vals = [float(v) for v in text.split()]
+    except ValueError:
+        raise RobotDescriptionError(f'{what}: expected {count} numbers, got {text!r}') from None
+    if len(vals) != count or not all(math.isfinite(v) for v in vals):
+        raise RobotDescriptionError(f'{what}: expected {count} finite numbers, got {text!r}')
     return vals
 
 
@@ -148,13 +151,21 @@ def _parse_urdf(text: str, source: str) -> tuple[str, dict[str, _UrdfJoint], set
         raise RobotDescriptionError(f'{source}: not valid XML: {exc}') from None
     if root.tag != 'robot':
         raise RobotDescriptionError(f'{source}: root element is <{root.tag}>, expected <robot>')
-    links = {link.get('name') for link in root.findall('link')}
+    links: set[str] = set()
+    for link in root.findall('link'):
+        lname = link.get('name')
+        if not lname:
+            raise RobotDescriptionError(f'{source}: a <link> has no name')
+        links.add(lname)
     joints: dict[str, _UrdfJoint] = {}
     for j in root.findall('joint'):
         name, kind = j.get('name'), j.get('type')
         parent, child = j.find('parent'), j.find('child')
-        if name is None or kind is None or parent is None or child is None:
-            raise RobotDescriptionError(f'{source}: a <joint> lacks name, type, parent or child')
+        if name is None or kind is None or parent is None or child is None \
+                or parent.get('link') is None or child.get('link') is None:
+            raise RobotDescriptionError(f'{source}: a <joint> lacks name, type, parent link or child link')
+        if name in joints:
+            raise RobotDescriptionError(f'{source}: two joints are named {name!r}; joint names must be unique')
         origin = j.find('origin')
         axis = j.find('axis')
         limit = j.find('limit')
@@ -162,27 +173,40 @@ def _parse_urdf(text: str, source: str) -> tuple[str, dict[str, _UrdfJoint], set
         lower = upper = 0.0
         if kind in ('revolute', 'prismatic'):
             if limit is None or limit.get('lower') is None or limit.get('upper') is None:
-                raise RobotDescriptionError(f'{source}: joint {name!r} needs <limit lower upper>')
-            lower, upper = float(limit.get('lower')), float(limit.get('upper'))
+                raise RobotDescriptionError(f'{source}: joint {name!r} needs <limit lower="..." upper="...">')
+            lower, upper = (_floats(limit.get(k), 1, what=f'{source}: joint {name!r} limit {k}')[0]
+                            for k in ('lower', 'upper'))
+            if lower > upper:
+                raise RobotDescriptionError(f'{source}: joint {name!r} has lower limit {lower:g} > upper {upper:g}')
         elif kind != 'fixed':
             raise RobotDescriptionError(
                 f'{source}: joint {name!r} has type {kind!r}; this planar model supports '
                 'revolute, prismatic and fixed joints'
             )
+        where = f'{source}: joint {name!r}'
+        axis_xyz = [1.0, 0.0, 0.0]  # the URDF default
+        if axis is not None and axis.get('xyz') is not None:
+            axis_xyz = _floats(axis.get('xyz'), 3, what=f'{where} <axis xyz>')
+        if kind != 'fixed' and math.hypot(*axis_xyz) < 1e-12:
+            raise RobotDescriptionError(f'{where} has a zero-length axis')
+        mim = None
+        if mimic is not None:
+            if not mimic.get('joint'):
+                raise RobotDescriptionError(f'{where}: <mimic> needs a joint attribute')
+            mim = (mimic.get('joint'), _floats(mimic.get('multiplier'), 1, 1.0, f'{where} mimic multiplier')[0],
+                   _floats(mimic.get('offset'), 1, 0.0, f'{where} mimic offset')[0])
         joints[name] = _UrdfJoint(
             name, kind, parent.get('link'), child.get('link'),
-            _floats(origin.get('xyz') if origin is not None else None, 3),
-            _floats(origin.get('rpy') if origin is not None else None, 3),
-            _floats(axis.get('xyz') if axis is not None else None, 3, 0.0) if axis is not None else [1.0, 0, 0],
-            lower, upper,
-            (mimic.get('joint'), float(mimic.get('multiplier', 1.0)), float(mimic.get('offset', 0.0)))
-            if mimic is not None else None,
+            _floats(origin.get('xyz') if origin is not None else None, 3, what=f'{where} <origin xyz>'),
+            _floats(origin.get('rpy') if origin is not None else None, 3, what=f'{where} <origin rpy>'),
+            axis_xyz, lower, upper, mim,
         )
-        for j2 in (joints[name],):
-            if abs(j2.xyz[2]) > _PLANAR_TOL or abs(j2.rpy[0]) > _PLANAR_TOL or abs(j2.rpy[1]) > _PLANAR_TOL:
-                raise RobotDescriptionError(
-                    f'{source}: joint {name!r} leaves the x-y plane (origin z, roll and pitch must be 0)'
-                )
+        j2 = joints[name]
+        if abs(j2.xyz[2]) > _PLANAR_TOL or abs(j2.rpy[0]) > _PLANAR_TOL or abs(j2.rpy[1]) > _PLANAR_TOL:
+            raise RobotDescriptionError(
+                f'{source}: joint {name!r} leaves the x-y plane (origin z, roll and pitch must be 0 '
+                'for this planar model)'
+            )
     return root.get('name', 'robot'), joints, links
 
 
@@ -215,10 +239,16 @@ class RobotModel:
         """Index joints and validate the hierarchy."""
         self._index.clear()
         self._index.update({j.name: i for i, j in enumerate(self.joints)})
-        if sorted(self.hierarchy) != sorted(self.joint_names):
+        names = list(self.joint_names)
+        given = list(self.hierarchy)
+        if any(not isinstance(h, str) for h in given) or sorted(given) != sorted(names):
+            missing = [n for n in names if n not in given]
+            unknown = [h for h in given if h not in names]
+            dup = sorted({h for h in given if isinstance(h, str) and given.count(h) > 1})
+            detail = '; '.join(f'{k} {v}' for k, v in (('missing', missing), ('unknown', unknown),
+                                                        ('repeated', dup)) if v)
             raise RobotDescriptionError(
-                f'hierarchy {list(self.hierarchy)} must list every actuated joint exactly once: '
-                f'{list(self.joint_names)}'
+                f'hierarchy {given} must list every actuated joint exactly once ({detail}); the joints are {names}'
             )
 
     # ------------------------------------------------------------------ construction
@@ -244,8 +274,12 @@ class RobotModel:
                 path = default_robot_description()
             p = Path(path)
             if not p.is_file():
-                raise RobotDescriptionError(f'robot description {p} does not exist (give a URDF file)')
-            text = p.read_text()
+                what = 'is not a file' if p.exists() else 'does not exist'
+                raise RobotDescriptionError(f'robot description {p} {what} (give a URDF file)')
+            try:
+                text = p.read_text()
+            except (OSError, UnicodeDecodeError) as exc:
+                raise RobotDescriptionError(f'robot description {p} cannot be read: {exc}') from None
         source = str(path) if path is not None else '<urdf text>'
         name, joints, links = _parse_urdf(text, source)
         by_child = {j.child: j for j in joints.values()}
@@ -280,6 +314,9 @@ class RobotModel:
             if j.kind == 'revolute' and (abs(j.axis[0]) > _PLANAR_TOL or abs(j.axis[1]) > _PLANAR_TOL
                                          or j.axis[2] <= 0):
                 raise RobotDescriptionError(f'{source}: arm joint {j.name!r} must turn about +z')
+            if j.mimic is not None:
+                raise RobotDescriptionError(f'{source}: arm joint {j.name!r} is a <mimic> joint; the arm joints '
+                                            'must be independent')
         # link lengths: offsets between revolute joints, then wrist to palm.
         offsets = [j.xyz[0] for j in arm]
         rev_idx = [i for i, j in enumerate(arm) if j.kind == 'revolute']
@@ -318,7 +355,7 @@ class RobotModel:
             if rot_joints:
                 rj = rot_joints[0]
                 sign = 1.0 if rj.axis[2] > 0 else -1.0
-                if abs(rj.axis[0]) > _PLANAR_TOL or abs(rj.axis[1]) > _PLANAR_TOL:
+                if abs(rj.axis[0]) > _PLANAR_TOL or abs(rj.axis[1]) > _PLANAR_TOL or abs(rj.axis[2]) < 1e-12:
                     raise RobotDescriptionError(f'{source}: joint {rj.name!r} must turn about z')
                 if rj.mimic is None:
                     driver, mult, off = rj.name, 1.0, 0.0
@@ -356,7 +393,12 @@ class RobotModel:
             slides.append(Joint(prism[0].name, 'prismatic', prism[0].lower, prism[0].upper))
         if abduction is None:
             raise RobotDescriptionError(f'{source}: no abduction joint turns any finger')
-        aj = joints[abduction]
+        aj = joints.get(abduction)
+        if aj is None or aj.kind != 'revolute' or aj.mimic is not None:
+            raise RobotDescriptionError(
+                f'{source}: the fingers are turned by {abduction!r}, which must be an actuated revolute joint '
+                'of the URDF (a <mimic> must name one)'
+            )
         arm_joints = [Joint(j.name, 'revolute', j.lower, j.upper) for j in revs]
         all_joints = tuple(arm_joints + [Joint(aj.name, 'revolute', aj.lower, aj.upper)] + slides)
         if hierarchy is None:
