@@ -106,6 +106,8 @@ class JointDomain:
         """
         if resolution < 2:
             raise InvalidParameterError(f'resolution must be >= 2, got {resolution}')
+        if not len(self.intervals):
+            return self.values.copy()  # already sorted and distinct
         parts = [self.values]
         if len(self.intervals):
             lengths = self.intervals[:, 1] - self.intervals[:, 0]
@@ -113,8 +115,8 @@ class JointDomain:
             for (lo, hi), ln in zip(self.intervals, lengths):
                 k = max(2, int(round(resolution * ln / total)))
                 parts.append(np.linspace(lo, hi, k))
-        out = np.unique(np.concatenate(parts))
-        return out
+        out = np.sort(np.concatenate(parts))
+        return out[np.concatenate(([True], np.diff(out) > 0))]
 
     def contains(self, value: float, tol: float = 1e-9) -> bool:
         """True when ``value`` is one of the valid values or inside a range."""
@@ -173,42 +175,62 @@ def _cross(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def segments_hit_polygon(p0: np.ndarray, p1: np.ndarray, contour: np.ndarray) -> np.ndarray:
+class Polygon:
+    """A closed polygon with its edges precomputed (for repeated collision tests)."""
+
+    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx')
+
+    def __init__(self, contour: np.ndarray):
+        """Precompute the edges of a (k, 2) contour."""
+        self.e0 = np.asarray(contour, dtype=float)
+        self.e1 = np.roll(self.e0, -1, axis=0)
+        self.e = self.e1 - self.e0
+        self.xa, self.ya = self.e0[None, :, 0], self.e0[None, :, 1]
+        self.xb, self.yb = self.e1[None, :, 0], self.e1[None, :, 1]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            self.dx = (self.xb - self.xa) / (self.yb - self.ya)
+
+
+def _as_polygon(contour) -> Polygon:
+    return contour if isinstance(contour, Polygon) else Polygon(contour)
+
+
+def segments_hit_polygon(p0: np.ndarray, p1: np.ndarray, contour) -> np.ndarray:
     """True where segment p0-p1 crosses an edge of the polygon or starts inside it.
 
     Args:
         p0: (K, 2) start points.
         p1: (K, 2) end points.
-        contour: (k, 2) closed polygon.
+        contour: (k, 2) closed polygon, or a :class:`Polygon`.
 
     Returns:
         (K,) bool.
     """
-    e0 = contour
-    e1 = np.roll(contour, -1, axis=0)
+    poly = _as_polygon(contour)
+    e0, e1, e = poly.e0, poly.e1, poly.e
     d = p1 - p0  # (K,2)
-    e = e1 - e0  # (k,2)
     # orientation tests
-    w0 = e0[None, :, :] - p0[:, None, :]
-    w1 = e1[None, :, :] - p0[:, None, :]
-    o1 = _cross(d[:, None, :], w0)
-    o2 = _cross(d[:, None, :], w1)
-    v0 = p0[:, None, :] - e0[None, :, :]
-    v1 = p1[:, None, :] - e0[None, :, :]
-    o3 = _cross(e[None, :, :], v0)
-    o4 = _cross(e[None, :, :], v1)
+    w0x = e0[None, :, 0] - p0[:, None, 0]
+    w0y = e0[None, :, 1] - p0[:, None, 1]
+    w1x = e1[None, :, 0] - p0[:, None, 0]
+    w1y = e1[None, :, 1] - p0[:, None, 1]
+    o1 = d[:, None, 0] * w0y - d[:, None, 1] * w0x
+    o2 = d[:, None, 0] * w1y - d[:, None, 1] * w1x
+    v1x = p1[:, None, 0] - e0[None, :, 0]
+    v1y = p1[:, None, 1] - e0[None, :, 1]
+    o3 = -(e[None, :, 0] * w0y - e[None, :, 1] * w0x)
+    o4 = e[None, :, 0] * v1y - e[None, :, 1] * v1x
     hit = np.any((o1 * o2 <= 0) & (o3 * o4 <= 0) & ((o1 != 0) | (o2 != 0)), axis=1)
-    return hit | points_in_polygon(p0, contour)
+    return hit | points_in_polygon(p0, poly)
 
 
-def points_in_polygon(p: np.ndarray, contour: np.ndarray) -> np.ndarray:
+def points_in_polygon(p: np.ndarray, contour) -> np.ndarray:
     """Crossing-number point-in-polygon test, (K, 2) points -> (K,) bool."""
+    poly = _as_polygon(contour)
     x, y = p[:, 0:1], p[:, 1:2]
-    xa, ya = contour[None, :, 0], contour[None, :, 1]
-    xb, yb = np.roll(contour[:, 0], -1)[None, :], np.roll(contour[:, 1], -1)[None, :]
-    cond = (ya > y) != (yb > y)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        xint = xa + (y - ya) * (xb - xa) / (yb - ya)
+    cond = (poly.ya > y) != (poly.yb > y)
+    with np.errstate(invalid='ignore'):
+        xint = poly.xa + (y - poly.ya) * poly.dx
     return (np.sum(cond & (x < xint), axis=1) % 2) == 1
 
 
@@ -257,14 +279,14 @@ def _collisions(robot, bases, tips, dirs, palm, contour, eps: float = 1e-6):
     p0 = bases.reshape(-1, 2)
     p1 = ends.reshape(-1, 2)
     length = np.sum((tips - bases) * dirs, axis=-1).reshape(-1)
-    hit = segments_hit_polygon(p0, p1, contour) & (length > eps)
-    fingers_hit = hit.reshape(kk, n).any(axis=1)
     w = robot.palm_half_width
     c, s = np.cos(palm[:, 2]), np.sin(palm[:, 2])
     a0 = palm[:, :2] + np.stack([w * s, -w * c], axis=-1)
     a1 = palm[:, :2] + np.stack([-w * s, w * c], axis=-1)
-    palm_hit = segments_hit_polygon(a0, a1, contour)
-    return fingers_hit | palm_hit
+    # one test for the finger bodies and the palm plates together
+    hit = segments_hit_polygon(np.concatenate([p0, a0]), np.concatenate([p1, a1]), contour)
+    fingers_hit = (hit[: kk * n] & (length > eps)).reshape(kk, n).any(axis=1)
+    return fingers_hit | hit[kk * n:]
 
 
 # ---------------------------------------------------------------------------- the closed form
@@ -436,6 +458,7 @@ class ContactIK:
         self.robot = ik.robot
         self.contacts = contacts
         self.contour = contacts.contour if ik.check_collisions else None
+        self._poly = Polygon(self.contour) if self.contour is not None else None
         self.evaluations = 0
         self._aik: dict[tuple[int, ...], PlanarAssignmentIK] = {}
         self.__dict__.update(ik._const.__dict__)  # per-robot constants (arrays and plain floats)
@@ -604,7 +627,7 @@ class ContactIK:
             dwv = np.stack([dwx_, dwy_], axis=-1)
             tips = bw + sl[..., None] * dwv
             palm = np.stack([t_x[:, 0], t_y[:, 0], theta.reshape(-1)[sel]], axis=-1)
-            hit = _collisions(r, bw, tips, dwv, palm, self.contour)
+            hit = _collisions(r, bw, tips, dwv, palm, self._poly)
             free = np.ones(kk * nr, dtype=bool)
             free[sel] = ~hit
             ok &= free.reshape(kk, nr)[..., None]
@@ -1040,7 +1063,7 @@ class ContactIK:
         dw = np.array([[ct * dx - st * dy, st * dx + ct * dy] for dx, dy in zip(dxs, dys)])
         tips = bw + np.asarray(slides)[:, None] * dw
         palm = np.array([[t_x, t_y, th]])
-        return bool(_collisions(self.robot, bw[None], tips[None], dw[None], palm, self.contour)[0])
+        return bool(_collisions(self.robot, bw[None], tips[None], dw[None], palm, self._poly)[0])
 
     # ------------------------------------------------------------------ scanning
     def _scan_spread(self, aiks):
