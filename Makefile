@@ -11,6 +11,7 @@ VENV_PYTHON := $(VENV)/bin/python
 STAMP := $(VENV)/.grasp_ik_ros.stamp
 PIP_INSTALL := $(VENV_PYTHON) -m pip --disable-pip-version-check install -qq --progress-bar off
 PYTEST_ARGS ?=
+BENCH_ARGS ?=
 
 # DDS stays on loopback. The test session picks a domain of its own (test/conftest.py); demo and
 # bench get one derived from make's process id unless ROS_DOMAIN_ID is given.
@@ -50,7 +51,7 @@ demo: $(STAMP)
 	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.demo
 
 bench: $(STAMP)
-	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.bench
+	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.bench $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log *.egg-info .pytest_cache .ruff_cache

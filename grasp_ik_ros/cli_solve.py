@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--alpha', type=float, default=0.5, help='feature vs contact weight in d_T, in [0, 1]')
     parser.add_argument('--friction', type=float, default=0.5, help='friction coefficient (default 0.5)')
     parser.add_argument('--k-best', type=int, default=1, help='return up to K distinct solutions')
+    parser.add_argument('--hierarchy', metavar='J1,J2,...',
+                        help="joint hierarchy, most relevant first (default: the paper's: abduction, "
+                             'finger_2_slide, finger_3_slide, finger_1_slide, wrist, elbow, shoulder)')
     parser.add_argument('--json', action='store_true', help='print the whole result as JSON')
 
 
@@ -51,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
     params = SolverParams(mode=args.search, resolution=args.resolution, examples_count=args.examples_count,
                           alpha=args.alpha, friction=args.friction, k_best=args.k_best).validated()
     contacts = read_contacts(args.contacts)
-    robot = RobotModel.from_urdf(args.robot)
+    hierarchy = [j.strip() for j in args.hierarchy.split(',')] if args.hierarchy else None
+    robot = RobotModel.from_urdf(args.robot, hierarchy=hierarchy)
     solver, report = load_solver(args.examples, robot, params)
     for warning in report.warnings:
         print(f'warning: {warning}', file=sys.stderr)
