@@ -237,3 +237,21 @@ def test_cli_solve_json(tmp_path):
     out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli', 'solve', '--examples', str(bag), '--contacts',
                           str(bad)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 1 and 'normals' in out.stderr
+
+
+def test_leave_one_out_on_the_shipped_examples():
+    """Each demonstrated example solved from the other 49: always FK-valid, mostly the same grasp."""
+    from grasp_ik_ros import bags
+    from grasp_ik_ros.resources import default_examples_bag
+
+    examples = bags.load_examples(default_examples_bag(), ROBOT).examples
+    assert len(examples) == 50
+    same_assignment = 0
+    for i, ex in enumerate(examples):
+        rest = examples[:i] + examples[i + 1:]
+        res = GraspSolver(ROBOT, ExampleDatabase(rest, joint_names=ROBOT.joint_names)).solve(ex.contacts)
+        assert res.success, (ex.source.id, res.reason)
+        assert not violations(ROBOT, res.positions, ex.contacts, res.assignment, tol=1e-6), ex.source.id
+        assert res.max_error < 1e-9
+        same_assignment += res.assignment == ex.assignment
+    assert same_assignment >= 45
