@@ -665,19 +665,39 @@ def _decode_contacts(msg, n_fingers: int, base_frame: str):
     if k != n_fingers:
         raise ValueError(f'PoseArray has {k} poses but the robot has {n_fingers} fingers '
                          f'(give exactly one contact per finger)')
+    pts, normals = pose_array_contacts(msg)
+    return frame, pts, normals
+
+
+def pose_array_contacts(msg, what: str = '') -> tuple[np.ndarray, np.ndarray]:
+    """Contact points and outward normals of a ``PoseArray`` under the bag convention.
+
+    Works on rosbags' and rclpy's message objects alike.
+
+    Args:
+        msg: a ``geometry_msgs/msg/PoseArray``.
+        what: words naming the message in errors (e.g. ``' of the contact set'``).
+
+    Returns:
+        ``(points (k, 3), normals (k, 3))``: the positions, and the x axes of the orientations.
+
+    Raises:
+        ValueError: a NaN or infinite value, or a zero quaternion, naming the pose.
+    """
+    k = len(msg.poses)
     pts = np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=float).reshape(k, 3)
     quat = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w] for p in msg.poses],
                     dtype=float).reshape(k, 4)
     bad = ~np.all(np.isfinite(pts), axis=1) | ~np.all(np.isfinite(quat), axis=1)
     if np.any(bad):
         i = int(np.argmax(bad))
-        raise ValueError(f'pose {i} has a NaN or infinite value')
+        raise ValueError(f'pose {i}{what} has a NaN or infinite value')
     norms = np.linalg.norm(quat, axis=1)
     if np.any(norms < 1e-6):
         i = int(np.argmin(norms))
-        raise ValueError(f'pose {i} has a zero quaternion; its x axis must be the outward normal (give a '
+        raise ValueError(f'pose {i}{what} has a zero quaternion; its x axis must be the outward normal (give a '
                          'unit quaternion, the rotation about z by atan2(ny, nx))')
-    return frame, pts, quaternion_x_axis(quat)
+    return pts, quaternion_x_axis(quat)
 
 
 def _decode_contour(msg):

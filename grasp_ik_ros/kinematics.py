@@ -289,6 +289,34 @@ def _collisions(robot, bases, tips, dirs, palm, contour, eps: float = 1e-6):
     return fingers_hit | hit[kk * n:]
 
 
+def _palm_roots(big_a: float, big_b: float, big_c: float, rho: float, scale: float) -> tuple[float, float, float]:
+    """Roots ``phi0 +- dth`` of ``A cos(theta) + B sin(theta) + C = 0`` and their existence margin.
+
+    ``rho`` is ``hypot(A, B)`` and ``scale`` the largest pairwise sine between the finger lines
+    (no roots are reported when the lines are parallel). A double (tangent) root within
+    :data:`TANGENT_TOL` gives ``dth = 0``.
+    """
+    if rho != 0.0:
+        ratio = -big_c / rho
+        exist = (rho - abs(big_c)) / rho
+    elif big_c == 0.0:
+        ratio = exist = math.nan
+    else:
+        ratio, exist = (-math.inf if big_c > 0 else math.inf), -math.inf
+    if not scale > 1e-9:
+        exist = -math.inf
+    phi0 = math.atan2(big_b, big_a)
+    if ratio == ratio:
+        ratio = 1.0 if ratio > 1.0 else (-1.0 if ratio < -1.0 else ratio)
+    if ratio >= 1.0 - TANGENT_TOL:
+        dth = 0.0
+    elif ratio <= TANGENT_TOL - 1.0:
+        dth = math.pi
+    else:
+        dth = math.acos(ratio)
+    return phi0, dth, exist
+
+
 # ---------------------------------------------------------------------------- the closed form
 @dataclass
 class _Eval:
@@ -829,24 +857,7 @@ class ContactIK:
         a0, a1, a2 = abs(c0), abs(c1), abs(c2)
         piv = 0 if (a0 >= a1 and a0 >= a2) else (1 if a1 >= a2 else 2)
         scale = (a0, a1, a2)[piv]
-        if rho != 0.0:
-            ratio = -big_c / rho
-            exist = (rho - abs(big_c)) / rho
-        elif big_c == 0.0:
-            ratio = exist = nan
-        else:
-            ratio, exist = (-inf if big_c > 0 else inf), -inf
-        if not scale > 1e-9:
-            exist = -inf
-        phi0 = math.atan2(big_b, big_a)
-        if ratio == ratio:
-            ratio = 1.0 if ratio > 1.0 else (-1.0 if ratio < -1.0 else ratio)
-        if ratio >= 1.0 - TANGENT_TOL:
-            dth = 0.0
-        elif ratio <= TANGENT_TOL - 1.0:
-            dth = math.pi
-        else:
-            dth = math.acos(ratio)
+        phi0, dth, exist = _palm_roots(big_a, big_b, big_c, rho, scale)
         j, k = (piv + 1) % 3, (piv + 2) % 3
         det = cc[piv]
         lo_s, hi_s = self._slo_l, self._shi_l
@@ -960,24 +971,7 @@ class ContactIK:
         e0, e1, e2 = abs(c0), abs(c1), abs(c2)
         piv = 0 if (e0 >= e1 and e0 >= e2) else (1 if e1 >= e2 else 2)
         scale, det = ((e0, c0), (e1, c1), (e2, c2))[piv]
-        if rho != 0.0:
-            ratio = -big_c / rho
-            exist = (rho - abs(big_c)) / rho
-        elif big_c == 0.0:
-            ratio = exist = math.nan
-        else:
-            ratio, exist = (-inf if big_c > 0 else inf), -inf
-        if not scale > 1e-9:
-            exist = -inf
-        phi0 = math.atan2(big_b, big_a)
-        if ratio == ratio:
-            ratio = 1.0 if ratio > 1.0 else (-1.0 if ratio < -1.0 else ratio)
-        if ratio >= 1.0 - TANGENT_TOL:
-            dth = 0.0
-        elif ratio <= TANGENT_TOL - 1.0:
-            dth = math.pi
-        else:
-            dth = math.acos(ratio)
+        phi0, dth, exist = _palm_roots(big_a, big_b, big_c, rho, scale)
         lo0, lo1, lo2 = self._slo_l
         hi0, hi1, hi2 = self._shi_l
         cos_mu = self.ik.cos_mu

@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Int32MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
-from grasp_ik_ros.bags import best_assignment, normal_to_quaternion, quaternion_x_axis
+from grasp_ik_ros.bags import best_assignment, normal_to_quaternion, pose_array_contacts
 from grasp_ik_ros.contacts import Z_TOLERANCE, ContactSet
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
 
@@ -185,19 +185,10 @@ def pose_array_to_contacts(msg: PoseArray, base_frame: str = 'base_link', n_fing
     if n_fingers is not None and k != n_fingers:
         raise InvalidContactsError(f'the contact set has {k} poses but the hand has {n_fingers} fingers: give '
                                    f'exactly {n_fingers} poses (one contact per finger)')
-    pts = np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=float).reshape(k, 3)
-    quat = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w] for p in msg.poses],
-                    dtype=float).reshape(k, 4)
-    bad = ~np.all(np.isfinite(pts), axis=1) | ~np.all(np.isfinite(quat), axis=1)
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        raise InvalidContactsError(f'pose {i} of the contact set has a NaN or infinite value')
-    norms = np.linalg.norm(quat, axis=1)
-    if np.any(norms < 1e-6):
-        i = int(np.argmin(norms))
-        raise InvalidContactsError(f'pose {i} has a zero quaternion: its orientation must be a unit quaternion '
-                                   'whose x axis is the outward normal (rotation about z by atan2(ny, nx))')
-    normals = quaternion_x_axis(quat)
+    try:
+        pts, normals = pose_array_contacts(msg, ' of the contact set')
+    except ValueError as exc:
+        raise InvalidContactsError(str(exc)) from None
     try:
         return ContactSet.create(pts, normals, contour=contour, frame_id=frame,
                                  stamp=stamp_to_seconds(msg.header.stamp), z_tolerance=z_tolerance)

@@ -156,7 +156,7 @@ def _malformed(contacts, stamp):
     m = base()
     o = m.poses[2].orientation
     o.x = o.y = o.z = o.w = 0.0
-    cases.append((m, 'pose 2 has a zero quaternion'))
+    cases.append((m, 'pose 2 of the contact set has a zero quaternion'))
     return cases
 
 
