@@ -289,6 +289,16 @@ def _collisions(robot, bases, tips, dirs, palm, contour, eps: float = 1e-6):
     return fingers_hit | hit[kk * n:]
 
 
+def _arm_point(wx: float, wy: float, l1: float, l2: float) -> tuple[float, float, float, float]:
+    """Two-link IK of the wrist point (wx, wy): (reach margin, |elbow|, base angle, shoulder offset).
+
+    The shoulder is ``base -+ offset`` for elbow ``-+|elbow|`` (elbow up, elbow down).
+    """
+    ce = (wx * wx + wy * wy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    e = math.acos(1.0 if ce > 1.0 else (-1.0 if ce < -1.0 else ce))
+    return 1.0 - abs(ce), e, math.atan2(wy, wx), math.atan2(l2 * math.sin(e), l1 + l2 * math.cos(e))
+
+
 def _palm_roots(big_a: float, big_b: float, big_c: float, rho: float, scale: float) -> tuple[float, float, float]:
     """Roots ``phi0 +- dth`` of ``A cos(theta) + B sin(theta) + C = 0`` and their existence margin.
 
@@ -906,13 +916,7 @@ class ContactIK:
             if not (math.isfinite(hand) and m_sl == m_sl and m_fr == m_fr and exist_m == exist_m):
                 hand = -inf
             if hand > -0.05:
-                wx = tx + (self._ox - lp * ct)
-                wy = ty + (self._oy - lp * st)
-                ce = (wx * wx + wy * wy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-                m_reach = 1.0 - abs(ce)
-                e = math.acos(1.0 if ce > 1.0 else (-1.0 if ce < -1.0 else ce))
-                base = math.atan2(wy, wx)
-                off = math.atan2(l2 * sin(e), l1 + l2 * cos(e))
+                m_reach, e, base, off = _arm_point(tx + (self._ox - lp * ct), ty + (self._oy - lp * st), l1, l2)
                 hr = hand if hand < m_reach else m_reach
                 for s_, e_ in ((base + off, -e), (base - off, e)):
                     s_ = (s_ + pi) % two_pi - pi
@@ -1016,13 +1020,7 @@ class ContactIK:
             if not (isfinite(hand) and s0 == s0 and s1 == s1 and s2 == s2 and m_fr == m_fr and exist_m == exist_m):
                 hand = -inf
             if hand > -0.05:
-                wx = tx + (self._ox - lp * ct)
-                wy = ty + (self._oy - lp * st)
-                ce = (wx * wx + wy * wy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-                m_reach = 1.0 - abs(ce)
-                e = math.acos(1.0 if ce > 1.0 else (-1.0 if ce < -1.0 else ce))
-                base = math.atan2(wy, wx)
-                off = math.atan2(l2 * sin(e), l1 + l2 * cos(e))
+                m_reach, e, base, off = _arm_point(tx + (self._ox - lp * ct), ty + (self._oy - lp * st), l1, l2)
                 hr = hand if hand < m_reach else m_reach
                 qs, margins, oks = [], [], []
                 for sh, el in ((base + off, -e), (base - off, e)):

@@ -37,7 +37,7 @@ import numpy as np
 from grasp_ik_ros.contacts import ContactSet
 from grasp_ik_ros.database import ExampleDatabase, QueryFeatures
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.kinematics import DEFAULT_FRICTION, PartialIK, PlanarHandIK, violations
+from grasp_ik_ros.kinematics import DEFAULT_FRICTION, PartialIK, PlanarHandIK, all_assignments, violations
 from grasp_ik_ros.robot import RobotModel
 from grasp_ik_ros.tree import IKTree, Node
 
@@ -273,7 +273,7 @@ class GraspSolver:
         tree = IKTree(ik, contacts, params.resolution)
         feasible = tree.feasible_assignments
         if not feasible:
-            res = self._fail(self._infeasible_reason(contacts, ik), params, t0, tree)
+            res = self._fail(self._infeasible_reason(contacts, tree), params, t0, tree)
             res.missing_features = query.missing
             return res
         ctx = _Context(self, db, params, tree, neighbours, idx, d_f, dc, query)
@@ -286,7 +286,7 @@ class GraspSolver:
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3
         return SolveResult(False, reason, joint_names=self.robot.joint_names, stats=stats, mode=params.mode)
 
-    def _infeasible_reason(self, contacts: ContactSet, ik) -> str:
+    def _infeasible_reason(self, contacts: ContactSet, tree: IKTree) -> str:
         r = self.robot
         l1, l2 = r.link_lengths
         slide_max = float(max(r.upper[4:]))
@@ -301,11 +301,8 @@ class GraspSolver:
         hand = float(np.max(np.linalg.norm(bases[:, None] - bases[None], axis=2))) + 2 * slide_max
         if span > hand:
             return f'contacts {span:.3f} m apart: wider than the hand can span ({hand:.3f} m)'
-        ctx = tree_ctx = ik.for_contacts(contacts)
-        del tree_ctx
-        from grasp_ik_ros.kinematics import all_assignments
-
-        aiks = ctx.assignments(all_assignments(r.n_fingers))
+        ik = tree.ik
+        aiks = tree.ctx.assignments(all_assignments(r.n_fingers))  # already scanned by the tree: cached
         if all(a.pruned for a in aiks):
             return (f'no finger assignment fits the friction cones (mu = {ik.friction:g}, half-angle '
                     f'{math.degrees(math.atan(ik.friction)):.1f} deg): check the contact normals point out '
@@ -321,8 +318,7 @@ class GraspSolver:
                      resolution=params.resolution, alpha=params.alpha)
         verified = []
         for c in cands:
-            v = violations(r, c.q, ctx.query.contacts, c.assignment, friction=self.ik.friction if params.friction ==
-                           self.params.friction else params.friction, tol=params.tolerance)
+            v = violations(r, c.q, ctx.query.contacts, c.assignment, friction=params.friction, tol=params.tolerance)
             if not v:
                 verified.append(c)
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3
@@ -374,8 +370,7 @@ class _Context:
         f_l, f_g = db.f_local, db.f_global
         self.w_f = params.alpha / (self.n * f_l + f_g)
         self.w_c = (1.0 - params.alpha) / max(f_l, 1)
-        self.ex_q = db.joints[idx] if hasattr(db, 'joints') else np.array(
-            [nb.example.joint_vector(robot.joint_names) for nb in neighbours])
+        self.ex_q = db.joints[idx]
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
 
     def neighbour(self, t: int):

@@ -179,11 +179,7 @@ class IKTree:
                         x for x in range(self.n) if x not in partial)
                     out.append(Node(level, c, node, full, (), kind='assign'))
         else:  # a joint level
-            if level == self.n and self.n == 1:
-                self._ensure_assignments()
             assignment = node.assignment
-            if len(assignment) < self.n:  # n == 1 edge: the root's only assignment
-                assignment = tuple(range(self.n))
             aik = self.assignment_ik(assignment)
             calls0 = aik.calls
             dom = aik.domain(node.prefix)
