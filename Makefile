@@ -48,10 +48,10 @@ test: $(STAMP)
 	exit $$status
 
 demo: $(STAMP)
-	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.demo
+	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.ros.demo
 
 bench: $(STAMP)
-	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.bench $(BENCH_ARGS)
+	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.bench.report $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log *.egg-info .pytest_cache .ruff_cache

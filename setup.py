@@ -46,8 +46,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'grasp-ik = grasp_ik_ros.cli:main',
-            'grasp_ik_node = grasp_ik_ros.node:main',
+            'grasp-ik = grasp_ik_ros.cli.main:main',
+            'grasp_ik_node = grasp_ik_ros.ros.node:main',
         ],
     },
 )

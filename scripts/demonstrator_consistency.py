@@ -23,9 +23,9 @@ import sys
 
 import numpy as np
 
-from grasp_ik_ros.demonstrator import Demonstrator
-from grasp_ik_ros.objects import OBJECT_CLASSES
-from grasp_ik_ros.robot import RobotModel
+from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.sim.demonstrator import Demonstrator
+from grasp_ik_ros.sim.objects import OBJECT_CLASSES
 
 
 def table(examples, robot, demonstrator, failures) -> list[str]:
@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     robot = RobotModel.from_urdf(args.robot)
     demonstrator = Demonstrator(robot, seed=args.seed)
     if args.bag:
-        from grasp_ik_ros.bags import load_examples
+        from grasp_ik_ros.bags.examples_bag import load_examples
 
         examples = load_examples(args.bag, robot).examples
         failures = []

@@ -1,4 +1,4 @@
-"""Helpers for test_bags.py: synthetic examples, and bags written without grasp_ik_ros.bags.
+"""Helpers for test_bags.py: synthetic examples, and bags written without grasp_ik_ros.bags.examples_bag.
 
 The message builders here follow the bag convention as documented in grasp_ik_ros/bags.py, written
 independently of the module's own encoder, so the tests check the documented format and not only
@@ -17,8 +17,8 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.example import Example, ExampleSource
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.example import Example, ExampleSource
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types

@@ -1,6 +1,6 @@
 """Helpers of the node tests: example bags and held-out queries, the node process, independent checks.
 
-The examples and queries come from :mod:`grasp_ik_ros.demo` (the shipped bag and the demonstrator's
+The examples and queries come from :mod:`grasp_ik_ros.ros.demo` (the shipped bag and the demonstrator's
 held-out objects when they exist, else synthetic random reachable grasps), so the tests follow the
 data the demo uses.
 """
@@ -15,9 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from grasp_ik_ros import bags, demo, ros_convert
-from grasp_ik_ros.robot import RobotModel
-from grasp_ik_ros.solver import load_solver
+from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.core.solver import load_solver
+from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.ros import demo
+from grasp_ik_ros.ros import messages as ros_convert
 
 ROBOT = RobotModel.from_urdf()
 SERVER = '/grasp_ik_node'
@@ -54,7 +56,7 @@ def through_ros(contacts, stamp, contour=None):
 
 def in_process_solver(bag, **params):
     """A GraspSolver on the same bag as the node (same defaults as the node's parameters)."""
-    from grasp_ik_ros.solver import SolverParams
+    from grasp_ik_ros.core.solver import SolverParams
 
     solver, _ = load_solver(bag, ROBOT, SolverParams(**params))
     return solver

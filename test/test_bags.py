@@ -36,10 +36,10 @@ from bag_helpers import (
     write_raw_bag,
 )
 
-from grasp_ik_ros import bags
-from grasp_ik_ros.bags import BagTopics, ExampleBagWriter, load_examples, write_examples
+from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.bags.examples_bag import BagTopics, ExampleBagWriter, load_examples, write_examples
 from grasp_ik_ros.errors import BagError, ExampleError, InvalidParameterError
-from grasp_ik_ros.robot import RobotModel
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 HERE = Path(__file__).resolve().parent
 STORAGES = ['mcap', 'sqlite3']
@@ -664,7 +664,7 @@ def test_folder_of_bags(tmp_path, robot):
 
 
 def test_module_imports_no_rclpy():
-    code = 'import sys, grasp_ik_ros.bags; print(sorted(m for m in sys.modules if m.split(".")[0] in ' \
+    code = 'import sys, grasp_ik_ros.bags.examples_bag; print(sorted(m for m in sys.modules if m.split(".")[0] in ' \
            '("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "geometry_msgs")))'
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr

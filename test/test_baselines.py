@@ -3,19 +3,19 @@
 import numpy as np
 import pytest
 
-from grasp_ik_ros.baselines import (
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.errors import InvalidParameterError
+from grasp_ik_ros.evaluation.baselines import (
     JacobianBaseline,
     NearestCopyBaseline,
     dls,
     fingertip_jacobian,
     joint_distance,
 )
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.database import ExampleDatabase
-from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.evaluation import SyntheticSource
-from grasp_ik_ros.kinematics import violations
-from grasp_ik_ros.robot import RobotModel
+from grasp_ik_ros.evaluation.imitation import SyntheticSource
+from grasp_ik_ros.robots.scara.kinematics import violations
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 ROBOT = RobotModel.from_urdf()
 SOURCE = SyntheticSource(ROBOT)

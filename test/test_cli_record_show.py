@@ -8,19 +8,19 @@ import sys
 import numpy as np
 import pytest
 
-from grasp_ik_ros.bags import load_examples
-from grasp_ik_ros.demonstrator import Demonstrator
-from grasp_ik_ros.kinematics import violations
+from grasp_ik_ros.bags.examples_bag import load_examples
+from grasp_ik_ros.core.solver import load_solver
 from grasp_ik_ros.resources import default_examples_bag
-from grasp_ik_ros.robot import RobotModel
-from grasp_ik_ros.solver import load_solver
+from grasp_ik_ros.robots.scara.kinematics import violations
+from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.sim.demonstrator import Demonstrator
 
 ROBOT = RobotModel.from_urdf()
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
 
 def cli(*args, env=None, timeout=120):
-    return subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli', *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli.main', *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, env=env)
 
 
@@ -113,7 +113,7 @@ def test_show_draws_a_png(tmp_path, ros_env):
 def test_draw_grasp_draws_a_solved_grasp(tmp_path, solver, held_out):
     from matplotlib.figure import Figure
 
-    from grasp_ik_ros.plotting import draw_grasp
+    from grasp_ik_ros.sim.plotting import draw_grasp
 
     solv, _ = solver
     obj, contacts, _ = held_out[1]

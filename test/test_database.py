@@ -6,12 +6,12 @@ import time
 import numpy as np
 import pytest
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.database import ExampleDatabase, Neighbour, benchmark_nearest, d_C, orderings
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase, Neighbour, benchmark_nearest, d_C, orderings
+from grasp_ik_ros.core.example import Example, ExampleSource
+from grasp_ik_ros.core.features import ContourFeatures
 from grasp_ik_ros.errors import ExampleError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.example import Example, ExampleSource
-from grasp_ik_ros.features import ContourFeatures
-from grasp_ik_ros.objects import random_object
+from grasp_ik_ros.sim.objects import random_object
 
 JOINTS = ('shoulder', 'elbow', 'wrist', 'abduction', 'finger_1_slide', 'finger_2_slide', 'finger_3_slide')
 

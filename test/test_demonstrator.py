@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from grasp_ik_ros.demonstrator import CLASS_STYLES, GRASP_TYPES, ClassStyle, Demonstrator
+from grasp_ik_ros.core.geometry import ContourGeometry, convex_hull
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.geometry import ContourGeometry, convex_hull
-from grasp_ik_ros.kinematics import violations
-from grasp_ik_ros.objects import OBJECT_CLASSES, make_object
-from grasp_ik_ros.robot import RobotModel
+from grasp_ik_ros.robots.scara.kinematics import violations
+from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.sim.demonstrator import CLASS_STYLES, GRASP_TYPES, ClassStyle, Demonstrator
+from grasp_ik_ros.sim.objects import OBJECT_CLASSES, make_object
 
 ROBOT = RobotModel.from_urdf()
 ROUND = ('circle', 'ellipse', 'regular_polygon', 'irregular_polygon')

@@ -8,9 +8,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from grasp_ik_ros import bench, evaluation
-from grasp_ik_ros.database import ExampleDatabase
-from grasp_ik_ros.evaluation import (
+from grasp_ik_ros.bench import report as bench
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.example import Example
+from grasp_ik_ros.core.solver import GraspSolver, SolverParams
+from grasp_ik_ros.evaluation import imitation as evaluation
+from grasp_ik_ros.evaluation.imitation import (
     DemonstratorSource,
     SyntheticSource,
     data_source,
@@ -21,9 +24,7 @@ from grasp_ik_ros.evaluation import (
     sweep_examples,
     sweep_params,
 )
-from grasp_ik_ros.example import Example
-from grasp_ik_ros.robot import RobotModel
-from grasp_ik_ros.solver import GraspSolver, SolverParams
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 ROBOT = RobotModel.from_urdf()
 SOURCE = SyntheticSource(ROBOT)
@@ -179,10 +180,10 @@ def test_demonstrator_source_caches(tmp_path, monkeypatch):
             calls['held_out'] += 1
             return [(None, q.contacts, q.truth) for q in SOURCE.queries(count, seed)]
 
-    fake = types.ModuleType('grasp_ik_ros.demonstrator')
+    fake = types.ModuleType('grasp_ik_ros.sim.demonstrator')
     fake.__file__ = str(mod_file)
     fake.Demonstrator = FakeDemonstrator
-    monkeypatch.setitem(sys.modules, 'grasp_ik_ros.demonstrator', fake)
+    monkeypatch.setitem(sys.modules, 'grasp_ik_ros.sim.demonstrator', fake)
     for _ in range(2):
         src = DemonstratorSource(ROBOT, tmp_path)
         ex = src.examples(4, seed=1)
@@ -219,7 +220,7 @@ def test_bench_smoke(tmp_path, monkeypatch):
     assert '## Speed' in md and '| hybrid |' in md and 'make bench' in md
 
 
-@pytest.mark.skipif(not evaluation.demonstrator_available(), reason='grasp_ik_ros.demonstrator not installed')
+@pytest.mark.skipif(not evaluation.demonstrator_available(), reason='grasp_ik_ros.sim.demonstrator not installed')
 def test_real_demonstrator_queries():
     """The demonstrator's held-out answers are valid and their assignment maps onto the shuffled contacts."""
     src = DemonstratorSource(ROBOT, None)

@@ -7,11 +7,11 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.features import ContourFeatures, FeatureSet, FeatureValues, evaluate
+from grasp_ik_ros.core.geometry import ContourGeometry, rotation
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.features import ContourFeatures, FeatureSet, FeatureValues, evaluate
-from grasp_ik_ros.geometry import ContourGeometry, rotation
-from grasp_ik_ros.objects import OBJECT_CLASSES, make_object
+from grasp_ik_ros.sim.objects import OBJECT_CLASSES, make_object
 
 FEATURES = ContourFeatures()
 SCALES = FEATURES.scales

@@ -7,8 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.geometry import (
+from grasp_ik_ros.core.geometry import (
     ContourGeometry,
     arclength_of_point,
     as_contour,
@@ -32,6 +31,7 @@ from grasp_ik_ros.geometry import (
     transform_points,
     vertex_normals,
 )
+from grasp_ik_ros.errors import InvalidParameterError
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 # An L: the concave corner is at (0.4, 0.4); the notch [0.4, 1] x [0.4, 1] is outside.

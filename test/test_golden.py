@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from grasp_ik_ros import bags
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.database import ExampleDatabase
+from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.solver import GraspSolver, SolverParams
 from grasp_ik_ros.resources import default_examples_bag
-from grasp_ik_ros.robot import RobotModel
-from grasp_ik_ros.solver import GraspSolver, SolverParams
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
 ROBOT = RobotModel.from_urdf()

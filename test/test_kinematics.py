@@ -18,16 +18,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.kinematics import (
+from grasp_ik_ros.resources import default_robot_description, share_file
+from grasp_ik_ros.robots.scara.kinematics import (
     JointDomain,
     PlanarHandIK,
     all_assignments,
     violations,
 )
-from grasp_ik_ros.resources import default_robot_description, share_file
-from grasp_ik_ros.robot import RobotModel, wrap_angle
+from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
 
 MU = 0.5
 CONE = math.atan(MU)

@@ -1,4 +1,4 @@
-"""Message conversions of the node (grasp_ik_ros.ros_convert): bag convention, refusals, outputs."""
+"""Message conversions of the node (grasp_ik_ros.ros.messages): bag convention, refusals, outputs."""
 
 import math
 
@@ -10,10 +10,12 @@ from node_helpers import ROBOT
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
-from grasp_ik_ros import bags, demo, ros_convert
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
-from grasp_ik_ros.solver import GraspSolver
+from grasp_ik_ros.ros import demo
+from grasp_ik_ros.ros import messages as ros_convert
 
 STAMP = Time(sec=12, nanosec=345678901)
 
@@ -140,7 +142,7 @@ def test_joint_state_to_dict():
 
 
 def test_result_messages(tmp_path):
-    from grasp_ik_ros.database import ExampleDatabase
+    from grasp_ik_ros.core.database import ExampleDatabase
 
     examples = demo.synthetic_examples(ROBOT, 20, seed=1)
     solver = GraspSolver(ROBOT, ExampleDatabase(examples, joint_names=ROBOT.joint_names))

@@ -18,10 +18,10 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from grasp_ik_ros import ros_convert
-from grasp_ik_ros.node import SOLVER_FIELDS, StartupError, node_class, parameter_table
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.resources import default_params_file
-from grasp_ik_ros.solver import GraspSolver
+from grasp_ik_ros.ros import messages as ros_convert
+from grasp_ik_ros.ros.node import SOLVER_FIELDS, StartupError, node_class, parameter_table
 
 NAMESPACE = 'inprocess_tests'
 

@@ -30,8 +30,10 @@ from node_helpers import (
 )
 from sensor_msgs.msg import JointState
 
-from grasp_ik_ros import bags, demo, ros_convert
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.ros import demo
+from grasp_ik_ros.ros import messages as ros_convert
 
 pytestmark = pytest.mark.ros
 

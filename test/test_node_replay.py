@@ -23,8 +23,9 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from grasp_ik_ros import demo, ros_convert
-from grasp_ik_ros.kinematics import violations
+from grasp_ik_ros.robots.scara.kinematics import violations
+from grasp_ik_ros.ros import demo
+from grasp_ik_ros.ros import messages as ros_convert
 
 pytestmark = pytest.mark.ros
 

@@ -10,7 +10,7 @@ import sys
 import pytest
 from node_helpers import corrupt_bag, examples_and_queries, running_node, wait_exit
 
-from grasp_ik_ros import demo
+from grasp_ik_ros.ros import demo
 
 pytestmark = pytest.mark.ros
 
@@ -33,8 +33,8 @@ def test_an_invalid_parameter_stops_the_start_with_the_reason(tmp_path, ros_env)
 def test_missing_bag_at_start_up_then_fixed_by_a_reload(tmp_path, ros_env):
     bag, queries, _ = examples_and_queries(tmp_path, queries=1)
     params = {'examples': str(tmp_path / 'not_there')}
-    # python -m grasp_ik_ros.node works as well as the console script
-    command = [sys.executable, '-m', 'grasp_ik_ros.node']
+    # python -m grasp_ik_ros.ros.node works as well as the console script
+    command = [sys.executable, '-m', 'grasp_ik_ros.ros.node']
     proc = demo.NodeProcess(params, tmp_path, env=ros_env, name='missing_bag', command=command).start()
     client = demo.GraspIKClient(client_name='test_startup_client')
     try:
@@ -80,7 +80,7 @@ def test_remapped_solution_topic(tmp_path, ros_env):
 @pytest.mark.slow
 def test_make_demo_main_job(tmp_path, ros_env, repo_root):
     output = tmp_path / 'demo.png'
-    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.demo', '--count', '3', '--output', str(output)],
+    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.ros.demo', '--count', '3', '--output', str(output)],
                          env=ros_env, capture_output=True, text=True, timeout=90, cwd=repo_root)
     assert out.returncode == 0, out.stdout + out.stderr
     assert 'every contact set solved over ROS and verified by FK' in out.stdout
@@ -92,7 +92,7 @@ def test_make_demo_main_job(tmp_path, ros_env, repo_root):
 @pytest.mark.slow
 def test_bench_node_runs(tmp_path, ros_env, repo_root):
     path = tmp_path / 'bench.json'
-    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.bench_node', '--calls', '20', '--sets', '2',
+    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.bench.node_roundtrip', '--calls', '20', '--sets', '2',
                           '--json', str(path)], env=ros_env, capture_output=True, text=True, timeout=90, cwd=repo_root)
     assert out.returncode == 0, out.stdout + out.stderr
     data = json.loads(path.read_text())

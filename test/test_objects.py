@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from grasp_ik_ros.contacts import polygon_centroid, polygon_signed_area
+from grasp_ik_ros.core.contacts import polygon_centroid, polygon_signed_area
+from grasp_ik_ros.core.geometry import ContourGeometry, is_convex
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.geometry import ContourGeometry, is_convex
-from grasp_ik_ros.objects import (
+from grasp_ik_ros.sim.objects import (
     CONCAVE_CLASSES,
     MAX_DIAMETER,
     MIN_WIDTH_RANGE,

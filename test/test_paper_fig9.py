@@ -21,10 +21,10 @@ import math
 import numpy as np
 import pytest
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.kinematics import PlanarHandIK, violations
-from grasp_ik_ros.robot import RobotModel
-from grasp_ik_ros.tree import IKTree
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.tree import IKTree
+from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK, violations
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 ROBOT = RobotModel.from_urdf()
 IK = PlanarHandIK(ROBOT)

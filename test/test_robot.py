@@ -8,7 +8,7 @@ import yourdfpy
 
 from grasp_ik_ros.errors import GraspIKError, RobotDescriptionError
 from grasp_ik_ros.resources import default_robot_description, share_file
-from grasp_ik_ros.robot import RobotModel, wrap_angle
+from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
 
 REFERENCE = default_robot_description()
 VARIANTS = {

@@ -10,14 +10,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.database import ExampleDatabase
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.example import Example, ExampleSource
+from grasp_ik_ros.core.solver import GraspSolver, SolverParams
+from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.example import Example, ExampleSource
-from grasp_ik_ros.kinematics import PlanarHandIK, violations
-from grasp_ik_ros.robot import RobotModel
-from grasp_ik_ros.solver import GraspSolver, SolverParams
-from grasp_ik_ros.tree import IKTree
+from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK, violations
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 ROBOT = RobotModel.from_urdf()
 
@@ -220,13 +220,13 @@ def test_property_near_feasible_queries():
 
 
 def test_cli_solve_json(tmp_path):
-    from grasp_ik_ros import bags
+    from grasp_ik_ros.bags import examples_bag as bags
 
     bag = tmp_path / 'ex'
     bags.write_examples(bag, EXAMPLES[:10], storage='mcap')
     query = tmp_path / 'q.json'
     query.write_text(json.dumps(EXAMPLES[4].contacts.to_dict()))
-    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli', 'solve', '--examples', str(bag), '--contacts',
+    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--examples', str(bag), '--contacts',
                           str(query), '--json', '-T', '3'], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
@@ -234,14 +234,14 @@ def test_cli_solve_json(tmp_path):
     assert set(d['joints']) == set(ROBOT.joint_names)
     bad = tmp_path / 'bad.json'
     bad.write_text('{"points": [[0, 0, 0]]}')
-    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli', 'solve', '--examples', str(bag), '--contacts',
+    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--examples', str(bag), '--contacts',
                           str(bad)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 1 and 'normals' in out.stderr
 
 
 def test_leave_one_out_on_the_shipped_examples():
     """Each demonstrated example solved from the other 49: always FK-valid, mostly the same grasp."""
-    from grasp_ik_ros import bags
+    from grasp_ik_ros.bags import examples_bag as bags
     from grasp_ik_ros.resources import default_examples_bag
 
     examples = bags.load_examples(default_examples_bag(), ROBOT).examples

@@ -2,8 +2,9 @@
 
 Run (from the repository, DDS kept on loopback in a domain of its own)::
 
-    ROS_DOMAIN_ID=42 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python -m grasp_ik_ros.bench_node
-    .venv/bin/python -m grasp_ik_ros.bench_node --calls 200 --sets 10 --mode hybrid --json bench_results/node.json
+    ROS_DOMAIN_ID=42 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python -m grasp_ik_ros.bench.node_roundtrip
+    .venv/bin/python -m grasp_ik_ros.bench.node_roundtrip --calls 200 --sets 10 --mode hybrid \
+        --json bench_results/node.json
 
 What is measured, on the same held-out contact sets (the demonstrator's when available, else
 synthetic) and the same example bag (the shipped one, else a synthetic one):
@@ -55,7 +56,8 @@ def summarize(values) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     """The benchmark's options."""
-    parser = argparse.ArgumentParser(prog='python -m grasp_ik_ros.bench_node', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='python -m grasp_ik_ros.bench.node_roundtrip',
+                                     description=__doc__.splitlines()[0])
     parser.add_argument('--calls', type=int, default=200, help='service calls in all (default 200)')
     parser.add_argument('--sets', type=int, default=10, help='distinct contact sets (default 10)')
     parser.add_argument('--mode', default='hybrid', choices=('heuristic', 'hybrid', 'full'), help='search mode')
@@ -75,9 +77,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = build_parser().parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    from grasp_ik_ros import demo, ros_convert
-    from grasp_ik_ros.robot import RobotModel
-    from grasp_ik_ros.solver import SolverParams, load_solver
+    from grasp_ik_ros.core.solver import SolverParams, load_solver
+    from grasp_ik_ros.robots.scara.model import RobotModel
+    from grasp_ik_ros.ros import demo
+    from grasp_ik_ros.ros import messages as ros_convert
 
     robot = RobotModel.from_urdf()
     workdir = Path(tempfile.mkdtemp(prefix='grasp_ik_bench_node_'))

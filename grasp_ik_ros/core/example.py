@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
 
 
 @dataclass(frozen=True)

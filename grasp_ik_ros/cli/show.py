@@ -21,10 +21,10 @@ def run(args: argparse.Namespace) -> int:
     """Load the bag, draw the chosen examples, write the picture; exit status 0 on success."""
     from pathlib import Path
 
-    from grasp_ik_ros import bags
+    from grasp_ik_ros.bags import examples_bag as bags
     from grasp_ik_ros.errors import InvalidParameterError
-    from grasp_ik_ros.plotting import draw_examples
-    from grasp_ik_ros.robot import RobotModel
+    from grasp_ik_ros.robots.scara.model import RobotModel
+    from grasp_ik_ros.sim.plotting import draw_examples
 
     if args.columns < 1 or args.dpi < 10:
         raise InvalidParameterError(f'--columns must be >= 1 and --dpi >= 10, got {args.columns} and {args.dpi}')

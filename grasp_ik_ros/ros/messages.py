@@ -1,7 +1,7 @@
 """Conversions between ROS 2 messages and the solver's types (the node's thin translation layer).
 
 Only standard interfaces are used. The conventions are those of the example bags
-(:mod:`grasp_ik_ros.bags`), so a contact set published to the node and one recorded in a bag look
+(:mod:`grasp_ik_ros.bags.examples_bag`), so a contact set published to the node and one recorded in a bag look
 the same:
 
 * ``geometry_msgs/PoseArray``: one pose per contact, ``header.frame_id`` = the robot's base frame;
@@ -30,8 +30,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Int32MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
-from grasp_ik_ros.bags import best_assignment, normal_to_quaternion, pose_array_contacts
-from grasp_ik_ros.contacts import Z_TOLERANCE, ContactSet
+from grasp_ik_ros.bags.examples_bag import best_assignment, normal_to_quaternion, pose_array_contacts
+from grasp_ik_ros.core.contacts import Z_TOLERANCE, ContactSet
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
 
 _NS = 10**9
@@ -300,7 +300,7 @@ def joints_to_joint_state(joint_names, positions, stamp, frame_id: str = '') -> 
 
 
 def result_to_joint_state(result, stamp) -> JointState:
-    """The solution of a :class:`~grasp_ik_ros.solver.SolveResult` as a ``JointState``.
+    """The solution of a :class:`~grasp_ik_ros.core.solver.SolveResult` as a ``JointState``.
 
     Args:
         result: a successful result.
@@ -348,7 +348,7 @@ def result_to_markers(result, robot, contacts: ContactSet, stamp, frame_id: str 
     (the palm plate), ``<ns>/arm`` (base, elbow, wrist, palm) and ``<ns>/contour`` when known.
 
     Args:
-        result: a successful :class:`~grasp_ik_ros.solver.SolveResult`.
+        result: a successful :class:`~grasp_ik_ros.core.solver.SolveResult`.
         robot: the robot model (for FK).
         contacts: the solved contact set.
         stamp: the header stamp (the contact set's).

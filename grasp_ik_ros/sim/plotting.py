@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.robot import RobotModel
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 #: Colour of each finger, in finger order (thumb first).
 FINGER_COLOURS = ('tab:red', 'tab:blue', 'tab:green', 'tab:purple', 'tab:brown', 'tab:olive')
@@ -184,7 +184,7 @@ def example_title(example, robot: RobotModel) -> str:
 
 
 def draw_example(ax, robot: RobotModel, example, title: str | None = None, **kwargs) -> None:
-    """Draw one :class:`~grasp_ik_ros.example.Example` (see :func:`draw_grasp` for ``kwargs``)."""
+    """Draw one :class:`~grasp_ik_ros.core.example.Example` (see :func:`draw_grasp` for ``kwargs``)."""
     q = example.joint_vector(robot.joint_names)
     draw_grasp(ax, robot, q, example.contacts, example_title(example, robot) if title is None else title,
                example.assignment, **kwargs)

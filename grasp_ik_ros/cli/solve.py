@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def read_contacts(path: str):
     """Read a contacts JSON document (see the README) into a ContactSet."""
-    from grasp_ik_ros.contacts import ContactSet
+    from grasp_ik_ros.core.contacts import ContactSet
 
     try:
         text = sys.stdin.read() if path == '-' else Path(path).read_text()
@@ -48,8 +48,8 @@ def read_contacts(path: str):
 
 def run(args: argparse.Namespace) -> int:
     """Solve and print; exit status 0 on success, 3 when no solution exists."""
-    from grasp_ik_ros.robot import RobotModel
-    from grasp_ik_ros.solver import SolverParams, load_solver
+    from grasp_ik_ros.core.solver import SolverParams, load_solver
+    from grasp_ik_ros.robots.scara.model import RobotModel
 
     params = SolverParams(mode=args.search, resolution=args.resolution, examples_count=args.examples_count,
                           alpha=args.alpha, friction=args.friction, k_best=args.k_best).validated()

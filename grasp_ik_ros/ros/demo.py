@@ -6,17 +6,17 @@ What it does (bounded to about a minute; exit status 0 only when every step succ
    (``examples/default_examples``); when that bag is not installed it writes a synthetic one
    (random reachable configurations of the robot) to a temporary folder and says so;
 2. waits for the node's services, then for each held-out contact set (from
-   :class:`grasp_ik_ros.demonstrator.Demonstrator` when available, else synthetic, and says which)
+   :class:`grasp_ik_ros.sim.demonstrator.Demonstrator` when available, else synthetic, and says which)
    publishes the ``geometry_msgs/PoseArray`` (and the ``PolygonStamped`` contour when known) and
    calls ``~/solve`` (``std_srvs/Trigger``), exactly as a ROS client does;
 3. prints each answer: assignment, joints, solve time and round trip, and checks it by forward
    kinematics against the contacts it sent (and that the JointState echoes the stamp);
-4. draws the grasps into a PNG (``grasp_ik_ros.plotting.draw_grasp`` when available, else a
+4. draws the grasps into a PNG (``grasp_ik_ros.sim.plotting.draw_grasp`` when available, else a
    minimal drawing made here) and shuts the node down with SIGINT, checking it exits 0.
 
-Run: ``make demo`` or ``python -m grasp_ik_ros.demo [--count 6] [--output bench_results/node_demo.png]``.
+Run: ``make demo`` or ``python -m grasp_ik_ros.ros.demo [--count 6] [--output bench_results/node_demo.png]``.
 
-The module also holds the small client toolkit the benchmark (:mod:`grasp_ik_ros.bench_node`) and
+The module also holds the small client toolkit the benchmark (:mod:`grasp_ik_ros.bench.node_roundtrip`) and
 the tests reuse: :class:`NodeProcess` (start/stop the node process) and :class:`GraspIKClient` (an
 rclpy client of the node's topics and services).
 """
@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.example import Example, ExampleSource
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.example import Example, ExampleSource
 
 NODE_NAME = 'grasp_ik_node'
 #: Default picture of ``make demo``.
@@ -135,10 +135,8 @@ def held_out_queries(robot, count: int, seed: int = 7) -> tuple[list[tuple[str, 
     Returns:
         ``([(label, contact set), ...], description of the source)``.
     """
-    try:
-        from grasp_ik_ros.demonstrator import Demonstrator
-    except ImportError:
-        return synthetic_queries(robot, count, seed + 1000), 'synthetic (grasp_ik_ros.demonstrator is not available)'
+    from grasp_ik_ros.sim.demonstrator import Demonstrator
+
     try:
         raw = Demonstrator(robot, seed).held_out_queries(count, seed)
         queries = [q for q in (_as_contact_set(item) for item in raw) if q is not None]
@@ -147,7 +145,7 @@ def held_out_queries(robot, count: int, seed: int = 7) -> tuple[list[tuple[str, 
                 f'synthetic (the demonstrator failed: {type(exc).__name__}: {exc})')
     if not queries:
         return synthetic_queries(robot, count, seed + 1000), 'synthetic (the demonstrator gave no contact sets)'
-    return queries[:count], 'held-out objects of grasp_ik_ros.demonstrator'
+    return queries[:count], 'held-out objects of grasp_ik_ros.sim.demonstrator'
 
 
 def examples_bag(workdir: Path, robot, count: int = 60) -> tuple[Path, str]:
@@ -161,7 +159,7 @@ def examples_bag(workdir: Path, robot, count: int = 60) -> tuple[Path, str]:
     Returns:
         ``(bag path, description)``.
     """
-    from grasp_ik_ros.bags import write_examples
+    from grasp_ik_ros.bags.examples_bag import write_examples
     from grasp_ik_ros.resources import ResourceNotFoundError, default_examples_bag
 
     try:
@@ -177,7 +175,7 @@ def node_command() -> list[str]:
     script = Path(sys.executable).parent / NODE_NAME
     if script.is_file() and os.access(script, os.X_OK):
         return [str(script)]
-    return [sys.executable, '-m', 'grasp_ik_ros.node']
+    return [sys.executable, '-m', 'grasp_ik_ros.ros.node']
 
 
 def write_params_file(path: Path, params: dict, node_name: str = NODE_NAME) -> Path:
@@ -411,7 +409,7 @@ class GraspIKClient:
         Returns:
             The stamp used.
         """
-        from grasp_ik_ros import ros_convert
+        from grasp_ik_ros.ros import messages as ros_convert
 
         stamp = stamp if stamp is not None else self.next_stamp()
         if contour and contacts.contour is not None:
@@ -437,7 +435,7 @@ class GraspIKClient:
             ``{'stamp', 'response', 'round_trip_ms', 'joint_state', 'assignment', 'markers'}``; the last
             three are the published messages with that stamp (None on failure or timeout).
         """
-        from grasp_ik_ros import ros_convert
+        from grasp_ik_ros.ros import messages as ros_convert
 
         stamp = self.publish(contacts, contour=contour)
         key = ros_convert.stamp_key(stamp)
@@ -540,8 +538,8 @@ def check_answer(robot, contacts: ContactSet, answer: dict, friction: float = 0.
     Returns:
         The problems (empty when the joint state, the assignment and the stamp are right).
     """
-    from grasp_ik_ros import ros_convert
-    from grasp_ik_ros.kinematics import violations
+    from grasp_ik_ros.robots.scara.kinematics import violations
+    from grasp_ik_ros.ros import messages as ros_convert
 
     problems = []
     js, asg = answer.get('joint_state'), answer.get('assignment')
@@ -605,12 +603,12 @@ def draw_grasps(path: Path, robot, grasps: list[tuple[np.ndarray, ContactSet, st
     import matplotlib.pyplot as plt
 
     try:
-        from grasp_ik_ros.plotting import draw_grasp
+        from grasp_ik_ros.sim.plotting import draw_grasp
 
-        how = 'grasp_ik_ros.plotting.draw_grasp'
+        how = 'grasp_ik_ros.sim.plotting.draw_grasp'
     except ImportError:
         draw_grasp = _draw_minimal
-        how = 'the minimal drawing of grasp_ik_ros.demo (grasp_ik_ros.plotting is not available)'
+        how = 'the minimal drawing of grasp_ik_ros.ros.demo (grasp_ik_ros.sim.plotting is not available)'
     n = max(1, len(grasps))
     cols = min(3, n)
     rows = (n + cols - 1) // cols
@@ -635,7 +633,7 @@ def draw_grasps(path: Path, robot, grasps: list[tuple[np.ndarray, ContactSet, st
 # ------------------------------------------------------------------------------ main
 def build_parser() -> argparse.ArgumentParser:
     """The demo's options."""
-    parser = argparse.ArgumentParser(prog='python -m grasp_ik_ros.demo', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='python -m grasp_ik_ros.ros.demo', description=__doc__.splitlines()[0])
     parser.add_argument('--count', type=int, default=6, help='held-out contact sets to send (default 6)')
     parser.add_argument('--seed', type=int, default=7, help='seed of the held-out contact sets')
     parser.add_argument('--output', type=Path, default=DEFAULT_OUTPUT, help=f'picture (default {DEFAULT_OUTPUT})')
@@ -659,7 +657,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t_start = time.monotonic()
     deadline = t_start + args.timeout
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    from grasp_ik_ros.robot import RobotModel
+    from grasp_ik_ros.robots.scara.model import RobotModel
 
     robot = RobotModel.from_urdf()
     workdir = Path(tempfile.mkdtemp(prefix='grasp_ik_demo_'))

@@ -3,7 +3,7 @@
 The tree (paper Sec. IV-B1) asks, for a finger assignment and the joint values fixed so far
 (a prefix of the joint hierarchy), which values of the next joint are valid: one value, a
 finite set, or ranges. :class:`PartialIK` is that interface; :class:`PlanarHandIK` answers it
-in closed form for the robots of :mod:`grasp_ik_ros.robot`.
+in closed form for the robots of :mod:`grasp_ik_ros.robots.scara.model`.
 
 How :class:`PlanarHandIK` works. For a fixed abduction ``a`` finger i moves on a line of the
 palm frame (base ``b_i``, direction ``d_i``, normal ``m_i``). A palm pose ``(theta, t)`` puts
@@ -50,9 +50,9 @@ from typing import Protocol
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.robot import RobotModel, wrap_angle
+from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
 
 #: Default Coulomb friction coefficient at the contacts.
 DEFAULT_FRICTION = 0.5

@@ -33,11 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Record and write the bag; exit status 0 on success."""
-    from grasp_ik_ros.bags import write_examples
-    from grasp_ik_ros.demonstrator import Demonstrator
+    from grasp_ik_ros.bags.examples_bag import write_examples
     from grasp_ik_ros.errors import BagError, InvalidParameterError
-    from grasp_ik_ros.objects import OBJECT_CLASSES
-    from grasp_ik_ros.robot import RobotModel
+    from grasp_ik_ros.robots.scara.model import RobotModel
+    from grasp_ik_ros.sim.demonstrator import Demonstrator
+    from grasp_ik_ros.sim.objects import OBJECT_CLASSES
 
     if args.objects < 1:
         raise InvalidParameterError(f'--objects must be >= 1, got {args.objects}')

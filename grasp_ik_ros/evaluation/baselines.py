@@ -5,7 +5,7 @@
   with respect to the ``m`` joints, joint limits by clamping, run for every one of the ``n!``
   finger assignments from several seeds: ``k`` random configurations and, optionally, the
   nearest example's joints. A run succeeds when every fingertip is within ``tol`` (1e-6 m) of its
-  contact *and* :func:`~grasp_ik_ros.kinematics.violations` is empty (limits, friction cones,
+  contact *and* :func:`~grasp_ik_ros.robots.scara.kinematics.violations` is empty (limits, friction cones,
   collisions): the iteration itself knows only about positions and limits, which is the point
   the paper makes. Among the valid runs, the answer is the first one (``pick='first'``: no
   redundancy resolution at all) or the one closest in joint space to the nearest example
@@ -17,9 +17,9 @@
   joints; when that assignment is infeasible, the nearest leaf of any assignment.
 
 Both return a :class:`BaselineResult`, which has the fields of
-:class:`~grasp_ik_ros.solver.SolveResult` the evaluation reads (``success``, ``assignment``,
+:class:`~grasp_ik_ros.core.solver.SolveResult` the evaluation reads (``success``, ``assignment``,
 ``positions``, ``max_error``, ``stats['time_ms']``). The Jacobian is analytic, from
-:meth:`~grasp_ik_ros.robot.RobotModel.fk` (see :func:`fingertip_jacobian`). No ROS imports.
+:meth:`~grasp_ik_ros.robots.scara.model.RobotModel.fk` (see :func:`fingertip_jacobian`). No ROS imports.
 """
 
 from __future__ import annotations
@@ -29,12 +29,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.database import ExampleDatabase
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.kinematics import DEFAULT_FRICTION, PlanarHandIK, all_assignments, violations
-from grasp_ik_ros.robot import RobotModel
-from grasp_ik_ros.tree import IKTree
+from grasp_ik_ros.robots.scara.kinematics import DEFAULT_FRICTION, PlanarHandIK, all_assignments, violations
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 __all__ = [
     'BaselineResult',

@@ -19,9 +19,9 @@ PROG = 'grasp-ik'
 
 #: Subcommands: name -> (module with ``add_arguments`` and ``run``, one-line help).
 COMMANDS: dict[str, tuple[str, str]] = {
-    'solve': ('grasp_ik_ros.cli_solve', 'solve one contact set (JSON) with the examples of a bag'),
-    'record': ('grasp_ik_ros.cli_record', 'let the simulated demonstrator grasp random objects; write an examples bag'),
-    'show': ('grasp_ik_ros.cli_show', 'draw examples of a bag (object, hand, contacts, normals) to a PNG'),
+    'solve': ('grasp_ik_ros.cli.solve', 'solve one contact set (JSON) with the examples of a bag'),
+    'record': ('grasp_ik_ros.cli.record', 'let the simulated demonstrator grasp random objects; write an examples bag'),
+    'show': ('grasp_ik_ros.cli.show', 'draw examples of a bag (object, hand, contacts, normals) to a PNG'),
 }
 
 

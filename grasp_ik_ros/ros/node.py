@@ -271,14 +271,15 @@ def _node_class():
     from std_srvs.srv import Trigger
     from visualization_msgs.msg import MarkerArray
 
-    from grasp_ik_ros import bags, ros_convert
-    from grasp_ik_ros.database import ExampleDatabase
+    from grasp_ik_ros.bags import examples_bag as bags
+    from grasp_ik_ros.core.database import ExampleDatabase
+    from grasp_ik_ros.core.example import Example, ExampleSource
+    from grasp_ik_ros.core.solver import GraspSolver, SolverParams
     from grasp_ik_ros.errors import GraspIKError
-    from grasp_ik_ros.example import Example, ExampleSource
-    from grasp_ik_ros.kinematics import violations
     from grasp_ik_ros.resources import default_examples_bag
-    from grasp_ik_ros.robot import RobotModel
-    from grasp_ik_ros.solver import GraspSolver, SolverParams
+    from grasp_ik_ros.robots.scara.kinematics import violations
+    from grasp_ik_ros.robots.scara.model import RobotModel
+    from grasp_ik_ros.ros import messages as ros_convert
 
     latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -875,7 +876,7 @@ _NODE_CLASS = None
 
 
 def node_class():
-    """The node class (imports rclpy on first use); also importable as ``grasp_ik_ros.node.GraspIKNode``.
+    """The node class (imports rclpy on first use); also importable as ``grasp_ik_ros.ros.node.GraspIKNode``.
 
     Returns:
         :class:`GraspIKNode`.

@@ -31,7 +31,7 @@ notch          thumb on the deepest concave face (a notch's N(0.30, 0.025) in [0
 ============== ============================================ ===============================
 
 Class styles (:data:`CLASS_STYLES`): grasp types in order of preference, and the elbow posture
-(``up`` = elbow joint < 0, see :mod:`grasp_ik_ros.robot`):
+(``up`` = elbow joint < 0, see :mod:`grasp_ik_ros.robots.scara.model`):
 
 ==================================================== ======================================= =====
 classes                                              grasp types (preferred first)           elbow
@@ -70,7 +70,7 @@ One demonstration (:meth:`Demonstrator.demonstrate`):
    grasp type matters more to this operator than the posture).
 4. The contacts are the fingertips by forward kinematics (they lie on the contour, within 1e-12 m)
    with the contour's outward normals there (at a corner, the mean of the two edge normals), and
-   the example must pass :func:`grasp_ik_ros.kinematics.violations` at 1e-9 m. Contacts are stored
+   the example must pass :func:`grasp_ik_ros.robots.scara.kinematics.violations` at 1e-9 m. Contacts are stored
    sorted by their angle around the object's centre of mass (so their order is not the finger
    order) with the assignment (``assignment[i]`` = contact of finger i).
 
@@ -87,8 +87,8 @@ radial direction, rad), ``object_pose`` and ``object_params``.
 
 Held-out queries (:meth:`Demonstrator.held_out_queries`): new objects of the same classes (new
 sizes and poses, from a random stream the recording never uses) with the demonstrator's own
-grasp as the known answer and its contacts shuffled. :mod:`grasp_ik_ros.objects` has no class the
-recording does not use by default (all of :data:`~grasp_ik_ros.objects.OBJECT_CLASSES`), so there
+grasp as the known answer and its contacts shuffled. :mod:`grasp_ik_ros.sim.objects` has no class the
+recording does not use by default (all of :data:`~grasp_ik_ros.sim.objects.OBJECT_CLASSES`), so there
 are no new shapes unless the recording was restricted with ``classes``; the held-out set can then
 name other classes.
 """
@@ -102,13 +102,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.example import Example, ExampleSource
+from grasp_ik_ros.core.geometry import ContourGeometry, convex_hull, rotation
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.example import Example, ExampleSource
-from grasp_ik_ros.geometry import ContourGeometry, convex_hull, rotation
-from grasp_ik_ros.kinematics import DEFAULT_FRICTION, violations
-from grasp_ik_ros.objects import OBJECT_CLASSES, GraspObject, make_object, object_database
-from grasp_ik_ros.robot import RobotModel, wrap_angle
+from grasp_ik_ros.robots.scara.kinematics import DEFAULT_FRICTION, violations
+from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
+from grasp_ik_ros.sim.objects import OBJECT_CLASSES, GraspObject, make_object, object_database
 
 __all__ = [
     'CLASS_STYLES',
@@ -390,7 +390,7 @@ class Demonstrator:
                ) -> list[Example]:
         """Demonstrate ``count`` grasps of random objects (the paper's 50-object session).
 
-        Objects come from :func:`~grasp_ik_ros.objects.object_database` (classes balanced, then
+        Objects come from :func:`~grasp_ik_ros.sim.objects.object_database` (classes balanced, then
         shuffled) with ``seed``; an object that cannot be grasped is replaced (see the module
         docstring) and listed in :attr:`failures`. The result depends only on ``count``,
         ``seed``, ``classes``, the demonstrator's seed and parameters, and the robot.
@@ -398,7 +398,7 @@ class Demonstrator:
         Args:
             count: number of examples (>= 0).
             seed: seed of the object draws.
-            classes: object classes to use (default all of :data:`~grasp_ik_ros.objects.OBJECT_CLASSES`).
+            classes: object classes to use (default all of :data:`~grasp_ik_ros.sim.objects.OBJECT_CLASSES`).
             progress: called as ``progress(done, count, example)`` after each example.
             id_prefix: example ids are ``'<id_prefix>:<index>'`` (default ``'demo_seed<seed>'``).
 
@@ -454,7 +454,7 @@ class Demonstrator:
         Args:
             count: number of queries (>= 0).
             seed: seed of the held-out objects and the shuffles.
-            classes: classes to draw (default all of :data:`~grasp_ik_ros.objects.OBJECT_CLASSES`).
+            classes: classes to draw (default all of :data:`~grasp_ik_ros.sim.objects.OBJECT_CLASSES`).
 
         Returns:
             The queries.

@@ -58,9 +58,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.geometry import ContourGeometry, hull_centre
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.geometry import ContourGeometry, hull_centre
 
 __all__ = [
     'ContourFeatures',

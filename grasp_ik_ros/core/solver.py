@@ -5,7 +5,7 @@ Search rules (the paper's, with the choices it leaves open made explicit):
 * Level 1 (finger 1's contact): for each of the T nearest examples e and each candidate contact
   c, ``d_T = alpha / (n f_L + f_G) * d_F(S, e) + (1 - alpha) / f_L * d_C(c, e_1)`` (eq. 11),
   where ``d_F(S, e)`` is the order-free set distance (the minimum over the n! orderings, see
-  :mod:`grasp_ik_ros.database`) and ``e_1`` the contact finger 1 holds in e. The pair with the
+  :mod:`grasp_ik_ros.core.database`) and ``e_1`` the contact finger 1 holds in e. The pair with the
   smallest d_T is chosen and its example is kept for every deeper level.
 * Deeper assignment levels (finger k): the free contact with the smallest ``d_C(c, e_k)`` (eq. 10).
 * Joint levels: the value with the smallest ``d_j = |q_j - e_j|`` (eq. 12) to the kept example.
@@ -34,12 +34,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.database import ExampleDatabase, QueryFeatures
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase, QueryFeatures
+from grasp_ik_ros.core.tree import IKTree, Node
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.kinematics import DEFAULT_FRICTION, PartialIK, PlanarHandIK, all_assignments, violations
-from grasp_ik_ros.robot import RobotModel
-from grasp_ik_ros.tree import IKTree, Node
+from grasp_ik_ros.robots.scara.kinematics import DEFAULT_FRICTION, PartialIK, PlanarHandIK, all_assignments, violations
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 MODES = ('heuristic', 'hybrid', 'full')
 
@@ -490,7 +490,7 @@ def load_solver(examples=None, robot: RobotModel | None = None, params: SolverPa
     Returns:
         (solver, load report).
     """
-    from grasp_ik_ros import bags
+    from grasp_ik_ros.bags import examples_bag as bags
     from grasp_ik_ros.resources import default_examples_bag
 
     robot = robot or RobotModel.from_urdf()

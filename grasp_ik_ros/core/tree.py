@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.kinematics import PartialIK, all_assignments
+from grasp_ik_ros.robots.scara.kinematics import PartialIK, all_assignments
 
 
 @dataclass(eq=False)
@@ -98,7 +98,7 @@ class IKTree:
     """The IK tree of one contact set (lazy; see the module docstring).
 
     Args:
-        ik: the robot's partial IK (for example :class:`~grasp_ik_ros.kinematics.PlanarHandIK`).
+        ik: the robot's partial IK (for example :class:`~grasp_ik_ros.robots.scara.kinematics.PlanarHandIK`).
         contacts: the contact set (one contact per finger).
         resolution: R, the number of values a range is discretized into (>= 2).
     """

@@ -95,9 +95,9 @@ import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.errors import BagError, ExampleError, GraspIKError, InvalidParameterError
-from grasp_ik_ros.example import Example, ExampleSource
 
 #: Default pairing tolerance (s) between a contact set and a streamed joint state / contour.
 DEFAULT_TOLERANCE = 0.05

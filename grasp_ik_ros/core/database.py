@@ -13,7 +13,7 @@ example has, is normalized to 0 for every example and every query: it does not b
 contributes nothing. Query values are normalized with the database's min and max and are not
 clipped (a query outside the database's range is farther from every example).
 
-Missing features (masks, see :mod:`grasp_ik_ros.features`): a feature that the query or an example
+Missing features (masks, see :mod:`grasp_ik_ros.core.features`): a feature that the query or an example
 lacks is left out of the distance between them; the sum runs over the features both have and is
 not rescaled.
 
@@ -51,10 +51,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.example import Example
+from grasp_ik_ros.core.features import ContourFeatures, FeatureSet, evaluate
 from grasp_ik_ros.errors import ExampleError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.example import Example
-from grasp_ik_ros.features import ContourFeatures, FeatureSet, evaluate
 
 __all__ = [
     'ExampleDatabase',
@@ -210,7 +210,7 @@ class ExampleDatabase:
 
         Args:
             examples: the examples (at least one).
-            features: the feature set; default :class:`~grasp_ik_ros.features.ContourFeatures`.
+            features: the feature set; default :class:`~grasp_ik_ros.core.features.ContourFeatures`.
             joint_names: the robot's joint names (a sequence, or a robot model with a
                 ``joint_names`` attribute); every example must give exactly these joints. None:
                 the first example's joints, which every other example must then match.
@@ -591,7 +591,7 @@ def benchmark_nearest(sizes: Sequence[int] = (50, 1000, 100_000), T: int = 5, qu
                       seed: int = 0, distinct: int = 2000) -> list[dict]:
     """Time feature computation and :meth:`ExampleDatabase.nearest` (a helper, not a test).
 
-    Examples are random 3-contact sets on random objects of :mod:`grasp_ik_ros.objects`; above
+    Examples are random 3-contact sets on random objects of :mod:`grasp_ik_ros.sim.objects`; above
     ``distinct`` examples the features of ``distinct`` real ones are tiled with a small random
     jitter (the search cost does not depend on the values).
 
@@ -606,8 +606,8 @@ def benchmark_nearest(sizes: Sequence[int] = (50, 1000, 100_000), T: int = 5, qu
         One dict per size: ``size``, ``build_s``, ``features_us`` (median per query),
         ``nearest_ms_median``, ``nearest_ms_p95``.
     """
-    from grasp_ik_ros.example import ExampleSource
-    from grasp_ik_ros.objects import random_object
+    from grasp_ik_ros.core.example import ExampleSource
+    from grasp_ik_ros.sim.objects import random_object
 
     rng = np.random.default_rng(seed)
     names = ('a', 'b', 'c')

@@ -2,7 +2,7 @@
 
 A *contour* is a closed simple polygon given as a ``(k, 2)`` array of vertices in
 counter-clockwise (CCW) order, without repeating the first vertex at the end (the convention
-of :class:`~grasp_ik_ros.contacts.ContactSet`). Edge ``j`` joins vertex ``j`` to vertex
+of :class:`~grasp_ik_ros.core.contacts.ContactSet`). Edge ``j`` joins vertex ``j`` to vertex
 ``j + 1`` (mod k). For a CCW contour the outward normal of an edge with direction
 ``e = (e_x, e_y)`` is ``(e_y, -e_x) / |e|`` (the right-hand side of the direction of travel).
 
@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from grasp_ik_ros.contacts import polygon_centroid, polygon_signed_area
+from grasp_ik_ros.core.contacts import polygon_centroid, polygon_signed_area
 from grasp_ik_ros.errors import InvalidParameterError
 
 __all__ = [

@@ -55,9 +55,8 @@ from functools import cached_property
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet, polygon_centroid, polygon_signed_area
-from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.geometry import (
+from grasp_ik_ros.core.contacts import ContactSet, polygon_centroid, polygon_signed_area
+from grasp_ik_ros.core.geometry import (
     ContourGeometry,
     convex_hull,
     is_convex,
@@ -65,6 +64,7 @@ from grasp_ik_ros.geometry import (
     transform_points,
     vertex_normals,
 )
+from grasp_ik_ros.errors import InvalidParameterError
 
 __all__ = [
     'CONCAVE_CLASSES',
@@ -135,7 +135,7 @@ class GraspObject:
 
     @cached_property
     def geometry(self) -> ContourGeometry:
-        """Cached edge data of the contour (see :class:`~grasp_ik_ros.geometry.ContourGeometry`)."""
+        """Cached edge data of the contour (see :class:`~grasp_ik_ros.core.geometry.ContourGeometry`)."""
         return ContourGeometry(self.contour)
 
     @property

@@ -1,15 +1,15 @@
 """Imitation metrics: how closely a solver answers held-out queries the way the demonstrator did.
 
 A *query* is a contact set the examples never saw (given in shuffled order) together with the
-demonstrator's own answer to it (an :class:`~grasp_ik_ros.example.Example` on the same
+demonstrator's own answer to it (an :class:`~grasp_ik_ros.core.example.Example` on the same
 contacts). Any method with ``solve(contacts)`` returning an object with ``success``,
 ``assignment``, ``positions`` and ``stats['time_ms']`` (the tree solver's
-:class:`~grasp_ik_ros.solver.SolveResult`, the baselines'
-:class:`~grasp_ik_ros.baselines.BaselineResult`) is scored per query (:func:`score`) and
+:class:`~grasp_ik_ros.core.solver.SolveResult`, the baselines'
+:class:`~grasp_ik_ros.evaluation.baselines.BaselineResult`) is scored per query (:func:`score`) and
 summarized (:func:`summarize`):
 
 * ``success``: the method claims a solution *and* it passes
-  :func:`~grasp_ik_ros.kinematics.violations` (FK within 1e-6 m, limits, friction, collisions);
+  :func:`~grasp_ik_ros.robots.scara.kinematics.violations` (FK within 1e-6 m, limits, friction, collisions);
   ``claimed_invalid`` counts claims that fail the check (should be 0).
 * ``exists``: the demonstrator's answer itself passes the check, which proves a valid solution
   exists; ``success_when_exists`` is the success rate over those queries (a complete method
@@ -22,7 +22,7 @@ summarized (:func:`summarize`):
 * ``time_ms``: median and p95 of the method's own time.
 
 Where the queries come from: :func:`data_source` picks the simulated demonstrator
-(:mod:`grasp_ik_ros.demonstrator`) when it is installed and falls back to
+(:mod:`grasp_ik_ros.sim.demonstrator`) when it is installed and falls back to
 :class:`SyntheticSource` (examples from random configurations, as in the solver tests) otherwise;
 ``SOURCE`` below switches it in one line. Sweeps (:func:`sweep_params`, :func:`sweep_examples`)
 rerun the same queries with one parameter changed. No ROS imports.
@@ -42,11 +42,11 @@ from pathlib import Path
 
 import numpy as np
 
-from grasp_ik_ros.contacts import ContactSet
-from grasp_ik_ros.database import ExampleDatabase
-from grasp_ik_ros.example import Example, ExampleSource
-from grasp_ik_ros.kinematics import DEFAULT_FRICTION, violations
-from grasp_ik_ros.robot import RobotModel
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.example import Example, ExampleSource
+from grasp_ik_ros.robots.scara.kinematics import DEFAULT_FRICTION, violations
+from grasp_ik_ros.robots.scara.model import RobotModel
 
 __all__ = [
     'DemonstratorSource',
@@ -186,8 +186,8 @@ class SyntheticSource:
 
 
 def demonstrator_available() -> bool:
-    """True when :mod:`grasp_ik_ros.demonstrator` is installed."""
-    return importlib.util.find_spec('grasp_ik_ros.demonstrator') is not None
+    """True when :mod:`grasp_ik_ros.sim.demonstrator` is installed."""
+    return importlib.util.find_spec('grasp_ik_ros.sim.demonstrator') is not None
 
 
 class DemonstratorSource:
@@ -208,7 +208,7 @@ class DemonstratorSource:
 
     def __init__(self, robot: RobotModel, cache_dir: str | Path | None = None, demonstrator_seed: int = 0):
         """Import the demonstrator (ImportError when it is not installed)."""
-        demonstrator = importlib.import_module('grasp_ik_ros.demonstrator')
+        demonstrator = importlib.import_module('grasp_ik_ros.sim.demonstrator')
 
         self.module = demonstrator
         self.robot = robot
@@ -413,9 +413,9 @@ def sweep_params(robot: RobotModel, solver, queries: Sequence[Query], param: str
 
     Args:
         robot: the robot model.
-        solver: a :class:`~grasp_ik_ros.solver.GraspSolver`.
+        solver: a :class:`~grasp_ik_ros.core.solver.GraspSolver`.
         queries: the queries.
-        param: a :class:`~grasp_ik_ros.solver.SolverParams` field (e.g. ``'alpha'``).
+        param: a :class:`~grasp_ik_ros.core.solver.SolverParams` field (e.g. ``'alpha'``).
         values: the values to try.
         **fixed: further parameters held fixed for the whole sweep (e.g. ``mode='hybrid'``).
 
@@ -441,7 +441,7 @@ def sweep_examples(robot: RobotModel, pool: Sequence[Example], sizes: Sequence[i
         pool: the examples to draw from (at least ``max(sizes)``).
         sizes: database sizes.
         queries: the queries.
-        params: :class:`~grasp_ik_ros.solver.SolverParams` (default ones); T is capped at the size.
+        params: :class:`~grasp_ik_ros.core.solver.SolverParams` (default ones); T is capped at the size.
         seed: seed of the subsets (nested: each subset contains the smaller ones).
 
     Returns:
@@ -449,7 +449,7 @@ def sweep_examples(robot: RobotModel, pool: Sequence[Example], sizes: Sequence[i
     """
     from dataclasses import replace
 
-    from grasp_ik_ros.solver import GraspSolver, SolverParams
+    from grasp_ik_ros.core.solver import GraspSolver, SolverParams
 
     params = params or SolverParams()
     order = np.random.default_rng(seed).permutation(len(pool))

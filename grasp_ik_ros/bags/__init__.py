@@ -1,0 +1,1 @@
+"""bags of grasp_ik_ros."""

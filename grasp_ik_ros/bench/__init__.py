@@ -1,0 +1,1 @@
+"""bench of grasp_ik_ros."""

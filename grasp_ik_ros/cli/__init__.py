@@ -1,0 +1,1 @@
+"""cli of grasp_ik_ros."""

@@ -1,0 +1,1 @@
+"""core of grasp_ik_ros."""

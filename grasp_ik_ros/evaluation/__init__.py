@@ -1,0 +1,1 @@
+"""evaluation of grasp_ik_ros."""

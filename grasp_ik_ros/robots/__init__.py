@@ -1,0 +1,1 @@
+"""robots of grasp_ik_ros."""

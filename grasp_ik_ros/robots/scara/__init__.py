@@ -1,0 +1,1 @@
+"""robots scara of grasp_ik_ros."""

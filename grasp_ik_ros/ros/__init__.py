@@ -1,0 +1,1 @@
+"""ros of grasp_ik_ros."""

@@ -1,0 +1,1 @@
+"""sim of grasp_ik_ros."""
