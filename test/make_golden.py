@@ -10,9 +10,10 @@ import sys
 from pathlib import Path
 
 from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
-from grasp_ik_ros.core.solver import GraspSolver, SolverParams
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.evaluation.imitation import data_source
 from grasp_ik_ros.resources import default_examples_bag
 from grasp_ik_ros.robots.scara.model import RobotModel

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from grasp_ik_ros.bags import examples_bag as bags
-from grasp_ik_ros.core.solver import load_solver
+from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.ros import demo
 from grasp_ik_ros.ros import messages as ros_convert
@@ -56,7 +56,7 @@ def through_ros(contacts, stamp, contour=None):
 
 def in_process_solver(bag, **params):
     """A GraspSolver on the same bag as the node (same defaults as the node's parameters)."""
-    from grasp_ik_ros.core.solver import SolverParams
+    from grasp_ik_ros.core.config import SolverParams
 
     solver, _ = load_solver(bag, ROBOT, SolverParams(**params))
     return solver

@@ -14,7 +14,6 @@ from grasp_ik_ros.evaluation.baselines import (
     joint_distance,
 )
 from grasp_ik_ros.evaluation.imitation import SyntheticSource
-from grasp_ik_ros.robots.scara.kinematics import violations
 from grasp_ik_ros.robots.scara.model import RobotModel
 
 ROBOT = RobotModel.from_urdf()
@@ -48,7 +47,7 @@ def test_dls_converges_on_a_reachable_query_and_passes_violations():
     assert run.converged[0] and run.error[0] <= 1e-6
     q = run.q[0]
     assert np.all(q >= ROBOT.lower) and np.all(q <= ROBOT.upper)
-    assert not violations(ROBOT, q, query.contacts, query.assignment, tol=1e-6)
+    assert not ROBOT.violations(q, query.contacts, query.assignment, tol=1e-6)
 
 
 def test_dls_clamps_to_the_limits_and_reports_non_convergence():
@@ -77,7 +76,7 @@ def test_jacobian_baseline_random_seeds_finds_a_valid_grasp():
         assert res.stats['time_ms'] > 0
         if res.success:
             solved += 1
-            assert not violations(ROBOT, res.positions, query.contacts, res.assignment, tol=1e-6)
+            assert not ROBOT.violations(res.positions, query.contacts, res.assignment, tol=1e-6)
             assert res.max_error <= 1e-6
             assert res.stats['valid'] >= 1 and res.stats['valid_from_random'] >= 1
         else:
@@ -110,7 +109,7 @@ def test_nearest_copy_on_held_out_queries_is_valid():
         res = base.solve(query.contacts)
         assert res.success, res.reason
         assert res.stats['stage'] in ('dls', 'tree_same_assignment', 'tree_any_assignment')
-        assert not violations(ROBOT, res.positions, query.contacts, res.assignment, tol=1e-6)
+        assert not ROBOT.violations(res.positions, query.contacts, res.assignment, tol=1e-6)
 
 
 def test_baselines_fail_with_a_reason_out_of_reach():

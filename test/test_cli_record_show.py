@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from grasp_ik_ros.bags.examples_bag import load_examples
-from grasp_ik_ros.core.solver import load_solver
+from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.resources import default_examples_bag
-from grasp_ik_ros.robots.scara.kinematics import violations
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.sim.demonstrator import Demonstrator
 
@@ -55,7 +54,7 @@ def test_default_bag_is_small_loads_in_the_solver_and_is_current(solver):
         assert np.array_equal(old.contacts.points, new.contacts.points)
         assert np.array_equal(old.contacts.normals, new.contacts.normals)
         q = old.joint_vector(ROBOT.joint_names)
-        assert violations(ROBOT, q, old.contacts, old.assignment, friction=0.5, tol=1e-9) == []
+        assert ROBOT.violations(q, old.contacts, old.assignment, friction=0.5, tol=1e-9) == []
 
 
 def test_solve_cli_answers_a_held_out_object_with_the_default_bag(tmp_path, held_out, ros_env):
@@ -68,7 +67,7 @@ def test_solve_cli_answers_a_held_out_object_with_the_default_bag(tmp_path, held
     assert answer['success'], answer['reason']
     assert answer['max_error'] < 1e-9
     q = np.array([answer['joints'][n] for n in ROBOT.joint_names])
-    assert violations(ROBOT, q, contacts, answer['assignment'], friction=0.5, tol=1e-9) == []
+    assert ROBOT.violations(q, contacts, answer['assignment'], friction=0.5, tol=1e-9) == []
 
 
 def test_record_shows_progress_refuses_to_overwrite_and_writes_both_storages(tmp_path, ros_env):

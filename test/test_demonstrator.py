@@ -7,7 +7,6 @@ import pytest
 
 from grasp_ik_ros.core.geometry import ContourGeometry, convex_hull
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.robots.scara.kinematics import violations
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.sim.demonstrator import CLASS_STYLES, GRASP_TYPES, ClassStyle, Demonstrator
 from grasp_ik_ros.sim.objects import OBJECT_CLASSES, make_object
@@ -48,7 +47,7 @@ def test_every_example_is_fk_valid_within_limits_friction_and_collision_free(rec
     for ex in examples:
         q = ex.joint_vector(ROBOT.joint_names)
         cs = ex.contacts
-        assert violations(ROBOT, q, cs, ex.assignment, friction=0.5, tol=1e-9) == [], ex.source
+        assert ROBOT.violations(q, cs, ex.assignment, friction=0.5, tol=1e-9) == [], ex.source
         tips = ROBOT.fk(q).tips
         assert np.max(np.linalg.norm(tips - cs.points[list(ex.assignment)], axis=1)) <= 1e-9
         assert np.all(q >= ROBOT.lower) and np.all(q <= ROBOT.upper)
@@ -184,7 +183,7 @@ def test_held_out_queries_have_the_demonstrators_answer(recording):
         assert obj.contour.tobytes() not in train
         assert ex.contacts is cs
         q = ex.joint_vector(ROBOT.joint_names)
-        assert violations(ROBOT, q, cs, ex.assignment, friction=0.5, tol=1e-9) == []
+        assert ROBOT.violations(q, cs, ex.assignment, friction=0.5, tol=1e-9) == []
         p = cs.points - cs.com
         shuffled += not np.all(np.diff(np.arctan2(p[:, 1], p[:, 0])) > 0)
     assert shuffled >= 3

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from grasp_ik_ros.bench import report as bench
+from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example
-from grasp_ik_ros.core.solver import GraspSolver, SolverParams
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.evaluation import imitation as evaluation
 from grasp_ik_ros.evaluation.imitation import (
     DemonstratorSource,

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
-from grasp_ik_ros.core.solver import GraspSolver, SolverParams
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.resources import default_examples_bag
 from grasp_ik_ros.robots.scara.model import RobotModel
 

@@ -19,14 +19,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.domain import JointDomain
+from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
 from grasp_ik_ros.resources import default_robot_description, share_file
-from grasp_ik_ros.robots.scara.kinematics import (
-    JointDomain,
-    PlanarHandIK,
-    all_assignments,
-    violations,
-)
+from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
 from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
 
 MU = 0.5
@@ -112,7 +109,7 @@ def leaves(aik, prefix=(), resolution: int = 3) -> np.ndarray:
 
 def assert_valid(model, qs, contacts, assignment):
     for q in qs:
-        bad = violations(model, q, contacts, assignment, friction=MU, tol=TIP_TOL)
+        bad = model.violations(q, contacts, assignment, friction=MU, tol=TIP_TOL)
         assert not bad, (bad, q.tolist())
 
 
@@ -406,8 +403,8 @@ def test_finger_through_a_concave_object_is_rejected():
     plain = contacts_of(model, q0)
     with_triangle = contacts_of(model, q0, contour=triangle)
     with_bar = contacts_of(model, q0, contour=concave)
-    assert violations(model, q0, with_triangle, (0, 1, 2), tol=TIP_TOL) == []
-    assert violations(model, q0, with_bar, (0, 1, 2), tol=TIP_TOL) == ['a finger or the palm passes through the object']
+    assert model.violations(q0, with_triangle, (0, 1, 2), tol=TIP_TOL) == []
+    assert model.violations(q0, with_bar, (0, 1, 2), tol=TIP_TOL) == ['a finger or the palm passes through the object']
     for cs in (plain, with_triangle):
         found = leaves(ik.for_assignment(cs, (0, 1, 2)), (q0[3],))
         assert joint_distance(found, q0).min() <= 1e-9
@@ -447,7 +444,7 @@ def test_every_domain_value_has_a_completion(seed, hierarchy, data):
     q = aik.solution(prefix)
     for name, v in zip(model.hierarchy, prefix):
         assert abs(float(wrap_angle(q[model.index(name)] - v))) <= 1e-9
-    assert violations(model, q, cs, aik.assignment, friction=MU, tol=TIP_TOL) == []
+    assert model.violations(q, cs, aik.assignment, friction=MU, tol=TIP_TOL) == []
 
 
 @pytest.mark.parametrize('hierarchy', HIERARCHIES[1:] + [

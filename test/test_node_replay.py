@@ -23,7 +23,6 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from grasp_ik_ros.robots.scara.kinematics import violations
 from grasp_ik_ros.ros import demo
 from grasp_ik_ros.ros import messages as ros_convert
 
@@ -204,7 +203,7 @@ def test_replayed_bag_answers_equal_the_in_process_solver(env, raw_status_client
         assert np.allclose(q, want.positions, atol=EQUAL_TOL, rtol=0), label
         assert tuple(event['assignment']) == want.assignment
         cs = through_ros(contacts, ros_convert.seconds_to_stamp(ns / NS), contacts.contour)
-        assert not violations(ROBOT, q, cs, want.assignment, tol=1e-6), label
+        assert not ROBOT.violations(q, cs, want.assignment, tol=1e-6), label
     # the assignments were published in the same order as the joint states
     order = [tuple(solve_events[f'{ros_convert.stamp_key(m.header.stamp) // NS}.'
                                 f'{ros_convert.stamp_key(m.header.stamp) % NS:09d}']['assignment'])

@@ -23,7 +23,7 @@ import pytest
 
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.tree import IKTree
-from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK, violations
+from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
 from grasp_ik_ros.robots.scara.model import RobotModel
 
 ROBOT = RobotModel.from_urdf()
@@ -98,7 +98,7 @@ def _check_arm(aik, prefix):
         assert shoulder.joint == 'shoulder' and shoulder.kind == 'single'
         elbows.append(float(elbow.values[0]))
         q = aik.solution(p + (float(elbow.values[0]), float(shoulder.values[0])))
-        assert not violations(ROBOT, q, aik.contacts, aik.assignment, tol=1e-9)
+        assert not ROBOT.violations(q, aik.contacts, aik.assignment, tol=1e-9)
     assert elbows[0] * elbows[1] < 0, elbows  # one elbow up (< 0), one elbow down (> 0)
 
 
@@ -109,7 +109,7 @@ def test_hierarchy_is_the_papers():
 
 def test_box_gives_abduction_zero_and_a_slide_range():
     q, cs = box_contacts()
-    assert not violations(ROBOT, q, cs, IDENTITY, tol=1e-9)
+    assert not ROBOT.violations(q, cs, IDENTITY, tol=1e-9)
     aik = IK.for_assignment(cs, IDENTITY)
     abd = aik.domain(())
     assert abd.joint == 'abduction'
@@ -151,7 +151,7 @@ def test_box_without_friction_gives_only_abduction_zero():
 @pytest.mark.parametrize('make', [round_contacts, spread_contacts], ids=['circle', 'spread_0.3'])
 def test_round_gives_an_abduction_range_and_single_slides(make):
     q, cs = make()
-    assert not violations(ROBOT, q, cs, IDENTITY, tol=1e-9)
+    assert not ROBOT.violations(q, cs, IDENTITY, tol=1e-9)
     aik = IK.for_assignment(cs, IDENTITY)
     abd = aik.domain(())
     assert abd.kind == 'range', (abd.kind, abd.values)

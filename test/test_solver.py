@@ -10,13 +10,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example, ExampleSource
-from grasp_ik_ros.core.solver import GraspSolver, SolverParams
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK, violations
+from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
 from grasp_ik_ros.robots.scara.model import RobotModel
 
 ROBOT = RobotModel.from_urdf()
@@ -72,7 +73,7 @@ def test_self_consistency(solvers, mode):
         else:
             assert np.max(np.abs(q - q_ex)) < 0.2
         assert res.max_error < 1e-9
-        assert not violations(ROBOT, q, ex.contacts, res.assignment, tol=1e-9)
+        assert not ROBOT.violations(q, ex.contacts, res.assignment, tol=1e-9)
 
 
 def test_modes_ordering_and_full_is_optimal(solvers):
@@ -113,7 +114,7 @@ def test_lazy_tree_generates_far_fewer_nodes_than_full():
     assert stats.leaves == len(leaves) > 0
     for leaf in leaves[:50]:
         q = full.solution(leaf)
-        assert not violations(ROBOT, q, ex.contacts, leaf.assignment, tol=1e-9)
+        assert not ROBOT.violations(q, ex.contacts, leaf.assignment, tol=1e-9)
     res = GraspSolver(ROBOT, DB, SolverParams(mode='heuristic')).solve(ex.contacts)
     assert res.stats['nodes'] < stats.nodes
     # a heuristic descent expands one node per joint level: at most one node's children each
@@ -140,7 +141,7 @@ def test_k_best_distinct(solvers):
     assert (tuple(res.assignment), 'elbow_up' if res.positions[1] < 0 else 'elbow_down') not in keys
     for alt in res.alternatives:
         q = ROBOT.vector(alt['joints'])
-        assert not violations(ROBOT, q, EXAMPLES[3].contacts, alt['assignment'], tol=1e-6)
+        assert not ROBOT.violations(q, EXAMPLES[3].contacts, alt['assignment'], tol=1e-6)
         assert alt['cost'] >= res.cost
 
 
@@ -200,7 +201,7 @@ def test_property_valid_or_reasoned_failure(raw):
         return  # coincident points: refused at construction with a reason
     res = GraspSolver(ROBOT, DB).solve(cs)
     if res.success:
-        assert not violations(ROBOT, res.positions, cs, res.assignment, tol=1e-6)
+        assert not ROBOT.violations(res.positions, cs, res.assignment, tol=1e-6)
     else:
         assert res.reason
 
@@ -214,7 +215,7 @@ def test_property_near_feasible_queries():
         cs = ContactSet.create(pts, ex.contacts.normals)
         res = solver.solve(cs)
         if res.success:
-            assert not violations(ROBOT, res.positions, cs, res.assignment, tol=1e-6)
+            assert not ROBOT.violations(res.positions, cs, res.assignment, tol=1e-6)
         else:
             assert res.reason
 
@@ -251,7 +252,7 @@ def test_leave_one_out_on_the_shipped_examples():
         rest = examples[:i] + examples[i + 1:]
         res = GraspSolver(ROBOT, ExampleDatabase(rest, joint_names=ROBOT.joint_names)).solve(ex.contacts)
         assert res.success, (ex.source.id, res.reason)
-        assert not violations(ROBOT, res.positions, ex.contacts, res.assignment, tol=1e-6), ex.source.id
+        assert not ROBOT.violations(res.positions, ex.contacts, res.assignment, tol=1e-6), ex.source.id
         assert res.max_error < 1e-9
         same_assignment += res.assignment == ex.assignment
     assert same_assignment >= 45

@@ -77,7 +77,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = build_parser().parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    from grasp_ik_ros.core.solver import SolverParams, load_solver
+    from grasp_ik_ros.bags.solver import load_solver
+    from grasp_ik_ros.core.config import SolverParams
     from grasp_ik_ros.robots.scara.model import RobotModel
     from grasp_ik_ros.ros import demo
     from grasp_ik_ros.ros import messages as ros_convert

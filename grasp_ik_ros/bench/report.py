@@ -42,8 +42,9 @@ from pathlib import Path
 
 import numpy as np
 
+from grasp_ik_ros.core.config import DEFAULT_FRICTION, SearchMode, SolverParams
 from grasp_ik_ros.core.database import ExampleDatabase
-from grasp_ik_ros.core.solver import MODES, GraspSolver, SolverParams
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.evaluation.baselines import JacobianBaseline, NearestCopyBaseline
 from grasp_ik_ros.evaluation.imitation import (
@@ -54,7 +55,6 @@ from grasp_ik_ros.evaluation.imitation import (
     sweep_examples,
     sweep_params,
 )
-from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
 from grasp_ik_ros.robots.scara.model import RobotModel
 
 #: The paper's time for tree generation and search at R = 20 (Sec. V; 1.7 GHz PC, 256 MB RAM).
@@ -286,7 +286,7 @@ class Bench:
         if not hasattr(self, '_modes_cache'):
             queries = self.queries[: self.cfg['queries']]
             self._modes_cache = {}
-            for m in MODES:
+            for m in [m.value for m in SearchMode]:
                 solver = self._solver(mode=m)
                 solver.solve(queries[0].contacts)  # warm-up (imports, caches)
                 self._modes_cache[m] = evaluate(self.robot, solver.solve, queries, m, keep_results=True)
@@ -335,7 +335,7 @@ class Bench:
         queries = self.queries[:n]
         k = self.cfg['dls_seeds']
         out = {'queries': n, 'dls_seeds': k, 'methods': {}, 'details': {}}
-        for mode in MODES:
+        for mode in [m.value for m in SearchMode]:
             out['methods'][mode] = summarize(evs[mode].records[:n])
         methods = {
             f'dls_random{k}_first': JacobianBaseline(self.robot, None, seeds=k, use_example=False, pick='first'),
@@ -499,7 +499,7 @@ class Bench:
                              'nodes_median': _pct([r.stats.get('nodes') for r in ev.results], 50),
                              'feasible_assignments_median': _pct(
                                  [r.stats.get('feasible_assignments') for r in ev.results], 50)}
-            ik = PlanarHandIK(robot)
+            ik = robot.partial_ik(DEFAULT_FRICTION)
             t_full, n_full = [], []
             for q in queries[: max(3, len(queries) // 2)]:
                 t0 = time.perf_counter()

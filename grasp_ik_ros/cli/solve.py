@@ -48,7 +48,8 @@ def read_contacts(path: str):
 
 def run(args: argparse.Namespace) -> int:
     """Solve and print; exit status 0 on success, 3 when no solution exists."""
-    from grasp_ik_ros.core.solver import SolverParams, load_solver
+    from grasp_ik_ros.bags.solver import load_solver
+    from grasp_ik_ros.core.config import SolverParams
     from grasp_ik_ros.robots.scara.model import RobotModel
 
     params = SolverParams(mode=args.search, resolution=args.resolution, examples_count=args.examples_count,

@@ -30,73 +30,16 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, QueryFeatures
+from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.tree import IKTree, Node
-from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.robots.scara.kinematics import DEFAULT_FRICTION, PartialIK, PlanarHandIK, all_assignments, violations
-from grasp_ik_ros.robots.scara.model import RobotModel
-
-MODES = ('heuristic', 'hybrid', 'full')
-
-
-@dataclass(frozen=True)
-class SolverParams:
-    """Search parameters.
-
-    Attributes:
-        mode: ``'heuristic'``, ``'hybrid'`` (default, the paper's) or ``'full'``.
-        resolution: R, values per discretized range (>= 2; the paper used 20).
-        examples_count: T, nearest examples used (>= 1, at most the database size).
-        alpha: weight of the feature distance against the contact distance in d_T, in [0, 1].
-        joint_weight: weight of the joint term of the total cost (>= 0).
-        decay: weight ratio between successive joints of the hierarchy in the cost, in (0, 1].
-        friction: friction coefficient of the contacts (>= 0).
-        tolerance: largest fingertip-to-contact error (m) accepted when an answer is verified.
-        k_best: how many distinct solutions to return (the best first), >= 1.
-    """
-
-    mode: str = 'hybrid'
-    resolution: int = 20
-    examples_count: int = 5
-    alpha: float = 0.5
-    joint_weight: float = 1.0
-    decay: float = 0.5
-    friction: float = DEFAULT_FRICTION
-    tolerance: float = 1e-6
-    k_best: int = 1
-
-    def validated(self) -> SolverParams:
-        """Return self after checking every field (InvalidParameterError names the bad one)."""
-        def num(name, v, lo=None, hi=None, lo_open=False):
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-                raise InvalidParameterError(f'{name} must be a finite number, got {v!r}')
-            if lo is not None and (v < lo or (lo_open and v == lo)):
-                raise InvalidParameterError(f'{name} must be {">" if lo_open else ">="} {lo}, got {v!r}')
-            if hi is not None and v > hi:
-                raise InvalidParameterError(f'{name} must be <= {hi}, got {v!r}')
-
-        def integer(name, v, lo):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-                raise InvalidParameterError(f'{name} must be an integer >= {lo}, got {v!r}')
-            if v < lo:
-                raise InvalidParameterError(f'{name} must be >= {lo}, got {v}')
-
-        if self.mode not in MODES:
-            raise InvalidParameterError(f'search mode must be one of {", ".join(MODES)}; got {self.mode!r}')
-        integer('resolution R', self.resolution, 2)
-        integer('examples_count T', self.examples_count, 1)
-        integer('k_best', self.k_best, 1)
-        num('alpha', self.alpha, 0.0, 1.0)
-        num('joint_weight', self.joint_weight, 0.0)
-        num('decay', self.decay, 0.0, 1.0, lo_open=True)
-        num('friction', self.friction, 0.0)
-        num('tolerance', self.tolerance, 0.0, lo_open=True)
-        return self
+from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
 
 
 @dataclass
@@ -128,7 +71,8 @@ class SolveResult:
         stats: tree statistics and times.
         alternatives: further distinct solutions (assignment, joints, cost, posture), best first.
         missing_features: features the query lacked (e.g. no contour).
-        mode: the search mode used.
+        mode: the search mode used (its name).
+        finger_names: the robot's fingers, in assignment order.
     """
 
     success: bool
@@ -145,6 +89,7 @@ class SolveResult:
     alternatives: list = field(default_factory=list)
     missing_features: tuple[str, ...] = ()
     mode: str = ''
+    finger_names: tuple[str, ...] = ()
 
     @property
     def joints(self) -> dict[str, float]:
@@ -157,7 +102,8 @@ class SolveResult:
             return f'failed: {self.reason}'
         ex = self.example or {}
         t = self.stats.get('time_ms', float('nan'))
-        asg = ', '.join(f'finger_{i + 1}->contact {c}' for i, c in enumerate(self.assignment))
+        names = self.finger_names or tuple(f'finger {i + 1}' for i in range(len(self.assignment)))
+        asg = ', '.join(f'{name}->contact {c}' for name, c in zip(names, self.assignment))
         return (f'solved: {asg}; like example {ex.get("id", "?")} ({ex.get("object_class") or "?"}); '
                 f'cost {self.cost:.4f}; max error {self.max_error:.1e} m; {t:.1f} ms ({self.mode})')
 
@@ -195,15 +141,13 @@ class GraspSolver:
         database: the example database (may be None or replaced later; solving then fails
             with a reason).
         params: search parameters.
-        ik: the robot's partial IK; default :class:`PlanarHandIK` with ``params.friction``.
     """
 
-    def __init__(self, robot: RobotModel, database: ExampleDatabase | None, params: SolverParams | None = None,
-                 ik: PartialIK | None = None):
-        """Validate the parameters and set up the partial IK."""
+    def __init__(self, robot: Robot, database: ExampleDatabase | None, params: SolverParams | None = None):
+        """Set up the robot's partial IK at the parameters' friction."""
         self.robot = robot
-        self.params = (params or SolverParams()).validated()
-        self.ik = ik or PlanarHandIK(robot, friction=self.params.friction)
+        self.params = params or SolverParams()
+        self.ik = robot.partial_ik(self.params.friction)
         self.database = None
         if database is not None:
             self.set_database(database)
@@ -226,9 +170,7 @@ class GraspSolver:
 
     def with_params(self, **changes) -> GraspSolver:
         """A solver sharing the robot and database with some parameters changed (validated)."""
-        params = replace(self.params, **changes).validated()
-        ik = self.ik if params.friction == self.params.friction else None
-        return GraspSolver(self.robot, self.database, params, ik)
+        return GraspSolver(self.robot, self.database, self.params.replaced(**changes))
 
     # ------------------------------------------------------------------ solving
     def solve(self, contacts: ContactSet, **overrides) -> SolveResult:
@@ -247,7 +189,7 @@ class GraspSolver:
             InvalidContactsError: when the contacts are not one per finger or not in the base frame.
         """
         t0 = time.perf_counter()
-        params = replace(self.params, **overrides).validated() if overrides else self.params
+        params = self.params.replaced(**overrides) if overrides else self.params
         if not isinstance(contacts, ContactSet):
             raise InvalidContactsError(f'contacts must be a ContactSet, got {type(contacts).__name__}')
         contacts.require_count(self.robot.n_fingers)
@@ -255,7 +197,7 @@ class GraspSolver:
             raise InvalidContactsError(
                 f'contacts are in frame {contacts.frame_id!r}; give them in the robot base frame '
                 f'{self.robot.base_frame!r} (transform them first)')
-        ik = self.ik if params.friction == self.params.friction else PlanarHandIK(self.robot, params.friction)
+        ik = self.ik if params.friction == self.params.friction else self.robot.partial_ik(params.friction)
         db = self.database
         if db is None or len(db) == 0:
             return self._fail('no examples loaded: load an examples bag first', params, t0)
@@ -273,7 +215,7 @@ class GraspSolver:
         tree = IKTree(ik, contacts, params.resolution)
         feasible = tree.feasible_assignments
         if not feasible:
-            res = self._fail(self._infeasible_reason(contacts, tree), params, t0, tree)
+            res = self._fail(tree.ctx.infeasible_reason(), params, t0, tree)
             res.missing_features = query.missing
             return res
         ctx = _Context(self, db, params, tree, neighbours, idx, d_f, dc, query)
@@ -284,31 +226,8 @@ class GraspSolver:
     def _fail(self, reason, params, t0, tree: IKTree | None = None) -> SolveResult:
         stats = tree.stats.to_dict() if tree is not None else {}
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3
-        return SolveResult(False, reason, joint_names=self.robot.joint_names, stats=stats, mode=params.mode)
-
-    def _infeasible_reason(self, contacts: ContactSet, tree: IKTree) -> str:
-        r = self.robot
-        l1, l2 = r.link_lengths
-        slide_max = float(max(r.upper[4:]))
-        reach = l1 + l2 + r.palm_offset + max(np.hypot(*f.pivot) for f in r.fingers) + slide_max
-        dist = np.linalg.norm(contacts.points, axis=1)
-        if dist.max() > reach:
-            i = int(np.argmax(dist))
-            return (f'contacts out of reach: contact {i} is {dist[i]:.3f} m from the base, the fingertips '
-                    f'reach at most {reach:.3f} m')
-        span = float(np.max(np.linalg.norm(contacts.points[:, None] - contacts.points[None], axis=2)))
-        bases = np.array([f.pivot for f in r.fingers])
-        hand = float(np.max(np.linalg.norm(bases[:, None] - bases[None], axis=2))) + 2 * slide_max
-        if span > hand:
-            return f'contacts {span:.3f} m apart: wider than the hand can span ({hand:.3f} m)'
-        ik = tree.ik
-        aiks = tree.ctx.assignments(all_assignments(r.n_fingers))  # already scanned by the tree: cached
-        if all(a.pruned for a in aiks):
-            return (f'no finger assignment fits the friction cones (mu = {ik.friction:g}, half-angle '
-                    f'{math.degrees(math.atan(ik.friction)):.1f} deg): check the contact normals point out '
-                    f'of the object')
-        return ('no assignment is kinematically feasible: every finger-to-contact assignment breaks a joint '
-                'limit, a finger stroke, a friction cone or collides with the object')
+        return SolveResult(False, reason, joint_names=self.robot.joint_names, stats=stats, mode=params.mode.value,
+                           finger_names=self.robot.finger_names)
 
     def _result(self, ctx: _Context, cands: list[Candidate], params, t0, feat_ms, search_ms) -> SolveResult:
         tree = ctx.tree
@@ -318,37 +237,38 @@ class GraspSolver:
                      resolution=params.resolution, alpha=params.alpha)
         verified = []
         for c in cands:
-            v = violations(r, c.q, ctx.query.contacts, c.assignment, friction=params.friction, tol=params.tolerance)
+            v = r.violations(c.q, ctx.query.contacts, c.assignment, params.friction, params.tolerance)
             if not v:
                 verified.append(c)
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3
         if not verified:
             return SolveResult(False, 'internal error: no candidate passed the forward-kinematics check',
-                               joint_names=r.joint_names, stats=stats, mode=params.mode,
-                               missing_features=ctx.query.missing)
+                               joint_names=r.joint_names, stats=stats, mode=params.mode.value,
+                               missing_features=ctx.query.missing, finger_names=r.finger_names)
         best = verified[0]
-        k = r.fk(best.q)
+        tips = r.fingertips(best.q).points
         pts = ctx.query.contacts.points[list(best.assignment)]
-        err = float(np.max(np.linalg.norm(k.tips - pts, axis=1)))
+        err = float(np.max(np.linalg.norm(tips - pts, axis=1)))
         nb = ctx.neighbour(best.example_index)
         ex = nb.example
         example = {'id': ex.source.id, 'object_name': ex.source.object_name, 'object_class': ex.source.object_class,
                    'bag': ex.source.bag, 'stamp': ex.source.stamp, 'index': int(nb.index),
                    'd_F': float(nb.distance), 'd_T': float(best.terms.get('d_T', float('nan')))}
         alts = []
-        seen = {(best.assignment, bool(best.q[1] < 0))}
+        seen = {(best.assignment, r.posture(best.q))}
         for c in verified[1:]:
-            key = (c.assignment, bool(c.q[1] < 0))
+            key = (c.assignment, r.posture(c.q))
             if key in seen:
                 continue
             seen.add(key)
             alts.append({'assignment': list(c.assignment), 'joints': r.as_dict(c.q), 'cost': float(c.cost),
-                         'posture': 'elbow_up' if c.q[1] < 0 else 'elbow_down',
+                         'posture': key[1],
                          'example': ctx.neighbour(c.example_index).example.source.id})
             if len(alts) >= params.k_best - 1:
                 break
-        return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), k.tips, err,
-                           example, float(best.cost), best.terms, stats, alts, ctx.query.missing, params.mode)
+        return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), tips, err,
+                           example, float(best.cost), best.terms, stats, alts, ctx.query.missing, params.mode.value,
+                           r.finger_names)
 
 
 class _Context:
@@ -391,13 +311,9 @@ class _Context:
 
     # -- search
     def search(self) -> list[Candidate]:
-        mode = self.params.mode
-        if mode == 'heuristic':
-            cands = self._heuristic()
-        elif mode == 'hybrid':
-            cands = self._hybrid()
-        else:
-            cands = self._full()
+        search = {SearchMode.HEURISTIC: self._heuristic, SearchMode.HYBRID: self._hybrid,
+                  SearchMode.FULL: self._full}[self.params.mode]
+        cands = search()
         cands.sort(key=lambda c: (c.cost, c.assignment))
         return cands
 
@@ -481,22 +397,3 @@ class _Context:
                     best = Candidate(leaf.assignment, q, t, cost, terms, leaf)
             cands.append(best)
         return cands
-
-
-def load_solver(examples=None, robot: RobotModel | None = None, params: SolverParams | None = None,
-                **load_kwargs) -> tuple[GraspSolver, object]:
-    """Build a solver from an examples bag (or folder of bags) and the robot description.
-
-    Returns:
-        (solver, load report).
-    """
-    from grasp_ik_ros.bags import examples_bag as bags
-    from grasp_ik_ros.resources import default_examples_bag
-
-    robot = robot or RobotModel.from_urdf()
-    path = examples or default_examples_bag()
-    report = bags.load_examples(path, robot, **load_kwargs)
-    if not report.examples:
-        raise GraspIKError(f'no usable examples in {path}')
-    db = ExampleDatabase(report.examples, joint_names=robot.joint_names)
-    return GraspSolver(robot, db, params), report

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.robot import PartialIK, all_assignments
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.robots.scara.kinematics import PartialIK, all_assignments
 
 
 @dataclass(eq=False)

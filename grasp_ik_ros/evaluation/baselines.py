@@ -29,11 +29,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from grasp_ik_ros.core.config import DEFAULT_FRICTION
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.robots.scara.kinematics import DEFAULT_FRICTION, PlanarHandIK, all_assignments, violations
 from grasp_ik_ros.robots.scara.model import RobotModel
 
 __all__ = [
@@ -313,7 +314,7 @@ class JacobianBaseline:
         run = dls(r, targets, q0, tol=self.tol, max_iters=self.max_iters)
         valid = np.zeros(len(q0), dtype=bool)
         for i in np.flatnonzero(run.converged):
-            valid[i] = not violations(r, run.q[i], contacts, perms[rows_perm[i]], self.friction, self.tol)
+            valid[i] = not r.violations(run.q[i], contacts, perms[rows_perm[i]], self.friction, self.tol)
         stats = {
             'runs': int(len(q0)),
             'converged': int(run.converged.sum()),
@@ -377,7 +378,7 @@ class NearestCopyBaseline:
         self.friction = float(friction)
         self.tol = float(tol)
         self.max_iters = int(max_iters)
-        self.ik = PlanarHandIK(robot, friction=self.friction)
+        self.ik = robot.partial_ik(self.friction)
 
     def solve(self, contacts: ContactSet) -> BaselineResult:
         """Solve one contact set.
@@ -398,7 +399,7 @@ class NearestCopyBaseline:
         run = dls(r, contacts.points[list(assignment)][None], q_ex[None], tol=self.tol, max_iters=self.max_iters)
         stats['dls_iterations'] = int(run.iterations[0])
         q = run.q[0]
-        if run.converged[0] and not violations(r, q, contacts, assignment, self.friction, self.tol):
+        if run.converged[0] and not r.violations(q, contacts, assignment, self.friction, self.tol):
             stage = 'dls'
         else:
             tree = IKTree(self.ik, contacts, self.resolution)
@@ -427,7 +428,7 @@ class NearestCopyBaseline:
                                       joint_names=r.joint_names, stats=stats, method=self.name)
         stats['stage'] = stage
         stats['copied_assignment'] = bool(assignment == tuple(int(c) for c in nb.ordering))
-        ok = not violations(r, q, contacts, assignment, self.friction, self.tol)
+        ok = not r.violations(q, contacts, assignment, self.friction, self.tol)
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3
         if not ok:  # pragma: no cover - tree leaves are valid by construction
             return BaselineResult(False, 'the closest solution failed the check', joint_names=r.joint_names,

@@ -42,10 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
+from grasp_ik_ros.core.config import DEFAULT_FRICTION
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example, ExampleSource
-from grasp_ik_ros.robots.scara.kinematics import DEFAULT_FRICTION, violations
 from grasp_ik_ros.robots.scara.model import RobotModel
 
 __all__ = [
@@ -118,7 +118,7 @@ def make_query(robot: RobotModel, contacts: ContactSet, truth: Example, obj=None
         raise ValueError('the demonstrator answer does not hold the query contacts: '
                          f'point mismatch {float(np.max(np.min(d, axis=1))):.3g} m')
     q = truth.joint_vector(robot.joint_names)
-    problems = tuple(violations(robot, q, contacts, assignment, friction, 1e-6))
+    problems = tuple(robot.violations(q, contacts, assignment, friction, 1e-6))
     return Query(contacts, assignment, q, not problems, truth, obj, problems)
 
 
@@ -297,7 +297,7 @@ def score(robot: RobotModel, query: Query, answer, time_ms: float | None = None,
         return rec
     q = np.asarray(answer.positions, dtype=float)
     assignment = tuple(int(a) for a in answer.assignment)
-    problems = violations(robot, q, query.contacts, assignment, friction, tol)
+    problems = robot.violations(q, query.contacts, assignment, friction, tol)
     rec['claimed_invalid'] = bool(problems)
     if problems:
         return rec
@@ -449,7 +449,8 @@ def sweep_examples(robot: RobotModel, pool: Sequence[Example], sizes: Sequence[i
     """
     from dataclasses import replace
 
-    from grasp_ik_ros.core.solver import GraspSolver, SolverParams
+    from grasp_ik_ros.core.config import SolverParams
+    from grasp_ik_ros.core.solver import GraspSolver
 
     params = params or SolverParams()
     order = np.random.default_rng(seed).permutation(len(pool))

@@ -538,7 +538,6 @@ def check_answer(robot, contacts: ContactSet, answer: dict, friction: float = 0.
     Returns:
         The problems (empty when the joint state, the assignment and the stamp are right).
     """
-    from grasp_ik_ros.robots.scara.kinematics import violations
     from grasp_ik_ros.ros import messages as ros_convert
 
     problems = []
@@ -556,7 +555,7 @@ def check_answer(robot, contacts: ContactSet, answer: dict, friction: float = 0.
         problems.append('the assignment layout is not labelled "finger"')
     if sorted(assignment) != list(range(contacts.n)):
         return problems + [f'assignment {assignment} is not a permutation of the contacts']
-    problems += violations(robot, joint_state_vector(robot, js), contacts, assignment, friction=friction, tol=tol)
+    problems += robot.violations(joint_state_vector(robot, js), contacts, assignment, friction=friction, tol=tol)
     return problems
 
 

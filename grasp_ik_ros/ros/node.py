@@ -272,12 +272,12 @@ def _node_class():
     from visualization_msgs.msg import MarkerArray
 
     from grasp_ik_ros.bags import examples_bag as bags
+    from grasp_ik_ros.core.config import SolverParams
     from grasp_ik_ros.core.database import ExampleDatabase
     from grasp_ik_ros.core.example import Example, ExampleSource
-    from grasp_ik_ros.core.solver import GraspSolver, SolverParams
+    from grasp_ik_ros.core.solver import GraspSolver
     from grasp_ik_ros.errors import GraspIKError
     from grasp_ik_ros.resources import default_examples_bag
-    from grasp_ik_ros.robots.scara.kinematics import violations
     from grasp_ik_ros.robots.scara.model import RobotModel
     from grasp_ik_ros.ros import messages as ros_convert
 
@@ -738,8 +738,8 @@ def _node_class():
                 assignment, err = ros_convert.fingertip_assignment(robot, joints, contacts)
                 tol = float(self.get_parameter('teach_tolerance').value)
                 friction = float(self.get_parameter('friction').value)
-                problems = violations(robot, robot.vector(joints), contacts, assignment, friction=friction, tol=tol,
-                                      check_collisions=False)
+                problems = robot.violations(robot.vector(joints), replace(contacts, contour=None), assignment,
+                                            friction=friction, tol=tol)  # the taught grasp, not the object
                 if problems:
                     return False, (f'failed: the hand does not hold these contacts: {"; ".join(problems[:3])} '
                                    f'(teach_tolerance {tol:g} m)')

@@ -102,11 +102,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from grasp_ik_ros.core.config import DEFAULT_FRICTION
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.geometry import ContourGeometry, convex_hull, rotation
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.robots.scara.kinematics import DEFAULT_FRICTION, violations
 from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
 from grasp_ik_ros.sim.objects import OBJECT_CLASSES, GraspObject, make_object, object_database
 
@@ -569,7 +569,7 @@ class Demonstrator:
             cs = ContactSet.create(k.tips, obj.geometry.normal_at(k.tips), obj.contour)
         except Exception:  # noqa: BLE001 - contacts too close: not a usable grasp
             return 'contacts coincide'
-        if violations(self.robot, q, cs, tuple(range(cs.n)), self.friction, tol=1e-9):
+        if self.robot.violations(q, cs, tuple(range(cs.n)), self.friction, tol=1e-9):
             return 'forward kinematics check failed'
         return ''
 

@@ -46,16 +46,16 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
+from grasp_ik_ros.core.config import DEFAULT_FRICTION
 from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.domain import JointDomain, merge_domain
+from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
 from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
 
-#: Default Coulomb friction coefficient at the contacts.
-DEFAULT_FRICTION = 0.5
 #: Largest distance (m) of a contact from its finger line accepted in a solution.
 RESIDUAL_TOL = 1e-10
 #: Two palm angles closer to a double root than this (in cos of their half difference) are one.
@@ -66,108 +66,6 @@ EQUALITY_TOL = 1e-9
 EDGE_TOL = 1e-9
 #: Evaluations of at most this many points go through the plain-float path (numpy's overhead dominates).
 SMALL_BATCH = 4
-
-
-# ---------------------------------------------------------------------------- domains
-@dataclass(frozen=True)
-class JointDomain:
-    """The valid values of one joint given the joints fixed before it.
-
-    Attributes:
-        joint: joint name.
-        values: isolated valid values (sorted, distinct).
-        intervals: (k, 2) valid ranges of positive length (sorted, disjoint).
-    """
-
-    joint: str
-    values: np.ndarray
-    intervals: np.ndarray
-
-    @property
-    def kind(self) -> str:
-        """``'empty'``, ``'single'`` (one value), ``'finite'`` (a set) or ``'range'``."""
-        if len(self.intervals):
-            return 'range'
-        if len(self.values) == 0:
-            return 'empty'
-        return 'single' if len(self.values) == 1 else 'finite'
-
-    @property
-    def empty(self) -> bool:
-        """True when no value is valid."""
-        return self.kind == 'empty'
-
-    def discretize(self, resolution: int) -> np.ndarray:
-        """Valid values for the tree: the isolated values plus the ranges discretized.
-
-        ``resolution`` values are spread over the ranges in proportion to their lengths, each
-        range getting at least its two end points (which are valid). Every returned value has
-        a completion.
-        """
-        if resolution < 2:
-            raise InvalidParameterError(f'resolution must be >= 2, got {resolution}')
-        if not len(self.intervals):
-            return self.values.copy()  # already sorted and distinct
-        parts = [self.values]
-        if len(self.intervals):
-            lengths = self.intervals[:, 1] - self.intervals[:, 0]
-            total = float(lengths.sum())
-            for (lo, hi), ln in zip(self.intervals, lengths):
-                k = max(2, int(round(resolution * ln / total)))
-                parts.append(np.linspace(lo, hi, k))
-        out = np.sort(np.concatenate(parts))
-        return out[np.concatenate(([True], np.diff(out) > 0))]
-
-    def contains(self, value: float, tol: float = 1e-9) -> bool:
-        """True when ``value`` is one of the valid values or inside a range."""
-        if len(self.values) and np.min(np.abs(self.values - value)) <= tol:
-            return True
-        return bool(np.any((self.intervals[:, 0] - tol <= value) & (value <= self.intervals[:, 1] + tol)))
-
-
-def _merge_domain(joint: str, values: list[float], intervals: list[tuple[float, float]],
-                  tol: float = 1e-10) -> JointDomain:
-    """Sorted, disjoint ranges and distinct isolated values (values are kept exactly as attained)."""
-    ivs = sorted((lo, hi) for lo, hi in intervals if hi - lo > tol)
-    merged: list[list[float]] = []
-    for lo, hi in ivs:
-        if merged and lo <= merged[-1][1] + tol:
-            merged[-1][1] = max(merged[-1][1], hi)
-        else:
-            merged.append([lo, hi])
-    singles = sorted([lo for lo, hi in intervals if hi - lo <= tol] + [float(v) for v in values])
-    kept: list[float] = []
-    for v in singles:
-        if kept and v - kept[-1] <= 1e-12:
-            continue  # the same value reached by several branches
-        if any(lo - tol <= v <= hi + tol for lo, hi in merged):
-            continue  # inside a range
-        kept.append(v)
-    return JointDomain(joint, np.asarray(kept, dtype=float), np.asarray(merged, dtype=float).reshape(-1, 2))
-
-
-# ---------------------------------------------------------------------------- interfaces
-class AssignmentIK(Protocol):
-    """Partial IK for one finger assignment (what the tree calls)."""
-
-    robot: RobotModel
-    assignment: tuple[int, ...]
-    calls: int
-
-    def domain(self, prefix) -> JointDomain:
-        """Valid values of ``robot.hierarchy[len(prefix)]`` given the prefix's values."""
-
-    def solution(self, prefix) -> np.ndarray:
-        """The joint vector (``robot.joint_names`` order) for a complete hierarchy prefix."""
-
-
-class PartialIK(Protocol):
-    """A robot's partial inverse kinematics; another robot plugs in by implementing this."""
-
-    robot: RobotModel
-
-    def for_assignment(self, contacts: ContactSet, assignment) -> AssignmentIK:
-        """Prepare the partial IK of one finger-to-contact assignment."""
 
 
 # ---------------------------------------------------------------------------- geometry helpers
@@ -234,44 +132,7 @@ def points_in_polygon(p: np.ndarray, contour) -> np.ndarray:
     return (np.sum(cond & (x < xint), axis=1) % 2) == 1
 
 
-def violations(robot: RobotModel, q, contacts: ContactSet, assignment, friction: float = DEFAULT_FRICTION,
-               tol: float = 1e-6, check_collisions: bool = True) -> list[str]:
-    """Independent check of a grasp by forward kinematics; empty list means valid.
-
-    Checks: every fingertip within ``tol`` of its assigned contact, joint limits (1e-9),
-    friction cones, and (when the contour is known) no finger body or palm plate through the
-    object.
-    """
-    q = np.asarray(q, dtype=float)
-    out: list[str] = []
-    if q.shape != (len(robot.joints),) or not np.all(np.isfinite(q)):
-        return [f'joint vector must be {len(robot.joints)} finite values, got {q.tolist()}']
-    k = robot.fk(q)
-    assignment = tuple(int(i) for i in assignment)
-    pts = contacts.points[list(assignment)]
-    nrm = contacts.normals[list(assignment)]
-    err = np.linalg.norm(k.tips - pts, axis=1)
-    for i, f in enumerate(robot.fingers):
-        if err[i] > tol:
-            out.append(f'{f.name} tip is {err[i]:.3g} m from contact {assignment[i]}')
-    for j, v in zip(robot.joints, q):
-        if v < j.lower - 1e-9 or v > j.upper + 1e-9:
-            out.append(f'{j.name} = {v:.6g} outside [{j.lower:g}, {j.upper:g}]')
-    cos_mu = 1.0 / math.sqrt(1.0 + friction * friction)
-    dots = np.sum(k.directions * -nrm, axis=1)
-    for i, f in enumerate(robot.fingers):
-        if dots[i] < cos_mu - 1e-9:
-            ang = math.degrees(math.acos(max(-1.0, min(1.0, dots[i]))))
-            out.append(f'{f.name} closes {ang:.1f} deg off the inward normal (cone half-angle '
-                       f'{math.degrees(math.atan(friction)):.1f} deg)')
-    if check_collisions and contacts.contour is not None:
-        hits = _collisions(robot, k.bases[None], k.tips[None], k.directions[None], k.palm[None], contacts.contour)
-        if hits[0]:
-            out.append('a finger or the palm passes through the object')
-    return out
-
-
-def _collisions(robot, bases, tips, dirs, palm, contour, eps: float = 1e-6):
+def collisions(robot, bases, tips, dirs, palm, contour, eps: float = 1e-6):
     """(K,) True where a finger body (base to just before the tip) or the palm hits the object."""
     kk, n = bases.shape[:2]
     ends = tips - eps * dirs
@@ -524,6 +385,33 @@ class ContactIK:
             self._register(new)
         return [self._aik[a] for a in assignments]
 
+    def infeasible_reason(self) -> str:
+        """Why no assignment is feasible: reach, hand span, friction cones, or the rest."""
+        r = self.robot
+        contacts = self.contacts
+        slides = [r.index(f.slide_joint) for f in r.fingers]
+        l1, l2 = r.link_lengths
+        slide_max = float(max(r.upper[slides]))
+        reach = l1 + l2 + r.palm_offset + max(np.hypot(*f.pivot) for f in r.fingers) + slide_max
+        dist = np.linalg.norm(contacts.points, axis=1)
+        if dist.max() > reach:
+            i = int(np.argmax(dist))
+            return (f'contacts out of reach: contact {i} is {dist[i]:.3f} m from the base, the fingertips '
+                    f'reach at most {reach:.3f} m')
+        span = float(np.max(np.linalg.norm(contacts.points[:, None] - contacts.points[None], axis=2)))
+        bases = np.array([f.pivot for f in r.fingers])
+        hand = float(np.max(np.linalg.norm(bases[:, None] - bases[None], axis=2))) + 2 * slide_max
+        if span > hand:
+            return f'contacts {span:.3f} m apart: wider than the hand can span ({hand:.3f} m)'
+        aiks = self.assignments(all_assignments(r.n_fingers))  # already scanned by the tree: cached
+        if all(a.pruned for a in aiks):
+            friction = self.ik.friction
+            return (f'no finger assignment fits the friction cones (mu = {friction:g}, half-angle '
+                    f'{math.degrees(math.atan(friction)):.1f} deg): check the contact normals point out '
+                    f'of the object')
+        return ('no assignment is kinematically feasible: every finger-to-contact assignment breaks a joint '
+                'limit, a finger stroke, a friction cone or collides with the object')
+
     def _register(self, new):
         base = len(self._perms)
         for a in new:
@@ -665,7 +553,7 @@ class ContactIK:
             dwv = np.stack([dwx_, dwy_], axis=-1)
             tips = bw + sl[..., None] * dwv
             palm = np.stack([t_x[:, 0], t_y[:, 0], theta.reshape(-1)[sel]], axis=-1)
-            hit = _collisions(r, bw, tips, dwv, palm, self._poly)
+            hit = collisions(r, bw, tips, dwv, palm, self._poly)
             free = np.ones(kk * nr, dtype=bool)
             free[sel] = ~hit
             ok &= free.reshape(kk, nr)[..., None]
@@ -1055,7 +943,7 @@ class ContactIK:
         dw = np.array([[ct * dx - st * dy, st * dx + ct * dy] for dx, dy in zip(dxs, dys)])
         tips = bw + np.asarray(slides)[:, None] * dw
         palm = np.array([[t_x, t_y, th]])
-        return bool(_collisions(self.robot, bw[None], tips[None], dw[None], palm, self._poly)[0])
+        return bool(collisions(self.robot, bw[None], tips[None], dw[None], palm, self._poly)[0])
 
     # ------------------------------------------------------------------ scanning
     def _scan_spread(self, aiks):
@@ -1834,7 +1722,7 @@ class PlanarAssignmentIK:
                 cut = np.nonzero(np.abs(np.diff(col)) > math.pi)[0] + 1
                 for piece in np.split(col, cut):
                     intervals.append((float(piece.min()), float(piece.max())))
-        return _merge_domain(name, values, intervals)
+        return merge_domain(name, values, intervals)
 
     def solution(self, prefix) -> np.ndarray:
         """Joint vector (``robot.joint_names`` order) for a prefix fixing every joint."""
@@ -1938,14 +1826,4 @@ def _angdiff(a: float, b: float, j: int) -> float:
     return abs(d)
 
 
-def all_assignments(n: int) -> list[tuple[int, ...]]:
-    """All n! finger assignments in the tree's order (finger 1's contact varies slowest)."""
-    from itertools import permutations
-
-    return list(permutations(range(n)))
-
-
-__all__ = [
-    'DEFAULT_FRICTION', 'JointDomain', 'PartialIK', 'AssignmentIK', 'PlanarHandIK', 'ContactIK',
-    'PlanarAssignmentIK', 'violations', 'segments_hit_polygon', 'points_in_polygon', 'all_assignments',
-]
+__all__ = ['PlanarHandIK', 'ContactIK', 'PlanarAssignmentIK', 'collisions', 'segments_hit_polygon', 'points_in_polygon']

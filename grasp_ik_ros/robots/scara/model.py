@@ -27,30 +27,18 @@ from pathlib import Path
 
 import numpy as np
 
+from grasp_ik_ros.core.robot import FingerSpec, Fingertips, JointKind, JointSpec, PartialIK, Robot
 from grasp_ik_ros.errors import RobotDescriptionError
 
 _PLANAR_TOL = 1e-9
 
 
-@dataclass(frozen=True)
-class Joint:
-    """An actuated joint.
-
-    Attributes:
-        name: URDF joint name.
-        kind: ``'revolute'`` (rad) or ``'prismatic'`` (m).
-        lower: lower limit.
-        upper: upper limit.
-    """
-
-    name: str
-    kind: str
-    lower: float
-    upper: float
+#: An actuated joint of the SCARA (the core's joint description).
+Joint = JointSpec
 
 
 @dataclass(frozen=True)
-class Finger:
+class Finger(FingerSpec):
     """A prismatic finger of the hand, in the palm frame.
 
     At abduction ``a`` the finger's base is ``pivot + R(gain * a) @ offset`` and its closing
@@ -66,9 +54,7 @@ class Finger:
         abduction_gain: d(angle)/d(abduction): 0 for a fixed finger, +1, -1 or a mimic multiplier.
     """
 
-    name: str
     slide_joint: str
-    tip_link: str
     pivot: tuple[float, float]
     offset: tuple[float, float]
     angle0: float
@@ -216,7 +202,7 @@ def _rot(a: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class RobotModel:
+class RobotModel(Robot):
     """A planar SCARA arm with an n-finger gripper (see the module docstring).
 
     Build it with :meth:`from_urdf`. All arrays follow :attr:`joint_names` order.
@@ -234,6 +220,10 @@ class RobotModel:
     palm_link: str = 'palm'
     source: str = ''
     _index: dict = field(default_factory=dict, compare=False, repr=False)
+    _iks: dict = field(default_factory=dict, compare=False, repr=False)
+
+    #: Elbow up (elbow joint < 0) and elbow down.
+    postures = ('elbow_up', 'elbow_down')
 
     def __post_init__(self):
         """Index joints and validate the hierarchy."""
@@ -388,9 +378,9 @@ class RobotModel:
             else:
                 offset = pos - pivot_yaw_pos
             fname = tip[: -len('_tip')]
-            fingers.append(Finger(fname, prism[0].name, tip, (float(pivot[0]), float(pivot[1])),
+            fingers.append(Finger(fname, tip, prism[0].name, (float(pivot[0]), float(pivot[1])),
                                   (float(offset[0]), float(offset[1])), float(wrap_angle(angle0)), float(gain)))
-            slides.append(Joint(prism[0].name, 'prismatic', prism[0].lower, prism[0].upper))
+            slides.append(Joint(prism[0].name, JointKind.PRISMATIC, prism[0].lower, prism[0].upper))
         if abduction is None:
             raise RobotDescriptionError(f'{source}: no abduction joint turns any finger')
         aj = joints.get(abduction)
@@ -399,8 +389,8 @@ class RobotModel:
                 f'{source}: the fingers are turned by {abduction!r}, which must be an actuated revolute joint '
                 'of the URDF (a <mimic> must name one)'
             )
-        arm_joints = [Joint(j.name, 'revolute', j.lower, j.upper) for j in revs]
-        all_joints = tuple(arm_joints + [Joint(aj.name, 'revolute', aj.lower, aj.upper)] + slides)
+        arm_joints = [Joint(j.name, JointKind.REVOLUTE, j.lower, j.upper) for j in revs]
+        all_joints = tuple(arm_joints + [Joint(aj.name, JointKind.REVOLUTE, aj.lower, aj.upper)] + slides)
         if hierarchy is None:
             turning = [f.slide_joint for f in fingers if f.abduction_gain != 0.0]
             fixed = [f.slide_joint for f in fingers if f.abduction_gain == 0.0]
@@ -410,38 +400,13 @@ class RobotModel:
 
     def with_hierarchy(self, hierarchy) -> RobotModel:
         """The same robot with another joint hierarchy (relevance order)."""
-        return replace(self, hierarchy=tuple(hierarchy), _index={})
+        return replace(self, hierarchy=tuple(hierarchy), _index={}, _iks={})
 
     # ------------------------------------------------------------------ accessors
-    @property
-    def joint_names(self) -> tuple[str, ...]:
-        """Actuated joint names, the order of every joint vector."""
-        return tuple(j.name for j in self.joints)
-
     @property
     def arm_joint_names(self) -> tuple[str, str, str]:
         """(shoulder, elbow, wrist) joint names."""
         return tuple(j.name for j in self.joints[:3])
-
-    @property
-    def finger_names(self) -> tuple[str, ...]:
-        """Finger names in finger order."""
-        return tuple(f.name for f in self.fingers)
-
-    @property
-    def n_fingers(self) -> int:
-        """Number of fingers."""
-        return len(self.fingers)
-
-    @property
-    def lower(self) -> np.ndarray:
-        """Lower joint limits."""
-        return np.array([j.lower for j in self.joints])
-
-    @property
-    def upper(self) -> np.ndarray:
-        """Upper joint limits."""
-        return np.array([j.upper for j in self.joints])
 
     def index(self, joint: str) -> int:
         """Position of a joint in the joint vector."""
@@ -452,21 +417,36 @@ class RobotModel:
                 f'unknown joint {joint!r}; the robot has {list(self.joint_names)}'
             ) from None
 
-    def vector(self, joints: dict) -> np.ndarray:
-        """Joint vector from a name-to-value mapping (every actuated joint required)."""
-        missing = [n for n in self.joint_names if n not in joints]
-        if missing:
-            raise RobotDescriptionError(f'joint values missing for {missing}')
-        return np.array([float(joints[n]) for n in self.joint_names])
+    # ------------------------------------------------------------------ the robot interface
+    def fingertips(self, q) -> Fingertips:
+        """Fingertip points and closing directions (the pressing directions), base frame."""
+        k = self.fk(q)
+        return Fingertips(k.tips, k.directions)
 
-    def as_dict(self, q) -> dict[str, float]:
-        """Name-to-value mapping of a joint vector."""
-        return {n: float(v) for n, v in zip(self.joint_names, np.asarray(q, dtype=float))}
+    def partial_ik(self, friction: float) -> PartialIK:
+        """The closed-form partial IK at ``friction`` (made once per friction and kept)."""
+        key = float(friction)
+        ik = self._iks.get(key)
+        if ik is None:
+            from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
 
-    def within_limits(self, q, tol: float = 1e-9) -> np.ndarray:
-        """True where every joint of ``q`` (..., m) is within its limits (+- tol)."""
-        q = np.asarray(q, dtype=float)
-        return np.all((q >= self.lower - tol) & (q <= self.upper + tol), axis=-1)
+            ik = self._iks[key] = PlanarHandIK(self, friction=friction)
+        return ik
+
+    def posture(self, q) -> str:
+        """``'elbow_up'`` when the elbow joint is negative, else ``'elbow_down'``."""
+        return self.postures[0] if float(np.asarray(q, dtype=float)[self.index(self.arm_joint_names[1])]) < 0 \
+            else self.postures[1]
+
+    def extra_violations(self, q, contacts, assignment) -> list[str]:
+        """A finger body or the palm plate through the object's contour, when it is known."""
+        if contacts.contour is None:
+            return []
+        from grasp_ik_ros.robots.scara.kinematics import collisions
+
+        k = self.fk(q)
+        hits = collisions(self, k.bases[None], k.tips[None], k.directions[None], k.palm[None], contacts.contour)
+        return ['a finger or the palm passes through the object'] if hits[0] else []
 
     # ------------------------------------------------------------------ hand geometry
     def finger_lines(self, abduction):

@@ -1,0 +1,40 @@
+"""A solver ready to answer: the robot, the examples of a bag, the parameters."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from grasp_ik_ros.bags.examples_bag import LoadReport, load_examples
+from grasp_ik_ros.core.config import SolverParams
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.robot import Robot
+from grasp_ik_ros.core.solver import GraspSolver
+from grasp_ik_ros.errors import ExampleError
+
+
+def load_solver(examples: str | Path | None = None, robot: Robot | None = None, params: SolverParams | None = None,
+                **load_kwargs) -> tuple[GraspSolver, LoadReport]:
+    """Build a solver from an examples bag (or folder of bags) and the robot.
+
+    Args:
+        examples: bag, bag file or folder of bags; None for the shipped default examples.
+        robot: the robot; None for the shipped SCARA gripper.
+        params: search parameters; None for the defaults.
+        **load_kwargs: passed to :func:`~grasp_ik_ros.bags.examples_bag.load_examples`.
+
+    Returns:
+        (solver, load report).
+
+    Raises:
+        ExampleError: when the bag holds no usable example for this robot.
+    """
+    from grasp_ik_ros.resources import default_examples_bag
+    from grasp_ik_ros.robots.scara.model import RobotModel
+
+    robot = robot or RobotModel.from_urdf()
+    path = examples or default_examples_bag()
+    report = load_examples(path, robot, **load_kwargs)
+    if not report.examples:
+        raise ExampleError(f'no usable examples in {path}')
+    db = ExampleDatabase(report.examples, joint_names=robot.joint_names)
+    return GraspSolver(robot, db, params), report
