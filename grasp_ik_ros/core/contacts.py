@@ -1,9 +1,11 @@
 """Contact sets: the question the solver answers.
 
-A contact set is n points on an object's contour, in the robot's base frame (metres),
-each with its outward surface normal, and optionally the object's contour (a closed
-polygon) and centre of mass. The model is planar: points must lie in z = 0 within a
-tolerance. Construction validates everything and raises
+A contact set is n points on an object's surface, in the robot's base frame (metres),
+each with its outward surface normal, and optionally the object's centre of mass. A planar
+set (for planar robots) has (n, 2) points that must lie in z = 0 within a tolerance and may
+carry the object's contour (a closed polygon); a spatial set has (n, 3) points. The robot says
+which it needs (:attr:`grasp_ik_ros.core.robot.Robot.spatial`). Construction validates
+everything and raises
 :class:`~grasp_ik_ros.errors.InvalidContactsError` with a reason a person can act on.
 """
 
@@ -57,18 +59,31 @@ def polygon_centroid(contour: np.ndarray) -> np.ndarray:
     return np.array([cx, cy])
 
 
+def _check_separation(pts: np.ndarray) -> None:
+    """Refuse two contacts closer than :data:`MIN_CONTACT_SEPARATION`."""
+    if pts.shape[0] > 1:
+        d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+        d[np.diag_indices_from(d)] = np.inf
+        if d.min() < MIN_CONTACT_SEPARATION:
+            i, j = np.unravel_index(np.argmin(d), d.shape)
+            raise InvalidContactsError(
+                f'contacts {min(i, j)} and {max(i, j)} coincide (distance {d.min():.3g} m): '
+                f'contacts must be at least {MIN_CONTACT_SEPARATION:g} m apart'
+            )
+
+
 @dataclass(frozen=True)
 class ContactSet:
-    """n contact points with outward normals, in the robot's base frame (planar, metres).
+    """n contact points with outward normals, in the robot's base frame (metres; planar or spatial).
 
     Use :meth:`create` to build one from untrusted data; it validates and normalizes.
 
     Attributes:
-        points: (n, 2) contact positions in the base frame.
-        normals: (n, 2) unit outward surface normals.
+        points: (n, d) contact positions in the base frame (d = 2 planar, 3 spatial).
+        normals: (n, d) unit outward surface normals.
         contour: (k, 2) object contour, counter-clockwise, not repeating the first vertex;
             or None when unknown.
-        com: (2,) object centre of mass (area centroid of the contour, or as given); or None.
+        com: (d,) object centre of mass (area centroid of the contour, or as given); or None.
         frame_id: the frame the points are expressed in.
         stamp: time of the contact set in seconds (ROS header stamp), or None.
     """
@@ -97,11 +112,15 @@ class ContactSet:
         stamp: float | None = None,
         z_tolerance: float = Z_TOLERANCE,
         meta: dict | None = None,
+        spatial: bool = False,
     ) -> ContactSet:
         """Validate and build a contact set.
 
+        A planar set (the default, for planar robots) keeps x and y and refuses |z| beyond
+        ``z_tolerance``; a spatial set keeps (n, 3) points and normals (2-D input gets z = 0).
+
         Args:
-            points: (n, 2) or (n, 3) positions; z must be within ``z_tolerance`` of 0.
+            points: (n, 2) or (n, 3) positions; for a planar set z must be within ``z_tolerance`` of 0.
             normals: (n, 2) or (n, 3) outward normals (any non-zero length; normalized here).
             contour: optional (k, 2) or (k, 3) closed polygon, k >= 3; re-oriented to
                 counter-clockwise; a repeated closing vertex is dropped.
@@ -110,6 +129,7 @@ class ContactSet:
             stamp: optional time in seconds.
             z_tolerance: largest accepted |z| for a planar contact set.
             meta: free-form information carried along (not compared).
+            spatial: keep the contacts in 3-D (for spatial robots); a contour is then refused.
 
         Raises:
             InvalidContactsError: on any malformed input, with the reason.
@@ -122,6 +142,8 @@ class ContactSet:
             raise InvalidContactsError(
                 f'{pts.shape[0]} points but {nrm.shape[0]} normals: give one outward normal per point'
             )
+        if spatial:
+            return cls._spatial(pts, nrm, contour, com, frame_id, stamp, meta)
         for name, arr in (('points', pts), ('normals', nrm)):
             if arr.shape[1] == 3:
                 off = np.abs(arr[:, 2]) > z_tolerance
@@ -140,15 +162,7 @@ class ContactSet:
                 f'normals[{i}] has zero length in the x-y plane: give a non-zero outward normal'
             )
         nrm = nrm / lengths[:, None]
-        if pts.shape[0] > 1:
-            d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
-            d[np.diag_indices_from(d)] = np.inf
-            if d.min() < MIN_CONTACT_SEPARATION:
-                i, j = np.unravel_index(np.argmin(d), d.shape)
-                raise InvalidContactsError(
-                    f'contacts {min(i, j)} and {max(i, j)} coincide (distance {d.min():.3g} m): '
-                    f'contacts must be at least {MIN_CONTACT_SEPARATION:g} m apart'
-                )
+        _check_separation(pts)
         poly = None
         if contour is not None:
             poly = _as_array('contour', contour, (2, 3))[:, :2]
@@ -176,6 +190,34 @@ class ContactSet:
             raise InvalidContactsError(f'stamp must be finite, got {stamp}')
         return cls(pts, nrm, poly, centre, str(frame_id), stamp, dict(meta or {}))
 
+    @classmethod
+    def _spatial(cls, pts, nrm, contour, com, frame_id, stamp, meta) -> ContactSet:
+        """The spatial case of :meth:`create` (points and normals already (n, 2|3) finite arrays)."""
+        if contour is not None:
+            raise InvalidContactsError('a contour is a planar object outline: a spatial contact set takes none')
+        pts = np.ascontiguousarray(np.pad(pts, ((0, 0), (0, 3 - pts.shape[1]))))
+        nrm = np.pad(nrm, ((0, 0), (0, 3 - nrm.shape[1])))
+        lengths = np.linalg.norm(nrm, axis=1)
+        if np.any(lengths < MIN_NORMAL_LENGTH):
+            i = int(np.argmin(lengths))
+            raise InvalidContactsError(f'normals[{i}] has zero length: give a non-zero outward normal')
+        nrm = np.ascontiguousarray(nrm / lengths[:, None])
+        _check_separation(pts)
+        centre = None
+        if com is not None:
+            c = np.asarray(com, dtype=float).reshape(-1)
+            if c.shape[0] not in (2, 3) or not np.all(np.isfinite(c)):
+                raise InvalidContactsError(f'com must be a finite (x, y, z) point, got {c.tolist()}')
+            centre = np.pad(c, (0, 3 - c.shape[0]))
+        if stamp is not None and not np.isfinite(stamp):
+            raise InvalidContactsError(f'stamp must be finite, got {stamp}')
+        return cls(pts, nrm, None, centre, str(frame_id), stamp, dict(meta or {}))
+
+    @property
+    def spatial(self) -> bool:
+        """True for a 3-D contact set (points (n, 3))."""
+        return self.points.shape[1] == 3
+
     def require_count(self, n_fingers: int) -> None:
         """Raise unless there is exactly one contact per finger."""
         if self.n != n_fingers:
@@ -194,13 +236,13 @@ class ContactSet:
         """JSON-friendly form (the CLI's contacts-file format)."""
         out = {
             'frame_id': self.frame_id,
-            'points': [[float(x), float(y), 0.0] for x, y in self.points],
-            'normals': [[float(x), float(y), 0.0] for x, y in self.normals],
+            'points': [[float(v) for v in p] + [0.0] * (3 - len(p)) for p in self.points],
+            'normals': [[float(v) for v in p] + [0.0] * (3 - len(p)) for p in self.normals],
         }
         if self.contour is not None:
             out['contour'] = [[float(x), float(y)] for x, y in self.contour]
         if self.com is not None:
-            out['com'] = [float(self.com[0]), float(self.com[1])]
+            out['com'] = [float(v) for v in self.com]
         if self.stamp is not None:
             out['stamp'] = float(self.stamp)
         return out

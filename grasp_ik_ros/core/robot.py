@@ -172,6 +172,8 @@ class Robot(ABC):
     source: str
     #: The posture classes :meth:`posture` returns, in a fixed order.
     postures: tuple[str, ...] = ()
+    #: True when contacts are 3-D (``ContactSet.create(..., spatial=True)``), False for planar robots.
+    spatial: bool = False
 
     # ------------------------------------------------------------------ abstract
     @abstractmethod
