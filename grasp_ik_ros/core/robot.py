@@ -17,6 +17,7 @@ calls nothing else of a robot, so this module is the whole contract:
 * **Postures** -- :meth:`Robot.posture`: the discrete posture class of a configuration (for
   the SCARA: elbow up / elbow down), used for "distinct alternatives", the evaluation and the
   node's messages.
+* **Drawing** -- :meth:`Robot.skeleton`: links as polylines (RViz markers, pictures).
 * **Diagnosis** -- :meth:`ContactIK.infeasible_reason`: why no assignment is feasible.
 
 Conventions: assignment ``a[i]`` = index of the contact finger i holds; contact normals point
@@ -191,6 +192,13 @@ class Robot(ABC):
     @abstractmethod
     def with_hierarchy(self, hierarchy: Sequence[str]) -> Robot:
         """The same robot with another joint hierarchy (relevance order)."""
+
+    def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
+        """The robot drawn as named polylines ``(name, (k, d) points)`` in the base frame (markers, plots).
+
+        Names of fingers are their :attr:`FingerSpec.name`; other parts name themselves. None by default.
+        """
+        return []
 
     def extra_violations(self, q: np.ndarray, contacts: ContactSet, assignment: tuple[int, ...]) -> list[str]:
         """Robot-specific reasons why a grasp is invalid (e.g. collisions); none by default."""

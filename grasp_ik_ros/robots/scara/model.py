@@ -438,6 +438,17 @@ class RobotModel(Robot):
         return self.postures[0] if float(np.asarray(q, dtype=float)[self.index(self.arm_joint_names[1])]) < 0 \
             else self.postures[1]
 
+    def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
+        """``arm`` (base, elbow, wrist, palm centre), ``palm`` (the plate) and one segment per finger."""
+        k = self.fk(np.asarray(q, dtype=float))
+        x, y, phi = (float(v) for v in k.palm)
+        side = np.array([-math.sin(phi), math.cos(phi)]) * self.palm_half_width
+        centre = np.array([x, y])
+        parts = [('arm', np.array([[0.0, 0.0], k.elbow_point, k.wrist_point, centre])),
+                 ('palm', np.array([centre - side, centre + side]))]
+        parts += [(f.name, np.array([k.bases[i], k.tips[i]])) for i, f in enumerate(self.fingers)]
+        return parts
+
     def extra_violations(self, q, contacts, assignment) -> list[str]:
         """A finger body or the palm plate through the object's contour, when it is known."""
         if contacts.contour is None:
