@@ -4,6 +4,7 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -145,10 +146,28 @@ def test_k_best_distinct(solvers):
         assert alt['cost'] >= res.cost
 
 
+def test_cold_start_without_examples_answers_towards_the_home_posture():
+    res = GraspSolver(ROBOT, None).solve(EXAMPLES[0].contacts)
+    assert res.success and res.stats['cold_start'] and res.example['id'] == 'home'
+    assert any('cold start' in note for note in res.stats['notes'])
+    assert not ROBOT.violations(res.positions, EXAMPLES[0].contacts, res.assignment, tol=1e-9)
+    # the home posture decides: moved onto another solution (another posture), the answer follows it
+    alts = GraspSolver(ROBOT, None).solve(EXAMPLES[0].contacts, k_best=4).alternatives
+    other = next(a for a in alts if a['posture'] != ROBOT.posture(res.positions))
+    robot = replace(ROBOT)
+    object.__setattr__(robot, 'home', lambda: robot.vector(other['joints']))
+    moved = GraspSolver(robot, None).solve(EXAMPLES[0].contacts)
+    assert moved.success and ROBOT.posture(moved.positions) == other['posture']
+
+
+def test_t_larger_than_the_database_is_clamped_and_said():
+    small = ExampleDatabase(EXAMPLES[:3], joint_names=ROBOT.joint_names)
+    res = GraspSolver(ROBOT, small).solve(EXAMPLES[0].contacts, examples_count=40)
+    assert res.success and res.stats['T'] == 3
+    assert any('used T = 3' in note for note in res.stats['notes'])
+
+
 def test_failure_reasons():
-    solver = GraspSolver(ROBOT, None)
-    res = solver.solve(EXAMPLES[0].contacts)
-    assert not res.success and 'no examples loaded' in res.reason
     solver = GraspSolver(ROBOT, DB)
     far = ContactSet.create([[2.0, 0, 0], [2.05, 0.0, 0], [2.0, 0.05, 0]], [[1, 0, 0], [0, 1, 0], [-1, 0, 0]])
     res = solver.solve(far)
@@ -156,8 +175,6 @@ def test_failure_reasons():
     same = ContactSet.create([[0.5, 0, 0], [0.52, 0.0, 0], [0.5, 0.02, 0]], [[1, 0, 0], [1, 0, 0], [1, 0, 0]])
     res = solver.solve(same)
     assert not res.success and 'friction' in res.reason
-    res = solver.solve(EXAMPLES[0].contacts, examples_count=len(DB) + 1)
-    assert not res.success and 'larger than the database' in res.reason
 
 
 @pytest.mark.parametrize('bad', [

@@ -153,8 +153,15 @@ class PartialIK(Protocol):
     robot: Robot
     friction: float
 
-    def for_contacts(self, contacts: ContactSet) -> ContactIK:
-        """Prepare the partial IK of one contact set (one contact per finger, base frame)."""
+    def for_contacts(self, contacts: ContactSet, seeds: np.ndarray | None = None) -> ContactIK:
+        """Prepare the partial IK of one contact set (one contact per finger, base frame).
+
+        Args:
+            contacts: the contact set.
+            seeds: (k, m) joint vectors (``robot.joint_names`` order) a numeric IK may start its
+                completions from: the examples the search imitates, or the home posture. A
+                closed-form IK ignores them.
+        """
 
 
 class Robot(ABC):
@@ -199,6 +206,10 @@ class Robot(ABC):
         Names of fingers are their :attr:`FingerSpec.name`; other parts name themselves. None by default.
         """
         return []
+
+    def home(self) -> np.ndarray:
+        """(m,) the posture imitated when there are no examples (cold start); default: mid-range."""
+        return 0.5 * (self.lower + self.upper)
 
     def extra_violations(self, q: np.ndarray, contacts: ContactSet, assignment: tuple[int, ...]) -> list[str]:
         """Robot-specific reasons why a grasp is invalid (e.g. collisions); none by default."""

@@ -36,7 +36,7 @@ import numpy as np
 
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
-from grasp_ik_ros.core.database import ExampleDatabase, QueryFeatures
+from grasp_ik_ros.core.database import ExampleDatabase, Neighbour
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.tree import IKTree, Node
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
@@ -199,29 +199,32 @@ class GraspSolver:
                 f'{self.robot.base_frame!r} (transform them first)')
         ik = self.ik if params.friction == self.params.friction else self.robot.partial_ik(params.friction)
         db = self.database
-        if db is None or len(db) == 0:
-            return self._fail('no examples loaded: load an examples bag first', params, t0)
-        if params.examples_count > len(db):
-            return self._fail(f'T (examples_count) = {params.examples_count} is larger than the database '
-                              f'({len(db)} examples): use T <= {len(db)}', params, t0)
+        notes = []
         tf = time.perf_counter()
-        query = db.prepare(contacts)
-        neighbours = db.nearest(query, params.examples_count)
-        idx = np.array([nb.index for nb in neighbours])
-        d_f = np.array([nb.distance for nb in neighbours])
-        dc = db.contact_distances(query, idx)  # (n_q, T, n): [c, t, i]
+        if db is None or len(db) == 0:
+            refs = _References.cold_start(self.robot)
+            notes.append("cold start: no examples loaded, so the search imitates the robot's home posture; "
+                         'record or load examples to imitate a demonstrator')
+        else:
+            if params.examples_count > len(db):
+                notes.append(f'T (examples_count) = {params.examples_count} is larger than the {len(db)} examples '
+                             f'loaded: used T = {len(db)}')
+            refs = _References.nearest(db, contacts, min(params.examples_count, len(db)))
         feat_ms = (time.perf_counter() - tf) * 1e3
         ts = time.perf_counter()
-        tree = IKTree(ik, contacts, params.resolution)
+        tree = IKTree(ik, contacts, params.resolution, seeds=refs.joints)
         feasible = tree.feasible_assignments
         if not feasible:
             res = self._fail(tree.ctx.infeasible_reason(), params, t0, tree)
-            res.missing_features = query.missing
+            res.missing_features = refs.missing
             return res
-        ctx = _Context(self, db, params, tree, neighbours, idx, d_f, dc, query)
+        ctx = _Context(self, refs, params, tree)
         cands = ctx.search()
         search_ms = (time.perf_counter() - ts) * 1e3
-        return self._result(ctx, cands, params, t0, feat_ms, search_ms)
+        res = self._result(ctx, cands, params, t0, feat_ms, search_ms)
+        if notes:
+            res.stats['notes'] = notes
+        return res
 
     def _fail(self, reason, params, t0, tree: IKTree | None = None) -> SolveResult:
         stats = tree.stats.to_dict() if tree is not None else {}
@@ -233,27 +236,24 @@ class GraspSolver:
         tree = ctx.tree
         r = self.robot
         stats = tree.stats.to_dict()
-        stats.update(features_ms=feat_ms, search_ms=search_ms, examples=len(ctx.db), T=params.examples_count,
-                     resolution=params.resolution, alpha=params.alpha)
+        stats.update(features_ms=feat_ms, search_ms=search_ms, examples=ctx.refs.database_size,
+                     T=len(ctx.refs.joints), resolution=params.resolution, alpha=params.alpha,
+                     cold_start=ctx.refs.cold)
         verified = []
         for c in cands:
-            v = r.violations(c.q, ctx.query.contacts, c.assignment, params.friction, params.tolerance)
+            v = r.violations(c.q, tree.contacts, c.assignment, params.friction, params.tolerance)
             if not v:
                 verified.append(c)
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3
         if not verified:
             return SolveResult(False, 'internal error: no candidate passed the forward-kinematics check',
                                joint_names=r.joint_names, stats=stats, mode=params.mode.value,
-                               missing_features=ctx.query.missing, finger_names=r.finger_names)
+                               missing_features=ctx.refs.missing, finger_names=r.finger_names)
         best = verified[0]
         tips = r.fingertips(best.q).points
-        pts = ctx.query.contacts.points[list(best.assignment)]
+        pts = tree.contacts.points[list(best.assignment)]
         err = float(np.max(np.linalg.norm(tips - pts, axis=1)))
-        nb = ctx.neighbour(best.example_index)
-        ex = nb.example
-        example = {'id': ex.source.id, 'object_name': ex.source.object_name, 'object_class': ex.source.object_class,
-                   'bag': ex.source.bag, 'stamp': ex.source.stamp, 'index': int(nb.index),
-                   'd_F': float(nb.distance), 'd_T': float(best.terms.get('d_T', float('nan')))}
+        example = ctx.refs.describe(best.example_index, float(best.terms.get('d_T', float('nan'))))
         alts = []
         seen = {(best.assignment, r.posture(best.q))}
         for c in verified[1:]:
@@ -263,38 +263,88 @@ class GraspSolver:
             seen.add(key)
             alts.append({'assignment': list(c.assignment), 'joints': r.as_dict(c.q), 'cost': float(c.cost),
                          'posture': key[1],
-                         'example': ctx.neighbour(c.example_index).example.source.id})
+                         'example': ctx.refs.example_id(c.example_index)})
             if len(alts) >= params.k_best - 1:
                 break
         return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), tips, err,
-                           example, float(best.cost), best.terms, stats, alts, ctx.query.missing, params.mode.value,
+                           example, float(best.cost), best.terms, stats, alts, ctx.refs.missing, params.mode.value,
                            r.finger_names)
 
 
-class _Context:
-    """One search: the query, its T examples and the tree."""
+@dataclass
+class _References:
+    """What the search imitates: the T nearest examples, or the home posture at a cold start.
 
-    def __init__(self, solver: GraspSolver, db: ExampleDatabase, params: SolverParams, tree: IKTree,
-                 neighbours, idx, d_f, dc, query: QueryFeatures):
+    Attributes:
+        joints: (T, m) the references' joint vectors.
+        d_f: (T,) feature distances d_F of the query to each reference.
+        dc: (n, T, n) contact distances ``[contact, reference, finger]`` (eq. 10).
+        f_local: local features per contact (the weights of eq. 11 divide by it).
+        f_global: global features per set.
+        neighbours: the database's neighbours (empty at a cold start).
+        missing: features the query lacked.
+        database_size: examples in the database (0 at a cold start).
+        cold: True at a cold start.
+    """
+
+    joints: np.ndarray
+    d_f: np.ndarray
+    dc: np.ndarray
+    f_local: int
+    f_global: int
+    neighbours: list[Neighbour]
+    missing: tuple[str, ...]
+    database_size: int
+    cold: bool = False
+
+    @classmethod
+    def nearest(cls, db: ExampleDatabase, contacts: ContactSet, count: int) -> _References:
+        """The ``count`` examples nearest to the contacts (eq. 8)."""
+        query = db.prepare(contacts)
+        neighbours = db.nearest(query, count)
+        idx = np.array([nb.index for nb in neighbours])
+        return cls(db.joints[idx], np.array([nb.distance for nb in neighbours]), db.contact_distances(query, idx),
+                   db.f_local, db.f_global, neighbours, tuple(query.missing), len(db))
+
+    @classmethod
+    def cold_start(cls, robot: Robot) -> _References:
+        """The robot's home posture as the only reference; no feature or contact terms."""
+        n = robot.n_fingers
+        return cls(np.asarray(robot.home(), dtype=float)[None, :], np.zeros(1), np.zeros((n, 1, n)), 0, 0, [], (), 0,
+                   cold=True)
+
+    def example_id(self, t: int) -> str:
+        """The id of reference t ('home' at a cold start)."""
+        return 'home' if self.cold else self.neighbours[t].example.source.id
+
+    def describe(self, t: int, d_t: float) -> dict:
+        """The result's ``example`` entry for reference t."""
+        if self.cold:
+            return {'id': 'home', 'object_name': '', 'object_class': '', 'bag': '', 'stamp': None, 'index': -1,
+                    'd_F': 0.0, 'd_T': d_t, 'cold_start': True}
+        nb = self.neighbours[t]
+        src = nb.example.source
+        return {'id': src.id, 'object_name': src.object_name, 'object_class': src.object_class, 'bag': src.bag,
+                'stamp': src.stamp, 'index': int(nb.index), 'd_F': float(nb.distance), 'd_T': d_t}
+
+
+class _Context:
+    """One search: the references (the T examples or the home posture) and the tree."""
+
+    def __init__(self, solver: GraspSolver, refs: _References, params: SolverParams, tree: IKTree):
         self.solver = solver
-        self.db = db
+        self.refs = refs
         self.params = params
         self.tree = tree
-        self.neighbours = neighbours
-        self.idx = idx
-        self.d_f = d_f
-        self.dc = dc  # [contact, t, finger]
-        self.query = query
+        self.d_f = refs.d_f
+        self.dc = refs.dc  # [contact, t, finger]
         robot = solver.robot
         self.n = robot.n_fingers
-        f_l, f_g = db.f_local, db.f_global
-        self.w_f = params.alpha / (self.n * f_l + f_g)
+        f_l, f_g = refs.f_local, refs.f_global
+        self.w_f = params.alpha / (self.n * f_l + f_g) if (f_l or f_g) else 0.0
         self.w_c = (1.0 - params.alpha) / max(f_l, 1)
-        self.ex_q = db.joints[idx]
+        self.ex_q = refs.joints
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
-
-    def neighbour(self, t: int):
-        return self.neighbours[t]
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -391,7 +441,7 @@ class _Context:
         for leaf in tree.leaves():
             q = tree.solution(leaf)
             best = None
-            for t in range(len(self.neighbours)):
+            for t in range(len(self.ex_q)):
                 cost, terms = self.total(leaf.assignment, q, t)
                 if best is None or cost < best.cost:
                     best = Candidate(leaf.assignment, q, t, cost, terms, leaf)

@@ -101,9 +101,11 @@ class IKTree:
         ik: the robot's partial IK (for example :class:`~grasp_ik_ros.robots.scara.kinematics.PlanarHandIK`).
         contacts: the contact set (one contact per finger).
         resolution: R, the number of values a range is discretized into (>= 2).
+        seeds: (k, m) joint vectors the partial IK may start numeric completions from (the
+            references the search imitates); None for none.
     """
 
-    def __init__(self, ik: PartialIK, contacts: ContactSet, resolution: int = 20):
+    def __init__(self, ik: PartialIK, contacts: ContactSet, resolution: int = 20, seeds: np.ndarray | None = None):
         """Prepare the tree; nothing below the root is generated yet."""
         if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 2:
             raise InvalidParameterError(f'resolution R must be an integer >= 2, got {resolution!r}')
@@ -113,7 +115,7 @@ class IKTree:
         self.resolution = int(resolution)
         self.n = self.robot.n_fingers
         self.m = len(self.robot.hierarchy)
-        self.ctx = ik.for_contacts(contacts)
+        self.ctx = ik.for_contacts(contacts, seeds=seeds)
         self._aik: dict[tuple[int, ...], object] = {}
         self._feasible: set[tuple[int, ...]] | None = None
         names = [f'assign {f}' for f in self.robot.finger_names[: self.n - 1]] + list(self.robot.hierarchy)

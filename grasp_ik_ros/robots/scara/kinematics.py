@@ -281,8 +281,8 @@ class PlanarHandIK:
         grid = np.unique(np.concatenate(g))
         return grid[(grid >= self.a_lo) & (grid <= self.a_hi)]
 
-    def for_contacts(self, contacts: ContactSet) -> ContactIK:
-        """Prepare the partial IK of every assignment of one contact set."""
+    def for_contacts(self, contacts: ContactSet, seeds: np.ndarray | None = None) -> ContactIK:
+        """Prepare the partial IK of every assignment of one contact set (closed form: no seeds needed)."""
         contacts.require_count(self.robot.n_fingers)
         return ContactIK(self, contacts)
 
