@@ -457,7 +457,7 @@ def segment_intersects_polygon(a, b, contour, exclude_end_eps: float = 0.0, tol:
 
     Used for collision checks: a finger body (base ``a`` to tip ``b``) may touch the object only
     at its tip, so pass ``exclude_end_eps > 0`` to ignore the last ``exclude_end_eps`` metres of
-    the segment before ``b``; a palm plate must not touch the object at all (``0``).
+    the segment before ``b``; a part that must not touch the object at all passes ``0``.
 
     Args:
         a: ``(2,)`` or ``(m, 2)`` segment starts.
@@ -505,17 +505,15 @@ def convex_hull(points) -> np.ndarray:
     def cross(o, a, b) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower: list = []
-    for q in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0.0:
-            lower.pop()
-        lower.append(q)
-    upper: list = []
-    for q in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0.0:
-            upper.pop()
-        upper.append(q)
-    return np.array(lower[:-1] + upper[:-1], dtype=float)
+    def chain(ordered) -> list:
+        hull: list = []
+        for point in ordered:
+            while len(hull) >= 2 and cross(hull[-2], hull[-1], point) <= 0.0:
+                hull.pop()
+            hull.append(point)
+        return hull[:-1]
+
+    return np.array(chain(pts) + chain(reversed(pts)), dtype=float)
 
 
 def hull_centre(points) -> np.ndarray:

@@ -15,7 +15,7 @@ calls nothing else of a robot, so this module is the whole contract:
 * **Validity** -- :meth:`Robot.violations`: the independent check of a full answer (fingertips
   on their contacts, limits, friction cones, plus :meth:`Robot.extra_violations`).
 * **Postures** -- :meth:`Robot.posture`: the discrete posture class of a configuration (for
-  the SCARA: elbow up / elbow down), used for "distinct alternatives", the evaluation and the
+  a planar arm: its two arm configurations), used for "distinct alternatives", the evaluation and the
   node's messages.
 * **Drawing** -- :meth:`Robot.skeleton`: links as polylines (RViz markers, pictures).
 * **Diagnosis** -- :meth:`ContactIK.infeasible_reason`: why no assignment is feasible.

@@ -98,7 +98,7 @@ class IKTree:
     """The IK tree of one contact set (lazy; see the module docstring).
 
     Args:
-        ik: the robot's partial IK (for example :class:`~grasp_ik_ros.robots.scara.kinematics.PlanarHandIK`).
+        ik: the robot's partial IK (:meth:`grasp_ik_ros.core.robot.Robot.partial_ik`).
         contacts: the contact set (one contact per finger).
         resolution: R, the number of values a range is discretized into (>= 2).
         seeds: (k, m) joint vectors the partial IK may start numeric completions from (the
