@@ -5,12 +5,12 @@ import pytest
 
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.errors import InvalidParameterError
 from grasp_ik_ros.evaluation.baselines import (
     JacobianBaseline,
     NearestCopyBaseline,
     dls,
-    fingertip_jacobian,
     joint_distance,
 )
 from grasp_ik_ros.evaluation.imitation import SyntheticSource
@@ -26,7 +26,7 @@ QUERIES = SOURCE.queries(6, seed=50)
 def test_jacobian_matches_central_differences():
     rng = np.random.default_rng(1)
     q = rng.uniform(ROBOT.lower, ROBOT.upper, (5, len(ROBOT.joints)))
-    tips, jac = fingertip_jacobian(ROBOT, q)
+    tips, jac = ROBOT.fingertip_jacobian(q)
     assert tips.shape == (5, 3, 2) and jac.shape == (5, 6, 7)
     assert np.allclose(tips, ROBOT.fk(q).tips)
     h = 1e-6
@@ -36,6 +36,9 @@ def test_jacobian_matches_central_differences():
         dq[j] = h
         num[..., j] = ((ROBOT.fk(q + dq).tips - ROBOT.fk(q - dq).tips) / (2 * h)).reshape(5, -1)
     assert np.max(np.abs(jac - num)) < 1e-8
+    # the robot interface's default (central differences of fingertips) agrees with the analytic one
+    tips_default, jac_default = Robot.fingertip_jacobian(ROBOT, q)
+    assert np.allclose(tips_default, tips) and np.max(np.abs(jac_default - jac)) < 1e-8
 
 
 def test_dls_converges_on_a_reachable_query_and_passes_violations():

@@ -6,8 +6,9 @@ import time
 import numpy as np
 import pytest
 
+from grasp_ik_ros.bench.scaling import benchmark_nearest
 from grasp_ik_ros.core.contacts import ContactSet
-from grasp_ik_ros.core.database import ExampleDatabase, Neighbour, benchmark_nearest, d_C, orderings
+from grasp_ik_ros.core.database import ExampleDatabase, Neighbour, d_C, orderings
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.features import ContourFeatures
 from grasp_ik_ros.errors import ExampleError, InvalidContactsError, InvalidParameterError

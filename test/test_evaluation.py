@@ -81,8 +81,8 @@ def test_score_of_the_demonstrator_itself_is_perfect():
     query = _query()
     rec = score(ROBOT, query, Answer(True, query.assignment, tuple(query.q)))
     assert rec['success'] and rec['exists'] and not rec['claimed_invalid']
-    assert rec['assignment_match'] and rec['elbow_match']
-    assert rec['abduction_error'] == 0.0 and rec['joint_distance'] == 0.0 and rec['joint_distance_raw'] == 0.0
+    assert rec['assignment_match'] and rec['posture_match']
+    assert rec['top_joint_error'] == 0.0 and rec['joint_distance'] == 0.0 and rec['joint_distance_raw'] == 0.0
     assert rec['fk_error'] < 1e-12 and rec['time_ms'] == 1.0
 
 
@@ -95,8 +95,8 @@ def test_score_other_elbow_posture():
     else:
         pytest.skip('no query with both elbow postures within the limits')
     rec = score(ROBOT, query, Answer(True, query.assignment, tuple(q2)))
-    assert rec['success'] and rec['assignment_match'] and not rec['elbow_match']
-    assert rec['abduction_error'] == pytest.approx(0.0, abs=1e-12)
+    assert rec['success'] and rec['assignment_match'] and not rec['posture_match']
+    assert rec['top_joint_error'] == pytest.approx(0.0, abs=1e-12)
     span = ROBOT.upper - ROBOT.lower
     assert rec['joint_distance'] == pytest.approx(np.sqrt(np.mean(((q2 - query.q) / span) ** 2)))
     assert rec['joint_distance_raw'] == pytest.approx(np.linalg.norm(q2 - query.q))
@@ -114,22 +114,22 @@ def test_score_failures_and_invalid_claims():
 def test_summarize_hand_made_records():
     base = {'claimed': True, 'time_ms': 1.0, 'object_class': ''}
     recs = [
-        {**base, 'exists': True, 'success': True, 'assignment_match': True, 'elbow_match': True,
-         'abduction_error': 0.0, 'joint_distance': 0.1, 'joint_distance_raw': 0.2, 'fk_error': 1e-9},
-        {**base, 'exists': True, 'success': True, 'assignment_match': False, 'elbow_match': True,
-         'abduction_error': 0.2, 'joint_distance': 0.3, 'joint_distance_raw': 0.4, 'fk_error': 2e-9, 'time_ms': 3.0},
-        {**base, 'exists': True, 'success': False, 'claimed': False, 'assignment_match': None, 'elbow_match': None,
-         'abduction_error': None, 'joint_distance': None, 'joint_distance_raw': None, 'fk_error': None},
+        {**base, 'exists': True, 'success': True, 'assignment_match': True, 'posture_match': True,
+         'top_joint_error': 0.0, 'joint_distance': 0.1, 'joint_distance_raw': 0.2, 'fk_error': 1e-9},
+        {**base, 'exists': True, 'success': True, 'assignment_match': False, 'posture_match': True,
+         'top_joint_error': 0.2, 'joint_distance': 0.3, 'joint_distance_raw': 0.4, 'fk_error': 2e-9, 'time_ms': 3.0},
+        {**base, 'exists': True, 'success': False, 'claimed': False, 'assignment_match': None, 'posture_match': None,
+         'top_joint_error': None, 'joint_distance': None, 'joint_distance_raw': None, 'fk_error': None},
         {**base, 'exists': False, 'success': False, 'claimed_invalid': True, 'assignment_match': None,
-         'elbow_match': None, 'abduction_error': None, 'joint_distance': None, 'joint_distance_raw': None,
+         'posture_match': None, 'top_joint_error': None, 'joint_distance': None, 'joint_distance_raw': None,
          'fk_error': None, 'time_ms': 5.0},
     ]
     s = summarize(recs)
     assert s['queries'] == 4 and s['exists'] == 3 and s['solved'] == 2
     assert s['success_rate'] == 0.5 and s['success_when_exists'] == pytest.approx(2 / 3)
     assert s['claimed_invalid'] == 1
-    assert s['assignment_match'] == 0.5 and s['elbow_match'] == 1.0
-    assert s['abduction_error_median'] == pytest.approx(0.1) and s['abduction_error_mean'] == pytest.approx(0.1)
+    assert s['assignment_match'] == 0.5 and s['posture_match'] == 1.0
+    assert s['top_joint_error_median'] == pytest.approx(0.1) and s['top_joint_error_mean'] == pytest.approx(0.1)
     assert s['joint_distance_median'] == pytest.approx(0.2) and s['fk_error_max'] == 2e-9
     assert s['time_ms_median'] == 2.0  # times 1, 3, 1, 5
     empty = summarize([])

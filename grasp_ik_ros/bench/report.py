@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from grasp_ik_ros.bench.scaling import tiled_database
 from grasp_ik_ros.core.config import DEFAULT_FRICTION, SearchMode, SolverParams
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.solver import GraspSolver
@@ -435,15 +436,7 @@ class Bench:
                 db = ExampleDatabase(pool[:size], joint_names=self.robot.joint_names)
                 kind = 'recorded'
             else:
-                reps = -(-size // len(pool))
-                local = np.tile(base.local, (reps, 1, 1))[:size]
-                glob = np.tile(base.global_, (reps, 1))[:size]
-                lm = np.tile(base.local_mask, (reps, 1))[:size]
-                gm = np.tile(base.global_mask, (reps, 1))[:size]
-                local = local + rng.normal(0.0, 1e-4, local.shape) * lm[:, None, :]
-                glob = glob + rng.normal(0.0, 1e-4, glob.shape) * gm
-                db = ExampleDatabase.from_features((list(pool) * reps)[:size], local, glob, lm, gm,
-                                                   features=base.features, joint_names=self.robot.joint_names)
+                db = tiled_database(base, size, rng)
                 kind = f'{len(pool)} recorded, tiled with jitter 1e-4'
             build = time.perf_counter() - t0
             solver = GraspSolver(self.robot, db, self.params)
@@ -577,7 +570,7 @@ METHOD_LABELS = {
 
 
 SWEEP_METRICS = (('success_when_exists', 'success (valid exists)'), ('assignment_match', 'assignment match'),
-                 ('elbow_match', 'elbow match'), ('joint_distance_median', 'joint distance (median)'))
+                 ('posture_match', 'elbow match'), ('joint_distance_median', 'joint distance (median)'))
 SWEEP_STYLES = ('s-', 'o--', '^-', 'D-')
 
 
@@ -643,7 +636,7 @@ def make_plots(results: dict, out: Path) -> list[str]:
     if table:
         names = list(table)
         metrics = [('success_when_exists', 'success (valid exists)'), ('assignment_match', 'assignment match'),
-                   ('elbow_match', 'elbow match'), ('joint_distance_median', 'joint distance (median)')]
+                   ('posture_match', 'elbow match'), ('joint_distance_median', 'joint distance (median)')]
         fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={'width_ratios': [3, 2]})
         w = 0.8 / len(metrics)
         x = np.arange(len(names))
@@ -776,7 +769,7 @@ def make_plots(results: dict, out: Path) -> list[str]:
         for (mk, lab), sty in zip(SWEEP_METRICS, SWEEP_STYLES):
             ax.plot(xs, [r[mk] if r[mk] is not None else np.nan for r in rows], sty, label=lab, ms=7, alpha=0.85)
         bx = ax.twinx()
-        bx.plot(xs, [r['abduction_error_median'] if r['abduction_error_median'] is not None else np.nan
+        bx.plot(xs, [r['top_joint_error_median'] if r['top_joint_error_median'] is not None else np.nan
                      for r in rows], 'k--', label='abduction error (rad, right)')
         bx.set_ylabel('median abduction error (rad)')
         bx.set_ylim(bottom=0)
@@ -874,8 +867,8 @@ def render_markdown(results: dict) -> str:
                   f'the same {secs.get("baselines", secs.get("modes", {})).get("queries", "?")} queries.', '']
         rows = []
         for name, s in table.items():
-            rows.append([_label(name), _p(s['success_when_exists']), _p(s['assignment_match']), _p(s['elbow_match']),
-                         _f(s['abduction_error_median'], '{:.3f}'), _f(s['joint_distance_median'], '{:.3f}'),
+            rows.append([_label(name), _p(s['success_when_exists']), _p(s['assignment_match']), _p(s['posture_match']),
+                         _f(s['top_joint_error_median'], '{:.3f}'), _f(s['joint_distance_median'], '{:.3f}'),
                          _f(s['fk_error_max'], '{:.0e}'), _f(s['time_ms_median'], '{:.1f}'),
                          _f(s['time_ms_p95'], '{:.1f}')])
         lines += _md_table(['method', 'success', 'assignment', 'elbow', 'abduction err. (rad, median)',
@@ -909,7 +902,7 @@ def render_markdown(results: dict) -> str:
         for key, pk in (('alpha', 'alpha'), ('T', 'examples_count'), ('R', 'resolution')):
             for r in sw[key]:
                 rows.append([f'{key} = {r[pk]}', _p(r['success_when_exists']), _p(r['assignment_match']),
-                             _p(r['elbow_match']), _f(r['joint_distance_median'], '{:.3f}'),
+                             _p(r['posture_match']), _f(r['joint_distance_median'], '{:.3f}'),
                              _f(r['time_ms_median'], '{:.1f}'), _f(r['nodes_median'], '{:.0f}')])
         lines += _md_table(['setting', 'success', 'assignment', 'elbow', 'joint dist.', 'ms median', 'nodes'], rows)
         lines += ['', '![sweeps](images/bench_sweeps.png)']
@@ -921,14 +914,14 @@ def render_markdown(results: dict) -> str:
                       'the posture; with the elbow before the wrist, the posture is chosen by the elbow angle itself.',
                       '']
             rows = [[r['hierarchy'].replace('_', ' '), r['mode'], _p(r['success_when_exists']),
-                     _p(r['assignment_match']), _p(r['elbow_match']), _f(r['joint_distance_median'], '{:.3f}'),
+                     _p(r['assignment_match']), _p(r['posture_match']), _f(r['joint_distance_median'], '{:.3f}'),
                      _f(r['time_ms_median'], '{:.1f}')] for r in sw['hierarchy']]
             lines += _md_table(['hierarchy', 'mode', 'success', 'assignment', 'elbow', 'joint dist.', 'ms median'],
                                rows)
     if 'examples' in secs and 'rows' in secs['examples']:
         lines += ['', '### Number of examples', '']
-        rows = [[r['examples'], _p(r['success_when_exists']), _p(r['assignment_match']), _p(r['elbow_match']),
-                 _f(r['abduction_error_median'], '{:.3f}'), _f(r['joint_distance_median'], '{:.3f}'),
+        rows = [[r['examples'], _p(r['success_when_exists']), _p(r['assignment_match']), _p(r['posture_match']),
+                 _f(r['top_joint_error_median'], '{:.3f}'), _f(r['joint_distance_median'], '{:.3f}'),
                  _f(r['time_ms_median'], '{:.1f}')] for r in secs['examples']['rows']]
         lines += _md_table(['examples', 'success', 'assignment', 'elbow', 'abduction err.', 'joint dist.',
                             'ms median'], rows)
@@ -995,14 +988,14 @@ def _verdicts(results: dict, table: dict) -> list[str]:
             continue
         lost = [lab for metric, lab, better in (
             ('success_when_exists', 'success', 'higher'), ('assignment_match', 'assignment match', 'higher'),
-            ('elbow_match', 'elbow match', 'higher'), ('joint_distance_median', 'joint distance', 'lower'),
+            ('posture_match', 'elbow match', 'higher'), ('joint_distance_median', 'joint distance', 'lower'),
             ('time_ms_median', 'time', 'lower')) if cmp(metric, name, better)]
         speed = (s['time_ms_median'] / ours['time_ms_median']) if s.get('time_ms_median') and ours.get(
             'time_ms_median') else None
         head = (f'- **{_label(name)}**: success {_p(s["success_when_exists"])} '
                 f'(hybrid {_p(ours["success_when_exists"])}), '
                 f'assignment match {_p(s["assignment_match"])} ({_p(ours["assignment_match"])}), elbow '
-                f'{_p(s["elbow_match"])} ({_p(ours["elbow_match"])}), {_f(speed, "{:.1f}")}x the hybrid time. ')
+                f'{_p(s["posture_match"])} ({_p(ours["posture_match"])}), {_f(speed, "{:.1f}")}x the hybrid time. ')
         head += ('It beats hybrid on ' + ', '.join(lost) + '. ' if lost else 'Hybrid is at least as good on every '
                  'metric. ')
         why = ''

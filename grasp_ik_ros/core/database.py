@@ -36,7 +36,7 @@ product, with a 0/1 selection matrix), plus the global term; ``np.partition`` fi
 smallest set distance, and every example within 1e-9 (squared distance) of it is re-measured
 exactly with differences, so the expansion's rounding (about 1e-7 in distance near 0) never
 changes the answer and an example's own contacts are at distance exactly 0. Measured on the
-project's 2-core machine (n = 3, T = 5, :func:`benchmark_nearest`): about 0.2 ms at N = 50,
+project's 2-core machine (n = 3, T = 5, :func:`grasp_ik_ros.bench.scaling.benchmark_nearest`): about 0.2 ms at N = 50,
 0.4 ms at N = 1000 and 3-4 ms at N = 100 000 (BLAS on 2 threads), plus about 0.1 ms for the
 query's features.
 """
@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -60,7 +59,6 @@ __all__ = [
     'ExampleDatabase',
     'Neighbour',
     'QueryFeatures',
-    'benchmark_nearest',
     'd_C',
     'orderings',
 ]
@@ -585,73 +583,3 @@ class ExampleDatabase:
         order = np.lexsort((candidates, dist2))[:count]
         return [Neighbour(int(candidates[k]), self.examples[int(candidates[k])], float(math.sqrt(dist2[k])),
                           tuple(int(c) for c in self.orderings[which[k]])) for k in order]
-
-
-def benchmark_nearest(sizes: Sequence[int] = (50, 1000, 100_000), T: int = 5, queries: int = 50,
-                      seed: int = 0, distinct: int = 2000) -> list[dict]:
-    """Time feature computation and :meth:`ExampleDatabase.nearest` (a helper, not a test).
-
-    Examples are random 3-contact sets on random objects of :mod:`grasp_ik_ros.sim.objects`; above
-    ``distinct`` examples the features of ``distinct`` real ones are tiled with a small random
-    jitter (the search cost does not depend on the values).
-
-    Args:
-        sizes: database sizes N.
-        T: neighbours per query.
-        queries: queries timed per size.
-        seed: random seed.
-        distinct: largest number of examples whose features are computed for real.
-
-    Returns:
-        One dict per size: ``size``, ``build_s``, ``features_us`` (median per query),
-        ``nearest_ms_median``, ``nearest_ms_p95``.
-    """
-    from grasp_ik_ros.core.example import ExampleSource
-    from grasp_ik_ros.sim.objects import random_object
-
-    rng = np.random.default_rng(seed)
-    names = ('a', 'b', 'c')
-
-    def random_contacts() -> ContactSet:
-        obj = random_object(rng)
-        s = obj.geometry.perimeter * (rng.uniform() + np.arange(3) / 3.0 + rng.uniform(-0.1, 0.1, 3))
-        return obj.contact_set(obj.geometry.point_at(s))
-
-    pool = []
-    for i in range(min(max(sizes), distinct)):
-        cs = random_contacts()
-        pool.append(Example(cs, tuple(int(v) for v in rng.permutation(3)),
-                            dict(zip(names, rng.uniform(-1, 1, 3).tolist(), strict=True)),
-                            ExampleSource(f'bench:{i}')))
-    query_sets = [random_contacts() for _ in range(queries)]
-    feature_set = ContourFeatures()
-    feature_times = []
-    for cs in query_sets:
-        t0 = time.perf_counter()
-        feature_set.compute(cs)
-        feature_times.append(time.perf_counter() - t0)
-    out = []
-    base = None
-    for size in sizes:
-        t0 = time.perf_counter()
-        if size <= len(pool):
-            db = ExampleDatabase(pool[:size], feature_set)
-        else:
-            if base is None:
-                base = ExampleDatabase(pool, feature_set)
-            reps = -(-size // len(pool))
-            local = np.tile(base.local, (reps, 1, 1))[:size]
-            glob = np.tile(base.global_, (reps, 1))[:size]
-            local = local + rng.normal(0.0, 1e-4, local.shape)
-            glob = glob + rng.normal(0.0, 1e-4, glob.shape)
-            db = ExampleDatabase.from_features((pool * reps)[:size], local, glob, features=feature_set)
-        build = time.perf_counter() - t0
-        times = []
-        for cs in query_sets:
-            t0 = time.perf_counter()
-            db.nearest(cs, min(T, size))
-            times.append(time.perf_counter() - t0)
-        out.append({'size': size, 'build_s': build, 'features_us': 1e6 * float(np.median(feature_times)),
-                    'nearest_ms_median': 1e3 * float(np.median(times)),
-                    'nearest_ms_p95': 1e3 * float(np.percentile(times, 95))})
-    return out

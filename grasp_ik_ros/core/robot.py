@@ -200,6 +200,30 @@ class Robot(ABC):
     def with_hierarchy(self, hierarchy: Sequence[str]) -> Robot:
         """The same robot with another joint hierarchy (relevance order)."""
 
+    def fingertip_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Contact points and their Jacobian with respect to the joints (numeric iterations, baselines).
+
+        The default differentiates :meth:`fingertips` by central differences; robots with an
+        analytic Jacobian override it.
+
+        Args:
+            q: (..., m) joint vectors.
+
+        Returns:
+            ``(points (..., n, d), J (..., n d, m))``, rows ``(x_1, y_1[, z_1], x_2, ...)``.
+        """
+        q = np.asarray(q, dtype=float)
+        m = q.shape[-1]
+        points = self.fingertips(q).points
+        step = 1e-6
+        cols = []
+        for j in range(m):
+            dq = np.zeros(m)
+            dq[j] = step
+            diff = self.fingertips(q + dq).points - self.fingertips(q - dq).points
+            cols.append(diff.reshape(q.shape[:-1] + (-1,)) / (2.0 * step))
+        return points, np.stack(cols, axis=-1)
+
     def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
         """The robot drawn as named polylines ``(name, (k, d) points)`` in the base frame (markers, plots).
 

@@ -1,14 +1,14 @@
 """Baselines the tree solver is measured against (issue 6; the paper's Sec. III).
 
 * :class:`JacobianBaseline`: the iterative route the paper argues against. Damped least squares
-  (DLS, Levenberg-Marquardt style) on the stacked ``2n x m`` Jacobian of all fingertip positions
+  (DLS, Levenberg-Marquardt style) on the stacked ``dn x m`` Jacobian of all fingertip positions
   with respect to the ``m`` joints, joint limits by clamping, run for every one of the ``n!``
   finger assignments from several seeds: ``k`` random configurations and, optionally, the
   nearest example's joints. A run succeeds when every fingertip is within ``tol`` (1e-6 m) of its
-  contact *and* :func:`~grasp_ik_ros.robots.scara.kinematics.violations` is empty (limits, friction cones,
-  collisions): the iteration itself knows only about positions and limits, which is the point
-  the paper makes. Among the valid runs, the answer is the first one (``pick='first'``: no
-  redundancy resolution at all) or the one closest in joint space to the nearest example
+  contact *and* the robot's validity check (:meth:`~grasp_ik_ros.core.robot.Robot.violations`)
+  is empty (limits, friction cones, collisions): the iteration itself knows only about positions
+  and limits, which is the point the paper makes. Among the valid runs, the answer is the first
+  one (``pick='first'``: no redundancy resolution at all) or the one closest in joint space to the nearest example
   (``pick='closest'``: the imitation criterion bolted on).
 * :class:`NearestCopyBaseline`: the trivial imitation. Copy the nearest example's assignment
   (its best ordering of the query's contacts) and joints, then take the closest valid solution
@@ -18,8 +18,8 @@
 
 Both return a :class:`BaselineResult`, which has the fields of
 :class:`~grasp_ik_ros.core.solver.SolveResult` the evaluation reads (``success``, ``assignment``,
-``positions``, ``max_error``, ``stats['time_ms']``). The Jacobian is analytic, from
-:meth:`~grasp_ik_ros.robots.scara.model.RobotModel.fk` (see :func:`fingertip_jacobian`). No ROS imports.
+``positions``, ``max_error``, ``stats['time_ms']``). The Jacobian is the robot's
+(:meth:`~grasp_ik_ros.core.robot.Robot.fingertip_jacobian`). No ROS imports.
 """
 
 from __future__ import annotations
@@ -32,10 +32,9 @@ import numpy as np
 from grasp_ik_ros.core.config import DEFAULT_FRICTION
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
-from grasp_ik_ros.core.robot import all_assignments
+from grasp_ik_ros.core.robot import Robot, all_assignments
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.robots.scara.model import RobotModel
 
 __all__ = [
     'BaselineResult',
@@ -43,52 +42,8 @@ __all__ = [
     'JacobianBaseline',
     'NearestCopyBaseline',
     'dls',
-    'fingertip_jacobian',
     'joint_distance',
 ]
-
-
-def _perp(v: np.ndarray) -> np.ndarray:
-    """Rotate 2-vectors (last axis) by +90 degrees: the velocity of a point turning about z."""
-    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
-
-
-def fingertip_jacobian(robot: RobotModel, q) -> tuple[np.ndarray, np.ndarray]:
-    """Fingertip positions and their Jacobian (eq. 4) for the planar arm-and-hand family.
-
-    Column by column (``perp`` turns a vector by +90 degrees): shoulder ``perp(tip)``, elbow
-    ``perp(tip - elbow point)``, wrist ``perp(tip - wrist point)``, abduction
-    ``gain_i * perp(tip_i - pivot_i)`` (the finger turns about its pivot), slide j the closing
-    direction of finger j for its own tip only.
-
-    Args:
-        robot: the robot model (joint order: shoulder, elbow, wrist, abduction, the slides in
-            finger order, as :meth:`RobotModel.fk` uses).
-        q: ``(..., m)`` joint vectors.
-
-    Returns:
-        ``(tips (..., n, 2), J (..., 2n, m))``, rows ``(x_1, y_1, x_2, y_2, ...)``.
-    """
-    q = np.asarray(q, dtype=float)
-    k = robot.fk(q)
-    n = robot.n_fingers
-    m = len(robot.joints)
-    lead = q.shape[:-1]
-    tips = k.tips
-    jac = np.zeros(lead + (n, 2, m))
-    jac[..., 0] = _perp(tips)
-    jac[..., 1] = _perp(tips - k.elbow_point[..., None, :])
-    jac[..., 2] = _perp(tips - k.wrist_point[..., None, :])
-    phi = k.palm[..., 2]
-    c, s = np.cos(phi)[..., None], np.sin(phi)[..., None]
-    piv = np.array([f.pivot for f in robot.fingers])  # (n, 2), palm frame
-    pivot_w = np.stack([c * piv[:, 0] - s * piv[:, 1], s * piv[:, 0] + c * piv[:, 1]], axis=-1)
-    pivot_w = pivot_w + k.palm[..., None, :2]
-    gains = np.array([f.abduction_gain for f in robot.fingers])
-    jac[..., 3] = gains[:, None] * _perp(tips - pivot_w)
-    for i in range(n):
-        jac[..., i, :, 4 + i] = k.directions[..., i, :]
-    return tips, jac.reshape(lead + (2 * n, m))
 
 
 @dataclass
@@ -117,7 +72,7 @@ def _dls_step(jac, e, lam, eye):
     return np.einsum('bji,bj->bi', jac, y)
 
 
-def dls(robot: RobotModel, targets, q0, tol: float = 1e-6, max_iters: int = 200, damping: float = 1e-2,
+def dls(robot: Robot, targets, q0, tol: float = 1e-6, max_iters: int = 200, damping: float = 1e-2,
         min_damping: float = 1e-4, max_damping: float = 1e6, active_set: bool = True) -> DLSRun:
     """Damped least squares for all fingertips at once, batched over independent runs.
 
@@ -130,7 +85,7 @@ def dls(robot: RobotModel, targets, q0, tol: float = 1e-6, max_iters: int = 200,
 
     Args:
         robot: the robot model.
-        targets: ``(B, n, 2)`` target of every fingertip (finger order).
+        targets: ``(B, n, d)`` target of every fingertip (finger order).
         q0: ``(B, m)`` seeds (clamped to the limits first).
         tol: convergence threshold on the largest fingertip error (m).
         max_iters: step limit.
@@ -149,11 +104,11 @@ def dls(robot: RobotModel, targets, q0, tol: float = 1e-6, max_iters: int = 200,
     q = np.clip(np.array(q0, dtype=float, copy=True), lo, hi)
     targets = np.asarray(targets, dtype=float)
     b = q.shape[0]
-    n2 = 2 * robot.n_fingers
+    n2 = targets.shape[1] * targets.shape[2]
     eye = np.eye(n2)
     lam = np.full(b, float(damping))
     iters = np.zeros(b, dtype=int)
-    tips, jac = fingertip_jacobian(robot, q)
+    tips, jac = robot.fingertip_jacobian(q)
     e = (targets - tips).reshape(b, n2)
     err2 = np.sum(e * e, axis=1)
     tip_err = np.linalg.norm(targets - tips, axis=-1).max(axis=-1)
@@ -172,7 +127,7 @@ def dls(robot: RobotModel, targets, q0, tol: float = 1e-6, max_iters: int = 200,
                 jb = np.where(blocked[rows][:, None, :], 0.0, ja[rows])
                 step[rows] = _dls_step(jb, ea[rows], la[rows], eye)
         q_new = np.clip(q[idx] + step, lo, hi)
-        tips_new, jac_new = fingertip_jacobian(robot, q_new)
+        tips_new, jac_new = robot.fingertip_jacobian(q_new)
         e_new = (targets[idx] - tips_new).reshape(idx.size, n2)
         err2_new = np.sum(e_new * e_new, axis=1)
         iters[idx] += 1
@@ -187,7 +142,7 @@ def dls(robot: RobotModel, targets, q0, tol: float = 1e-6, max_iters: int = 200,
     return DLSRun(q, tip_err, tip_err <= tol, iters)
 
 
-def joint_distance(robot: RobotModel, q, q_ref) -> np.ndarray:
+def joint_distance(robot: Robot, q, q_ref) -> np.ndarray:
     """RMS over the joints of the span-normalized difference (0 = same, 1 = a whole range apart).
 
     Args:
@@ -235,7 +190,7 @@ class BaselineResult:
 
 def _tip_error(robot, q, contacts, assignment) -> float:
     pts = contacts.points[list(assignment)]
-    return float(np.max(np.linalg.norm(robot.fk(q).tips - pts, axis=1)))
+    return float(np.max(np.linalg.norm(robot.fingertips(q).points - pts, axis=1)))
 
 
 class JacobianBaseline:
@@ -255,7 +210,7 @@ class JacobianBaseline:
             generator: the same sequence of queries gives the same answers).
     """
 
-    def __init__(self, robot: RobotModel, database: ExampleDatabase | None = None, seeds: int = 8,
+    def __init__(self, robot: Robot, database: ExampleDatabase | None = None, seeds: int = 8,
                  use_example: bool = True, pick: str = 'closest', friction: float = DEFAULT_FRICTION,
                  tol: float = 1e-6, max_iters: int = 200, rng_seed: int = 0):
         """Check the parameters."""
@@ -367,7 +322,7 @@ class NearestCopyBaseline:
 
     name = 'nearest_copy'
 
-    def __init__(self, robot: RobotModel, database: ExampleDatabase, resolution: int = 20,
+    def __init__(self, robot: Robot, database: ExampleDatabase, resolution: int = 20,
                  friction: float = DEFAULT_FRICTION, tol: float = 1e-6, max_iters: int = 200):
         """Set up the partial IK for the fallback."""
         if database is None:

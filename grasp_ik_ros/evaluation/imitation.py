@@ -8,15 +8,16 @@ contacts). Any method with ``solve(contacts)`` returning an object with ``succes
 :class:`~grasp_ik_ros.evaluation.baselines.BaselineResult`) is scored per query (:func:`score`) and
 summarized (:func:`summarize`):
 
-* ``success``: the method claims a solution *and* it passes
-  :func:`~grasp_ik_ros.robots.scara.kinematics.violations` (FK within 1e-6 m, limits, friction, collisions);
+* ``success``: the method claims a solution *and* it passes the robot's validity check
+  (:meth:`~grasp_ik_ros.core.robot.Robot.violations`: FK within 1e-6 m, limits, friction, collisions);
   ``claimed_invalid`` counts claims that fail the check (should be 0).
 * ``exists``: the demonstrator's answer itself passes the check, which proves a valid solution
   exists; ``success_when_exists`` is the success rate over those queries (a complete method
   scores 1).
 * Among the solved queries: ``assignment_match`` (the same finger-to-contact assignment as the
-  demonstrator), ``elbow_match`` (the same elbow posture: elbow up = elbow joint < 0),
-  ``abduction_error`` (rad; median and mean), ``joint_distance`` (RMS over the joints of the
+  demonstrator), ``posture_match`` (the same posture class, :meth:`~grasp_ik_ros.core.robot.Robot.posture`;
+  for the SCARA elbow up or down), ``top_joint_error`` (the error of the hierarchy's most relevant
+  joint, rad or m; median and mean), ``joint_distance`` (RMS over the joints of the
   span-normalized difference, 0..1; median and mean), ``joint_distance_raw`` (plain L2 norm of the
   difference in rad and m, mixed units), ``fk_error_max`` (largest fingertip error, m).
 * ``time_ms``: median and p95 of the method's own time.
@@ -46,7 +47,8 @@ from grasp_ik_ros.core.config import DEFAULT_FRICTION
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example, ExampleSource
-from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.core.robot import Robot
+from grasp_ik_ros.sim.random_grasps import random_grasp
 
 __all__ = [
     'DemonstratorSource',
@@ -97,7 +99,7 @@ class Query:
         return cls or self.truth.source.object_class
 
 
-def make_query(robot: RobotModel, contacts: ContactSet, truth: Example, obj=None,
+def make_query(robot: Robot, contacts: ContactSet, truth: Example, obj=None,
                friction: float = DEFAULT_FRICTION) -> Query:
     """Build a :class:`Query`, expressing the demonstrator's assignment in the query's contact order.
 
@@ -123,51 +125,34 @@ def make_query(robot: RobotModel, contacts: ContactSet, truth: Example, obj=None
 
 
 # ---------------------------------------------------------------------------- data sources
-def _random_grasp(robot: RobotModel, rng: np.random.Generator, parallel: bool):
-    """A random reachable configuration whose fingertips are distinct: (q, contacts in finger order)."""
-    n = robot.n_fingers
-    while True:
-        q = rng.uniform(robot.lower, robot.upper)
-        q[4:] = rng.uniform(0.01, 0.10, n)
-        if parallel:
-            q[3] = 0.0
-        k = robot.fk(q)
-        pts = k.tips
-        gaps = np.linalg.norm(pts[:, None] - pts[None], axis=2) + np.eye(n)
-        if gaps.min() >= 0.01:
-            return q, pts, -k.directions
-
-
 class SyntheticSource:
-    """Examples and queries from random configurations (the solver tests' ``random_examples``).
+    """Examples and queries from random configurations (:func:`~grasp_ik_ros.sim.random_grasps.random_grasp`).
 
     The "demonstrator" here is the random configuration itself: its contacts are the fingertips
-    (normals against the closing directions, no contour, centre of mass at the contacts' mean);
-    every fourth one is a parallel grasp (abduction 0). Good for checking the machinery and the
-    speed; its imitation numbers only say how well the tree finds a *known* configuration.
+    (normals against the pressing directions, no contour, centre of mass at the contacts' mean).
+    Good for checking the machinery and the speed; its imitation numbers only say how well the
+    tree finds a *known* configuration.
 
     Args:
-        robot: the robot model (any finger count).
-        parallel_every: every k-th grasp has abduction 0.
+        robot: the robot (any finger count).
     """
 
     name = 'synthetic'
 
-    def __init__(self, robot: RobotModel, parallel_every: int = 4):
+    def __init__(self, robot: Robot):
         """Store the robot."""
         self.robot = robot
-        self.parallel_every = int(parallel_every)
 
     def _make(self, count: int, seed: int, prefix: str) -> list[tuple[ContactSet, Example]]:
         rng = np.random.default_rng(seed)
         n = self.robot.n_fingers
         out = []
         for i in range(count):
-            q, pts, nrm = _random_grasp(self.robot, rng, i % self.parallel_every == 0)
+            q, in_finger_order = random_grasp(self.robot, rng)
             order = rng.permutation(n)  # contact j is the tip of finger order[j]
-            cs = ContactSet.create(pts[order], nrm[order], com=pts.mean(axis=0))
+            cs = in_finger_order.permuted(order)
             assignment = tuple(int(np.flatnonzero(order == f)[0]) for f in range(n))
-            src = ExampleSource(f'{prefix}:{seed}:{i}', object_class='parallel' if q[3] == 0 else 'spread')
+            src = ExampleSource(f'{prefix}:{seed}:{i}', object_class=self.robot.posture(q))
             out.append((cs, Example(cs, assignment, self.robot.as_dict(q), src)))
         return out
 
@@ -206,7 +191,7 @@ class DemonstratorSource:
 
     name = 'demonstrator'
 
-    def __init__(self, robot: RobotModel, cache_dir: str | Path | None = None, demonstrator_seed: int = 0):
+    def __init__(self, robot: Robot, cache_dir: str | Path | None = None, demonstrator_seed: int = 0):
         """Import the demonstrator (ImportError when it is not installed)."""
         demonstrator = importlib.import_module('grasp_ik_ros.sim.demonstrator')
 
@@ -257,7 +242,7 @@ class DemonstratorSource:
         return [make_query(self.robot, cs, ex, obj) for obj, cs, ex in raw]
 
 
-def data_source(robot: RobotModel, cache_dir: str | Path | None = None, source: str | None = None):
+def data_source(robot: Robot, cache_dir: str | Path | None = None, source: str | None = None):
     """The data source the evaluation uses (see :data:`SOURCE`).
 
     Args:
@@ -272,7 +257,7 @@ def data_source(robot: RobotModel, cache_dir: str | Path | None = None, source: 
 
 
 # ---------------------------------------------------------------------------- scoring
-def score(robot: RobotModel, query: Query, answer, time_ms: float | None = None,
+def score(robot: Robot, query: Query, answer, time_ms: float | None = None,
           friction: float = DEFAULT_FRICTION, tol: float = 1e-6) -> dict:
     """Score one answer against the demonstrator's.
 
@@ -290,7 +275,7 @@ def score(robot: RobotModel, query: Query, answer, time_ms: float | None = None,
     if time_ms is None:
         time_ms = float(getattr(answer, 'stats', {}).get('time_ms', float('nan')))
     rec = {'exists': bool(query.exists), 'claimed': bool(answer.success), 'success': False,
-           'time_ms': float(time_ms), 'assignment_match': None, 'elbow_match': None, 'abduction_error': None,
+           'time_ms': float(time_ms), 'assignment_match': None, 'posture_match': None, 'top_joint_error': None,
            'joint_distance': None, 'joint_distance_raw': None, 'fk_error': None,
            'object_class': query.object_class}
     if not answer.success:
@@ -303,14 +288,13 @@ def score(robot: RobotModel, query: Query, answer, time_ms: float | None = None,
         return rec
     span = np.maximum(robot.upper - robot.lower, 1e-12)
     diff = q - query.q
-    tips = robot.fk(q).tips
-    elbow = robot.index(robot.arm_joint_names[1])
-    abd = robot.index(robot.abduction_joint)
+    tips = robot.fingertips(q).points
+    top = robot.index(robot.hierarchy[0])
     rec.update(
         success=True,
         assignment_match=assignment == tuple(query.assignment),
-        elbow_match=bool((q[elbow] < 0) == (query.q[elbow] < 0)),
-        abduction_error=float(abs(diff[abd])),
+        posture_match=robot.posture(q) == robot.posture(query.q),
+        top_joint_error=float(abs(diff[top])),
         joint_distance=float(np.sqrt(np.mean((diff / span) ** 2))),
         joint_distance_raw=float(np.linalg.norm(diff)),
         fk_error=float(np.max(np.linalg.norm(tips - query.contacts.points[list(assignment)], axis=1))),
@@ -333,7 +317,7 @@ def summarize(records: Sequence[dict]) -> dict:
 
     Returns:
         ``queries``, ``exists``, ``success_rate``, ``success_when_exists``, ``claimed_invalid``,
-        ``assignment_match``, ``elbow_match``, ``abduction_error_median`` / ``_mean``,
+        ``assignment_match``, ``posture_match``, ``top_joint_error_median`` / ``_mean``,
         ``joint_distance_median`` / ``_mean``, ``joint_distance_raw_median``, ``fk_error_max``,
         ``time_ms_median``, ``time_ms_p95``.
     """
@@ -349,9 +333,9 @@ def summarize(records: Sequence[dict]) -> dict:
         'success_when_exists': _rate([r['success'] for r in exist]),
         'claimed_invalid': int(sum(bool(r.get('claimed_invalid')) for r in recs)),
         'assignment_match': _rate([r['assignment_match'] for r in ok]),
-        'elbow_match': _rate([r['elbow_match'] for r in ok]),
-        'abduction_error_median': _stat([r['abduction_error'] for r in ok], np.median),
-        'abduction_error_mean': _stat([r['abduction_error'] for r in ok], np.mean),
+        'posture_match': _rate([r['posture_match'] for r in ok]),
+        'top_joint_error_median': _stat([r['top_joint_error'] for r in ok], np.median),
+        'top_joint_error_mean': _stat([r['top_joint_error'] for r in ok], np.mean),
         'joint_distance_median': _stat([r['joint_distance'] for r in ok], np.median),
         'joint_distance_mean': _stat([r['joint_distance'] for r in ok], np.mean),
         'joint_distance_raw_median': _stat([r['joint_distance_raw'] for r in ok], np.median),
@@ -378,7 +362,7 @@ class Evaluation:
     summary: dict = field(default_factory=dict)
 
 
-def evaluate(robot: RobotModel, solve: Callable[[ContactSet], object], queries: Iterable[Query], name: str = '',
+def evaluate(robot: Robot, solve: Callable[[ContactSet], object], queries: Iterable[Query], name: str = '',
              friction: float = DEFAULT_FRICTION, keep_results: bool = False) -> Evaluation:
     """Run a method on every query and score it.
 
@@ -407,7 +391,7 @@ def evaluate(robot: RobotModel, solve: Callable[[ContactSet], object], queries: 
     return ev
 
 
-def sweep_params(robot: RobotModel, solver, queries: Sequence[Query], param: str, values: Sequence,
+def sweep_params(robot: Robot, solver, queries: Sequence[Query], param: str, values: Sequence,
                  **fixed) -> list[dict]:
     """Rerun the solver on the same queries with one parameter changed.
 
@@ -432,7 +416,7 @@ def sweep_params(robot: RobotModel, solver, queries: Sequence[Query], param: str
     return out
 
 
-def sweep_examples(robot: RobotModel, pool: Sequence[Example], sizes: Sequence[int], queries: Sequence[Query],
+def sweep_examples(robot: Robot, pool: Sequence[Example], sizes: Sequence[int], queries: Sequence[Query],
                    params=None, seed: int = 0) -> list[dict]:
     """Rerun the solver with databases of different sizes (random subsets of ``pool``).
 

@@ -438,6 +438,12 @@ class RobotModel(Robot):
         return self.postures[0] if float(np.asarray(q, dtype=float)[self.index(self.arm_joint_names[1])]) < 0 \
             else self.postures[1]
 
+    def fingertip_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Fingertips and their analytic Jacobian (:func:`~grasp_ik_ros.robots.scara.jacobian.fingertip_jacobian`)."""
+        from grasp_ik_ros.robots.scara.jacobian import fingertip_jacobian
+
+        return fingertip_jacobian(self, q)
+
     def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
         """``arm`` (base, elbow, wrist, palm centre), ``palm`` (the plate) and one segment per finger."""
         k = self.fk(np.asarray(q, dtype=float))
