@@ -16,7 +16,7 @@ grasp_ik_node:
     # The robot (read-only): a URDF file path or the URDF XML itself. '' = the shipped URDF.
     robot_description: ''
     # --- search (the solver's parameters)
-    search_mode: hybrid          # heuristic | hybrid (the paper's) | full
+    search_mode: imitate         # imitate (default) | heuristic | hybrid (the paper's) | full
     resolution: 20               # R, values per discretized joint range, 2..1000
     examples_count: 5            # T, nearest examples, 1..(examples loaded)
     alpha: 0.5                   # d_T weight of the feature distance (eq. 11), 0..1

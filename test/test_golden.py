@@ -48,6 +48,6 @@ def test_leave_one_out_answers_unchanged():
     for entry in GOLDEN['leave_one_out']:
         i = entry['index']
         rest = EXAMPLES[:i] + EXAMPLES[i + 1:]
-        res = GraspSolver(ROBOT, ExampleDatabase(rest, joint_names=ROBOT.joint_names)).solve(
-            ContactSet.from_dict(entry['contacts']))
+        solver = GraspSolver(ROBOT, ExampleDatabase(rest, joint_names=ROBOT.joint_names), SolverParams(mode='hybrid'))
+        res = solver.solve(ContactSet.from_dict(entry['contacts']))
         _check(res, entry['answers']['hybrid'], f'leave-one-out example {i}')

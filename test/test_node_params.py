@@ -144,7 +144,7 @@ def test_invalid_runtime_values_are_rejected_with_the_reason(make_node, data):
     cases = [
         ('alpha', 1.5, 'alpha'),
         ('alpha', -0.1, 'alpha'),
-        ('search_mode', 'fast', 'search_mode must be one of heuristic, hybrid, full'),
+        ('search_mode', 'fast', 'search_mode must be one of imitate, heuristic, hybrid, full'),
         ('resolution', 1, 'resolution'),
         ('examples_count', loaded + 1, f'larger than the {loaded} examples loaded'),
         ('examples_count', 0, 'examples_count'),

@@ -223,14 +223,14 @@ def test_contour_pairing_rules(env):
 def test_parameters_over_the_ros_parameter_services(env):
     client = env.client
     results = client.set_parameters(search_mode='fast')
-    assert not results[0].successful and 'one of heuristic, hybrid, full' in results[0].reason
+    assert not results[0].successful and 'one of imitate, heuristic, hybrid, full' in results[0].reason
     results = client.set_parameters(alpha=2.0)
     assert not results[0].successful and results[0].reason
     results = client.set_parameters(examples_count=env.examples + 1)
     assert not results[0].successful and f'{env.examples} examples loaded' in results[0].reason
     results = client.set_parameters(robot_description='other.urdf')
     assert not results[0].successful and 'read-only' in results[0].reason.lower()
-    assert client.get_parameters('search_mode', 'alpha') == {'search_mode': 'hybrid', 'alpha': 0.5}
+    assert client.get_parameters('search_mode', 'alpha') == {'search_mode': 'imitate', 'alpha': 0.5}
     _, contacts = env.queries[2]
     results = client.set_parameters(search_mode='full', examples_count=3, alpha=0.3, resolution=10)
     assert all(r.successful for r in results), [r.reason for r in results]

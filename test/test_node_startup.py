@@ -26,7 +26,7 @@ def test_an_invalid_parameter_stops_the_start_with_the_reason(tmp_path, ros_env)
     code = wait_exit(proc, 30.0)
     proc.stop()
     assert code == 2, proc.log()
-    assert "cannot start: invalid parameter: search mode must be one of heuristic, hybrid, full; got 'fast'" \
+    assert "cannot start: invalid parameter: search mode must be one of imitate, heuristic, hybrid, full; got 'fast'" \
         in proc.log()
 
 

@@ -22,11 +22,15 @@ class SearchMode(str, Enum):
     """How the IK tree is searched (a ``str`` enum: ``SearchMode.HYBRID == 'hybrid'``).
 
     Attributes:
-        HEURISTIC: one greedy descent, no backtracking.
+        IMITATE: the default: HYBRID, but every value of a finite domain is followed (a handful
+            of branches, e.g. the two arm postures) and the leaves are ranked by the total cost
+            plus a penalty when their posture differs from the one the T examples agree on.
+        HEURISTIC: one greedy descent, no backtracking (the paper's).
         HYBRID: every assignment leaf, a greedy descent of the joints below each (the paper's choice).
-        FULL: every leaf of the tree against every one of the T examples.
+        FULL: every leaf of the tree against every one of the T examples (the paper's).
     """
 
+    IMITATE = 'imitate'
     HEURISTIC = 'heuristic'
     HYBRID = 'hybrid'
     FULL = 'full'
@@ -102,8 +106,9 @@ class Setting:
 #: Every solver parameter, in the order the node declares them.
 SOLVER_SETTINGS: tuple[Setting, ...] = (
     Setting('search_mode', 'mode', str,
-            "Tree search: 'heuristic' (one greedy descent), 'hybrid' (every assignment, greedy joints; "
-            "the paper's) or 'full' (exhaustive).", choices=tuple(m.value for m in SearchMode)),
+            "Tree search: 'imitate' (the default: every assignment, greedy in ranges, every value of a finite "
+            "set, posture-aware ranking), or the paper's 'heuristic' (one greedy descent), 'hybrid' (every "
+            "assignment, greedy joints) or 'full' (exhaustive).", choices=tuple(m.value for m in SearchMode)),
     Setting('resolution', 'resolution', int, 'R: values per discretized joint range (the paper used 20).', 2, 1000),
     Setting('examples_count', 'examples_count', int, 'T: nearest examples considered (at most the number loaded).',
             1, 1_000_000),
@@ -119,6 +124,9 @@ SOLVER_SETTINGS: tuple[Setting, ...] = (
             'Largest fingertip-to-contact error (m) accepted when an answer is verified by FK (> 0).',
             0.0, 0.01, lower_open=True),
     Setting('k_best', 'k_best', int, 'How many distinct solutions to return, the best first.', 1, 100),
+    Setting('posture_weight', 'posture_weight', float,
+            "imitate mode: cost added to a leaf whose posture (the robot's posture classes) differs from the "
+            "one the T examples agree on.", 0.0, 1000.0),
 )
 
 #: Settings by user-facing name.
@@ -139,9 +147,10 @@ class SolverParams:
         friction: friction coefficient of the contacts (>= 0).
         tolerance: largest fingertip-to-contact error (m) accepted when an answer is verified.
         k_best: how many distinct solutions to return (the best first), >= 1.
+        posture_weight: imitate mode: the cost of a posture other than the examples' consensus.
     """
 
-    mode: SearchMode = SearchMode.HYBRID
+    mode: SearchMode = SearchMode.IMITATE
     resolution: int = 20
     examples_count: int = 5
     alpha: float = 0.5
@@ -150,6 +159,7 @@ class SolverParams:
     friction: float = DEFAULT_FRICTION
     tolerance: float = 1e-6
     k_best: int = 1
+    posture_weight: float = 1.0
 
     def __post_init__(self) -> None:
         """Convert the mode and check every field against :data:`SOLVER_SETTINGS`."""

@@ -37,6 +37,7 @@ import numpy as np
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour
+from grasp_ik_ros.core.domain import DomainKind
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.tree import IKTree, Node
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
@@ -239,33 +240,32 @@ class GraspSolver:
         stats.update(features_ms=feat_ms, search_ms=search_ms, examples=ctx.refs.database_size,
                      T=len(ctx.refs.joints), resolution=params.resolution, alpha=params.alpha,
                      cold_start=ctx.refs.cold)
-        verified = []
+        # verify in cost order, only as far as the answer and its distinct alternatives need
+        best = None
+        alts = []
+        seen = set()
         for c in cands:
-            v = r.violations(c.q, tree.contacts, c.assignment, params.friction, params.tolerance)
-            if not v:
-                verified.append(c)
+            if r.violations(c.q, tree.contacts, c.assignment, params.friction, params.tolerance):
+                continue
+            key = (c.assignment, r.posture(c.q))
+            if best is None:
+                best = c
+                seen.add(key)
+            elif key not in seen:
+                seen.add(key)
+                alts.append({'assignment': list(c.assignment), 'joints': r.as_dict(c.q), 'cost': float(c.cost),
+                             'posture': key[1], 'example': ctx.refs.example_id(c.example_index)})
+            if len(alts) >= params.k_best - 1:
+                break
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3
-        if not verified:
+        if best is None:
             return SolveResult(False, 'internal error: no candidate passed the forward-kinematics check',
                                joint_names=r.joint_names, stats=stats, mode=params.mode.value,
                                missing_features=ctx.refs.missing, finger_names=r.finger_names)
-        best = verified[0]
         tips = r.fingertips(best.q).points
         pts = tree.contacts.points[list(best.assignment)]
         err = float(np.max(np.linalg.norm(tips - pts, axis=1)))
         example = ctx.refs.describe(best.example_index, float(best.terms.get('d_T', float('nan'))))
-        alts = []
-        seen = {(best.assignment, r.posture(best.q))}
-        for c in verified[1:]:
-            key = (c.assignment, r.posture(c.q))
-            if key in seen:
-                continue
-            seen.add(key)
-            alts.append({'assignment': list(c.assignment), 'joints': r.as_dict(c.q), 'cost': float(c.cost),
-                         'posture': key[1],
-                         'example': ctx.refs.example_id(c.example_index)})
-            if len(alts) >= params.k_best - 1:
-                break
         return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), tips, err,
                            example, float(best.cost), best.terms, stats, alts, ctx.refs.missing, params.mode.value,
                            r.finger_names)
@@ -328,6 +328,23 @@ class _References:
                 'stamp': src.stamp, 'index': int(nb.index), 'd_F': float(nb.distance), 'd_T': d_t}
 
 
+#: A finite domain with at most this many values is searched exhaustively by the imitate mode.
+FINITE_BRANCHING = 8
+
+
+def _consensus_posture(postures: list[str], d_f: np.ndarray) -> str:
+    """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / d_F,min)``.
+
+    The nearest reference counts 1, one twice as far about 0.37; ties go to the nearer reference.
+    """
+    d = np.asarray(d_f, dtype=float)
+    scale = max(float(d.min()), 1e-3)
+    votes: dict[str, float] = {}
+    for posture, w in zip(postures, np.exp(-(d - d.min()) / scale)):
+        votes[posture] = votes.get(posture, 0.0) + float(w)
+    return max(votes, key=lambda p: (votes[p], -postures.index(p)))
+
+
 class _Context:
     """One search: the references (the T examples or the home posture) and the tree."""
 
@@ -345,6 +362,7 @@ class _Context:
         self.w_c = (1.0 - params.alpha) / max(f_l, 1)
         self.ex_q = refs.joints
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
+        self.posture = _consensus_posture([robot.posture(q) for q in self.ex_q], self.d_f)
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -362,7 +380,7 @@ class _Context:
     # -- search
     def search(self) -> list[Candidate]:
         search = {SearchMode.HEURISTIC: self._heuristic, SearchMode.HYBRID: self._hybrid,
-                  SearchMode.FULL: self._full}[self.params.mode]
+                  SearchMode.FULL: self._full, SearchMode.IMITATE: self._imitate}[self.params.mode]
         cands = search()
         cands.sort(key=lambda c: (c.cost, c.assignment))
         return cands
@@ -433,6 +451,36 @@ class _Context:
         for leaf in self._assignment_leaves():
             t = int(np.argmin(self.d_t(leaf.assignment[0])))
             cands.extend(self._descend_joints(leaf, t, self.params.k_best > 1))
+        return cands
+
+    def _descend_branching(self, node: Node, t: int) -> list[Candidate]:
+        """Every value of a finite domain, the value nearest to example t in a range (imitate mode)."""
+        tree = self.tree
+        robot = self.solver.robot
+        target = self.ex_q[t]
+        out = []
+        stack = [node]
+        while stack:
+            cur = stack.pop()
+            if tree.is_leaf(cur):
+                q = tree.solution(cur)
+                cost, terms = self.total(cur.assignment, q, t)
+                terms['posture'] = self.params.posture_weight * float(robot.posture(q) != self.posture)
+                out.append(Candidate(cur.assignment, q, t, cost + terms['posture'], terms, cur))
+                continue
+            kids = tree.children(cur)
+            if cur.children_domain is DomainKind.RANGE or len(kids) > FINITE_BRANCHING:
+                j = robot.index(tree.level_joint(cur.level + 1))
+                stack.append(kids[int(np.argmin([abs(k.value - target[j]) for k in kids]))])
+            else:
+                stack.extend(reversed(kids))
+        return out
+
+    def _imitate(self) -> list[Candidate]:
+        cands = []
+        for leaf in self._assignment_leaves():
+            t = int(np.argmin(self.d_t(leaf.assignment[0])))
+            cands.extend(self._descend_branching(leaf, t))
         return cands
 
     def _full(self) -> list[Candidate]:

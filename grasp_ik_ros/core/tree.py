@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.domain import DomainKind
 from grasp_ik_ros.core.robot import PartialIK, all_assignments
 from grasp_ik_ros.errors import InvalidParameterError
 
@@ -50,6 +51,7 @@ class Node:
     prefix: tuple[float, ...]
     children_: list[Node] | None = field(default=None, repr=False)
     kind: str = ''
+    children_domain: DomainKind | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -185,6 +187,7 @@ class IKTree:
             aik = self.assignment_ik(assignment)
             calls0 = aik.calls
             dom = aik.domain(node.prefix)
+            node.children_domain = dom.kind
             self.stats.ik_calls += aik.calls - calls0
             values = dom.discretize(self.resolution)
             for v in values:

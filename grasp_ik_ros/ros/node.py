@@ -41,7 +41,7 @@ from pathlib import Path
 NODE_NAME = 'grasp_ik_node'
 
 #: Search modes accepted by the ``search_mode`` parameter.
-SEARCH_MODES = ('heuristic', 'hybrid', 'full')
+SEARCH_MODES = ('imitate', 'heuristic', 'hybrid', 'full')
 #: Longest wait (s) of one executor turn in ``main`` (bounds the reaction to a shutdown).
 SPIN_PERIOD = 0.25
 #: How many recent contours are kept for pairing by stamp.
@@ -215,8 +215,8 @@ def parameter_table() -> list[tuple]:
          'recorded examples are used at once but not saved.', 'a folder path, or empty', True),
         ('robot_description', '', 'The robot: a URDF file path or the URDF XML text itself. Empty: the shipped '
          'urdf/scara_gripper.urdf.', 'a URDF path or XML, or empty', True),
-        ('search_mode', 'hybrid', "Tree search: 'heuristic' (one greedy descent), 'hybrid' (every assignment, "
-         "greedy joints; the paper's) or 'full' (exhaustive).", 'one of heuristic, hybrid, full', False),
+        ('search_mode', 'imitate', "Tree search: 'heuristic' (one greedy descent), 'hybrid' (every assignment, "
+         "greedy joints; the paper's) or 'full' (exhaustive).", 'one of imitate, heuristic, hybrid, full', False),
         ('resolution', 20, 'R: values per discretized joint range (the paper used 20).', ('int', 2, 1000), False),
         ('examples_count', 5, 'T: nearest examples considered (at most the number loaded).',
          ('int', 1, 1000000), False),
