@@ -23,12 +23,21 @@ Z_TOLERANCE = 1e-3
 MIN_CONTACT_SEPARATION = 1e-4
 #: A normal shorter than this is treated as zero-length.
 MIN_NORMAL_LENGTH = 1e-9
+#: Most contacts a contact set may have (one per finger; larger sets are refused before any work).
+MAX_CONTACTS = 64
+#: Contours with more vertices are resampled by arc length to this many (the solve time stays bounded).
+MAX_CONTOUR_VERTICES = 512
+#: Largest distance (m) of a contact from the contour given with it.
+CONTOUR_CONTACT_TOLERANCE = 5e-3
 
 
-def _as_array(name: str, value, width: tuple[int, ...]) -> np.ndarray:
+def _as_array(name: str, value, width: tuple[int, ...], max_rows: int | None = None) -> np.ndarray:
+    if max_rows is not None and hasattr(value, '__len__') and len(value) > max_rows:
+        raise InvalidContactsError(f'{name} has {len(value)} entries; a contact set has at most {max_rows} '
+                                   '(one contact per finger)')
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidContactsError(f'{name} must be a list of numeric coordinates: {exc}') from None
     if arr.ndim != 2 or arr.shape[1] not in width:
         raise InvalidContactsError(
@@ -57,6 +66,85 @@ def polygon_centroid(contour: np.ndarray) -> np.ndarray:
     cx = ((x + xn) * cross).sum() / (6.0 * area)
     cy = ((y + yn) * cross).sum() / (6.0 * area)
     return np.array([cx, cy])
+
+
+def _contour(contour, z_tolerance: float) -> tuple[np.ndarray, str]:
+    """A validated (k, 2) counter-clockwise simple polygon, resampled when it is too fine; and a note."""
+    raw = contour.tolist() if isinstance(contour, np.ndarray) else contour
+    count = len(raw) if hasattr(raw, '__len__') else 0
+    arr = _as_array('contour', raw, (2, 3))
+    if arr.shape[1] == 3 and np.any(np.abs(arr[:, 2]) > z_tolerance):
+        i = int(np.argmax(np.abs(arr[:, 2]) > z_tolerance))
+        raise InvalidContactsError(f'contour[{i}] has z = {arr[i, 2]:.6g}, off the plane of this planar robot '
+                                   f'(|z| must be <= {z_tolerance:g})')
+    poly = arr[:, :2]
+    if poly.shape[0] >= 2 and np.allclose(poly[0], poly[-1]):
+        poly = poly[:-1]
+    keep = np.concatenate(([True], np.any(np.diff(poly, axis=0) != 0.0, axis=1)))
+    poly = poly[keep]  # repeated consecutive vertices
+    if poly.shape[0] < 3:
+        raise InvalidContactsError(
+            f'contour has {poly.shape[0]} distinct vertices: a closed polygon needs at least 3'
+        )
+    note = ''
+    if poly.shape[0] > MAX_CONTOUR_VERTICES:
+        poly = _resample(poly, MAX_CONTOUR_VERTICES)
+        note = f'contour resampled from {count} to {MAX_CONTOUR_VERTICES} vertices (the maximum)'
+    crossing = _self_intersection(poly)
+    if crossing is not None:
+        raise InvalidContactsError(f'contour edges {crossing[0]} and {crossing[1]} cross: give a simple polygon '
+                                   '(an outline that does not cross itself)')
+    area = polygon_signed_area(poly)
+    if abs(area) < 1e-10:
+        raise InvalidContactsError('contour encloses no area: give a closed polygon around the object')
+    if area < 0:
+        poly = poly[::-1].copy()
+    return np.ascontiguousarray(poly), note
+
+
+def _resample(poly: np.ndarray, count: int) -> np.ndarray:
+    """``count`` points equally spaced by arc length along the closed polygon."""
+    closed = np.vstack([poly, poly[:1]])
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
+    t = np.linspace(0.0, s[-1], count, endpoint=False)
+    return np.stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])], axis=1)
+
+
+def _self_intersection(poly: np.ndarray) -> tuple[int, int] | None:
+    """The first pair of non-adjacent edges that cross, or None for a simple polygon."""
+    a, b = poly, np.roll(poly, -1, axis=0)
+    k = len(poly)
+
+    def orient(start, end, point):  # sign of (end_i - start_i) x (point_j - start_i) for every pair [i, j]
+        return np.sign((end[:, None, 0] - start[:, None, 0]) * (point[None, :, 1] - start[:, None, 1])
+                       - (end[:, None, 1] - start[:, None, 1]) * (point[None, :, 0] - start[:, None, 0]))
+
+    o1, o2 = orient(a, b, a), orient(a, b, b)  # edge j's ends against edge i's line
+    o3, o4 = o1.T, o2.T  # edge i's ends against edge j's line
+    cross = (o1 * o2 < 0) & (o3 * o4 < 0)
+    i, j = np.triu_indices(k, 2)
+    adjacent = (j - i == k - 1)
+    hits = cross[i, j] & ~adjacent
+    if np.any(hits):
+        n = int(np.argmax(hits))
+        return int(i[n]), int(j[n])
+    return None
+
+
+def contour_mismatch(poly: np.ndarray, points: np.ndarray, tolerance: float = CONTOUR_CONTACT_TOLERANCE) -> str:
+    """Why a contour does not outline the contacts' object ('' when every contact is within ``tolerance`` of it)."""
+    poly = np.asarray(poly, dtype=float)[:, :2]
+    points = np.asarray(points, dtype=float)[:, :2]
+    a, b = poly, np.roll(poly, -1, axis=0)
+    e = b - a
+    t = np.clip(np.einsum('pkd,kd->pk', points[:, None, :] - a[None], e) / np.maximum(np.sum(e * e, axis=1), 1e-300),
+                0.0, 1.0)
+    dist = np.linalg.norm(points[:, None, :] - (a[None] + t[..., None] * e[None]), axis=2).min(axis=1)
+    if np.any(dist > tolerance):
+        i = int(np.argmax(dist))
+        return (f'contact {i} is {dist[i]:.3g} m from the contour (at most {tolerance:g} m): the contour must '
+                'outline the object the contacts are on, in the same frame')
+    return ''
 
 
 def _check_separation(pts: np.ndarray) -> None:
@@ -113,6 +201,7 @@ class ContactSet:
         z_tolerance: float = Z_TOLERANCE,
         meta: dict | None = None,
         spatial: bool = False,
+        contour_tolerance: float | None = None,
     ) -> ContactSet:
         """Validate and build a contact set.
 
@@ -130,12 +219,15 @@ class ContactSet:
             z_tolerance: largest accepted |z| for a planar contact set.
             meta: free-form information carried along (not compared).
             spatial: keep the contacts in 3-D (for spatial robots); a contour is then refused.
+            contour_tolerance: when given (m; :data:`CONTOUR_CONTACT_TOLERANCE` is the inputs' default),
+                refuse a contour that passes farther than this from a contact: the outline of
+                another object, or one in another frame. None: not checked (trusted data).
 
         Raises:
             InvalidContactsError: on any malformed input, with the reason.
         """
-        pts = _as_array('points', points, (2, 3))
-        nrm = _as_array('normals', normals, (2, 3))
+        pts = _as_array('points', points, (2, 3), MAX_CONTACTS)
+        nrm = _as_array('normals', normals, (2, 3), MAX_CONTACTS)
         if pts.shape[0] == 0:
             raise InvalidContactsError('the contact set is empty: give at least one point')
         if nrm.shape[0] != pts.shape[0]:
@@ -164,20 +256,15 @@ class ContactSet:
         nrm = nrm / lengths[:, None]
         _check_separation(pts)
         poly = None
+        meta = dict(meta or {})
         if contour is not None:
-            poly = _as_array('contour', contour, (2, 3))[:, :2]
-            if poly.shape[0] >= 2 and np.allclose(poly[0], poly[-1]):
-                poly = poly[:-1]
-            if poly.shape[0] < 3:
-                raise InvalidContactsError(
-                    f'contour has {poly.shape[0]} distinct vertices: a closed polygon needs at least 3'
-                )
-            area = polygon_signed_area(poly)
-            if abs(area) < 1e-10:
-                raise InvalidContactsError('contour encloses no area: give a closed polygon around the object')
-            if area < 0:
-                poly = poly[::-1].copy()
-            poly = np.ascontiguousarray(poly)
+            poly, note = _contour(contour, z_tolerance)
+            if note:
+                meta['contour_note'] = note
+            if contour_tolerance is not None:
+                reason = contour_mismatch(poly, pts, contour_tolerance)
+                if reason:
+                    raise InvalidContactsError(reason)
         centre = None
         if com is not None:
             c = np.asarray(com, dtype=float).reshape(-1)
@@ -188,7 +275,7 @@ class ContactSet:
             centre = polygon_centroid(poly)
         if stamp is not None and not np.isfinite(stamp):
             raise InvalidContactsError(f'stamp must be finite, got {stamp}')
-        return cls(pts, nrm, poly, centre, str(frame_id), stamp, dict(meta or {}))
+        return cls(pts, nrm, poly, centre, str(frame_id), stamp, meta)
 
     @classmethod
     def _spatial(cls, pts, nrm, contour, com, frame_id, stamp, meta) -> ContactSet:
