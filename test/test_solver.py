@@ -17,8 +17,8 @@ from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
-from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
 from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.robots.scara.partial_ik import PlanarHandIK
 
 ROBOT = RobotModel.from_urdf()
 

@@ -1,7 +1,8 @@
 """The robot model: a planar SCARA arm with a multi-finger gripper, read from its URDF.
 
-The model is a ROS-free value object built from the robot description (URDF), which is the
-source of truth. It supports the family of robots of the paper's Sec. V example:
+The model is a ROS-free value object built from the robot description (URDF, read by
+:mod:`grasp_ik_ros.robots.scara.urdf`), which is the source of truth. It supports the family
+of robots of the paper's Sec. V example:
 
 * an arm of three revolute joints about z (``shoulder``, ``elbow``, ``wrist``) whose links lie
   along their frames' x axes, ending in a fixed palm frame (x = approach, y = left);
@@ -11,7 +12,8 @@ source of truth. It supports the family of robots of the paper's Sec. V example:
 Conventions (REP 103): metres, radians, z up; everything lies in the x-y plane of
 ``base_link``. A joint vector ``q`` always lists the actuated joints in
 :attr:`RobotModel.joint_names` order: the arm joints from the base, the abduction joint, then
-the finger slides in finger order. Mimic joints are never part of ``q``.
+the finger slides in finger order (:attr:`RobotModel.layout` gives their positions). Mimic
+joints are never part of ``q``.
 
 Posture: ``elbow up`` means the elbow joint is negative, i.e. the elbow point lies to the left
 of the line from the shoulder to the wrist (seen from above, z toward the viewer);
@@ -21,7 +23,6 @@ of the line from the shoulder to the wrist (seen from above, z toward the viewer
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -29,12 +30,8 @@ import numpy as np
 
 from grasp_ik_ros.core.robot import FingerSpec, Fingertips, JointKind, JointSpec, PartialIK, Robot
 from grasp_ik_ros.errors import RobotDescriptionError
-
-_PLANAR_TOL = 1e-9
-
-
-#: An actuated joint of the SCARA (the core's joint description).
-Joint = JointSpec
+from grasp_ik_ros.robots.scara.feasibility import PolygonEdges, collisions
+from grasp_ik_ros.robots.scara.urdf import PLANAR_TOL, UrdfJoint, parse_urdf, read_urdf
 
 
 @dataclass(frozen=True)
@@ -59,6 +56,24 @@ class Finger(FingerSpec):
     offset: tuple[float, float]
     angle0: float
     abduction_gain: float
+
+
+@dataclass(frozen=True)
+class JointLayout:
+    """Where the parts of the robot sit in a joint vector ``q``.
+
+    Attributes:
+        arm: positions of (shoulder, elbow, wrist).
+        abduction: position of the abduction joint.
+        slides: positions of the finger slides, in finger order.
+        wraps: (m,) True for the joints whose values are angles on the circle (the arm's: the
+            arm IK gives them wrapped to [-pi, pi), and values are compared modulo a turn).
+    """
+
+    arm: tuple[int, int, int]
+    abduction: int
+    slides: tuple[int, ...]
+    wraps: tuple[bool, ...]
 
 
 @dataclass(frozen=True)
@@ -104,101 +119,125 @@ def wrap_angle(x):
     return (np.asarray(x) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _floats(text: str | None, count: int, default: float = 0.0, what: str = 'a value') -> list[float]:
-    if text is None:
-        return [default] * count
-    try:
-        vals = [float(v) for v in text.split()]
-    except ValueError:
-        raise RobotDescriptionError(f'{what}: expected {count} numbers, got {text!r}') from None
-    if len(vals) != count or not all(math.isfinite(v) for v in vals):
-        raise RobotDescriptionError(f'{what}: expected {count} finite numbers, got {text!r}')
-    return vals
-
-
-@dataclass
-class _UrdfJoint:
-    name: str
-    kind: str
-    parent: str
-    child: str
-    xyz: list[float]
-    rpy: list[float]
-    axis: list[float]
-    lower: float
-    upper: float
-    mimic: tuple[str, float, float] | None
-
-
-def _parse_urdf(text: str, source: str) -> tuple[str, dict[str, _UrdfJoint], set[str]]:
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise RobotDescriptionError(f'{source}: not valid XML: {exc}') from None
-    if root.tag != 'robot':
-        raise RobotDescriptionError(f'{source}: root element is <{root.tag}>, expected <robot>')
-    links: set[str] = set()
-    for link in root.findall('link'):
-        lname = link.get('name')
-        if not lname:
-            raise RobotDescriptionError(f'{source}: a <link> has no name')
-        links.add(lname)
-    joints: dict[str, _UrdfJoint] = {}
-    for j in root.findall('joint'):
-        name, kind = j.get('name'), j.get('type')
-        parent, child = j.find('parent'), j.find('child')
-        if name is None or kind is None or parent is None or child is None \
-                or parent.get('link') is None or child.get('link') is None:
-            raise RobotDescriptionError(f'{source}: a <joint> lacks name, type, parent link or child link')
-        if name in joints:
-            raise RobotDescriptionError(f'{source}: two joints are named {name!r}; joint names must be unique')
-        origin = j.find('origin')
-        axis = j.find('axis')
-        limit = j.find('limit')
-        mimic = j.find('mimic')
-        lower = upper = 0.0
-        if kind in ('revolute', 'prismatic'):
-            if limit is None or limit.get('lower') is None or limit.get('upper') is None:
-                raise RobotDescriptionError(f'{source}: joint {name!r} needs <limit lower="..." upper="...">')
-            lower, upper = (_floats(limit.get(k), 1, what=f'{source}: joint {name!r} limit {k}')[0]
-                            for k in ('lower', 'upper'))
-            if lower > upper:
-                raise RobotDescriptionError(f'{source}: joint {name!r} has lower limit {lower:g} > upper {upper:g}')
-        elif kind != 'fixed':
-            raise RobotDescriptionError(
-                f'{source}: joint {name!r} has type {kind!r}; this planar model supports '
-                'revolute, prismatic and fixed joints'
-            )
-        where = f'{source}: joint {name!r}'
-        axis_xyz = [1.0, 0.0, 0.0]  # the URDF default
-        if axis is not None and axis.get('xyz') is not None:
-            axis_xyz = _floats(axis.get('xyz'), 3, what=f'{where} <axis xyz>')
-        if kind != 'fixed' and math.hypot(*axis_xyz) < 1e-12:
-            raise RobotDescriptionError(f'{where} has a zero-length axis')
-        mim = None
-        if mimic is not None:
-            if not mimic.get('joint'):
-                raise RobotDescriptionError(f'{where}: <mimic> needs a joint attribute')
-            mim = (mimic.get('joint'), _floats(mimic.get('multiplier'), 1, 1.0, f'{where} mimic multiplier')[0],
-                   _floats(mimic.get('offset'), 1, 0.0, f'{where} mimic offset')[0])
-        joints[name] = _UrdfJoint(
-            name, kind, parent.get('link'), child.get('link'),
-            _floats(origin.get('xyz') if origin is not None else None, 3, what=f'{where} <origin xyz>'),
-            _floats(origin.get('rpy') if origin is not None else None, 3, what=f'{where} <origin rpy>'),
-            axis_xyz, lower, upper, mim,
-        )
-        j2 = joints[name]
-        if abs(j2.xyz[2]) > _PLANAR_TOL or abs(j2.rpy[0]) > _PLANAR_TOL or abs(j2.rpy[1]) > _PLANAR_TOL:
-            raise RobotDescriptionError(
-                f'{source}: joint {name!r} leaves the x-y plane (origin z, roll and pitch must be 0 '
-                'for this planar model)'
-            )
-    return root.get('name', 'robot'), joints, links
-
-
 def _rot(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
+
+
+def _arm(children: dict[str, list[UrdfJoint]], base: str,
+         source: str) -> tuple[list[UrdfJoint], str, float, float, float]:
+    """The arm: the single chain from the base link to the link with several children (the palm).
+
+    Returns:
+        (its three revolute joints, the palm link, l1, l2, palm offset).
+    """
+    arm: list[UrdfJoint] = []
+    link = base
+    while len(children.get(link, [])) == 1:
+        j = children[link][0]
+        if j.kind == 'prismatic':
+            break
+        arm.append(j)
+        link = j.child
+    palm = link
+    revs = [j for j in arm if j.kind == 'revolute']
+    if len(revs) != 3:
+        raise RobotDescriptionError(
+            f'{source}: the arm from base_link to the palm must have 3 revolute joints, found '
+            f'{[j.name for j in revs]}'
+        )
+    for j in arm:
+        if abs(j.xyz[1]) > PLANAR_TOL or abs(j.rpy[2]) > PLANAR_TOL:
+            raise RobotDescriptionError(
+                f'{source}: arm joint {j.name!r} must be offset along its parent x axis with no yaw'
+            )
+        if j.kind == 'revolute' and (abs(j.axis[0]) > PLANAR_TOL or abs(j.axis[1]) > PLANAR_TOL
+                                     or j.axis[2] <= 0):
+            raise RobotDescriptionError(f'{source}: arm joint {j.name!r} must turn about +z')
+        if j.mimic is not None:
+            raise RobotDescriptionError(f'{source}: arm joint {j.name!r} is a <mimic> joint; the arm joints '
+                                        'must be independent')
+    # link lengths: offsets between revolute joints, then wrist to palm.
+    offsets = [j.xyz[0] for j in arm]
+    rev_idx = [i for i, j in enumerate(arm) if j.kind == 'revolute']
+    if any(abs(offsets[i]) > PLANAR_TOL for i in range(rev_idx[0] + 1)):
+        raise RobotDescriptionError(f'{source}: the shoulder must sit at the base_link origin')
+    l1 = sum(offsets[rev_idx[0] + 1: rev_idx[1] + 1])
+    l2 = sum(offsets[rev_idx[1] + 1: rev_idx[2] + 1])
+    lp = sum(offsets[rev_idx[2] + 1:])
+    return revs, palm, l1, l2, lp
+
+
+def _finger(tip: str, palm: str, by_child: dict[str, UrdfJoint], abduction: str | None,
+            source: str) -> tuple[Finger, JointSpec, str | None]:
+    """One finger from the joints between the palm and its tip link.
+
+    Args:
+        tip: the fingertip link.
+        palm: the palm link.
+        by_child: URDF joints by child link.
+        abduction: the joint turning the fingers read so far (None: none yet).
+        source: where the URDF comes from (for messages).
+
+    Returns:
+        (the finger, its slide joint, the joint turning the fingers: ``abduction`` or this finger's).
+    """
+    chain: list[UrdfJoint] = []
+    lk = tip
+    while lk != palm:
+        if lk not in by_child:
+            raise RobotDescriptionError(f'{source}: fingertip {tip!r} is not below the palm {palm!r}')
+        j = by_child[lk]
+        chain.append(j)
+        lk = j.parent
+    chain.reverse()
+    prism = [j for j in chain if j.kind == 'prismatic']
+    if len(prism) != 1 or chain[-1] is not prism[0]:
+        raise RobotDescriptionError(
+            f'{source}: finger {tip!r} must end in exactly one prismatic joint whose child is the tip'
+        )
+    rot_joints = [j for j in chain if j.kind == 'revolute']
+    if len(rot_joints) > 1:
+        raise RobotDescriptionError(f'{source}: finger {tip!r} has more than one revolute joint')
+    gain, extra = 0.0, 0.0
+    if rot_joints:
+        rj = rot_joints[0]
+        sign = 1.0 if rj.axis[2] > 0 else -1.0
+        if abs(rj.axis[0]) > PLANAR_TOL or abs(rj.axis[1]) > PLANAR_TOL or abs(rj.axis[2]) < 1e-12:
+            raise RobotDescriptionError(f'{source}: joint {rj.name!r} must turn about z')
+        if rj.mimic is None:
+            driver, mult, off = rj.name, 1.0, 0.0
+        else:
+            driver, mult, off = rj.mimic
+        if abduction is None:
+            abduction = driver
+        elif driver != abduction:
+            raise RobotDescriptionError(
+                f'{source}: fingers are turned by {abduction!r} and {driver!r}; one abduction joint only'
+            )
+        gain, extra = sign * mult, sign * off
+    # Walk the chain in the palm frame at abduction 0.
+    pos = np.zeros(2)
+    yaw = 0.0
+    pivot = None
+    for j in chain:
+        pos = pos + _rot(yaw) @ np.array(j.xyz[:2])
+        yaw += j.rpy[2]
+        if j.kind == 'revolute':
+            pivot = pos.copy()
+            yaw += extra
+    slide = prism[0]
+    ax = np.array(slide.axis[:2])
+    if abs(slide.axis[2]) > PLANAR_TOL or np.linalg.norm(ax) < 1e-12:
+        raise RobotDescriptionError(f'{source}: slide {slide.name!r} must move in the x-y plane')
+    angle0 = yaw + math.atan2(ax[1], ax[0])
+    if pivot is None:
+        pivot, offset = pos, np.zeros(2)
+    else:
+        offset = pos - pivot
+    finger = Finger(tip[: -len('_tip')], tip, slide.name, (float(pivot[0]), float(pivot[1])),
+                    (float(offset[0]), float(offset[1])), float(wrap_angle(angle0)), float(gain))
+    return finger, JointSpec(slide.name, JointKind.PRISMATIC, slide.lower, slide.upper), abduction
 
 
 @dataclass(frozen=True)
@@ -209,7 +248,7 @@ class RobotModel(Robot):
     """
 
     name: str
-    joints: tuple[Joint, ...]
+    joints: tuple[JointSpec, ...]
     fingers: tuple[Finger, ...]
     link_lengths: tuple[float, float]
     palm_offset: float
@@ -221,12 +260,14 @@ class RobotModel(Robot):
     source: str = ''
     _index: dict = field(default_factory=dict, compare=False, repr=False)
     _iks: dict = field(default_factory=dict, compare=False, repr=False)
+    #: Where the arm joints, the abduction and the finger slides sit in ``q`` (set at construction).
+    layout: JointLayout = field(init=False, compare=False, repr=False)
 
     #: Elbow up (elbow joint < 0) and elbow down.
     postures = ('elbow_up', 'elbow_down')
 
     def __post_init__(self):
-        """Index joints and validate the hierarchy."""
+        """Index joints, find the joint layout and validate the hierarchy."""
         self._index.clear()
         self._index.update({j.name: i for i, j in enumerate(self.joints)})
         names = list(self.joint_names)
@@ -240,6 +281,14 @@ class RobotModel(Robot):
             raise RobotDescriptionError(
                 f'hierarchy {given} must list every actuated joint exactly once ({detail}); the joints are {names}'
             )
+        slides = tuple(self.index(f.slide_joint) for f in self.fingers)
+        abduction = self.index(self.abduction_joint)
+        arm = tuple(i for i in range(len(self.joints)) if i != abduction and i not in slides)
+        if len(arm) != 3:
+            raise RobotDescriptionError(f'the arm needs 3 joints besides the abduction and the finger slides, got '
+                                        f'{[names[i] for i in arm]}')
+        object.__setattr__(self, 'layout', JointLayout(arm, abduction, slides,
+                                                       tuple(i in arm for i in range(len(self.joints)))))
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -258,63 +307,18 @@ class RobotModel(Robot):
             RobotDescriptionError: when the file is missing or describes another kind of robot.
         """
         if text is None:
-            if path is None:
-                from grasp_ik_ros.resources import default_robot_description
-
-                path = default_robot_description()
-            p = Path(path)
-            if not p.is_file():
-                what = 'is not a file' if p.exists() else 'does not exist'
-                raise RobotDescriptionError(f'robot description {p} {what} (give a URDF file)')
-            try:
-                text = p.read_text()
-            except (OSError, UnicodeDecodeError) as exc:
-                raise RobotDescriptionError(f'robot description {p} cannot be read: {exc}') from None
-        source = str(path) if path is not None else '<urdf text>'
-        name, joints, links = _parse_urdf(text, source)
+            text, source = read_urdf(path)
+        else:
+            source = str(path) if path is not None else '<urdf text>'
+        name, joints, links = parse_urdf(text, source)
         by_child = {j.child: j for j in joints.values()}
-        children: dict[str, list[_UrdfJoint]] = {}
+        children: dict[str, list[UrdfJoint]] = {}
         for j in joints.values():
             children.setdefault(j.parent, []).append(j)
         base = 'base_link'
         if base not in links:
             raise RobotDescriptionError(f'{source}: no base_link')
-
-        # Arm: follow the single chain from base_link until the link with several children.
-        arm: list[_UrdfJoint] = []
-        link = base
-        while len(children.get(link, [])) == 1:
-            j = children[link][0]
-            if j.kind == 'prismatic':
-                break
-            arm.append(j)
-            link = j.child
-        palm = link
-        revs = [j for j in arm if j.kind == 'revolute']
-        if len(revs) != 3:
-            raise RobotDescriptionError(
-                f'{source}: the arm from base_link to the palm must have 3 revolute joints, found '
-                f'{[j.name for j in revs]}'
-            )
-        for j in arm:
-            if abs(j.xyz[1]) > _PLANAR_TOL or abs(j.rpy[2]) > _PLANAR_TOL:
-                raise RobotDescriptionError(
-                    f'{source}: arm joint {j.name!r} must be offset along its parent x axis with no yaw'
-                )
-            if j.kind == 'revolute' and (abs(j.axis[0]) > _PLANAR_TOL or abs(j.axis[1]) > _PLANAR_TOL
-                                         or j.axis[2] <= 0):
-                raise RobotDescriptionError(f'{source}: arm joint {j.name!r} must turn about +z')
-            if j.mimic is not None:
-                raise RobotDescriptionError(f'{source}: arm joint {j.name!r} is a <mimic> joint; the arm joints '
-                                            'must be independent')
-        # link lengths: offsets between revolute joints, then wrist to palm.
-        offsets = [j.xyz[0] for j in arm]
-        rev_idx = [i for i, j in enumerate(arm) if j.kind == 'revolute']
-        if any(abs(offsets[i]) > _PLANAR_TOL for i in range(rev_idx[0] + 1)):
-            raise RobotDescriptionError(f'{source}: the shoulder must sit at the base_link origin')
-        l1 = sum(offsets[rev_idx[0] + 1: rev_idx[1] + 1])
-        l2 = sum(offsets[rev_idx[1] + 1: rev_idx[2] + 1])
-        lp = sum(offsets[rev_idx[2] + 1:])
+        revs, palm, l1, l2, lp = _arm(children, base, source)
 
         # Hand: every link ending in _tip below the palm.
         tips = sorted(lk for lk in links if lk.endswith('_tip'))
@@ -322,65 +326,11 @@ class RobotModel(Robot):
             raise RobotDescriptionError(f'{source}: no fingertip links (<finger>_tip)')
         fingers: list[Finger] = []
         abduction: str | None = None
-        slides: list[Joint] = []
+        slides: list[JointSpec] = []
         for tip in tips:
-            chain: list[_UrdfJoint] = []
-            lk = tip
-            while lk != palm:
-                if lk not in by_child:
-                    raise RobotDescriptionError(f'{source}: fingertip {tip!r} is not below the palm {palm!r}')
-                j = by_child[lk]
-                chain.append(j)
-                lk = j.parent
-            chain.reverse()
-            prism = [j for j in chain if j.kind == 'prismatic']
-            if len(prism) != 1 or chain[-1] is not prism[0]:
-                raise RobotDescriptionError(
-                    f'{source}: finger {tip!r} must end in exactly one prismatic joint whose child is the tip'
-                )
-            rot_joints = [j for j in chain if j.kind == 'revolute']
-            if len(rot_joints) > 1:
-                raise RobotDescriptionError(f'{source}: finger {tip!r} has more than one revolute joint')
-            gain, extra = 0.0, 0.0
-            if rot_joints:
-                rj = rot_joints[0]
-                sign = 1.0 if rj.axis[2] > 0 else -1.0
-                if abs(rj.axis[0]) > _PLANAR_TOL or abs(rj.axis[1]) > _PLANAR_TOL or abs(rj.axis[2]) < 1e-12:
-                    raise RobotDescriptionError(f'{source}: joint {rj.name!r} must turn about z')
-                if rj.mimic is None:
-                    driver, mult, off = rj.name, 1.0, 0.0
-                else:
-                    driver, mult, off = rj.mimic
-                if abduction is None:
-                    abduction = driver
-                elif driver != abduction:
-                    raise RobotDescriptionError(
-                        f'{source}: fingers are turned by {abduction!r} and {driver!r}; one abduction joint only'
-                    )
-                gain, extra = sign * mult, sign * off
-            # Walk the chain in the palm frame at abduction 0.
-            pos = np.zeros(2)
-            yaw = 0.0
-            pivot = None
-            for j in chain:
-                pos = pos + _rot(yaw) @ np.array(j.xyz[:2])
-                yaw += j.rpy[2]
-                if j.kind == 'revolute':
-                    pivot = pos.copy()
-                    yaw += extra
-                    pivot_yaw_pos = pos.copy()
-            ax = np.array(prism[0].axis[:2])
-            if abs(prism[0].axis[2]) > _PLANAR_TOL or np.linalg.norm(ax) < 1e-12:
-                raise RobotDescriptionError(f'{source}: slide {prism[0].name!r} must move in the x-y plane')
-            angle0 = yaw + math.atan2(ax[1], ax[0])
-            if pivot is None:
-                pivot, offset = pos, np.zeros(2)
-            else:
-                offset = pos - pivot_yaw_pos
-            fname = tip[: -len('_tip')]
-            fingers.append(Finger(fname, tip, prism[0].name, (float(pivot[0]), float(pivot[1])),
-                                  (float(offset[0]), float(offset[1])), float(wrap_angle(angle0)), float(gain)))
-            slides.append(Joint(prism[0].name, JointKind.PRISMATIC, prism[0].lower, prism[0].upper))
+            finger, slide, abduction = _finger(tip, palm, by_child, abduction, source)
+            fingers.append(finger)
+            slides.append(slide)
         if abduction is None:
             raise RobotDescriptionError(f'{source}: no abduction joint turns any finger')
         aj = joints.get(abduction)
@@ -389,8 +339,8 @@ class RobotModel(Robot):
                 f'{source}: the fingers are turned by {abduction!r}, which must be an actuated revolute joint '
                 'of the URDF (a <mimic> must name one)'
             )
-        arm_joints = [Joint(j.name, JointKind.REVOLUTE, j.lower, j.upper) for j in revs]
-        all_joints = tuple(arm_joints + [Joint(aj.name, JointKind.REVOLUTE, aj.lower, aj.upper)] + slides)
+        arm_joints = [JointSpec(j.name, JointKind.REVOLUTE, j.lower, j.upper) for j in revs]
+        all_joints = tuple(arm_joints + [JointSpec(aj.name, JointKind.REVOLUTE, aj.lower, aj.upper)] + slides)
         if hierarchy is None:
             turning = [f.slide_joint for f in fingers if f.abduction_gain != 0.0]
             fixed = [f.slide_joint for f in fingers if f.abduction_gain == 0.0]
@@ -406,7 +356,7 @@ class RobotModel(Robot):
     @property
     def arm_joint_names(self) -> tuple[str, str, str]:
         """(shoulder, elbow, wrist) joint names."""
-        return tuple(j.name for j in self.joints[:3])
+        return tuple(self.joints[i].name for i in self.layout.arm)
 
     def index(self, joint: str) -> int:
         """Position of a joint in the joint vector."""
@@ -428,15 +378,14 @@ class RobotModel(Robot):
         key = float(friction)
         ik = self._iks.get(key)
         if ik is None:
-            from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
+            from grasp_ik_ros.robots.scara.partial_ik import PlanarHandIK  # it imports this module
 
             ik = self._iks[key] = PlanarHandIK(self, friction=friction)
         return ik
 
     def posture(self, q) -> str:
         """``'elbow_up'`` when the elbow joint is negative, else ``'elbow_down'``."""
-        return self.postures[0] if float(np.asarray(q, dtype=float)[self.index(self.arm_joint_names[1])]) < 0 \
-            else self.postures[1]
+        return self.postures[0] if float(np.asarray(q, dtype=float)[self.layout.arm[1]]) < 0 else self.postures[1]
 
     def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
         """``arm`` (base, elbow, wrist, palm centre), ``palm`` (the plate) and one segment per finger."""
@@ -453,10 +402,9 @@ class RobotModel(Robot):
         """A finger body or the palm plate through the object's contour, when it is known."""
         if contacts.contour is None:
             return []
-        from grasp_ik_ros.robots.scara.kinematics import collisions
-
         k = self.fk(q)
-        hits = collisions(self, k.bases[None], k.tips[None], k.directions[None], k.palm[None], contacts.contour)
+        hits = collisions(self.palm_half_width, k.bases[None], k.tips[None], k.directions[None], k.palm[None],
+                          PolygonEdges(contacts.contour))
         return ['a finger or the palm passes through the object'] if hits[0] else []
 
     # ------------------------------------------------------------------ hand geometry
@@ -489,9 +437,10 @@ class RobotModel(Robot):
         if q.shape[-1] != len(self.joints):
             raise RobotDescriptionError(f'a joint vector has {len(self.joints)} values, got shape {q.shape}')
         l1, l2 = self.link_lengths
-        sh, el, wr = q[..., 0], q[..., 1], q[..., 2]
-        a = q[..., 3]
-        slides = q[..., 4:]
+        arm = self.layout.arm
+        sh, el, wr = q[..., arm[0]], q[..., arm[1]], q[..., arm[2]]
+        a = q[..., self.layout.abduction]
+        slides = q[..., list(self.layout.slides)]
         elbow_pt = np.stack([l1 * np.cos(sh), l1 * np.sin(sh)], axis=-1)
         se = sh + el
         wrist_pt = elbow_pt + np.stack([l2 * np.cos(se), l2 * np.sin(se)], axis=-1)

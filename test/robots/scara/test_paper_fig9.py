@@ -23,8 +23,8 @@ import pytest
 
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.tree import IKTree
-from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
 from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.robots.scara.partial_ik import PlanarHandIK
 
 ROBOT = RobotModel.from_urdf()
 IK = PlanarHandIK(ROBOT)

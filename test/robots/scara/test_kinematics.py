@@ -23,8 +23,8 @@ from grasp_ik_ros.core.domain import JointDomain
 from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
 from grasp_ik_ros.resources import default_robot_description, share_file
-from grasp_ik_ros.robots.scara.kinematics import PlanarHandIK
 from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
+from grasp_ik_ros.robots.scara.partial_ik import PlanarHandIK
 
 MU = 0.5
 CONE = math.atan(MU)

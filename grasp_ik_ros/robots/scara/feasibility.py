@@ -1,0 +1,191 @@
+"""Feasibility tests beside the closed form: the friction pre-check and collisions with the contour.
+
+* **Friction pre-check** -- a necessary condition, checked before an assignment is scanned:
+  some abduction must let every pair of fingers sit in their friction cones
+  (:func:`friction_pairs` once per hand, :func:`friction_possible` per assignment).
+* **Collisions** -- a finger body (its base to just before its tip) or the palm plate through
+  the object's contour (:func:`collisions`, batched; :func:`pose_collides`, one hand pose).
+
+The polygon tests are this robot's own and not :mod:`grasp_ik_ros.core.geometry`'s, which
+answers a different question: ``segment_intersects_polygon`` is distance based (a segment
+within ``tol`` of the boundary touches it) and ``ContourGeometry.contains`` computes its edge
+crossings in another order, so both can decide grazing cases the other way. Here a segment
+hits the polygon when it crosses or touches an edge exactly (orientation tests) or starts
+inside it, with the edges prepared once per contact set (:class:`PolygonEdges`) since the
+scans test thousands of hand poses against one contour.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class PolygonEdges:
+    """A closed polygon with its edges precomputed (for repeated collision tests).
+
+    Attributes:
+        e0: (k, 2) edge start points (the contour's vertices).
+        e1: (k, 2) edge end points.
+        e: (k, 2) edge vectors.
+        xa: (1, k) start x.
+        ya: (1, k) start y.
+        xb: (1, k) end x.
+        yb: (1, k) end y.
+        dx: (1, k) x change per unit of y along each edge (inf or NaN for horizontal edges).
+    """
+
+    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx')
+
+    def __init__(self, contour: np.ndarray):
+        """Precompute the edges of a (k, 2) contour."""
+        self.e0 = np.asarray(contour, dtype=float)
+        self.e1 = np.roll(self.e0, -1, axis=0)
+        self.e = self.e1 - self.e0
+        self.xa, self.ya = self.e0[None, :, 0], self.e0[None, :, 1]
+        self.xb, self.yb = self.e1[None, :, 0], self.e1[None, :, 1]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            self.dx = (self.xb - self.xa) / (self.yb - self.ya)
+
+
+def segments_hit_polygon(p0: np.ndarray, p1: np.ndarray, poly: PolygonEdges) -> np.ndarray:
+    """True where segment p0-p1 crosses or touches an edge of the polygon, or starts inside it.
+
+    Args:
+        p0: (K, 2) start points.
+        p1: (K, 2) end points.
+        poly: the polygon.
+
+    Returns:
+        (K,) bool.
+    """
+    e0, e1, e = poly.e0, poly.e1, poly.e
+    d = p1 - p0  # (K,2)
+    # orientation tests
+    w0x = e0[None, :, 0] - p0[:, None, 0]
+    w0y = e0[None, :, 1] - p0[:, None, 1]
+    w1x = e1[None, :, 0] - p0[:, None, 0]
+    w1y = e1[None, :, 1] - p0[:, None, 1]
+    o1 = d[:, None, 0] * w0y - d[:, None, 1] * w0x
+    o2 = d[:, None, 0] * w1y - d[:, None, 1] * w1x
+    v1x = p1[:, None, 0] - e0[None, :, 0]
+    v1y = p1[:, None, 1] - e0[None, :, 1]
+    o3 = -(e[None, :, 0] * w0y - e[None, :, 1] * w0x)
+    o4 = e[None, :, 0] * v1y - e[None, :, 1] * v1x
+    hit = np.any((o1 * o2 <= 0) & (o3 * o4 <= 0) & ((o1 != 0) | (o2 != 0)), axis=1)
+    return hit | points_in_polygon(p0, poly)
+
+
+def points_in_polygon(p: np.ndarray, poly: PolygonEdges) -> np.ndarray:
+    """Crossing-number point-in-polygon test, (K, 2) points -> (K,) bool."""
+    x, y = p[:, 0:1], p[:, 1:2]
+    cond = (poly.ya > y) != (poly.yb > y)
+    with np.errstate(invalid='ignore'):
+        xint = poly.xa + (y - poly.ya) * poly.dx
+    return (np.sum(cond & (x < xint), axis=1) % 2) == 1
+
+
+def collisions(palm_half_width: float, bases, tips, dirs, palm, poly: PolygonEdges, eps: float = 1e-6):
+    """(K,) True where a finger body (base to ``eps`` before the tip) or the palm plate hits the object.
+
+    Args:
+        palm_half_width: half the palm plate's length along palm y (m).
+        bases: (K, n, 2) finger base points, base frame.
+        tips: (K, n, 2) fingertips.
+        dirs: (K, n, 2) unit closing directions.
+        palm: (K, 3) palm poses (x, y, phi).
+        poly: the object's contour.
+        eps: length of the finger's end allowed to touch the object (a shorter finger has no body).
+    """
+    kk, n = bases.shape[:2]
+    ends = tips - eps * dirs
+    p0 = bases.reshape(-1, 2)
+    p1 = ends.reshape(-1, 2)
+    length = np.sum((tips - bases) * dirs, axis=-1).reshape(-1)
+    w = palm_half_width
+    c, s = np.cos(palm[:, 2]), np.sin(palm[:, 2])
+    a0 = palm[:, :2] + np.stack([w * s, -w * c], axis=-1)
+    a1 = palm[:, :2] + np.stack([-w * s, w * c], axis=-1)
+    # one test for the finger bodies and the palm plates together
+    hit = segments_hit_polygon(np.concatenate([p0, a0]), np.concatenate([p1, a1]), poly)
+    fingers_hit = (hit[: kk * n] & (length > eps)).reshape(kk, n).any(axis=1)
+    return fingers_hit | hit[kk * n:]
+
+
+def pose_collides(palm_half_width: float, poly: PolygonEdges, th: float, t_x: float, t_y: float, slides,
+                  dxs, dys, bxs, bys) -> bool:
+    """:func:`collisions` of one hand pose given in plain floats.
+
+    Args:
+        palm_half_width: half the palm plate's length (m).
+        poly: the object's contour.
+        th: palm angle.
+        t_x: palm x, base frame.
+        t_y: palm y, base frame.
+        slides: (n,) finger slides.
+        dxs: (n,) closing directions' x in the palm frame.
+        dys: (n,) closing directions' y in the palm frame.
+        bxs: (n,) finger bases' x in the palm frame.
+        bys: (n,) finger bases' y in the palm frame.
+    """
+    ct, st = math.cos(th), math.sin(th)
+    bw = np.array([[ct * bx - st * by + t_x, st * bx + ct * by + t_y] for bx, by in zip(bxs, bys)])
+    dw = np.array([[ct * dx - st * dy, st * dx + ct * dy] for dx, dy in zip(dxs, dys)])
+    tips = bw + np.asarray(slides)[:, None] * dw
+    palm = np.array([[t_x, t_y, th]])
+    return bool(collisions(palm_half_width, bw[None], tips[None], dw[None], palm, poly)[0])
+
+
+def friction_pairs(angle0: np.ndarray, gain: np.ndarray, a_lo: float, a_hi: float, parallel_abductions,
+                   friction: float, samples: int = 257) -> list[tuple[int, int, np.ndarray, float]]:
+    """Per finger pair, its closing-angle difference over a fine abduction grid and the slack allowed.
+
+    Args:
+        angle0: (n,) closing-direction angles at abduction 0 (palm frame).
+        gain: (n,) d(angle)/d(abduction) of each finger.
+        a_lo: lowest abduction.
+        a_hi: highest abduction.
+        parallel_abductions: abductions where every finger line is parallel (added to the grid).
+        friction: Coulomb friction coefficient.
+        samples: uniform grid points over the abduction range.
+
+    Returns:
+        ``(i, j, closing-angle differences (G,), tolerance)`` for every pair i < j.
+    """
+    fa = np.unique(np.concatenate([np.linspace(a_lo, a_hi, samples),
+                                   np.asarray(parallel_abductions, dtype=float)]))
+    step = (a_hi - a_lo) / (samples - 1)
+    beta = 2.0 * math.atan(friction)
+    pairs = []
+    n = len(angle0)
+    for i in range(n):
+        for j in range(i + 1, n):
+            dg = float(gain[i] - gain[j])
+            pairs.append((i, j, (angle0[i] - angle0[j]) + dg * fa, beta + abs(dg) * step + 1e-9))
+    return pairs
+
+
+def friction_possible(pairs, normals_x: np.ndarray, normals_y: np.ndarray) -> np.ndarray:
+    """Necessary condition: some abduction lets every pair of fingers sit in its friction cones.
+
+    Finger i's closing direction makes angle ``angle0_i + gain_i * a + theta`` in the world;
+    it must lie within atan(mu) of the inward normal's angle for one palm angle theta, so
+    each pair of fingers needs its closing-angle difference within 2 atan(mu) of its
+    inward-normal difference. Checked on a fine abduction grid with slack for the gaps;
+    an assignment failing it has no solution and is not scanned.
+
+    Args:
+        pairs: :func:`friction_pairs` of the hand.
+        normals_x: (P, n) outward contact normals' x, in finger order, per assignment.
+        normals_y: (P, n) their y.
+
+    Returns:
+        (P,) False where the assignment cannot meet the friction cones.
+    """
+    nu = np.arctan2(-normals_y, -normals_x)  # (P,n) inward normal angles
+    ok = None
+    for i, j, closing, tol in pairs:
+        dev = np.abs(((nu[:, i] - nu[:, j])[:, None] - closing[None, :] + np.pi) % (2 * np.pi) - np.pi)
+        ok = dev <= tol if ok is None else ok & (dev <= tol)
+    return ok.any(axis=1)
