@@ -70,7 +70,7 @@ One demonstration (:meth:`Demonstrator.demonstrate`):
    grasp type matters more to this operator than the posture).
 4. The contacts are the fingertips by forward kinematics (they lie on the contour, within 1e-12 m)
    with the contour's outward normals there (at a corner, the mean of the two edge normals), and
-   the example must pass :func:`grasp_ik_ros.robots.scara.kinematics.violations` at 1e-9 m. Contacts are stored
+   the example must pass :meth:`grasp_ik_ros.core.robot.Robot.violations` at 1e-9 m. Contacts are stored
    sorted by their angle around the object's centre of mass (so their order is not the finger
    order) with the assignment (``assignment[i]`` = contact of finger i).
 

@@ -24,8 +24,7 @@ def fingertip_jacobian(robot: RobotModel, q) -> tuple[np.ndarray, np.ndarray]:
     direction of finger j for its own tip only.
 
     Args:
-        robot: the robot model (joint order: shoulder, elbow, wrist, abduction, the slides in
-            finger order, as :meth:`RobotModel.fk` uses).
+        robot: the robot model (joint positions from its :attr:`~RobotModel.layout`).
         q: ``(..., m)`` joint vectors.
 
     Returns:
@@ -37,17 +36,18 @@ def fingertip_jacobian(robot: RobotModel, q) -> tuple[np.ndarray, np.ndarray]:
     m = len(robot.joints)
     lead = q.shape[:-1]
     tips = k.tips
+    shoulder, elbow, wrist = robot.layout.arm
     jac = np.zeros(lead + (n, 2, m))
-    jac[..., 0] = _perp(tips)
-    jac[..., 1] = _perp(tips - k.elbow_point[..., None, :])
-    jac[..., 2] = _perp(tips - k.wrist_point[..., None, :])
+    jac[..., shoulder] = _perp(tips)
+    jac[..., elbow] = _perp(tips - k.elbow_point[..., None, :])
+    jac[..., wrist] = _perp(tips - k.wrist_point[..., None, :])
     phi = k.palm[..., 2]
     c, s = np.cos(phi)[..., None], np.sin(phi)[..., None]
     piv = np.array([f.pivot for f in robot.fingers])  # (n, 2), palm frame
     pivot_w = np.stack([c * piv[:, 0] - s * piv[:, 1], s * piv[:, 0] + c * piv[:, 1]], axis=-1)
     pivot_w = pivot_w + k.palm[..., None, :2]
     gains = np.array([f.abduction_gain for f in robot.fingers])
-    jac[..., 3] = gains[:, None] * _perp(tips - pivot_w)
-    for i in range(n):
-        jac[..., i, :, 4 + i] = k.directions[..., i, :]
+    jac[..., robot.layout.abduction] = gains[:, None] * _perp(tips - pivot_w)
+    for i, slide in enumerate(robot.layout.slides):
+        jac[..., i, :, slide] = k.directions[..., i, :]
     return tips, jac.reshape(lead + (2 * n, m))
