@@ -38,7 +38,7 @@ from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour
 from grasp_ik_ros.core.domain import DomainKind
-from grasp_ik_ros.core.robot import Robot
+from grasp_ik_ros.core.robot import Robot, all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
 
@@ -214,13 +214,12 @@ class GraspSolver:
         feat_ms = (time.perf_counter() - tf) * 1e3
         ts = time.perf_counter()
         tree = IKTree(ik, contacts, params.resolution, seeds=refs.joints)
-        feasible = tree.feasible_assignments
-        if not feasible:
+        ctx = _Context(self, refs, params, tree)
+        cands = ctx.search() if params.mode is SearchMode.IMITATE or tree.feasible_assignments else []
+        if not cands:  # every assignment was decided infeasible
             res = self._fail(tree.ctx.infeasible_reason(), params, t0, tree)
             res.missing_features = refs.missing
             return res
-        ctx = _Context(self, refs, params, tree)
-        cands = ctx.search()
         search_ms = (time.perf_counter() - ts) * 1e3
         res = self._result(ctx, cands, params, t0, feat_ms, search_ms)
         if notes:
@@ -369,8 +368,12 @@ class _Context:
         """Eq. 11 for finger 1 on ``contact`` against each of the T examples."""
         return self.w_f * self.d_f + self.w_c * self.dc[contact, :, 0]
 
+    def a_term(self, assignment, t: int) -> float:
+        """The assignment term of the total cost: contact distances of fingers 1..n-1 to example t (eq. 10)."""
+        return self.w_c * float(sum(self.dc[assignment[k], t, k] for k in range(self.n - 1)))
+
     def total(self, assignment, q, t: int) -> tuple[float, dict]:
-        a_term = self.w_c * float(sum(self.dc[assignment[k], t, k] for k in range(self.n - 1)))
+        a_term = self.a_term(assignment, t)
         j_term = float(np.sum(self.w_j * np.abs(q - self.ex_q[t])))
         f_term = self.w_f * float(self.d_f[t])
         terms = {'features': f_term, 'assignment': a_term, 'joints': j_term,
@@ -477,10 +480,31 @@ class _Context:
         return out
 
     def _imitate(self) -> list[Candidate]:
-        cands = []
-        for leaf in self._assignment_leaves():
-            t = int(np.argmin(self.d_t(leaf.assignment[0])))
-            cands.extend(self._descend_branching(leaf, t))
+        """Assignments in the order of their cost bound, until the bound exceeds the best leaf found.
+
+        With one distinct answer asked for (k_best = 1), an assignment whose feature and
+        assignment terms alone cost more than the best leaf so far cannot win, so its
+        feasibility is never decided (branch and bound); with k_best > 1 every assignment is searched.
+        """
+        tree = self.tree
+        bounded = []
+        for assignment in all_assignments(self.n):
+            t = int(np.argmin(self.d_t(assignment[0])))
+            bound = self.w_f * float(self.d_f[t]) + self.a_term(assignment, t)
+            bounded.append((bound, assignment, t))
+        bounded.sort(key=lambda item: (item[0], item[1]))
+        cands: list[Candidate] = []
+        best = math.inf
+        tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
+        for bound, assignment, t in bounded:
+            if self.params.k_best == 1 and bound >= best:
+                break
+            leaf = tree.assignment_leaf(assignment)
+            if leaf is None:
+                continue
+            found = self._descend_branching(leaf, t)
+            cands.extend(found)
+            best = min([best] + [c.cost for c in found])
         return cands
 
     def _full(self) -> list[Candidate]:

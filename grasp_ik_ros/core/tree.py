@@ -62,8 +62,9 @@ class TreeStats:
         level_names: the name of each level below the root.
         nodes_per_level: nodes generated at each level below the root.
         ik_calls: partial-IK domain calls.
-        ik_evaluations: closed-form evaluations (batched) made by the partial IK.
-        feasible_assignments: assignments with at least one solution.
+        ik_evaluations: evaluations (batched) made by the partial IK.
+        feasible_assignments: assignments found to have a solution (among those checked).
+        assignments_checked: assignments whose feasibility was decided (all n! unless a search pruned).
         seconds: wall time spent expanding nodes.
     """
 
@@ -72,6 +73,7 @@ class TreeStats:
     ik_calls: int = 0
     ik_evaluations: int = 0
     feasible_assignments: int = 0
+    assignments_checked: int = 0
     seconds: float = 0.0
 
     @property
@@ -93,6 +95,7 @@ class TreeStats:
             'ik_calls': int(self.ik_calls),
             'ik_evaluations': int(self.ik_evaluations),
             'feasible_assignments': int(self.feasible_assignments),
+            'assignments_checked': int(self.assignments_checked),
         }
 
 
@@ -119,7 +122,8 @@ class IKTree:
         self.m = len(self.robot.hierarchy)
         self.ctx = ik.for_contacts(contacts, seeds=seeds)
         self._aik: dict[tuple[int, ...], object] = {}
-        self._feasible: set[tuple[int, ...]] | None = None
+        self._checked: dict[tuple[int, ...], bool] = {}
+        self._assign_nodes: dict[tuple[int, ...], Node] = {}
         names = [f'assign {f}' for f in self.robot.finger_names[: self.n - 1]] + list(self.robot.hierarchy)
         self.stats = TreeStats(names, [0] * len(names))
         self.root = Node(0, None, None, (), (), kind='root')
@@ -139,27 +143,77 @@ class IKTree:
         """True at the last joint level."""
         return node.level == self.depth
 
-    def _ensure_assignments(self):
-        if self._feasible is None:
+    def _check(self, assignments: list[tuple[int, ...]]) -> None:
+        """Decide the feasibility of the given assignments not decided yet.
+
+        Their partial IKs are made in one call (a robot may batch its first scans there, as a
+        closed form can); each feasibility is then asked of its own partial IK, so a
+        robot that decides lazily (a numeric IK) works only for the assignments asked about.
+        """
+        todo = [a for a in assignments if a not in self._checked]
+        if not todo:
+            return
+        t0 = time.perf_counter()
+        self.prepare(todo)
+        for a in todo:
+            self._checked[a] = bool(self._aik[a].feasible())
+        self.stats.feasible_assignments = sum(self._checked.values())
+        self.stats.assignments_checked = len(self._checked)
+        self.stats.ik_evaluations = self.ctx.evaluations
+        self.stats.seconds += time.perf_counter() - t0
+
+    def prepare(self, assignments: list[tuple[int, ...]] | None = None) -> None:
+        """Make the partial IKs of these assignments (default: all n!) in one call, deciding nothing yet."""
+        todo = [a for a in (assignments or all_assignments(self.n)) if a not in self._aik]
+        if todo:
             t0 = time.perf_counter()
-            perms = all_assignments(self.n)
-            aiks = self.ctx.assignments(perms)
-            self._aik = dict(zip(perms, aiks))
-            self._feasible = {p for p, a in self._aik.items() if a.feasible()}
-            self.stats.feasible_assignments = len(self._feasible)
+            self._aik.update(zip(todo, self.ctx.assignments(todo)))
             self.stats.seconds += time.perf_counter() - t0
-        return self._feasible
+
+    def _ensure_assignments(self) -> set[tuple[int, ...]]:
+        self._check(all_assignments(self.n))
+        return {a for a, ok in self._checked.items() if ok}
 
     @property
     def feasible_assignments(self) -> list[tuple[int, ...]]:
-        """Assignments with at least one solution, in the tree's order."""
+        """Assignments with at least one solution, in the tree's order (decides every assignment)."""
         feas = self._ensure_assignments()
         return [p for p in all_assignments(self.n) if p in feas]
 
+    def assignment_feasible(self, assignment: tuple[int, ...]) -> bool:
+        """Whether one assignment has a solution, deciding only that one (for searches that prune)."""
+        assignment = tuple(int(c) for c in assignment)
+        self._check([assignment])
+        return self._checked[assignment]
+
+    def assignment_leaf(self, assignment: tuple[int, ...]) -> Node | None:
+        """The node at the last assignment level for a full assignment, or None when it is infeasible.
+
+        Only this assignment's feasibility is decided; the nodes on its path are made (and
+        counted) once and shared with :meth:`children`.
+        """
+        assignment = tuple(int(c) for c in assignment)
+        if not self.assignment_feasible(assignment):
+            return None
+        node = self.root
+        for level in range(1, self.n):
+            node = self._assign_node(node, level, assignment[level - 1])
+        return node
+
+    def _assign_node(self, parent: Node, level: int, contact: int) -> Node:
+        partial = parent.assignment + (contact,)
+        node = self._assign_nodes.get(partial)
+        if node is None:
+            full = partial if level < self.n - 1 else partial + tuple(x for x in range(self.n) if x not in partial)
+            node = self._assign_nodes[partial] = Node(level, contact, parent, full, (), kind='assign')
+            self.stats.nodes_per_level[level - 1] += 1
+        return node
+
     def assignment_ik(self, assignment: tuple[int, ...]):
         """The partial IK of a full assignment."""
-        self._ensure_assignments()
-        return self._aik[tuple(assignment)]
+        assignment = tuple(assignment)
+        self.prepare([assignment])
+        return self._aik[assignment]
 
     def children(self, node: Node) -> list[Node]:
         """The node's children, generated on first request (counted in :attr:`stats`)."""
@@ -168,30 +222,22 @@ class IKTree:
         if self.is_leaf(node):
             node.children_ = []
             return node.children_
-        t0 = time.perf_counter()
         level = node.level + 1
-        out: list[Node] = []
         if level <= self.n - 1:  # an assignment level: finger `level` takes a free contact
             feas = self._ensure_assignments()
             taken = node.assignment
-            for c in range(self.n):
-                if c in taken:
-                    continue
-                partial = taken + (c,)
-                if any(p[: len(partial)] == partial for p in feas):
-                    full = partial if level < self.n - 1 else partial + tuple(
-                        x for x in range(self.n) if x not in partial)
-                    out.append(Node(level, c, node, full, (), kind='assign'))
-        else:  # a joint level
-            assignment = node.assignment
-            aik = self.assignment_ik(assignment)
-            calls0 = aik.calls
-            dom = aik.domain(node.prefix)
-            node.children_domain = dom.kind
-            self.stats.ik_calls += aik.calls - calls0
-            values = dom.discretize(self.resolution)
-            for v in values:
-                out.append(Node(level, float(v), node, assignment, node.prefix + (float(v),), kind='joint'))
+            node.children_ = [self._assign_node(node, level, c) for c in range(self.n) if c not in taken
+                              and any(p[: len(taken) + 1] == taken + (c,) for p in feas)]
+            return node.children_
+        t0 = time.perf_counter()  # a joint level: the partial IK's domain of the level's joint
+        assignment = node.assignment
+        aik = self.assignment_ik(assignment)
+        calls0 = aik.calls
+        dom = aik.domain(node.prefix)
+        node.children_domain = dom.kind
+        self.stats.ik_calls += aik.calls - calls0
+        out = [Node(level, float(v), node, assignment, node.prefix + (float(v),), kind='joint')
+               for v in dom.discretize(self.resolution)]
         self.stats.nodes_per_level[level - 1] += len(out)
         self.stats.ik_evaluations = self.ctx.evaluations
         self.stats.seconds += time.perf_counter() - t0
