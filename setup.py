@@ -47,7 +47,7 @@ setup(
     entry_points={
         'console_scripts': [
             'grasp-ik = grasp_ik_ros.cli.main:main',
-            'grasp_ik_node = grasp_ik_ros.ros.node:main',
+            'grasp_ik_node = grasp_ik_ros.ros.command:main',
         ],
     },
 )

@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     robot = RobotModel.from_urdf(args.robot)
     demonstrator = Demonstrator(robot, seed=args.seed)
     if args.bag:
-        from grasp_ik_ros.bags.examples_bag import load_examples
+        from grasp_ik_ros.bags.reader import load_examples
 
         examples = load_examples(args.bag, robot).examples
         failures = []

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.bags import reader as bags
 from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase

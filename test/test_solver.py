@@ -238,7 +238,7 @@ def test_property_near_feasible_queries():
 
 
 def test_cli_solve_json(tmp_path):
-    from grasp_ik_ros.bags import examples_bag as bags
+    from grasp_ik_ros.bags import writer as bags
 
     bag = tmp_path / 'ex'
     bags.write_examples(bag, EXAMPLES[:10], storage='mcap')
@@ -259,7 +259,7 @@ def test_cli_solve_json(tmp_path):
 
 def test_leave_one_out_on_the_shipped_examples():
     """Each demonstrated example solved from the other 49: always FK-valid, mostly the same grasp."""
-    from grasp_ik_ros.bags import examples_bag as bags
+    from grasp_ik_ros.bags import reader as bags
     from grasp_ik_ros.resources import default_examples_bag
 
     examples = bags.load_examples(default_examples_bag(), ROBOT).examples

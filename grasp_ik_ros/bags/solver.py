@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from grasp_ik_ros.bags.examples_bag import LoadReport, load_examples
+from grasp_ik_ros.bags.reader import LoadReport, load_examples
 from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.robot import Robot
@@ -20,7 +20,7 @@ def load_solver(examples: str | Path | None = None, robot: Robot | None = None, 
         examples: bag, bag file or folder of bags; None for the shipped default examples.
         robot: the robot; None for the shipped SCARA gripper.
         params: search parameters; None for the defaults.
-        **load_kwargs: passed to :func:`~grasp_ik_ros.bags.examples_bag.load_examples`.
+        **load_kwargs: passed to :func:`~grasp_ik_ros.bags.reader.load_examples`.
 
     Returns:
         (solver, load report).

@@ -39,6 +39,12 @@ from pathlib import Path
 
 import numpy as np
 
+from grasp_ik_ros.bags.solver import load_solver
+from grasp_ik_ros.core.config import SearchMode, SolverParams
+from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, as_received
+from grasp_ik_ros.ros.demo import examples_bag, held_out_queries
+
 _TIME = re.compile(r'; ([0-9.]+) ms \(')
 
 
@@ -60,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      description=__doc__.splitlines()[0])
     parser.add_argument('--calls', type=int, default=200, help='service calls in all (default 200)')
     parser.add_argument('--sets', type=int, default=10, help='distinct contact sets (default 10)')
-    parser.add_argument('--mode', default='hybrid', choices=('heuristic', 'hybrid', 'full'), help='search mode')
+    parser.add_argument('--mode', default=SolverParams().mode.value, choices=[m.value for m in SearchMode],
+                        help='search mode')
     parser.add_argument('--seed', type=int, default=7, help='seed of the held-out contact sets')
     parser.add_argument('--json', type=Path, default=None, help='also write the numbers to this JSON file')
     return parser
@@ -77,26 +84,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = build_parser().parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    from grasp_ik_ros.bags.solver import load_solver
-    from grasp_ik_ros.core.config import SolverParams
-    from grasp_ik_ros.robots.scara.model import RobotModel
-    from grasp_ik_ros.ros import demo
-    from grasp_ik_ros.ros import messages as ros_convert
-
     robot = RobotModel.from_urdf()
     workdir = Path(tempfile.mkdtemp(prefix='grasp_ik_bench_node_'))
     node = client = None
     try:
-        bag, bag_text = demo.examples_bag(workdir, robot)
-        queries, query_text = demo.held_out_queries(robot, args.sets, args.seed)
+        bag, bag_text = examples_bag(workdir, robot)
+        queries, query_text = held_out_queries(robot, args.sets, args.seed)
         per_set = max(1, args.calls // max(1, len(queries)))
         print(f'examples: {bag_text} ({bag}); contact sets: {len(queries)}, {query_text}')
         print(f'{per_set} calls per set, mode {args.mode}; ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
 
         solver, _ = load_solver(bag, robot, SolverParams(mode=args.mode))
-        node = demo.NodeProcess({'examples': str(bag), 'search_mode': args.mode}, workdir, name='bench_node').start()
+        node = NodeProcess({'examples': str(bag), 'search_mode': args.mode}, workdir, name='bench_node').start()
         # a caller that only calls the service (no subscriptions to the node's outputs)
-        client = demo.GraspIKClient(client_name='grasp_ik_bench_client', subscribe_outputs=False)
+        client = GraspIKClient(client_name='grasp_ik_bench_client', subscribe_outputs=False)
         if not client.wait_ready(40.0, process=node):
             print(f'the node did not become ready:\n{node.log()[-3000:]}', file=sys.stderr)
             return 1
@@ -106,13 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if answer['response'] is None:
                 print('no answer from ~/solve', file=sys.stderr)
                 return 1
-            # the contact set exactly as the node solves it: through the messages, with its contour
-            contour = None
-            if contacts.contour is not None:
-                contour = ros_convert.polygon_to_contour(
-                    ros_convert.contour_to_polygon(contacts.contour, robot.base_frame, answer['stamp']))
-            seen = ros_convert.pose_array_to_contacts(ros_convert.contacts_to_pose_array(contacts, answer['stamp']),
-                                                      robot.base_frame, robot.n_fingers, contour=contour)
+            seen = as_received(contacts, answer['stamp'], robot, contacts.contour)  # exactly as the node solves it
             for _ in range(per_set):
                 t0 = time.perf_counter()
                 solver.solve(seen)

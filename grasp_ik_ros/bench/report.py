@@ -211,7 +211,7 @@ class Bench:
     def _default_examples(self):
         """The shipped default bag when present, else 50 examples from the data source."""
         try:
-            from grasp_ik_ros.bags import examples_bag as bags
+            from grasp_ik_ros.bags import reader as bags
             from grasp_ik_ros.resources import default_examples_bag
 
             path = default_examples_bag()

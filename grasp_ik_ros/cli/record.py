@@ -10,10 +10,11 @@ Progress goes to standard error (a line per example), the summary to standard ou
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
+
+from grasp_ik_ros.core.config import DEFAULT_FRICTION
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,14 +28,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='object classes to draw (default all: circle, ellipse, square, rectangle, triangle, '
                              'regular_polygon, irregular_polygon, l_shape, t_shape, notched_disc)')
     parser.add_argument('--robot', metavar='URDF', help='robot description (default: the shipped URDF)')
-    parser.add_argument('--friction', type=float, default=0.5, help='friction coefficient (default 0.5)')
+    parser.add_argument('--friction', type=float, default=DEFAULT_FRICTION,
+                        help=f'friction coefficient (default {DEFAULT_FRICTION})')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
 
 
 def run(args: argparse.Namespace) -> int:
     """Record and write the bag; exit status 0 on success."""
-    from grasp_ik_ros.bags.examples_bag import write_examples
-    from grasp_ik_ros.errors import BagError, InvalidParameterError
+    from grasp_ik_ros.bags.files import check_target
+    from grasp_ik_ros.bags.writer import write_examples
+    from grasp_ik_ros.errors import InvalidParameterError
     from grasp_ik_ros.robots.scara.model import RobotModel
     from grasp_ik_ros.sim.demonstrator import Demonstrator
     from grasp_ik_ros.sim.objects import OBJECT_CLASSES
@@ -46,12 +49,7 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidParameterError(f'--classes: unknown object classes {unknown}; choose from '
                                     f'{", ".join(OBJECT_CLASSES)}')
     out = Path(args.out)
-    if out.suffix in ('.mcap', '.db3'):
-        raise BagError(f'cannot write bag {out}: a rosbag2 bag is a directory; give its name without the '
-                       f'{out.suffix} suffix')
-    if os.path.lexists(out) and not args.force:  # refuse before spending time recording
-        raise BagError(f'cannot write bag {out}: it exists already; refusing to overwrite it (use --force to '
-                       'replace it)')
+    check_target(out, args.force)  # refuse before spending time recording
     robot = RobotModel.from_urdf(args.robot)
     demonstrator = Demonstrator(robot, seed=args.seed, friction=args.friction)
     t0 = time.perf_counter()

@@ -21,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
     """Load the bag, draw the chosen examples, write the picture; exit status 0 on success."""
     from pathlib import Path
 
-    from grasp_ik_ros.bags import examples_bag as bags
+    from grasp_ik_ros.bags.reader import load_examples
     from grasp_ik_ros.errors import InvalidParameterError
     from grasp_ik_ros.robots.scara.model import RobotModel
     from grasp_ik_ros.sim.plotting import draw_examples
@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise InvalidParameterError(f'cannot write {out}: the folder {out.parent} does not exist')
     robot = RobotModel.from_urdf(args.robot)
-    report = bags.load_examples(args.bag, robot)
+    report = load_examples(args.bag, robot)
     for warning in report.warnings:
         print(f'warning: {warning}')
     exs = report.examples

@@ -7,27 +7,30 @@ import json
 import sys
 from pathlib import Path
 
+from grasp_ik_ros.core.config import SOLVER_SETTINGS, SolverParams
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
+
+#: Further spellings of some solver options (each setting's own is ``--<name with dashes>``).
+OPTION_ALIASES = {'search_mode': ('--search',), 'resolution': ('-R',), 'examples_count': ('-T',)}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``grasp-ik solve``."""
+    """Options of ``grasp-ik solve`` (the solver's from :data:`~grasp_ik_ros.core.config.SOLVER_SETTINGS`)."""
     parser.add_argument('--examples', metavar='BAG',
                         help='examples bag, or folder of bags (default: the shipped default bag)')
     parser.add_argument('--contacts', metavar='FILE.json', required=True,
                         help='contact set: {"frame_id", "points": [[x,y,z],...], "normals": [[x,y,z],...], '
                              '"contour": [[x,y],...] (optional)}; "-" reads standard input')
     parser.add_argument('--robot', metavar='URDF', help='robot description (default: the shipped URDF)')
-    parser.add_argument('--search', choices=('hybrid', 'heuristic', 'full'), default='hybrid',
-                        help="search mode (default: hybrid, the paper's)")
-    parser.add_argument('--resolution', '-R', type=int, default=20, help='values per discretized range (>= 2)')
-    parser.add_argument('--examples-count', '-T', type=int, default=5, help='nearest examples used (>= 1)')
-    parser.add_argument('--alpha', type=float, default=0.5, help='feature vs contact weight in d_T, in [0, 1]')
-    parser.add_argument('--friction', type=float, default=0.5, help='friction coefficient (default 0.5)')
-    parser.add_argument('--k-best', type=int, default=1, help='return up to K distinct solutions')
+    for setting in SOLVER_SETTINGS:
+        valid = f'one of {", ".join(setting.choices)}' if setting.choices else setting.range_text().strip()
+        parser.add_argument(f'--{setting.name.replace("_", "-")}', *OPTION_ALIASES.get(setting.name, ()),
+                            dest=setting.name, type=setting.kind, default=setting.default,
+                            choices=setting.choices or None,
+                            help=f'{setting.description} ({valid}; default {setting.default})'.replace('%', '%%'))
     parser.add_argument('--hierarchy', metavar='J1,J2,...',
-                        help="joint hierarchy, most relevant first (default: the paper's: abduction, "
-                             'finger_2_slide, finger_3_slide, finger_1_slide, wrist, elbow, shoulder)')
+                        help="joint hierarchy, most relevant first (default: the robot's; for the shipped URDF "
+                             "the paper's)")
     parser.add_argument('--json', action='store_true', help='print the whole result as JSON')
 
 
@@ -49,11 +52,9 @@ def read_contacts(path: str):
 def run(args: argparse.Namespace) -> int:
     """Solve and print; exit status 0 on success, 3 when no solution exists."""
     from grasp_ik_ros.bags.solver import load_solver
-    from grasp_ik_ros.core.config import SolverParams
     from grasp_ik_ros.robots.scara.model import RobotModel
 
-    params = SolverParams(mode=args.search, resolution=args.resolution, examples_count=args.examples_count,
-                          alpha=args.alpha, friction=args.friction, k_best=args.k_best).validated()
+    params = SolverParams.from_settings({setting.name: getattr(args, setting.name) for setting in SOLVER_SETTINGS})
     contacts = read_contacts(args.contacts)
     hierarchy = [j.strip() for j in args.hierarchy.split(',')] if args.hierarchy else None
     robot = RobotModel.from_urdf(args.robot, hierarchy=hierarchy)

@@ -36,8 +36,10 @@ from bag_helpers import (
     write_raw_bag,
 )
 
-from grasp_ik_ros.bags import examples_bag as bags
-from grasp_ik_ros.bags.examples_bag import BagTopics, ExampleBagWriter, load_examples, write_examples
+from grasp_ik_ros.bags.reader import load_examples
+from grasp_ik_ros.bags.topics import TYPESTORE, BagTopics
+from grasp_ik_ros.bags.writer import ExampleBagWriter, write_examples
+from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.errors import BagError, ExampleError, InvalidParameterError
 from grasp_ik_ros.robots.scara.model import RobotModel
 
@@ -98,7 +100,7 @@ def test_metadata_and_messages_follow_the_convention(tmp_path, robot, storage):
         assert types == {CONTACTS: 'geometry_msgs/msg/PoseArray', CONTOUR: 'geometry_msgs/msg/PolygonStamped',
                          JOINTS: 'sensor_msgs/msg/JointState', ASSIGNMENT: 'std_msgs/msg/Int32MultiArray',
                          INFO: 'std_msgs/msg/String'}
-        msgs = [(c.topic, t, bags._TYPESTORE.deserialize_cdr(d, c.msgtype)) for c, t, d in reader.messages()]
+        msgs = [(c.topic, t, TYPESTORE.deserialize_cdr(d, c.msgtype)) for c, t, d in reader.messages()]
     meta = (out / 'metadata.yaml').read_text()
     assert 'version: 9' in meta and f'storage_identifier: {storage}' in meta
     for _, log, msg in msgs:
@@ -293,7 +295,7 @@ def test_exact_copies_are_ignored_when_the_standard_message_disagrees(tmp_path, 
     entries = []
     with Reader(out) as reader:
         for conn, log, data in reader.messages():
-            msg = bags._TYPESTORE.deserialize_cdr(data, conn.msgtype)
+            msg = TYPESTORE.deserialize_cdr(data, conn.msgtype)
             if conn.topic == CONTACTS and log == round(ex[1].contacts.stamp * NS):
                 rot = np.array([[np.cos(0.1), np.sin(0.1)], [-np.sin(0.1), np.cos(0.1)]])
                 rotated = ex[1].contacts.normals @ rot
@@ -372,11 +374,11 @@ def test_wrong_message_type_on_an_expected_topic(tmp_path, robot, storage, topic
     ex = make_examples(robot, 2)
     entries = [e for x in ex for e in example_entries(x) if e[0] != topic]
     entries.append((topic, 'geometry_msgs/msg/PoseStamped',
-                    bags._TYPESTORE.types['geometry_msgs/msg/PoseStamped'](
+                    TYPESTORE.types['geometry_msgs/msg/PoseStamped'](
                         header=pose_array(5, [], []).header,
-                        pose=bags._TYPESTORE.types['geometry_msgs/msg/Pose'](
-                            position=bags._TYPESTORE.types['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
-                            orientation=bags._TYPESTORE.types['geometry_msgs/msg/Quaternion'](
+                        pose=TYPESTORE.types['geometry_msgs/msg/Pose'](
+                            position=TYPESTORE.types['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
+                            orientation=TYPESTORE.types['geometry_msgs/msg/Quaternion'](
                                 x=0.0, y=0.0, z=0.0, w=1.0))), 5))
     bag = write_raw_bag(tmp_path / 'wrongtype', storage, entries)
     with pytest.raises(BagError, match=f'wrongtype: topic {topic} has messages of type '
@@ -419,7 +421,7 @@ def test_pose_array_size_differs_from_finger_count(tmp_path, robot, storage):
 
     def two_contacts(e):
         cs = e.contacts
-        two = bags.ContactSet.create(cs.points[:2], cs.normals[:2], stamp=cs.stamp)
+        two = ContactSet.create(cs.points[:2], cs.normals[:2], stamp=cs.stamp)
         return type(e)(two, (1, 0), e.joints, e.source)
 
     bag = write_examples(tmp_path / 'all2', [two_contacts(e) for e in good], storage=storage)
@@ -664,7 +666,8 @@ def test_folder_of_bags(tmp_path, robot):
 
 
 def test_module_imports_no_rclpy():
-    code = 'import sys, grasp_ik_ros.bags.examples_bag; print(sorted(m for m in sys.modules if m.split(".")[0] in ' \
+    code = 'import sys, grasp_ik_ros.bags.reader, grasp_ik_ros.bags.writer, grasp_ik_ros.bags.solver; ' \
+           'print(sorted(m for m in sys.modules if m.split(".")[0] in ' \
            '("rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "geometry_msgs")))'
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from grasp_ik_ros.bags import examples_bag as bags
 from grasp_ik_ros.bags.solver import load_solver
+from grasp_ik_ros.bags.writer import write_examples
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.ros import demo
-from grasp_ik_ros.ros import messages as ros_convert
+from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, as_received, joint_state_vector
 
 ROBOT = RobotModel.from_urdf()
 SERVER = '/grasp_ik_node'
@@ -30,7 +30,7 @@ EQUAL_TOL = 1e-9
 
 def write_synthetic_bag(path: Path, count: int = 40, seed: int = 0) -> Path:
     """A bag of synthetic examples (random reachable grasps)."""
-    return bags.write_examples(path, demo.synthetic_examples(ROBOT, count, seed))
+    return write_examples(path, demo.synthetic_examples(ROBOT, count, seed))
 
 
 def examples_and_queries(workdir: Path, queries: int = 8, seed: int = 7):
@@ -46,12 +46,7 @@ def examples_and_queries(workdir: Path, queries: int = 8, seed: int = 7):
 
 def through_ros(contacts, stamp, contour=None):
     """The contact set exactly as the node sees it (PoseArray round trip, contour paired)."""
-    msg = ros_convert.contacts_to_pose_array(contacts, stamp)
-    cs = ros_convert.pose_array_to_contacts(msg, ROBOT.base_frame, ROBOT.n_fingers)
-    if contour is not None:
-        poly = ros_convert.polygon_to_contour(ros_convert.contour_to_polygon(contour, ROBOT.base_frame, stamp))
-        cs = type(cs).create(cs.points, cs.normals, contour=poly, frame_id=cs.frame_id, stamp=cs.stamp)
-    return cs
+    return as_received(contacts, stamp, ROBOT, contour)
 
 
 def in_process_solver(bag, **params):
@@ -79,10 +74,10 @@ def running_node(workdir: Path, params: dict, name: str = 'node', env: dict | No
     Yields:
         ``(NodeProcess, GraspIKClient)``.
     """
-    proc = demo.NodeProcess(params, workdir, env=env, name=name, extra_ros_args=extra_ros_args).start()
+    proc = NodeProcess(params, workdir, env=env, name=name, extra_ros_args=extra_ros_args).start()
     client = None
     try:
-        client = demo.GraspIKClient(client_name=f'test_client_{os.getpid()}_{name}')
+        client = GraspIKClient(client_name=f'test_client_{os.getpid()}_{name}')
         assert client.wait_ready(ready_timeout, process=proc), f'node not ready:\n{proc.log()[-4000:]}'
         yield proc, client
     finally:
@@ -104,4 +99,4 @@ def wait_exit(proc, timeout: float = 15.0) -> int | None:
 
 def positions(msg) -> np.ndarray:
     """The positions of a JointState in the robot's joint order."""
-    return demo.joint_state_vector(ROBOT, msg)
+    return joint_state_vector(ROBOT, msg)

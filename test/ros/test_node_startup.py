@@ -10,18 +10,18 @@ import sys
 import pytest
 from node_helpers import corrupt_bag, examples_and_queries, running_node, wait_exit
 
-from grasp_ik_ros.ros import demo
+from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, answered_stamp, node_command
 
 pytestmark = pytest.mark.ros
 
 
 def test_help_needs_no_ros(ros_env):
-    out = subprocess.run([*demo.node_command(), '--help'], env=ros_env, capture_output=True, text=True, timeout=60)
+    out = subprocess.run([*node_command(), '--help'], env=ros_env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.startswith('usage:') and '~/solve' in out.stdout
 
 
 def test_an_invalid_parameter_stops_the_start_with_the_reason(tmp_path, ros_env):
-    proc = demo.NodeProcess({'search_mode': 'fast', 'examples': str(tmp_path)}, tmp_path, env=ros_env,
+    proc = NodeProcess({'search_mode': 'fast', 'examples': str(tmp_path)}, tmp_path, env=ros_env,
                             name='bad_param').start()
     code = wait_exit(proc, 30.0)
     proc.stop()
@@ -35,8 +35,8 @@ def test_missing_bag_at_start_up_then_fixed_by_a_reload(tmp_path, ros_env):
     params = {'examples': str(tmp_path / 'not_there')}
     # python -m grasp_ik_ros.ros.node works as well as the console script
     command = [sys.executable, '-m', 'grasp_ik_ros.ros.node']
-    proc = demo.NodeProcess(params, tmp_path, env=ros_env, name='missing_bag', command=command).start()
-    client = demo.GraspIKClient(client_name='test_startup_client')
+    proc = NodeProcess(params, tmp_path, env=ros_env, name='missing_bag', command=command).start()
+    client = GraspIKClient(client_name='test_startup_client')
     try:
         assert client.wait_ready(40.0, process=proc), proc.log()[-3000:]
         answer = client.solve_contacts(queries[0][1])
@@ -70,7 +70,7 @@ def test_remapped_solution_topic(tmp_path, ros_env):
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         client.node.create_subscription(JointState, '/solved_joint_states', got.append, qos)
         stamp = client.publish(queries[0][1])
-        assert client.spin_until(lambda: demo.answered_stamp(client.solve().message) == stamp.sec * 10**9 +
+        assert client.spin_until(lambda: answered_stamp(client.solve().message) == stamp.sec * 10**9 +
                                  stamp.nanosec, 10.0)
         assert client.spin_until(lambda: got, 5.0)
         assert (got[0].header.stamp.sec, got[0].header.stamp.nanosec) == (stamp.sec, stamp.nanosec)

@@ -18,10 +18,13 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
+from grasp_ik_ros.core.config import SETTINGS_BY_NAME
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.resources import default_params_file
 from grasp_ik_ros.ros import messages as ros_convert
-from grasp_ik_ros.ros.node import SOLVER_FIELDS, StartupError, node_class, parameter_table
+from grasp_ik_ros.ros.errors import StartupError
+from grasp_ik_ros.ros.node import GraspIKNode
+from grasp_ik_ros.ros.parameters import parameter_table
 
 NAMESPACE = 'inprocess_tests'
 
@@ -49,7 +52,7 @@ def make_node(context):
 
     def make(**params):
         overrides = [Parameter(k, value=v) for k, v in params.items()]
-        node = node_class()(context=context, namespace=NAMESPACE, parameter_overrides=overrides)
+        node = GraspIKNode(context=context, namespace=NAMESPACE, parameter_overrides=overrides)
         nodes.append(node)
         return node
 
@@ -230,7 +233,7 @@ def test_refused_latest_contact_set_is_not_replaced_by_an_older_one(make_node, d
 
 def test_solver_fields_are_parameters():
     names = {row[0] for row in parameter_table()}
-    assert set(SOLVER_FIELDS) <= names
+    assert set(SETTINGS_BY_NAME) <= names
     assert np.isfinite(1.0)
 
 

@@ -23,8 +23,8 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from grasp_ik_ros.ros import demo
 from grasp_ik_ros.ros import messages as ros_convert
+from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, answered_stamp
 
 pytestmark = pytest.mark.ros
 
@@ -42,8 +42,8 @@ def env(tmp_path_factory):
     workdir = tmp_path_factory.mktemp('node_replay')
     bag, queries, description = examples_and_queries(workdir, queries=10, seed=11)
     params = {'examples': str(bag), 'auto_solve': True, 'contour_max_age': 1e-9}
-    proc = demo.NodeProcess(params, workdir, name='node_auto').start()
-    client = demo.GraspIKClient(client_name='test_node_replay_client')
+    proc = NodeProcess(params, workdir, name='node_auto').start()
+    client = GraspIKClient(client_name='test_node_replay_client')
     try:
         assert client.wait_ready(40.0, process=proc), f'node not ready:\n{proc.log()[-4000:]}'
         yield SimpleNamespace(proc=proc, client=client, bag=bag, queries=queries, description=description,
@@ -261,6 +261,6 @@ def test_auto_solve_can_be_switched_off_at_run_time(env):
         assert not any(s.get('event') == 'solve' and s['stamp'] == text for s in client.statuses)
         answer = client.solve_contacts(contacts, contour=False)
         assert answer['response'] is not None
-        assert demo.answered_stamp(answer['response'].message) == ros_convert.stamp_key(answer['stamp'])
+        assert answered_stamp(answer['response'].message) == ros_convert.stamp_key(answer['stamp'])
     finally:
         assert client.set_parameters(auto_solve=True)[0].successful

@@ -10,12 +10,12 @@ from node_helpers import ROBOT
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
-from grasp_ik_ros.bags import examples_bag as bags
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
 from grasp_ik_ros.ros import demo
 from grasp_ik_ros.ros import messages as ros_convert
+from grasp_ik_ros.ros.markers import result_to_markers
 
 STAMP = Time(sec=12, nanosec=345678901)
 
@@ -35,7 +35,7 @@ def test_pose_array_round_trip_follows_the_bag_convention():
         q = pose.orientation
         x_axis = np.array([1 - 2 * (q.y**2 + q.z**2), 2 * (q.x * q.y + q.w * q.z), 2 * (q.x * q.z - q.w * q.y)])
         assert np.allclose(x_axis[:2], normal, atol=1e-12) and abs(x_axis[2]) < 1e-12
-        assert (q.x, q.y, q.z, q.w) == bags.normal_to_quaternion(normal)
+        assert (q.x, q.y, q.z, q.w) == ros_convert.normal_to_quaternion(normal)
     back = ros_convert.pose_array_to_contacts(msg, 'base_link', 3)
     assert np.array_equal(back.points, cs.points)
     assert np.allclose(back.normals, cs.normals, atol=1e-12)
@@ -164,7 +164,7 @@ def test_result_messages(tmp_path):
     assert asg.layout.dim[0].label == 'finger' and asg.layout.dim[0].size == 3 and asg.layout.dim[0].stride == 3
     assert asg.layout.data_offset == 0
     assert ros_convert.assignment_from_msg(asg) == result.assignment
-    markers = ros_convert.result_to_markers(result, ROBOT, cs, STAMP)
+    markers = result_to_markers(result, ROBOT, cs, STAMP)
     assert markers.markers[0].action == Marker.DELETEALL
     namespaces = {m.ns for m in markers.markers[1:]}
     assert {'grasp_ik/contacts', 'grasp_ik/normals', 'grasp_ik/fingers', 'grasp_ik/palm', 'grasp_ik/arm'} <= namespaces

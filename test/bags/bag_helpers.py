@@ -1,6 +1,6 @@
-"""Helpers for test_bags.py: synthetic examples, and bags written without grasp_ik_ros.bags.examples_bag.
+"""Helpers for test_bags.py: synthetic examples, and bags written without grasp_ik_ros.bags.
 
-The message builders here follow the bag convention as documented in grasp_ik_ros/bags.py, written
+The message builders here follow the bag convention as documented in grasp_ik_ros/bags/reader.py, written
 independently of the module's own encoder, so the tests check the documented format and not only
 that the writer and the reader agree with each other.
 """
@@ -42,10 +42,10 @@ def make_example(robot, rng, k: int, stamp: float | None = None, contour: bool =
                  id_prefix: str = 'demo', extra: dict | None = None) -> Example:
     """An FK-consistent example: contacts at the fingertips of a random q, recorded in shuffled order."""
     q = random_q(robot, rng)
-    kin = robot.fk(q)
+    tips = robot.fingertips(q)
     perm = rng.permutation(robot.n_fingers)  # contact j is held by finger perm[j]
-    points = kin.tips[perm]
-    normals = -kin.directions[perm]
+    points = tips.points[perm]
+    normals = -tips.pressing[perm]
     poly = None
     if contour:
         centre = points.mean(axis=0)

@@ -30,10 +30,12 @@ from node_helpers import (
 )
 from sensor_msgs.msg import JointState
 
-from grasp_ik_ros.bags import examples_bag as bags
+from grasp_ik_ros.bags.files import find_bags
+from grasp_ik_ros.bags.reader import load_examples
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.ros import demo
 from grasp_ik_ros.ros import messages as ros_convert
+from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, answered_stamp, check_answer
 
 pytestmark = pytest.mark.ros
 
@@ -45,13 +47,13 @@ def env(tmp_path_factory):
     teach = workdir / 'teach'
     # equal stamps only (the pairing test relaxes it), so a contour of one test never follows the next
     params = {'examples': str(bag), 'teach_folder': str(teach), 'contour_max_age': 1e-9}
-    proc = demo.NodeProcess(params, workdir, name='node').start()
-    client = demo.GraspIKClient(client_name='test_node_process_client')
+    proc = NodeProcess(params, workdir, name='node').start()
+    client = GraspIKClient(client_name='test_node_process_client')
     try:
         assert client.wait_ready(40.0, process=proc), f'node not ready:\n{proc.log()[-4000:]}'
         yield SimpleNamespace(proc=proc, client=client, bag=bag, queries=queries, description=description,
                               teach=teach, params=params, workdir=workdir, solver=in_process_solver(bag),
-                              examples=len(bags.load_examples(bag, ROBOT).examples), state={})
+                              examples=len(load_examples(bag, ROBOT).examples), state={})
     finally:
         client.close()
         proc.stop(signal.SIGINT)
@@ -94,7 +96,7 @@ def test_answers_are_valid_by_fk_stamped_and_equal_to_the_in_process_solver(env)
             assert len(client.solutions) == before
             continue
         solved += 1
-        assert not demo.check_answer(ROBOT, contacts, answer), demo.check_answer(ROBOT, contacts, answer)
+        assert not check_answer(ROBOT, contacts, answer), check_answer(ROBOT, contacts, answer)
         assert tuple(answer['assignment'].data) == want.assignment
         assert np.allclose(positions(answer['joint_state']), want.positions, atol=EQUAL_TOL, rtol=0)
         assert f'like example {want.example["id"]} ' in response.message and f'cost {want.cost:.4f}' in response.message
@@ -109,7 +111,7 @@ def test_answers_are_valid_by_fk_stamped_and_equal_to_the_in_process_solver(env)
 
 
 def test_a_late_subscriber_gets_the_latched_answer(env):
-    late = demo.GraspIKClient(client_name='test_late_subscriber')
+    late = GraspIKClient(client_name='test_late_subscriber')
     try:
         assert late.spin_until(lambda: late.solutions and late.assignments and late.markers and late.statuses, 10.0)
         assert len(late.solutions) == 1  # depth 1: only the latest answer
@@ -297,7 +299,7 @@ def test_record_example_teaches_at_once(env):
     # the new example is used at once: solving its own contacts follows it
     response = client.solve()
     assert response.success and f'like example {example_id} ' in response.message
-    assert demo.answered_stamp(response.message) == key
+    assert answered_stamp(response.message) == key
     # recording the same contact set twice is refused
     response = client.call(client.cli_record)
     assert not response.success and 'already recorded' in response.message
@@ -338,10 +340,10 @@ def test_shutdown_saves_the_teaching_bag_and_the_next_start_loads_it(env):
     log = env.proc.log()
     assert 'saved 1 recorded example(s)' in log
     assert 'Traceback' not in log, log[-3000:]
-    found = bags.find_bags(env.teach)
+    found = find_bags(env.teach)
     assert len(found) == 1 and found[0].name.startswith('teach_')
     example_id, taught = env.state['taught']
-    report = bags.load_examples(env.teach, ROBOT)
+    report = load_examples(env.teach, ROBOT)
     assert [e.source.id for e in report.examples] == [example_id]
     assert report.examples[0].assignment == taught.assignment
     assert np.allclose(report.examples[0].joint_vector(ROBOT.joint_names), taught.joint_vector(ROBOT.joint_names))

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from grasp_ik_ros.bags.examples_bag import load_examples
+from grasp_ik_ros.bags.reader import load_examples
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.resources import default_examples_bag
 from grasp_ik_ros.robots.scara.model import RobotModel

@@ -1,0 +1,96 @@
+"""The bag convention's topics, message types, storages and times (see :mod:`grasp_ik_ros.bags.reader`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.typesys import Stores, get_typestore
+
+from grasp_ik_ros.errors import InvalidParameterError
+from grasp_ik_ros.ros.messages import (
+    INT32_MULTI_ARRAY,
+    JOINT_STATE,
+    NS,
+    POLYGON_STAMPED,
+    POSE_ARRAY,
+    STRING,
+    MessageTypes,
+)
+
+#: The robot's base frame: contact sets must be expressed in it (no TF lookups here).
+BASE_FRAME = 'base_link'
+#: rosbag2 metadata version written (9 is what ROS 2 Jazzy's rosbag2 writes).
+BAG_VERSION = 9
+#: Storage plugins by name.
+STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+#: Suffixes of the storage files inside a bag directory.
+STORAGE_SUFFIXES = ('.mcap', '.db3')
+#: The message definitions of ROS 2 Jazzy.
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+#: rosbags' message classes for :mod:`grasp_ik_ros.ros.messages`; sequences as numpy arrays.
+ROSBAGS = MessageTypes(TYPESTORE.types.__getitem__, lambda array: array)
+
+
+@dataclass(frozen=True)
+class BagTopics:
+    """Topic names of the bag convention (see :mod:`grasp_ik_ros.bags.reader`).
+
+    Attributes:
+        contacts: ``geometry_msgs/msg/PoseArray`` contact sets (required).
+        contour: ``geometry_msgs/msg/PolygonStamped`` object contours ('' = not used).
+        joint_states: ``sensor_msgs/msg/JointState`` joint values (required).
+        assignment: ``std_msgs/msg/Int32MultiArray`` finger-to-contact assignment ('' = not used).
+        info: ``std_msgs/msg/String`` JSON provenance ('' = not used).
+        joint_states_fallbacks: topics tried, in order, when the bag has no ``joint_states`` topic
+            (reading only).
+    """
+
+    contacts: str = '/grasp_examples/contacts'
+    contour: str = '/grasp_examples/contour'
+    joint_states: str = '/grasp_examples/joint_states'
+    assignment: str = '/grasp_examples/assignment'
+    info: str = '/grasp_examples/info'
+    joint_states_fallbacks: tuple[str, ...] = ('/joint_states',)
+
+    def __post_init__(self):
+        """Refuse a missing required topic, a non-string name and two uses of one name."""
+        names = {}
+        for key in ('contacts', 'contour', 'joint_states', 'assignment', 'info'):
+            value = getattr(self, key)
+            if not isinstance(value, str):
+                raise InvalidParameterError(f'topic {key} must be a string, got {value!r}')
+            if not value:
+                if key in ('contacts', 'joint_states'):
+                    raise InvalidParameterError(f'topic {key} is required: give a topic name such as '
+                                                f'{getattr(BagTopics, key)!r}')
+                continue
+            if value in names:
+                raise InvalidParameterError(f'topics {names[value]} and {key} are both {value!r}: '
+                                            'give each a different topic name')
+            names[value] = key
+        if isinstance(self.joint_states_fallbacks, str):
+            object.__setattr__(self, 'joint_states_fallbacks', (self.joint_states_fallbacks,))
+        object.__setattr__(self, 'joint_states_fallbacks', tuple(self.joint_states_fallbacks))
+
+    def expected(self) -> dict[str, str]:
+        """Topic name to message type of every topic in use."""
+        pairs = ((self.contacts, POSE_ARRAY), (self.contour, POLYGON_STAMPED),
+                 (self.joint_states, JOINT_STATE), (self.assignment, INT32_MULTI_ARRAY), (self.info, STRING))
+        return {topic: msgtype for topic, msgtype in pairs if topic}
+
+
+def stamp_to_ns(stamp: float) -> int:
+    """Seconds (float) to integer nanoseconds, rounded exactly (no float multiplication error)."""
+    return round(Fraction(stamp) * NS)
+
+
+def ns_to_stamp(ns: int) -> float:
+    """Integer nanoseconds to seconds: the float nearest to ``ns / 1e9``."""
+    return ns / NS
+
+
+def format_time(ns: int) -> str:
+    """A bag time as ``'t=<sec>.<nanosec> s'`` (for messages)."""
+    return f't={ns // NS}.{ns % NS:09d} s'
