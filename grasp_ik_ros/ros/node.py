@@ -25,14 +25,13 @@ The parameters are in :mod:`grasp_ik_ros.ros.parameters`, the message fields in
 from __future__ import annotations
 
 import faulthandler
-import os
 import signal
 import sys
 import threading
 import time
 import traceback
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 
 import rclpy
 from geometry_msgs.msg import PolygonStamped, PoseArray
@@ -45,12 +44,10 @@ from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from grasp_ik_ros.bags.reader import fingertip_assignment
-from grasp_ik_ros.bags.writer import ExampleBagWriter
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
-from grasp_ik_ros.core.example import Example, ExampleSource
+from grasp_ik_ros.core.example import Example
 from grasp_ik_ros.core.solver import GraspSolver, SolveResult
 from grasp_ik_ros.errors import GraspIKError
 from grasp_ik_ros.ros import loading, messages
@@ -59,6 +56,7 @@ from grasp_ik_ros.ros.errors import StartupError
 from grasp_ik_ros.ros.inputs import ContourBuffer, LatestSlot, Query
 from grasp_ik_ros.ros.markers import result_to_markers
 from grasp_ik_ros.ros.parameters import descriptor, parameter_problem, parameter_table, solver_params
+from grasp_ik_ros.ros.teaching import TeachingSession
 
 #: Longest wait (s) of one executor turn in ``main`` (bounds the reaction to a shutdown).
 SPIN_PERIOD = 0.25
@@ -118,12 +116,9 @@ class GraspIKNode(Node):
         self._joint_state = None  # (joints dict, stamp, monotonic receive time) or None
         self._joint_state_error = ''
         self._examples: list[Example] = []
-        self._session_examples: list[Example] = []
-        self._recorded: dict[int, str] = {}  # query seq -> example id
+        self._teaching = TeachingSession()
         self._database: ExampleDatabase | None = None
         self._load_error = 'the examples were not loaded yet'
-        self._writer: ExampleBagWriter | None = None
-        self._session = f'teach_{time.strftime("%Y%m%d-%H%M%S")}_{os.getpid()}'
         self._closed = False
         self._slot = LatestSlot()
         self._worker: threading.Thread | None = None
@@ -201,11 +196,9 @@ class GraspIKNode(Node):
             (success, one-line message).
         """
         try:
-            with self._lock:
-                session = list(self._session_examples)
             examples, summary, warnings = loading.load_all(
                 self._robot, loading.examples_path(self._value('examples')),
-                loading.teach_folder(self._value('teach_folder')), session)
+                loading.teach_folder(self._value('teach_folder')), self._teaching.examples)
             database = ExampleDatabase(examples, joint_names=self._robot.joint_names)
             with self._solve_lock, self._lock:
                 self._solver.set_database(database)
@@ -404,11 +397,11 @@ class GraspIKNode(Node):
             query = self._latest
             joint_state = self._joint_state
             js_error = self._joint_state_error
-            already = self._recorded.get(query.seq) if query is not None else None
         if query is None:
             return False, 'failed: no contact set received yet: publish the contacts the fingers hold first'
         if query.error:
             return False, f'failed: the latest contact set was refused: {query.error}'
+        already = self._teaching.recorded_as(query.seq)
         if already is not None:
             return False, (f'failed: this contact set (stamp {messages.format_stamp(query.stamp)}) is already '
                            f'recorded as example {already!r}: publish a new contact set to record another')
@@ -416,47 +409,29 @@ class GraspIKNode(Node):
             detail = f' (the last one was refused: {js_error})' if js_error else ''
             return False, (f'failed: no joint state received yet on {self._resolved("joint_states_topic")}'
                            f'{detail}: the robot must publish sensor_msgs/JointState with {list(robot.joint_names)}')
-        joints = joint_state[0]
         contacts, rule = self._pair_contour(query)
         try:
-            q = robot.vector(joints)
-            assignment, err = fingertip_assignment(robot, q, contacts.points)
-            tol = float(self._value('teach_tolerance'))
-            problems = robot.violations(q, replace(contacts, contour=None), assignment,  # the grasp, not the object
-                                        friction=float(self._value('friction')), tol=tol)
-            if problems:
-                return False, (f'failed: the hand does not hold these contacts: {"; ".join(problems[:3])} '
-                               f'(teach_tolerance {tol:g} m)')
-            with self._lock:
-                k = len(self._session_examples)
             folder = loading.teach_folder(self._value('teach_folder'))
-            bag_path = folder / self._session if folder is not None else None
-            source = ExampleSource(f'{self._session}:{k}', '', 'taught', str(bag_path or ''),
-                                   float(contacts.stamp or 0.0))
-            example = Example(contacts, tuple(int(a) for a in assignment), dict(joints), source)
+            example, error = self._teaching.example(robot, joint_state[0], contacts,
+                                                    float(self._value('teach_tolerance')),
+                                                    float(self._value('friction')), folder)
             with self._lock:
                 examples = [*self._examples, example]
             database = ExampleDatabase(examples, joint_names=robot.joint_names)
-            saved = 'not saved (teach_folder is empty)'
-            if bag_path is not None:
-                if self._writer is None:
-                    self._writer = ExampleBagWriter(bag_path)
-                self._writer.add(example)
-                saved = f'saved to {bag_path} when the node shuts down'
+            saved = self._teaching.save(example, folder)
             with self._solve_lock, self._lock:
                 self._solver.set_database(database)
                 self._database = database
                 self._examples = examples
-                self._session_examples.append(example)
-                self._recorded[query.seq] = source.id
+                self._teaching.add(example, query.seq)
                 self._counters.recorded += 1
         except GraspIKError as exc:
             return False, f'failed: {exc}'
         except Exception as exc:
             self.get_logger().error(f'record_example:\n{traceback.format_exc()}')
             return False, f'failed: internal error: {type(exc).__name__}: {exc}'
-        held = ', '.join(f'{f}->contact {c}' for f, c in zip(robot.finger_names, assignment))
-        return True, (f'recorded example {source.id!r}: {held}; max tip error {err:.1e} m; {rule}; '
+        held = ', '.join(f'{f}->contact {c}' for f, c in zip(robot.finger_names, example.assignment))
+        return True, (f'recorded example {example.source.id!r}: {held}; max tip error {error:.1e} m; {rule}; '
                       f'{len(examples)} examples now; {saved}')
 
     # -------------------------------------------------------------------------- services
@@ -535,16 +510,13 @@ class GraspIKNode(Node):
         self._slot.stop()
         if self._worker is not None:
             self._worker.join(timeout=10.0)
-        writer, self._writer = self._writer, None
-        if writer is not None:
-            try:
-                if writer.count:
-                    path = writer.close()
-                    self.get_logger().info(f'saved {writer.count} recorded example(s) to {path}')
-                else:
-                    writer.abort()
-            except Exception as exc:
-                self.get_logger().error(f'cannot close the teaching bag: {exc}')
+        try:
+            saved = self._teaching.close()
+        except Exception as exc:
+            self.get_logger().error(f'cannot close the teaching bag: {exc}')
+        else:
+            if saved:
+                self.get_logger().info(saved)
 
     def destroy_node(self) -> None:
         """Close (worker, teaching bag), then destroy the node."""
