@@ -4,7 +4,7 @@ What it does (bounded to about a minute; exit status 0 only when every step succ
 
 1. starts ``grasp_ik_node`` as its own process on the shipped example bag
    (``examples/default_examples``); when that bag is not installed it writes a synthetic one
-   (random reachable configurations of the robot) to a temporary folder and says so;
+   (random reachable grasps of the robot) to a temporary folder and says so;
 2. waits for the node's services, then for each held-out contact set of
    :class:`grasp_ik_ros.sim.demonstrator.Demonstrator` publishes the ``geometry_msgs/PoseArray``
    (and the ``PolygonStamped`` contour) and calls ``~/solve`` (``std_srvs/Trigger``), exactly as a
@@ -35,59 +35,44 @@ from grasp_ik_ros.bags.writer import write_examples
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
-from grasp_ik_ros.core.robot import JointKind
+from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.resources import ResourceNotFoundError, default_examples_bag
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, check_answer, joint_state_vector
 from grasp_ik_ros.ros.command import NODE_NAME
 from grasp_ik_ros.sim.demonstrator import Demonstrator
 from grasp_ik_ros.sim.plotting import draw_examples
+from grasp_ik_ros.sim.random_grasps import random_grasp
 
 #: Default picture of ``make demo``.
 DEFAULT_OUTPUT = Path('bench_results') / 'node_demo.png'
 
 
 # ------------------------------------------------------------------------------ data
-def synthetic_examples(robot: RobotModel, count: int, seed: int = 0, id_prefix: str = 'synthetic') -> list[Example]:
-    """Examples from random reachable configurations of the SCARA gripper (no contour): fingertips are the contacts.
-
-    Each example's contacts are the fingertips of a random joint vector (slides 0.01-0.10 m, every
-    fourth one a parallel grasp with abduction 0), recorded in shuffled order, with the pressing
-    directions reversed as outward normals.
+def synthetic_examples(robot: Robot, count: int, seed: int = 0, id_prefix: str = 'synthetic') -> list[Example]:
+    """Random reachable grasps (:func:`~grasp_ik_ros.sim.random_grasps.random_grasp`) as examples, contacts shuffled.
 
     Args:
-        robot: the robot model.
+        robot: the robot.
         count: how many.
         seed: random seed.
         id_prefix: example id prefix (``<prefix>:<k>``).
 
     Returns:
-        The examples.
+        The examples (no contour; the fingertips are the contacts).
     """
     rng = np.random.default_rng(seed)
-    slides = [i for i, joint in enumerate(robot.joints) if joint.kind is JointKind.PRISMATIC]
-    abduction = robot.index(robot.abduction_joint)
     out: list[Example] = []
-    while len(out) < count:
-        q = rng.uniform(robot.lower, robot.upper)
-        q[slides] = rng.uniform(0.01, 0.10, len(slides))
-        if len(out) % 4 == 0:
-            q[abduction] = 0.0
-        tips = robot.fingertips(q)
-        pts = tips.points
-        gaps = np.linalg.norm(pts[:, None] - pts[None], axis=2) + np.eye(robot.n_fingers)
-        if gaps.min() < 0.01:
-            continue
-        order = rng.permutation(robot.n_fingers)  # contact j is the tip of finger order[j]
-        cs = ContactSet.create(pts[order], -tips.pressing[order], com=pts.mean(axis=0))
+    for k in range(count):
+        q, contacts = random_grasp(robot, rng)
+        order = rng.permutation(robot.n_fingers)  # contact j is held by finger order[j]
         assignment = tuple(int(np.flatnonzero(order == i)[0]) for i in range(robot.n_fingers))
-        kind = 'parallel' if q[abduction] == 0 else 'spread'
-        src = ExampleSource(f'{id_prefix}:{len(out)}', f'{kind}_{len(out):03d}', kind)
-        out.append(Example(cs, assignment, robot.as_dict(q), src))
+        source = ExampleSource(f'{id_prefix}:{k}', f'random_{k:03d}', 'random')
+        out.append(Example(contacts.permuted(order), assignment, robot.as_dict(q), source))
     return out
 
 
-def synthetic_queries(robot: RobotModel, count: int, seed: int = 1000) -> list[tuple[str, ContactSet]]:
+def synthetic_queries(robot: Robot, count: int, seed: int = 1000) -> list[tuple[str, ContactSet]]:
     """Contact sets from random reachable configurations (another seed than the examples): ``(label, set)``."""
     return [(ex.source.object_name, ex.contacts) for ex in synthetic_examples(robot, count, seed, 'query')]
 
@@ -99,7 +84,7 @@ def held_out_queries(robot: RobotModel, count: int, seed: int = 7) -> tuple[list
     return [(query.object.name, query.contacts) for query in queries], source
 
 
-def examples_bag(workdir: Path, robot: RobotModel, count: int = 60) -> tuple[Path, str]:
+def examples_bag(workdir: Path, robot: Robot, count: int = 60) -> tuple[Path, str]:
     """The shipped example bag, or a synthetic one written to ``workdir`` when it is not installed.
 
     Returns:
