@@ -10,8 +10,8 @@ grasp_ik_node:
     # Example bag(s): a rosbag2 bag directory, a .mcap/.db3 file or a folder of bags.
     # '' = the shipped examples/default_examples. A change is used by the next ~/reload_examples.
     examples: ''
-    # Teaching bags (read-only): loaded with the examples; ~/record_example writes one new bag per
-    # session here, closed when the node shuts down. '' = recorded examples are not saved.
+    # Teaching bags (read-only; created when missing, must be writable): loaded with the examples;
+    # ~/record_example saves each example to disk before it answers. '' = recorded examples are not saved.
     teach_folder: ''
     # The robot (read-only): a URDF file path or the URDF XML itself. '' = the shipped URDF.
     robot_description: ''
@@ -28,10 +28,11 @@ grasp_ik_node:
     # --- tolerances
     fingertip_tolerance: 1.0e-06  # m, largest fingertip-to-contact error of an answer (FK check), (0, 0.01]
     z_tolerance: 0.001           # m, largest |z| of a contact, normal or contour vertex, 0..0.1
-    # s: a contact set without a contour of its own stamp gets the latest contour received if the
-    # stamps differ by at most this; 0 = no limit (always the latest); 1.0e-09 = equal stamps only
+    # s: a contact set gets the contour of its own stamp; when this is positive, one without gets the
+    # latest contour received if the stamps differ by at most this; 0 = equal stamps only (safe default)
     contour_max_age: 0.0
     teach_tolerance: 0.005       # m, largest fingertip-to-contact distance of a recorded example, 0..0.1
+    joint_state_max_age: 1.0     # s, ~/record_example needs a joint state at most this old; 0 = any age
     # --- pipeline
     auto_solve: false            # solve every incoming contact set (drops to the latest when busy)
     # --- topics (read-only; remapping with -r works too)
@@ -42,3 +43,8 @@ grasp_ik_node:
     assignment_topic: '~/assignment'
     markers_topic: '~/markers'
     status_topic: '~/status'
+    # --- input QoS (read-only), rclpy's standard overrides, e.g. to hear best-effort publishers:
+    # qos_overrides:
+    #   /contact_points:
+    #     subscription:
+    #       reliability: best_effort

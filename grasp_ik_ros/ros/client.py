@@ -285,6 +285,7 @@ class GraspIKClient:
             ``{'stamp', 'response', 'round_trip_ms', 'joint_state', 'assignment', 'markers'}``; the last
             three are the published messages with that stamp (None on failure or timeout).
         """
+        assignments = len(self.assignments)  # the node publishes one assignment per successful solve
         stamp = self.publish(contacts, contour=contour)
         key = messages.stamp_key(stamp)
         deadline = time.monotonic() + timeout
@@ -295,6 +296,7 @@ class GraspIKClient:
             rtt = (time.perf_counter() - t0) * 1e3
             if response is None:
                 break
+            assignments += response.success
             if answered_stamp(response.message) == key:
                 break
             self.spin_for(0.005)
@@ -305,15 +307,18 @@ class GraspIKClient:
         if response is None:
             return out
         if response.success and self.subscribe_outputs:
+            # the outputs follow the answer, each topic in order (the assignment has no stamp: it is counted)
+            def stamped(received):
+                return [m for m in received if messages.stamp_key(m.header.stamp) == key]
+
             def have():
-                return any(messages.stamp_key(m.header.stamp) == key for m in self.solutions)
+                drawn = bool(self.markers) and bool(stamped(self.markers[-1].markers[:1]))
+                return bool(stamped(self.solutions)) and drawn and len(self.assignments) >= assignments
 
             if self.spin_until(have, max(0.5, deadline - time.monotonic())):
-                index = max(i for i, m in enumerate(self.solutions) if messages.stamp_key(m.header.stamp) == key)
-                out['joint_state'] = self.solutions[index]
-                self.spin_until(lambda: bool(self.assignments) and bool(self.markers), 2.0)
-                out['assignment'] = self.assignments[-1] if self.assignments else None
-                out['markers'] = self.markers[-1] if self.markers else None
+                out['joint_state'] = stamped(self.solutions)[-1]
+                out['assignment'] = self.assignments[assignments - 1]
+                out['markers'] = self.markers[-1]
         return out
 
     def set_parameters(self, timeout: float = 10.0, **values) -> list:

@@ -8,8 +8,10 @@ runs in :func:`grasp_ik_ros.ros.node.main`.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 #: The node's name: its executable's, its default node name, the key of its parameters file.
 NODE_NAME = 'grasp_ik_node'
@@ -40,6 +42,23 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
         else:
             own.append(arg)
     return own, ros
+
+
+def params_file_problem(ros_args: Sequence[str]) -> str:
+    """Why a ``--params-file`` of the ROS arguments cannot be read ('' when every one can).
+
+    rcl reads the files itself; this says which file is missing in one line, before rcl is started.
+    """
+    for flag, value in zip(ros_args, ros_args[1:]):
+        if flag != '--params-file':
+            continue
+        path = Path(os.path.expanduser(value))
+        if not path.is_file():
+            return f'the parameters file {value} does not exist' if not path.exists() else \
+                f'the parameters file {value} is not a file'
+        if not os.access(path, os.R_OK):
+            return f'the parameters file {value} cannot be read'
+    return ''
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,19 +1,28 @@
-"""What the node keeps of its inputs: the received contact sets, the recent contours, the auto_solve mailbox."""
+"""What the node keeps of its inputs: contact sets, recent contours, the latest joint state, a mailbox.
+
+Pairing is safe by default: a contact set gets the contour of its own stamp only; the latest contour
+of another stamp only within ``contour_max_age`` seconds (a positive value). A refused contour is
+remembered as refused: it is never replaced by an older one.
+"""
 
 from __future__ import annotations
 
+import itertools
 import threading
+import time
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
-from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
 from grasp_ik_ros.errors import GraspIKError
 from grasp_ik_ros.ros.messages import format_stamp, stamp_key
 
 #: How many recent contours are kept for pairing by stamp.
 CONTOUR_BUFFER = 32
+#: How many contact-set/contour pairings are kept (a re-solve of the same set pairs at no cost).
+PAIRING_CACHE = 8
 
 
 @dataclass
@@ -35,51 +44,161 @@ class Query:
     seq: int = 0
 
 
+@dataclass(frozen=True)
+class Contour:
+    """A received contour: its checked vertices (k, 2) and a note (how it was resampled), or why it was refused.
+
+    ``vertices`` is None for a refused contour (``error`` says why).
+    """
+
+    serial: int
+    key: int
+    stamp: object
+    vertices: np.ndarray | None
+    note: str = ''
+    error: str = ''
+
+
+@dataclass(frozen=True)
+class Pairing:
+    """A contact set with the contour chosen for it.
+
+    Attributes:
+        contacts: the contact set, with its contour when one is used.
+        rule: how the contour was chosen (``'contour: ...'``, for the answer's message).
+        error: why the contact set cannot be solved ('' when it can): the contour sent with its own
+            stamp was refused or does not outline these contacts.
+    """
+
+    contacts: ContactSet
+    rule: str
+    error: str = ''
+
+
 class ContourBuffer:
     """The latest contours by stamp, for pairing with the contact sets (thread-safe).
 
-    A contact set gets the contour of its own stamp, else the latest one received when their
-    stamps differ by at most ``max_age`` seconds (0: no limit).
+    A contact set gets the contour of its own stamp; else, when ``max_age`` > 0, the latest contour
+    received if their stamps differ by at most ``max_age`` seconds; else none. The contour of its own
+    stamp that was refused, or that does not outline the contacts (a contact farther than
+    :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from it), makes the solve fail with
+    the reason; a latest contour of another stamp that was refused or does not fit is not used.
     """
 
     def __init__(self, size: int = CONTOUR_BUFFER):
         self._lock = threading.Lock()
         self._size = size
-        self._by_stamp: OrderedDict[int, np.ndarray] = OrderedDict()
-        self._latest: tuple[int, np.ndarray, object] | None = None  # (stamp ns, contour, stamp)
+        self._by_stamp: OrderedDict[int, Contour] = OrderedDict()
+        self._latest: Contour | None = None
+        self._pairings: OrderedDict[tuple[int, int], Pairing] = OrderedDict()
+        self._serials = itertools.count()
 
-    def add(self, stamp, contour: np.ndarray) -> None:
-        """Keep a contour (k, 2) received with ``stamp`` (a ``builtin_interfaces/Time`` copy)."""
-        key = stamp_key(stamp)
+    def add(self, stamp, vertices: np.ndarray, note: str = '') -> None:
+        """Keep a checked contour (k, 2) received with ``stamp`` (a ``builtin_interfaces/Time`` copy)."""
+        self._keep(Contour(next(self._serials), stamp_key(stamp), stamp, vertices, note))
+
+    def refuse(self, stamp, reason: str) -> None:
+        """Remember that the contour of ``stamp`` was refused (it then pairs as refused, never as an older one)."""
+        self._keep(Contour(next(self._serials), stamp_key(stamp), stamp, None, error=reason))
+
+    def _keep(self, contour: Contour) -> None:
         with self._lock:
-            self._by_stamp[key] = contour
-            self._by_stamp.move_to_end(key)
+            self._by_stamp[contour.key] = contour
+            self._by_stamp.move_to_end(contour.key)
             while len(self._by_stamp) > self._size:
                 self._by_stamp.popitem(last=False)
-            self._latest = (key, contour, stamp)
+            self._latest = contour
 
-    def pair(self, contacts: ContactSet, stamp, max_age: float) -> tuple[ContactSet, str]:
-        """The contact set with its contour, and the rule that chose it (``'contour: ...'``)."""
-        key = stamp_key(stamp)
+    def pair(self, query: Query, max_age: float) -> Pairing:
+        """The query's contact set with its contour (see the class docstring)."""
+        key = stamp_key(query.stamp)
         with self._lock:
-            exact = self._by_stamp.get(key)
-            latest = self._latest
-        if exact is not None:
-            contour, rule = exact, 'contour: same stamp'
-        elif latest is not None and (max_age <= 0 or abs(latest[0] - key) <= max_age * 1e9):
-            contour, rule = latest[1], f'contour: latest (stamp {format_stamp(latest[2])})'
-        else:
-            return contacts, 'contour: none'
-        try:
-            return with_contour(contacts, contour), rule
-        except GraspIKError as exc:
-            return contacts, f'contour: not used ({exc})'
+            contour = self._by_stamp.get(key)
+            own = contour is not None
+            if not own and max_age > 0 and self._latest is not None and abs(self._latest.key - key) <= max_age * 1e9:
+                contour = self._latest
+            if contour is None:
+                return Pairing(query.contacts, 'contour: none')
+            cache_key = (query.seq, contour.serial)
+            cached = self._pairings.get(cache_key)
+        if cached is not None:
+            return cached
+        pairing = _paired(query.contacts, contour, own)
+        with self._lock:
+            self._pairings[cache_key] = pairing
+            while len(self._pairings) > PAIRING_CACHE:
+                self._pairings.popitem(last=False)
+        return pairing
+
+
+def _paired(contacts: ContactSet, contour: Contour, own: bool) -> Pairing:
+    where = 'same stamp' if own else f'latest (stamp {format_stamp(contour.stamp)})'
+    if contour.vertices is None:
+        if own:
+            return Pairing(contacts, 'contour: same stamp, refused',
+                           f'the contour sent with this contact set was refused: {contour.error}')
+        return Pairing(contacts, f'contour: none (the latest, stamp {format_stamp(contour.stamp)}, was refused)')
+    try:
+        paired = with_contour(contacts, contour.vertices)
+    except GraspIKError as exc:
+        if own:
+            return Pairing(contacts, 'contour: same stamp, not used', f'the contour sent with this contact set '
+                           f'cannot be used: {exc}')
+        return Pairing(contacts, f'contour: none (the latest, stamp {format_stamp(contour.stamp)}, does not fit: '
+                       f'{exc})')
+    rule = f'contour: {where}' + (f', {contour.note}' if contour.note else '')
+    return Pairing(paired, rule)
 
 
 def with_contour(contacts: ContactSet, contour) -> ContactSet:
-    """The contact set with a contour attached, validated (a spatial set refuses one)."""
+    """The contact set with a contour attached, validated against its contacts (a spatial set refuses one).
+
+    Raises:
+        InvalidContactsError: the contour is not a simple polygon, or a contact is farther than
+            :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from it.
+    """
     return ContactSet.create(contacts.points, contacts.normals, contour=contour, frame_id=contacts.frame_id,
-                             stamp=contacts.stamp, spatial=contacts.spatial)
+                             stamp=contacts.stamp, spatial=contacts.spatial,
+                             contour_tolerance=CONTOUR_CONTACT_TOLERANCE)
+
+
+class JointStateSlot:
+    """The robot's latest joint values, for teaching (thread-safe).
+
+    A refused joint state clears the slot: the values before it are never used after it.
+    """
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._joints: dict[str, float] | None = None
+        self._received = 0.0
+        self._error = ''
+
+    def update(self, joints: dict[str, float]) -> None:
+        """Keep the joint values of a valid joint state."""
+        with self._lock:
+            self._joints, self._received, self._error = dict(joints), time.monotonic(), ''
+
+    def refuse(self, reason: str) -> None:
+        """A joint state was refused: forget the values before it."""
+        with self._lock:
+            self._joints, self._received, self._error = None, time.monotonic(), reason
+
+    def current(self, max_age: float) -> tuple[dict[str, float] | None, str]:
+        """The joint values received at most ``max_age`` s ago (0: any age), or None and why not.
+
+        Returns:
+            ``(joints, '')`` or ``(None, reason)``; the reason is '' when no joint state was received.
+        """
+        with self._lock:
+            joints, received, error = self._joints, self._received, self._error
+        if joints is None:
+            return None, (f'the latest joint state was refused: {error}' if error else '')
+        age = time.monotonic() - received
+        if max_age > 0 and age > max_age:
+            return None, (f'the latest joint state is {age:.2f} s old (joint_state_max_age {max_age:g} s): the '
+                          'robot must keep publishing its joint states')
+        return joints, ''
 
 
 class LatestSlot:

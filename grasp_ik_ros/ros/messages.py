@@ -30,6 +30,7 @@ import functools
 import importlib
 import json
 import math
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -113,6 +114,28 @@ def _header(stamp, frame_id: str, types: MessageTypes):
     return types.new('std_msgs/msg/Header', stamp=copy_stamp(stamp, types), frame_id=str(frame_id))
 
 
+def peek_stamped_sequence(raw: bytes) -> tuple[int, int, int] | None:
+    """``(sec, nanosec, length)`` of a serialized message that is a header then one sequence, undecoded.
+
+    ``PoseArray`` (header, poses) and ``PolygonStamped`` (header, polygon.points) are laid out so in
+    CDR: the node reads how many poses or vertices a message has before it pays for decoding them.
+
+    Args:
+        raw: the message as received (CDR, little or big endian, with its 4-byte encapsulation header).
+
+    Returns:
+        The header stamp and the sequence's length; None when ``raw`` is too short to hold them.
+    """
+    if len(raw) < 16:
+        return None
+    order = '<' if raw[1] & 1 else '>'
+    sec, nanosec, frame_length = struct.unpack_from(f'{order}iII', raw, 4)
+    at = 4 + (12 + frame_length + 3) // 4 * 4
+    if at + 4 > len(raw):
+        return None
+    return sec, nanosec, struct.unpack_from(f'{order}I', raw, at)[0]
+
+
 # ------------------------------------------------------------------------------------------ contacts
 def normal_to_quaternion(normal) -> tuple[float, float, float, float]:
     """The orientation (x, y, z, w) whose x axis is the unit vector ``normal`` (2-D or 3-D).
@@ -140,6 +163,9 @@ def quaternion_x_axis(q) -> np.ndarray:
 def read_pose_array(msg, what: str = '') -> tuple[np.ndarray, np.ndarray]:
     """Contact points and outward normals of a ``PoseArray`` (the poses' positions and x axes).
 
+    Any finite quaternion that is not all zeros is accepted, whatever its norm (1e-300 or 1e300):
+    it is scaled by its largest component before it is normalized, so nothing under- or overflows.
+
     Args:
         msg: a ``geometry_msgs/msg/PoseArray``.
         what: words naming the message in errors (e.g. ``' of the contact set'``).
@@ -157,12 +183,27 @@ def read_pose_array(msg, what: str = '') -> tuple[np.ndarray, np.ndarray]:
     bad = ~np.all(np.isfinite(pts), axis=1) | ~np.all(np.isfinite(quat), axis=1)
     if np.any(bad):
         raise InvalidContactsError(f'pose {int(np.argmax(bad))}{what} has a NaN or infinite value')
-    norms = np.linalg.norm(quat, axis=1)
-    if np.any(norms < 1e-6):
+    largest = np.max(np.abs(quat), axis=1, initial=0.0)
+    if np.any(largest == 0.0):
         raise InvalidContactsError(
-            f'pose {int(np.argmin(norms))}{what} has a zero quaternion; its x axis must be the outward normal '
+            f'pose {int(np.argmin(largest))}{what} has a zero quaternion; its x axis must be the outward normal '
             '(give a unit quaternion, the rotation about z by atan2(ny, nx))')
-    return pts, quaternion_x_axis(quat)
+    return pts, quaternion_x_axis(quat / largest[:, None])
+
+
+def check_stamp(stamp, what: str) -> None:
+    """Refuse a header stamp that is not a valid ``builtin_interfaces/Time`` since the epoch.
+
+    Raises:
+        InvalidContactsError: ``nanosec`` is not below 10^9, or ``sec`` is negative.
+    """
+    sec, nanosec = int(stamp.sec), int(stamp.nanosec)
+    if not 0 <= nanosec < NS:
+        raise InvalidContactsError(f'{what} has header.stamp.nanosec = {nanosec}: it must be in [0, 10^9) '
+                                   '(builtin_interfaces/Time; carry whole seconds in sec)')
+    if sec < 0:
+        raise InvalidContactsError(f'{what} has header.stamp.sec = {sec}: stamps are times since the epoch '
+                                   '(sec >= 0)')
 
 
 def _check_frame(frame_id: str, base_frame: str, what: str) -> str:
@@ -174,6 +215,20 @@ def _check_frame(frame_id: str, base_frame: str, what: str) -> str:
         raise InvalidContactsError(f'{what} is in frame {frame!r}, not the robot base frame {base_frame!r}: '
                                    'transform it first (the node does no TF lookups)')
     return frame
+
+
+def check_pose_count(k: int, n_fingers: int | None) -> None:
+    """Refuse a contact set of ``k`` poses: none, or not one per finger (``n_fingers``, when given).
+
+    Raises:
+        InvalidContactsError: the reason, and what would be valid.
+    """
+    if k == 0:
+        raise InvalidContactsError('the contact set is empty (no poses): give one pose per finger, position = '
+                                   'contact point, x axis = outward normal')
+    if n_fingers is not None and k != n_fingers:
+        raise InvalidContactsError(f'the contact set has {k} poses but the hand has {n_fingers} fingers: give '
+                                   f'exactly {n_fingers} poses (one contact per finger)')
 
 
 def pose_array_to_contacts(msg, base_frame: str = 'base_link', n_fingers: int | None = None, contour=None,
@@ -193,17 +248,13 @@ def pose_array_to_contacts(msg, base_frame: str = 'base_link', n_fingers: int | 
         the base frame.
 
     Raises:
-        InvalidContactsError: empty, wrong count, wrong or missing frame, NaN, zero quaternion,
-            off-plane point or normal, coincident contacts, bad contour; the message says which pose.
+        InvalidContactsError: empty, wrong count, wrong or missing frame, invalid stamp, NaN, zero
+            quaternion, off-plane point or normal, coincident contacts, bad contour; the message says
+            which pose.
     """
     frame = _check_frame(msg.header.frame_id, base_frame, 'the contact set')
-    k = len(msg.poses)
-    if k == 0:
-        raise InvalidContactsError('the contact set is empty (no poses): give one pose per finger, position = '
-                                   'contact point, x axis = outward normal')
-    if n_fingers is not None and k != n_fingers:
-        raise InvalidContactsError(f'the contact set has {k} poses but the hand has {n_fingers} fingers: give '
-                                   f'exactly {n_fingers} poses (one contact per finger)')
+    check_stamp(msg.header.stamp, 'the contact set')
+    check_pose_count(len(msg.poses), n_fingers)
     pts, normals = read_pose_array(msg, ' of the contact set')
     try:
         return ContactSet.create(pts, normals, contour=contour, frame_id=frame,
@@ -252,7 +303,12 @@ def read_polygon(msg) -> np.ndarray:
 
 
 def polygon_to_contour(msg, base_frame: str = 'base_link', z_tolerance: float = Z_TOLERANCE) -> np.ndarray:
-    """The contour of a ``PolygonStamped`` as (k, 2) vertices, checked.
+    """The contour of a ``PolygonStamped`` as (k, 2) checked vertices (see :func:`read_contour`)."""
+    return read_contour(msg, base_frame, z_tolerance)[0]
+
+
+def read_contour(msg, base_frame: str = 'base_link', z_tolerance: float = Z_TOLERANCE) -> tuple[np.ndarray, str]:
+    """The contour of a ``PolygonStamped``, checked as :meth:`ContactSet.create` checks one, and a note.
 
     Args:
         msg: the polygon, in the robot base frame.
@@ -260,22 +316,24 @@ def polygon_to_contour(msg, base_frame: str = 'base_link', z_tolerance: float = 
         z_tolerance: largest accepted |z| of a vertex.
 
     Returns:
-        (k, 2) vertices, as given (orientation and closing vertex are handled by
-        :meth:`ContactSet.create`).
+        ``(vertices (k, 2), note)``: a simple counter-clockwise polygon without a closing vertex,
+        resampled to :data:`~grasp_ik_ros.core.contacts.MAX_CONTOUR_VERTICES` when it has more (the
+        note then says so; '' otherwise).
 
     Raises:
-        InvalidContactsError: wrong frame, fewer than 3 vertices, a NaN or an off-plane vertex, or a
-            polygon that encloses no area.
+        InvalidContactsError: wrong frame, invalid stamp, fewer than 3 vertices, a NaN or an off-plane
+            vertex, a polygon that crosses itself or encloses no area.
     """
     _check_frame(msg.header.frame_id, base_frame, 'the contour')
+    check_stamp(msg.header.stamp, 'the contour')
     pts = read_polygon(msg)
     off = np.abs(pts[:, 2]) > z_tolerance
     if np.any(off):
         i = int(np.argmax(off))
         raise InvalidContactsError(f'contour vertex {i} has z = {pts[i, 2]:.6g}, off the plane of this planar '
                                    f'robot (|z| must be <= {z_tolerance:g})')
-    ContactSet.create([[0.0, 0.0]], [[1.0, 0.0]], contour=pts[:, :2])  # the polygon itself: area, orientation
-    return np.ascontiguousarray(pts[:, :2])
+    checked = ContactSet.create([[0.0, 0.0]], [[1.0, 0.0]], contour=pts[:, :2])  # the polygon alone
+    return checked.contour, checked.meta.get('contour_note', '')
 
 
 def contour_to_polygon(contour, frame_id: str, stamp, types: MessageTypes = RCLPY):

@@ -4,8 +4,9 @@ Interface (names relative to the node; every name, type, QoS and rule is documen
 
 * subscriptions ``contact_points`` (``geometry_msgs/PoseArray``, robot base frame, pose x axis =
   outward normal), ``object_contour`` (``geometry_msgs/PolygonStamped``, optional; paired with a
-  contact set by equal stamp, else the latest one within ``contour_max_age``), ``joint_states``
-  (``sensor_msgs/JointState``, for teaching);
+  contact set by equal stamp, or the latest one within a positive ``contour_max_age``),
+  ``joint_states`` (``sensor_msgs/JointState``, for teaching); their QoS can be set with rclpy's
+  ``qos_overrides`` parameters;
 * services ``~/solve``, ``~/reload_examples``, ``~/record_example`` (all ``std_srvs/Trigger``);
 * latched publishers (reliable, transient local, depth 1) ``~/joint_solution``
   (``sensor_msgs/JointState``, stamp = the solved contact set's), ``~/assignment``
@@ -17,6 +18,13 @@ reason is the service's ``message`` and a ``~/status`` event. With ``auto_solve`
 contact set is solved by a worker thread that keeps only the newest pending set; the sets replaced
 while it was busy are counted as dropped (``~/status``, log).
 
+Threads (:class:`NodeRunner`): ``~/solve`` is served by a hidden helper node
+(``_<name>_solve``, the same process and name space) on a single-threaded executor and thread of
+its own, so the solve path pays no hand-off between threads and a long solve blocks nothing else;
+the node's other services, its input subscriptions and its parameter services are in callback
+groups of their own on a multi-threaded executor. Outputs, status events and their log lines go
+through the :class:`~grasp_ik_ros.ros.outbox.Outbox` after the service has answered.
+
 The parameters are in :mod:`grasp_ik_ros.ros.parameters`, the message fields in
 :mod:`grasp_ik_ros.ros.messages`, the markers in :mod:`grasp_ik_ros.ros.markers`; the executable
 (:mod:`grasp_ik_ros.ros.command`) answers ``--help`` before it imports this module.
@@ -25,46 +33,65 @@ The parameters are in :mod:`grasp_ik_ros.ros.parameters`, the message fields in
 from __future__ import annotations
 
 import faulthandler
+import os
 import signal
 import sys
 import threading
 import time
 import traceback
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from functools import partial
 
 import rclpy
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PolygonStamped, PoseArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
-from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.contacts import MAX_CONTACTS, ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
-from grasp_ik_ros.core.example import Example
+from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import GraspSolver, SolveResult
 from grasp_ik_ros.errors import GraspIKError
 from grasp_ik_ros.ros import loading, messages
-from grasp_ik_ros.ros.command import NODE_NAME, build_parser, split_ros_args
-from grasp_ik_ros.ros.errors import StartupError
-from grasp_ik_ros.ros.inputs import ContourBuffer, LatestSlot, Query
+from grasp_ik_ros.ros.command import NODE_NAME, build_parser, params_file_problem, split_ros_args
+from grasp_ik_ros.ros.errors import StartupError, one_line
+from grasp_ik_ros.ros.inputs import ContourBuffer, JointStateSlot, LatestSlot, Query
 from grasp_ik_ros.ros.markers import result_to_markers
+from grasp_ik_ros.ros.outbox import LatchedOutput, Outbox
 from grasp_ik_ros.ros.parameters import descriptor, parameter_problem, parameter_table, solver_params
-from grasp_ik_ros.ros.teaching import TeachingSession
+from grasp_ik_ros.ros.teaching import TeachingSession, check_teach_folder, extended
 
 #: Longest wait (s) of one executor turn in ``main`` (bounds the reaction to a shutdown).
 SPIN_PERIOD = 0.25
+#: How long (s) a shutdown waits for the running callbacks and the outbox; SIGTERM exits within about this.
+SHUTDOWN_GRACE = 0.6
+#: Threads of the multi-threaded executor: one per callback group (record, reload, inputs, parameters), one spare.
+EXECUTOR_THREADS = 5
+#: Most vertices a contour message may have (larger ones are refused before they are decoded; the
+#: solver resamples a contour to :data:`~grasp_ik_ros.core.contacts.MAX_CONTOUR_VERTICES`).
+MAX_CONTOUR_MESSAGE_VERTICES = 100_000
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 INPUTS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
+#: The input QoS policies that rclpy's ``qos_overrides.<topic>.subscription.<policy>`` parameters set.
+INPUT_OVERRIDES = QoSOverridingOptions([QoSPolicyKind.RELIABILITY, QoSPolicyKind.DURABILITY,
+                                        QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH])
 
 
 @dataclass
@@ -102,63 +129,103 @@ class GraspIKNode(Node):
         **kwargs: passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``, ``context``).
 
     Raises:
-        StartupError: the robot description cannot be read or an initial parameter is invalid.
+        StartupError: the robot description cannot be read, an initial parameter is invalid (a topic
+            name, the teaching folder, a range), or an entity cannot be created.
     """
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        self._lock = threading.RLock()  # state: latest messages, database, counters
+        self._lock = threading.RLock()  # state: latest contact set, database, counters
         self._solve_lock = threading.Lock()  # one solve at a time (service and worker)
-        self._publish_lock = threading.Lock()
+        self._examples_lock = threading.Lock()  # one change of the examples at a time (reload, record)
+        self._activity = threading.Condition()
+        self._running: Counter[str] = Counter()  # callbacks running now, by name
         self._counters = Counters()
         self._latest: Query | None = None
         self._contours = ContourBuffer()
-        self._joint_state = None  # (joints dict, stamp, monotonic receive time) or None
-        self._joint_state_error = ''
-        self._examples: list[Example] = []
-        self._teaching = TeachingSession()
+        self._joint_states = JointStateSlot()
         self._database: ExampleDatabase | None = None
         self._load_error = 'the examples were not loaded yet'
         self._closed = False
+        self.close_error = ''
         self._slot = LatestSlot()
         self._worker: threading.Thread | None = None
+        self._outbox = Outbox(self._outbox_failed)
         for row in parameter_table():
             try:
                 self.declare_parameter(row.name, row.default, descriptor(row))
             except Exception as exc:  # rclpy's range or type check of an override
                 raise StartupError(f'invalid parameter {row.name}: {exc}') from None
-        self._robot = loading.load_robot(self.get_parameter('robot_description').value)
+        self._robot = self.load_robot()
         try:
             self._params = solver_params(self._value)
         except GraspIKError as exc:
             raise StartupError(f'invalid parameter: {exc}') from None
         self._solver = GraspSolver(self._robot, None, self._params)
+        folder = loading.teach_folder(self._value('teach_folder'))
+        check_teach_folder(folder)
+        self._teaching = TeachingSession(folder)
+        recovered = self._teaching.recover(self._robot)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         ok, message = self.reload_examples()
-        self._log(ok, message)
-        topic = self._value
-        self._pub_solution = self.create_publisher(JointState, topic('solution_topic'), LATCHED)
-        self._pub_assignment = self.create_publisher(Int32MultiArray, topic('assignment_topic'), LATCHED)
-        self._pub_markers = self.create_publisher(MarkerArray, topic('markers_topic'), LATCHED)
-        self._pub_status = self.create_publisher(String, topic('status_topic'), LATCHED)
-        guard = self._guarded
-        self.create_subscription(PolygonStamped, topic('contour_topic'), guard(self.handle_contour), INPUTS)
-        self.create_subscription(PoseArray, topic('contacts_topic'), guard(self.handle_contacts), INPUTS)
-        self.create_subscription(JointState, topic('joint_states_topic'), guard(self.handle_joint_state), INPUTS)
-        self.create_service(Trigger, '~/solve', guard(self._srv_solve, service=True))
-        self.create_service(Trigger, '~/reload_examples', guard(self._srv_reload, service=True))
-        self.create_service(Trigger, '~/record_example', guard(self._srv_record, service=True))
+        message = '; '.join([*recovered, message])
+        self._create_entities()
         self._worker = threading.Thread(target=self._work, name='grasp_ik_auto_solve', daemon=True)
         self._worker.start()
+        self._log(ok, message)
         self._publish_status('start', ok, message)
         self.get_logger().info(
             f'ready: robot {self._robot.name!r} ({self._robot.n_fingers} fingers, base frame '
             f'{self._robot.base_frame!r}); contacts on {self._resolved("contacts_topic")}; '
             f'auto_solve={self._value("auto_solve")}')
 
+    def load_robot(self) -> Robot:
+        """The robot of the ``robot_description`` parameter (the one place the node reads its robot).
+
+        Raises:
+            StartupError: the description cannot be read.
+        """
+        return loading.load_robot(self.get_parameter('robot_description').value)
+
+    def _create_entities(self) -> None:
+        topic = self._topic
+        try:
+            self._out_solution, self._out_assignment, self._out_markers, self._out_status = (
+                LatchedOutput(self, msgtype, topic(name), LATCHED, self._outbox) for msgtype, name in (
+                    (JointState, 'solution_topic'), (Int32MultiArray, 'assignment_topic'),
+                    (MarkerArray, 'markers_topic'), (String, 'status_topic')))
+            guard, inputs = self._guarded, MutuallyExclusiveCallbackGroup()
+            # contacts and contours arrive undecoded: their size is checked before they are decoded
+            for msgtype, name, callback, raw in ((PolygonStamped, 'contour_topic', self._receive_contour, True),
+                                                 (PoseArray, 'contacts_topic', self._receive_contacts, True),
+                                                 (JointState, 'joint_states_topic', self.handle_joint_state, False)):
+                self.create_subscription(msgtype, topic(name), guard(callback), INPUTS, callback_group=inputs,
+                                         qos_overriding_options=INPUT_OVERRIDES, raw=raw)
+            for name, callback in (('~/reload_examples', self._srv_reload), ('~/record_example', self._srv_record)):
+                self.create_service(Trigger, name, guard(callback, service=True),
+                                    callback_group=MutuallyExclusiveCallbackGroup())
+            self.solve_node = Node(f'_{self.get_name()}_solve', namespace=self.get_namespace(), context=self.context,
+                                   use_global_arguments=False, enable_rosout=False, start_parameter_services=False,
+                                   parameter_overrides=[Parameter('start_type_description_service', value=False)])
+            self.solve_node.create_service(Trigger, self.resolve_service_name('~/solve'),
+                                           guard(self._srv_solve, service=True))
+        except StartupError:
+            raise
+        except Exception as exc:  # an invalid QoS override, ...
+            raise StartupError(one_line(exc)) from None
+
     # -------------------------------------------------------------------------- parameters
     def _value(self, name: str):
         return self.get_parameter(name).value
+
+    def _topic(self, name: str) -> str:
+        value = str(self._value(name))
+        try:
+            self.resolve_topic_name(value)
+        except Exception as exc:
+            reason = one_line(exc).removeprefix('failed to resolve name: ')
+            raise StartupError(f'invalid parameter {name} = {value!r}: {reason}') from None
+        return value
 
     def _resolved(self, name: str) -> str:
         try:
@@ -195,45 +262,75 @@ class GraspIKNode(Node):
         Returns:
             (success, one-line message).
         """
-        try:
-            examples, summary, warnings = loading.load_all(
-                self._robot, loading.examples_path(self._value('examples')),
-                loading.teach_folder(self._value('teach_folder')), self._teaching.examples)
-            database = ExampleDatabase(examples, joint_names=self._robot.joint_names)
-            with self._solve_lock, self._lock:
-                self._solver.set_database(database)
-                self._database = database
-                self._examples = examples
-                self._load_error = ''
-        except Exception as exc:
-            reason = str(exc) if isinstance(exc, (GraspIKError, OSError)) else f'{type(exc).__name__}: {exc}'
-            reason = ' '.join(reason.split())
-            with self._lock:
-                kept = len(self._database) if self._database is not None else 0
-                if self._database is None:
-                    self._load_error = reason
-            what = (f'keeping the {kept} examples loaded before' if kept else 'no examples are loaded')
-            return False, f'loading the examples failed ({what}): {reason}'
+        with self._examples_lock:
+            try:
+                examples, summary, warnings = loading.load_all(
+                    self._robot, loading.examples_path(self._value('examples')), self._teaching.folder,
+                    self._teaching.examples)
+                database = ExampleDatabase(examples, joint_names=self._robot.joint_names)
+                self._use(database)
+            except Exception as exc:
+                reason = str(exc) if isinstance(exc, (GraspIKError, OSError)) else f'{type(exc).__name__}: {exc}'
+                reason = ' '.join(reason.split())
+                with self._lock:
+                    kept = len(self._database) if self._database is not None else 0
+                    if self._database is None:
+                        self._load_error = reason
+                what = (f'keeping the {kept} examples loaded before' if kept else 'no examples are loaded')
+                return False, f'loading the examples failed ({what}): {reason}'
         for line in warnings[:5]:
             self.get_logger().warning(line)
         more = f', {len(warnings)} warning(s) (see the log)' if warnings else ''
-        return True, f'loaded {len(examples)} examples: {summary}{more}'
+        count = self._params.examples_count
+        clamp = (f'; examples_count T = {count} is larger than the {len(examples)} examples loaded: solves use '
+                 f'T = {len(examples)} and say so') if count > len(examples) else ''
+        return True, f'loaded {len(examples)} examples: {summary}{more}{clamp}'
+
+    def _use(self, database: ExampleDatabase) -> None:
+        with self._solve_lock, self._lock:
+            self._solver.set_database(database)
+            self._database = database
+            self._load_error = ''
 
     # -------------------------------------------------------------------------- inputs
-    def handle_contour(self, msg) -> None:
-        """Keep a contour for pairing (refused ones are logged and reported in ``~/status``)."""
-        try:
-            contour = messages.polygon_to_contour(msg, self._robot.base_frame, float(self._value('z_tolerance')))
-        except GraspIKError as exc:
-            text = f'refused the contour at stamp {messages.format_stamp(msg.header.stamp)}: {exc}'
-            self.get_logger().warning(text)
-            self._publish_status('refused', False, text, stamp=msg.header.stamp)
+    def _receive_contour(self, raw: bytes) -> None:
+        peek = messages.peek_stamped_sequence(raw)
+        if peek is not None and peek[2] > MAX_CONTOUR_MESSAGE_VERTICES:
+            self._refuse_contour(Time(sec=peek[0], nanosec=peek[1]), (
+                f'it has {peek[2]} vertices, more than the {MAX_CONTOUR_MESSAGE_VERTICES} the node reads: simplify '
+                'it (contours are resampled to 512 vertices anyway)'))
             return
-        self._contours.add(messages.copy_stamp(msg.header.stamp), contour)
+        self.handle_contour(deserialize_message(raw, PolygonStamped))
+
+    def handle_contour(self, msg) -> None:
+        """Keep a contour for pairing (a refused one is remembered as refused, logged and reported in ``~/status``)."""
+        stamp = messages.copy_stamp(msg.header.stamp)
+        try:
+            contour, note = messages.read_contour(msg, self._robot.base_frame, float(self._value('z_tolerance')))
+        except GraspIKError as exc:
+            self._refuse_contour(stamp, str(exc))
+            return
+        self._contours.add(stamp, contour, note)
+
+    def _refuse_contour(self, stamp, reason: str) -> None:
+        stamp = messages.copy_stamp(stamp)
+        self._contours.refuse(stamp, reason)
+        text = f'refused the contour at stamp {messages.format_stamp(stamp)}: {reason}'
+        self._outbox.put(partial(self._warn, text))
+        self._publish_status('refused', False, text, stamp=stamp)
+
+    def _receive_contacts(self, raw: bytes) -> None:
+        peek = messages.peek_stamped_sequence(raw)
+        if peek is not None and peek[2] > MAX_CONTACTS:
+            try:
+                messages.check_pose_count(peek[2], self._robot.n_fingers)
+            except GraspIKError as exc:
+                self._keep_contacts(Time(sec=peek[0], nanosec=peek[1]), None, str(exc))
+                return
+        self.handle_contacts(deserialize_message(raw, PoseArray))
 
     def handle_contacts(self, msg) -> None:
         """Convert and keep a contact set; queue it for the worker in auto_solve mode."""
-        stamp = messages.copy_stamp(msg.header.stamp)
         try:
             contacts = messages.pose_array_to_contacts(
                 msg, self._robot.base_frame, self._robot.n_fingers,
@@ -243,6 +340,10 @@ class GraspIKNode(Node):
             contacts, error = None, str(exc)
         except Exception as exc:  # anything unexpected in the conversion: refuse, keep serving
             contacts, error = None, f'cannot read the contact set: {type(exc).__name__}: {exc}'
+        self._keep_contacts(msg.header.stamp, contacts, error)
+
+    def _keep_contacts(self, stamp, contacts: ContactSet | None, error: str) -> None:
+        stamp = messages.copy_stamp(stamp)
         with self._lock:
             self._counters.received += 1
             query = Query(contacts, stamp, error, time.monotonic(), self._counters.received)
@@ -251,7 +352,7 @@ class GraspIKNode(Node):
                 self._counters.refused += 1
         if error:
             text = f'refused the contact set at stamp {messages.format_stamp(stamp)}: {error}'
-            self.get_logger().warning(text)
+            self._outbox.put(partial(self._warn, text))
             self._publish_status('refused', False, text, stamp=stamp)
             return
         if self._value('auto_solve'):
@@ -260,29 +361,26 @@ class GraspIKNode(Node):
                 with self._lock:
                     self._counters.dropped += 1
                     dropped = self._counters.dropped
-                self.get_logger().info(
-                    f'auto_solve: dropped the contact set at stamp {messages.format_stamp(replaced.stamp)} '
-                    f'(superseded by {messages.format_stamp(stamp)} while solving; {dropped} dropped so far)',
-                    throttle_duration_sec=1.0)
+                self._outbox.put(partial(self._log_dropped, replaced.stamp, stamp, dropped))
+
+    def _log_dropped(self, replaced, stamp, dropped: int) -> None:
+        self.get_logger().info(
+            f'auto_solve: dropped the contact set at stamp {messages.format_stamp(replaced)} '
+            f'(superseded by {messages.format_stamp(stamp)} while solving; {dropped} dropped so far)',
+            throttle_duration_sec=1.0)
 
     def handle_joint_state(self, msg) -> None:
-        """Keep the robot's current joint values (for teaching)."""
+        """Keep the robot's current joint values (for teaching); a refused joint state clears them."""
         try:
             joints = messages.joint_state_to_dict(msg, self._robot.joint_names)
         except GraspIKError as exc:
-            with self._lock:
-                self._joint_state_error = str(exc)
+            self._joint_states.refuse(str(exc))
             return
-        with self._lock:
-            self._joint_state = (joints, messages.copy_stamp(msg.header.stamp), time.monotonic())
-            self._joint_state_error = ''
-
-    def _pair_contour(self, query: Query) -> tuple[ContactSet, str]:
-        return self._contours.pair(query.contacts, query.stamp, float(self._value('contour_max_age')))
+        self._joint_states.update(joints)
 
     # -------------------------------------------------------------------------- solving
     def solve_query(self, query: Query, source: str) -> tuple[bool, str]:
-        """Solve one received contact set and publish the answer (nothing on failure but ``~/status``).
+        """Solve one received contact set; queue the answer's publishing (nothing on failure but ``~/status``).
 
         Args:
             query: the contact set.
@@ -294,28 +392,31 @@ class GraspIKNode(Node):
         outcome = self._solve(query)
         result = outcome.result
         posture = self._robot.posture(result.positions) if outcome.success else None
+        notes = ''.join(f'; note: {note}' for note in (result.stats.get('notes', ()) if result is not None else ()))
         text = f'{outcome.message}; posture {posture}' if posture else outcome.message
-        message = ' '.join(f'{text} [stamp {messages.format_stamp(query.stamp)}; {outcome.contour_rule}]'.split())
+        message = ' '.join(f'{text}{notes} [stamp {messages.format_stamp(query.stamp)}; {outcome.contour_rule}]'
+                           .split())
         with self._lock:
             if outcome.success:
                 self._counters.solved += 1
             else:
                 self._counters.failed += 1
         if outcome.success:
-            self._publish_answer(outcome, query)
-            self.get_logger().info(f'{source}: {message}')
-        else:
-            self.get_logger().warning(f'{source}: {message}')
+            self._outbox.put(partial(self._publish_answer, outcome, query))
         self._publish_status('solve', outcome.success, message, stamp=query.stamp, source=source,
                              assignment=list(result.assignment) if outcome.success else None,
                              time_ms=(result.stats.get('time_ms') if result is not None else None),
-                             positions=list(result.positions) if outcome.success else None, posture=posture)
+                             positions=list(result.positions) if outcome.success else None, posture=posture,
+                             log=(source, message))
         return outcome.success, message
 
     def _solve(self, query: Query) -> Outcome:
         rule = 'contour: none'
         try:
-            contacts, rule = self._pair_contour(query)
+            pairing = self._contours.pair(query, float(self._value('contour_max_age')))
+            rule = pairing.rule
+            if pairing.error:
+                return Outcome(False, f'failed: {pairing.error}', contour_rule=rule)
             with self._solve_lock:
                 with self._lock:
                     params = self._params
@@ -326,8 +427,8 @@ class GraspIKNode(Node):
                                    'parameter and call ~/reload_examples', contour_rule=rule)
                 if self._solver.params != params:
                     self._solver = self._solver.with_params(**asdict(params))
-                result = self._solver.solve(contacts)
-            return Outcome(result.success, result.summary(), result, contacts, rule)
+                result = self._solver.solve(pairing.contacts)
+            return Outcome(result.success, result.summary(), result, pairing.contacts, rule)
         except GraspIKError as exc:
             return Outcome(False, f'failed: {exc}', contour_rule=rule)
         except Exception as exc:  # a bug in the solver must not take the node down
@@ -337,16 +438,16 @@ class GraspIKNode(Node):
 
     def _publish_answer(self, outcome: Outcome, query: Query) -> None:
         result = outcome.result
+        self._out_assignment.publish(partial(messages.assignment_to_msg, result.assignment))
+        self._out_markers.publish(partial(self._markers, outcome, query))
+        self._out_solution.publish(partial(messages.result_to_joint_state, result, query.stamp))
+
+    def _markers(self, outcome: Outcome, query: Query) -> MarkerArray | None:
         try:
-            markers = result_to_markers(result, self._robot, outcome.contacts, query.stamp)
+            return result_to_markers(outcome.result, self._robot, outcome.contacts, query.stamp)
         except Exception as exc:  # markers are a convenience: never lose the answer for them
             self.get_logger().error(f'cannot build the markers: {type(exc).__name__}: {exc}')
-            markers = None
-        with self._publish_lock:
-            self._pub_assignment.publish(messages.assignment_to_msg(result.assignment))
-            if markers is not None:
-                self._pub_markers.publish(markers)
-            self._pub_solution.publish(messages.result_to_joint_state(result, query.stamp))
+            return None
 
     def solve_latest(self) -> tuple[bool, str]:
         """The ``~/solve`` service: solve the latest contact set.
@@ -382,12 +483,15 @@ class GraspIKNode(Node):
                 self._slot.done()
 
     def auto_solve_idle(self) -> bool:
-        """Nothing pending or being solved by the auto_solve worker."""
+        """Nothing pending and nothing being solved by the auto_solve worker."""
         return self._slot.idle()
 
     # -------------------------------------------------------------------------- teaching
     def record_example(self) -> tuple[bool, str]:
         """The ``~/record_example`` service: latest contacts + current joint states -> a new example.
+
+        The example is on the disk (with ``teach_folder``) before the answer says "saved"; if it cannot
+        be saved, it is not recorded and the answer says why.
 
         Returns:
             (success, one-line message).
@@ -395,8 +499,6 @@ class GraspIKNode(Node):
         robot = self._robot
         with self._lock:
             query = self._latest
-            joint_state = self._joint_state
-            js_error = self._joint_state_error
         if query is None:
             return False, 'failed: no contact set received yet: publish the contacts the fingers hold first'
         if query.error:
@@ -405,25 +507,24 @@ class GraspIKNode(Node):
         if already is not None:
             return False, (f'failed: this contact set (stamp {messages.format_stamp(query.stamp)}) is already '
                            f'recorded as example {already!r}: publish a new contact set to record another')
-        if joint_state is None:
-            detail = f' (the last one was refused: {js_error})' if js_error else ''
-            return False, (f'failed: no joint state received yet on {self._resolved("joint_states_topic")}'
-                           f'{detail}: the robot must publish sensor_msgs/JointState with {list(robot.joint_names)}')
-        contacts, rule = self._pair_contour(query)
+        joints, why = self._joint_states.current(float(self._value('joint_state_max_age')))
+        if joints is None:
+            return False, (f'failed: no joint state to record on {self._resolved("joint_states_topic")}: '
+                           f'{why or "none received yet"}; the robot must publish sensor_msgs/JointState with '
+                           f'{list(robot.joint_names)}')
+        pairing = self._contours.pair(query, float(self._value('contour_max_age')))
+        if pairing.error:
+            return False, f'failed: {pairing.error}'
         try:
-            folder = loading.teach_folder(self._value('teach_folder'))
-            example, error = self._teaching.example(robot, joint_state[0], contacts,
-                                                    float(self._value('teach_tolerance')),
-                                                    float(self._value('friction')), folder)
+            with self._examples_lock:
+                example, error, note = self._teaching.example(robot, joints, pairing.contacts,
+                                                              float(self._value('teach_tolerance')),
+                                                              float(self._value('friction')))
+                with self._lock:
+                    database = extended(self._database, example, robot.joint_names)
+                saved = self._teaching.record(example, query.seq)
+                self._use(database)
             with self._lock:
-                examples = [*self._examples, example]
-            database = ExampleDatabase(examples, joint_names=robot.joint_names)
-            saved = self._teaching.save(example, folder)
-            with self._solve_lock, self._lock:
-                self._solver.set_database(database)
-                self._database = database
-                self._examples = examples
-                self._teaching.add(example, query.seq)
                 self._counters.recorded += 1
         except GraspIKError as exc:
             return False, f'failed: {exc}'
@@ -431,10 +532,14 @@ class GraspIKNode(Node):
             self.get_logger().error(f'record_example:\n{traceback.format_exc()}')
             return False, f'failed: internal error: {type(exc).__name__}: {exc}'
         held = ', '.join(f'{f}->contact {c}' for f, c in zip(robot.finger_names, example.assignment))
-        return True, (f'recorded example {example.source.id!r}: {held}; max tip error {error:.1e} m; {rule}; '
-                      f'{len(examples)} examples now; {saved}')
+        note = f'; {note}' if note else ''
+        return True, (f'recorded example {example.source.id!r}: {held}; max tip error {error:.1e} m; '
+                      f'{pairing.rule}{note}; {len(database)} examples now; {saved}')
 
     # -------------------------------------------------------------------------- services
+    def _warn(self, text: str) -> None:
+        self.get_logger().warning(text)
+
     def _log(self, ok: bool, message: str, failure: str = 'error') -> None:
         # rclpy refuses a change of severity at one call site: one call site per severity
         if ok:
@@ -445,21 +550,28 @@ class GraspIKNode(Node):
             self.get_logger().error(message)
 
     def _guarded(self, callback, service: bool = False):
-        """The callback, with any exception logged (and answered for a service): the node keeps serving."""
+        """The callback, counted while it runs, with any exception logged (and answered for a service)."""
+        name = callback.__name__
+
         def run(*args):
+            with self._activity:
+                self._running[name] += 1
             try:
                 return callback(*args)
             except Exception as exc:
-                self.get_logger().error(f'{callback.__name__}: {type(exc).__name__}: {exc}\n'
-                                        f'{traceback.format_exc()}')
+                self.get_logger().error(f'{name}: {type(exc).__name__}: {exc}\n{traceback.format_exc()}')
                 if service:
                     response = args[1]
                     response.success = False
                     response.message = f'failed: internal error: {type(exc).__name__}: {exc}'
                     return response
                 return None
+            finally:
+                with self._activity:
+                    self._running[name] -= 1
+                    self._activity.notify_all()
 
-        run.__name__ = callback.__name__
+        run.__name__ = name
         return run
 
     def _srv_solve(self, request, response):
@@ -468,14 +580,14 @@ class GraspIKNode(Node):
 
     def _srv_reload(self, request, response):
         ok, message = self.reload_examples()
-        self._log(ok, message)
+        self._outbox.put(partial(self._log, ok, message))
         self._publish_status('reload', ok, message)
         response.success, response.message = ok, message
         return response
 
     def _srv_record(self, request, response):
         ok, message = self.record_example()
-        self._log(ok, message, 'warning')
+        self._outbox.put(partial(self._log, ok, message, 'warning'))
         self._publish_status('record', ok, message)
         response.success, response.message = ok, message
         return response
@@ -485,84 +597,175 @@ class GraspIKNode(Node):
         """Counters and state (what ``~/status`` carries besides the event)."""
         with self._lock:
             return {
-                'counters': self._counters.to_dict(),
+                'counters': dict(vars(self._counters)),
                 'examples': len(self._database) if self._database is not None else 0,
                 'auto_solve': bool(self._value('auto_solve')),
                 'search_mode': self._params.mode.value,
             }
 
-    def _publish_status(self, event: str, success: bool, message: str, stamp=None, **extra) -> None:
+    def _publish_status(self, event: str, success: bool, message: str, stamp=None, log=None, **extra) -> None:
         body = {'event': event, 'success': bool(success), 'message': message,
                 'stamp': messages.format_stamp(stamp) if stamp is not None else None, **extra, **self.status()}
-        try:
-            with self._publish_lock:
-                self._pub_status.publish(messages.status_to_msg(body))
-        except Exception as exc:  # after shutdown
-            if not self._closed:
-                self.get_logger().error(f'cannot publish the status: {exc}')
+        self._outbox.put(partial(self._send_status, body, log))
+
+    def _send_status(self, body: dict, log: tuple[str, str] | None) -> None:
+        if log is not None:  # a solved set is a debug line (~/status has it); a failure a warning
+            source, message = log
+            if body['success']:
+                self.get_logger().debug(f'{source}: {message}')
+            else:
+                self.get_logger().warning(f'{source}: {message}')
+        self._out_status.publish(partial(messages.status_to_msg, body))
+
+    def _outbox_failed(self, exc: Exception) -> None:
+        if not self._closed:
+            self.get_logger().error(f'cannot publish: {type(exc).__name__}: {exc}')
+
+    def flush(self, timeout: float = 5.0) -> bool:
+        """Wait until everything queued for publishing is published; whether it was within ``timeout`` s."""
+        return self._outbox.flush(timeout)
 
     # -------------------------------------------------------------------------- shutdown
-    def close(self) -> None:
-        """Stop the worker and close the teaching bag (idempotent; :meth:`destroy_node` calls it)."""
+    def running(self) -> list[str]:
+        """The callbacks running now (their names)."""
+        with self._activity:
+            return sorted(name for name, count in self._running.items() if count > 0)
+
+    def close(self, timeout: float = SHUTDOWN_GRACE) -> bool:
+        """Save the teaching bag, stop the worker, wait for the running callbacks and the outbox.
+
+        Idempotent (:meth:`destroy_node` calls it). A failure to save the teaching bag is logged and
+        kept in :attr:`close_error`.
+
+        Args:
+            timeout: how long to wait for the running callbacks and the outbox (s).
+
+        Returns:
+            Whether every callback and the outbox finished within ``timeout``.
+        """
         if self._closed:
-            return
+            return True
         self._closed = True
+        deadline = time.monotonic() + timeout
         self._slot.stop()
-        if self._worker is not None:
-            self._worker.join(timeout=10.0)
         try:
             saved = self._teaching.close()
-        except Exception as exc:
-            self.get_logger().error(f'cannot close the teaching bag: {exc}')
+        except GraspIKError as exc:
+            self.close_error = str(exc)
+            self.get_logger().error(self.close_error)
         else:
             if saved:
                 self.get_logger().info(saved)
+        with self._activity:
+            self._activity.wait_for(lambda: not any(self._running.values()),
+                                    max(0.0, deadline - time.monotonic()))
+        if self._worker is not None:
+            self._worker.join(max(0.0, deadline - time.monotonic()))
+        flushed = self._outbox.stop(max(0.0, deadline - time.monotonic()))
+        return flushed and not self.running() and not (self._worker is not None and self._worker.is_alive())
 
     def destroy_node(self) -> None:
-        """Close (worker, teaching bag), then destroy the node."""
+        """Close (teaching bag, worker, outbox), then destroy the node and its solve node."""
         self.close()
+        if getattr(self, 'solve_node', None) is not None:
+            self.solve_node.destroy_node()
         super().destroy_node()
+
+
+class NodeRunner:
+    """Spins a :class:`GraspIKNode`: its solve node on a thread of its own, the rest on a multi-threaded executor.
+
+    Args:
+        node: the node.
+    """
+
+    def __init__(self, node: GraspIKNode):
+        self.node = node
+        self._solving = SingleThreadedExecutor(context=node.context)
+        self._solving.add_node(node.solve_node)
+        self._others = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=node.context)
+        self._others.add_node(node)
+        self._thread = threading.Thread(target=self._spin, args=(self._solving,), name='grasp_ik_solve', daemon=True)
+
+    def spin(self) -> None:
+        """Spin until the node's context is shut down (SIGINT, SIGTERM, ``rclpy.shutdown``)."""
+        self._thread.start()
+        self._spin(self._others)
+
+    def _spin(self, executor) -> None:
+        # spin with a timeout: rclpy's signal handler shuts the context down, and very rarely (a race
+        # in rclpy 7.1) the wake-up of a wait without a timeout is lost; the loop sees the shut-down
+        # context within SPIN_PERIOD instead of waiting forever
+        try:
+            while self.node.context.ok():
+                executor.spin_once(timeout_sec=SPIN_PERIOD)
+        except ExternalShutdownException:
+            pass
+        except Exception:
+            if self.node.context.ok():
+                raise
+            # a signal shut the context down while the executor was between waits (rclpy then raises
+            # RCLError "the given context is not valid" instead of ExternalShutdownException): a clean stop
+
+
+def _cannot_start(reason: str) -> int:
+    print(f'{NODE_NAME}: cannot start: {reason}', file=sys.stderr, flush=True)
+    return 2
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM (or ``rclpy`` shutdown).
 
+    A shutdown saves the teaching bag and waits at most :data:`SHUTDOWN_GRACE` for what is running (a
+    long solve is abandoned: every taught example is on the disk already), so SIGTERM exits within 1 s.
+
     Args:
         args: command-line arguments without the program name; None reads ``sys.argv[1:]``.
 
     Returns:
-        The exit status: 0 after a clean shutdown, 2 when the node cannot start (the reason is logged).
+        The exit status: 0 after a clean shutdown, 1 when the teaching bag could not be saved at
+        shutdown, 2 when the node cannot start (the reason is one line on standard error).
     """
     own, ros_args = split_ros_args(list(sys.argv[1:] if args is None else args))
     build_parser().parse_args(own)
     if hasattr(faulthandler, 'register') and hasattr(signal, 'SIGUSR1'):
         faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: Python stacks to stderr
-    rclpy.init(args=[NODE_NAME, *ros_args])
+    problem = params_file_problem(ros_args)
+    if problem:
+        return _cannot_start(problem)
+    try:
+        rclpy.init(args=[NODE_NAME, *ros_args])
+    except Exception as exc:
+        return _cannot_start(f'the ROS arguments were refused: {one_line(exc)}')
     node = None
     status = 0
     try:
         node = GraspIKNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        # spin with a timeout: rclpy's signal handler shuts the context down, and very rarely (a
-        # race in rclpy 7.1) the wake-up of a wait without a timeout is lost; the loop sees the
-        # shut-down context within SPIN_PERIOD instead of waiting forever
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_PERIOD)
+        NodeRunner(node).spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
-        print(f'{NODE_NAME}: cannot start: {exc}', file=sys.stderr)
-        status = 2
+        status = _cannot_start(str(exc))
     except Exception as exc:
-        if rclpy.ok():
-            raise
-        # a signal shut the context down while the executor was between waits (rclpy then raises
-        # RCLError "the given context is not valid" instead of ExternalShutdownException): a clean stop
-        rclpy.logging.get_logger(NODE_NAME).debug(f'stopped by shutdown: {type(exc).__name__}: {exc}')
+        if node is None and rclpy.ok():
+            status = _cannot_start(f'{type(exc).__name__}: {one_line(exc)}')
+        elif rclpy.ok():
+            rclpy.logging.get_logger(NODE_NAME).fatal(f'stopped by an error: {traceback.format_exc()}')
+            status = 1
+        # else a signal shut the context down during the start: a clean stop
     finally:
         if node is not None:
+            finished = node.close()
+            if node.close_error and status == 0:
+                status = 1
+            if not finished:
+                # a callback still runs (a long solve): Python would wait for its thread at exit
+                rclpy.logging.get_logger(NODE_NAME).warning(
+                    f'stopping while {", ".join(node.running()) or "the outbox"} still runs (abandoned; every '
+                    'taught example is saved)')
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(status)
             node.destroy_node()
         rclpy.try_shutdown()
     return status

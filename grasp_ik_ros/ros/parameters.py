@@ -50,9 +50,11 @@ _DATA_ROWS = (
     ParameterRow('examples', '', 'Example bag(s): a rosbag2 bag directory, a .mcap/.db3 file or a folder of bags '
                  '(searched recursively). Empty: the shipped examples/default_examples. Read at start-up and by '
                  '~/reload_examples (a change takes effect on the next reload).', 'an existing path, or empty', False),
-    ParameterRow('teach_folder', '', 'Folder of the teaching bags: every bag in it is loaded with the examples, and '
-                 '~/record_example writes one new bag per session into it (closed when the node shuts down). '
-                 'Empty: recorded examples are used at once but not saved.', 'a folder path, or empty', True),
+    ParameterRow('teach_folder', '', 'Folder of the teaching bags (created when missing; must be writable): every '
+                 'bag in it is loaded with the examples; ~/record_example writes each example to its own small bag '
+                 "there before it answers, and the session's bag when the node shuts down (a session that died is "
+                 'merged at the next start). Empty: recorded examples are used at once but not saved.',
+                 'a writable folder path, or empty', True),
     ParameterRow('robot_description', '', 'The robot: a URDF file path or the URDF XML text itself. Empty: the '
                  'shipped urdf/scara_gripper.urdf.', 'a URDF path or XML, or empty', True),
 )
@@ -60,11 +62,14 @@ _DATA_ROWS = (
 _NODE_ROWS = (
     ParameterRow('z_tolerance', Z_TOLERANCE, 'Largest |z| (m) of a contact point, normal or contour vertex (the '
                  'model is planar).', Range('float', 0.0, 0.1), False),
-    ParameterRow('contour_max_age', 0.0, 'A contact set without a contour of the same stamp uses the latest '
-                 'contour received if their stamps differ by at most this (s); 0: no limit (always the latest); a '
-                 'tiny value (1e-9): equal stamps only.', Range('float', 0.0, 1.0e9), False),
+    ParameterRow('contour_max_age', 0.0, 'A contact set gets the contour of its own stamp; when this is positive, '
+                 'a contact set without one gets the latest contour received if their stamps differ by at most this '
+                 '(s). 0: equal stamps only.', Range('float', 0.0, 1.0e9), False),
     ParameterRow('teach_tolerance', 0.005, 'Largest fingertip-to-contact distance (m) of a recorded example.',
                  Range('float', 0.0, 0.1), False),
+    ParameterRow('joint_state_max_age', 1.0, '~/record_example uses the latest joint state only if it was '
+                 'received at most this long ago (s); 0: any age. A refused joint state is never replaced by an '
+                 'older one.', Range('float', 0.0, 1.0e9), False),
     ParameterRow('auto_solve', False, 'Solve every incoming contact set without a service call (a worker keeps '
                  'only the newest pending set; replaced sets are counted as dropped).', None, False),
     ParameterRow('contacts_topic', 'contact_points', 'Input topic of the contact sets (geometry_msgs/PoseArray).',

@@ -111,7 +111,7 @@ def test_contour_conversion_and_refusals():
     msg = ros_convert.contour_to_polygon(square, 'base_link', STAMP)
     assert ros_convert.stamp_key(msg.header.stamp) == 12_345_678_901
     poly = ros_convert.polygon_to_contour(msg)
-    assert np.allclose(poly, square, atol=1e-7)  # Point32 is float32
+    assert np.allclose(poly, square[::-1], atol=1e-7)  # checked: counter-clockwise; Point32 is float32
     msg.header.frame_id = 'odom'
     with pytest.raises(InvalidContactsError, match="frame 'odom'"):
         ros_convert.polygon_to_contour(msg)

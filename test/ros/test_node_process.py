@@ -45,8 +45,8 @@ def env(tmp_path_factory):
     workdir = tmp_path_factory.mktemp('node_process')
     bag, queries, description = examples_and_queries(workdir, queries=8)
     teach = workdir / 'teach'
-    # equal stamps only (the pairing test relaxes it), so a contour of one test never follows the next
-    params = {'examples': str(bag), 'teach_folder': str(teach), 'contour_max_age': 1e-9}
+    # contour_max_age 0 (the default): equal stamps only, so a contour of one test never follows the next
+    params = {'examples': str(bag), 'teach_folder': str(teach)}
     proc = NodeProcess(params, workdir, name='node').start()
     client = GraspIKClient(client_name='test_node_process_client')
     try:
@@ -59,12 +59,13 @@ def env(tmp_path_factory):
         proc.stop(signal.SIGINT)
 
 
-def _last_status(client, event=None, timeout=3.0):
-    def have():
-        return any(event is None or s.get('event') == event for s in client.statuses)
+def _last_status(client, event=None, timeout=3.0, stamp=None):
+    """The latest status event (of a kind, for a stamp), waited for: events follow the service's answer."""
+    def fits(s):
+        return (event is None or s.get('event') == event) and (stamp is None or s.get('stamp') == stamp)
 
-    client.spin_until(have, timeout)
-    matching = [s for s in client.statuses if event is None or s.get('event') == event]
+    client.spin_until(lambda: any(fits(s) for s in client.statuses), timeout)
+    matching = [s for s in client.statuses if fits(s)]
     return matching[-1] if matching else None
 
 
@@ -103,7 +104,7 @@ def test_answers_are_valid_by_fk_stamped_and_equal_to_the_in_process_solver(env)
         markers = answer['markers']
         assert markers is not None and all(ros_convert.stamp_key(m.header.stamp) ==
                                            ros_convert.stamp_key(answer['stamp']) for m in markers.markers)
-        status = _last_status(client, 'solve')
+        status = _last_status(client, 'solve', stamp=stamp_text)
         assert status['success'] and status['stamp'] == stamp_text and status['assignment'] == list(want.assignment)
         assert status['source'] == 'service' and status['time_ms'] > 0
     assert solved >= 1, env.description
@@ -126,13 +127,16 @@ def test_a_late_subscriber_gets_the_latched_answer(env):
 def test_a_failed_solve_publishes_nothing_stale(env):
     client = env.client
     far = ContactSet.create([[3.0, 0.0], [3.0, 0.05], [3.05, 0.02]], [[1, 0], [0, 1], [-1, 0]])
-    before = (len(client.solutions), len(client.assignments), len(client.markers))
     answer = client.solve_contacts(far)
     assert answer['response'] is not None and not answer['response'].success
     assert 'out of reach' in answer['response'].message
+    client.spin_for(0.3)  # (a first call may have re-solved the set before, which the node had as the latest)
+    before = (len(client.solutions), len(client.assignments), len(client.markers))
+    again = client.solve()
+    assert not again.success and answered_stamp(again.message) == ros_convert.stamp_key(answer['stamp'])
     client.spin_for(0.3)
     assert (len(client.solutions), len(client.assignments), len(client.markers)) == before
-    status = _last_status(client, 'solve')
+    status = _last_status(client, 'solve', stamp=ros_convert.format_stamp(answer['stamp']))
     assert not status['success'] and status['stamp'] == ros_convert.format_stamp(answer['stamp'])
     assert 'out of reach' in status['message']
 
@@ -192,14 +196,12 @@ def test_bad_input_is_refused_with_the_reason_and_the_node_keeps_serving(env):
 
 def test_contour_pairing_rules(env):
     client = env.client
-    _, contacts = env.queries[1]
-    centre = contacts.points.mean(axis=0)
-    contour = centre + 0.2 * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-    with_contour = ContactSet.create(contacts.points, contacts.normals, contour=contour)
+    label, with_contour = next((label, q) for label, q in env.queries if q.contour is not None)
+    contacts = ContactSet.create(with_contour.points, with_contour.normals)
     answer = client.solve_contacts(with_contour)
     message = answer['response'].message
     assert 'contour: same stamp' in message, message
-    want = env.solver.solve(through_ros(contacts, answer['stamp'], contour))
+    want = env.solver.solve(through_ros(contacts, answer['stamp'], with_contour.contour))
     assert answer['response'].success == want.success
     if want.success:
         assert tuple(answer['assignment'].data) == want.assignment
@@ -207,19 +209,18 @@ def test_contour_pairing_rules(env):
     else:
         assert want.reason in message
     contour_stamp = ros_convert.format_stamp(answer['stamp'])
-    # equal stamps only (the module's setting): a contact set without a contour of its stamp has none
+    # equal stamps only (the default): a contact set without a contour of its stamp has none
     answer = client.solve_contacts(contacts, contour=False)
     assert 'contour: none' in answer['response'].message
     want = env.solver.solve(through_ros(contacts, answer['stamp']))
     assert answer['response'].success == want.success
-    # the latest contour, within contour_max_age (0 = no limit)
-    for max_age in (30.0, 0.0):
-        assert client.set_parameters(contour_max_age=max_age)[0].successful
-        try:
-            answer = client.solve_contacts(contacts, contour=False)
-            assert f'contour: latest (stamp {contour_stamp})' in answer['response'].message
-        finally:
-            assert client.set_parameters(contour_max_age=1e-9)[0].successful
+    # the latest contour, within a positive contour_max_age
+    assert client.set_parameters(contour_max_age=30.0)[0].successful
+    try:
+        answer = client.solve_contacts(contacts, contour=False)
+        assert f'contour: latest (stamp {contour_stamp})' in answer['response'].message
+    finally:
+        assert client.set_parameters(contour_max_age=0.0)[0].successful
 
 
 def test_parameters_over_the_ros_parameter_services(env):

@@ -41,7 +41,7 @@ SPACING_NS = 200_000_000  # 5 Hz: the node keeps up (a solve takes some ms)
 def env(tmp_path_factory):
     workdir = tmp_path_factory.mktemp('node_replay')
     bag, queries, description = examples_and_queries(workdir, queries=10, seed=11)
-    params = {'examples': str(bag), 'auto_solve': True, 'contour_max_age': 1e-9}
+    params = {'examples': str(bag), 'auto_solve': True}
     proc = NodeProcess(params, workdir, name='node_auto').start()
     client = GraspIKClient(client_name='test_node_replay_client')
     try:
