@@ -79,14 +79,19 @@ def fsync_tree(root: Path) -> None:
         if path.is_file():
             with open(path, 'rb') as handle:
                 os.fsync(handle.fileno())
-    for path in (root, root.parent):
-        try:
-            fd = os.open(path, os.O_RDONLY)
-        except OSError:
-            continue
-        try:
-            os.fsync(fd)
-        except OSError:
-            pass
-        finally:
-            os.close(fd)
+    fsync_directory(root)
+    fsync_directory(root.parent)
+
+
+def fsync_directory(path: Path) -> None:
+    """Flush a directory's entries to the disk (a rename into it survives a power loss); best effort."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)

@@ -3,12 +3,13 @@
 :func:`write_examples` and :class:`ExampleBagWriter` write the bag under a temporary hidden
 sibling name (``.<name>.partial-<hex>/<name>``) and rename it into place when complete, so the
 requested name never holds a half-written bag (:class:`ExampleBagWriter` makes its examples visible
-on ``close()``). An existing bag is replaced only with ``force=True``, and only if it is a bag
-directory (has ``metadata.yaml``): the new bag is finished first, then the old one is renamed
-aside, the new one renamed into place, and the old one deleted. Every message of an example is
-written at its stamp: ``contacts.stamp``, else ``source.stamp`` if non-zero, else one second after
-the previous example (1 s for the first); stamps must be unique within a bag. The messages follow
-the convention of :mod:`grasp_ik_ros.bags.reader`.
+on ``close()``); the files, and the rename, are flushed to the disk before ``close()`` returns.
+An existing bag is replaced only with ``force=True``, and only if it is a bag directory (has
+``metadata.yaml``): the new bag is finished first, then the old one is renamed aside, the new one
+renamed into place, and the old one deleted. Every message of an example is written at its stamp:
+``contacts.stamp``, else ``source.stamp`` if non-zero, else one second after the previous example
+(1 s for the first); stamps must be unique within a bag. The messages follow the convention of
+:mod:`grasp_ik_ros.bags.reader`.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 
 from rosbags.rosbag2 import Writer
 
-from grasp_ik_ros.bags.files import check_target, fsync_tree
+from grasp_ik_ros.bags.files import check_target, fsync_directory, fsync_tree
 from grasp_ik_ros.bags.info import encode_info
 from grasp_ik_ros.bags.topics import (
     BAG_VERSION,
@@ -247,6 +248,7 @@ class ExampleBagWriter:
                     raise
             except OSError as exc:
                 raise BagError(f'cannot move the finished bag to {self.path}: {exc}{kept}') from exc
+            fsync_directory(self.path.parent)  # the rename itself is durable
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
             shutil.rmtree(self._tmpdir, ignore_errors=True)

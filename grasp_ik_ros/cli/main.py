@@ -52,8 +52,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv: arguments without the program name; None reads ``sys.argv[1:]``.
 
     Returns:
-        The exit status: 0 on success, 1 when the input was refused (the reason is printed), 2 on
-        a usage error.
+        The exit status: 0 on success, 1 when the input was refused or a file could not be read or
+        written (the reason is one line on standard error), 2 on a usage error, 130 when interrupted.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -66,6 +66,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GraspIKError as exc:
         print(f'{PROG} {args.command}: error: {exc}', file=sys.stderr)
         return 1
+    except OSError as exc:  # a file the command's own checks did not see coming (a disk full, ...)
+        where = f': {exc.filename}' if exc.filename else ''
+        print(f'{PROG} {args.command}: error: {exc.strerror or exc}{where}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f'{PROG} {args.command}: interrupted', file=sys.stderr)
+        return 130
 
 
 if __name__ == '__main__':

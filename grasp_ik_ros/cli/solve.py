@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from grasp_ik_ros.cli import inputs
 from grasp_ik_ros.core.config import SOLVER_SETTINGS, SolverParams
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
 
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from grasp_ik_ros.robots.scara.model import RobotModel
 
     params = SolverParams.from_settings({setting.name: getattr(args, setting.name) for setting in SOLVER_SETTINGS})
-    contacts = read_contacts(args.contacts)
+    contacts = inputs.read_contacts(args.contacts)
     hierarchy = [j.strip() for j in args.hierarchy.split(',')] if args.hierarchy else None
     robot = RobotModel.from_urdf(args.robot, hierarchy=hierarchy)
     solver, report = load_solver(args.examples, robot, params)

@@ -1,0 +1,154 @@
+"""The CLI's input documents: a contacts JSON file, read and checked before the solver sees it.
+
+A contacts document is a JSON object (UTF-8, at most :data:`MAX_DOCUMENT_BYTES`)::
+
+    {"frame_id": "base_link", "points": [[x, y, z], ...], "normals": [[x, y, z], ...],
+     "contour": [[x, y], ...], "com": [x, y], "stamp": 12.5}
+
+``points`` and ``normals`` are required (at most :data:`~grasp_ik_ros.core.contacts.MAX_CONTACTS`
+each); the others are optional (``null`` means absent); any other key is refused, so a misspelt one
+is not ignored in silence. Every problem raises
+:class:`~grasp_ik_ros.errors.InvalidContactsError` naming the file, the field and what would be valid.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from grasp_ik_ros.errors import InvalidContactsError
+
+#: Largest contacts document read (bytes).
+MAX_DOCUMENT_BYTES = 64 * 2**20
+#: Most contour vertices a document may give (the solver resamples a contour to 512 vertices).
+MAX_CONTOUR_VERTICES = 100_000
+#: The keys of a contacts document.
+KEYS = ('frame_id', 'points', 'normals', 'contour', 'com', 'stamp')
+
+
+def read_contacts(path: str):
+    """Read a contacts JSON document (``'-'``: standard input) into a validated contact set.
+
+    Raises:
+        InvalidContactsError: the file cannot be read, is not UTF-8 JSON, or is not a valid document.
+    """
+    return contacts_from_document(parse_document(read_document(path), path), path)
+
+
+def read_document(path: str) -> str:
+    """The text of a document file (``'-'``: standard input), at most :data:`MAX_DOCUMENT_BYTES`.
+
+    Raises:
+        InvalidContactsError: it cannot be read, is too large, or is not UTF-8.
+    """
+    try:
+        if path == '-':
+            data = sys.stdin.buffer.read(MAX_DOCUMENT_BYTES + 1)
+        else:
+            with open(path, 'rb') as handle:
+                data = handle.read(MAX_DOCUMENT_BYTES + 1)
+    except OSError as exc:
+        raise InvalidContactsError(f'cannot read contacts file {path}: {exc.strerror or exc}') from None
+    if len(data) > MAX_DOCUMENT_BYTES:
+        raise InvalidContactsError(f'{path} is larger than {MAX_DOCUMENT_BYTES // 2**20} MiB: a contacts document '
+                                   f'is a few contacts and at most {MAX_CONTOUR_VERTICES} contour vertices')
+    try:
+        return data.decode('utf-8-sig')
+    except UnicodeDecodeError as exc:
+        raise InvalidContactsError(f'{path} is not UTF-8 text (byte {exc.start} is {data[exc.start]:#04x}): '
+                                   'give a JSON document') from None
+
+
+def parse_document(text: str, path: str = 'the document'):
+    """The JSON value of a document's text.
+
+    Raises:
+        InvalidContactsError: not JSON, or nested too deeply to be a contacts document.
+    """
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidContactsError(f'{path} is not valid JSON: {exc}') from None
+    except RecursionError:
+        raise InvalidContactsError(f'{path} is nested too deeply to be a contacts document (lists of '
+                                   '[x, y, z] numbers)') from None
+
+
+def contacts_from_document(data, path: str = 'the document'):
+    """A validated :class:`~grasp_ik_ros.core.contacts.ContactSet` from a parsed contacts document.
+
+    Raises:
+        InvalidContactsError: what is wrong, naming ``path`` and the field.
+    """
+    from grasp_ik_ros.core.contacts import MAX_CONTACTS, ContactSet  # numpy: imported when used
+
+    if not isinstance(data, dict):
+        raise InvalidContactsError(f'{path}: a contacts document is a JSON object with "points" and "normals", '
+                                   f'not a {_kind(data)}')
+    unknown = [str(k) for k in data if k not in KEYS]
+    if unknown:
+        raise InvalidContactsError(f'{path}: unknown key(s) {", ".join(map(repr, unknown[:5]))}; a contacts '
+                                   f'document has {", ".join(KEYS)}')
+    missing = [k for k in ('points', 'normals') if data.get(k) is None]
+    if missing:
+        raise InvalidContactsError(f'{path} lacks {", ".join(missing)}: give "points" [[x, y, z], ...] and '
+                                   '"normals" [[x, y, z], ...]')
+    frame_id = data.get('frame_id', 'base_link')
+    if not isinstance(frame_id, str):
+        raise InvalidContactsError(f'{path}: "frame_id" must be a string (the robot base frame), not a '
+                                   f'{_kind(frame_id)}')
+    for key in ('points', 'normals'):
+        _coordinates(data[key], key, path, MAX_CONTACTS, (2, 3), 'one contact per finger')
+    if data.get('contour') is not None:
+        _coordinates(data['contour'], 'contour', path, MAX_CONTOUR_VERTICES, (2, 3), 'simplify it')
+    com = data.get('com')
+    if com is not None and not (isinstance(com, list) and len(com) in (2, 3) and all(_number(v) for v in com)
+                                and all(math.isfinite(v) for v in com)):
+        raise InvalidContactsError(f'{path}: "com" must be a finite point [x, y] or [x, y, z], got {_short(com)}')
+    stamp = data.get('stamp')
+    if stamp is not None and not (_number(stamp) and math.isfinite(stamp) and stamp >= 0):
+        raise InvalidContactsError(f'{path}: "stamp" must be a number of seconds >= 0, got {_short(stamp)}')
+    try:
+        return ContactSet.from_dict(data)
+    except InvalidContactsError as exc:
+        raise InvalidContactsError(f'{path}: {exc}') from None
+
+
+def _coordinates(value, key: str, path: str, most: int, widths: tuple[int, ...], why: str) -> None:
+    """Refuse anything but a list of at most ``most`` points of ``widths`` finite numbers."""
+    shape = ' or '.join(f'[{", ".join("xyz"[:w])}]' for w in widths)
+    if not isinstance(value, list):
+        raise InvalidContactsError(f'{path}: "{key}" must be a list of points {shape}, not a {_kind(value)}')
+    if len(value) > most:
+        raise InvalidContactsError(f'{path}: "{key}" has {len(value)} entries; at most {most} are read ({why})')
+    for i, point in enumerate(value):
+        if not isinstance(point, list) or len(point) not in widths or not all(_number(v) for v in point):
+            raise InvalidContactsError(f'{path}: "{key}"[{i}] must be a point {shape} of numbers, got '
+                                       f'{_short(point)}')
+        if not all(math.isfinite(v) for v in point):
+            raise InvalidContactsError(f'{path}: "{key}"[{i}] has a NaN or infinite coordinate: {_short(point)}')
+
+
+def _number(value) -> bool:
+    """A JSON number that fits a float (not a bool; an integer of 400 digits does not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        float(value)
+    except OverflowError:
+        return False
+    return True
+
+
+def _kind(value) -> str:
+    return {dict: 'JSON object', list: 'list', str: 'string', bool: 'boolean', type(None): 'null'}.get(
+        type(value), 'number')
+
+
+def _short(value) -> str:
+    try:
+        text = json.dumps(value)
+    except (RecursionError, ValueError):
+        text = f'a nested {_kind(value)}'
+    return text if len(text) <= 60 else f'{text[:57]}...'
