@@ -1,6 +1,6 @@
-"""Write test/data/golden_answers.json: the solver's answers before a refactor (see test_golden.py).
+"""Write test/core/data/golden_answers.json: the solver's answers before a refactor (see test_golden.py).
 
-Run from the project root: ``.venv/bin/python test/make_golden.py``. Inputs (the bench's 30 held-out
+Run from the project root: ``.venv/bin/python test/core/make_golden.py``. Inputs (the bench's 30 held-out
 queries and the 50 shipped examples for leave-one-out) are stored as contact dictionaries, and the
 answers are computed from the stored form, so the test replays exactly the same inputs.
 """
@@ -42,7 +42,8 @@ def main() -> int:
     for i, ex in enumerate(examples):
         rest = examples[:i] + examples[i + 1:]
         contacts = ContactSet.from_dict(ex.contacts.to_dict())
-        res = GraspSolver(robot, ExampleDatabase(rest, joint_names=robot.joint_names)).solve(contacts)
+        res = GraspSolver(robot, ExampleDatabase(rest, joint_names=robot.joint_names), SolverParams(mode='hybrid')).solve(
+            contacts)
         out['leave_one_out'].append({'index': i, 'contacts': contacts.to_dict(), 'answers': {'hybrid': answer(res)}})
     path = Path(__file__).parent / 'data' / 'golden_answers.json'
     path.write_text(json.dumps(out, indent=1) + '\n')

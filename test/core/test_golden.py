@@ -1,6 +1,6 @@
 """Answers are unchanged by refactors: the stored held-out and leave-one-out answers are reproduced.
 
-The golden file (test/make_golden.py) holds the inputs as contact dictionaries and, per search
+The golden file (test/core/make_golden.py) holds the inputs as contact dictionaries and, per search
 mode, the assignment, the joints and the cost that the solver gave before the robot-interface
 refactor. Joints must agree to 1e-12 rad / m, costs to 1e-12.
 """
