@@ -42,8 +42,8 @@ def main() -> int:
     for i, ex in enumerate(examples):
         rest = examples[:i] + examples[i + 1:]
         contacts = ContactSet.from_dict(ex.contacts.to_dict())
-        res = GraspSolver(robot, ExampleDatabase(rest, joint_names=robot.joint_names), SolverParams(mode='hybrid')).solve(
-            contacts)
+        solver = GraspSolver(robot, ExampleDatabase(rest, joint_names=robot.joint_names), SolverParams(mode='hybrid'))
+        res = solver.solve(contacts)
         out['leave_one_out'].append({'index': i, 'contacts': contacts.to_dict(), 'answers': {'hybrid': answer(res)}})
     path = Path(__file__).parent / 'data' / 'golden_answers.json'
     path.write_text(json.dumps(out, indent=1) + '\n')
