@@ -30,6 +30,7 @@ setup(
     name=PACKAGE_NAME,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    package_data={PACKAGE_NAME: ['py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE_NAME}']),
         (f'share/{PACKAGE_NAME}', ['package.xml']),
@@ -39,7 +40,7 @@ setup(
     ],
     install_requires=['numpy', 'rosbags'],
     python_requires='>=3.10',
-    zip_safe=True,
+    zip_safe=False,  # py.typed (PEP 561)
     maintainer='grasp_ik_ros maintainers',
     maintainer_email='maintainer@example.com',
     description='Tree-based grasp inverse kinematics with redundancy resolution by imitation.',

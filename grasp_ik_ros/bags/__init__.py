@@ -1,1 +1,1 @@
-"""bags of grasp_ik_ros."""
+"""rosbag2 example bags (MCAP and sqlite3) through ``rosbags``: the convention, reading and writing."""

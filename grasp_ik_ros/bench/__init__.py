@@ -1,1 +1,1 @@
-"""bench of grasp_ik_ros."""
+"""Benchmarks that print numbers: ``make bench`` (report), the node round trip, database scaling."""

@@ -1,1 +1,1 @@
-"""cli of grasp_ik_ros."""
+"""The ``grasp-ik`` command line: solve, record, show."""

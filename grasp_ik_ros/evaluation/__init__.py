@@ -1,1 +1,1 @@
-"""evaluation of grasp_ik_ros."""
+"""Imitation metrics against the demonstrator, and the baselines the solver is measured against."""

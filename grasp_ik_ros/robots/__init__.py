@@ -1,1 +1,1 @@
-"""robots of grasp_ik_ros."""
+"""Robots: implementations of :class:`grasp_ik_ros.core.robot.Robot`, one sub-package each."""

@@ -1,1 +1,1 @@
-"""sim of grasp_ik_ros."""
+"""Simulation: the object database, the simulated demonstrator, random grasps and pictures."""
