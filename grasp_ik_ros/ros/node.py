@@ -681,6 +681,7 @@ class NodeRunner:
 
     def __init__(self, node: GraspIKNode):
         self.node = node
+        self._stopping = threading.Event()
         self._solving = SingleThreadedExecutor(context=node.context)
         self._solving.add_node(node.solve_node)
         self._others = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=node.context)
@@ -688,16 +689,23 @@ class NodeRunner:
         self._thread = threading.Thread(target=self._spin, args=(self._solving,), name='grasp_ik_solve', daemon=True)
 
     def spin(self) -> None:
-        """Spin until the node's context is shut down (SIGINT, SIGTERM, ``rclpy.shutdown``)."""
+        """Spin until the node's context is shut down (SIGINT, SIGTERM, ``rclpy.shutdown``) or :meth:`stop`."""
         self._thread.start()
         self._spin(self._others)
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Make :meth:`spin` return (within :data:`SPIN_PERIOD`) and let the executors go."""
+        self._stopping.set()
+        self._thread.join(timeout)
+        for executor in (self._solving, self._others):
+            executor.shutdown(timeout_sec=0)
 
     def _spin(self, executor) -> None:
         # spin with a timeout: rclpy's signal handler shuts the context down, and very rarely (a race
         # in rclpy 7.1) the wake-up of a wait without a timeout is lost; the loop sees the shut-down
         # context within SPIN_PERIOD instead of waiting forever
         try:
-            while self.node.context.ok():
+            while self.node.context.ok() and not self._stopping.is_set():
                 executor.spin_once(timeout_sec=SPIN_PERIOD)
         except ExternalShutdownException:
             pass

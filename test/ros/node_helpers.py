@@ -19,6 +19,7 @@ from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.bags.writer import write_examples
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.ros import demo
+from grasp_ik_ros.ros import messages as ros_messages
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, as_received, joint_state_vector
 
 ROBOT = RobotModel.from_urdf()
@@ -95,6 +96,19 @@ def wait_exit(proc, timeout: float = 15.0) -> int | None:
             return code
         time.sleep(0.02)
     return None
+
+
+def send_contacts(node, contacts, sec: float = 100, nanosec: int = 0, contour=None):
+    """Hand a contact set (and a contour of the same stamp) to an in-process node, as its subscriptions do.
+
+    Returns:
+        The stamp used.
+    """
+    stamp = ros_messages.seconds_to_stamp(sec + nanosec * 1e-9)
+    if contour is not None:
+        node.handle_contour(ros_messages.contour_to_polygon(contour, ROBOT.base_frame, stamp))
+    node.handle_contacts(ros_messages.contacts_to_pose_array(contacts, stamp))
+    return stamp
 
 
 def positions(msg) -> np.ndarray:

@@ -11,11 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
-from node_helpers import ROBOT, corrupt_bag, examples_and_queries, in_process_solver, through_ros
+from node_helpers import ROBOT, corrupt_bag, in_process_solver, send_contacts, through_ros
 from rcl_interfaces.msg import ParameterType
-from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
@@ -23,49 +21,9 @@ from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.resources import default_params_file
 from grasp_ik_ros.ros import messages as ros_convert
 from grasp_ik_ros.ros.errors import StartupError
-from grasp_ik_ros.ros.node import GraspIKNode
 from grasp_ik_ros.ros.parameters import parameter_table
 
-NAMESPACE = 'inprocess_tests'
-
 pytestmark = pytest.mark.ros  # in-process, but a real rclpy node with DDS participants
-
-
-@pytest.fixture(scope='module')
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-@pytest.fixture(scope='module')
-def data(tmp_path_factory):
-    workdir = tmp_path_factory.mktemp('node_params')
-    bag, queries, _ = examples_and_queries(workdir, queries=4)
-    return {'bag': bag, 'queries': queries, 'workdir': workdir}
-
-
-@pytest.fixture
-def make_node(context):
-    nodes = []
-
-    def make(**params):
-        overrides = [Parameter(k, value=v) for k, v in params.items()]
-        node = GraspIKNode(context=context, namespace=NAMESPACE, parameter_overrides=overrides)
-        nodes.append(node)
-        return node
-
-    yield make
-    for node in nodes:
-        node.close()
-        node.destroy_node()
-
-
-def _send(node, contacts, sec=100, nanosec=0):
-    stamp = ros_convert.seconds_to_stamp(sec + nanosec * 1e-9)
-    node.handle_contacts(ros_convert.contacts_to_pose_array(contacts, stamp))
-    return stamp
 
 
 def test_parameters_have_descriptors_and_the_config_file_lists_them(make_node, data):
@@ -95,7 +53,7 @@ def test_parameter_overrides_configure_the_solver(make_node, data):
     params = {'search_mode': 'full', 'resolution': 8, 'examples_count': 3, 'alpha': 0.2}
     node = make_node(examples=str(data['bag']), **params)
     contacts = data['queries'][0][1]
-    stamp = _send(node, contacts)
+    stamp = send_contacts(node, contacts)
     ok, message = node.solve_latest()
     expected = in_process_solver(data['bag'], mode='full', resolution=8, examples_count=3, alpha=0.2)
     want = expected.solve(through_ros(contacts, stamp))
@@ -128,7 +86,7 @@ def test_robot_description_as_urdf_text(make_node, data):
 def test_runtime_changes_take_effect_on_the_next_solve(make_node, data):
     node = make_node(examples=str(data['bag']))
     contacts = data['queries'][1][1]
-    stamp = _send(node, contacts)
+    stamp = send_contacts(node, contacts)
     changes = {'search_mode': 'heuristic', 'alpha': 0.9, 'examples_count': 2, 'resolution': 6}
     results = node.set_parameters([Parameter(k, value=v) for k, v in changes.items()])
     assert all(r.successful for r in results), [r.reason for r in results]
@@ -171,7 +129,7 @@ def test_invalid_runtime_values_are_rejected_with_the_reason(make_node, data):
 
 def test_missing_and_corrupt_bags_at_start_up_and_reload(make_node, data, tmp_path):
     node = make_node(examples=str(tmp_path / 'missing_bag'))
-    _send(node, data['queries'][0][1])
+    send_contacts(node, data['queries'][0][1])
     ok, message = node.solve_latest()
     assert not ok and 'no examples loaded' in message and 'no such bag or folder' in message
     bad = corrupt_bag(tmp_path / 'corrupt')
@@ -197,14 +155,14 @@ def test_corrupt_bag_at_start_up_keeps_serving(make_node, data, tmp_path):
     node = make_node(examples=str(corrupt_bag(tmp_path / 'corrupt')))
     ok, message = node.solve_latest()
     assert not ok and 'no contact set received yet' in message
-    _send(node, data['queries'][0][1])
+    send_contacts(node, data['queries'][0][1])
     ok, message = node.solve_latest()
     assert not ok and 'no examples loaded' in message and 'corrupt' in message
 
 
 def test_solver_exception_is_reported_and_the_node_keeps_serving(make_node, data, monkeypatch):
     node = make_node(examples=str(data['bag']))
-    _send(node, data['queries'][0][1])
+    send_contacts(node, data['queries'][0][1])
 
     def boom(self, contacts, **kw):
         raise RuntimeError('simulated solver bug')
@@ -220,7 +178,7 @@ def test_solver_exception_is_reported_and_the_node_keeps_serving(make_node, data
 
 def test_refused_latest_contact_set_is_not_replaced_by_an_older_one(make_node, data):
     node = make_node(examples=str(data['bag']))
-    _send(node, data['queries'][0][1], sec=10)
+    send_contacts(node, data['queries'][0][1], sec=10)
     assert node.solve_latest()[0]
     bad = ros_convert.contacts_to_pose_array(data['queries'][1][1], ros_convert.seconds_to_stamp(11.0))
     bad.poses[0].position.x = math.nan
@@ -262,7 +220,7 @@ def test_auto_solve_worker_solves_or_counts_every_set(make_node, data):
     node = make_node(examples=str(data['bag']), auto_solve=True)
     sets = [q for _, q in data['queries']] * 3
     for i, contacts in enumerate(sets):
-        _send(node, contacts, sec=200 + i)
+        send_contacts(node, contacts, sec=200 + i)
     deadline = time.monotonic() + 30
     while not node.auto_solve_idle() and time.monotonic() < deadline:
         time.sleep(0.01)
