@@ -45,10 +45,13 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 def params_file_problem(ros_args: Sequence[str]) -> str:
-    """Why a ``--params-file`` of the ROS arguments cannot be read ('' when every one can).
+    """Why a ``--params-file`` of ``ros_args`` cannot be read ('' when every one can).
 
-    rcl reads the files itself; this says which file is missing in one line, before rcl is started.
+    rcl reads the files itself; this says in one line which file is missing or not YAML, before rcl
+    is started (rcl's own checks of the parameters follow).
     """
+    import yaml
+
     for flag, value in zip(ros_args, ros_args[1:]):
         if flag != '--params-file':
             continue
@@ -56,8 +59,12 @@ def params_file_problem(ros_args: Sequence[str]) -> str:
         if not path.is_file():
             return f'the parameters file {value} does not exist' if not path.exists() else \
                 f'the parameters file {value} is not a file'
-        if not os.access(path, os.R_OK):
-            return f'the parameters file {value} cannot be read'
+        try:
+            yaml.safe_load(path.read_text(encoding='utf-8'))
+        except OSError as exc:
+            return f'the parameters file {value} cannot be read: {exc.strerror or exc}'
+        except (yaml.YAMLError, UnicodeDecodeError) as exc:
+            return f'the parameters file {value} is not valid YAML: {" ".join(str(exc).split())}'
     return ''
 
 

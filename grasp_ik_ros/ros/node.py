@@ -55,6 +55,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
@@ -75,10 +76,10 @@ from grasp_ik_ros.ros.outbox import LatchedOutput, Outbox
 from grasp_ik_ros.ros.parameters import descriptor, parameter_problem, parameter_table, solver_params
 from grasp_ik_ros.ros.teaching import TeachingSession, check_teach_folder, extended
 
-#: Longest wait (s) of one executor turn in ``main`` (bounds the reaction to a shutdown).
-SPIN_PERIOD = 0.25
+#: Longest wait (s) of one executor turn (bounds the reaction to a stop signal).
+SPIN_PERIOD = 0.1
 #: How long (s) a shutdown waits for the running callbacks and the outbox; SIGTERM exits within about this.
-SHUTDOWN_GRACE = 0.6
+SHUTDOWN_GRACE = 0.4
 #: Threads of the multi-threaded executor: one per callback group (record, reload, inputs, parameters), one spare.
 EXECUTOR_THREADS = 5
 #: Most vertices a contour message may have (larger ones are refused before they are decoded; the
@@ -87,8 +88,17 @@ MAX_CONTOUR_MESSAGE_VERTICES = 100_000
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-INPUTS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.VOLATILE)
+
+
+def input_qos() -> QoSProfile:
+    """The default QoS of an input subscription: reliable, volatile, keep last 10.
+
+    A new object each time: rclpy writes the ``qos_overrides`` into the profile it is given.
+    """
+    return QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 #: The input QoS policies that rclpy's ``qos_overrides.<topic>.subscription.<policy>`` parameters set.
 INPUT_OVERRIDES = QoSOverridingOptions([QoSPolicyKind.RELIABILITY, QoSPolicyKind.DURABILITY,
                                         QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH])
@@ -199,7 +209,7 @@ class GraspIKNode(Node):
             for msgtype, name, callback, raw in ((PolygonStamped, 'contour_topic', self._receive_contour, True),
                                                  (PoseArray, 'contacts_topic', self._receive_contacts, True),
                                                  (JointState, 'joint_states_topic', self.handle_joint_state, False)):
-                self.create_subscription(msgtype, topic(name), guard(callback), INPUTS, callback_group=inputs,
+                self.create_subscription(msgtype, topic(name), guard(callback), input_qos(), callback_group=inputs,
                                          qos_overriding_options=INPUT_OVERRIDES, raw=raw)
             for name, callback in (('~/reload_examples', self._srv_reload), ('~/record_example', self._srv_record)):
                 self.create_service(Trigger, name, guard(callback, service=True),
@@ -649,13 +659,15 @@ class GraspIKNode(Node):
         deadline = time.monotonic() + timeout
         self._slot.stop()
         try:
-            saved = self._teaching.close()
+            saved, text = self._teaching.close()
         except GraspIKError as exc:
             self.close_error = str(exc)
             self.get_logger().error(self.close_error)
         else:
-            if saved:
-                self.get_logger().info(saved)
+            if not saved:
+                self.get_logger().warning(text)
+            elif text:
+                self.get_logger().info(text)
         with self._activity:
             self._activity.wait_for(lambda: not any(self._running.values()),
                                     max(0.0, deadline - time.monotonic()))
@@ -677,11 +689,12 @@ class NodeRunner:
 
     Args:
         node: the node.
+        stop: set to make :meth:`spin` return (a signal handler's); default a new one (:meth:`stop`).
     """
 
-    def __init__(self, node: GraspIKNode):
+    def __init__(self, node: GraspIKNode, stop: threading.Event | None = None):
         self.node = node
-        self._stopping = threading.Event()
+        self._stopping = stop if stop is not None else threading.Event()
         self._solving = SingleThreadedExecutor(context=node.context)
         self._solving.add_node(node.solve_node)
         self._others = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=node.context)
@@ -724,15 +737,18 @@ def _cannot_start(reason: str) -> int:
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM (or ``rclpy`` shutdown).
 
-    A shutdown saves the teaching bag and waits at most :data:`SHUTDOWN_GRACE` for what is running (a
-    long solve is abandoned: every taught example is on the disk already), so SIGTERM exits within 1 s.
+    The signals only ask the node to stop (rclpy's own handlers, which shut the context down at once,
+    are not installed): the teaching bag is then saved and the last events published while the node
+    is still up, what is running is waited for at most :data:`SHUTDOWN_GRACE` (a long solve is
+    abandoned: every taught example is on the disk already), so SIGTERM exits within 1 s.
 
     Args:
         args: command-line arguments without the program name; None reads ``sys.argv[1:]``.
 
     Returns:
-        The exit status: 0 after a clean shutdown, 1 when the teaching bag could not be saved at
-        shutdown, 2 when the node cannot start (the reason is one line on standard error).
+        The exit status: 0 after a clean shutdown, 1 when taught examples were lost at shutdown (the
+        teaching folder was taken away), 2 when the node cannot start (the reason is one line on
+        standard error).
     """
     own, ros_args = split_ros_args(list(sys.argv[1:] if args is None else args))
     build_parser().parse_args(own)
@@ -742,40 +758,46 @@ def main(args: Sequence[str] | None = None) -> int:
     if problem:
         return _cannot_start(problem)
     try:
-        rclpy.init(args=[NODE_NAME, *ros_args])
+        rclpy.init(args=[NODE_NAME, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:
         return _cannot_start(f'the ROS arguments were refused: {one_line(exc)}')
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
     node = None
     status = 0
     try:
         node = GraspIKNode()
-        NodeRunner(node).spin()
+        NodeRunner(node, stop).spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
         status = _cannot_start(str(exc))
     except Exception as exc:
-        if node is None and rclpy.ok():
+        if node is None:
             status = _cannot_start(f'{type(exc).__name__}: {one_line(exc)}')
-        elif rclpy.ok():
-            rclpy.logging.get_logger(NODE_NAME).fatal(f'stopped by an error: {traceback.format_exc()}')
+        else:
+            node.get_logger().fatal(f'stopped by an error: {traceback.format_exc()}')
             status = 1
-        # else a signal shut the context down during the start: a clean stop
     finally:
         if node is not None:
-            finished = node.close()
-            if node.close_error and status == 0:
-                status = 1
-            if not finished:
-                # a callback still runs (a long solve): Python would wait for its thread at exit
-                rclpy.logging.get_logger(NODE_NAME).warning(
-                    f'stopping while {", ".join(node.running()) or "the outbox"} still runs (abandoned; every '
-                    'taught example is saved)')
-                sys.stdout.flush()
-                sys.stderr.flush()
-                os._exit(status)
-            node.destroy_node()
+            status = _stop(node, status)
         rclpy.try_shutdown()
+    return status
+
+
+def _stop(node: GraspIKNode, status: int) -> int:
+    finished = node.close()
+    if node.close_error and status == 0:
+        status = 1
+    if not finished:
+        # a callback still runs (a long solve): Python would wait for its thread at exit
+        node.get_logger().warning(f'stopping while {", ".join(node.running()) or "the outbox"} still runs '
+                                  '(abandoned; every taught example is saved)')
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    node.destroy_node()
     return status
 
 

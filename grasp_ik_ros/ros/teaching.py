@@ -189,31 +189,39 @@ class TeachingSession:
         return f'saved to {bag}'
 
     # ------------------------------------------------------------------------------ ending
-    def close(self) -> str:
-        """End the session: write its bag from memory and remove its records ('' when nothing was recorded).
+    def close(self) -> tuple[bool, str]:
+        """End the session: write its bag from memory and remove its records.
 
-        Idempotent; a record after it is refused.
+        Idempotent; a record after it is refused. When the bag cannot be written but the records are
+        still there, they stay (the next start merges them).
+
+        Returns:
+            (whether all went as planned, what happened in words or ''): a removed teaching folder is
+            made again to save the session's examples (said, and False).
 
         Raises:
-            BagError: the bag cannot be written (the records, if the folder still holds them, stay and
-                are recovered at the next start).
+            BagError: the bag cannot be written and the records are gone too: the session's examples
+                are lost (the teaching folder was removed while the node ran).
         """
         with self._lock:
             if self._closed:
-                return ''
+                return True, ''
             self._closed = True
             examples = list(self._examples)
         if self.folder is None or not examples:
-            return ''
+            return True, ''
         path = self.folder / self.name
+        gone = '' if self.folder.is_dir() else f'the teaching folder {self.folder} was removed while the node ran: '
         try:
-            write_examples(path, examples, force=(path / 'metadata.yaml').is_file())
+            write_examples(path, examples, force=(path / 'metadata.yaml').is_file())  # recreates a removed folder
         except GraspIKError as exc:
-            lost = '' if self.records.is_dir() else (f'; the {len(examples)} example(s) recorded in this session '
-                                                     'are lost')
-            raise BagError(f'cannot write the teaching bag {path}: {exc}{lost}') from None
+            if self.records.is_dir():
+                return False, (f'cannot write the teaching bag {path} ({exc}): the {len(examples)} recorded '
+                               f'example(s) stay in {self.records}, merged into the bag at the next start')
+            raise BagError(f'cannot write the teaching bag {path} ({exc}): the {len(examples)} example(s) '
+                           'recorded in this session are lost (was the teaching folder removed?)') from None
         shutil.rmtree(self.records, ignore_errors=True)
-        return f'saved {len(examples)} recorded example(s) to {path}'
+        return not gone, f'{gone}saved {len(examples)} recorded example(s) to {path}'
 
     def recover(self, robot: Robot) -> list[str]:
         """Merge the records of sessions that ended uncleanly into their bags; what was done, in words.

@@ -10,10 +10,12 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.bags.writer import write_examples
@@ -109,6 +111,26 @@ def send_contacts(node, contacts, sec: float = 100, nanosec: int = 0, contour=No
         node.handle_contour(ros_messages.contour_to_polygon(contour, ROBOT.base_frame, stamp))
     node.handle_contacts(ros_messages.contacts_to_pose_array(contacts, stamp))
     return stamp
+
+
+#: The folder of the test-only fault injection (``sitecustomize.py``) for node processes.
+FAULT_INJECTION = Path(__file__).parent / 'fault_injection'
+
+
+@contextlib.contextmanager
+def read_only(folder: Path):
+    """The folder and everything in it made read-only (``chattr +i`` for root, whom permissions do not stop)."""
+    if os.geteuid() == 0:
+        if subprocess.run(['chattr', '-R', '+i', str(folder)], capture_output=True).returncode != 0:
+            pytest.skip('chattr +i does not work here (needed to make a folder read-only for root)')
+        undo = ['chattr', '-R', '-i', str(folder)]
+    else:
+        subprocess.run(['chmod', '-R', 'a-w', str(folder)], check=True)
+        undo = ['chmod', '-R', 'u+w', str(folder)]
+    try:
+        yield folder
+    finally:
+        subprocess.run(undo, check=True)
 
 
 def positions(msg) -> np.ndarray:
