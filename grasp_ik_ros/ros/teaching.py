@@ -49,6 +49,8 @@ STAMP_STEP = 1000
 SESSION_NAME = re.compile(r'^teach_\d{8}-\d{6}_(\d+)$')
 #: Temporary names of the bag writer (``.<bag>.partial-<hex>``, ``.<bag>.old-<hex>``).
 WRITER_LEFTOVER = re.compile(r'^\.(teach_\d{8}-\d{6}_\d+)(?:_\d+)?\.(?:partial|old)-[0-9a-f]{8}$')
+#: The sessions open in this process (two nodes of one process may share a folder).
+_OPEN: set[str] = set()
 
 
 def check_teach_folder(folder: Path | None) -> None:
@@ -89,6 +91,7 @@ class TeachingSession:
         self._recorded: dict[int, str] = {}  # contact set seq -> example id
         self._stamps: set[int] = set()  # bag times (ns) of the session's examples
         self._closed = False
+        _OPEN.add(self.name)
 
     @property
     def examples(self) -> list[Example]:
@@ -208,6 +211,7 @@ class TeachingSession:
                 return True, ''
             self._closed = True
             examples = list(self._examples)
+        _OPEN.discard(self.name)
         if self.folder is None or not examples:
             return True, ''
         path = self.folder / self.name
@@ -282,8 +286,13 @@ class TeachingSession:
 
 
 def _running(session: str) -> bool:
-    """Whether the process of a session (the pid in its name) still runs (this one does not count)."""
+    """Whether a session is still open: in this process, or in the process of the pid in its name.
+
+    Another session with this process's pid is not (a container restarts its node with the same pid).
+    """
     match = SESSION_NAME.match(session)
+    if session in _OPEN:
+        return True
     if match is None:
         return False
     pid = int(match.group(1))
