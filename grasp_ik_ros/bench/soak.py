@@ -189,7 +189,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'  round trip                     {_ms(calls)}')
         print(f'  overhead (round trip - solve)  {_ms(overhead)}')
         print(f'  node RSS {base / 2**20:.1f} MiB -> {rss[-1][1] / 2**20:.1f} MiB: growth {100 * growth:+.2f} % '
-              f'(promise < {100 * RSS_GROWTH_LIMIT:g} %): {"ok" if memory_ok else "EXCEEDED"}', flush=True)
+              f'(promise < {100 * RSS_GROWTH_LIMIT:g} %): {"ok" if memory_ok else "EXCEEDED"}')
+        print(f'  RSS by calls: {", ".join(f"{n}: {v / 2**20:.1f}" for n, v in rss)} MiB', flush=True)
 
         before = _counters()
         flood = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.bench.soak', '--flooder', str(args.flood),
@@ -225,7 +226,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.json.write_text(json.dumps({
                 'calls': len(calls), 'round_trip_ms': {q: percentile(calls, q) for q in (50, 99)},
                 'overhead_ms': {q: percentile(overhead, q) for q in (50, 99)},
-                'rss_mib': [base / 2**20, rss[-1][1] / 2**20], 'rss_growth': growth,
+                'rss_mib': {n: v / 2**20 for n, v in rss}, 'rss_growth': growth,
                 'flood': {'sent': report.get('sent', 0), 'sets_per_s': rate, 'received': received, 'refused': refused,
                           'answered': len(during), 'unanswered': unanswered,
                           'round_trip_ms': {q: percentile(during, q) for q in (50, 99)} if during else {}},
