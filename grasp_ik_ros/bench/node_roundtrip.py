@@ -15,8 +15,10 @@ synthetic) and the same example bag (the shipped one, else a synthetic one):
   (``call_async`` + a ``spin_once`` loop); each call re-solves the latest set. The client does not
   subscribe to the node's outputs (a subscriber pays their deserialization on its side too);
 * **node solve**: the solve time the node reports in the response, and the **overhead** = round
-  trip - node solve (DDS both ways, the executor, the message conversions and the publishing of
-  the JointState, assignment, markers and status).
+  trip - node solve (DDS both ways, the executor, the pairing and the message; the outputs and the
+  status event are published after the answer, and only for subscribers). With ``--listener`` a
+  second process subscribes to every output (JointState, assignment, markers, status), so the node
+  builds and publishes them all: the overhead then includes their cost on the node's CPU.
 
 The calls are spread evenly over the sets (``calls / sets`` per set). Median and 95th percentile
 are printed in milliseconds.
@@ -31,6 +33,7 @@ import re
 import shutil
 import signal
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -70,7 +73,22 @@ def build_parser() -> argparse.ArgumentParser:
                         help='search mode')
     parser.add_argument('--seed', type=int, default=7, help='seed of the held-out contact sets')
     parser.add_argument('--json', type=Path, default=None, help='also write the numbers to this JSON file')
+    parser.add_argument('--listener', action='store_true',
+                        help='a second process subscribes to every output of the node during the calls')
+    parser.add_argument('--listen', action='store_true', help=argparse.SUPPRESS)  # the listener's own process
     return parser
+
+
+def listen() -> int:
+    """The listener's process: subscribe to every output of the node until terminated."""
+    client = GraspIKClient(client_name=f'grasp_ik_bench_listener_{os.getpid()}')
+    signal.signal(signal.SIGTERM, lambda *_: client.context.try_shutdown())
+    try:
+        while client.context.ok():
+            client.spin_for(0.1)
+    except Exception:  # the context shut down while spinning
+        pass
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -84,15 +102,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = build_parser().parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if args.listen:
+        return listen()
     robot = RobotModel.from_urdf()
     workdir = Path(tempfile.mkdtemp(prefix='grasp_ik_bench_node_'))
-    node = client = None
+    node = client = listener = None
     try:
         bag, bag_text = examples_bag(workdir, robot)
         queries, query_text = held_out_queries(robot, args.sets, args.seed)
         per_set = max(1, args.calls // max(1, len(queries)))
         print(f'examples: {bag_text} ({bag}); contact sets: {len(queries)}, {query_text}')
-        print(f'{per_set} calls per set, mode {args.mode}; ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
+        print(f'{per_set} calls per set, mode {args.mode}; ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}'
+              f'{"; a listener subscribes to every output" if args.listener else ""}')
 
         solver, _ = load_solver(bag, robot, SolverParams(mode=args.mode))
         node = NodeProcess({'examples': str(bag), 'search_mode': args.mode}, workdir, name='bench_node').start()
@@ -101,6 +122,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not client.wait_ready(40.0, process=node):
             print(f'the node did not become ready:\n{node.log()[-3000:]}', file=sys.stderr)
             return 1
+        if args.listener:
+            listener = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.bench.node_roundtrip', '--listen'])
+            time.sleep(2.0)  # discovery: the node's outputs then have a subscriber
         alone, rtt, node_ms, failures = [], [], [], 0
         for _, contacts in queries:
             answer = client.solve_contacts(contacts)  # publish once, make sure the node has this set
@@ -135,11 +159,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.json is not None:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps({'mode': args.mode, 'calls': len(rtt), 'sets': len(queries),
+                                             'listener': args.listener,
                                              'examples': bag_text, 'queries': query_text, 'unsolved': failures,
                                              'rows': rows}, indent=2) + '\n')
             print(f'\nwritten to {args.json}')
         return 0
     finally:
+        if listener is not None:
+            listener.terminate()
+            listener.wait(10)
         if client is not None:
             client.close()
         if node is not None:

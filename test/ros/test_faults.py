@@ -84,6 +84,7 @@ def test_sigterm_during_a_long_solve_exits_within_a_second_with_the_taught_examp
         proc.process.send_signal(signal.SIGTERM)
         code = wait_exit(proc, 10.0)
         took = time.monotonic() - t0
+    print(f'\nSIGTERM during a solve: exited in {took:.2f} s')
     assert code == 0 and took <= 1.0, (code, took, proc.log()[-2000:])
     assert 'still runs (abandoned; every taught example is saved)' in proc.log()
     assert len(load_examples(teach, ROBOT).examples) == 1
