@@ -42,7 +42,7 @@ from grasp_ik_ros.bench.node_roundtrip import percentile
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.ros import messages
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess
-from grasp_ik_ros.ros.demo import examples_bag, held_out_queries
+from grasp_ik_ros.ros.demo import examples_bag, held_out_queries, synthetic_queries
 
 #: Largest memory growth (fraction of the resident size after the warm-up) the node promises.
 RSS_GROWTH_LIMIT = 0.05
@@ -54,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The benchmark's options."""
     parser = argparse.ArgumentParser(prog='python -m grasp_ik_ros.bench.soak', description=__doc__.splitlines()[0])
     parser.add_argument('--calls', type=int, default=10_000, help='~/solve calls of the first part (default 10000)')
+    parser.add_argument('--warm-up', type=int, default=WARM_UP_CALLS,
+                        help=f'calls before the memory baseline (default {WARM_UP_CALLS})')
     parser.add_argument('--flood', type=int, default=5_000, help='contact sets of the flood (default 5000)')
     parser.add_argument('--seed', type=int, default=7, help='seed of the held-out contact sets')
     parser.add_argument('--json', type=Path, default=None, help='also write the numbers to this JSON file')
@@ -74,7 +76,7 @@ def _solve_ms(message: str) -> float | None:
     return float(match.group(1)) if match else None
 
 
-def _calls(client: GraspIKClient, queries: list, total: int, per_set: int, memory: psutil.Process):
+def _calls(client: GraspIKClient, queries: list, total: int, per_set: int, memory: psutil.Process, warm_up: int):
     """``total`` calls of ``~/solve``, ``per_set`` on each query in turn: (round trips, overheads, RSS samples).
 
     Raises:
@@ -95,7 +97,7 @@ def _calls(client: GraspIKClient, queries: list, total: int, per_set: int, memor
             rtt.append(took)
             solved = _solve_ms(response.message)
             overhead.append(took - solved if solved is not None else math.nan)
-            if len(rtt) == WARM_UP_CALLS or len(rtt) % 1000 == 0 or len(rtt) == total:
+            if len(rtt) == warm_up or len(rtt) % 1000 == 0 or len(rtt) == total:
                 rss.append((len(rtt), memory.memory_info().rss))
     return rtt, overhead, rss
 
@@ -109,8 +111,7 @@ def flooder(count: int, seed: int, rate: float) -> int:
     from geometry_msgs.msg import PoseArray
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    robot = RobotModel.from_urdf()
-    queries = [contacts for _, contacts in held_out_queries(robot, 10, seed)[0]]
+    queries = [contacts for _, contacts in synthetic_queries(RobotModel.from_urdf(), 10, seed)]
     client = GraspIKClient(client_name=f'grasp_ik_soak_flooder_{os.getpid()}', subscribe_outputs=False)
     try:
         publisher = client.node.create_publisher(PoseArray, '/contact_points', QoSProfile(
@@ -132,20 +133,51 @@ def flooder(count: int, seed: int, rate: float) -> int:
             publisher.publish(msg)
         took = time.perf_counter() - t0
         print(json.dumps({'sent': count, 'seconds': took}), flush=True)
-        client.spin_for(1.0)  # the last samples still go out
+        client.spin_for(0.3)  # the last samples still go out
         return 0
     finally:
         client.close()
 
 
-def _counters(node_name: str = '/grasp_ik_node') -> dict:
-    """The node's latest ``~/status`` counters (a latched topic: a new subscriber gets the latest event)."""
-    listener = GraspIKClient(client_name=f'grasp_ik_soak_status_{os.getpid()}')
+def _counters(listener: GraspIKClient, timeout: float = 10.0) -> dict:
+    """The node's latest ``~/status`` counters, as a subscriber of the status topic has them."""
+    listener.spin_until(lambda: any('counters' in s for s in listener.statuses), timeout)
+    listener.spin_for(0.2)
+    return next((s['counters'] for s in reversed(listener.statuses) if 'counters' in s), {})
+
+
+def _flood(client: GraspIKClient, contacts, args) -> dict:
+    """The flood from a second process while ``client`` calls ``~/solve`` on ``contacts``; the numbers."""
+    listener = GraspIKClient(client_name='grasp_ik_soak_status')  # the node's counters, from its status events
     try:
-        listener.spin_until(lambda: any('counters' in s for s in listener.statuses), 10.0)
-        return next((s['counters'] for s in reversed(listener.statuses) if 'counters' in s), {})
+        before = _counters(listener)
+        flood = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.bench.soak', '--flooder', str(args.flood),
+                                  '--seed', str(args.seed), '--flood-rate', str(args.flood_rate)],
+                                 stdout=subprocess.PIPE, text=True)
+        client.solve_contacts(contacts)
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(flood.stdout), daemon=True)
+        reader.start()
+        during, unanswered = [], 0
+        while flood.poll() is None and len(lines) < 2:  # from the flooder's start to its end
+            t0 = time.perf_counter()
+            response = client.solve(timeout=5.0)
+            if response is None:
+                unanswered += 1
+            elif lines:
+                during.append((time.perf_counter() - t0) * 1e3)
+        flood.wait(30)
+        reader.join(5)
+        report = json.loads(lines[-1]) if lines and lines[-1].startswith('{') else {}
+        after = _counters(listener)
     finally:
         listener.close()
+    sent, seconds = report.get('sent', 0), report.get('seconds')
+    return {'sent': sent, 'sets_per_s': sent / seconds if seconds else math.nan,
+            'received': after.get('received', 0) - before.get('received', 0),
+            'refused': after.get('refused', 0) - before.get('refused', 0),
+            'answered': len(during), 'unanswered': unanswered, 'during': during,
+            'ok': unanswered == 0 and len(during) > 0}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -176,63 +208,41 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
         per_set = max(1, args.calls // len(queries))
         try:
-            rtt, overhead, rss = _calls(client, queries, WARM_UP_CALLS + args.calls, per_set,
-                                        psutil.Process(node.pid))
+            rtt, overhead, rss = _calls(client, queries, args.warm_up + args.calls, per_set,
+                                        psutil.Process(node.pid), args.warm_up)
         except TimeoutError as exc:
             print(exc, file=sys.stderr)
             return 1
-        calls, overhead = rtt[WARM_UP_CALLS:], [v for v in overhead if not math.isnan(v)]
-        base = next(v for n, v in rss if n >= WARM_UP_CALLS)
+        calls, overhead = rtt[args.warm_up:], [v for v in overhead[args.warm_up:] if not math.isnan(v)]
+        base = next(v for n, v in rss if n >= args.warm_up)
         growth = (rss[-1][1] - base) / base
         memory_ok = growth < RSS_GROWTH_LIMIT
-        print(f'\n{len(calls)} ~/solve calls after {WARM_UP_CALLS} to warm up:')
+        print(f'\n{len(calls)} ~/solve calls after {args.warm_up} to warm up:')
         print(f'  round trip                     {_ms(calls)}')
         print(f'  overhead (round trip - solve)  {_ms(overhead)}')
         print(f'  node RSS {base / 2**20:.1f} MiB -> {rss[-1][1] / 2**20:.1f} MiB: growth {100 * growth:+.2f} % '
               f'(promise < {100 * RSS_GROWTH_LIMIT:g} %): {"ok" if memory_ok else "EXCEEDED"}')
         print(f'  RSS by calls: {", ".join(f"{n}: {v / 2**20:.1f}" for n, v in rss)} MiB', flush=True)
 
-        before = _counters()
-        flood = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.bench.soak', '--flooder', str(args.flood),
-                                  '--seed', str(args.seed), '--flood-rate', str(args.flood_rate)],
-                                 stdout=subprocess.PIPE, text=True)
-        client.solve_contacts(queries[0])
-        lines: list[str] = []
-        reader = threading.Thread(target=lambda: lines.extend(flood.stdout), daemon=True)
-        reader.start()
-        during, unanswered = [], 0
-        while flood.poll() is None and len(lines) < 2:  # from the flooder's start to its end
-            t0 = time.perf_counter()
-            response = client.solve(timeout=5.0)
-            if response is None:
-                unanswered += 1
-            elif lines:
-                during.append((time.perf_counter() - t0) * 1e3)
-        flood.wait(30)
-        reader.join(5)
-        report = json.loads(lines[-1]) if lines and lines[-1].startswith('{') else {}
-        client.spin_for(0.5)
-        after = _counters()
-        received = after.get('received', 0) - before.get('received', 0)
-        refused = after.get('refused', 0) - before.get('refused', 0)
-        flood_ok = unanswered == 0 and len(during) > 0 and node.alive()
-        rate = report.get('sent', 0) / report['seconds'] if report.get('seconds') else math.nan
-        print(f'\nflood of {report.get("sent", 0)} contact sets ({rate:.0f} sets/s, one in ten malformed): the node '
-              f'received {received} (what it could take: it keeps the newest) and refused {refused}')
-        print(f'  ~/solve during the flood: {len(during)} answered, {unanswered} unanswered; '
-              f'{_ms(during) if during else "-"}: {"ok" if flood_ok else "FAILED"}')
+        flood = _flood(client, queries[0], args) if args.flood > 0 else {'ok': True}
+        flood['ok'] = flood['ok'] and node.alive()
+        if args.flood > 0:
+            print(f'\nflood of {flood["sent"]} contact sets ({flood["sets_per_s"]:.0f} sets/s, one in ten malformed): '
+                  f'the node received {flood["received"]} (what it could take: it keeps the newest) and refused '
+                  f'{flood["refused"]}')
+            print(f'  ~/solve during the flood: {flood["answered"]} answered, {flood["unanswered"]} unanswered; '
+                  f'{_ms(flood["during"]) if flood["during"] else "-"}: {"ok" if flood["ok"] else "FAILED"}')
         if args.json is not None:
             args.json.parent.mkdir(parents=True, exist_ok=True)
+            during = flood.pop('during', [])
+            flood['round_trip_ms'] = {q: percentile(during, q) for q in (50, 99)} if during else {}
             args.json.write_text(json.dumps({
                 'calls': len(calls), 'round_trip_ms': {q: percentile(calls, q) for q in (50, 99)},
                 'overhead_ms': {q: percentile(overhead, q) for q in (50, 99)},
-                'rss_mib': {n: v / 2**20 for n, v in rss}, 'rss_growth': growth,
-                'flood': {'sent': report.get('sent', 0), 'sets_per_s': rate, 'received': received, 'refused': refused,
-                          'answered': len(during), 'unanswered': unanswered,
-                          'round_trip_ms': {q: percentile(during, q) for q in (50, 99)} if during else {}},
+                'rss_mib': {n: v / 2**20 for n, v in rss}, 'rss_growth': growth, 'flood': flood,
             }, indent=2) + '\n')
             print(f'\nwritten to {args.json}')
-        return 0 if memory_ok and flood_ok else 1
+        return 0 if memory_ok and flood['ok'] else 1
     finally:
         if client is not None:
             client.close()

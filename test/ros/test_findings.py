@@ -91,7 +91,7 @@ def test_parameters_and_other_services_answer_during_a_long_solve(make_node, dat
 
     def slow_solve(self, contacts, **kw):
         started.set()
-        deadline = time.perf_counter() + 1.5
+        deadline = time.perf_counter() + 1.0
         while time.perf_counter() < deadline:  # busy, as a long solve is (it holds the GIL most of the time)
             sum(range(1000))
         return real_solve(self, contacts, **kw)

@@ -99,3 +99,15 @@ def test_bench_node_runs(tmp_path, ros_env, repo_root):
     rows = data['rows']
     assert rows['~/solve round trip (across processes)']['count'] == 20
     assert rows['~/solve round trip (across processes)']['median'] >= rows['  node-reported solve time']['median']
+
+
+@pytest.mark.slow
+def test_soak_runs(tmp_path, ros_env, repo_root):
+    path = tmp_path / 'soak.json'
+    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.bench.soak', '--calls', '60', '--warm-up', '20',
+                          '--flood', '0', '--json', str(path)], env=ros_env,
+                         capture_output=True, text=True, timeout=120, cwd=repo_root)
+    assert out.returncode == 0, out.stdout + out.stderr
+    data = json.loads(path.read_text())
+    assert data['calls'] == 60 and data['flood']['ok'] and data['overhead_ms']['50'] > 0
+    assert 'round trip' in out.stdout and 'RSS' in out.stdout
