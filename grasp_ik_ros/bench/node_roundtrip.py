@@ -75,8 +75,59 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--json', type=Path, default=None, help='also write the numbers to this JSON file')
     parser.add_argument('--listener', action='store_true',
                         help='a second process subscribes to every output of the node during the calls')
+    parser.add_argument('--floor', action='store_true',
+                        help='also measure a bare Trigger server whose callback computes as long as the median solve')
     parser.add_argument('--listen', action='store_true', help=argparse.SUPPRESS)  # the listener's own process
+    parser.add_argument('--bare-server', type=float, default=0.0, help=argparse.SUPPRESS)  # the floor's process
     return parser
+
+
+def bare_server(milliseconds: float) -> int:
+    """The floor's process: a Trigger service that computes (busy) for ``milliseconds`` and says so."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    def callback(request, response):
+        deadline = time.perf_counter() + milliseconds / 1e3
+        while time.perf_counter() < deadline:
+            sum(range(100))
+        response.success, response.message = True, f'busy; {milliseconds:.1f} ms (bare)'
+        return response
+
+    rclpy.init()
+    node = rclpy.create_node('grasp_ik_bench_bare')
+    node.create_service(Trigger, '~/solve', callback)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except Exception:  # the signal shut the context down
+        pass
+    return 0
+
+
+def floor(milliseconds: float, calls: int) -> list[float]:
+    """Round trip minus callback time of a bare Trigger server computing ``milliseconds`` per call (ms)."""
+    server = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.bench.node_roundtrip', '--bare-server',
+                               str(milliseconds)], stderr=subprocess.DEVNULL)
+    client = GraspIKClient(node_name='/grasp_ik_bench_bare', client_name='grasp_ik_bench_floor_client',
+                           subscribe_outputs=False)
+    try:
+        if not client.spin_until(client.cli_solve.service_is_ready, 30.0):
+            return []
+        out = []
+        for _ in range(calls):
+            t0 = time.perf_counter()
+            if client.solve() is None:
+                return []
+            out.append((time.perf_counter() - t0) * 1e3 - milliseconds)
+        return out
+    finally:
+        client.close()
+        server.terminate()
+        server.wait(10)
 
 
 def listen() -> int:
@@ -104,6 +155,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.listen:
         return listen()
+    if args.bare_server:
+        return bare_server(args.bare_server)
     robot = RobotModel.from_urdf()
     workdir = Path(tempfile.mkdtemp(prefix='grasp_ik_bench_node_'))
     node = client = listener = None
@@ -152,6 +205,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 '~/solve round trip (across processes)': summarize(rtt),
                 '  node-reported solve time': summarize(node_ms),
                 '  overhead = round trip - node solve': summarize(overhead)}
+        if args.floor:
+            rows['  floor: bare server computing as long'] = summarize(floor(statistics.median(node_ms), len(rtt)))
         print(f'\n{"":46s} {"median":>8s} {"p95":>8s} {"min":>8s} {"max":>8s}   (ms, {len(rtt)} calls; '
               f'{failures} unsolved)')
         for name, s in rows.items():
@@ -168,13 +223,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         if listener is not None:
             listener.terminate()
             listener.wait(10)
-        if client is not None:
-            client.close()
-        if node is not None:
-            code = node.stop(signal.SIGINT)
-            if code != 0:
-                print(f'the node exited with status {code}:\n{node.log()[-2000:]}', file=sys.stderr)
-        shutil.rmtree(workdir, ignore_errors=True)
+        close_all(client, node, workdir)
+
+
+def close_all(client: GraspIKClient | None, node: NodeProcess | None, workdir: Path) -> None:
+    """Close the client, stop the node with SIGINT (its log is printed unless it exits cleanly), remove ``workdir``."""
+    if client is not None:
+        client.close()
+    if node is not None:
+        code = node.stop(signal.SIGINT)
+        if code != 0:
+            print(f'the node exited with status {code}:\n{node.log()[-2000:]}', file=sys.stderr)
+    shutil.rmtree(workdir, ignore_errors=True)
 
 
 if __name__ == '__main__':

@@ -26,8 +26,6 @@ import json
 import math
 import os
 import re
-import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -38,7 +36,7 @@ from pathlib import Path
 
 import psutil
 
-from grasp_ik_ros.bench.node_roundtrip import percentile
+from grasp_ik_ros.bench.node_roundtrip import close_all, percentile
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.ros import messages
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess
@@ -244,13 +242,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'\nwritten to {args.json}')
         return 0 if memory_ok and flood['ok'] else 1
     finally:
-        if client is not None:
-            client.close()
-        if node is not None:
-            code = node.stop(signal.SIGINT)
-            if code != 0:
-                print(f'the node exited with status {code}:\n{node.log()[-2000:]}', file=sys.stderr)
-        shutil.rmtree(workdir, ignore_errors=True)
+        close_all(client, node, workdir)
 
 
 if __name__ == '__main__':

@@ -2,7 +2,7 @@
 
 ``grasp_ik_node --help`` therefore works where rclpy is not installed (a plain ``pip install``);
 everything inside ``--ros-args ... [--]`` is passed on to rclpy untouched, and the node itself
-runs in :func:`grasp_ik_ros.ros.node.main`.
+runs in :func:`grasp_ik_ros.ros.running.main`.
 """
 
 from __future__ import annotations
@@ -86,11 +86,11 @@ def main(args: Sequence[str] | None = None) -> int:
         args: command-line arguments without the program name; None reads ``sys.argv[1:]``.
 
     Returns:
-        The node's exit status (see :func:`grasp_ik_ros.ros.node.main`).
+        The node's exit status (see :func:`grasp_ik_ros.ros.running.main`).
     """
     argv = list(sys.argv[1:] if args is None else args)
     build_parser().parse_args(split_ros_args(argv)[0])
-    from grasp_ik_ros.ros.node import main as run_node  # rclpy is imported here, after --help
+    from grasp_ik_ros.ros.running import main as run_node  # rclpy is imported here, after --help
 
     return run_node(argv)
 

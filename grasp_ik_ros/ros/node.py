@@ -18,7 +18,7 @@ reason is the service's ``message`` and a ``~/status`` event. With ``auto_solve`
 contact set is solved by a worker thread that keeps only the newest pending set; the sets replaced
 while it was busy are counted as dropped (``~/status``, log).
 
-Threads (:class:`NodeRunner`): ``~/solve`` is served by a hidden helper node
+Threads (:class:`~grasp_ik_ros.ros.running.NodeRunner`): ``~/solve`` is served by a hidden helper node
 (``_<name>_solve``, the same process and name space) on a single-threaded executor and thread of
 its own, so the solve path pays no hand-off between threads and a long solve blocks nothing else;
 the node's other services, its input subscriptions and its parameter services are in callback
@@ -26,36 +26,30 @@ groups of their own on a multi-threaded executor. Outputs, status events and the
 through the :class:`~grasp_ik_ros.ros.outbox.Outbox` after the service has answered.
 
 The parameters are in :mod:`grasp_ik_ros.ros.parameters`, the message fields in
-:mod:`grasp_ik_ros.ros.messages`, the markers in :mod:`grasp_ik_ros.ros.markers`; the executable
-(:mod:`grasp_ik_ros.ros.command`) answers ``--help`` before it imports this module.
+:mod:`grasp_ik_ros.ros.messages`, the markers in :mod:`grasp_ik_ros.ros.markers`, the executors,
+the signals and ``main`` in :mod:`grasp_ik_ros.ros.running`; the executable
+(:mod:`grasp_ik_ros.ros.command`) answers ``--help`` before it imports them.
 """
 
 from __future__ import annotations
 
-import faulthandler
-import os
-import signal
 import sys
 import threading
 import time
 import traceback
 from collections import Counter
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from functools import partial
 
-import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PolygonStamped, PoseArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
@@ -68,7 +62,7 @@ from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import GraspSolver, SolveResult
 from grasp_ik_ros.errors import GraspIKError
 from grasp_ik_ros.ros import loading, messages
-from grasp_ik_ros.ros.command import NODE_NAME, build_parser, params_file_problem, split_ros_args
+from grasp_ik_ros.ros.command import NODE_NAME
 from grasp_ik_ros.ros.errors import StartupError, one_line
 from grasp_ik_ros.ros.inputs import ContourBuffer, JointStateSlot, LatestSlot, Query
 from grasp_ik_ros.ros.markers import result_to_markers
@@ -76,12 +70,8 @@ from grasp_ik_ros.ros.outbox import LatchedOutput, Outbox
 from grasp_ik_ros.ros.parameters import descriptor, parameter_problem, parameter_table, solver_params
 from grasp_ik_ros.ros.teaching import TeachingSession, check_teach_folder, extended
 
-#: Longest wait (s) of one executor turn (bounds the reaction to a stop signal).
-SPIN_PERIOD = 0.1
 #: How long (s) a shutdown waits for the running callbacks and the outbox; SIGTERM exits within about this.
 SHUTDOWN_GRACE = 0.4
-#: Threads of the multi-threaded executor: one per callback group (record, reload, inputs, parameters), one spare.
-EXECUTOR_THREADS = 5
 #: Most vertices a contour message may have (larger ones are refused before they are decoded; the
 #: solver resamples a contour to :data:`~grasp_ik_ros.core.contacts.MAX_CONTOUR_VERTICES`).
 MAX_CONTOUR_MESSAGE_VERTICES = 100_000
@@ -114,10 +104,6 @@ class Counters:
     failed: int = 0
     dropped: int = 0
     recorded: int = 0
-
-    def to_dict(self) -> dict:
-        """The counters as a dict."""
-        return asdict(self)
 
 
 @dataclass
@@ -437,7 +423,11 @@ class GraspIKNode(Node):
                                    'parameter and call ~/reload_examples', contour_rule=rule)
                 if self._solver.params != params:
                     self._solver = self._solver.with_params(**asdict(params))
+                started = time.perf_counter()
                 result = self._solver.solve(pairing.contacts)
+                # the solve time reported is the whole call, as a caller of GraspSolver.solve pays it (the
+                # solver's own time_ms leaves out the check of its answer)
+                result.stats['time_ms'] = (time.perf_counter() - started) * 1e3
             return Outcome(result.success, result.summary(), result, pairing.contacts, rule)
         except GraspIKError as exc:
             return Outcome(False, f'failed: {exc}', contour_rule=rule)
@@ -480,10 +470,7 @@ class GraspIKNode(Node):
         return self.solve_query(query, 'service')
 
     def _work(self) -> None:
-        while True:
-            query = self._slot.take()
-            if query is None:
-                return
+        for query in iter(self._slot.take, None):
             try:
                 self.solve_query(query, 'auto_solve')
             except Exception as exc:  # publishing after shutdown, ...
@@ -684,122 +671,7 @@ class GraspIKNode(Node):
         super().destroy_node()
 
 
-class NodeRunner:
-    """Spins a :class:`GraspIKNode`: its solve node on a thread of its own, the rest on a multi-threaded executor.
-
-    Args:
-        node: the node.
-        stop: set to make :meth:`spin` return (a signal handler's); default a new one (:meth:`stop`).
-    """
-
-    def __init__(self, node: GraspIKNode, stop: threading.Event | None = None):
-        self.node = node
-        self._stopping = stop if stop is not None else threading.Event()
-        self._solving = SingleThreadedExecutor(context=node.context)
-        self._solving.add_node(node.solve_node)
-        self._others = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=node.context)
-        self._others.add_node(node)
-        self._thread = threading.Thread(target=self._spin, args=(self._solving,), name='grasp_ik_solve', daemon=True)
-
-    def spin(self) -> None:
-        """Spin until the node's context is shut down (SIGINT, SIGTERM, ``rclpy.shutdown``) or :meth:`stop`."""
-        self._thread.start()
-        self._spin(self._others)
-
-    def stop(self, timeout: float = 5.0) -> None:
-        """Make :meth:`spin` return (within :data:`SPIN_PERIOD`) and let the executors go."""
-        self._stopping.set()
-        self._thread.join(timeout)
-        for executor in (self._solving, self._others):
-            executor.shutdown(timeout_sec=0)
-
-    def _spin(self, executor) -> None:
-        # spin with a timeout: rclpy's signal handler shuts the context down, and very rarely (a race
-        # in rclpy 7.1) the wake-up of a wait without a timeout is lost; the loop sees the shut-down
-        # context within SPIN_PERIOD instead of waiting forever
-        try:
-            while self.node.context.ok() and not self._stopping.is_set():
-                executor.spin_once(timeout_sec=SPIN_PERIOD)
-        except ExternalShutdownException:
-            pass
-        except Exception:
-            if self.node.context.ok():
-                raise
-            # a signal shut the context down while the executor was between waits (rclpy then raises
-            # RCLError "the given context is not valid" instead of ExternalShutdownException): a clean stop
-
-
-def _cannot_start(reason: str) -> int:
-    print(f'{NODE_NAME}: cannot start: {reason}', file=sys.stderr, flush=True)
-    return 2
-
-
-def main(args: Sequence[str] | None = None) -> int:
-    """Run the node until SIGINT or SIGTERM (or ``rclpy`` shutdown).
-
-    The signals only ask the node to stop (rclpy's own handlers, which shut the context down at once,
-    are not installed): the teaching bag is then saved and the last events published while the node
-    is still up, what is running is waited for at most :data:`SHUTDOWN_GRACE` (a long solve is
-    abandoned: every taught example is on the disk already), so SIGTERM exits within 1 s.
-
-    Args:
-        args: command-line arguments without the program name; None reads ``sys.argv[1:]``.
-
-    Returns:
-        The exit status: 0 after a clean shutdown, 1 when taught examples were lost at shutdown (the
-        teaching folder was taken away), 2 when the node cannot start (the reason is one line on
-        standard error).
-    """
-    own, ros_args = split_ros_args(list(sys.argv[1:] if args is None else args))
-    build_parser().parse_args(own)
-    if hasattr(faulthandler, 'register') and hasattr(signal, 'SIGUSR1'):
-        faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: Python stacks to stderr
-    problem = params_file_problem(ros_args)
-    if problem:
-        return _cannot_start(problem)
-    try:
-        rclpy.init(args=[NODE_NAME, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:
-        return _cannot_start(f'the ROS arguments were refused: {one_line(exc)}')
-    stop = threading.Event()
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: stop.set())
-    node = None
-    status = 0
-    try:
-        node = GraspIKNode()
-        NodeRunner(node, stop).spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except StartupError as exc:
-        status = _cannot_start(str(exc))
-    except Exception as exc:
-        if node is None:
-            status = _cannot_start(f'{type(exc).__name__}: {one_line(exc)}')
-        else:
-            node.get_logger().fatal(f'stopped by an error: {traceback.format_exc()}')
-            status = 1
-    finally:
-        if node is not None:
-            status = _stop(node, status)
-        rclpy.try_shutdown()
-    return status
-
-
-def _stop(node: GraspIKNode, status: int) -> int:
-    finished = node.close()
-    if node.close_error and status == 0:
-        status = 1
-    if not finished:
-        # a callback still runs (a long solve): Python would wait for its thread at exit
-        node.get_logger().warning(f'stopping while {", ".join(node.running()) or "the outbox"} still runs '
-                                  '(abandoned; every taught example is saved)')
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(status)
-    node.destroy_node()
-    return status
-
-
 if __name__ == '__main__':
+    from grasp_ik_ros.ros.running import main
+
     sys.exit(main())

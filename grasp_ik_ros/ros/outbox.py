@@ -55,10 +55,7 @@ class Outbox:
         return not self._thread.is_alive()
 
     def _run(self) -> None:
-        while True:
-            job = self._jobs.get()
-            if job is None:
-                return
+        for job in iter(self._jobs.get, None):
             try:
                 job()
             except Exception as exc:  # a publisher destroyed at shutdown, ...

@@ -22,7 +22,8 @@ from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.ros import demo
 from grasp_ik_ros.ros.client import GraspIKClient
-from grasp_ik_ros.ros.node import MAX_CONTOUR_MESSAGE_VERTICES, NodeRunner
+from grasp_ik_ros.ros.node import MAX_CONTOUR_MESSAGE_VERTICES
+from grasp_ik_ros.ros.running import NodeRunner
 from grasp_ik_ros.ros.teaching import extended
 
 pytestmark = pytest.mark.ros

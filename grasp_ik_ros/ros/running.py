@@ -1,0 +1,152 @@
+"""Running ``grasp_ik_node``: its executors and threads, the stop signals, ``main`` and its exit status.
+
+:class:`NodeRunner` spins the node's solve node (``~/solve``) on a single-threaded executor and
+thread of its own and the node (its other services, inputs and parameters, in callback groups) on a
+multi-threaded executor. :func:`main` handles SIGINT and SIGTERM itself: they ask the node to stop
+while it is still up, so the teaching bag is saved and the last events published before rclpy is
+shut down, and a long solve is abandoned after :data:`~grasp_ik_ros.ros.node.SHUTDOWN_GRACE`.
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import os
+import signal
+import sys
+import threading
+import traceback
+from collections.abc import Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from grasp_ik_ros.ros.command import NODE_NAME, build_parser, params_file_problem, split_ros_args
+from grasp_ik_ros.ros.errors import StartupError, one_line
+from grasp_ik_ros.ros.node import GraspIKNode
+
+#: Longest wait (s) of one executor turn (bounds the reaction to a stop signal).
+SPIN_PERIOD = 0.1
+#: Threads of the multi-threaded executor: one per callback group (record, reload, inputs, parameters), one spare.
+EXECUTOR_THREADS = 5
+
+
+class NodeRunner:
+    """Spins a :class:`GraspIKNode`: its solve node on a thread of its own, the rest on a multi-threaded executor.
+
+    Args:
+        node: the node.
+        stop: set to make :meth:`spin` return (a signal handler's); default a new one (:meth:`stop`).
+    """
+
+    def __init__(self, node: GraspIKNode, stop: threading.Event | None = None):
+        self.node = node
+        self._stopping = stop if stop is not None else threading.Event()
+        self._solving = SingleThreadedExecutor(context=node.context)
+        self._solving.add_node(node.solve_node)
+        self._others = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=node.context)
+        self._others.add_node(node)
+        self._thread = threading.Thread(target=self._spin, args=(self._solving,), name='grasp_ik_solve', daemon=True)
+
+    def spin(self) -> None:
+        """Spin until the node's context is shut down (SIGINT, SIGTERM, ``rclpy.shutdown``) or :meth:`stop`."""
+        self._thread.start()
+        self._spin(self._others)
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Make :meth:`spin` return (within :data:`SPIN_PERIOD`) and let the executors go."""
+        self._stopping.set()
+        self._thread.join(timeout)
+        for executor in (self._solving, self._others):
+            executor.shutdown(timeout_sec=0)
+
+    def _spin(self, executor) -> None:
+        # spin with a timeout: rclpy's signal handler shuts the context down, and very rarely (a race
+        # in rclpy 7.1) the wake-up of a wait without a timeout is lost; the loop sees the shut-down
+        # context within SPIN_PERIOD instead of waiting forever
+        try:
+            while self.node.context.ok() and not self._stopping.is_set():
+                executor.spin_once(timeout_sec=SPIN_PERIOD)
+        except ExternalShutdownException:
+            pass
+        except Exception:
+            if self.node.context.ok():
+                raise
+            # a signal shut the context down while the executor was between waits (rclpy then raises
+            # RCLError "the given context is not valid" instead of ExternalShutdownException): a clean stop
+
+
+def _cannot_start(reason: str) -> int:
+    print(f'{NODE_NAME}: cannot start: {reason}', file=sys.stderr, flush=True)
+    return 2
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM (or ``rclpy`` shutdown).
+
+    The signals only ask the node to stop (rclpy's own handlers, which shut the context down at once,
+    are not installed): the teaching bag is then saved and the last events published while the node
+    is still up, what is running is waited for at most :data:`SHUTDOWN_GRACE` (a long solve is
+    abandoned: every taught example is on the disk already), so SIGTERM exits within 1 s.
+
+    Args:
+        args: command-line arguments without the program name; None reads ``sys.argv[1:]``.
+
+    Returns:
+        The exit status: 0 after a clean shutdown, 1 when taught examples were lost at shutdown (the
+        teaching folder was taken away), 2 when the node cannot start (the reason is one line on
+        standard error).
+    """
+    own, ros_args = split_ros_args(list(sys.argv[1:] if args is None else args))
+    build_parser().parse_args(own)
+    if hasattr(faulthandler, 'register') and hasattr(signal, 'SIGUSR1'):
+        faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: Python stacks to stderr
+    problem = params_file_problem(ros_args)
+    if problem:
+        return _cannot_start(problem)
+    try:
+        rclpy.init(args=[NODE_NAME, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:
+        return _cannot_start(f'the ROS arguments were refused: {one_line(exc)}')
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    node = None
+    status = 0
+    try:
+        node = GraspIKNode()
+        NodeRunner(node, stop).spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        status = _cannot_start(str(exc))
+    except Exception as exc:
+        if node is None:
+            status = _cannot_start(f'{type(exc).__name__}: {one_line(exc)}')
+        else:
+            node.get_logger().fatal(f'stopped by an error: {traceback.format_exc()}')
+            status = 1
+    finally:
+        if node is not None:
+            status = _stop(node, status)
+        rclpy.try_shutdown()
+    return status
+
+
+def _stop(node: GraspIKNode, status: int) -> int:
+    finished = node.close()
+    if node.close_error and status == 0:
+        status = 1
+    if not finished:
+        # a callback still runs (a long solve): Python would wait for its thread at exit
+        node.get_logger().warning(f'stopping while {", ".join(node.running()) or "the outbox"} still runs '
+                                  '(abandoned; every taught example is saved)')
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    node.destroy_node()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
