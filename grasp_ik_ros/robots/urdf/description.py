@@ -1,0 +1,310 @@
+"""A URDF read into plain values: links, joints (origin, axis, limits, mimic) and the tree they form.
+
+Only kinematics is read: meshes, inertia and materials are ignored, so ``package://`` URIs need
+not resolve. Every refusal is a :class:`~grasp_ik_ros.errors.RobotDescriptionError` that names the
+file and the element (``<joint name="...">``).
+
+Conventions (URDF): ``<origin xyz rpy>`` is the joint frame in its parent link's frame, with
+``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``; ``<axis>`` is in the joint frame (default ``1 0 0``,
+normalized here); a ``<mimic joint multiplier offset>`` joint moves as
+``multiplier * leader + offset``.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+
+from grasp_ik_ros.errors import RobotDescriptionError
+
+
+class UrdfJointType(str, Enum):
+    """URDF joint types (a ``str`` enum: ``UrdfJointType.FIXED == 'fixed'``)."""
+
+    REVOLUTE = 'revolute'
+    CONTINUOUS = 'continuous'
+    PRISMATIC = 'prismatic'
+    FIXED = 'fixed'
+    FLOATING = 'floating'
+    PLANAR = 'planar'
+
+    @property
+    def moving(self) -> bool:
+        """True for the one-degree-of-freedom joints this package models (revolute, continuous, prismatic)."""
+        return self in (UrdfJointType.REVOLUTE, UrdfJointType.CONTINUOUS, UrdfJointType.PRISMATIC)
+
+
+@dataclass(frozen=True)
+class Mimic:
+    """A ``<mimic>`` element: the joint moves as ``multiplier * leader + offset``.
+
+    Attributes:
+        joint: the leader joint's name.
+        multiplier: gain.
+        offset: offset (rad or m).
+    """
+
+    joint: str
+    multiplier: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """A joint as the URDF gives it.
+
+    Attributes:
+        name: joint name.
+        type: the joint type.
+        parent: parent link.
+        child: child link.
+        origin: (4, 4) joint frame in the parent link's frame.
+        axis: (3,) unit axis in the joint frame.
+        lower: lower limit (revolute, prismatic; -pi for continuous joints; 0 otherwise).
+        upper: upper limit (revolute, prismatic; +pi for continuous joints; 0 otherwise).
+        mimic: the ``<mimic>`` element, or None.
+    """
+
+    name: str
+    type: UrdfJointType
+    parent: str
+    child: str
+    origin: np.ndarray
+    axis: np.ndarray
+    lower: float
+    upper: float
+    mimic: Mimic | None = None
+
+
+@dataclass(frozen=True)
+class UrdfDescription:
+    """The kinematic content of a URDF.
+
+    Attributes:
+        name: the ``<robot name>``.
+        links: link names in document order.
+        joints: joints in document order.
+        source: where it came from (a path, or ``'<urdf text>'``), for messages.
+    """
+
+    name: str
+    links: tuple[str, ...]
+    joints: tuple[UrdfJoint, ...]
+    source: str
+
+    @property
+    def joint_by_child(self) -> dict[str, UrdfJoint]:
+        """The joint above each link (the root link has none)."""
+        return {j.child: j for j in self.joints}
+
+    @property
+    def joint_by_name(self) -> dict[str, UrdfJoint]:
+        """Joints by name."""
+        return {j.name: j for j in self.joints}
+
+    @property
+    def roots(self) -> list[str]:
+        """Links without a parent joint (a valid URDF has exactly one)."""
+        children = {j.child for j in self.joints}
+        return [lk for lk in self.links if lk not in children]
+
+    def path(self, base: str, tip: str) -> list[UrdfJoint]:
+        """The joints from ``base`` down to ``tip`` (base first).
+
+        Raises:
+            RobotDescriptionError: when a link is not in the URDF or ``tip`` is not below ``base``.
+        """
+        for what, link in (('base frame', base), ('tip link', tip)):
+            if link not in self.links:
+                raise RobotDescriptionError(
+                    f'{self.source}: {what} {link!r} is not a <link> of this URDF (links: {", ".join(self.links)})')
+        by_child = self.joint_by_child
+        out: list[UrdfJoint] = []
+        link = tip
+        while link != base:
+            joint = by_child.get(link)
+            if joint is None:
+                raise RobotDescriptionError(
+                    f'{self.source}: tip link {tip!r} is not below the base frame {base!r} '
+                    f'(its chain goes up to the root link {link!r})')
+            out.append(joint)
+            link = joint.parent
+        return out[::-1]
+
+
+def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """The URDF rotation ``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (3, 3)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def transform(xyz, rpy) -> np.ndarray:
+    """A (4, 4) homogeneous transform from URDF ``xyz`` and ``rpy``."""
+    out = np.eye(4)
+    out[:3, :3] = rpy_matrix(*rpy)
+    out[:3, 3] = xyz
+    return out
+
+
+def _numbers(text: str | None, count: int, default: list[float], where: str) -> list[float]:
+    if text is None:
+        return list(default)
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        raise RobotDescriptionError(f'{where}: expected {count} numbers, got {text!r}') from None
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise RobotDescriptionError(f'{where}: expected {count} finite numbers, got {text!r}')
+    return values
+
+
+def _joint(element: ET.Element, source: str) -> UrdfJoint:
+    name = element.get('name')
+    if not name:
+        raise RobotDescriptionError(f'{source}: a <joint> has no name attribute')
+    where = f'{source}: <joint name="{name}">'
+    try:
+        kind = UrdfJointType(element.get('type'))
+    except ValueError:
+        raise RobotDescriptionError(
+            f'{where} has type {element.get("type")!r}; valid: {", ".join(t.value for t in UrdfJointType)}') from None
+    parent, child = element.find('parent'), element.find('child')
+    if parent is None or child is None or not parent.get('link') or not child.get('link'):
+        raise RobotDescriptionError(f'{where} needs <parent link="..."/> and <child link="..."/>')
+    origin = element.find('origin')
+    xyz = _numbers(origin.get('xyz') if origin is not None else None, 3, [0.0] * 3, f'{where} <origin xyz>')
+    rpy = _numbers(origin.get('rpy') if origin is not None else None, 3, [0.0] * 3, f'{where} <origin rpy>')
+    axis_element = element.find('axis')
+    axis = np.array(_numbers(axis_element.get('xyz') if axis_element is not None else None, 3, [1.0, 0.0, 0.0],
+                             f'{where} <axis xyz>'))
+    norm = float(np.linalg.norm(axis))
+    if kind.moving and norm < 1e-12:
+        raise RobotDescriptionError(f'{where} has a zero-length <axis>; give a direction such as "0 0 1"')
+    lower = upper = 0.0
+    if kind in (UrdfJointType.REVOLUTE, UrdfJointType.PRISMATIC):
+        limit = element.find('limit')
+        if limit is None or limit.get('lower') is None or limit.get('upper') is None:
+            raise RobotDescriptionError(
+                f'{where} is {kind.value} but has no <limit lower="..." upper="..."/>: give both limits')
+        lower = _numbers(limit.get('lower'), 1, [0.0], f'{where} <limit lower>')[0]
+        upper = _numbers(limit.get('upper'), 1, [0.0], f'{where} <limit upper>')[0]
+        if lower > upper:
+            raise RobotDescriptionError(f'{where} has <limit lower="{lower:g}"> above upper="{upper:g}"')
+    elif kind is UrdfJointType.CONTINUOUS:
+        lower, upper = -math.pi, math.pi
+    mimic = None
+    mimic_element = element.find('mimic')
+    if mimic_element is not None:
+        leader = mimic_element.get('joint')
+        if not leader:
+            raise RobotDescriptionError(f'{where} <mimic> needs a joint attribute (the joint it follows)')
+        mimic = Mimic(leader,
+                      _numbers(mimic_element.get('multiplier'), 1, [1.0], f'{where} <mimic multiplier>')[0],
+                      _numbers(mimic_element.get('offset'), 1, [0.0], f'{where} <mimic offset>')[0])
+    return UrdfJoint(name, kind, parent.get('link'), child.get('link'), transform(xyz, rpy),
+                     axis / norm if norm > 0 else axis, lower, upper, mimic)
+
+
+def parse_urdf(text: str, source: str = '<urdf text>') -> UrdfDescription:
+    """Read a URDF document.
+
+    Args:
+        text: the XML.
+        source: where it came from (named in every error).
+
+    Raises:
+        RobotDescriptionError: on XML that does not parse, a root other than ``<robot>``, unnamed
+            or duplicate links or joints, a joint whose links are missing, a link with two parents,
+            bad numbers, missing limits, or a ``<mimic>`` of an unknown joint or in a cycle.
+    """
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise RobotDescriptionError(f'{source}: not valid XML: {exc}') from None
+    if root.tag != 'robot':
+        raise RobotDescriptionError(f'{source}: the root element is <{root.tag}>; a URDF has <robot>')
+    links: list[str] = []
+    for element in root.findall('link'):
+        name = element.get('name')
+        if not name:
+            raise RobotDescriptionError(f'{source}: a <link> has no name attribute')
+        if name in links:
+            raise RobotDescriptionError(f'{source}: two <link name="{name}"> elements; link names must be unique')
+        links.append(name)
+    joints: list[UrdfJoint] = []
+    names: set[str] = set()
+    parents: dict[str, str] = {}
+    for element in root.findall('joint'):
+        joint = _joint(element, source)
+        where = f'{source}: <joint name="{joint.name}">'
+        if joint.name in names:
+            raise RobotDescriptionError(f'{where} appears twice; joint names must be unique')
+        for role, link in (('parent', joint.parent), ('child', joint.child)):
+            if link not in links:
+                raise RobotDescriptionError(f'{where} names {role} link {link!r}, which is not a <link> of the URDF')
+        if joint.child in parents:
+            raise RobotDescriptionError(
+                f'{where}: link {joint.child!r} already has parent joint {parents[joint.child]!r}; '
+                'a URDF is a tree (one parent joint per link)')
+        names.add(joint.name)
+        parents[joint.child] = joint.name
+        joints.append(joint)
+    description = UrdfDescription(root.get('name', 'robot'), tuple(links), tuple(joints), source)
+    _check_mimics(description)
+    return description
+
+
+def _check_mimics(description: UrdfDescription) -> None:
+    by_name = description.joint_by_name
+    for joint in description.joints:
+        seen = [joint.name]
+        cur = joint
+        while cur.mimic is not None:
+            where = f'{description.source}: <joint name="{cur.name}"> <mimic joint="{cur.mimic.joint}">'
+            leader = by_name.get(cur.mimic.joint)
+            if leader is None:
+                raise RobotDescriptionError(f'{where} follows a joint that is not in the URDF')
+            if not leader.type.moving:
+                raise RobotDescriptionError(f'{where} follows a {leader.type.value} joint; '
+                                            'a mimic must follow a revolute, continuous or prismatic joint')
+            if leader.name in seen:
+                cycle = ' -> '.join(seen + [leader.name])
+                raise RobotDescriptionError(f'{description.source}: mimic cycle {cycle}; '
+                                            'a chain of <mimic> joints must end at an independent joint')
+            seen.append(leader.name)
+            cur = leader
+
+
+def load_urdf(path: str | Path) -> UrdfDescription:
+    """Read a URDF file (see :func:`parse_urdf`).
+
+    Raises:
+        RobotDescriptionError: when the file is missing, unreadable or not a valid URDF.
+    """
+    p = Path(path)
+    if not p.is_file():
+        what = 'is not a file' if p.exists() else 'does not exist'
+        raise RobotDescriptionError(f'robot description {p} {what} (give a URDF file)')
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotDescriptionError(f'robot description {p} cannot be read: {exc}') from None
+    return parse_urdf(text, str(p))
+
+
+def read_description(source: str | Path) -> UrdfDescription:
+    """A URDF from a path or from the XML itself (text starting with ``<``), as ``robot_description`` may be."""
+    if isinstance(source, str) and source.lstrip().startswith('<'):
+        return parse_urdf(source)
+    return load_urdf(source)

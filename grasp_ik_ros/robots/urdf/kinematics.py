@@ -1,0 +1,363 @@
+"""Batched forward kinematics and Jacobians of contact points, for any URDF tree.
+
+A :class:`KinematicModel` is built once from a :class:`~grasp_ik_ros.robots.urdf.description.UrdfDescription`,
+a base frame and the contact points (a point in each tip link's frame, optionally with a pad
+normal). It keeps only what moves the contacts: the revolute, continuous and prismatic joints on
+the paths from the base frame to the tip links (fixed joints folded into constant transforms).
+
+* **Actuated joints** (the order of every joint vector ``q``): the independent moving joints on
+  those paths plus the leaders of their mimic joints, in URDF document order. A mimic joint moves as
+  ``multiplier * leader + offset``, chains of mimics resolved. Its limits, when it has any, narrow
+  its leader's (the actuated limits are the intersection).
+* **Speed**: every function is batched over configurations ``(B, m)``; joints at the same depth of
+  the tree (the fingers of a hand) are computed together, so a 22-joint arm-and-hand takes 10 numpy
+  steps, not 22. Rotations use ``R_origin @ rot(axis, q) = A + sin(q) A K + (1 - cos(q)) A K^2``
+  with the three constant matrices precomputed.
+
+Jacobians are analytic: a revolute joint with world axis z through o moves contact c at
+``z x (c - o)`` and turns a pad direction d at ``z x d``; a prismatic joint moves c at ``z``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.robots.urdf.description import UrdfDescription, UrdfJoint, UrdfJointType
+
+
+@dataclass(frozen=True)
+class ContactPoint:
+    """A point that touches the object.
+
+    Attributes:
+        tip_link: the link that carries it.
+        offset: (3,) the point in ``tip_link``'s frame (m).
+        pad_normal: (3,) unit direction the finger presses in, ``tip_link`` frame; or None.
+    """
+
+    tip_link: str
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    pad_normal: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class ActuatedJoint:
+    """An actuated joint of the model.
+
+    Attributes:
+        name: URDF name.
+        type: revolute, continuous or prismatic.
+        lower: lower limit (narrowed by its mimic joints' limits).
+        upper: upper limit.
+    """
+
+    name: str
+    type: UrdfJointType
+    lower: float
+    upper: float
+
+
+class ContactKinematics:
+    """Contact points, pad directions and their Jacobians for B configurations.
+
+    The Jacobians are kept component-major, ``(B, 3, n, f)``: reshaped to ``(B, 3 n, f)`` they are
+    the Jacobian of the residual rows ordered (x of every contact, y of every contact, z ...), with
+    no copy. ``f`` is the number of joints asked for (all m, or the free ones).
+
+    Attributes:
+        points: (B, n, 3) contact points, base frame.
+        directions: (B, n, 3) pad directions (zero rows for contacts without a pad normal).
+        jacobian_cm: (B, 3, n, f) d points / d q, component-major; None when not asked for.
+    """
+
+    def __init__(self, points: np.ndarray, directions: np.ndarray, jacobian_cm: np.ndarray | None = None,
+                 axes: np.ndarray | None = None, model: KinematicModel | None = None,
+                 scatter: np.ndarray | None = None):
+        self.points = points
+        self.directions = directions
+        self.jacobian_cm = jacobian_cm
+        self._axes, self._model, self._scatter = axes, model, scatter
+        self._djac: np.ndarray | None = None
+
+    @property
+    def jacobian(self) -> np.ndarray | None:
+        """(B, n, 3, f) d points / d q (a view of :attr:`jacobian_cm`)."""
+        return None if self.jacobian_cm is None else self.jacobian_cm.transpose(0, 2, 1, 3)
+
+    def direction_jacobian_cm(self) -> np.ndarray:
+        """(B, 3, n, f) d directions / d q, component-major (computed on first use)."""
+        if self._djac is None:
+            m = self._model
+            col = _cross(self._axes, self.directions[:, m._pair_tip]) * m._pair_revolute
+            b, n = self.points.shape[:2]
+            self._djac = (np.swapaxes(col, 1, 2) @ self._scatter).reshape(b, 3, n, -1)
+        return self._djac
+
+    @property
+    def direction_jacobian(self) -> np.ndarray:
+        """(B, n, 3, f) d directions / d q."""
+        return self.direction_jacobian_cm().transpose(0, 2, 1, 3)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (..., 3) arrays (cheaper than ``np.cross`` for small arrays)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
+def _resolve_mimic(joint: UrdfJoint, by_name: dict[str, UrdfJoint]) -> tuple[UrdfJoint, float, float]:
+    """The independent joint a (possibly chained) mimic follows, with the composed gain and offset."""
+    gain, offset = 1.0, 0.0
+    cur = joint
+    while cur.mimic is not None:
+        gain, offset = gain * cur.mimic.multiplier, offset * cur.mimic.multiplier + cur.mimic.offset
+        cur = by_name[cur.mimic.joint]
+    return cur, gain, offset
+
+
+class KinematicModel:
+    """Forward kinematics of contact points from a URDF (see the module docstring); immutable once built.
+
+    Args:
+        description: the parsed URDF.
+        base_frame: the link whose frame the contacts are in.
+        contacts: one :class:`ContactPoint` per finger.
+
+    Raises:
+        RobotDescriptionError: for a tip link that is missing or not below the base frame, or a
+            floating or planar joint between them, or mimic limits that leave a joint no range.
+    """
+
+    def __init__(self, description: UrdfDescription, base_frame: str, contacts: list[ContactPoint] | tuple):
+        self.description = description
+        self.base_frame = base_frame
+        self.contacts = tuple(contacts)
+        by_name = description.joint_by_name
+        paths = [description.path(base_frame, c.tip_link) for c in self.contacts]
+        for c, path in zip(self.contacts, paths):
+            for joint in path:
+                if joint.type in (UrdfJointType.FLOATING, UrdfJointType.PLANAR):
+                    raise RobotDescriptionError(
+                        f'{description.source}: <joint name="{joint.name}"> is {joint.type.value} and lies between '
+                        f'the base frame {base_frame!r} and tip link {c.tip_link!r}; only revolute, continuous, '
+                        'prismatic and fixed joints are supported there (choose a base frame below it)')
+        # the moving joints on the paths ("frames"), parents before children
+        frame_of: dict[str, int] = {}
+        frames: list[UrdfJoint] = []
+        parent: list[int] = []
+        fixed: list[np.ndarray] = []
+        tip_parent: list[int] = []
+        tip_fixed: list[np.ndarray] = []
+        for path in paths:
+            above, acc = -1, np.eye(4)
+            for joint in path:
+                acc = acc @ joint.origin
+                if not joint.type.moving:
+                    continue
+                if joint.name not in frame_of:
+                    frame_of[joint.name] = len(frames)
+                    frames.append(joint)
+                    parent.append(above)
+                    fixed.append(acc)
+                above, acc = frame_of[joint.name], np.eye(4)
+            tip_parent.append(above)
+            tip_fixed.append(acc)
+        # breadth-first order: the joints at one depth are a contiguous slice (one numpy step)
+        depth: list[int] = []
+        for i in range(len(frames)):
+            depth.append(0 if parent[i] < 0 else depth[parent[i]] + 1)
+        order = sorted(range(len(frames)), key=lambda i: (depth[i], i))
+        new_index = {old: new for new, old in enumerate(order)}
+        frames = [frames[i] for i in order]
+        fixed = [fixed[i] for i in order]
+        parent = [-1 if parent[i] < 0 else new_index[parent[i]] for i in order]
+        depth = [depth[i] for i in order]
+        tip_parent = [-1 if t < 0 else new_index[t] for t in tip_parent]
+        # actuated joints: independent moving joints and the leaders of mimics, in document order
+        sources = [_resolve_mimic(j, by_name) for j in frames]
+        wanted = {leader.name for leader, _g, _o in sources}
+        actuated = [j for j in description.joints if j.name in wanted]
+        index = {j.name: i for i, j in enumerate(actuated)}
+        lower = {j.name: j.lower for j in actuated}
+        upper = {j.name: j.upper for j in actuated}
+        for joint, (leader, gain, offset) in zip(frames, sources):
+            if joint is leader or joint.type is UrdfJointType.CONTINUOUS or gain == 0.0:
+                continue
+            lo, hi = sorted(((joint.lower - offset) / gain, (joint.upper - offset) / gain))
+            lower[leader.name] = max(lower[leader.name], lo)
+            upper[leader.name] = min(upper[leader.name], hi)
+            if lower[leader.name] > upper[leader.name]:
+                raise RobotDescriptionError(
+                    f'{description.source}: <joint name="{joint.name}"> mimics {leader.name!r}; its limits '
+                    f'[{joint.lower:g}, {joint.upper:g}] leave {leader.name!r} no valid value')
+        self.joints = tuple(ActuatedJoint(j.name, j.type, lower[j.name], upper[j.name]) for j in actuated)
+        self.frame_names = tuple(j.name for j in frames)
+        self.frame_parent = np.array(parent, dtype=int)
+        self.tip_parent = np.array(tip_parent, dtype=int)
+        nf, m, n = len(frames), len(actuated), len(self.contacts)
+        # value of frame i = gain[i] * q[leader[i]] + offset[i]
+        self.frame_leader = np.array([index[s[0].name] for s in sources], dtype=int)
+        self.frame_gain = np.array([s[1] for s in sources], dtype=float)
+        self.frame_offset = np.array([s[2] for s in sources], dtype=float)
+        self.mimic_matrix = np.zeros((nf, m))
+        self.mimic_matrix[np.arange(nf), self.frame_leader] = self.frame_gain
+        revolute = np.array([j.type is not UrdfJointType.PRISMATIC for j in frames], dtype=bool)
+        self.frame_revolute = revolute
+        a_rot = np.array([f[:3, :3] for f in fixed]).reshape(nf, 3, 3)
+        axes = np.array([j.axis for j in frames]).reshape(nf, 3)
+        skews = np.array([_skew(a) for a in axes]).reshape(nf, 3, 3)
+        self._rot_a = a_rot
+        self._rot_s = np.where(revolute[:, None, None], a_rot @ skews, 0.0)
+        self._rot_c = np.where(revolute[:, None, None], a_rot @ skews @ skews, 0.0)
+        self.frame_translations = np.array([f[:3, 3] for f in fixed]).reshape(nf, 3)
+        self._slide = np.where(revolute[:, None], 0.0, np.einsum('fij,fj->fi', a_rot, axes))
+        self._axis_joint = axes
+        self._levels: list[tuple[slice, slice | np.ndarray]] = []
+        for d in sorted(set(depth)):
+            members = [i for i in range(nf) if depth[i] == d]
+            parents = sorted({nf if parent[i] < 0 else parent[i] for i in members})
+            level = slice(members[0], members[-1] + 1)
+            if len(parents) == 1:
+                self._levels.append((level, slice(parents[0], parents[0] + 1)))
+            else:
+                self._levels.append((level, np.array([nf if parent[i] < 0 else parent[i] for i in members])))
+        self._tip_slot = np.where(self.tip_parent < 0, nf, self.tip_parent)
+        tf = np.array(tip_fixed).reshape(n, 4, 4)
+        offsets = np.array([c.offset for c in self.contacts], dtype=float).reshape(n, 3)
+        self.tip_offsets = np.einsum('nij,nj->ni', tf[:, :3, :3], offsets) + tf[:, :3, 3]
+        normals = np.array([c.pad_normal if c.pad_normal is not None else (0.0, 0.0, 0.0) for c in self.contacts],
+                           dtype=float).reshape(n, 3)
+        self.padded = np.array([c.pad_normal is not None for c in self.contacts], dtype=bool)
+        self._tip_normal = np.einsum('nij,nj->ni', tf[:, :3, :3], normals)
+        self._tip_homogeneous = np.zeros((n, 4, 2))
+        self._tip_homogeneous[:, :3, 0] = self.tip_offsets
+        self._tip_homogeneous[:, 3, 0] = 1.0
+        self._tip_homogeneous[:, :3, 1] = self._tip_normal
+        ancestors = np.zeros((n, nf), dtype=bool)
+        for k in range(n):
+            f = tip_parent[k]
+            while f >= 0:
+                ancestors[k, f] = True
+                f = parent[f]
+        self.ancestors = ancestors
+        # Jacobian columns are computed for (contact, moving ancestor) pairs only, then summed into
+        # (contact, actuated joint) slots with one matmul: J (B, 3, n m) = columns (B, 3, P) @ scatter (P, n m)
+        pair_tip, pair_frame = np.nonzero(ancestors)
+        self._pair_tip, self._pair_frame = pair_tip, pair_frame
+        self._pair_revolute = revolute[pair_frame][None, :, None].astype(float)
+        self._pair_prismatic = 1.0 - self._pair_revolute
+        scatter = np.zeros((len(pair_tip), n, m))
+        scatter[np.arange(len(pair_tip)), pair_tip, :] = self.mimic_matrix[pair_frame]
+        self._scatter = scatter.reshape(len(pair_tip), n * m)
+        self._scatters: dict[bytes, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ accessors
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Actuated joints, the order of ``q``."""
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """(m,) lower limits."""
+        return np.array([j.lower for j in self.joints])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """(m,) upper limits."""
+        return np.array([j.upper for j in self.joints])
+
+    @property
+    def n_contacts(self) -> int:
+        """Number of contact points."""
+        return len(self.contacts)
+
+    def frame_values(self, q: np.ndarray) -> np.ndarray:
+        """(B, F) values of the moving joints (mimic joints included) from (B, m) actuated values."""
+        return q[:, self.frame_leader] * self.frame_gain + self.frame_offset
+
+    # ------------------------------------------------------------------ kinematics
+    def poses(self, q) -> np.ndarray:
+        """Homogeneous poses of the moving joints' frames after their motion.
+
+        Args:
+            q: (B, m) joint vectors.
+
+        Returns:
+            (B, F + 1, 4, 4); slot F is the base frame (identity).
+        """
+        q = np.asarray(q, dtype=float)
+        b = q.shape[0]
+        nf = len(self.frame_names)
+        theta = self.frame_values(q)
+        local = np.empty((b, nf, 4, 4))
+        local[..., :3, :3] = (self._rot_a + np.sin(theta)[..., None, None] * self._rot_s
+                              + (1.0 - np.cos(theta))[..., None, None] * self._rot_c)
+        local[..., :3, 3] = self.frame_translations + theta[..., None] * self._slide
+        local[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+        out = np.empty((b, nf + 1, 4, 4))
+        out[:, nf] = np.eye(4)
+        for level, par in self._levels:
+            out[:, level] = out[:, par] @ local[:, level]
+        return out
+
+    def frames(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations and positions of the moving joints' frames: views of :meth:`poses`.
+
+        Returns:
+            (R (B, F + 1, 3, 3), p (B, F + 1, 3)); slot F is the base frame (identity).
+        """
+        poses = self.poses(q)
+        return poses[..., :3, :3], poses[..., :3, 3]
+
+    def axes(self, rot: np.ndarray) -> np.ndarray:
+        """(B, F, 3) world axes of the moving joints, from the rotations of :meth:`frames`."""
+        return (rot[:, :len(self.frame_names)] @ self._axis_joint[:, :, None])[..., 0]
+
+    def _free_scatter(self, free: np.ndarray | None) -> np.ndarray:
+        """The (P, n f) scatter matrix restricted to the free joints (cached per mask)."""
+        if free is None:
+            return self._scatter
+        key = np.asarray(free, dtype=bool).tobytes()
+        hit = self._scatters.get(key)
+        if hit is None:
+            n, m = len(self.contacts), len(self.joints)
+            hit = np.ascontiguousarray(self._scatter.reshape(-1, n, m)[:, :, np.asarray(free, dtype=bool)]
+                                       ).reshape(len(self._pair_tip), -1)
+            self._scatters[key] = hit
+        return hit
+
+    def evaluate(self, q, jacobian: bool = True, free: np.ndarray | None = None) -> ContactKinematics:
+        """Contact points, pad directions and (optionally) their Jacobians.
+
+        Args:
+            q: (B, m) joint vectors.
+            jacobian: compute the Jacobian of the points (the directions' on demand).
+            free: (m,) bool, the joints to differentiate by (default all).
+        """
+        poses = self.poses(q)
+        rot, pos = poses[..., :3, :3], poses[..., :3, 3]
+        tips = poses[:, self._tip_slot] @ self._tip_homogeneous  # (B, n, 4, 2): the point, the pad direction
+        points, dirs = tips[..., :3, 0], tips[..., :3, 1]
+        if not jacobian:
+            return ContactKinematics(points, dirs)
+        b, n = points.shape[:2]
+        frames = self._pair_frame
+        z = self.axes(rot)[:, frames]  # (B, P, 3)
+        lever = points[:, self._pair_tip] - pos[:, frames]
+        col = _cross(z, lever) * self._pair_revolute + z * self._pair_prismatic
+        scatter = self._free_scatter(free)
+        jac = (np.swapaxes(col, 1, 2) @ scatter).reshape(b, 3, n, -1)
+        return ContactKinematics(points, dirs, jac, z, self, scatter)
+
+    def points(self, q) -> np.ndarray:
+        """(B, n, 3) contact points of (B, m) joint vectors."""
+        return self.evaluate(q, jacobian=False).points

@@ -1,0 +1,543 @@
+"""The numeric partial IK: the levels of the IK tree for any URDF robot (paper Sec. IV-B1).
+
+For the level of joint ``j = hierarchy[k]`` with the joints above fixed (the prefix), the valid
+values of ``j`` are those for which the joints below can complete the grasp: every contact point
+on its contact, joint limits, friction cones where pad normals are given. Every value returned
+comes with a verified completion (FK within ``CompletionSettings.tolerance``, 1e-10 m), kept so
+that the next level and :meth:`NumericAssignmentIK.solution` start from it: a descent never
+dead-ends. How a level is answered, from the completions known for its prefix:
+
+* **What kind of level** -- the null space of the contact Jacobian over the free joints at those
+  completions: no null space, the remaining joints are *determined*; a null space without a
+  component along ``j``, ``j`` alone is determined; otherwise ``j`` can *vary*.
+* **Determined** -- a multi-start search (the known completions, the seeds, the home posture and
+  :attr:`NumericIKSettings.random_starts` random configurations, all with the prefix imposed)
+  finds the solutions; their distinct values of ``j`` are the finite set (a single value when
+  there is one). Below a level where every remaining joint is determined, the next levels only
+  filter those solutions: no numeric work.
+* **Varies** -- a scan of ``j``'s range at :attr:`NumericIKSettings.scan_samples` values: each
+  sample completed from the nearest known completions (batched), the failures retried from the
+  nearest successful samples (continuation), then each end of a run of valid samples refined by
+  :attr:`NumericIKSettings.edge_steps` bisection steps. The runs are the ranges (discretized by
+  the tree at R); a value the tree picks inside one is completed from its scanned neighbours.
+
+Assignments: the cheap tests of :mod:`grasp_ik_ros.robots.urdf.pruning` first, then one batched
+multi-start over every surviving assignment (a completion found = feasible).
+
+**Seeds** (e.g. the T nearest examples' joint vectors) warm-start every search: give them per
+contact set (``for_contacts(contacts, seeds=...)``) or bind them to a partial IK that is then
+handed to the tree (``robot.partial_ik(mu).seeded(seeds)``).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.domain import JointDomain, merge_domain
+from grasp_ik_ros.core.robot import all_assignments
+from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
+from grasp_ik_ros.robots.urdf.completion import CompletionSettings, CompletionTargets, complete, friction_cosine
+from grasp_ik_ros.robots.urdf.pruning import AssignmentBounds, Refusal
+
+
+@dataclass(frozen=True)
+class NumericIKSettings:
+    """How hard the numeric partial IK searches.
+
+    Attributes:
+        scan_samples: values of a varying joint's range completed by a scan (its limits included).
+        edge_steps: bisection steps refining each end of a range (the edge error is the scan step
+            divided by ``2 ** edge_steps``).
+        random_starts: random configurations added to each multi-start search.
+        nearest_starts: known completions that warm-start each scan sample.
+        continuation_rounds: rounds retrying failed scan samples from their nearest valid neighbours.
+        value_tolerance: two values of a joint closer than this are one value of a finite set.
+        rank_tolerance: singular values below this fraction of the largest count as zero.
+        completion: the Levenberg-Marquardt settings of the multi-start searches and single completions.
+        scan_completion: the (shorter) settings of the scans' completions, warm-started from neighbours.
+        seed: seed of the random starts (the same query gives the same answer).
+    """
+
+    scan_samples: int = 17
+    edge_steps: int = 3
+    random_starts: int = 12
+    nearest_starts: int = 2
+    continuation_rounds: int = 2
+    value_tolerance: float = 1e-7
+    rank_tolerance: float = 1e-8
+    completion: CompletionSettings = field(default_factory=CompletionSettings)
+    scan_completion: CompletionSettings = field(
+        default_factory=lambda: CompletionSettings(iterations=20, stall_iterations=4))
+    seed: int = 0
+
+
+class NumericPartialIK:
+    """A URDF robot's partial IK at one friction coefficient (see the module docstring).
+
+    Args:
+        robot: the robot (:class:`~grasp_ik_ros.robots.urdf.robot.UrdfRobot`).
+        friction: Coulomb friction coefficient (cone half-angle ``atan(mu)``).
+        settings: search settings.
+        seeds: (k, m) joint vectors that warm-start every search (see :meth:`seeded`).
+        bounds: the cheap tests' bounds (shared between seeded copies; computed when None).
+    """
+
+    def __init__(self, robot, friction: float, settings: NumericIKSettings | None = None, seeds=None,
+                 bounds: AssignmentBounds | None = None):
+        if isinstance(friction, (bool, np.bool_)) or not isinstance(friction, numbers.Real) \
+                or not math.isfinite(friction) or friction < 0:
+            raise InvalidParameterError(f'friction coefficient must be a finite number >= 0, got {friction!r}')
+        self.robot = robot
+        self.friction = float(friction)
+        self.settings = settings or NumericIKSettings()
+        self.seeds = self._seeds(seeds)
+        self.bounds = bounds or AssignmentBounds(robot.kinematics, robot.finger_names, self.settings.seed)
+
+    def _seeds(self, seeds) -> np.ndarray:
+        m = len(self.robot.joints)
+        if seeds is None:
+            return np.zeros((0, m))
+        arr = np.asarray(seeds, dtype=float)
+        if arr.ndim == 1:
+            arr = arr[None]
+        if arr.ndim != 2 or arr.shape[1] != m or not np.all(np.isfinite(arr)):
+            raise InvalidParameterError(f'seeds must be finite joint vectors of {m} values (k, {m}), got {arr.shape}')
+        return np.clip(arr, self.robot.lower, self.robot.upper)
+
+    def seeded(self, seeds) -> NumericPartialIK:
+        """A copy whose searches also start from ``seeds`` (k, m), sharing the precomputed bounds."""
+        return NumericPartialIK(self.robot, self.friction, self.settings, seeds, self.bounds)
+
+    def for_contacts(self, contacts: ContactSet, seeds=None) -> NumericContactIK:
+        """The partial IK of one contact set (spatial; a planar set is taken at z = 0).
+
+        Args:
+            contacts: one contact per finger, base frame.
+            seeds: (k, m) joint vectors warm-starting the searches, added to this object's seeds.
+        """
+        contacts.require_count(self.robot.n_fingers)
+        extra = self._seeds(seeds)
+        return NumericContactIK(self, contacts, np.vstack([self.seeds, extra]))
+
+
+class NumericContactIK:
+    """The numeric partial IK of one contact set, for all its assignments.
+
+    Attributes:
+        evaluations: configurations evaluated by forward kinematics so far (statistics).
+    """
+
+    def __init__(self, ik: NumericPartialIK, contacts: ContactSet, seeds: np.ndarray):
+        self.ik = ik
+        self.robot = ik.robot
+        self.contacts = contacts
+        self.settings = ik.settings
+        pts, nrm = contacts.points, contacts.normals
+        if pts.shape[1] == 2:
+            pts, nrm = np.pad(pts, ((0, 0), (0, 1))), np.pad(nrm, ((0, 0), (0, 1)))
+        self.points = np.ascontiguousarray(pts, dtype=float)
+        self.inward = np.ascontiguousarray(-nrm, dtype=float)
+        if not np.all(np.isfinite(self.points)) or not np.all(np.isfinite(self.inward)):
+            raise InvalidContactsError('contact points and normals must be finite')
+        self.seeds = seeds
+        self.cos_mu = friction_cosine(ik.friction)
+        self.scan_settings = self.settings.scan_completion
+        self.rng = np.random.default_rng(self.settings.seed)
+        self.evaluations = 0
+        self.refusals: dict[tuple[int, ...], Refusal] = {}
+        self._made: dict[tuple[int, ...], NumericAssignmentIK] = {}
+
+    # ------------------------------------------------------------------ helpers for the assignments
+    def targets(self, assignment: tuple[int, ...], rows: int) -> CompletionTargets:
+        """The completion targets of ``rows`` rows of one assignment."""
+        a = list(assignment)
+        return CompletionTargets.repeat(self.points[a], self.inward[a], self.cos_mu, rows)
+
+    def random_configurations(self, count: int) -> np.ndarray:
+        """(count, m) uniform joint vectors within the limits."""
+        lo, hi = self.robot.lower, self.robot.upper
+        return lo + self.rng.random((count, len(lo))) * (hi - lo)
+
+    def complete(self, start: np.ndarray, free: np.ndarray, targets: CompletionTargets,
+                 settings: CompletionSettings | None = None):
+        """:func:`~grasp_ik_ros.robots.urdf.completion.complete`, counted in :attr:`evaluations`."""
+        q, ok, evaluations = complete(self.robot.kinematics, start, free, targets, settings or self.settings.completion)
+        self.evaluations += evaluations
+        return q, ok
+
+    # ------------------------------------------------------------------ the protocol
+    def assignments(self, assignments: Sequence[tuple[int, ...]]) -> list[NumericAssignmentIK]:
+        """The partial IKs of several assignments; one batched multi-start decides which are feasible."""
+        out = [self.assignment(a) for a in assignments]
+        todo = [a for a in out if a._root is None and a.refusal is None]
+        if todo:
+            starts = self._root_starts()
+            rows = np.repeat(starts[None], len(todo), axis=0).reshape(-1, starts.shape[1])
+            pts = np.concatenate([np.repeat(self.points[list(a.assignment)][None], len(starts), 0) for a in todo])
+            inw = np.concatenate([np.repeat(self.inward[list(a.assignment)][None], len(starts), 0) for a in todo])
+            q, ok = self.complete(rows, np.ones(rows.shape[1], dtype=bool), CompletionTargets(pts, inw, self.cos_mu))
+            for i, aik in enumerate(todo):
+                part = slice(i * len(starts), (i + 1) * len(starts))
+                aik._root = _distinct(q[part][ok[part]])
+        return out
+
+    def assignment(self, assignment) -> NumericAssignmentIK:
+        """The partial IK of one assignment (``assignment[i]`` = contact of finger i); cheap tests applied."""
+        key = _as_assignment(assignment, self.robot.n_fingers)
+        aik = self._made.get(key)
+        if aik is None:
+            refusal = self.ik.bounds.refuse(self.points, self.inward, key, self.ik.friction)
+            if refusal is not None:
+                self.refusals[key] = refusal
+            aik = self._made[key] = NumericAssignmentIK(self, key, refusal)
+        return aik
+
+    def _root_starts(self) -> np.ndarray:
+        """Seeds, home posture, middle of the ranges and random configurations."""
+        r = self.robot
+        mid = 0.5 * (r.lower + r.upper)
+        return np.vstack([self.seeds, r.home_vector[None], mid[None],
+                          self.random_configurations(self.settings.random_starts)])
+
+    def infeasible_reason(self) -> str:
+        """Which test ruled the assignments out (all n! are examined when none was yet)."""
+        made = self.assignments(all_assignments(self.robot.n_fingers))
+        if any(a.feasible() for a in made):
+            return 'a feasible assignment exists'
+        counts: dict[str, list[NumericAssignmentIK]] = {}
+        for a in made:
+            counts.setdefault(a.refusal.test if a.refusal else 'numeric', []).append(a)
+        parts = []
+        for test, what in (('reach', 'reach'), ('workspace', 'finger workspace'), ('friction', 'friction cones'),
+                           ('numeric', 'the numeric search')):
+            if test in counts:
+                first = counts[test][0]
+                detail = first.refusal.message if first.refusal else (
+                    f'no completion from {len(self._root_starts())} starts')
+                parts.append(f'{len(counts[test])} by {what} (e.g. assignment {first.assignment}: {detail})')
+        return f'no finger assignment of the {len(made)} is feasible: ' + '; '.join(parts)
+
+
+class NumericAssignmentIK:
+    """The numeric partial IK of one contact set and one finger assignment (see the module docstring).
+
+    Attributes:
+        assignment: ``assignment[i]`` = contact held by finger i.
+        calls: how many times :meth:`domain` was called.
+        refusal: the cheap test that ruled the assignment out, or None.
+    """
+
+    def __init__(self, ctx: NumericContactIK, assignment: tuple[int, ...], refusal: Refusal | None):
+        self.ctx = ctx
+        self.robot = ctx.robot
+        self.assignment = assignment
+        self.refusal = refusal
+        self.calls = 0
+        r = self.robot
+        self.order = np.array([r.index(n) for n in r.hierarchy], dtype=int)
+        self._root: np.ndarray | None = np.zeros((0, len(r.joints))) if refusal else None
+        self._known: dict[tuple[float, ...], np.ndarray] = {}
+        self._finite: set[tuple[float, ...]] = set()
+        self._scans: dict[tuple[float, ...], _Scan] = {}
+
+    # ------------------------------------------------------------------ the protocol
+    def feasible(self) -> bool:
+        """True when a completion was found (the cheap tests first, then a multi-start)."""
+        if self._root is None:
+            self.ctx.assignments([self.assignment])
+        return len(self._root) > 0
+
+    def domain(self, prefix: Sequence[float] = ()) -> JointDomain:
+        """Valid values of ``robot.hierarchy[len(prefix)]`` given the prefix (each with a completion)."""
+        prefix = tuple(float(v) for v in prefix)
+        k = len(prefix)
+        if k >= len(self.order):
+            raise InvalidParameterError('the prefix already fixes every joint')
+        self.calls += 1
+        name = self.robot.hierarchy[k]
+        known = self._completions(prefix)
+        if not len(known):
+            return merge_domain(name, [], [])
+        if prefix in self._finite:
+            return self._values(prefix, known)
+        fully, alone = self._analyse(known, k)
+        if np.all(fully):
+            solutions = self._multistart(prefix, known)
+            self._known[prefix] = solutions
+            self._finite.add(prefix)
+            return self._values(prefix, solutions)
+        if np.all(alone):
+            found = known if k == 0 else self._multistart(prefix, known)
+            return self._values(prefix, found)
+        return self._scan(prefix, known, known[alone | fully])
+
+    def solution(self, prefix: Sequence[float]) -> np.ndarray:
+        """The joint vector (``robot.joint_names`` order) of a prefix fixing every joint."""
+        prefix = tuple(float(v) for v in prefix)
+        if len(prefix) != len(self.order):
+            raise InvalidParameterError(f'a solution needs all {len(self.order)} hierarchy values')
+        known = self._completions(prefix)
+        if not len(known):
+            raise InvalidParameterError(f'no solution with joint values {prefix} (not produced by this tree)')
+        return known[0].copy()
+
+    # ------------------------------------------------------------------ completions of a prefix
+    def _free(self, k: int) -> np.ndarray:
+        free = np.zeros(len(self.order), dtype=bool)
+        free[self.order[k:]] = True
+        return free
+
+    def _impose(self, q: np.ndarray, prefix: tuple[float, ...]) -> np.ndarray:
+        q = np.array(q, dtype=float, copy=True)
+        if prefix:
+            q[:, self.order[:len(prefix)]] = prefix
+        return q
+
+    def _solve(self, start: np.ndarray, k: int) -> np.ndarray:
+        """Converged completions of starts whose first ``k`` hierarchy joints are fixed."""
+        if not len(start):
+            return start
+        q, ok = self.ctx.complete(start, self._free(k), self.ctx.targets(self.assignment, len(start)))
+        return q[ok]
+
+    def _completions(self, prefix: tuple[float, ...]) -> np.ndarray:
+        """Verified completions consistent with the prefix (computed from the parent level when new)."""
+        hit = self._known.get(prefix)
+        if hit is not None:
+            return hit
+        if not prefix:
+            self.feasible()
+            self._known[()] = self._root
+            return self._root
+        parent = prefix[:-1]
+        value = prefix[-1]
+        j = self.order[len(parent)]
+        above = self._completions(parent)
+        tol = self.ctx.settings.value_tolerance
+        if parent in self._finite:
+            out = above[np.abs(above[:, j] - value) <= tol]
+        else:
+            scan = self._scans.get(parent)
+            if scan is not None:
+                out = scan.completions_at(value)
+                if out is None:
+                    out = self._solve(self._impose(scan.neighbours(value), prefix), len(prefix))
+            else:
+                exact = above[np.abs(above[:, j] - value) <= tol]
+                out = exact if len(exact) else self._solve(self._impose(above, prefix), len(prefix))
+            if not len(out):
+                out = self._multistart(prefix, above[:0])
+            out = _distinct(out)
+        if parent in self._finite:
+            self._finite.add(prefix)
+        self._known[prefix] = out
+        return out
+
+    def _multistart(self, prefix: tuple[float, ...], known: np.ndarray) -> np.ndarray:
+        """Solutions with the prefix fixed: from the known ones, the seeds, home and random starts."""
+        ctx = self.ctx
+        starts = np.vstack([known, ctx.seeds, self.robot.home_vector[None],
+                            ctx.random_configurations(ctx.settings.random_starts)])
+        found = self._solve(self._impose(starts, prefix), len(prefix))
+        return _distinct(np.vstack([known, found]))
+
+    # ------------------------------------------------------------------ the kinds of level
+    def _analyse(self, known: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per known completion: (every free joint determined, joint ``hierarchy[k]`` determined)."""
+        free = self._free(k)
+        ev = self.robot.kinematics.evaluate(known, jacobian=True, free=free)
+        jac = ev.jacobian_cm.reshape(len(known), -1, int(free.sum()))
+        _u, sv, vt = np.linalg.svd(jac)
+        rank = np.sum(sv > self.ctx.settings.rank_tolerance * np.maximum(sv[:, :1], 1e-300), axis=1)
+        nfree = jac.shape[2]
+        column = int(np.sum(free[: self.order[k]]))  # position of joint hierarchy[k] among the free joints
+        fully = rank >= nfree
+        alone = np.array([fully[c] or float(np.linalg.norm(vt[c, rank[c]:, column])) < 1e-6
+                          for c in range(len(known))])
+        return fully, alone
+
+    def _values(self, prefix: tuple[float, ...], solutions: np.ndarray) -> JointDomain:
+        """A finite domain: the distinct values of the level's joint among ``solutions``."""
+        k = len(prefix)
+        j = self.order[k]
+        tol = self.ctx.settings.value_tolerance
+        values: list[float] = []
+        for v in np.sort(solutions[:, j]):
+            if not values or v - values[-1] > tol:
+                values.append(float(v))
+        if prefix not in self._finite:
+            for v in values:
+                self._known[prefix + (v,)] = solutions[np.abs(solutions[:, j] - v) <= tol]
+        return merge_domain(self.robot.hierarchy[k], values, [])
+
+    def _scan(self, prefix: tuple[float, ...], known: np.ndarray, isolated: np.ndarray) -> JointDomain:
+        """A varying joint: the valid runs of a scan of its range, edges refined (see the module docstring)."""
+        ctx, s = self.ctx, self.ctx.settings
+        k = len(prefix)
+        j = self.order[k]
+        joint = self.robot.joints[j]
+        grid = np.linspace(joint.lower, joint.upper, s.scan_samples)
+        # the known completions' own values are valid samples: a range that shrank to them is not lost
+        samples = np.unique(np.concatenate([grid, known[:, j]]))
+        found: list[np.ndarray | None] = [None] * len(samples)
+        for i, v in enumerate(samples):
+            mine = known[known[:, j] == v]
+            if len(mine):
+                found[i] = mine
+        todo = np.array([i for i, f in enumerate(found) if f is None], dtype=int)
+        pool = np.vstack([known, self._impose(ctx.seeds, prefix)])
+        # round 1: each sample from its nearest known completions
+        near = np.argsort(np.abs(pool[None, :, j] - samples[todo, None]), axis=1)[:, :s.nearest_starts]
+        starts = pool[near].reshape(-1, pool.shape[1]).copy()
+        owner = np.repeat(todo, near.shape[1])
+        starts[:, j] = samples[owner]
+        self._collect(starts, owner, k + 1, found)
+        for _ in range(s.continuation_rounds):
+            good = [i for i, f in enumerate(found) if f is not None]
+            bad = [i for i, f in enumerate(found) if f is None]
+            if not good or not bad:
+                break
+            rows, owners = [], []
+            for i in bad:
+                for side in (-1, 1):
+                    nb = [g for g in good if (g - i) * side > 0]
+                    if nb:
+                        g = min(nb, key=lambda g: abs(g - i))
+                        rows.append(found[g][0])
+                        owners.append(i)
+            starts = np.array(rows)
+            starts[:, j] = samples[owners]
+            before = sum(f is not None for f in found)
+            self._collect(starts, np.array(owners), k + 1, found)
+            if sum(f is not None for f in found) == before:
+                break
+        scan = _Scan(j, ctx.settings.value_tolerance)
+        for v, f in zip(samples, found):
+            if f is not None:
+                scan.add(float(v), f)
+        intervals = self._refine_edges(prefix, samples, found, scan)
+        self._scans[prefix] = scan
+        values = [float(v) for v in isolated[:, j]] if len(isolated) else []
+        for v in values:
+            scan.add(v, isolated[np.abs(isolated[:, j] - v) <= s.value_tolerance])
+        return merge_domain(self.robot.hierarchy[k], values, intervals)
+
+    def _collect(self, starts: np.ndarray, owner: np.ndarray, k: int, found: list) -> None:
+        """Complete the starts (joints hierarchy[:k] fixed) and file the converged ones under their sample."""
+        if not len(starts):
+            return
+        q, ok = self.ctx.complete(starts, self._free(k), self.ctx.targets(self.assignment, len(starts)),
+                                  self.ctx.scan_settings)
+        for i in np.unique(owner[ok]):
+            got = q[ok & (owner == i)]
+            found[i] = _distinct(got if found[i] is None else np.vstack([found[i], got]))
+
+    def _refine_edges(self, prefix, samples, found, scan: _Scan) -> list[tuple[float, float]]:
+        """The runs of valid samples as intervals, each inner end refined (all ends in one batch).
+
+        Between the last valid sample of a run and the first invalid one, ``2 ** edge_steps - 1``
+        evenly spaced values are completed from the valid sample's completion; the end moves to
+        the farthest of them reached through valid values only.
+        """
+        k = len(prefix)
+        j = self.order[k]
+        runs: list[list[int]] = []
+        for i, f in enumerate(found):
+            if f is not None and runs and runs[-1][1] == i - 1:
+                runs[-1][1] = i
+            elif f is not None:
+                runs.append([i, i])
+        bounds = [[float(samples[a]), float(samples[b])] for a, b in runs]
+        edges = []  # (run, end, good sample index, bad sample index)
+        for r, (a, b) in enumerate(runs):
+            if a > 0:
+                edges.append((r, 0, a, a - 1))
+            if b < len(samples) - 1:
+                edges.append((r, 1, b, b + 1))
+        parts = 2 ** self.ctx.settings.edge_steps
+        if edges and parts > 1:
+            t = np.arange(1, parts) / parts
+            values = np.array([samples[g] + t * (samples[x] - samples[g]) for _r, _e, g, x in edges])  # (E, parts-1)
+            starts = np.repeat(np.array([found[g][0] for _r, _e, g, _x in edges]), parts - 1, axis=0)
+            starts[:, j] = values.reshape(-1)
+            q, ok = self.ctx.complete(starts, self._free(k + 1), self.ctx.targets(self.assignment, len(starts)),
+                                      self.ctx.scan_settings)
+            q, ok = q.reshape(len(edges), parts - 1, -1), ok.reshape(len(edges), parts - 1)
+            for e, (r, end, _g, _x) in enumerate(edges):
+                reached = int(np.argmin(ok[e])) if not np.all(ok[e]) else parts - 1
+                for i in range(reached):
+                    scan.add(float(values[e, i]), q[e, i][None])
+                if reached:
+                    bounds[r][end] = float(values[e, reached - 1])
+        return [(lo, hi) for lo, hi in bounds]
+
+
+class _Scan:
+    """The completions of a scanned level, by value of its joint (sorted), for the values the tree picks."""
+
+    def __init__(self, joint: int, tolerance: float):
+        self.joint = joint
+        self.tolerance = tolerance
+        self.values: list[float] = []
+        self.completions: list[np.ndarray] = []
+
+    def add(self, value: float, completions: np.ndarray) -> None:
+        """File completions under a value of the joint."""
+        i = int(np.searchsorted(self.values, value))
+        if i < len(self.values) and self.values[i] == value:
+            self.completions[i] = _distinct(np.vstack([self.completions[i], completions]))
+            return
+        self.values.insert(i, value)
+        self.completions.insert(i, completions)
+
+    def completions_at(self, value: float) -> np.ndarray | None:
+        """The completions filed at exactly ``value``, or None."""
+        i = int(np.searchsorted(self.values, value))
+        if i < len(self.values) and self.values[i] == value:
+            return self.completions[i]
+        return None
+
+    def neighbours(self, value: float) -> np.ndarray:
+        """Starts for a value between scanned ones: the neighbours' completions and their interpolation."""
+        i = int(np.searchsorted(self.values, value))
+        rows = []
+        lo = self.completions[i - 1] if i > 0 else None
+        hi = self.completions[i] if i < len(self.values) else None
+        if lo is not None and hi is not None:
+            w = (value - self.values[i - 1]) / (self.values[i] - self.values[i - 1])
+            rows.append((1.0 - w) * lo[0] + w * hi[0])
+        for side in (lo, hi):
+            if side is not None:
+                rows.extend(side)
+        out = np.array(rows)
+        out[:, self.joint] = value
+        return out
+
+
+def _distinct(q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Rows of q that differ from every earlier row by more than ``tol`` in some joint."""
+    if len(q) <= 1:
+        return q
+    keep: list[int] = []
+    for i in range(len(q)):
+        if not any(np.max(np.abs(q[i] - q[k])) <= tol for k in keep):
+            keep.append(i)
+    return q[keep]
+
+
+def _as_assignment(assignment, n: int) -> tuple[int, ...]:
+    """Validate a finger assignment: a permutation of 0..n-1."""
+    what = f'an assignment must be a permutation of 0..{n - 1} (assignment[i] = contact held by finger i)'
+    try:
+        items = [int(v) for v in assignment]
+    except (TypeError, ValueError):
+        raise InvalidContactsError(f'{what}, got {assignment!r}') from None
+    if sorted(items) != list(range(n)):
+        raise InvalidContactsError(f'{what}, got {tuple(items)}')
+    return tuple(items)

@@ -1,0 +1,287 @@
+"""A robot from any URDF and a hand description, behind the core's robot interface.
+
+:class:`UrdfRobot` is an immutable value (the kinematics are built once); per-query state lives in
+the partial IK objects (:mod:`grasp_ik_ros.robots.urdf.partial_ik`). Rules it documents:
+
+* **Joints**: the actuated joints that move a contact point (revolute, continuous and prismatic
+  joints on the paths from the base frame to the tip links, mimic joints resolved to the joints
+  they follow), in URDF document order. Continuous joints get the range [-pi, pi].
+* **Hierarchy** (default, paper Fig. 1: the joints closer to the contacts are the more relevant):
+  joints sorted by how many actuated joints lie between them and the nearest contact (0 for a
+  finger's last joint), ties in document order: the fingers' distal joints, ..., the arm from
+  the wrist to the base. A hand description's ``hierarchy`` may list only some joints: they come
+  first, in its order, the rest follow by the default rule.
+* **Home**: the hand description's ``home`` values, the middle of the range for the joints it
+  leaves out.
+* **Postures**: the sign pattern of the posture joints, ``'elbow_joint+ wrist_1_joint-'``
+  (``+`` for >= 0). They are the hand description's ``posture_joints`` or, by default, the
+  *elbow-like* joints: revolute arm joints (moving every contact) whose axis is parallel to the
+  previous arm joint's and whose range includes both signs. Without any: the single posture
+  ``'default'``.
+* **Friction**: a finger with a ``pad_normal`` presses along it (``fingertips().pressing``) and
+  its friction cone is checked; a finger without one has a zero pressing direction and no
+  friction check (:meth:`UrdfRobot.violations` leaves it out).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+
+from grasp_ik_ros.core.config import DEFAULT_FRICTION
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.robot import LIMIT_TOL, FingerSpec, Fingertips, JointKind, JointSpec, PartialIK, Robot
+from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.robots.urdf.description import UrdfDescription, UrdfJointType, read_description
+from grasp_ik_ros.robots.urdf.hand import HandDescription, load_hand
+from grasp_ik_ros.robots.urdf.kinematics import ContactPoint, KinematicModel
+
+_KINDS = {UrdfJointType.REVOLUTE: JointKind.REVOLUTE, UrdfJointType.CONTINUOUS: JointKind.CONTINUOUS,
+          UrdfJointType.PRISMATIC: JointKind.PRISMATIC}
+#: The posture of a robot without posture joints.
+DEFAULT_POSTURE = 'default'
+
+
+@dataclass(frozen=True)
+class UrdfFinger(FingerSpec):
+    """A finger: its contact point on the tip link and, optionally, the direction it presses.
+
+    Attributes:
+        name: finger name.
+        tip_link: the link that carries the contact point.
+        contact_offset: (3,) the contact point in ``tip_link``'s frame (m).
+        pad_normal: (3,) unit pressing direction in ``tip_link``'s frame, or None.
+    """
+
+    contact_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    pad_normal: tuple[float, float, float] | None = None
+
+
+def _hand_error(hand: HandDescription, where: str, message: str) -> RobotDescriptionError:
+    return hand.error(where, message)
+
+
+@dataclass(frozen=True)
+class UrdfRobot(Robot):
+    """A spatial robot from a URDF and a hand description (see the module docstring).
+
+    Build it with :meth:`from_files` or :meth:`from_description`. Arrays follow
+    :attr:`joint_names` order.
+    """
+
+    name: str
+    joints: tuple[JointSpec, ...]
+    fingers: tuple[UrdfFinger, ...]
+    hierarchy: tuple[str, ...]
+    base_frame: str
+    source: str
+    kinematics: KinematicModel = field(compare=False, repr=False)
+    home: tuple[float, ...] = ()
+    friction: float = DEFAULT_FRICTION
+    posture_joints: tuple[str, ...] = ()
+    postures: tuple[str, ...] = (DEFAULT_POSTURE,)
+    _iks: dict = field(default_factory=dict, compare=False, repr=False)
+
+    spatial = True
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_files(cls, urdf: str | Path, hand: str | Path | HandDescription) -> UrdfRobot:
+        """A robot from a URDF (a path or the XML text) and a hand description (a YAML path or a loaded one).
+
+        Raises:
+            RobotDescriptionError: for an invalid URDF, hand description, or a mismatch between them.
+        """
+        description = read_description(urdf)
+        return cls.from_description(description, hand if isinstance(hand, HandDescription) else load_hand(hand))
+
+    @classmethod
+    def from_description(cls, description: UrdfDescription, hand: HandDescription) -> UrdfRobot:
+        """A robot from a parsed URDF and a validated hand description.
+
+        Raises:
+            RobotDescriptionError: naming the hand description's field when it names a link or a
+                joint the URDF does not have (or a mimic joint), a home value outside its limits,
+                and the URDF's element for an unsupported joint between the base and a tip.
+        """
+        if hand.base_frame not in description.links:
+            raise _hand_error(hand, 'base_frame', f'{hand.base_frame!r} is not a link of {description.source}')
+        for i, f in enumerate(hand.fingers):
+            if f.tip_link not in description.links:
+                raise _hand_error(hand, f'fingers[{i}].tip_link',
+                                  f'{f.tip_link!r} is not a link of {description.source}')
+            try:
+                description.path(hand.base_frame, f.tip_link)
+            except RobotDescriptionError as exc:
+                raise _hand_error(hand, f'fingers[{i}].tip_link', str(exc)) from None
+        contacts = [ContactPoint(f.tip_link, f.contact_offset, f.pad_normal) for f in hand.fingers]
+        kinematics = KinematicModel(description, hand.base_frame, contacts)
+        joints = tuple(JointSpec(j.name, _KINDS[j.type], j.lower, j.upper) for j in kinematics.joints)
+        names = [j.name for j in joints]
+        by_name = description.joint_by_name
+
+        def check_names(values: Sequence[str], where: str) -> None:
+            for i, name in enumerate(values):
+                if name in names:
+                    continue
+                joint = by_name.get(name)
+                if joint is not None and joint.mimic is not None:
+                    hint = f'it is a <mimic> of {joint.mimic.joint!r}: name that joint'
+                elif joint is not None:
+                    hint = f'it is a {joint.type.value} joint that moves no contact point'
+                else:
+                    hint = f'it is not a joint of {description.source}'
+                raise _hand_error(hand, f'{where}[{i}]', f'{name!r}: {hint}; the actuated joints are {names}')
+
+        check_names(hand.hierarchy, 'hierarchy')
+        check_names(hand.posture_joints, 'posture_joints')
+        check_names(list(hand.home), 'home')
+        home = []
+        for j in joints:
+            value = hand.home.get(j.name, 0.5 * (j.lower + j.upper))
+            if not j.lower - LIMIT_TOL <= value <= j.upper + LIMIT_TOL:
+                raise _hand_error(hand, f'home.{j.name}', f'{value:g} is outside the limits [{j.lower:g}, {j.upper:g}]')
+            home.append(float(value))
+        default = default_hierarchy(kinematics)
+        hierarchy = tuple(hand.hierarchy) + tuple(n for n in default if n not in hand.hierarchy)
+        posture_joints = tuple(hand.posture_joints) or elbow_like_joints(kinematics)
+        postures = posture_names(posture_joints)
+        fingers = tuple(UrdfFinger(f.name, f.tip_link, f.contact_offset, f.pad_normal) for f in hand.fingers)
+        return cls(description.name, joints, fingers, hierarchy, hand.base_frame,
+                   f'{description.source} + {hand.source}', kinematics, tuple(home), hand.friction, posture_joints,
+                   postures)
+
+    def with_hierarchy(self, hierarchy: Sequence[str]) -> UrdfRobot:
+        """The same robot with another joint hierarchy (every actuated joint exactly once)."""
+        given = list(hierarchy)
+        if sorted(given) != sorted(self.joint_names):
+            raise RobotDescriptionError(
+                f'hierarchy {given} must list every actuated joint exactly once; '
+                f'the joints are {list(self.joint_names)}')
+        return replace(self, hierarchy=tuple(given), _iks={})
+
+    # ------------------------------------------------------------------ the robot interface
+    @property
+    def home_vector(self) -> np.ndarray:
+        """(m,) the home posture."""
+        return np.array(self.home)
+
+    @property
+    def padded(self) -> np.ndarray:
+        """(n,) True for the fingers with a pad normal (friction checked)."""
+        return self.kinematics.padded
+
+    def fingertips(self, q) -> Fingertips:
+        """Contact points and pad directions (zero for fingers without a pad normal), base frame."""
+        q = np.asarray(q, dtype=float)
+        if q.shape[-1] != len(self.joints):
+            raise RobotDescriptionError(f'a joint vector has {len(self.joints)} values, got shape {q.shape}')
+        flat = q.reshape(-1, q.shape[-1])
+        ev = self.kinematics.evaluate(flat, jacobian=False)
+        lead = q.shape[:-1]
+        return Fingertips(ev.points.reshape(lead + ev.points.shape[1:]),
+                          ev.directions.reshape(lead + ev.directions.shape[1:]))
+
+    def partial_ik(self, friction: float) -> PartialIK:
+        """The numeric partial IK at ``friction`` (made once per friction and kept)."""
+        key = float(friction)
+        ik = self._iks.get(key)
+        if ik is None:
+            from grasp_ik_ros.robots.urdf.partial_ik import NumericPartialIK
+
+            ik = self._iks[key] = NumericPartialIK(self, friction)
+        return ik
+
+    def posture(self, q) -> str:
+        """The sign pattern of the posture joints (see the module docstring)."""
+        if not self.posture_joints:
+            return DEFAULT_POSTURE
+        q = np.asarray(q, dtype=float)
+        return ' '.join(f'{n}{"+" if q[self.index(n)] >= 0 else "-"}' for n in self.posture_joints)
+
+    def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
+        """``arm``: base origin and the joints moving every finger; then per finger its own joints and contact."""
+        q = np.asarray(q, dtype=float).reshape(1, -1)
+        km = self.kinematics
+        _rot, pos = km.frames(q)
+        points = km.points(q)[0]
+        shared = np.all(km.ancestors, axis=0)
+        arm = [np.zeros(3)] + [pos[0, f] for f in range(len(km.frame_names)) if shared[f]]
+        parts = [('arm', np.array(arm))]
+        for k, finger in enumerate(self.fingers):
+            own = [pos[0, f] for f in range(len(km.frame_names)) if km.ancestors[k, f] and not shared[f]]
+            parts.append((finger.name, np.array([arm[-1]] + own + [points[k]])))
+        return parts
+
+    def violations(self, q, contacts: ContactSet, assignment, friction: float = DEFAULT_FRICTION,
+                   tol: float = 1e-6) -> list[str]:
+        """The base class's check, with friction cones only for the fingers that have a pad normal."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (len(self.joints),) or not np.all(np.isfinite(q)):
+            return [f'joint vector must be {len(self.joints)} finite values, got {q.tolist()}']
+        out: list[str] = []
+        tips = self.fingertips(q)
+        assignment = tuple(int(i) for i in assignment)
+        points = contacts.points[list(assignment)]
+        normals = contacts.normals[list(assignment)]
+        err = np.linalg.norm(tips.points - points, axis=1)
+        for i, f in enumerate(self.fingers):
+            if err[i] > tol:
+                out.append(f'{f.name} tip is {err[i]:.3g} m from contact {assignment[i]}')
+        for j, v in zip(self.joints, q):
+            if v < j.lower - LIMIT_TOL or v > j.upper + LIMIT_TOL:
+                out.append(f'{j.name} = {v:.6g} outside [{j.lower:g}, {j.upper:g}]')
+        cos_mu = 1.0 / math.sqrt(1.0 + friction * friction)
+        dots = np.sum(tips.pressing * -normals, axis=1)
+        for i, f in enumerate(self.fingers):
+            if self.padded[i] and dots[i] < cos_mu - 1e-9:
+                ang = math.degrees(math.acos(max(-1.0, min(1.0, dots[i]))))
+                out.append(f'{f.name} presses {ang:.1f} deg off the inward normal (cone half-angle '
+                           f'{math.degrees(math.atan(friction)):.1f} deg)')
+        out.extend(self.extra_violations(q, contacts, assignment))
+        return out
+
+
+def default_hierarchy(kinematics: KinematicModel) -> tuple[str, ...]:
+    """Joints sorted by how many actuated joints lie between them and the nearest contact (then document order)."""
+    names = kinematics.joint_names
+    distance = {n: math.inf for n in names}
+    for k in range(kinematics.n_contacts):
+        frames = [f for f in range(len(kinematics.frame_names)) if kinematics.ancestors[k, f]]
+        below: list[int] = []
+        for f in reversed(frames):  # from the contact up
+            leader = int(kinematics.frame_leader[f])
+            count = len({b for b in below if b != leader})
+            distance[names[leader]] = min(distance[names[leader]], count)
+            below.append(leader)
+    order = sorted(range(len(names)), key=lambda i: (distance[names[i]], i))
+    return tuple(names[i] for i in order)
+
+
+def elbow_like_joints(kinematics: KinematicModel) -> tuple[str, ...]:
+    """Revolute arm joints (moving every contact) parallel to the previous arm joint, with both signs in range."""
+    shared = [f for f in range(len(kinematics.frame_names)) if np.all(kinematics.ancestors[:, f])]
+    q0 = np.clip(np.zeros((1, len(kinematics.joints))), kinematics.lower, kinematics.upper)
+    rot, _pos = kinematics.frames(q0)
+    axes = kinematics.axes(rot)[0]
+    out = []
+    for prev, cur in zip(shared, shared[1:]):
+        joint = kinematics.joints[int(kinematics.frame_leader[cur])]
+        parallel = abs(abs(float(np.dot(axes[prev], axes[cur]))) - 1.0) < 1e-9
+        if (parallel and kinematics.frame_revolute[cur] and kinematics.frame_revolute[prev]
+                and joint.lower < 0.0 < joint.upper and kinematics.frame_gain[cur] != 0.0):
+            out.append(joint.name)
+    return tuple(dict.fromkeys(out))
+
+
+def posture_names(posture_joints: Sequence[str]) -> tuple[str, ...]:
+    """Every sign pattern of the posture joints, in a fixed order (``('default',)`` without any)."""
+    if not posture_joints:
+        return (DEFAULT_POSTURE,)
+    return tuple(' '.join(f'{n}{s}' for n, s in zip(posture_joints, signs))
+                 for signs in product('+-', repeat=len(posture_joints)))
