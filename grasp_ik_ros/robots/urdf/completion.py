@@ -5,8 +5,9 @@ free joints (the others stay as given) with
 
 * **Levenberg-Marquardt** in the damped least-squares form ``dq = J^T (J J^T + lambda I)^-1 (-r)``
   with ``lambda = scale * (|r|^2 + damping)`` (Sugihara's choice: Gauss-Newton near a solution,
-  steepest descent far from it), the scale raised after a rejected step and lowered after an
-  accepted one;
+  steepest descent far from it); each iteration tries several scales at once (one batched
+  evaluation: numpy's per-call cost dominates at these sizes) and keeps the best step, so an
+  iteration is never wasted on a rejected step;
 * **joint limits** by projection, with the joints that sit on a limit and whose step points
   beyond it taken out of the step, which is then solved again (an active set);
 * **friction cones** for the contacts with a pad direction: a residual ``w * min(0, g - margin)``
@@ -41,6 +42,8 @@ class CompletionSettings:
         stall_iterations: a row that improved its error by less than ``stall_ratio`` over this many
             iterations, or whose damping grew a millionfold, is given up.
         stall_ratio: see ``stall_iterations``.
+        damping_factors: the damping scales tried in parallel at each iteration (each row keeps the
+            best trial step; the next iteration starts from the scale that won).
     """
 
     iterations: int = 40
@@ -50,6 +53,7 @@ class CompletionSettings:
     friction_margin: float = 1e-7
     stall_iterations: int = 6
     stall_ratio: float = 0.5
+    damping_factors: tuple[float, ...] = (1.0,)
 
 
 @dataclass(frozen=True)
@@ -159,6 +163,9 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
     best_ref = err.copy()
     since = np.zeros(b, dtype=int)
     eye = np.eye(r.shape[1])
+    factors = np.asarray(s.damping_factors, dtype=float)
+    tries = len(factors)
+    tg_tries = targets.rows(np.tile(active, tries))
     for _ in range(s.iterations + 1):
         done = (pos_err <= s.tolerance) & cone_ok
         if np.any(done):
@@ -171,34 +178,35 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
         if not np.all(keep):
             active, r, jac, pos_err, cone_ok = active[keep], r[keep], jac[keep], pos_err[keep], cone_ok[keep]
             err, scale, best_ref, since = err[keep], scale[keep], best_ref[keep], since[keep]
-            tg = targets.rows(active)
+            tg_tries = targets.rows(np.tile(active, tries))
+        rows = len(active)
         qa = q[active]
-        qf = qa[:, free]
-        lam = scale * (err + s.damping)
-        step = _step(jac, r, lam, eye)
+        qf = np.tile(qa[:, free], (tries, 1))
+        jac_t = np.tile(jac, (tries, 1, 1))
+        r_t = np.tile(r, (tries, 1))
+        lam = (np.outer(factors, scale * (err + s.damping))).reshape(-1)
+        step = _step(jac_t, r_t, lam, eye)
         # joints on a limit that the step pushes beyond it leave the step, which is solved again
         low, high = qf <= lo + 1e-12, qf >= hi - 1e-12
         if np.any(low) or np.any(high):
             blocked = (low & (step < 0)) | (high & (step > 0))
             again = np.any(blocked, axis=1)
             if np.any(again):
-                step[again] = _step(jac[again] * ~blocked[again][:, None, :], r[again], lam[again], eye)
-        trial = qa
+                step[again] = _step(jac_t[again] * ~blocked[again][:, None, :], r_t[again], lam[again], eye)
+        trial = np.tile(qa, (tries, 1))
         trial[:, free] = np.clip(qf + step, lo, hi)
-        r_new, jac_new, pos_new, cone_new = residual(trial, tg)
-        evaluations += len(active)
-        err_new = np.einsum('br,br->b', r_new, r_new)
-        better = err_new < err
-        if np.all(better):
-            q[active] = trial
-            r, jac, pos_err, cone_ok, err = r_new, jac_new, pos_new, cone_new, err_new
-            scale = np.maximum(scale * 0.1, 1.0)
-        else:
-            q[active[better]] = trial[better]
-            r[better], jac[better], pos_err[better], cone_ok[better] = (r_new[better], jac_new[better],
-                                                                        pos_new[better], cone_new[better])
-            err = np.where(better, err_new, err)
-            scale = np.where(better, np.maximum(scale * 0.1, 1.0), scale * 10.0)
+        r_new, jac_new, pos_new, cone_new = residual(trial, tg_tries)
+        evaluations += len(trial)
+        err_new = np.einsum('br,br->b', r_new, r_new).reshape(tries, rows)
+        pick = np.argmin(err_new, axis=0)
+        chosen = pick * rows + np.arange(rows)
+        better = err_new[pick, np.arange(rows)] < err
+        take = chosen[better]
+        q[active[better]] = trial[take]
+        r[better], jac[better], pos_err[better], cone_ok[better] = r_new[take], jac_new[take], pos_new[take], \
+            cone_new[take]
+        err = np.where(better, err_new[pick, np.arange(rows)], err)
+        scale = np.where(better, np.maximum(scale * factors[pick] * 0.1, 1.0), scale * factors[-1] * 10.0)
         progress = err < s.stall_ratio * best_ref
         best_ref = np.where(progress, err, best_ref)
         since = np.where(progress, 0, since + 1)

@@ -16,10 +16,11 @@ dead-ends. How a level is answered, from the completions known for its prefix:
   there is one). Below a level where every remaining joint is determined, the next levels only
   filter those solutions: no numeric work.
 * **Varies** -- a scan of ``j``'s range at :attr:`NumericIKSettings.scan_samples` values: each
-  sample completed from the nearest known completions (batched), the failures retried from the
-  nearest successful samples (continuation), then each end of a run of valid samples refined by
-  :attr:`NumericIKSettings.edge_steps` bisection steps. The runs are the ranges (discretized by
-  the tree at R); a value the tree picks inside one is completed from its scanned neighbours.
+  sample completed from the nearest known completions (batched), then each end of a run of valid
+  samples walked outwards from its completion on a grid ``2 ** edge_steps`` times finer up to the
+  next sample (continuation past samples the first pass missed, and the refinement of the end).
+  The runs are the ranges (discretized by the tree at R); a value the tree picks inside one is
+  completed from its scanned neighbours.
 
 Assignments: the cheap tests of :mod:`grasp_ik_ros.robots.urdf.pruning` first, then one batched
 multi-start over every surviving assignment (a completion found = feasible).
@@ -56,7 +57,7 @@ class NumericIKSettings:
             divided by ``2 ** edge_steps``).
         random_starts: random configurations added to each multi-start search.
         nearest_starts: known completions that warm-start each scan sample.
-        continuation_rounds: rounds retrying failed scan samples from their nearest valid neighbours.
+        continuation_rounds: rounds walking the ends of the valid runs past missed samples.
         value_tolerance: two values of a joint closer than this are one value of a finite set.
         rank_tolerance: singular values below this fraction of the largest count as zero.
         completion: the Levenberg-Marquardt settings of the multi-start searches and single completions.
@@ -68,7 +69,7 @@ class NumericIKSettings:
     edge_steps: int = 3
     random_starts: int = 12
     nearest_starts: int = 2
-    continuation_rounds: int = 2
+    continuation_rounds: int = 3
     value_tolerance: float = 1e-7
     rank_tolerance: float = 1e-8
     completion: CompletionSettings = field(default_factory=CompletionSettings)
@@ -340,11 +341,21 @@ class NumericAssignmentIK:
         return out
 
     def _multistart(self, prefix: tuple[float, ...], known: np.ndarray) -> np.ndarray:
-        """Solutions with the prefix fixed: from the known ones, the seeds, home and random starts."""
+        """Solutions with the prefix fixed, from starts with the prefix imposed.
+
+        The starts: the known solutions' posture flips (:meth:`UrdfRobot.flip_posture` of each
+        free posture joint), the completions of every shorter prefix of this one (other branches found
+        higher up), the seeds, home and random configurations.
+        """
         ctx = self.ctx
-        starts = np.vstack([known, ctx.seeds, self.robot.home_vector[None],
-                            ctx.random_configurations(ctx.settings.random_starts)])
-        found = self._solve(self._impose(starts, prefix), len(prefix))
+        k = len(prefix)
+        free = self._free(k)
+        flips = [self.robot.flip_posture(known, name) for name in self.robot.posture_joints
+                 if free[self.robot.index(name)] and len(known)]
+        above = [self._known[prefix[:i]] for i in range(k) if prefix[:i] in self._known]
+        starts = np.vstack(flips + above + [ctx.seeds, self.robot.home_vector[None],
+                                            ctx.random_configurations(ctx.settings.random_starts)])
+        found = self._solve(self._impose(starts, prefix), k)
         return _distinct(np.vstack([known, found]))
 
     # ------------------------------------------------------------------ the kinds of level
@@ -398,30 +409,11 @@ class NumericAssignmentIK:
         owner = np.repeat(todo, near.shape[1])
         starts[:, j] = samples[owner]
         self._collect(starts, owner, k + 1, found)
-        for _ in range(s.continuation_rounds):
-            good = [i for i, f in enumerate(found) if f is not None]
-            bad = [i for i, f in enumerate(found) if f is None]
-            if not good or not bad:
-                break
-            rows, owners = [], []
-            for i in bad:
-                for side in (-1, 1):
-                    nb = [g for g in good if (g - i) * side > 0]
-                    if nb:
-                        g = min(nb, key=lambda g: abs(g - i))
-                        rows.append(found[g][0])
-                        owners.append(i)
-            starts = np.array(rows)
-            starts[:, j] = samples[owners]
-            before = sum(f is not None for f in found)
-            self._collect(starts, np.array(owners), k + 1, found)
-            if sum(f is not None for f in found) == before:
-                break
         scan = _Scan(j, ctx.settings.value_tolerance)
         for v, f in zip(samples, found):
             if f is not None:
                 scan.add(float(v), f)
-        intervals = self._refine_edges(prefix, samples, found, scan)
+        intervals = self._walk_edges(prefix, samples, found, scan)
         self._scans[prefix] = scan
         values = [float(v) for v in isolated[:, j]] if len(isolated) else []
         for v in values:
@@ -438,44 +430,64 @@ class NumericAssignmentIK:
             got = q[ok & (owner == i)]
             found[i] = _distinct(got if found[i] is None else np.vstack([found[i], got]))
 
-    def _refine_edges(self, prefix, samples, found, scan: _Scan) -> list[tuple[float, float]]:
-        """The runs of valid samples as intervals, each inner end refined (all ends in one batch).
+    def _walk_edges(self, prefix, samples, found, scan: _Scan) -> list[tuple[float, float]]:
+        """The runs of valid samples as intervals, their ends walked outwards.
 
-        Between the last valid sample of a run and the first invalid one, ``2 ** edge_steps - 1``
-        evenly spaced values are completed from the valid sample's completion; the end moves to
-        the farthest of them reached through valid values only.
+        Each round completes, for every end of a run (a valid value next to an invalid one),
+        ``2 ** edge_steps`` evenly spaced values up to the invalid one from each of the valid
+        value's completions (its branches), all ends in one batch. All converged: the invalid
+        sample was a miss of the first pass and joins the run. Some converged: the farthest value
+        reached through valid ones becomes the run's end, walked again next round on a finer grid.
+        None: the end is final. At most ``continuation_rounds + 1`` rounds.
         """
+        ctx = self.ctx
         k = len(prefix)
         j = self.order[k]
+        parts = 2 ** ctx.settings.edge_steps
+        t = np.arange(1, parts + 1) / parts
+        values_at = [float(v) for v in samples]
+        completions = list(found)
+        final: set[tuple[float, int]] = set()
+        for _ in range(ctx.settings.continuation_rounds + 1):
+            edges = [(g, d) for g, f in enumerate(completions) for d in (-1, 1)
+                     if f is not None and 0 <= g + d < len(completions) and completions[g + d] is None
+                     and (values_at[g], d) not in final]
+            if not edges:
+                break
+            grid = np.array([values_at[g] + t * (values_at[g + d] - values_at[g]) for g, d in edges])  # (E, parts)
+            branches = [completions[g][:ctx.settings.nearest_starts + 2] for g, _d in edges]
+            starts = np.concatenate([np.repeat(b, parts, axis=0) for b in branches])
+            starts[:, j] = np.concatenate([np.tile(grid[e], len(b)) for e, b in enumerate(branches)])
+            q, ok = ctx.complete(starts, self._free(k + 1), ctx.targets(self.assignment, len(starts)),
+                                 ctx.scan_settings)
+            row, added = 0, []
+            for e, (g, d) in enumerate(edges):
+                reached, best = 0, None
+                for _b in range(len(branches[e])):
+                    good = ok[row:row + parts]
+                    got = parts if np.all(good) else int(np.argmin(good))
+                    for i in range(got):
+                        scan.add(float(grid[e, i]), q[row + i][None])
+                    if got > reached:
+                        reached, best = got, q[row:row + parts]
+                    row += parts
+                if reached == parts:
+                    completions[g + d] = best[-1][None]
+                elif reached:
+                    added.append((float(grid[e, reached - 1]), best[reached - 1][None]))
+                else:
+                    final.add((values_at[g], d))
+            for value, completion in added:
+                i = int(np.searchsorted(values_at, value))
+                values_at.insert(i, value)
+                completions.insert(i, completion)
         runs: list[list[int]] = []
-        for i, f in enumerate(found):
+        for i, f in enumerate(completions):
             if f is not None and runs and runs[-1][1] == i - 1:
                 runs[-1][1] = i
             elif f is not None:
                 runs.append([i, i])
-        bounds = [[float(samples[a]), float(samples[b])] for a, b in runs]
-        edges = []  # (run, end, good sample index, bad sample index)
-        for r, (a, b) in enumerate(runs):
-            if a > 0:
-                edges.append((r, 0, a, a - 1))
-            if b < len(samples) - 1:
-                edges.append((r, 1, b, b + 1))
-        parts = 2 ** self.ctx.settings.edge_steps
-        if edges and parts > 1:
-            t = np.arange(1, parts) / parts
-            values = np.array([samples[g] + t * (samples[x] - samples[g]) for _r, _e, g, x in edges])  # (E, parts-1)
-            starts = np.repeat(np.array([found[g][0] for _r, _e, g, _x in edges]), parts - 1, axis=0)
-            starts[:, j] = values.reshape(-1)
-            q, ok = self.ctx.complete(starts, self._free(k + 1), self.ctx.targets(self.assignment, len(starts)),
-                                      self.ctx.scan_settings)
-            q, ok = q.reshape(len(edges), parts - 1, -1), ok.reshape(len(edges), parts - 1)
-            for e, (r, end, _g, _x) in enumerate(edges):
-                reached = int(np.argmin(ok[e])) if not np.all(ok[e]) else parts - 1
-                for i in range(reached):
-                    scan.add(float(values[e, i]), q[e, i][None])
-                if reached:
-                    bounds[r][end] = float(values[e, reached - 1])
-        return [(lo, hi) for lo, hi in bounds]
+        return [(values_at[a], values_at[b]) for a, b in runs]
 
 
 class _Scan:

@@ -218,6 +218,70 @@ class UrdfRobot(Robot):
             parts.append((finger.name, np.array([arm[-1]] + own + [points[k]])))
         return parts
 
+    def flip_posture(self, q, joint: str) -> np.ndarray:
+        """Joint vectors with one posture joint in its other posture, the contacts (nearly) kept.
+
+        For an elbow-like joint e (its axis parallel to the previous arm joint p's): the elbow
+        point is reflected across the line from p's axis to the next joint w (a turn of p), e turns
+        so that the link from the elbow still reaches w, and w (when its axis is parallel too)
+        undoes the change of orientation: for a planar chain p, e, w that is exactly the other
+        elbow posture with the same hand pose. Otherwise the joint is negated. The result is a
+        start for a completion, not a solution.
+
+        Args:
+            q: (k, m) joint vectors.
+            joint: a posture joint.
+
+        Returns:
+            (k, m) flipped joint vectors (within the limits).
+        """
+        q = np.array(q, dtype=float, ndmin=2)
+        km = self.kinematics
+        j = self.index(joint)
+        path = [f for f in range(len(km.frame_names)) if km.ancestors[0, f]]
+        here = [i for i, f in enumerate(path) if km.frame_leader[f] == j]
+        out = q.copy()
+        if not here or here[0] == 0:
+            out[:, j] = -out[:, j]
+            return np.clip(out, self.lower, self.upper)
+        fe, fp = path[here[0]], path[here[0] - 1]
+        fw = path[here[0] + 1] if here[0] + 1 < len(path) else None
+        poses = km.poses(q)
+        origin = poses[:, :-1, :3, 3]
+        axes = km.axes(poses[..., :3, :3])
+        u = axes[:, fp]
+        parallel = np.all(np.abs(np.sum(axes[:, fe] * u, -1)) > 1 - 1e-9)
+        if not (km.frame_revolute[fp] and km.frame_revolute[fe] and parallel):
+            out[:, j] = -out[:, j]
+            return np.clip(out, self.lower, self.upper)
+        w_point = origin[:, fw] if fw is not None else km.points(q)[:, 0]
+
+        def flat(x):
+            return x - np.sum(x * u, -1, keepdims=True) * u
+
+        def angle(a, b):
+            return np.arctan2(np.sum(u * np.cross(a, b), -1), np.sum(a * b, -1))
+
+        a, e, w = flat(origin[:, fp]), flat(origin[:, fe]), flat(w_point)
+        turn_p = -2.0 * angle(w - a, e - a)
+        c, s_ = np.cos(turn_p)[:, None], np.sin(turn_p)[:, None]
+        r = e - a
+        e_new = a + c * r + s_ * np.cross(u, r) + (1 - c) * np.sum(u * r, -1, keepdims=True) * u
+        turn_link = angle(w - e, w - e_new)
+        changes = [(fp, turn_p), (fe, turn_link - turn_p)]
+        if fw is not None and km.frame_revolute[fw] and np.all(np.abs(np.sum(axes[:, fw] * u, -1)) > 1 - 1e-9):
+            changes.append((fw, -turn_link))
+        for f, turn in changes:
+            i = km.frame_leader[f]
+            sign = np.sign(np.sum(axes[:, f] * u, -1))
+            value = out[:, i] + sign * turn / km.frame_gain[f]
+            for shift in (-2.0 * math.pi, 2.0 * math.pi):  # the same angle within the limits, when one is
+                moved = value + shift
+                value = np.where(((value < self.lower[i]) | (value > self.upper[i]))
+                                 & (moved >= self.lower[i]) & (moved <= self.upper[i]), moved, value)
+            out[:, i] = value
+        return np.clip(out, self.lower, self.upper)
+
     def violations(self, q, contacts: ContactSet, assignment, friction: float = DEFAULT_FRICTION,
                    tol: float = 1e-6) -> list[str]:
         """The base class's check, with friction cones only for the fingers that have a pad normal."""
