@@ -44,6 +44,7 @@ from grasp_ik_ros.core.domain import JointDomain, merge_domain
 from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
 from grasp_ik_ros.robots.urdf.completion import CompletionSettings, CompletionTargets, complete, friction_cosine
+from grasp_ik_ros.robots.urdf.placement import arm_joints, placed_points
 from grasp_ik_ros.robots.urdf.pruning import AssignmentBounds, Refusal
 
 
@@ -55,7 +56,8 @@ class NumericIKSettings:
         scan_samples: values of a varying joint's range completed by a scan (its limits included).
         edge_steps: bisection steps refining each end of a range (the edge error is the scan step
             divided by ``2 ** edge_steps``).
-        random_starts: random configurations added to each multi-start search.
+        random_starts: random configurations added to the first multi-start search (feasibility).
+        inner_random_starts: random configurations added to the multi-start searches below the root.
         nearest_starts: known completions that warm-start each scan sample.
         continuation_rounds: rounds walking the ends of the valid runs past missed samples.
         value_tolerance: two values of a joint closer than this are one value of a finite set.
@@ -67,14 +69,15 @@ class NumericIKSettings:
 
     scan_samples: int = 17
     edge_steps: int = 3
-    random_starts: int = 12
-    nearest_starts: int = 2
+    random_starts: int = 8
+    inner_random_starts: int = 6
+    nearest_starts: int = 1
     continuation_rounds: int = 3
     value_tolerance: float = 1e-7
     rank_tolerance: float = 1e-8
     completion: CompletionSettings = field(default_factory=CompletionSettings)
     scan_completion: CompletionSettings = field(
-        default_factory=lambda: CompletionSettings(iterations=20, stall_iterations=4))
+        default_factory=lambda: CompletionSettings(iterations=15, stall_iterations=3))
     seed: int = 0
 
 
@@ -174,18 +177,35 @@ class NumericContactIK:
 
     # ------------------------------------------------------------------ the protocol
     def assignments(self, assignments: Sequence[tuple[int, ...]]) -> list[NumericAssignmentIK]:
-        """The partial IKs of several assignments; one batched multi-start decides which are feasible."""
+        """The partial IKs of several assignments; one batched multi-start decides which are feasible.
+
+        The starts of each assignment: the seeds and the home posture *placed* (their hand carried
+        onto the contacts by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`), then the
+        same unplaced, the middle of the ranges and random configurations.
+        """
         out = [self.assignment(a) for a in assignments]
         todo = [a for a in out if a._root is None and a.refusal is None]
-        if todo:
-            starts = self._root_starts()
-            rows = np.repeat(starts[None], len(todo), axis=0).reshape(-1, starts.shape[1])
-            pts = np.concatenate([np.repeat(self.points[list(a.assignment)][None], len(starts), 0) for a in todo])
-            inw = np.concatenate([np.repeat(self.inward[list(a.assignment)][None], len(starts), 0) for a in todo])
-            q, ok = self.complete(rows, np.ones(rows.shape[1], dtype=bool), CompletionTargets(pts, inw, self.cos_mu))
-            for i, aik in enumerate(todo):
-                part = slice(i * len(starts), (i + 1) * len(starts))
-                aik._root = _distinct(q[part][ok[part]])
+        if not todo:
+            return out
+        m = len(self.robot.joints)
+        pts = np.array([self.points[list(a.assignment)] for a in todo])
+        inw = np.array([self.inward[list(a.assignment)] for a in todo])
+        base = np.vstack([self.seeds, self.robot.home_vector[None]])
+        arm = arm_joints(self.robot.kinematics)
+        placed = np.zeros((0, m))
+        if np.any(arm):
+            rows = np.tile(base, (len(todo), 1))
+            owner = np.repeat(np.arange(len(todo)), len(base))
+            goal = placed_points(self.robot.kinematics, rows, pts[owner])
+            placed, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], -2.0), self.scan_settings)
+            placed = placed.reshape(len(todo), len(base), m)
+        rest = self._root_starts()
+        starts = [np.vstack([placed[i] if len(placed) else np.zeros((0, m)), rest]) for i in range(len(todo))]
+        rows = np.vstack(starts)
+        owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
+        q, ok = self.complete(rows, np.ones(m, dtype=bool), CompletionTargets(pts[owner], inw[owner], self.cos_mu))
+        for i, aik in enumerate(todo):
+            aik._root = _distinct(q[(owner == i) & ok])
         return out
 
     def assignment(self, assignment) -> NumericAssignmentIK:
@@ -354,7 +374,7 @@ class NumericAssignmentIK:
                  if free[self.robot.index(name)] and len(known)]
         above = [self._known[prefix[:i]] for i in range(k) if prefix[:i] in self._known]
         starts = np.vstack(flips + above + [ctx.seeds, self.robot.home_vector[None],
-                                            ctx.random_configurations(ctx.settings.random_starts)])
+                                            ctx.random_configurations(ctx.settings.inner_random_starts)])
         found = self._solve(self._impose(starts, prefix), k)
         return _distinct(np.vstack([known, found]))
 

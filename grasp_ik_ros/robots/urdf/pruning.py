@@ -12,8 +12,11 @@ Three tests, cheapest first; each says why it refused (:class:`Refusal`):
    pressing direction and the line to another finger's contact lies in a sampled
    ``[a_min, a_max]``; a contact can only be held if the angle between its inward normal and that
    line is within ``[a_min - atan(mu), a_max + atan(mu)]`` (the triangle inequality on the
-   sphere), widened by :data:`ANGLE_MARGIN` unless the sampled angle is constant (a parallel
-   gripper's pads face each other: the antipodal friction test).
+   sphere). Likewise the angle between two fingers' pressing directions lies in a sampled
+   ``[b_min, b_max]``, and their contacts' inward normals must make an angle within
+   ``[b_min - 2 atan(mu), b_max + 2 atan(mu)]``. Sampled angles are widened by
+   :data:`ANGLE_MARGIN` unless constant (a parallel gripper's pads always face each other: the
+   antipodal friction test).
 
 Sampled bounds are widened so that they are conservative in practice; a refused assignment is
 one the numeric search could not have completed.
@@ -52,6 +55,13 @@ class Refusal:
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angles between unit vectors (..., 3)."""
     return np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0))
+
+
+def _widened(angles: np.ndarray) -> tuple[float, float]:
+    """The sampled range of angles, widened by :data:`ANGLE_MARGIN` (by 1e-6 when constant), within [0, pi]."""
+    lo, hi = float(angles.min()), float(angles.max())
+    margin = 1e-6 if hi - lo < 1e-9 else ANGLE_MARGIN
+    return max(lo - margin, 0.0), min(hi + margin, math.pi)
 
 
 class AssignmentBounds:
@@ -96,6 +106,12 @@ class AssignmentBounds:
         self.padded = model.padded.copy()
         self.a_min = np.zeros((n, n))
         self.a_max = np.full((n, n), math.pi)
+        self.b_min = np.zeros((n, n))
+        self.b_max = np.full((n, n), math.pi)
+        for i in np.nonzero(self.padded)[0]:
+            for k in np.nonzero(self.padded)[0]:
+                if k != i:
+                    self.b_min[i, k], self.b_max[i, k] = _widened(_angle(ev.directions[:, i], ev.directions[:, k]))
         for i in np.nonzero(self.padded)[0]:
             for k in range(n):
                 if k == i:
@@ -104,9 +120,7 @@ class AssignmentBounds:
                 if not np.any(ok):
                     continue
                 ang = _angle(ev.directions[ok, i], gap[ok, i, k] / dist[ok, i, k][:, None])
-                lo_a, hi_a = float(ang.min()), float(ang.max())
-                margin = 1e-6 if hi_a - lo_a < 1e-9 else ANGLE_MARGIN
-                self.a_min[i, k], self.a_max[i, k] = max(lo_a - margin, 0.0), min(hi_a + margin, math.pi)
+                self.a_min[i, k], self.a_max[i, k] = _widened(ang)
 
     def refuse(self, points: np.ndarray, inward: np.ndarray, assignment: tuple[int, ...],
                friction: float) -> Refusal | None:
@@ -136,7 +150,18 @@ class AssignmentBounds:
                                    f'{self.d_min[i, k]:.3f} to {self.d_max[i, k]:.3f} m apart; contacts {a[i]} and '
                                    f'{a[k]} are {dist[i, k]:.3f} m apart')
         cone = math.atan(friction)
-        for i in np.nonzero(self.padded)[0]:
+        padded = np.nonzero(self.padded)[0]
+        for i in padded:
+            for k in padded:
+                if k <= i:
+                    continue
+                ang = float(_angle(inward[a[i]], inward[a[k]]))
+                if not self.b_min[i, k] - 2 * cone <= ang <= self.b_max[i, k] + 2 * cone:
+                    return Refusal('friction', f'{names[i]} and {names[k]} press {math.degrees(self.b_min[i, k]):.0f} '
+                                   f'to {math.degrees(self.b_max[i, k]):.0f} deg apart; the inward normals of contacts '
+                                   f'{a[i]} and {a[k]} are {math.degrees(ang):.0f} deg apart (cones '
+                                   f'{math.degrees(cone):.1f} deg)')
+        for i in padded:
             for k in range(n):
                 if k == i or dist[i, k] <= 1e-9:
                     continue
