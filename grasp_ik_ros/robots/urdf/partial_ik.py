@@ -16,11 +16,12 @@ dead-ends. How a level is answered, from the completions known for its prefix:
   there is one). Below a level where every remaining joint is determined, the next levels only
   filter those solutions: no numeric work.
 * **Varies** -- a scan of ``j``'s range at :attr:`NumericIKSettings.scan_samples` values: each
-  sample completed from the nearest known completions (batched), then each end of a run of valid
+  sample completed from the nearest known completions and their elbow flips (batched), then each end of a run of valid
   samples walked outwards from its completion on a grid ``2 ** edge_steps`` times finer up to the
   next sample (continuation past samples the first pass missed, and the refinement of the end).
   The runs are the ranges (discretized by the tree at R); a value the tree picks inside one is
-  completed from its scanned neighbours.
+  completed from its scanned neighbours (or followed to by continuation). A run narrower than a
+  scan step is returned as its two verified ends (a finite set).
 
 Assignments: the cheap tests of :mod:`grasp_ik_ros.robots.urdf.pruning` first, then one batched
 multi-start over every surviving assignment (a completion found = feasible).
@@ -56,8 +57,12 @@ class NumericIKSettings:
         scan_samples: values of a varying joint's range completed by a scan (its limits included).
         edge_steps: bisection steps refining each end of a range (the edge error is the scan step
             divided by ``2 ** edge_steps``).
-        random_starts: random configurations added to the first multi-start search (feasibility).
+        random_starts: random configurations added to the first multi-start search (feasibility), per
+            assignment, at least.
+        root_rows: rows of the first multi-start over all assignments (more random starts per
+            assignment when few assignments pass the cheap tests, up to four times ``random_starts``).
         inner_random_starts: random configurations added to the multi-start searches below the root.
+        placement_starts: random arm postures (with the home hand) placed as starts of the first search.
         nearest_starts: known completions that warm-start each scan sample.
         continuation_rounds: rounds walking the ends of the valid runs past missed samples.
         value_tolerance: two values of a joint closer than this are one value of a finite set.
@@ -69,11 +74,13 @@ class NumericIKSettings:
 
     scan_samples: int = 17
     edge_steps: int = 3
-    random_starts: int = 8
+    random_starts: int = 6
+    root_rows: int = 96
     inner_random_starts: int = 6
+    placement_starts: int = 3
     nearest_starts: int = 1
     continuation_rounds: int = 3
-    value_tolerance: float = 1e-7
+    value_tolerance: float = 1e-5
     rank_tolerance: float = 1e-8
     completion: CompletionSettings = field(default_factory=CompletionSettings)
     scan_completion: CompletionSettings = field(
@@ -179,9 +186,11 @@ class NumericContactIK:
     def assignments(self, assignments: Sequence[tuple[int, ...]]) -> list[NumericAssignmentIK]:
         """The partial IKs of several assignments; one batched multi-start decides which are feasible.
 
-        The starts of each assignment: the seeds and the home posture *placed* (their hand carried
-        onto the contacts by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`), then the
-        same unplaced, the middle of the ranges and random configurations.
+        The starts of each assignment: the seeds, the home posture and the home hand on
+        ``placement_starts`` random arm postures, each *placed* (its hand carried onto the contacts
+        by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`); then the home posture, the
+        middle of the ranges and random configurations, as many as make ``root_rows`` rows over
+        all assignments (between ``random_starts`` and four times as many per assignment).
         """
         out = [self.assignment(a) for a in assignments]
         todo = [a for a in out if a._root is None and a.refusal is None]
@@ -190,17 +199,22 @@ class NumericContactIK:
         m = len(self.robot.joints)
         pts = np.array([self.points[list(a.assignment)] for a in todo])
         inw = np.array([self.inward[list(a.assignment)] for a in todo])
-        base = np.vstack([self.seeds, self.robot.home_vector[None]])
         arm = arm_joints(self.robot.kinematics)
-        placed = np.zeros((0, m))
+        varied = np.repeat(self.robot.home_vector[None], self.settings.placement_starts, axis=0)
+        varied[:, arm] = self.random_configurations(len(varied))[:, arm]
+        base = np.vstack([self.seeds, self.robot.home_vector[None], varied])
+        placed = np.zeros((len(todo), 0, m))
         if np.any(arm):
             rows = np.tile(base, (len(todo), 1))
             owner = np.repeat(np.arange(len(todo)), len(base))
             goal = placed_points(self.robot.kinematics, rows, pts[owner])
-            placed, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], -2.0), self.scan_settings)
-            placed = placed.reshape(len(todo), len(base), m)
-        rest = self._root_starts()
-        starts = [np.vstack([placed[i] if len(placed) else np.zeros((0, m)), rest]) for i in range(len(todo))]
+            moved, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], -2.0), self.scan_settings)
+            placed = moved.reshape(len(todo), len(base), m)
+        s = self.settings
+        count = int(np.clip(s.root_rows // len(todo), s.random_starts, 4 * s.random_starts))
+        r = self.robot
+        rest = np.vstack([r.home_vector[None], 0.5 * (r.lower + r.upper)[None], self.random_configurations(count)])
+        starts = [np.vstack([placed[i], rest]) for i in range(len(todo))]
         rows = np.vstack(starts)
         owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
         q, ok = self.complete(rows, np.ones(m, dtype=bool), CompletionTargets(pts[owner], inw[owner], self.cos_mu))
@@ -219,13 +233,6 @@ class NumericContactIK:
             aik = self._made[key] = NumericAssignmentIK(self, key, refusal)
         return aik
 
-    def _root_starts(self) -> np.ndarray:
-        """Seeds, home posture, middle of the ranges and random configurations."""
-        r = self.robot
-        mid = 0.5 * (r.lower + r.upper)
-        return np.vstack([self.seeds, r.home_vector[None], mid[None],
-                          self.random_configurations(self.settings.random_starts)])
-
     def infeasible_reason(self) -> str:
         """Which test ruled the assignments out (all n! are examined when none was yet)."""
         made = self.assignments(all_assignments(self.robot.n_fingers))
@@ -239,8 +246,7 @@ class NumericContactIK:
                            ('numeric', 'the numeric search')):
             if test in counts:
                 first = counts[test][0]
-                detail = first.refusal.message if first.refusal else (
-                    f'no completion from {len(self._root_starts())} starts')
+                detail = first.refusal.message if first.refusal else 'no completion from any start'
                 parts.append(f'{len(counts[test])} by {what} (e.g. assignment {first.assignment}: {detail})')
         return f'no finger assignment of the {len(made)} is feasible: ' + '; '.join(parts)
 
@@ -282,7 +288,7 @@ class NumericAssignmentIK:
             raise InvalidParameterError('the prefix already fixes every joint')
         self.calls += 1
         name = self.robot.hierarchy[k]
-        known = self._completions(prefix)
+        known = self.completions(prefix)
         if not len(known):
             return merge_domain(name, [], [])
         if prefix in self._finite:
@@ -303,7 +309,7 @@ class NumericAssignmentIK:
         prefix = tuple(float(v) for v in prefix)
         if len(prefix) != len(self.order):
             raise InvalidParameterError(f'a solution needs all {len(self.order)} hierarchy values')
-        known = self._completions(prefix)
+        known = self.completions(prefix)
         if not len(known):
             raise InvalidParameterError(f'no solution with joint values {prefix} (not produced by this tree)')
         return known[0].copy()
@@ -327,8 +333,15 @@ class NumericAssignmentIK:
         q, ok = self.ctx.complete(start, self._free(k), self.ctx.targets(self.assignment, len(start)))
         return q[ok]
 
-    def _completions(self, prefix: tuple[float, ...]) -> np.ndarray:
-        """Verified completions consistent with the prefix (computed from the parent level when new)."""
+    def completions(self, prefix: Sequence[float] = ()) -> np.ndarray:
+        """(k, m) verified completions of a prefix (hierarchy order), computed from the level above when new.
+
+        Every row puts each contact point on its contact (within the completion tolerance), holds
+        the limits and the friction cones, and has the prefix's values (within
+        ``value_tolerance`` for the values of a finite set). For the tree's own values
+        (those :meth:`domain` returned) there is at least one row.
+        """
+        prefix = tuple(float(v) for v in prefix)
         hit = self._known.get(prefix)
         if hit is not None:
             return hit
@@ -339,7 +352,7 @@ class NumericAssignmentIK:
         parent = prefix[:-1]
         value = prefix[-1]
         j = self.order[len(parent)]
-        above = self._completions(parent)
+        above = self.completions(parent)
         tol = self.ctx.settings.value_tolerance
         if parent in self._finite:
             out = above[np.abs(above[:, j] - value) <= tol]
@@ -349,6 +362,8 @@ class NumericAssignmentIK:
                 out = scan.completions_at(value)
                 if out is None:
                     out = self._solve(self._impose(scan.neighbours(value), prefix), len(prefix))
+                if not len(out):
+                    out = self._follow(prefix, scan.nearest(value))
             else:
                 exact = above[np.abs(above[:, j] - value) <= tol]
                 out = exact if len(exact) else self._solve(self._impose(above, prefix), len(prefix))
@@ -359,6 +374,32 @@ class NumericAssignmentIK:
             self._finite.add(prefix)
         self._known[prefix] = out
         return out
+
+    def _follow(self, prefix: tuple[float, ...], start: np.ndarray, steps: int = 40) -> np.ndarray:
+        """Completions of ``prefix`` by continuation from completions of a nearby value of its last joint.
+
+        The last joint moves from the starts' value towards the prefix's in steps that double after
+        a success and halve after a failure (a branch that varies fast, near a singular
+        configuration, is followed where a single jump loses it).
+        """
+        k = len(prefix)
+        j = self.order[k - 1]
+        goal = prefix[-1]
+        cur = self._impose(start, prefix[:-1])
+        here = float(cur[0, j])
+        step = goal - here
+        for _ in range(steps):
+            if abs(step) < 1e-12 or here == goal:
+                break
+            to = goal if abs(goal - here) <= abs(step) else here + step
+            trial = cur.copy()
+            trial[:, j] = to
+            q, ok = self.ctx.complete(trial, self._free(k), self.ctx.targets(self.assignment, len(trial)))
+            if np.any(ok):
+                cur, here, step = q[ok], to, 2.0 * step
+            else:
+                step *= 0.5
+        return cur if here == goal else cur[:0]
 
     def _multistart(self, prefix: tuple[float, ...], known: np.ndarray) -> np.ndarray:
         """Solutions with the prefix fixed, from starts with the prefix imposed.
@@ -427,18 +468,27 @@ class NumericAssignmentIK:
         near = np.argsort(np.abs(pool[None, :, j] - samples[todo, None]), axis=1)[:, :s.nearest_starts]
         starts = pool[near].reshape(-1, pool.shape[1]).copy()
         owner = np.repeat(todo, near.shape[1])
+        free = self._free(k + 1)
+        flips = [self.robot.flip_posture(starts, n) for n in self.robot.flippable_joints if free[self.robot.index(n)]]
+        starts = np.vstack([starts] + flips)
+        owner = np.tile(owner, 1 + len(flips))
         starts[:, j] = samples[owner]
         self._collect(starts, owner, k + 1, found)
         scan = _Scan(j, ctx.settings.value_tolerance)
         for v, f in zip(samples, found):
             if f is not None:
                 scan.add(float(v), f)
-        intervals = self._walk_edges(prefix, samples, found, scan)
+        runs = self._walk_edges(prefix, samples, found, scan)
+        # a window narrower than a scan step is only known at its verified ends (near a singular
+        # configuration a branch can vary too fast for the values between them to be completed)
+        step = (joint.upper - joint.lower) / max(s.scan_samples - 1, 1)
+        intervals = [(lo, hi) for lo, hi in runs if hi - lo >= step]
+        thin = [v for lo, hi in runs if hi - lo < step for v in (lo, hi)]
         self._scans[prefix] = scan
         values = [float(v) for v in isolated[:, j]] if len(isolated) else []
         for v in values:
             scan.add(v, isolated[np.abs(isolated[:, j] - v) <= s.value_tolerance])
-        return merge_domain(self.robot.hierarchy[k], values, intervals)
+        return merge_domain(self.robot.hierarchy[k], values + thin, intervals)
 
     def _collect(self, starts: np.ndarray, owner: np.ndarray, k: int, found: list) -> None:
         """Complete the starts (joints hierarchy[:k] fixed) and file the converged ones under their sample."""
@@ -534,6 +584,11 @@ class _Scan:
         if i < len(self.values) and self.values[i] == value:
             return self.completions[i]
         return None
+
+    def nearest(self, value: float) -> np.ndarray:
+        """The completions filed at the scanned value nearest to ``value``."""
+        i = int(np.argmin(np.abs(np.asarray(self.values) - value)))
+        return self.completions[i]
 
     def neighbours(self, value: float) -> np.ndarray:
         """Starts for a value between scanned ones: the neighbours' completions and their interpolation."""

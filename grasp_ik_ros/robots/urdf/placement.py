@@ -48,6 +48,7 @@ def placed_points(model: KinematicModel, q: np.ndarray, targets: np.ndarray) -> 
     """Where the contact points of configurations ``q`` go when the hand is carried onto ``targets``.
 
     Args:
+        model: the kinematics.
         q: (B, m) configurations (their hand joints are kept).
         targets: (B, n, 3) the contacts each row should reach.
 

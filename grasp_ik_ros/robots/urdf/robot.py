@@ -218,6 +218,11 @@ class UrdfRobot(Robot):
             parts.append((finger.name, np.array([arm[-1]] + own + [points[k]])))
         return parts
 
+    @property
+    def flippable_joints(self) -> tuple[str, ...]:
+        """The posture joints that :meth:`flip_posture` flips geometrically (elbow-like: parallel to the previous)."""
+        return tuple(n for n in self.posture_joints if n in elbow_like_joints(self.kinematics))
+
     def flip_posture(self, q, joint: str) -> np.ndarray:
         """Joint vectors with one posture joint in its other posture, the contacts (nearly) kept.
 
