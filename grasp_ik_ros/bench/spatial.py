@@ -9,8 +9,11 @@ does not exist yet): every feasible assignment, then a greedy descent of the joi
 the robot's home posture (at each level the child closest to the home value).
 
 ``--kinematics`` prints instead the time of forward kinematics plus Jacobians of the contact points
-with this package's batched numpy and with Pinocchio (``pin``, when installed), for batches of 1 and
-100 configurations.
+(points and pad directions) with this package's batched numpy and with Pinocchio (``pin``, when
+installed; it is not a dependency), for batches of 1 and 100 configurations, and the largest
+difference between the two. The numeric IK works on batches (scans, multi-starts: tens to hundreds
+of configurations), where numpy is an order of magnitude faster than calling Pinocchio once per
+configuration from Python; for a single configuration they are within a factor of about 1.3.
 """
 
 from __future__ import annotations
@@ -177,6 +180,103 @@ def print_table(rows: list[Row], resolution: int) -> None:
               f'{np.median(r.cpu_ms):>8.1f}{target:>20}')
 
 
+class PinocchioContacts:
+    """FK and Jacobians of a robot's contact points with Pinocchio (for the timing comparison only).
+
+    The model is built with every joint independent (``mimic=False``) and the actuated joint vector
+    is mapped onto it through the robot's mimic matrix, which sidesteps Pinocchio's rule that a
+    mimic joint come after its leader in the model (pinocchio#2676). One contact frame is added per
+    finger.
+    """
+
+    def __init__(self, robot, urdf_text: str):
+        import pinocchio as pin
+
+        self.pin = pin
+        km = robot.kinematics
+        self.model = pin.buildModelFromXML(urdf_text)
+        self.frames = []
+        for c in km.contacts:
+            parent = self.model.frames[self.model.getFrameId(c.tip_link)]
+            placement = parent.placement * pin.SE3(np.eye(3), np.array(c.offset))
+            self.frames.append(self.model.addFrame(pin.Frame(f'contact_{c.tip_link}', parent.parentJoint,
+                                                             self.model.getFrameId(c.tip_link), placement,
+                                                             pin.FrameType.OP_FRAME)))
+        self.data = self.model.createData()
+        self.normals = [np.array(c.pad_normal if c.pad_normal is not None else (0.0, 0.0, 0.0)) for c in km.contacts]
+        nv, m = self.model.nv, len(km.joints)
+        self.gain, self.offset = np.zeros((nv, m)), np.zeros(nv)
+        for i, name in enumerate(km.frame_names):
+            column = self.model.joints[self.model.getJointId(name)].idx_v
+            self.gain[column, km.frame_leader[i]] = km.frame_gain[i]
+            self.offset[column] = km.frame_offset[i]
+
+    def evaluate(self, q: np.ndarray):
+        """(points, directions, jacobian, direction jacobian) like :meth:`KinematicModel.evaluate`."""
+        pin, model, data = self.pin, self.model, self.data
+        b, n, m = len(q), len(self.frames), q.shape[1]
+        points, dirs = np.empty((b, n, 3)), np.empty((b, n, 3))
+        jac, djac = np.empty((b, n, 3, m)), np.empty((b, n, 3, m))
+        for i in range(b):
+            pin.computeJointJacobians(model, data, self.gain @ q[i] + self.offset)
+            pin.updateFramePlacements(model, data)
+            for k, f in enumerate(self.frames):
+                full = pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED) @ self.gain
+                placement = data.oMf[f]
+                points[i, k] = placement.translation
+                dirs[i, k] = placement.rotation @ self.normals[k]
+                jac[i, k] = full[:3]
+                djac[i, k] = np.cross(full[3:].T, dirs[i, k]).T
+        return points, dirs, jac, djac
+
+
+def _microseconds(call, repeat: int) -> float:
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            call()
+        best = min(best, (time.perf_counter() - t0) / repeat)
+    return 1e6 * best
+
+
+def print_kinematics_table() -> None:
+    """FK plus Jacobians of the contact points (points and pad directions): batched numpy against pin."""
+    from grasp_ik_ros.robots.urdf.examples import example_files
+
+    try:
+        import pinocchio  # noqa: F401
+    except ImportError:
+        pinocchio = None
+    print('FK + Jacobians of the contact points (points and pad directions), best of 3, microseconds per call')
+    print(f'{"robot":<12}{"joints":>7}{"contacts":>9}{"batch":>7}{"numpy":>10}{"pin":>10}{"pin/numpy":>11}'
+          f'{"max diff":>10}')
+    for name in ('panda', 'ur5_allegro'):
+        robot = example_robot(name)
+        urdf, _hand = example_files(name)
+        text = urdf if isinstance(urdf, str) else urdf.read_text()
+        km = robot.kinematics
+        pinned = PinocchioContacts(robot, text) if pinocchio is not None else None
+        rng = np.random.default_rng(0)
+        for batch in (1, 100):
+            q = robot.lower + rng.random((batch, len(robot.joints))) * (robot.upper - robot.lower)
+            repeat = 400 if batch == 1 else 40
+
+            def ours(q=q, km=km):
+                ev = km.evaluate(q)
+                return ev.points, ev.directions, ev.jacobian, ev.direction_jacobian
+
+            numpy_us = _microseconds(ours, repeat)
+            if pinned is None:
+                print(f'{name:<12}{len(robot.joints):>7}{robot.n_fingers:>9}{batch:>7}{numpy_us:>10.0f}'
+                      f'{"(no pin)":>10}')
+                continue
+            pin_us = _microseconds(lambda q=q, pinned=pinned: pinned.evaluate(q), max(repeat // 4, 5))
+            diff = max(float(np.abs(a - b).max()) for a, b in zip(ours(), pinned.evaluate(q)))
+            print(f'{name:<12}{len(robot.joints):>7}{robot.n_fingers:>9}{batch:>7}{numpy_us:>10.0f}{pin_us:>10.0f}'
+                  f'{pin_us / numpy_us:>11.2f}{diff:>10.1e}')
+
+
 def main(argv=None) -> int:
     """Command line: ``python -m grasp_ik_ros.bench.spatial [--robots ...] [--count N] [--kinematics]``."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -187,8 +287,6 @@ def main(argv=None) -> int:
     parser.add_argument('--kinematics', action='store_true', help='time FK + Jacobians: numpy against pin')
     args = parser.parse_args(argv)
     if args.kinematics:
-        from grasp_ik_ros.bench.kinematics_timing import print_kinematics_table
-
         print_kinematics_table()
         return 0
     rows = [run(name, args.count, args.seed, args.resolution) for name in args.robots]
