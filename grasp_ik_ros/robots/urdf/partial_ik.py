@@ -509,6 +509,10 @@ class NumericAssignmentIK:
         sample was a miss of the first pass and joins the run. Some converged: the farthest value
         reached through valid ones becomes the run's end, walked again next round on a finer grid.
         None: the end is final. At most ``continuation_rounds + 1`` rounds.
+
+        Two neighbouring valid values belong to one run when a walk went from one to the other, or
+        when their completions are close (:func:`_continuous`): a valid value reached from each side
+        on another branch, with a hole between the branches, splits the run.
         """
         ctx = self.ctx
         k = len(prefix)
@@ -518,6 +522,7 @@ class NumericAssignmentIK:
         values_at = [float(v) for v in samples]
         completions = list(found)
         final: set[tuple[float, int]] = set()
+        links: set[tuple[float, float]] = set()
         for _ in range(ctx.settings.continuation_rounds + 1):
             edges = [(g, d) for g, f in enumerate(completions) for d in (-1, 1)
                      if f is not None and 0 <= g + d < len(completions) and completions[g + d] is None
@@ -543,21 +548,86 @@ class NumericAssignmentIK:
                     row += parts
                 if reached == parts:
                     completions[g + d] = best[-1][None]
+                    links.add(tuple(sorted((values_at[g], values_at[g + d]))))
                 elif reached:
                     added.append((float(grid[e, reached - 1]), best[reached - 1][None]))
+                    links.add(tuple(sorted((values_at[g], float(grid[e, reached - 1])))))
                 else:
                     final.add((values_at[g], d))
             for value, completion in added:
                 i = int(np.searchsorted(values_at, value))
                 values_at.insert(i, value)
                 completions.insert(i, completion)
+        self._check_jumps(k, values_at, completions, links, scan)
         runs: list[list[int]] = []
         for i, f in enumerate(completions):
-            if f is not None and runs and runs[-1][1] == i - 1:
+            if runs and runs[-1][1] == i - 1 and f is not None and (values_at[i - 1], values_at[i]) in links:
                 runs[-1][1] = i
             elif f is not None:
                 runs.append([i, i])
         return [(values_at[a], values_at[b]) for a, b in runs]
+
+    def _check_jumps(self, k: int, values_at: list[float], completions: list, links: set, scan: _Scan) -> None:
+        """Link neighbouring valid values, walking between those whose completions jump (in place).
+
+        Neighbours whose completions are close (:func:`_continuous`) are linked. The others are
+        walked between, from each side (all pairs in one batch): a walk that gets through, or two
+        walks that overlap (two branches whose valid ranges overlap), link them; otherwise the
+        farthest values reached from each side join as valid values and the hole between them
+        separates two runs.
+        """
+        ctx = self.ctx
+        j = self.order[k]
+        valid = [i for i, f in enumerate(completions) if f is not None]
+        pairs = []
+        for a, b in zip(valid, valid[1:]):
+            key = (values_at[a], values_at[b])
+            if b != a + 1 or key in links:
+                continue
+            if _continuous(completions[a], completions[b], values_at[b] - values_at[a]):
+                links.add(key)
+            else:
+                pairs.append((a, b))
+        if not pairs:
+            return
+        parts = 2 ** ctx.settings.edge_steps
+        t = np.arange(1, parts + 1) / parts
+        walks = [(a, b) for a, b in pairs] + [(b, a) for a, b in pairs]
+        grid = np.array([values_at[g] + t * (values_at[h] - values_at[g]) for g, h in walks])
+        starts = np.repeat(np.array([completions[g][0] for g, _h in walks]), parts, axis=0)
+        starts[:, j] = grid.reshape(-1)
+        q, ok = ctx.complete(starts, self._free(k + 1), ctx.targets(self.assignment, len(starts)), ctx.scan_settings)
+        q, ok = q.reshape(len(walks), parts, -1), ok.reshape(len(walks), parts)
+        reached = [parts if np.all(ok[w]) else int(np.argmin(ok[w])) for w in range(len(walks))]
+        for w in range(len(walks)):
+            for i in range(reached[w]):
+                scan.add(float(grid[w, i]), q[w, i][None])
+        added = []
+        for p, (a, b) in enumerate(pairs):
+            up, down = reached[p], reached[p + len(pairs)]
+            from_a = float(grid[p, up - 1]) if up else values_at[a]
+            from_b = float(grid[p + len(pairs), down - 1]) if down else values_at[b]
+            if parts in (up, down) or from_a >= from_b:  # through, or the two branches overlap
+                links.add((values_at[a], values_at[b]))
+                continue
+            for w, origin in ((p, a), (p + len(pairs), b)):
+                if reached[w]:
+                    value = float(grid[w, reached[w] - 1])
+                    added.append((value, q[w, reached[w] - 1][None]))
+                    links.add(tuple(sorted((value, values_at[origin]))))
+        for value, completion in added:
+            i = int(np.searchsorted(values_at, value))
+            values_at.insert(i, value)
+            completions.insert(i, completion)
+
+
+def _continuous(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
+    """Whether some completion of ``a`` and some of ``b`` (at values ``gap`` apart) look like one branch.
+
+    Their joint vectors must differ by at most ``max(0.3, 4 gap)`` in every joint.
+    """
+    diff = np.abs(a[:, None, :] - b[None, :, :]).max(axis=2)
+    return bool(diff.min() <= max(0.3, 4.0 * abs(gap)))
 
 
 class _Scan:
