@@ -69,6 +69,7 @@ class NumericIKSettings:
         rank_tolerance: singular values below this fraction of the largest count as zero.
         completion: the Levenberg-Marquardt settings of the multi-start searches and single completions.
         scan_completion: the (shorter) settings of the scans' completions, warm-started from neighbours.
+        inner_completion: the settings of the multi-start searches below the root.
         seed: seed of the random starts (the same query gives the same answer).
     """
 
@@ -85,6 +86,8 @@ class NumericIKSettings:
     completion: CompletionSettings = field(default_factory=CompletionSettings)
     scan_completion: CompletionSettings = field(
         default_factory=lambda: CompletionSettings(iterations=15, stall_iterations=3))
+    inner_completion: CompletionSettings = field(
+        default_factory=lambda: CompletionSettings(iterations=25, stall_iterations=4))
     seed: int = 0
 
 
@@ -208,7 +211,7 @@ class NumericContactIK:
             rows = np.tile(base, (len(todo), 1))
             owner = np.repeat(np.arange(len(todo)), len(base))
             goal = placed_points(self.robot.kinematics, rows, pts[owner])
-            moved, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], -2.0), self.scan_settings)
+            moved, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], -2.0))
             placed = moved.reshape(len(todo), len(base), m)
         s = self.settings
         count = int(np.clip(s.root_rows // len(todo), s.random_starts, 4 * s.random_starts))
@@ -416,8 +419,9 @@ class NumericAssignmentIK:
         above = [self._known[prefix[:i]] for i in range(k) if prefix[:i] in self._known]
         starts = np.vstack(flips + above + [ctx.seeds, self.robot.home_vector[None],
                                             ctx.random_configurations(ctx.settings.inner_random_starts)])
-        found = self._solve(self._impose(starts, prefix), k)
-        return _distinct(np.vstack([known, found]))
+        q, ok = ctx.complete(self._impose(starts, prefix), free, ctx.targets(self.assignment, len(starts)),
+                             ctx.settings.inner_completion)
+        return _distinct(np.vstack([known, q[ok]]))
 
     # ------------------------------------------------------------------ the kinds of level
     def _analyse(self, known: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -570,7 +574,8 @@ class NumericAssignmentIK:
     def _check_jumps(self, k: int, values_at: list[float], completions: list, links: set, scan: _Scan) -> None:
         """Link neighbouring valid values, walking between those whose completions jump (in place).
 
-        Neighbours whose completions are close (:func:`_continuous`) are linked. The others are
+        Neighbours whose completions are close (:func:`_continuous`) are linked, and so are those
+        whose midpoint is completed from either side. The others are
         walked between, from each side (all pairs in one batch): a walk that gets through, or two
         walks that overlap (two branches whose valid ranges overlap), link them; otherwise the
         farthest values reached from each side join as valid values and the hole between them
@@ -588,6 +593,21 @@ class NumericAssignmentIK:
                 links.add(key)
             else:
                 pairs.append((a, b))
+        if pairs:  # first the midpoint from each side: one completion there links the pair
+            mids = np.array([0.5 * (values_at[a] + values_at[b]) for a, b in pairs] * 2)
+            starts = np.array([completions[a][0] for a, _b in pairs] + [completions[b][0] for _a, b in pairs])
+            starts[:, j] = mids
+            q, ok = ctx.complete(starts, self._free(k + 1), ctx.targets(self.assignment, len(starts)),
+                                 ctx.scan_settings)
+            left = []
+            for p, (a, b) in enumerate(pairs):
+                hit = [r for r in (p, p + len(pairs)) if ok[r]]
+                if hit:
+                    scan.add(float(mids[p]), q[hit])
+                    links.add((values_at[a], values_at[b]))
+                else:
+                    left.append((a, b))
+            pairs = left
         if not pairs:
             return
         parts = 2 ** ctx.settings.edge_steps
