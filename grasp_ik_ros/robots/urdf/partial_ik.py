@@ -16,7 +16,8 @@ dead-ends. How a level is answered, from the completions known for its prefix:
   there is one). Below a level where every remaining joint is determined, the next levels only
   filter those solutions: no numeric work.
 * **Varies** -- a scan of ``j``'s range at :attr:`NumericIKSettings.scan_samples` values: each
-  sample completed from the nearest known completions and their elbow flips (batched), then each end of a run of valid
+  sample completed from the nearest known completions (and their elbow flips when the joints
+  below are then determined: isolated branches), batched, then each end of a run of valid
   samples walked outwards from its completion on a grid ``2 ** edge_steps`` times finer up to the
   next sample (continuation past samples the first pass missed, and the refinement of the end).
   The runs are the ranges (discretized by the tree at R); a value the tree picks inside one is
@@ -74,13 +75,13 @@ class NumericIKSettings:
     """
 
     scan_samples: int = 17
-    edge_steps: int = 3
+    edge_steps: int = 2
     random_starts: int = 6
     root_rows: int = 96
     inner_random_starts: int = 6
     placement_starts: int = 3
     nearest_starts: int = 1
-    continuation_rounds: int = 3
+    continuation_rounds: int = 2
     value_tolerance: float = 1e-5
     rank_tolerance: float = 1e-8
     completion: CompletionSettings = field(default_factory=CompletionSettings)
@@ -296,7 +297,7 @@ class NumericAssignmentIK:
             return merge_domain(name, [], [])
         if prefix in self._finite:
             return self._values(prefix, known)
-        fully, alone = self._analyse(known, k)
+        fully, alone, nullity = self._analyse(known, k)
         if np.all(fully):
             solutions = self._multistart(prefix, known)
             self._known[prefix] = solutions
@@ -305,7 +306,7 @@ class NumericAssignmentIK:
         if np.all(alone):
             found = known if k == 0 else self._multistart(prefix, known)
             return self._values(prefix, found)
-        return self._scan(prefix, known, known[alone | fully])
+        return self._scan(prefix, known, known[alone | fully], branches=bool(np.any(nullity == 1)))
 
     def solution(self, prefix: Sequence[float]) -> np.ndarray:
         """The joint vector (``robot.joint_names`` order) of a prefix fixing every joint."""
@@ -424,8 +425,8 @@ class NumericAssignmentIK:
         return _distinct(np.vstack([known, q[ok]]))
 
     # ------------------------------------------------------------------ the kinds of level
-    def _analyse(self, known: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Per known completion: (every free joint determined, joint ``hierarchy[k]`` determined)."""
+    def _analyse(self, known: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per known completion: (every free joint determined, joint ``hierarchy[k]`` determined, nullity)."""
         free = self._free(k)
         ev = self.robot.kinematics.evaluate(known, jacobian=True, free=free)
         jac = ev.jacobian_cm.reshape(len(known), -1, int(free.sum()))
@@ -436,7 +437,7 @@ class NumericAssignmentIK:
         fully = rank >= nfree
         alone = np.array([fully[c] or float(np.linalg.norm(vt[c, rank[c]:, column])) < 1e-6
                           for c in range(len(known))])
-        return fully, alone
+        return fully, alone, nfree - rank
 
     def _values(self, prefix: tuple[float, ...], solutions: np.ndarray) -> JointDomain:
         """A finite domain: the distinct values of the level's joint among ``solutions``."""
@@ -452,8 +453,14 @@ class NumericAssignmentIK:
                 self._known[prefix + (v,)] = solutions[np.abs(solutions[:, j] - v) <= tol]
         return merge_domain(self.robot.hierarchy[k], values, [])
 
-    def _scan(self, prefix: tuple[float, ...], known: np.ndarray, isolated: np.ndarray) -> JointDomain:
-        """A varying joint: the valid runs of a scan of its range, edges refined (see the module docstring)."""
+    def _scan(self, prefix: tuple[float, ...], known: np.ndarray, isolated: np.ndarray,
+              branches: bool = True) -> JointDomain:
+        """A varying joint: the valid runs of a scan of its range, edges refined (see the module docstring).
+
+        ``branches``: the joints below are determined once this one is fixed (a one-dimensional
+        solution set), so the completions of a value are isolated branches; the first pass then
+        also starts from the elbow flips of the nearest completions.
+        """
         ctx, s = self.ctx, self.ctx.settings
         k = len(prefix)
         j = self.order[k]
@@ -473,7 +480,8 @@ class NumericAssignmentIK:
         starts = pool[near].reshape(-1, pool.shape[1]).copy()
         owner = np.repeat(todo, near.shape[1])
         free = self._free(k + 1)
-        flips = [self.robot.flip_posture(starts, n) for n in self.robot.flippable_joints if free[self.robot.index(n)]]
+        flips = [self.robot.flip_posture(starts, n) for n in self.robot.flippable_joints
+                 if branches and free[self.robot.index(n)]]
         starts = np.vstack([starts] + flips)
         owner = np.tile(owner, 1 + len(flips))
         starts[:, j] = samples[owner]
