@@ -181,10 +181,13 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
             tg_tries = targets.rows(np.tile(active, tries))
         rows = len(active)
         qa = q[active]
-        qf = np.tile(qa[:, free], (tries, 1))
-        jac_t = np.tile(jac, (tries, 1, 1))
-        r_t = np.tile(r, (tries, 1))
-        lam = (np.outer(factors, scale * (err + s.damping))).reshape(-1)
+        if tries == 1:
+            qf, jac_t, r_t, lam = qa[:, free], jac, r, scale * (err + s.damping)
+        else:
+            qf = np.tile(qa[:, free], (tries, 1))
+            jac_t = np.tile(jac, (tries, 1, 1))
+            r_t = np.tile(r, (tries, 1))
+            lam = (np.outer(factors, scale * (err + s.damping))).reshape(-1)
         step = _step(jac_t, r_t, lam, eye)
         # joints on a limit that the step pushes beyond it leave the step, which is solved again
         low, high = qf <= lo + 1e-12, qf >= hi - 1e-12
@@ -193,19 +196,23 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
             again = np.any(blocked, axis=1)
             if np.any(again):
                 step[again] = _step(jac_t[again] * ~blocked[again][:, None, :], r_t[again], lam[again], eye)
-        trial = np.tile(qa, (tries, 1))
+        trial = qa if tries == 1 else np.tile(qa, (tries, 1))
         trial[:, free] = np.clip(qf + step, lo, hi)
         r_new, jac_new, pos_new, cone_new = residual(trial, tg_tries)
         evaluations += len(trial)
         err_new = np.einsum('br,br->b', r_new, r_new).reshape(tries, rows)
-        pick = np.argmin(err_new, axis=0)
-        chosen = pick * rows + np.arange(rows)
-        better = err_new[pick, np.arange(rows)] < err
-        take = chosen[better]
-        q[active[better]] = trial[take]
-        r[better], jac[better], pos_err[better], cone_ok[better] = r_new[take], jac_new[take], pos_new[take], \
-            cone_new[take]
-        err = np.where(better, err_new[pick, np.arange(rows)], err)
+        pick = np.argmin(err_new, axis=0) if tries > 1 else np.zeros(rows, dtype=int)
+        best_err = err_new[pick, np.arange(rows)]
+        better = best_err < err
+        if tries == 1 and np.all(better):
+            q[active] = trial
+            r, jac, pos_err, cone_ok = r_new, jac_new, pos_new, cone_new
+        else:
+            take = (pick * rows + np.arange(rows))[better]
+            q[active[better]] = trial[take]
+            r[better], jac[better], pos_err[better], cone_ok[better] = (r_new[take], jac_new[take], pos_new[take],
+                                                                        cone_new[take])
+        err = np.where(better, best_err, err)
         scale = np.where(better, np.maximum(scale * factors[pick] * 0.1, 1.0), scale * factors[-1] * 10.0)
         progress = err < s.stall_ratio * best_ref
         best_ref = np.where(progress, err, best_ref)
