@@ -10,18 +10,17 @@ dead-ends. How a level is answered, from the completions known for its prefix:
 * **What kind of level** -- the null space of the contact Jacobian over the free joints at those
   completions: no null space, the remaining joints are *determined*; a null space without a
   component along ``j``, ``j`` alone is determined; otherwise ``j`` can *vary*.
-* **Determined** -- a multi-start search (the known completions, the seeds, the home posture and
-  :attr:`NumericIKSettings.random_starts` random configurations, all with the prefix imposed)
-  finds the solutions; their distinct values of ``j`` are the finite set (a single value when
+* **Determined** -- a multi-start search (from the known completions' elbow flips, the
+  completions of the shorter prefixes, the seeds, the home posture and
+  :attr:`NumericIKSettings.inner_random_starts` random configurations, all with the prefix
+  imposed) finds the solutions; their distinct values of ``j`` are the finite set (a single value when
   there is one). Below a level where every remaining joint is determined, the next levels only
   filter those solutions: no numeric work.
-* **Varies** -- a scan of ``j``'s range at :attr:`NumericIKSettings.scan_samples` values: each
-  sample completed from the nearest known completions (and their elbow flips when the joints
-  below are then determined: isolated branches), batched, then each end of a run of valid
-  samples walked outwards from its completion on a grid ``2 ** edge_steps`` times finer up to the
-  next sample (continuation past samples the first pass missed, and the refinement of the end).
-  The runs are the ranges (discretized by the tree at R); a value the tree picks inside one is
-  completed from its scanned neighbours (or followed to by continuation). A run narrower than a
+* **Varies** -- a scan of ``j``'s range (:mod:`grasp_ik_ros.robots.urdf.scan`): samples
+  completed from the nearest known completions, the ends of the valid runs walked outwards and
+  refined, runs split where neighbouring completions belong to branches with a hole between
+  them. The runs are the ranges (discretized by the tree at R); a value the tree picks inside one
+  is completed from its scanned neighbours (or followed to by continuation). A run narrower than a
   scan step is returned as its two verified ends (a finite set).
 
 Assignments: the cheap tests of :mod:`grasp_ik_ros.robots.urdf.pruning` first, then one batched
@@ -48,6 +47,7 @@ from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
 from grasp_ik_ros.robots.urdf.completion import CompletionSettings, CompletionTargets, complete, friction_cosine
 from grasp_ik_ros.robots.urdf.placement import arm_joints, placed_points
 from grasp_ik_ros.robots.urdf.pruning import AssignmentBounds, Refusal
+from grasp_ik_ros.robots.urdf.scan import ScanRecord, distinct, scan_level
 
 
 @dataclass(frozen=True)
@@ -223,7 +223,7 @@ class NumericContactIK:
         owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
         q, ok = self.complete(rows, np.ones(m, dtype=bool), CompletionTargets(pts[owner], inw[owner], self.cos_mu))
         for i, aik in enumerate(todo):
-            aik._root = _distinct(q[(owner == i) & ok])
+            aik._root = distinct(q[(owner == i) & ok])
         return out
 
     def assignment(self, assignment) -> NumericAssignmentIK:
@@ -275,7 +275,7 @@ class NumericAssignmentIK:
         self._root: np.ndarray | None = np.zeros((0, len(r.joints))) if refusal else None
         self._known: dict[tuple[float, ...], np.ndarray] = {}
         self._finite: set[tuple[float, ...]] = set()
-        self._scans: dict[tuple[float, ...], _Scan] = {}
+        self.scans: dict[tuple[float, ...], ScanRecord] = {}
 
     # ------------------------------------------------------------------ the protocol
     def feasible(self) -> bool:
@@ -306,7 +306,7 @@ class NumericAssignmentIK:
         if np.all(alone):
             found = known if k == 0 else self._multistart(prefix, known)
             return self._values(prefix, found)
-        return self._scan(prefix, known, known[alone | fully], branches=bool(np.any(nullity == 1)))
+        return scan_level(self, prefix, known, known[alone | fully], branches=bool(np.any(nullity == 1)))
 
     def solution(self, prefix: Sequence[float]) -> np.ndarray:
         """The joint vector (``robot.joint_names`` order) of a prefix fixing every joint."""
@@ -319,12 +319,14 @@ class NumericAssignmentIK:
         return known[0].copy()
 
     # ------------------------------------------------------------------ completions of a prefix
-    def _free(self, k: int) -> np.ndarray:
+    def free_joints(self, k: int) -> np.ndarray:
+        """(m,) True for the joints below the first ``k`` of the hierarchy."""
         free = np.zeros(len(self.order), dtype=bool)
         free[self.order[k:]] = True
         return free
 
-    def _impose(self, q: np.ndarray, prefix: tuple[float, ...]) -> np.ndarray:
+    def with_prefix(self, q: np.ndarray, prefix: tuple[float, ...]) -> np.ndarray:
+        """Copies of the (k, m) joint vectors ``q`` with the prefix's values set."""
         q = np.array(q, dtype=float, copy=True)
         if prefix:
             q[:, self.order[:len(prefix)]] = prefix
@@ -334,7 +336,7 @@ class NumericAssignmentIK:
         """Converged completions of starts whose first ``k`` hierarchy joints are fixed."""
         if not len(start):
             return start
-        q, ok = self.ctx.complete(start, self._free(k), self.ctx.targets(self.assignment, len(start)))
+        q, ok = self.ctx.complete(start, self.free_joints(k), self.ctx.targets(self.assignment, len(start)))
         return q[ok]
 
     def completions(self, prefix: Sequence[float] = ()) -> np.ndarray:
@@ -361,19 +363,19 @@ class NumericAssignmentIK:
         if parent in self._finite:
             out = above[np.abs(above[:, j] - value) <= tol]
         else:
-            scan = self._scans.get(parent)
+            scan = self.scans.get(parent)
             if scan is not None:
                 out = scan.completions_at(value)
                 if out is None:
-                    out = self._solve(self._impose(scan.neighbours(value), prefix), len(prefix))
+                    out = self._solve(self.with_prefix(scan.neighbours(value), prefix), len(prefix))
                 if not len(out):
                     out = self._follow(prefix, scan.nearest(value))
             else:
                 exact = above[np.abs(above[:, j] - value) <= tol]
-                out = exact if len(exact) else self._solve(self._impose(above, prefix), len(prefix))
+                out = exact if len(exact) else self._solve(self.with_prefix(above, prefix), len(prefix))
             if not len(out):
                 out = self._multistart(prefix, above[:0])
-            out = _distinct(out)
+            out = distinct(out)
         if parent in self._finite:
             self._finite.add(prefix)
         self._known[prefix] = out
@@ -389,7 +391,7 @@ class NumericAssignmentIK:
         k = len(prefix)
         j = self.order[k - 1]
         goal = prefix[-1]
-        cur = self._impose(start, prefix[:-1])
+        cur = self.with_prefix(start, prefix[:-1])
         here = float(cur[0, j])
         step = goal - here
         for _ in range(steps):
@@ -398,7 +400,7 @@ class NumericAssignmentIK:
             to = goal if abs(goal - here) <= abs(step) else here + step
             trial = cur.copy()
             trial[:, j] = to
-            q, ok = self.ctx.complete(trial, self._free(k), self.ctx.targets(self.assignment, len(trial)))
+            q, ok = self.ctx.complete(trial, self.free_joints(k), self.ctx.targets(self.assignment, len(trial)))
             if np.any(ok):
                 cur, here, step = q[ok], to, 2.0 * step
             else:
@@ -414,20 +416,20 @@ class NumericAssignmentIK:
         """
         ctx = self.ctx
         k = len(prefix)
-        free = self._free(k)
+        free = self.free_joints(k)
         flips = [self.robot.flip_posture(known, name) for name in self.robot.posture_joints
                  if free[self.robot.index(name)] and len(known)]
         above = [self._known[prefix[:i]] for i in range(k) if prefix[:i] in self._known]
         starts = np.vstack(flips + above + [ctx.seeds, self.robot.home_vector[None],
                                             ctx.random_configurations(ctx.settings.inner_random_starts)])
-        q, ok = ctx.complete(self._impose(starts, prefix), free, ctx.targets(self.assignment, len(starts)),
+        q, ok = ctx.complete(self.with_prefix(starts, prefix), free, ctx.targets(self.assignment, len(starts)),
                              ctx.settings.inner_completion)
-        return _distinct(np.vstack([known, q[ok]]))
+        return distinct(np.vstack([known, q[ok]]))
 
     # ------------------------------------------------------------------ the kinds of level
     def _analyse(self, known: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per known completion: (every free joint determined, joint ``hierarchy[k]`` determined, nullity)."""
-        free = self._free(k)
+        free = self.free_joints(k)
         ev = self.robot.kinematics.evaluate(known, jacobian=True, free=free)
         jac = ev.jacobian_cm.reshape(len(known), -1, int(free.sum()))
         _u, sv, vt = np.linalg.svd(jac)
@@ -452,268 +454,6 @@ class NumericAssignmentIK:
             for v in values:
                 self._known[prefix + (v,)] = solutions[np.abs(solutions[:, j] - v) <= tol]
         return merge_domain(self.robot.hierarchy[k], values, [])
-
-    def _scan(self, prefix: tuple[float, ...], known: np.ndarray, isolated: np.ndarray,
-              branches: bool = True) -> JointDomain:
-        """A varying joint: the valid runs of a scan of its range, edges refined (see the module docstring).
-
-        ``branches``: the joints below are determined once this one is fixed (a one-dimensional
-        solution set), so the completions of a value are isolated branches; the first pass then
-        also starts from the elbow flips of the nearest completions.
-        """
-        ctx, s = self.ctx, self.ctx.settings
-        k = len(prefix)
-        j = self.order[k]
-        joint = self.robot.joints[j]
-        grid = np.linspace(joint.lower, joint.upper, s.scan_samples)
-        # the known completions' own values are valid samples: a range that shrank to them is not lost
-        samples = np.unique(np.concatenate([grid, known[:, j]]))
-        found: list[np.ndarray | None] = [None] * len(samples)
-        for i, v in enumerate(samples):
-            mine = known[known[:, j] == v]
-            if len(mine):
-                found[i] = mine
-        todo = np.array([i for i, f in enumerate(found) if f is None], dtype=int)
-        pool = np.vstack([known, self._impose(ctx.seeds, prefix)])
-        # round 1: each sample from its nearest known completions
-        near = np.argsort(np.abs(pool[None, :, j] - samples[todo, None]), axis=1)[:, :s.nearest_starts]
-        starts = pool[near].reshape(-1, pool.shape[1]).copy()
-        owner = np.repeat(todo, near.shape[1])
-        free = self._free(k + 1)
-        flips = [self.robot.flip_posture(starts, n) for n in self.robot.flippable_joints
-                 if branches and free[self.robot.index(n)]]
-        starts = np.vstack([starts] + flips)
-        owner = np.tile(owner, 1 + len(flips))
-        starts[:, j] = samples[owner]
-        self._collect(starts, owner, k + 1, found)
-        scan = _Scan(j, ctx.settings.value_tolerance)
-        for v, f in zip(samples, found):
-            if f is not None:
-                scan.add(float(v), f)
-        runs = self._walk_edges(prefix, samples, found, scan)
-        # a window narrower than a scan step is only known at its verified ends (near a singular
-        # configuration a branch can vary too fast for the values between them to be completed)
-        step = (joint.upper - joint.lower) / max(s.scan_samples - 1, 1)
-        intervals = [(lo, hi) for lo, hi in runs if hi - lo >= step]
-        thin = [v for lo, hi in runs if hi - lo < step for v in (lo, hi)]
-        self._scans[prefix] = scan
-        values = [float(v) for v in isolated[:, j]] if len(isolated) else []
-        for v in values:
-            scan.add(v, isolated[np.abs(isolated[:, j] - v) <= s.value_tolerance])
-        return merge_domain(self.robot.hierarchy[k], values + thin, intervals)
-
-    def _collect(self, starts: np.ndarray, owner: np.ndarray, k: int, found: list) -> None:
-        """Complete the starts (joints hierarchy[:k] fixed) and file the converged ones under their sample."""
-        if not len(starts):
-            return
-        q, ok = self.ctx.complete(starts, self._free(k), self.ctx.targets(self.assignment, len(starts)),
-                                  self.ctx.scan_settings)
-        for i in np.unique(owner[ok]):
-            got = q[ok & (owner == i)]
-            found[i] = _distinct(got if found[i] is None else np.vstack([found[i], got]))
-
-    def _walk_edges(self, prefix, samples, found, scan: _Scan) -> list[tuple[float, float]]:
-        """The runs of valid samples as intervals, their ends walked outwards.
-
-        Each round completes, for every end of a run (a valid value next to an invalid one),
-        ``2 ** edge_steps`` evenly spaced values up to the invalid one from each of the valid
-        value's completions (its branches), all ends in one batch. All converged: the invalid
-        sample was a miss of the first pass and joins the run. Some converged: the farthest value
-        reached through valid ones becomes the run's end, walked again next round on a finer grid.
-        None: the end is final. At most ``continuation_rounds + 1`` rounds.
-
-        Two neighbouring valid values belong to one run when a walk went from one to the other, or
-        when their completions are close (:func:`_continuous`): a valid value reached from each side
-        on another branch, with a hole between the branches, splits the run.
-        """
-        ctx = self.ctx
-        k = len(prefix)
-        j = self.order[k]
-        parts = 2 ** ctx.settings.edge_steps
-        t = np.arange(1, parts + 1) / parts
-        values_at = [float(v) for v in samples]
-        completions = list(found)
-        final: set[tuple[float, int]] = set()
-        links: set[tuple[float, float]] = set()
-        for _ in range(ctx.settings.continuation_rounds + 1):
-            edges = [(g, d) for g, f in enumerate(completions) for d in (-1, 1)
-                     if f is not None and 0 <= g + d < len(completions) and completions[g + d] is None
-                     and (values_at[g], d) not in final]
-            if not edges:
-                break
-            grid = np.array([values_at[g] + t * (values_at[g + d] - values_at[g]) for g, d in edges])  # (E, parts)
-            branches = [completions[g][:ctx.settings.nearest_starts + 2] for g, _d in edges]
-            starts = np.concatenate([np.repeat(b, parts, axis=0) for b in branches])
-            starts[:, j] = np.concatenate([np.tile(grid[e], len(b)) for e, b in enumerate(branches)])
-            q, ok = ctx.complete(starts, self._free(k + 1), ctx.targets(self.assignment, len(starts)),
-                                 ctx.scan_settings)
-            row, added = 0, []
-            for e, (g, d) in enumerate(edges):
-                reached, best = 0, None
-                for _b in range(len(branches[e])):
-                    good = ok[row:row + parts]
-                    got = parts if np.all(good) else int(np.argmin(good))
-                    for i in range(got):
-                        scan.add(float(grid[e, i]), q[row + i][None])
-                    if got > reached:
-                        reached, best = got, q[row:row + parts]
-                    row += parts
-                if reached == parts:
-                    completions[g + d] = best[-1][None]
-                    links.add(tuple(sorted((values_at[g], values_at[g + d]))))
-                elif reached:
-                    added.append((float(grid[e, reached - 1]), best[reached - 1][None]))
-                    links.add(tuple(sorted((values_at[g], float(grid[e, reached - 1])))))
-                else:
-                    final.add((values_at[g], d))
-            for value, completion in added:
-                i = int(np.searchsorted(values_at, value))
-                values_at.insert(i, value)
-                completions.insert(i, completion)
-        self._check_jumps(k, values_at, completions, links, scan)
-        runs: list[list[int]] = []
-        for i, f in enumerate(completions):
-            if runs and runs[-1][1] == i - 1 and f is not None and (values_at[i - 1], values_at[i]) in links:
-                runs[-1][1] = i
-            elif f is not None:
-                runs.append([i, i])
-        return [(values_at[a], values_at[b]) for a, b in runs]
-
-    def _check_jumps(self, k: int, values_at: list[float], completions: list, links: set, scan: _Scan) -> None:
-        """Link neighbouring valid values, walking between those whose completions jump (in place).
-
-        Neighbours whose completions are close (:func:`_continuous`) are linked, and so are those
-        whose midpoint is completed from either side. The others are
-        walked between, from each side (all pairs in one batch): a walk that gets through, or two
-        walks that overlap (two branches whose valid ranges overlap), link them; otherwise the
-        farthest values reached from each side join as valid values and the hole between them
-        separates two runs.
-        """
-        ctx = self.ctx
-        j = self.order[k]
-        valid = [i for i, f in enumerate(completions) if f is not None]
-        pairs = []
-        for a, b in zip(valid, valid[1:]):
-            key = (values_at[a], values_at[b])
-            if b != a + 1 or key in links:
-                continue
-            if _continuous(completions[a], completions[b], values_at[b] - values_at[a]):
-                links.add(key)
-            else:
-                pairs.append((a, b))
-        if pairs:  # first the midpoint from each side: one completion there links the pair
-            mids = np.array([0.5 * (values_at[a] + values_at[b]) for a, b in pairs] * 2)
-            starts = np.array([completions[a][0] for a, _b in pairs] + [completions[b][0] for _a, b in pairs])
-            starts[:, j] = mids
-            q, ok = ctx.complete(starts, self._free(k + 1), ctx.targets(self.assignment, len(starts)),
-                                 ctx.scan_settings)
-            left = []
-            for p, (a, b) in enumerate(pairs):
-                hit = [r for r in (p, p + len(pairs)) if ok[r]]
-                if hit:
-                    scan.add(float(mids[p]), q[hit])
-                    links.add((values_at[a], values_at[b]))
-                else:
-                    left.append((a, b))
-            pairs = left
-        if not pairs:
-            return
-        parts = 2 ** ctx.settings.edge_steps
-        t = np.arange(1, parts + 1) / parts
-        walks = [(a, b) for a, b in pairs] + [(b, a) for a, b in pairs]
-        grid = np.array([values_at[g] + t * (values_at[h] - values_at[g]) for g, h in walks])
-        starts = np.repeat(np.array([completions[g][0] for g, _h in walks]), parts, axis=0)
-        starts[:, j] = grid.reshape(-1)
-        q, ok = ctx.complete(starts, self._free(k + 1), ctx.targets(self.assignment, len(starts)), ctx.scan_settings)
-        q, ok = q.reshape(len(walks), parts, -1), ok.reshape(len(walks), parts)
-        reached = [parts if np.all(ok[w]) else int(np.argmin(ok[w])) for w in range(len(walks))]
-        for w in range(len(walks)):
-            for i in range(reached[w]):
-                scan.add(float(grid[w, i]), q[w, i][None])
-        added = []
-        for p, (a, b) in enumerate(pairs):
-            up, down = reached[p], reached[p + len(pairs)]
-            from_a = float(grid[p, up - 1]) if up else values_at[a]
-            from_b = float(grid[p + len(pairs), down - 1]) if down else values_at[b]
-            if parts in (up, down) or from_a >= from_b:  # through, or the two branches overlap
-                links.add((values_at[a], values_at[b]))
-                continue
-            for w, origin in ((p, a), (p + len(pairs), b)):
-                if reached[w]:
-                    value = float(grid[w, reached[w] - 1])
-                    added.append((value, q[w, reached[w] - 1][None]))
-                    links.add(tuple(sorted((value, values_at[origin]))))
-        for value, completion in added:
-            i = int(np.searchsorted(values_at, value))
-            values_at.insert(i, value)
-            completions.insert(i, completion)
-
-
-def _continuous(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
-    """Whether some completion of ``a`` and some of ``b`` (at values ``gap`` apart) look like one branch.
-
-    Their joint vectors must differ by at most ``max(0.3, 4 gap)`` in every joint.
-    """
-    diff = np.abs(a[:, None, :] - b[None, :, :]).max(axis=2)
-    return bool(diff.min() <= max(0.3, 4.0 * abs(gap)))
-
-
-class _Scan:
-    """The completions of a scanned level, by value of its joint (sorted), for the values the tree picks."""
-
-    def __init__(self, joint: int, tolerance: float):
-        self.joint = joint
-        self.tolerance = tolerance
-        self.values: list[float] = []
-        self.completions: list[np.ndarray] = []
-
-    def add(self, value: float, completions: np.ndarray) -> None:
-        """File completions under a value of the joint."""
-        i = int(np.searchsorted(self.values, value))
-        if i < len(self.values) and self.values[i] == value:
-            self.completions[i] = _distinct(np.vstack([self.completions[i], completions]))
-            return
-        self.values.insert(i, value)
-        self.completions.insert(i, completions)
-
-    def completions_at(self, value: float) -> np.ndarray | None:
-        """The completions filed at exactly ``value``, or None."""
-        i = int(np.searchsorted(self.values, value))
-        if i < len(self.values) and self.values[i] == value:
-            return self.completions[i]
-        return None
-
-    def nearest(self, value: float) -> np.ndarray:
-        """The completions filed at the scanned value nearest to ``value``."""
-        i = int(np.argmin(np.abs(np.asarray(self.values) - value)))
-        return self.completions[i]
-
-    def neighbours(self, value: float) -> np.ndarray:
-        """Starts for a value between scanned ones: the neighbours' completions and their interpolation."""
-        i = int(np.searchsorted(self.values, value))
-        rows = []
-        lo = self.completions[i - 1] if i > 0 else None
-        hi = self.completions[i] if i < len(self.values) else None
-        if lo is not None and hi is not None:
-            w = (value - self.values[i - 1]) / (self.values[i] - self.values[i - 1])
-            rows.append((1.0 - w) * lo[0] + w * hi[0])
-        for side in (lo, hi):
-            if side is not None:
-                rows.extend(side)
-        out = np.array(rows)
-        out[:, self.joint] = value
-        return out
-
-
-def _distinct(q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    """Rows of q that differ from every earlier row by more than ``tol`` in some joint."""
-    if len(q) <= 1:
-        return q
-    keep: list[int] = []
-    for i in range(len(q)):
-        if not any(np.max(np.abs(q[i] - q[k])) <= tol for k in keep):
-            keep.append(i)
-    return q[keep]
 
 
 def _as_assignment(assignment, n: int) -> tuple[int, ...]:

@@ -56,23 +56,31 @@ def ik_order(robot):
 
 
 def test_panda_levels_are_single_range_range_then_finite():
+    """Two redundant degrees of freedom: joint 7 ranges, joint 6 ranges (or a window thinner than a scan step)."""
     robot = example_robot('panda')
-    # an open gripper (a nearly closed one makes the direction of the grasp ill-defined)
-    contacts, q_true = next((c, q) for c, q in random_contact_sets(robot, 10, seed=13, friction=MU) if q[-1] > 0.01)
-    aik = robot.partial_ik(MU).for_contacts(contacts).assignments([(0, 1)])[0]
-    finger = aik.domain(())
-    assert finger.kind is DomainKind.SINGLE  # the opening is fixed by the contacts' distance
-    assert finger.values[0] == pytest.approx(q_true[robot.index('panda_finger_joint1')], abs=1e-8)
-    prefix = (float(finger.values[0]),)
-    kinds = []
-    for _ in range(len(robot.joints) - 1):
-        dom = aik.domain(prefix)
-        kinds.append(dom.kind)
-        prefix += (float(dom.discretize(20)[len(dom.discretize(20)) // 2]),)
-    # two redundant degrees of freedom: joints 7 and 6 range, the other five are then fixed
-    assert kinds[:2] == [DomainKind.RANGE, DomainKind.RANGE]
-    assert all(k in (DomainKind.SINGLE, DomainKind.FINITE) for k in kinds[2:])
-    assert robot.violations(aik.solution(prefix), contacts, (0, 1), MU) == []
+    ik = robot.partial_ik(MU)
+    ranged = 0
+    # open grippers (a nearly closed one makes the direction of the grasp ill-defined)
+    for contacts, q_true in [(c, q) for c, q in random_contact_sets(robot, 8, seed=13, friction=MU) if q[-1] > 0.01]:
+        aik = ik.for_contacts(contacts).assignments([(0, 1)])[0]
+        finger = aik.domain(())
+        assert finger.kind is DomainKind.SINGLE  # the opening is fixed by the contacts' distance
+        assert finger.values[0] == pytest.approx(q_true[robot.index('panda_finger_joint1')], abs=1e-8)
+        prefix = (float(finger.values[0]),)
+        kinds = []
+        for _ in range(len(robot.joints) - 1):
+            dom = aik.domain(prefix)
+            kinds.append(dom.kind)
+            if len(dom.intervals):  # the middle of the widest range
+                lo, hi = max(dom.intervals, key=lambda iv: iv[1] - iv[0])
+                prefix += (float(0.5 * (lo + hi)),)
+            else:
+                prefix += (float(dom.values[0]),)
+        assert kinds[0] is DomainKind.RANGE
+        ranged += kinds[1] is DomainKind.RANGE
+        assert all(k in (DomainKind.SINGLE, DomainKind.FINITE) for k in kinds[2:])  # the other five are fixed
+        assert robot.violations(aik.solution(prefix), contacts, (0, 1), MU) == []
+    assert ranged >= 3
 
 
 def test_seeds_start_the_searches():

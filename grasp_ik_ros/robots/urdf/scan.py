@@ -1,0 +1,296 @@
+"""The scan of a level whose joint varies: valid ranges of the joint, each value with a completion.
+
+Used by :class:`~grasp_ik_ros.robots.urdf.partial_ik.NumericAssignmentIK` (see its module docstring
+for where a scan fits). The joint's range is sampled at ``scan_samples`` values plus the values of
+the known completions; each sample is completed from the nearest known completion (batched); the
+ends of the runs of valid samples are walked outwards on a finer grid (continuation past samples
+the first pass missed, and the refinement of the ends); neighbouring valid values join a run only
+when a walk went through or their completions are one branch. The completions found are kept in a
+:class:`ScanRecord`, from which the tree's values inside a range are completed.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from grasp_ik_ros.core.domain import JointDomain, merge_domain
+
+if TYPE_CHECKING:
+    from grasp_ik_ros.robots.urdf.partial_ik import NumericAssignmentIK
+
+
+def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.ndarray, isolated: np.ndarray,
+               branches: bool = True) -> JointDomain:
+    """The domain of a varying joint: the valid runs of a scan of its range (see the module docstring).
+
+    Args:
+        aik: the assignment's partial IK (its completions, settings and record of scans).
+        prefix: the values of the joints above.
+        known: (c, m) completions of the prefix.
+        isolated: the known completions at which the joint is determined: isolated values.
+        branches: the joints below are determined once this one is fixed (a one-dimensional
+            solution set), so the completions of a value are isolated branches; the first pass
+            then also starts from the elbow flips of the nearest completions.
+
+    Returns:
+        The joint's domain; the completions found are filed in ``aik.scans[prefix]``.
+    """
+    ctx, s = aik.ctx, aik.ctx.settings
+    k = len(prefix)
+    j = aik.order[k]
+    joint = aik.robot.joints[j]
+    grid = np.linspace(joint.lower, joint.upper, s.scan_samples)
+    # the known completions' own values are valid samples: a range that shrank to them is not lost
+    samples = np.unique(np.concatenate([grid, known[:, j]]))
+    found: list[np.ndarray | None] = [None] * len(samples)
+    for i, v in enumerate(samples):
+        mine = known[known[:, j] == v]
+        if len(mine):
+            found[i] = mine
+    todo = np.array([i for i, f in enumerate(found) if f is None], dtype=int)
+    pool = np.vstack([known, aik.with_prefix(ctx.seeds, prefix)])
+    # round 1: each sample from its nearest known completions
+    near = np.argsort(np.abs(pool[None, :, j] - samples[todo, None]), axis=1)[:, :s.nearest_starts]
+    starts = pool[near].reshape(-1, pool.shape[1]).copy()
+    owner = np.repeat(todo, near.shape[1])
+    free = aik.free_joints(k + 1)
+    flips = [aik.robot.flip_posture(starts, n) for n in aik.robot.flippable_joints
+             if branches and free[aik.robot.index(n)]]
+    starts = np.vstack([starts] + flips)
+    owner = np.tile(owner, 1 + len(flips))
+    starts[:, j] = samples[owner]
+    _collect(aik, starts, owner, k + 1, found)
+    scan = ScanRecord(j, ctx.settings.value_tolerance)
+    for v, f in zip(samples, found):
+        if f is not None:
+            scan.add(float(v), f)
+    runs = _walk_edges(aik, prefix, samples, found, scan)
+    # a window narrower than a scan step is only known at its verified ends (near a singular
+    # configuration a branch can vary too fast for the values between them to be completed)
+    step = (joint.upper - joint.lower) / max(s.scan_samples - 1, 1)
+    intervals = [(lo, hi) for lo, hi in runs if hi - lo >= step]
+    thin = [v for lo, hi in runs if hi - lo < step for v in (lo, hi)]
+    aik.scans[prefix] = scan
+    values = [float(v) for v in isolated[:, j]] if len(isolated) else []
+    for v in values:
+        scan.add(v, isolated[np.abs(isolated[:, j] - v) <= s.value_tolerance])
+    return merge_domain(aik.robot.hierarchy[k], values + thin, intervals)
+
+
+def _collect(aik: NumericAssignmentIK, starts: np.ndarray, owner: np.ndarray, k: int, found: list) -> None:
+    """Complete the starts (joints hierarchy[:k] fixed) and file the converged ones under their sample."""
+    if not len(starts):
+        return
+    q, ok = aik.ctx.complete(starts, aik.free_joints(k), aik.ctx.targets(aik.assignment, len(starts)),
+                              aik.ctx.scan_settings)
+    for i in np.unique(owner[ok]):
+        got = q[ok & (owner == i)]
+        found[i] = distinct(got if found[i] is None else np.vstack([found[i], got]))
+
+
+def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanRecord) -> list[tuple[float, float]]:
+    """The runs of valid samples as intervals, their ends walked outwards.
+
+    Each round completes, for every end of a run (a valid value next to an invalid one),
+    ``2 ** edge_steps`` evenly spaced values up to the invalid one from each of the valid
+    value's completions (its branches), all ends in one batch. All converged: the invalid
+    sample was a miss of the first pass and joins the run. Some converged: the farthest value
+    reached through valid ones becomes the run's end, walked again next round on a finer grid.
+    None: the end is final. At most ``continuation_rounds + 1`` rounds.
+
+    Two neighbouring valid values belong to one run when a walk went from one to the other, or
+    when their completions are close (:func:`_continuous`): a valid value reached from each side
+    on another branch, with a hole between the branches, splits the run.
+    """
+    ctx = aik.ctx
+    k = len(prefix)
+    j = aik.order[k]
+    parts = 2 ** ctx.settings.edge_steps
+    t = np.arange(1, parts + 1) / parts
+    values_at = [float(v) for v in samples]
+    completions = list(found)
+    final: set[tuple[float, int]] = set()
+    links: set[tuple[float, float]] = set()
+    for _ in range(ctx.settings.continuation_rounds + 1):
+        edges = [(g, d) for g, f in enumerate(completions) for d in (-1, 1)
+                 if f is not None and 0 <= g + d < len(completions) and completions[g + d] is None
+                 and (values_at[g], d) not in final]
+        if not edges:
+            break
+        grid = np.array([values_at[g] + t * (values_at[g + d] - values_at[g]) for g, d in edges])  # (E, parts)
+        branches = [completions[g][:ctx.settings.nearest_starts + 2] for g, _d in edges]
+        starts = np.concatenate([np.repeat(b, parts, axis=0) for b in branches])
+        starts[:, j] = np.concatenate([np.tile(grid[e], len(b)) for e, b in enumerate(branches)])
+        q, ok = ctx.complete(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
+                             ctx.scan_settings)
+        row, added = 0, []
+        for e, (g, d) in enumerate(edges):
+            reached, best = 0, None
+            for _b in range(len(branches[e])):
+                good = ok[row:row + parts]
+                got = parts if np.all(good) else int(np.argmin(good))
+                for i in range(got):
+                    scan.add(float(grid[e, i]), q[row + i][None])
+                if got > reached:
+                    reached, best = got, q[row:row + parts]
+                row += parts
+            if reached == parts:
+                completions[g + d] = best[-1][None]
+                links.add(tuple(sorted((values_at[g], values_at[g + d]))))
+            elif reached:
+                added.append((float(grid[e, reached - 1]), best[reached - 1][None]))
+                links.add(tuple(sorted((values_at[g], float(grid[e, reached - 1])))))
+            else:
+                final.add((values_at[g], d))
+        for value, completion in added:
+            i = int(np.searchsorted(values_at, value))
+            values_at.insert(i, value)
+            completions.insert(i, completion)
+    _check_jumps(aik, k, values_at, completions, links, scan)
+    runs: list[list[int]] = []
+    for i, f in enumerate(completions):
+        if runs and runs[-1][1] == i - 1 and f is not None and (values_at[i - 1], values_at[i]) in links:
+            runs[-1][1] = i
+        elif f is not None:
+            runs.append([i, i])
+    return [(values_at[a], values_at[b]) for a, b in runs]
+
+
+def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], completions: list, links: set,
+                 scan: ScanRecord) -> None:
+    """Link neighbouring valid values, walking between those whose completions jump (in place).
+
+    Neighbours whose completions are close (:func:`_continuous`) are linked, and so are those
+    whose midpoint is completed from either side. The others are
+    walked between, from each side (all pairs in one batch): a walk that gets through, or two
+    walks that overlap (two branches whose valid ranges overlap), link them; otherwise the
+    farthest values reached from each side join as valid values and the hole between them
+    separates two runs.
+    """
+    ctx = aik.ctx
+    j = aik.order[k]
+    valid = [i for i, f in enumerate(completions) if f is not None]
+    pairs = []
+    for a, b in zip(valid, valid[1:]):
+        key = (values_at[a], values_at[b])
+        if b != a + 1 or key in links:
+            continue
+        if _continuous(completions[a], completions[b], values_at[b] - values_at[a]):
+            links.add(key)
+        else:
+            pairs.append((a, b))
+    if pairs:  # first the midpoint from each side: one completion there links the pair
+        mids = np.array([0.5 * (values_at[a] + values_at[b]) for a, b in pairs] * 2)
+        starts = np.array([completions[a][0] for a, _b in pairs] + [completions[b][0] for _a, b in pairs])
+        starts[:, j] = mids
+        q, ok = ctx.complete(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
+                             ctx.scan_settings)
+        left = []
+        for p, (a, b) in enumerate(pairs):
+            hit = [r for r in (p, p + len(pairs)) if ok[r]]
+            if hit:
+                scan.add(float(mids[p]), q[hit])
+                links.add((values_at[a], values_at[b]))
+            else:
+                left.append((a, b))
+        pairs = left
+    if not pairs:
+        return
+    parts = 2 ** ctx.settings.edge_steps
+    t = np.arange(1, parts + 1) / parts
+    walks = [(a, b) for a, b in pairs] + [(b, a) for a, b in pairs]
+    grid = np.array([values_at[g] + t * (values_at[h] - values_at[g]) for g, h in walks])
+    starts = np.repeat(np.array([completions[g][0] for g, _h in walks]), parts, axis=0)
+    starts[:, j] = grid.reshape(-1)
+    q, ok = ctx.complete(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)), ctx.scan_settings)
+    q, ok = q.reshape(len(walks), parts, -1), ok.reshape(len(walks), parts)
+    reached = [parts if np.all(ok[w]) else int(np.argmin(ok[w])) for w in range(len(walks))]
+    for w in range(len(walks)):
+        for i in range(reached[w]):
+            scan.add(float(grid[w, i]), q[w, i][None])
+    added = []
+    for p, (a, b) in enumerate(pairs):
+        up, down = reached[p], reached[p + len(pairs)]
+        from_a = float(grid[p, up - 1]) if up else values_at[a]
+        from_b = float(grid[p + len(pairs), down - 1]) if down else values_at[b]
+        if parts in (up, down) or from_a >= from_b:  # through, or the two branches overlap
+            links.add((values_at[a], values_at[b]))
+            continue
+        for w, origin in ((p, a), (p + len(pairs), b)):
+            if reached[w]:
+                value = float(grid[w, reached[w] - 1])
+                added.append((value, q[w, reached[w] - 1][None]))
+                links.add(tuple(sorted((value, values_at[origin]))))
+    for value, completion in added:
+        i = int(np.searchsorted(values_at, value))
+        values_at.insert(i, value)
+        completions.insert(i, completion)
+
+
+def _continuous(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
+    """Whether some completion of ``a`` and some of ``b`` (at values ``gap`` apart) look like one branch.
+
+    Their joint vectors must differ by at most ``max(0.3, 4 gap)`` in every joint.
+    """
+    diff = np.abs(a[:, None, :] - b[None, :, :]).max(axis=2)
+    return bool(diff.min() <= max(0.3, 4.0 * abs(gap)))
+
+
+class ScanRecord:
+    """The completions of a scanned level, by value of its joint (sorted), for the values the tree picks."""
+
+    def __init__(self, joint: int, tolerance: float):
+        self.joint = joint
+        self.tolerance = tolerance
+        self.values: list[float] = []
+        self.completions: list[np.ndarray] = []
+
+    def add(self, value: float, completions: np.ndarray) -> None:
+        """File completions under a value of the joint."""
+        i = int(np.searchsorted(self.values, value))
+        if i < len(self.values) and self.values[i] == value:
+            self.completions[i] = distinct(np.vstack([self.completions[i], completions]))
+            return
+        self.values.insert(i, value)
+        self.completions.insert(i, completions)
+
+    def completions_at(self, value: float) -> np.ndarray | None:
+        """The completions filed at exactly ``value``, or None."""
+        i = int(np.searchsorted(self.values, value))
+        if i < len(self.values) and self.values[i] == value:
+            return self.completions[i]
+        return None
+
+    def nearest(self, value: float) -> np.ndarray:
+        """The completions filed at the scanned value nearest to ``value``."""
+        i = int(np.argmin(np.abs(np.asarray(self.values) - value)))
+        return self.completions[i]
+
+    def neighbours(self, value: float) -> np.ndarray:
+        """Starts for a value between scanned ones: the neighbours' completions and their interpolation."""
+        i = int(np.searchsorted(self.values, value))
+        rows = []
+        lo = self.completions[i - 1] if i > 0 else None
+        hi = self.completions[i] if i < len(self.values) else None
+        if lo is not None and hi is not None:
+            w = (value - self.values[i - 1]) / (self.values[i] - self.values[i - 1])
+            rows.append((1.0 - w) * lo[0] + w * hi[0])
+        for side in (lo, hi):
+            if side is not None:
+                rows.extend(side)
+        out = np.array(rows)
+        out[:, self.joint] = value
+        return out
+
+
+def distinct(q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Rows of q that differ from every earlier row by more than ``tol`` in some joint."""
+    if len(q) <= 1:
+        return q
+    keep: list[int] = []
+    for i in range(len(q)):
+        if not any(np.max(np.abs(q[i] - q[k])) <= tol for k in keep):
+            keep.append(i)
+    return q[keep]
