@@ -21,7 +21,7 @@ dead-ends. How a level is answered, from the completions known for its prefix:
   refined, runs split where neighbouring completions belong to branches with a hole between
   them. The runs are the ranges (discretized by the tree at R); a value the tree picks inside one
   is completed from its scanned neighbours (or followed to by continuation). A run narrower than a
-  scan step is returned as its two verified ends (a finite set).
+  scan step is returned as the values verified in it (a finite set).
 
 Assignments: the cheap tests of :mod:`grasp_ik_ros.robots.urdf.pruning` first, then one batched
 multi-start over every surviving assignment (a completion found = feasible).

@@ -67,11 +67,11 @@ def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.nd
         if f is not None:
             scan.add(float(v), f)
     runs = _walk_edges(aik, prefix, samples, found, scan)
-    # a window narrower than a scan step is only known at its verified ends (near a singular
+    # a window narrower than a scan step is only known at its verified values (near a singular
     # configuration a branch can vary too fast for the values between them to be completed)
     step = (joint.upper - joint.lower) / max(s.scan_samples - 1, 1)
     intervals = [(lo, hi) for lo, hi in runs if hi - lo >= step]
-    thin = [v for lo, hi in runs if hi - lo < step for v in (lo, hi)]
+    thin = [v for lo, hi in runs if hi - lo < step for v in scan.values if lo <= v <= hi]
     aik.scans[prefix] = scan
     values = [float(v) for v in isolated[:, j]] if len(isolated) else []
     for v in values:

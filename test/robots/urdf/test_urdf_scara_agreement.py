@@ -5,7 +5,7 @@ path (:mod:`grasp_ik_ros.robots.urdf.partial_ik`) serves the same URDF through `
 with the same hierarchy. For random reachable contact sets (the planar set for the closed form, the
 same points at z = 0 as a spatial set for the numeric one), every assignment must be feasible for
 both or neither; the root level (abduction: ranges) must have the same intervals within one scan
-step (windows narrower than two steps may come as their verified ends); and below values inside both
+step (windows narrower than two steps may come as values verified in them); and below values inside both
 intervals, every level must give the same finite set (the slides,
 then the wrist of both elbow postures, ...) down to the leaves.
 """
@@ -75,7 +75,7 @@ def test_numeric_domains_agree_with_the_closed_form(robots):
             compared['feasible'] += 1
             a, b = exact[p].domain(()), numer[p].domain(())
             # every numeric range is a closed-form one, edges within a step; every closed-form range wider than two
-            # steps is a numeric one; a narrower window may come as its verified ends (isolated values), or be missed
+            # steps is a numeric one; a narrower window may come as values verified in it, or be missed
             def match(lo, hi, others):
                 return [k for k, (o_lo, o_hi) in enumerate(others) if abs(o_lo - lo) <= step and abs(o_hi - hi) <= step]
 
