@@ -58,10 +58,9 @@ class NumericIKSettings:
         scan_samples: values of a varying joint's range completed by a scan (its limits included).
         edge_steps: bisection steps refining each end of a range (the edge error is the scan step
             divided by ``2 ** edge_steps``).
-        random_starts: random configurations added to the first multi-start search (feasibility), per
-            assignment, at least.
-        root_rows: rows of the first multi-start over all assignments (more random starts per
-            assignment when few assignments pass the cheap tests, up to four times ``random_starts``).
+        random_starts: random configurations tried for each assignment after the first starts.
+        root_rows: random rows over all assignments when the first starts completed none (up to four
+            times ``random_starts`` each).
         inner_random_starts: random configurations added to the multi-start searches below the root.
         placement_starts: random arm postures (with the home hand) placed as starts of the first search.
         nearest_starts: known completions that warm-start each scan sample.
@@ -76,7 +75,7 @@ class NumericIKSettings:
 
     scan_samples: int = 17
     edge_steps: int = 2
-    random_starts: int = 6
+    random_starts: int = 12
     root_rows: int = 96
     inner_random_starts: int = 6
     placement_starts: int = 3
@@ -192,9 +191,10 @@ class NumericContactIK:
 
         The starts of each assignment: the seeds, the home posture and the home hand on
         ``placement_starts`` random arm postures, each *placed* (its hand carried onto the contacts
-        by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`); then the home posture, the
-        middle of the ranges and random configurations, as many as make ``root_rows`` rows over
-        all assignments (between ``random_starts`` and four times as many per assignment).
+        by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`), the home posture and the
+        middle of the ranges. Then random starts (more branches for the scans): ``random_starts``
+        each when an assignment is feasible already, else as many as make ``root_rows`` rows (up to
+        four times ``random_starts`` each).
         """
         out = [self.assignment(a) for a in assignments]
         todo = [a for a in out if a._root is None and a.refusal is None]
@@ -214,17 +214,27 @@ class NumericContactIK:
             goal = placed_points(self.robot.kinematics, rows, pts[owner])
             moved, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], -2.0))
             placed = moved.reshape(len(todo), len(base), m)
-        s = self.settings
-        count = int(np.clip(s.root_rows // len(todo), s.random_starts, 4 * s.random_starts))
         r = self.robot
-        rest = np.vstack([r.home_vector[None], 0.5 * (r.lower + r.upper)[None], self.random_configurations(count)])
-        starts = [np.vstack([placed[i], rest]) for i in range(len(todo))]
+        plain = np.vstack([r.home_vector[None], 0.5 * (r.lower + r.upper)[None]])
+        found = self._first_search(todo, pts, inw, [np.vstack([placed[i], plain]) for i in range(len(todo))])
+        # random starts (more branches for the scans): a few each when some assignment is feasible
+        # already, many for each when none is
+        s = self.settings
+        count = s.random_starts if any(len(f) for f in found) else int(
+            np.clip(s.root_rows // len(todo), s.random_starts, 4 * s.random_starts))
+        more = self._first_search(todo, pts, inw, [self.random_configurations(count) for _ in todo])
+        found = [distinct(np.vstack([a, b])) for a, b in zip(found, more)]
+        for aik, completions in zip(todo, found):
+            aik._root = completions
+        return out
+
+    def _first_search(self, todo, pts, inw, starts: list[np.ndarray]) -> list[np.ndarray]:
+        """The distinct completions of each assignment from its starts (one batch)."""
         rows = np.vstack(starts)
         owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
-        q, ok = self.complete(rows, np.ones(m, dtype=bool), CompletionTargets(pts[owner], inw[owner], self.cos_mu))
-        for i, aik in enumerate(todo):
-            aik._root = distinct(q[(owner == i) & ok])
-        return out
+        q, ok = self.complete(rows, np.ones(rows.shape[1], dtype=bool),
+                              CompletionTargets(pts[owner], inw[owner], self.cos_mu))
+        return [distinct(q[(owner == i) & ok]) for i in range(len(todo))]
 
     def assignment(self, assignment) -> NumericAssignmentIK:
         """The partial IK of one assignment (``assignment[i]`` = contact of finger i); cheap tests applied."""
