@@ -16,6 +16,10 @@ def load_solver(examples: str | Path | None = None, robot: Robot | None = None, 
                 **load_kwargs) -> tuple[GraspSolver, LoadReport]:
     """Build a solver from an examples bag (or folder of bags) and the robot.
 
+    With no bag given, the shipped examples are used when they are this robot's (the shipped
+    SCARA's joints); for any other robot the solver starts cold (no examples: it imitates the
+    robot's home posture) and the report says so.
+
     Args:
         examples: bag, bag file or folder of bags; None for the shipped default examples.
         robot: the robot; None for the shipped SCARA gripper.
@@ -26,13 +30,21 @@ def load_solver(examples: str | Path | None = None, robot: Robot | None = None, 
         (solver, load report).
 
     Raises:
-        ExampleError: when the bag holds no usable example for this robot.
+        ExampleError: when the bag given holds no usable example for this robot.
     """
     from grasp_ik_ros.resources import default_examples_bag
     from grasp_ik_ros.robots.scara.model import RobotModel
 
     robot = robot or RobotModel.from_urdf()
-    path = examples or default_examples_bag()
+    if examples is None:
+        path = default_examples_bag()
+        if robot.spatial or tuple(robot.joint_names) != tuple(RobotModel.from_urdf().joint_names):
+            report = LoadReport(notes=[f'cold start: the shipped examples ({path}) are for the shipped SCARA '
+                                       f'gripper, not for {robot.name}; the solver imitates the home posture '
+                                       'until examples of this robot are given (--examples BAG)'])
+            return GraspSolver(robot, None, params), report
+    else:
+        path = examples
     report = load_examples(path, robot, **load_kwargs)
     if not report.examples:
         raise ExampleError(f'no usable examples in {path}')

@@ -335,8 +335,11 @@ class ContactSet:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict, **kwargs) -> ContactSet:
-        """Build from the CLI's contacts-file format (see README)."""
+    def from_dict(cls, data: dict, default_frame: str = 'base_link', **kwargs) -> ContactSet:
+        """Build from the CLI's contacts-file format (see README); ``frame_id`` defaults to ``default_frame``.
+
+        ``kwargs`` go to :meth:`create` (e.g. ``spatial=True``, ``contour_tolerance=...``).
+        """
         if not isinstance(data, dict):
             raise InvalidContactsError('a contacts document must be a JSON object with "points" and "normals"')
         missing = [k for k in ('points', 'normals') if k not in data]
@@ -344,4 +347,4 @@ class ContactSet:
             raise InvalidContactsError(f'contacts document lacks {", ".join(missing)}: '
                                        'give "points" [[x, y, z], ...] and "normals" [[x, y, z], ...]')
         return cls.create(data['points'], data['normals'], data.get('contour'), data.get('com'),
-                          data.get('frame_id', 'base_link'), data.get('stamp'), **kwargs)
+                          data.get('frame_id', default_frame), data.get('stamp'), **kwargs)
