@@ -42,6 +42,10 @@ Missing data (never a silent substitute; a missing feature's value is 0.0 and it
   are missing.
 * No contact has a direction to h (e.g. a single contact): the normal-angle features are missing.
 
+Spatial contact sets (3-D, no object shape yet): the same definitions with ``h`` the mean of the
+contacts and the angles between the given normals and the lines to ``h`` (``atan2(|n x v|,
+n . v)``); the convexities are missing.
+
 Degenerate geometry does not divide by zero: a chord shorter than 1e-12 m (only possible when
 2 r_k is a multiple of P) takes the contour's normal at p_i instead of the chord normal; the
 scales are validated positive, so the division by r_k is safe. Values are always finite.
@@ -216,6 +220,8 @@ class ContourFeatures:
         Returns:
             Local ``(n, 1 + K)``, global ``(1 + K,)`` and their masks.
         """
+        if contacts.spatial:
+            return self._spatial(contacts)
         p = contacts.points
         n = p.shape[0]
         k = self._r.shape[0]
@@ -250,6 +256,37 @@ class ContourFeatures:
             gmask[1:] = False
             return FeatureValues(local, glob, lmask, gmask)
         glob[1:] = angles.sum(axis=0) / angles.shape[0]
+        return FeatureValues(local, glob, lmask, gmask)
+
+    def _spatial(self, contacts: ContactSet) -> FeatureValues:
+        """The features of a spatial contact set from the contacts alone (no object shape).
+
+        The same definitions in 3-D, with ``h`` the mean of the contacts and the given contact
+        normals for the normal angles (``atan2(|n x v|, n . v)``); the convexities need a
+        surface and are missing.
+        """
+        p = contacts.points
+        n = p.shape[0]
+        k = self._r.shape[0]
+        local = np.zeros((n, 1 + k))
+        glob = np.zeros(1 + k)
+        lmask = np.zeros(1 + k, dtype=bool)
+        gmask = np.ones(1 + k, dtype=bool)
+        h = p.mean(axis=0)
+        if contacts.com is not None:
+            local[:, 0] = np.linalg.norm(p - contacts.com, axis=1)
+            glob[0] = float(np.linalg.norm(h - contacts.com))
+            lmask[0] = True
+        else:
+            gmask[0] = False
+        v = h - p
+        ok = np.linalg.norm(v, axis=1) > MIN_DIRECTION
+        if k and ok.any():
+            nv = contacts.normals[ok]
+            angles = np.arctan2(np.linalg.norm(np.cross(nv, v[ok]), axis=1), np.sum(nv * v[ok], axis=1))
+            glob[1:] = float(angles.mean())
+        elif k:
+            gmask[1:] = False
         return FeatureValues(local, glob, lmask, gmask)
 
     def _chord_normals(self, contour: np.ndarray, p: np.ndarray, local: np.ndarray) -> np.ndarray:

@@ -34,8 +34,6 @@ def load_robot(description: str | Path | None = None, hand: str | Path | None = 
         RobotDescriptionError: naming the file and the element or field that is wrong, and what
             would be valid (for a URDF that is not a planar SCARA: that a hand description is needed).
     """
-    from grasp_ik_ros.robots.scara.model import RobotModel
-
     description = description if description not in ('', None) else None
     hand = hand if hand not in ('', None) else None
     if hand is None:

@@ -60,7 +60,8 @@ def random_grasp(robot: Robot, rng: np.random.Generator, min_gap: float = 0.01, 
         gaps = np.linalg.norm(tips.points[:, None] - tips.points[None], axis=2) + np.eye(n)
         if gaps.min() >= min_gap:
             points = tips.points
-            contacts = ContactSet.create(points, -tips.pressing, com=points.mean(axis=0), spatial=robot.spatial)
+            contacts = ContactSet.create(points, -tips.pressing, com=points.mean(axis=0), frame_id=robot.base_frame,
+                                         spatial=robot.spatial)
             return q, contacts
     raise InvalidParameterError(f'no configuration of {robot.name} in {attempts} draws has its fingertips '
                                 f'{min_gap:g} m apart')

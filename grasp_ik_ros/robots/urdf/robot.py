@@ -81,7 +81,7 @@ class UrdfRobot(Robot):
     base_frame: str
     source: str
     kinematics: KinematicModel = field(compare=False, repr=False)
-    home: tuple[float, ...] = ()
+    home_values: tuple[float, ...] = ()
     friction: float = DEFAULT_FRICTION
     posture_joints: tuple[str, ...] = ()
     postures: tuple[str, ...] = (DEFAULT_POSTURE,)
@@ -169,7 +169,11 @@ class UrdfRobot(Robot):
     @property
     def home_vector(self) -> np.ndarray:
         """(m,) the home posture."""
-        return np.array(self.home)
+        return np.array(self.home_values)
+
+    def home(self) -> np.ndarray:
+        """(m,) the posture imitated at a cold start: the hand description's ``home`` (mid-range elsewhere)."""
+        return self.home_vector
 
     @property
     def padded(self) -> np.ndarray:
