@@ -1,4 +1,10 @@
-"""``grasp-ik solve``: answer one contact set from a JSON file with the examples of a bag."""
+"""``grasp-ik solve``: answer contact sets from a JSON file (or one per line of a JSONL file) with a bag's examples.
+
+The robot is the shipped SCARA, a URDF of the SCARA family (``--robot``), or any URDF with a hand
+description (``--robot URDF --hand HAND.yaml``). ``--contacts SETS.jsonl`` (or any file with one
+JSON document per line) answers every set from one process, the robot and the examples loaded
+once: one JSON line per set on standard output.
+"""
 
 from __future__ import annotations
 
@@ -20,8 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='examples bag, or folder of bags (default: the shipped default bag)')
     parser.add_argument('--contacts', metavar='FILE.json', required=True,
                         help='contact set: {"frame_id", "points": [[x,y,z],...], "normals": [[x,y,z],...], '
-                             '"contour": [[x,y],...] (optional)}; "-" reads standard input')
+                             '"contour": [[x,y],...] (optional)}; "-" reads standard input; a .jsonl file (one '
+                             'set per line) answers one JSON line per set')
     parser.add_argument('--robot', metavar='URDF', help='robot description (default: the shipped URDF)')
+    parser.add_argument('--hand', metavar='HAND.yaml',
+                        help='hand description: which links touch the object (needed for any robot other than '
+                             'the SCARA family; see the README, "Your robot")')
     for setting in SOLVER_SETTINGS:
         valid = f'one of {", ".join(setting.choices)}' if setting.choices else setting.range_text().strip()
         parser.add_argument(f'--{setting.name.replace("_", "-")}', *OPTION_ALIASES.get(setting.name, ()),
@@ -34,33 +44,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--json', action='store_true', help='print the whole result as JSON')
 
 
-def read_contacts(path: str):
-    """Read a contacts JSON document (see the README) into a ContactSet."""
-    from grasp_ik_ros.core.contacts import ContactSet
-
+def read_contacts(path: str, robot=None):
+    """Read a contacts JSON document (see the README) into a ContactSet for ``robot`` (planar or spatial)."""
     try:
         text = sys.stdin.read() if path == '-' else Path(path).read_text()
     except OSError as exc:
         raise InvalidContactsError(f'cannot read contacts file {path}: {exc.strerror}') from None
+    return contacts_from_text(text, path, robot)
+
+
+def contacts_from_text(text: str, path: str, robot=None):
+    """One contacts document's text -> ContactSet (spatial for a spatial robot, untrusted-input checks)."""
+    from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
+
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InvalidContactsError(f'{path} is not valid JSON: {exc}') from None
-    return ContactSet.from_dict(data)
+    kwargs = {'contour_tolerance': CONTOUR_CONTACT_TOLERANCE}
+    if robot is not None:
+        kwargs.update(default_frame=robot.base_frame, spatial=robot.spatial)
+    return ContactSet.from_dict(data, **kwargs)
+
+
+def _is_batch(path: str) -> bool:
+    return path.endswith('.jsonl')
 
 
 def run(args: argparse.Namespace) -> int:
-    """Solve and print; exit status 0 on success, 3 when no solution exists."""
+    """Solve and print; exit status 0 when every set is solved, 3 when one has no solution."""
     from grasp_ik_ros.bags.solver import load_solver
-    from grasp_ik_ros.robots.scara.model import RobotModel
+    from grasp_ik_ros.robots.loading import load_robot
 
     params = SolverParams.from_settings({setting.name: getattr(args, setting.name) for setting in SOLVER_SETTINGS})
-    contacts = read_contacts(args.contacts)
     hierarchy = [j.strip() for j in args.hierarchy.split(',')] if args.hierarchy else None
-    robot = RobotModel.from_urdf(args.robot, hierarchy=hierarchy)
+    robot = load_robot(args.robot, args.hand, hierarchy)
+    if not _is_batch(args.contacts):
+        contacts = read_contacts(args.contacts, robot)
     solver, report = load_solver(args.examples, robot, params)
     for warning in report.warnings:
         print(f'warning: {warning}', file=sys.stderr)
+    for note in report.notes:
+        if note.startswith('cold start'):
+            print(f'note: {note}', file=sys.stderr)
+    if _is_batch(args.contacts):
+        return _run_batch(args.contacts, robot, solver)
     try:
         result = solver.solve(contacts)
     except GraspIKError as exc:
@@ -76,3 +104,26 @@ def run(args: argparse.Namespace) -> int:
             for name, value in result.joints.items():
                 print(f'  {name:16s} {value: .6f}')
     return 0 if result.success else 3
+
+
+def _run_batch(path: str, robot, solver) -> int:
+    """One JSON line per non-empty input line: the answer, or ``success: false`` with the reason."""
+    try:
+        handle = sys.stdin if path == '-' else open(path, encoding='utf-8')  # noqa: SIM115 - closed below
+    except OSError as exc:
+        raise InvalidContactsError(f'cannot read contacts file {path}: {exc.strerror}') from None
+    status = 0
+    with handle:
+        for number, line in enumerate(handle, 1):
+            if not line.strip():
+                continue
+            where = f'{path}:{number}'
+            try:
+                answer = solver.solve(contacts_from_text(line, where, robot)).to_dict()
+            except GraspIKError as exc:
+                answer = {'success': False, 'reason': str(exc)}
+            answer['line'] = number
+            if not answer['success']:
+                status = 3
+            print(json.dumps(answer), flush=True)
+    return status

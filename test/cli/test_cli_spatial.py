@@ -1,0 +1,78 @@
+"""``grasp-ik solve`` for any robot: a URDF and a hand description, one set or a JSONL batch, cold start."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from grasp_ik_ros.robots.loading import load_robot
+from grasp_ik_ros.robots.urdf.examples import example_files
+from grasp_ik_ros.sim.random_grasps import random_grasp
+
+URDF, HAND = example_files('panda')
+ROBOT = load_robot(URDF, HAND)
+
+
+def solve(*args):
+    return subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+def contact_documents(count, seed):
+    rng = np.random.default_rng(seed)
+    docs = []
+    for _ in range(count):
+        _, contacts = random_grasp(ROBOT, rng)
+        doc = contacts.to_dict()
+        doc.pop('com', None)
+        docs.append(doc)
+    return docs
+
+
+def check_answer(answer, doc):
+    assert answer['success'], answer['reason']
+    q = ROBOT.vector(answer['joints'])
+    from grasp_ik_ros.core.contacts import ContactSet
+
+    cs = ContactSet.from_dict(doc, spatial=True)
+    assert not ROBOT.violations(q, cs, answer['assignment'], tol=1e-6)
+    assert answer['max_error'] < 1e-6
+    assert set(answer['joints']) == set(ROBOT.joint_names)  # actuated joints only: no mimic joint
+    assert 'panda_finger_joint2' not in answer['joints']
+
+
+def test_one_panda_contact_set_from_a_cold_start(tmp_path):
+    doc = contact_documents(1, seed=11)[0]
+    path = tmp_path / 'q.json'
+    path.write_text(json.dumps(doc))
+    out = solve('--robot', URDF, '--hand', HAND, '--contacts', path, '--json')
+    assert out.returncode == 0, out.stderr
+    answer = json.loads(out.stdout)
+    check_answer(answer, doc)
+    assert answer['stats']['cold_start'] and answer['example']['id'] == 'home'
+    assert 'cold start' in out.stderr
+
+
+def test_a_jsonl_batch_answers_one_line_per_set(tmp_path):
+    docs = contact_documents(3, seed=12)
+    path = tmp_path / 'sets.jsonl'
+    lines = [json.dumps(d) for d in docs] + ['', '{"points": [[0, 0, 0]], "normals": [[1, 0, 0]]}', 'not json']
+    path.write_text('\n'.join(lines) + '\n')
+    out = solve('--robot', URDF, '--hand', HAND, '--contacts', path)
+    answers = [json.loads(line) for line in out.stdout.splitlines()]
+    assert [a['line'] for a in answers] == [1, 2, 3, 5, 6]
+    for answer, doc in zip(answers[:3], docs):
+        check_answer(answer, doc)
+    assert not answers[3]['success'] and '2 fingers' in answers[3]['reason']
+    assert not answers[4]['success'] and 'not valid JSON' in answers[4]['reason']
+    assert 'sets.jsonl:6' in answers[4]['reason']
+    assert out.returncode == 3  # some set unsolved
+
+
+def test_a_urdf_without_a_hand_description_is_refused_with_what_to_do(tmp_path):
+    path = tmp_path / 'q.json'
+    path.write_text(json.dumps(contact_documents(1, seed=13)[0]))
+    out = solve('--robot', URDF, '--contacts', path)
+    assert out.returncode == 1
+    assert 'not a planar SCARA' in out.stderr and 'hand description' in out.stderr and 'Traceback' not in out.stderr
