@@ -35,6 +35,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE_NAME}']),
         (f'share/{PACKAGE_NAME}', ['package.xml']),
         (f'share/{PACKAGE_NAME}/config', _files('config/*.yaml')),
+        (f'share/{PACKAGE_NAME}/config/hands', _files('config/hands/*.yaml')),
         (f'share/{PACKAGE_NAME}/urdf', _files('urdf/*.urdf')),
         *_example_bags(),
     ],

@@ -12,23 +12,25 @@ from grasp_ik_ros.core.example import Example
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.errors import GraspIKError
 from grasp_ik_ros.resources import default_examples_bag
-from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.robots import loading as robots_loading
 from grasp_ik_ros.ros.errors import StartupError
 
 
-def load_robot(description: str) -> Robot:
-    """The robot of the ``robot_description`` parameter: a URDF path, the URDF XML, or '' (the shipped one).
+def load_robot(description: str, hand: str = '') -> Robot:
+    """The robot of the ``robot_description`` and ``hand_description`` parameters.
+
+    ``description``: a URDF path, the URDF XML, or '' for the shipped one; ``hand``: a YAML path,
+    or '' for none (the SCARA family).
 
     Raises:
-        StartupError: the description cannot be read.
+        StartupError: the description cannot be read or does not describe a robot (the reason says why).
     """
     try:
         text = str(description or '').strip()
-        if not text:
-            return RobotModel.from_urdf()
-        if text.startswith('<'):
-            return RobotModel.from_urdf(path='robot_description parameter', text=text)
-        return RobotModel.from_urdf(os.path.expanduser(text))
+        hand_path = str(hand or '').strip()
+        if text and not text.startswith('<'):
+            text = os.path.expanduser(text)
+        return robots_loading.load_robot(text or None, os.path.expanduser(hand_path) if hand_path else None)
     except (GraspIKError, OSError) as exc:
         raise StartupError(f'cannot read the robot description: {exc}') from None
 
