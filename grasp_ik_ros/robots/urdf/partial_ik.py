@@ -283,7 +283,7 @@ class NumericAssignmentIK:
         r = self.robot
         self.order = np.array([r.index(n) for n in r.hierarchy], dtype=int)
         self._root: np.ndarray | None = np.zeros((0, len(r.joints))) if refusal else None
-        self._known: dict[tuple[float, ...], np.ndarray] = {}
+        self.known: dict[tuple[float, ...], np.ndarray] = {}  # completions by prefix
         self._finite: set[tuple[float, ...]] = set()
         self.scans: dict[tuple[float, ...], ScanRecord] = {}
 
@@ -310,7 +310,7 @@ class NumericAssignmentIK:
         fully, alone, nullity = self._analyse(known, k)
         if np.all(fully):
             solutions = self._multistart(prefix, known)
-            self._known[prefix] = solutions
+            self.known[prefix] = solutions
             self._finite.add(prefix)
             return self._values(prefix, solutions)
         if np.all(alone):
@@ -358,12 +358,12 @@ class NumericAssignmentIK:
         (those :meth:`domain` returned) there is at least one row.
         """
         prefix = tuple(float(v) for v in prefix)
-        hit = self._known.get(prefix)
+        hit = self.known.get(prefix)
         if hit is not None:
             return hit
         if not prefix:
             self.feasible()
-            self._known[()] = self._root
+            self.known[()] = self._root
             return self._root
         parent = prefix[:-1]
         value = prefix[-1]
@@ -379,7 +379,7 @@ class NumericAssignmentIK:
                 if out is None:
                     out = self._solve(self.with_prefix(scan.neighbours(value), prefix), len(prefix))
                 if not len(out):
-                    out = self._follow(prefix, scan.nearest(value))
+                    out = self.follow(prefix, scan.nearest(value))
             else:
                 exact = above[np.abs(above[:, j] - value) <= tol]
                 out = exact if len(exact) else self._solve(self.with_prefix(above, prefix), len(prefix))
@@ -388,10 +388,10 @@ class NumericAssignmentIK:
             out = distinct(out)
         if parent in self._finite:
             self._finite.add(prefix)
-        self._known[prefix] = out
+        self.known[prefix] = out
         return out
 
-    def _follow(self, prefix: tuple[float, ...], start: np.ndarray, steps: int = 40) -> np.ndarray:
+    def follow(self, prefix: tuple[float, ...], start: np.ndarray, steps: int = 40) -> np.ndarray:
         """Completions of ``prefix`` by continuation from completions of a nearby value of its last joint.
 
         The last joint moves from the starts' value towards the prefix's in steps that double after
@@ -421,15 +421,15 @@ class NumericAssignmentIK:
         """Solutions with the prefix fixed, from starts with the prefix imposed.
 
         The starts: the known solutions' posture flips (:meth:`UrdfRobot.flip_posture` of each
-        free posture joint), the completions of every shorter prefix of this one (other branches found
-        higher up), the seeds, home and random configurations.
+        free posture joint), the first two completions of every shorter prefix of this one (other
+        branches found higher up), the seeds, home and random configurations.
         """
         ctx = self.ctx
         k = len(prefix)
         free = self.free_joints(k)
         flips = [self.robot.flip_posture(known, name) for name in self.robot.posture_joints
                  if free[self.robot.index(name)] and len(known)]
-        above = [self._known[prefix[:i]] for i in range(k) if prefix[:i] in self._known]
+        above = [self.known[prefix[:i]][:2] for i in range(k) if prefix[:i] in self.known]
         starts = np.vstack(flips + above + [ctx.seeds, self.robot.home_vector[None],
                                             ctx.random_configurations(ctx.settings.inner_random_starts)])
         q, ok = ctx.complete(self.with_prefix(starts, prefix), free, ctx.targets(self.assignment, len(starts)),
@@ -462,7 +462,7 @@ class NumericAssignmentIK:
                 values.append(float(v))
         if prefix not in self._finite:
             for v in values:
-                self._known[prefix + (v,)] = solutions[np.abs(solutions[:, j] - v) <= tol]
+                self.known[prefix + (v,)] = solutions[np.abs(solutions[:, j] - v) <= tol]
         return merge_domain(self.robot.hierarchy[k], values, [])
 
 

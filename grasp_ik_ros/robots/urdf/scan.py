@@ -7,11 +7,14 @@ samples left without one from the nearest sample that has one (batched); the
 ends of the runs of valid samples are walked outwards on a finer grid (continuation past samples
 the first pass missed, and the refinement of the ends); neighbouring valid values join a run only
 when a walk went through or their completions are one branch. The completions found are kept in a
-:class:`ScanRecord`, from which the tree's values inside a range are completed.
+:class:`ScanRecord`; the domain is a :class:`VerifiedDomain`, whose discretization completes the
+tree's values inside the ranges from the record before the tree sees them.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -85,7 +88,62 @@ def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.nd
     values = [float(v) for v in isolated[:, j]] if len(isolated) else []
     for v in values:
         scan.add(v, isolated[np.abs(isolated[:, j] - v) <= s.value_tolerance])
-    return merge_domain(aik.robot.hierarchy[k], values + thin, intervals)
+    dom = merge_domain(aik.robot.hierarchy[k], values + thin, intervals)
+    return VerifiedDomain(dom.joint, dom.values, dom.intervals, lambda vs: verify_values(aik, prefix, dom, vs))
+
+
+@dataclass(frozen=True)
+class VerifiedDomain(JointDomain):
+    """A scanned joint's domain whose discretization returns only values with a verified completion.
+
+    :meth:`discretize` completes the tree's values inside the ranges before handing them over
+    (:func:`verify_values`): one that cannot be completed (a hole between scanned values, or a
+    branch too fast to follow) is replaced by the nearest scanned value of its range, which has a
+    completion. So the tree never gets a value without one.
+    """
+
+    verify: Callable[[np.ndarray], np.ndarray] | None = field(default=None, compare=False, repr=False)
+
+    def discretize(self, resolution: int) -> np.ndarray:
+        """The base class's values (isolated values, ranges discretized at R), each verified."""
+        values = super().discretize(resolution)
+        if self.verify is None or not len(self.intervals):
+            return values
+        return self.verify(values)
+
+
+def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: JointDomain,
+                  values: np.ndarray) -> np.ndarray:
+    """The values of a scanned level, each with a completion filed (replaced by a scanned value when none is found).
+
+    The values without a completion yet are completed in one batch from their scanned neighbours
+    (and their interpolation), then one by one by continuation (:meth:`NumericAssignmentIK.follow`).
+    """
+    scan = aik.scans[prefix]
+    k = len(prefix)
+    todo = [float(v) for v in values if scan.completions_at(float(v)) is None and prefix + (float(v),) not in aik.known]
+    if todo:
+        starts = [aik.with_prefix(scan.neighbours(v), prefix) for v in todo]
+        owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
+        rows = np.vstack(starts)
+        q, ok = aik.ctx.complete(rows, aik.free_joints(k + 1), aik.ctx.targets(aik.assignment, len(rows)),
+                                 aik.ctx.scan_settings)
+        for i, v in enumerate(todo):
+            got = q[(owner == i) & ok]
+            if not len(got):
+                got = aik.follow(prefix + (v,), scan.nearest(v))
+            if len(got):
+                aik.known[prefix + (v,)] = distinct(got)
+    out = []
+    for v in (float(x) for x in values):
+        if scan.completions_at(v) is not None or len(aik.known.get(prefix + (v,), ())):
+            out.append(v)
+            continue
+        ranges = [(lo, hi) for lo, hi in dom.intervals if lo <= v <= hi]
+        inside = [x for x in scan.values if ranges and ranges[0][0] <= x <= ranges[0][1]]
+        if inside:
+            out.append(min(inside, key=lambda x: abs(x - v)))
+    return np.unique(np.array(out, dtype=float))
 
 
 def _collect(aik: NumericAssignmentIK, starts: np.ndarray, owner: np.ndarray, k: int, found: list) -> None:
@@ -294,12 +352,18 @@ class ScanRecord:
         return out
 
 
-def distinct(q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    """Rows of q that differ from every earlier row by more than ``tol`` in some joint."""
+#: Most completions kept per value (a family of solutions, near a singular configuration, has no end).
+MAX_COMPLETIONS = 12
+
+
+def distinct(q: np.ndarray, tol: float = 1e-6, limit: int = MAX_COMPLETIONS) -> np.ndarray:
+    """The first ``limit`` rows of q that differ from every earlier kept row by more than ``tol`` in some joint."""
     if len(q) <= 1:
         return q
     keep: list[int] = []
     for i in range(len(q)):
         if not any(np.max(np.abs(q[i] - q[k])) <= tol for k in keep):
             keep.append(i)
+            if len(keep) == limit:
+                break
     return q[keep]
