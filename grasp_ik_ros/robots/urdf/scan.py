@@ -123,7 +123,7 @@ def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: Join
     k = len(prefix)
     todo = [float(v) for v in values if scan.completions_at(float(v)) is None and prefix + (float(v),) not in aik.known]
     if todo:
-        starts = [aik.with_prefix(scan.neighbours(v), prefix) for v in todo]
+        starts = [aik.with_prefix(scan.neighbours(v, per_side=1), prefix) for v in todo]
         owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
         rows = np.vstack(starts)
         q, ok = aik.ctx.complete(rows, aik.free_joints(k + 1), aik.ctx.targets(aik.assignment, len(rows)),
@@ -335,8 +335,13 @@ class ScanRecord:
         i = int(np.argmin(np.abs(np.asarray(self.values) - value)))
         return self.completions[i]
 
-    def neighbours(self, value: float) -> np.ndarray:
-        """Starts for a value between scanned ones: the neighbours' completions and their interpolation."""
+    def neighbours(self, value: float, per_side: int | None = None) -> np.ndarray:
+        """Starts for a value between scanned ones: the neighbours' completions and their interpolation.
+
+        Args:
+            value: the joint value.
+            per_side: how many of each neighbour's completions (all when None).
+        """
         i = int(np.searchsorted(self.values, value))
         rows = []
         lo = self.completions[i - 1] if i > 0 else None
@@ -346,7 +351,7 @@ class ScanRecord:
             rows.append((1.0 - w) * lo[0] + w * hi[0])
         for side in (lo, hi):
             if side is not None:
-                rows.extend(side)
+                rows.extend(side[:per_side])
         out = np.array(rows)
         out[:, self.joint] = value
         return out
