@@ -134,6 +134,19 @@ class KinematicModel:
     Raises:
         RobotDescriptionError: for a tip link that is missing or not below the base frame, or a
             floating or planar joint between them, or mimic limits that leave a joint no range.
+
+    Attributes:
+        joints: the actuated joints (the order of ``q``), limits narrowed by their mimics'.
+        frame_names: the F moving joints on the contact paths (mimic joints included), parents first.
+        frame_parent: (F,) index of each moving joint's nearest moving ancestor (-1: the base).
+        frame_leader: (F,) the actuated joint each moving joint follows; ``frame_gain`` and
+            ``frame_offset`` (F,) give its value ``gain * q[leader] + offset``.
+        frame_revolute: (F,) True for revolute and continuous moving joints.
+        frame_translations: (F, 3) each moving joint's origin in its moving parent's frame.
+        mimic_matrix: (F, m) d(moving joint values) / d q.
+        ancestors: (n, F) True where a moving joint moves a contact.
+        tip_offsets: (n, 3) each contact point in the frame of its last moving joint.
+        padded: (n,) True for the contacts with a pad normal.
     """
 
     def __init__(self, description: UrdfDescription, base_frame: str, contacts: list[ContactPoint] | tuple):

@@ -272,6 +272,9 @@ class NumericAssignmentIK:
         assignment: ``assignment[i]`` = contact held by finger i.
         calls: how many times :meth:`domain` was called.
         refusal: the cheap test that ruled the assignment out, or None.
+        order: the joint indices in hierarchy order.
+        known: verified completions by prefix (see :meth:`completions`).
+        scans: the :class:`~grasp_ik_ros.robots.urdf.scan.ScanRecord` of each scanned level, by prefix.
     """
 
     def __init__(self, ctx: NumericContactIK, assignment: tuple[int, ...], refusal: Refusal | None):
