@@ -2,8 +2,7 @@
 
 Used by :class:`~grasp_ik_ros.robots.urdf.partial_ik.NumericAssignmentIK` (see its module docstring
 for where a scan fits). The joint's range is sampled at ``scan_samples`` values plus the values of
-the known completions; each sample is completed from the nearest known completion (batched), the
-samples left without one from the nearest sample that has one (batched); the
+the known completions; each sample is completed from the nearest known completion (batched); the
 ends of the runs of valid samples are walked outwards on a finer grid (continuation past samples
 the first pass missed, and the refinement of the ends); neighbouring valid values join a run only
 when a walk went through or their completions are one branch. The completions found are kept in a
@@ -66,14 +65,6 @@ def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.nd
     owner = np.tile(owner, 1 + len(flips))
     starts[:, j] = samples[owner]
     _collect(aik, starts, owner, k + 1, found)
-    # round 2: each sample still without a completion from the nearest sample that has one
-    valid = [i for i, f in enumerate(found) if f is not None]
-    missing = np.array([i for i, f in enumerate(found) if f is None], dtype=int)
-    if valid and len(missing):
-        nearest = [min(valid, key=lambda g: abs(samples[g] - samples[i])) for i in missing]
-        starts = np.array([found[g][0] for g in nearest])
-        starts[:, j] = samples[missing]
-        _collect(aik, starts, missing, k + 1, found)
     scan = ScanRecord(j, ctx.settings.value_tolerance)
     for v, f in zip(samples, found):
         if f is not None:
@@ -123,7 +114,7 @@ def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: Join
     k = len(prefix)
     todo = [float(v) for v in values if scan.completions_at(float(v)) is None and prefix + (float(v),) not in aik.known]
     if todo:
-        starts = [aik.with_prefix(scan.neighbours(v, per_side=1), prefix) for v in todo]
+        starts = [aik.with_prefix(scan.neighbours(v, per_side=1)[:2], prefix) for v in todo]
         owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
         rows = np.vstack(starts)
         q, ok = aik.ctx.complete(rows, aik.free_joints(k + 1), aik.ctx.targets(aik.assignment, len(rows)),
