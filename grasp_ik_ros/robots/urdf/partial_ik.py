@@ -49,6 +49,9 @@ from grasp_ik_ros.robots.urdf.placement import arm_joints, placed_points
 from grasp_ik_ros.robots.urdf.pruning import AssignmentBounds, Refusal
 from grasp_ik_ros.robots.urdf.scan import ScanRecord, distinct, scan_level
 
+#: A cone cosine every direction satisfies: no friction term (the placement moves the hand as it is).
+NO_CONE = -2.0
+
 
 @dataclass(frozen=True)
 class NumericIKSettings:
@@ -187,7 +190,7 @@ class NumericContactIK:
 
     # ------------------------------------------------------------------ the protocol
     def assignments(self, assignments: Sequence[tuple[int, ...]]) -> list[NumericAssignmentIK]:
-        """The partial IKs of several assignments; one batched multi-start decides which are feasible.
+        """The partial IKs of several assignments; multi-starts batched over them decide which are feasible.
 
         The starts of each assignment: the seeds, the home posture and the home hand on
         ``placement_starts`` random arm postures, each *placed* (its hand carried onto the contacts
@@ -212,7 +215,7 @@ class NumericContactIK:
             rows = np.tile(base, (len(todo), 1))
             owner = np.repeat(np.arange(len(todo)), len(base))
             goal = placed_points(self.robot.kinematics, rows, pts[owner])
-            moved, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], -2.0))
+            moved, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], NO_CONE))
             placed = moved.reshape(len(todo), len(base), m)
         r = self.robot
         plain = np.vstack([r.home_vector[None], 0.5 * (r.lower + r.upper)[None]])
