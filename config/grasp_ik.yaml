@@ -16,13 +16,15 @@ grasp_ik_node:
     # The robot (read-only): a URDF file path or the URDF XML itself. '' = the shipped URDF.
     robot_description: ''
     # --- search (the solver's parameters)
-    search_mode: hybrid          # heuristic | hybrid (the paper's) | full
+    search_mode: imitate         # imitate (default) | heuristic | hybrid (the paper's) | full
     resolution: 20               # R, values per discretized joint range, 2..1000
     examples_count: 5            # T, nearest examples, 1..(examples loaded)
     alpha: 0.5                   # d_T weight of the feature distance (eq. 11), 0..1
     joint_weight: 1.0            # weight of the joint term of a leaf's cost, 0..1000
     decay: 0.5                   # weight ratio of successive joints of the hierarchy, (0, 1]
     friction: 0.5                # friction coefficient mu, 0..10
+    k_best: 1                    # solutions computed, best first (the node publishes the best), 1..100
+    posture_weight: 1.0          # imitate: cost of a posture other than the examples' consensus, 0..1000
     # --- tolerances
     fingertip_tolerance: 1.0e-06  # m, largest fingertip-to-contact error of an answer (FK check), (0, 0.01]
     z_tolerance: 0.001           # m, largest |z| of a contact, normal or contour vertex, 0..0.1

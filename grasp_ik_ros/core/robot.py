@@ -15,7 +15,7 @@ calls nothing else of a robot, so this module is the whole contract:
 * **Validity** -- :meth:`Robot.violations`: the independent check of a full answer (fingertips
   on their contacts, limits, friction cones, plus :meth:`Robot.extra_violations`).
 * **Postures** -- :meth:`Robot.posture`: the discrete posture class of a configuration (for
-  the SCARA: elbow up / elbow down), used for "distinct alternatives", the evaluation and the
+  a planar arm: its two arm configurations), used for "distinct alternatives", the evaluation and the
   node's messages.
 * **Drawing** -- :meth:`Robot.skeleton`: links as polylines (RViz markers, pictures).
 * **Diagnosis** -- :meth:`ContactIK.infeasible_reason`: why no assignment is feasible.
@@ -153,8 +153,15 @@ class PartialIK(Protocol):
     robot: Robot
     friction: float
 
-    def for_contacts(self, contacts: ContactSet) -> ContactIK:
-        """Prepare the partial IK of one contact set (one contact per finger, base frame)."""
+    def for_contacts(self, contacts: ContactSet, seeds: np.ndarray | None = None) -> ContactIK:
+        """Prepare the partial IK of one contact set (one contact per finger, base frame).
+
+        Args:
+            contacts: the contact set.
+            seeds: (k, m) joint vectors (``robot.joint_names`` order) a numeric IK may start its
+                completions from: the examples the search imitates, or the home posture. A
+                closed-form IK ignores them.
+        """
 
 
 class Robot(ABC):
@@ -193,12 +200,40 @@ class Robot(ABC):
     def with_hierarchy(self, hierarchy: Sequence[str]) -> Robot:
         """The same robot with another joint hierarchy (relevance order)."""
 
+    def fingertip_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Contact points and their Jacobian with respect to the joints (numeric iterations, baselines).
+
+        The default differentiates :meth:`fingertips` by central differences; robots with an
+        analytic Jacobian override it.
+
+        Args:
+            q: (..., m) joint vectors.
+
+        Returns:
+            ``(points (..., n, d), J (..., n d, m))``, rows ``(x_1, y_1[, z_1], x_2, ...)``.
+        """
+        q = np.asarray(q, dtype=float)
+        m = q.shape[-1]
+        points = self.fingertips(q).points
+        step = 1e-6
+        cols = []
+        for j in range(m):
+            dq = np.zeros(m)
+            dq[j] = step
+            diff = self.fingertips(q + dq).points - self.fingertips(q - dq).points
+            cols.append(diff.reshape(q.shape[:-1] + (-1,)) / (2.0 * step))
+        return points, np.stack(cols, axis=-1)
+
     def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
         """The robot drawn as named polylines ``(name, (k, d) points)`` in the base frame (markers, plots).
 
         Names of fingers are their :attr:`FingerSpec.name`; other parts name themselves. None by default.
         """
         return []
+
+    def home(self) -> np.ndarray:
+        """(m,) the posture imitated when there are no examples (cold start); default: mid-range."""
+        return 0.5 * (self.lower + self.upper)
 
     def extra_violations(self, q: np.ndarray, contacts: ContactSet, assignment: tuple[int, ...]) -> list[str]:
         """Robot-specific reasons why a grasp is invalid (e.g. collisions); none by default."""
