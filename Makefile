@@ -52,6 +52,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.bench.report $(BENCH_ARGS)
+	$(VENV_PYTHON) -m grasp_ik_ros.bench.spatial | tee bench_results/spatial.txt
 
 clean:
 	rm -rf build install log *.egg-info .pytest_cache .ruff_cache
