@@ -27,13 +27,22 @@ MAX_CONTOUR_VERTICES = 100_000
 KEYS = ('frame_id', 'points', 'normals', 'contour', 'com', 'stamp')
 
 
-def read_contacts(path: str):
-    """Read a contacts JSON document (``'-'``: standard input) into a validated contact set.
+def read_contacts(path: str, robot=None):
+    """Read a contacts JSON document (``'-'``: standard input) into a validated contact set for ``robot``.
 
     Raises:
         InvalidContactsError: the file cannot be read, is not UTF-8 JSON, or is not a valid document.
     """
-    return contacts_from_document(parse_document(read_document(path), path), path)
+    return contacts_from_text(read_document(path), path, robot)
+
+
+def contacts_from_text(text: str, path: str = 'the document', robot=None):
+    """One contacts document's text (a file's, or a line of a JSONL batch) -> a validated contact set.
+
+    Raises:
+        InvalidContactsError: not JSON, or not a valid document (naming ``path``).
+    """
+    return contacts_from_document(parse_document(text, path), path, robot)
 
 
 def read_document(path: str) -> str:
@@ -75,13 +84,20 @@ def parse_document(text: str, path: str = 'the document'):
                                    '[x, y, z] numbers)') from None
 
 
-def contacts_from_document(data, path: str = 'the document'):
+def contacts_from_document(data, path: str = 'the document', robot=None):
     """A validated :class:`~grasp_ik_ros.core.contacts.ContactSet` from a parsed contacts document.
 
+    Args:
+        data: the parsed JSON.
+        path: the document's name in the messages.
+        robot: the robot the set is for (its base frame is the default ``frame_id``; a spatial robot
+            takes a spatial set), or None (planar, ``base_link``).
+
     Raises:
-        InvalidContactsError: what is wrong, naming ``path`` and the field.
+        InvalidContactsError: what is wrong, naming ``path`` and the field; a contour farther than
+            :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from a contact.
     """
-    from grasp_ik_ros.core.contacts import MAX_CONTACTS, ContactSet  # numpy: imported when used
+    from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, MAX_CONTACTS, ContactSet  # numpy: when used
 
     if not isinstance(data, dict):
         raise InvalidContactsError(f'{path}: a contacts document is a JSON object with "points" and "normals", '
@@ -94,7 +110,7 @@ def contacts_from_document(data, path: str = 'the document'):
     if missing:
         raise InvalidContactsError(f'{path} lacks {", ".join(missing)}: give "points" [[x, y, z], ...] and '
                                    '"normals" [[x, y, z], ...]')
-    frame_id = data.get('frame_id', 'base_link')
+    frame_id = data.get('frame_id', '')
     if not isinstance(frame_id, str):
         raise InvalidContactsError(f'{path}: "frame_id" must be a string (the robot base frame), not a '
                                    f'{_kind(frame_id)}')
@@ -109,8 +125,11 @@ def contacts_from_document(data, path: str = 'the document'):
     stamp = data.get('stamp')
     if stamp is not None and not (_number(stamp) and math.isfinite(stamp) and stamp >= 0):
         raise InvalidContactsError(f'{path}: "stamp" must be a number of seconds >= 0, got {_short(stamp)}')
+    kwargs = {'contour_tolerance': CONTOUR_CONTACT_TOLERANCE}
+    if robot is not None:
+        kwargs.update(default_frame=robot.base_frame, spatial=robot.spatial)
     try:
-        return ContactSet.from_dict(data)
+        return ContactSet.from_dict(data, **kwargs)
     except InvalidContactsError as exc:
         raise InvalidContactsError(f'{path}: {exc}') from None
 
