@@ -86,8 +86,9 @@ def main(args: Sequence[str] | None = None) -> int:
 
     The signals only ask the node to stop (rclpy's own handlers, which shut the context down at once,
     are not installed): the teaching bag is then saved and the last events published while the node
-    is still up, what is running is waited for at most :data:`SHUTDOWN_GRACE` (a long solve is
-    abandoned: every taught example is on the disk already), so SIGTERM exits within 1 s.
+    is still up, what is running is waited for at most :data:`~grasp_ik_ros.ros.node.SHUTDOWN_GRACE`
+    (a long solve is abandoned: every taught example is on the disk already), so SIGTERM exits within
+    1 s. A signal during the start (the bags still loading) ends the process at once.
 
     Args:
         args: command-line arguments without the program name; None reads ``sys.argv[1:]``.
@@ -109,12 +110,20 @@ def main(args: Sequence[str] | None = None) -> int:
     except Exception as exc:
         return _cannot_start(f'the ROS arguments were refused: {one_line(exc)}')
     stop = threading.Event()
+    started = threading.Event()
+
+    def on_signal(*_) -> None:
+        if not started.is_set():  # still loading its bags: nothing is held yet (every write is atomic)
+            os._exit(0)
+        stop.set()
+
     for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: stop.set())
+        signal.signal(number, on_signal)
     node = None
     status = 0
     try:
         node = GraspIKNode()
+        started.set()
         NodeRunner(node, stop).spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
