@@ -18,7 +18,10 @@ synthetic) and the same example bag (the shipped one, else a synthetic one):
   trip - node solve (DDS both ways, the executor, the pairing and the message; the outputs and the
   status event are published after the answer, and only for subscribers). With ``--listener`` a
   second process subscribes to every output (JointState, assignment, markers, status), so the node
-  builds and publishes them all: the overhead then includes their cost on the node's CPU.
+  builds and publishes them all: the overhead then includes their cost on the node's CPU. With
+  ``--floor`` a bare ``Trigger`` server (one node, one executor, nothing else) runs the same solves
+  in its callback: its overhead is what this machine's DDS, rclpy and wake-ups cost, the part of the
+  node's overhead the node cannot remove.
 
 The calls are spread evenly over the sets (``calls / sets`` per set). Median and 95th percentile
 are printed in milliseconds.
@@ -76,23 +79,30 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--listener', action='store_true',
                         help='a second process subscribes to every output of the node during the calls')
     parser.add_argument('--floor', action='store_true',
-                        help='also measure a bare Trigger server whose callback computes as long as the median solve')
+                        help='also measure a bare Trigger server whose callback runs the same solves')
     parser.add_argument('--listen', action='store_true', help=argparse.SUPPRESS)  # the listener's own process
-    parser.add_argument('--bare-server', type=float, default=0.0, help=argparse.SUPPRESS)  # the floor's process
+    parser.add_argument('--bare-server', type=Path, default=None, help=argparse.SUPPRESS)  # the floor's process
     return parser
 
 
-def bare_server(milliseconds: float) -> int:
-    """The floor's process: a Trigger service that computes (busy) for ``milliseconds`` and says so."""
+def bare_server(args: argparse.Namespace) -> int:
+    """The floor's process: a bare Trigger service whose callback runs the same solves as the node's."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
+    robot = RobotModel.from_urdf()
+    solver, _ = load_solver(args.bare_server, robot, SolverParams(mode=args.mode))
+    queries = [contacts for _, contacts in held_out_queries(robot, args.sets, args.seed)[0]]
+    per_set = max(1, args.calls // max(1, len(queries)))
+    calls = [0]
+
     def callback(request, response):
-        deadline = time.perf_counter() + milliseconds / 1e3
-        while time.perf_counter() < deadline:
-            sum(range(100))
-        response.success, response.message = True, f'busy; {milliseconds:.1f} ms (bare)'
+        contacts = queries[calls[0] // per_set % len(queries)]
+        calls[0] += 1
+        t0 = time.perf_counter()
+        result = solver.solve(contacts)
+        response.success, response.message = result.success, f'bare; {(time.perf_counter() - t0) * 1e3:.3f} ms ('
         return response
 
     rclpy.init()
@@ -108,21 +118,22 @@ def bare_server(milliseconds: float) -> int:
     return 0
 
 
-def floor(milliseconds: float, calls: int) -> list[float]:
-    """Round trip minus callback time of a bare Trigger server computing ``milliseconds`` per call (ms)."""
-    server = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.bench.node_roundtrip', '--bare-server',
-                               str(milliseconds)], stderr=subprocess.DEVNULL)
+def floor(bag: Path, args: argparse.Namespace) -> list[float]:
+    """Round trip minus solve time of a bare Trigger server solving the same sets in its callback (ms)."""
+    server = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.bench.node_roundtrip', '--bare-server', str(bag),
+                               '--mode', args.mode, '--seed', str(args.seed), '--sets', str(args.sets),
+                               '--calls', str(args.calls)])
     client = GraspIKClient(node_name='/grasp_ik_bench_bare', client_name='grasp_ik_bench_floor_client',
                            subscribe_outputs=False)
     try:
         if not client.spin_until(client.cli_solve.service_is_ready, 30.0):
             return []
         out = []
-        for _ in range(calls):
+        for _ in range(args.calls):
             t0 = time.perf_counter()
-            if client.solve() is None:
-                return []
-            out.append((time.perf_counter() - t0) * 1e3 - milliseconds)
+            response = client.solve(timeout=5.0)
+            if response is not None:
+                out.append((time.perf_counter() - t0) * 1e3 - float(_TIME.search(response.message).group(1)))
         return out
     finally:
         client.close()
@@ -155,8 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.listen:
         return listen()
-    if args.bare_server:
-        return bare_server(args.bare_server)
+    if args.bare_server is not None:
+        return bare_server(args)
     robot = RobotModel.from_urdf()
     workdir = Path(tempfile.mkdtemp(prefix='grasp_ik_bench_node_'))
     node = client = listener = None
@@ -206,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 '  node-reported solve time': summarize(node_ms),
                 '  overhead = round trip - node solve': summarize(overhead)}
         if args.floor:
-            rows['  floor: bare server computing as long'] = summarize(floor(statistics.median(node_ms), len(rtt)))
+            rows['  floor: a bare server solving the same'] = summarize(floor(bag, args))
         print(f'\n{"":46s} {"median":>8s} {"p95":>8s} {"min":>8s} {"max":>8s}   (ms, {len(rtt)} calls; '
               f'{failures} unsolved)')
         for name, s in rows.items():

@@ -312,8 +312,7 @@ class GraspIKNode(Node):
         stamp = messages.copy_stamp(stamp)
         self._contours.refuse(stamp, reason)
         text = f'refused the contour at stamp {messages.format_stamp(stamp)}: {reason}'
-        self._outbox.put(partial(self._warn, text))
-        self._publish_status('refused', False, text, stamp=stamp)
+        self._publish_status('refused', False, text, stamp=stamp, log=text)
 
     def _receive_contacts(self, raw: bytes) -> None:
         peek = messages.peek_stamped_sequence(raw)
@@ -348,8 +347,7 @@ class GraspIKNode(Node):
                 self._counters.refused += 1
         if error:
             text = f'refused the contact set at stamp {messages.format_stamp(stamp)}: {error}'
-            self._outbox.put(partial(self._warn, text))
-            self._publish_status('refused', False, text, stamp=stamp)
+            self._publish_status('refused', False, text, stamp=stamp, log=text)
             return
         if self._value('auto_solve'):
             replaced = self._slot.put(query)
@@ -397,13 +395,11 @@ class GraspIKNode(Node):
                 self._counters.solved += 1
             else:
                 self._counters.failed += 1
-        if outcome.success:
-            self._outbox.put(partial(self._publish_answer, outcome, query))
         self._publish_status('solve', outcome.success, message, stamp=query.stamp, source=source,
                              assignment=list(result.assignment) if outcome.success else None,
                              time_ms=(result.stats.get('time_ms') if result is not None else None),
                              positions=list(result.positions) if outcome.success else None, posture=posture,
-                             log=(source, message))
+                             log=f'{source}: {message}', answer=(outcome, query) if outcome.success else None)
         return outcome.success, message
 
     def _solve(self, query: Query) -> Outcome:
@@ -534,9 +530,6 @@ class GraspIKNode(Node):
                       f'{pairing.rule}{note}; {len(database)} examples now; {saved}')
 
     # -------------------------------------------------------------------------- services
-    def _warn(self, text: str) -> None:
-        self.get_logger().warning(text)
-
     def _log(self, ok: bool, message: str, failure: str = 'error') -> None:
         # rclpy refuses a change of severity at one call site: one call site per severity
         if ok:
@@ -600,18 +593,20 @@ class GraspIKNode(Node):
                 'search_mode': self._params.mode.value,
             }
 
-    def _publish_status(self, event: str, success: bool, message: str, stamp=None, log=None, **extra) -> None:
+    def _publish_status(self, event: str, success: bool, message: str, stamp=None, log: str = '',
+                        answer: tuple[Outcome, Query] | None = None, **extra) -> None:
+        """Queue a status event (one job of the outbox: the answer's outputs first, the log line, the event)."""
         body = {'event': event, 'success': bool(success), 'message': message,
                 'stamp': messages.format_stamp(stamp) if stamp is not None else None, **extra, **self.status()}
-        self._outbox.put(partial(self._send_status, body, log))
+        self._outbox.put(partial(self._send_status, body, log, answer))
 
-    def _send_status(self, body: dict, log: tuple[str, str] | None) -> None:
-        if log is not None:  # a solved set is a debug line (~/status has it); a failure a warning
-            source, message = log
-            if body['success']:
-                self.get_logger().debug(f'{source}: {message}')
-            else:
-                self.get_logger().warning(f'{source}: {message}')
+    def _send_status(self, body: dict, log: str, answer: tuple[Outcome, Query] | None) -> None:
+        if answer is not None:
+            self._publish_answer(*answer)
+        if log and body['success']:  # a solved set is a debug line (~/status has it); a failure a warning
+            self.get_logger().debug(log)
+        elif log:
+            self.get_logger().warning(log)
         self._out_status.publish(partial(messages.status_to_msg, body))
 
     def _outbox_failed(self, exc: Exception) -> None:
