@@ -61,19 +61,20 @@ class NodeRunner:
             executor.shutdown(timeout_sec=0)
 
     def _spin(self, executor) -> None:
-        # spin with a timeout: rclpy's signal handler shuts the context down, and very rarely (a race
-        # in rclpy 7.1) the wake-up of a wait without a timeout is lost; the loop sees the shut-down
-        # context within SPIN_PERIOD instead of waiting forever
-        try:
-            while self.node.context.ok() and not self._stopping.is_set():
+        # spin with a timeout: the loop sees a stop or a shut-down context within SPIN_PERIOD (and, very
+        # rarely, rclpy 7.1 loses the wake-up of a wait without a timeout)
+        while self.node.context.ok() and not self._stopping.is_set():
+            try:
                 executor.spin_once(timeout_sec=SPIN_PERIOD)
-        except ExternalShutdownException:
-            pass
-        except Exception:
-            if self.node.context.ok():
-                raise
-            # a signal shut the context down while the executor was between waits (rclpy then raises
-            # RCLError "the given context is not valid" instead of ExternalShutdownException): a clean stop
+            except ExternalShutdownException:
+                return
+            except Exception as exc:
+                if not self.node.context.ok():
+                    return  # shut down between two waits (rclpy raises "the given context is not valid")
+                # an error outside the callbacks (which catch their own), e.g. sending a response to a
+                # client that has gone: the executor goes on serving
+                self.node.get_logger().error(f'executor: {type(exc).__name__}: {one_line(exc)}',
+                                             throttle_duration_sec=1.0)
 
 
 def _cannot_start(reason: str) -> int:
@@ -102,6 +103,16 @@ def main(args: Sequence[str] | None = None) -> int:
     build_parser().parse_args(own)
     if hasattr(faulthandler, 'register') and hasattr(signal, 'SIGUSR1'):
         faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: Python stacks to stderr
+    stop = threading.Event()
+    started = threading.Event()
+
+    def on_signal(*_) -> None:
+        if not started.is_set():  # still starting (loading its bags): nothing is held yet, every write is atomic
+            os._exit(0)
+        stop.set()
+
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, on_signal)
     problem = params_file_problem(ros_args)
     if problem:
         return _cannot_start(problem)
@@ -109,16 +120,6 @@ def main(args: Sequence[str] | None = None) -> int:
         rclpy.init(args=[NODE_NAME, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:
         return _cannot_start(f'the ROS arguments were refused: {one_line(exc)}')
-    stop = threading.Event()
-    started = threading.Event()
-
-    def on_signal(*_) -> None:
-        if not started.is_set():  # still loading its bags: nothing is held yet (every write is atomic)
-            os._exit(0)
-        stop.set()
-
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, on_signal)
     node = None
     status = 0
     try:

@@ -128,12 +128,13 @@ def test_start_up_errors_are_one_line_and_a_non_zero_status(tmp_path, ros_env):
     }
     procs = {name: NodeProcess(params, tmp_path, env=ros_env, extra_ros_args=args, name=name).start()
              for name, (params, args, _) in cases.items()}
+    codes = {name: wait_exit(proc, 30.0) for name, proc in procs.items()}
+    for proc in procs.values():
+        proc.stop()  # (one that started after all is stopped before anything is asserted)
     for name, proc in procs.items():
-        code = wait_exit(proc, 30.0)
         log = proc.log()
-        proc.stop()
         lines = [line for line in log.splitlines() if 'cannot start' in line]
-        assert code == 2 and len(lines) == 1 and cases[name][2] in lines[0], (name, code, log)
+        assert codes[name] == 2 and len(lines) == 1 and cases[name][2] in lines[0], (name, codes[name], log)
         assert 'Traceback' not in log, (name, log)
 
 

@@ -54,7 +54,8 @@ def test_missing_bag_at_start_up_then_fixed_by_a_reload(tmp_path, ros_env):
         assert answer['response'].success, answer['response'].message
     finally:
         client.close()
-    assert proc.stop(signal.SIGINT) == 0, proc.log()[-3000:]
+        code = proc.stop(signal.SIGINT)  # also after a failure: no node is left to answer the next tests
+    assert code == 0, proc.log()[-3000:]
 
 
 def test_remapped_solution_topic(tmp_path, ros_env):
