@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Sequence
 
@@ -23,7 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from grasp_ik_ros.ros.command import NODE_NAME, build_parser, params_file_problem, split_ros_args
 from grasp_ik_ros.ros.errors import StartupError, one_line
-from grasp_ik_ros.ros.node import GraspIKNode
+from grasp_ik_ros.ros.node import SHUTDOWN_GRACE, GraspIKNode
 
 #: Longest wait (s) of one executor turn (bounds the reaction to a stop signal).
 SPIN_PERIOD = 0.1
@@ -56,9 +57,22 @@ class NodeRunner:
     def stop(self, timeout: float = 5.0) -> None:
         """Make :meth:`spin` return (within :data:`SPIN_PERIOD`) and let the executors go."""
         self._stopping.set()
-        self._thread.join(timeout)
+        self.finish(timeout)
+
+    def finish(self, timeout: float) -> bool:
+        """After :meth:`spin` returned: wait for the solve thread to leave its executor, then shut both down.
+
+        Returns:
+            Whether the solve thread ended within ``timeout`` (else it is still in a callback).
+        """
+        self._stopping.set()
+        if self._thread.ident is not None:
+            self._thread.join(timeout)
+        if self._thread.is_alive():
+            return False
         for executor in (self._solving, self._others):
             executor.shutdown(timeout_sec=0)
+        return True
 
     def _spin(self, executor) -> None:
         # spin with a timeout: the loop sees a stop or a shut-down context within SPIN_PERIOD (and, very
@@ -120,12 +134,13 @@ def main(args: Sequence[str] | None = None) -> int:
         rclpy.init(args=[NODE_NAME, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:
         return _cannot_start(f'the ROS arguments were refused: {one_line(exc)}')
-    node = None
+    node = runner = None
     status = 0
     try:
         node = GraspIKNode()
         started.set()
-        NodeRunner(node, stop).spin()
+        runner = NodeRunner(node, stop)
+        runner.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
@@ -138,15 +153,18 @@ def main(args: Sequence[str] | None = None) -> int:
             status = 1
     finally:
         if node is not None:
-            status = _stop(node, status)
+            status = _stop(node, runner, status)
         rclpy.try_shutdown()
     return status
 
 
-def _stop(node: GraspIKNode, status: int) -> int:
+def _stop(node: GraspIKNode, runner: NodeRunner | None, status: int) -> int:
+    stop_started = time.monotonic()
     finished = node.close()
     if node.close_error and status == 0:
         status = 1
+    if finished and runner is not None:  # no executor thread may be in rcl when the nodes are destroyed
+        finished = runner.finish(max(0.1, SHUTDOWN_GRACE - (time.monotonic() - stop_started)) + SPIN_PERIOD)
     if not finished:
         # a callback still runs (a long solve): Python would wait for its thread at exit
         node.get_logger().warning(f'stopping while {", ".join(node.running()) or "the outbox"} still runs '
