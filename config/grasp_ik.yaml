@@ -13,8 +13,15 @@ grasp_ik_node:
     # Teaching bags (read-only; created when missing, must be writable): loaded with the examples;
     # ~/record_example saves each example to disk before it answers. '' = recorded examples are not saved.
     teach_folder: ''
-    # The robot (read-only): a URDF file path or the URDF XML itself. '' = the shipped URDF.
+    # The robot: a URDF file path or the URDF XML itself. '' = the shipped URDF (or the topic below).
+    # A change loads the new robot and its examples; an invalid one is refused, the robot kept.
     robot_description: ''
+    # The hand description (YAML): which links touch the object (README, "Your robot").
+    # '' = the robot is of the planar SCARA family (closed-form partial IK).
+    hand_description: ''
+    # Read-only: take the URDF from this topic (std_msgs/String, transient local), e.g.
+    # /robot_description from robot_state_publisher; the node waits up to 10 s for it at start.
+    robot_description_topic: ''
     # --- search (the solver's parameters)
     search_mode: imitate         # imitate (default) | heuristic | hybrid (the paper's) | full
     resolution: 20               # R, values per discretized joint range, 2..1000

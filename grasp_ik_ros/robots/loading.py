@@ -40,7 +40,7 @@ def load_robot(description: str | Path | None = None, hand: str | Path | None = 
         try:
             robot = _scara(description, None)
         except RobotDescriptionError as exc:
-            if description is None:
+            if description is None or not (_is_xml(description) or Path(description).expanduser().is_file()):
                 raise
             where = 'the robot_description XML' if _is_xml(description) else str(description)
             raise RobotDescriptionError(

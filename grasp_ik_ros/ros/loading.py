@@ -35,8 +35,11 @@ def load_robot(description: str, hand: str = '') -> Robot:
         raise StartupError(f'cannot read the robot description: {exc}') from None
 
 
-def examples_path(value: str) -> Path:
+def examples_path(value: str, robot: Robot | None = None) -> Path | None:
     """The bag or folder of the ``examples`` parameter ('' = the shipped examples).
+
+    None when the parameter is empty and the shipped examples are not ``robot``'s (they are the
+    shipped SCARA's): the node then starts cold, imitating the robot's home posture.
 
     Raises:
         GraspIKError: the parameter is empty and the shipped bag is not installed.
@@ -44,11 +47,20 @@ def examples_path(value: str) -> Path:
     value = str(value or '').strip()
     if value:
         return Path(os.path.expanduser(value))
+    if robot is not None and not shipped_examples_fit(robot):
+        return None
     try:
         return default_examples_bag()
     except GraspIKError as exc:
         raise GraspIKError(f'examples is empty and the shipped example bag is missing ({exc}); set the '
                            'examples parameter to a bag or folder of bags') from None
+
+
+def shipped_examples_fit(robot: Robot) -> bool:
+    """True when the shipped examples bag is for this robot (a planar robot with the shipped SCARA's joints)."""
+    from grasp_ik_ros.robots.scara.model import RobotModel
+
+    return not robot.spatial and tuple(robot.joint_names) == tuple(RobotModel.from_urdf().joint_names)
 
 
 def teach_folder(value: str) -> Path | None:
@@ -57,7 +69,7 @@ def teach_folder(value: str) -> Path | None:
     return Path(os.path.expanduser(value)) if value else None
 
 
-def load_all(robot: Robot, path: Path, folder: Path | None,
+def load_all(robot: Robot, path: Path | None, folder: Path | None,
              session: Sequence[Example]) -> tuple[list[Example], str, list[str]]:
     """Every example of the node: the bag(s) at ``path``, the teaching folder's bags, the session's recordings.
 
@@ -65,7 +77,7 @@ def load_all(robot: Robot, path: Path, folder: Path | None,
 
     Args:
         robot: the robot.
-        path: the examples bag or folder.
+        path: the examples bag or folder; None for none (a cold start, unless the teaching folder has some).
         folder: the teaching folder (None: none); a bad teaching bag is skipped with a warning.
         session: the examples recorded since the node started (not saved yet).
 
@@ -75,12 +87,17 @@ def load_all(robot: Robot, path: Path, folder: Path | None,
     Raises:
         GraspIKError: the examples bag(s) at ``path`` cannot be used.
     """
-    report = load_examples(path, robot, base_frame=robot.base_frame)
-    examples = list(report.examples)
-    seen = {e.source.id for e in examples}
-    loaded_bags = {Path(b).resolve() for b in report.bags}
-    warnings = list(report.warnings)
-    parts = [f'{len(examples)} from {path} ({len(report.bags)} bag(s), {len(report.skipped)} skipped)']
+    if path is None:
+        examples, seen, loaded_bags, warnings = [], set(), set(), []
+        parts = [f"cold start: no examples of {robot.name} (the shipped ones are the SCARA's); the solver imitates "
+                 'the home posture until examples are recorded or the examples parameter names a bag']
+    else:
+        report = load_examples(path, robot, base_frame=robot.base_frame)
+        examples = list(report.examples)
+        seen = {e.source.id for e in examples}
+        loaded_bags = {Path(b).resolve() for b in report.bags}
+        warnings = list(report.warnings)
+        parts = [f'{len(examples)} from {path} ({len(report.bags)} bag(s), {len(report.skipped)} skipped)']
 
     def add(more: Sequence[Example]) -> int:
         count = 0
@@ -108,7 +125,8 @@ def load_all(robot: Robot, path: Path, folder: Path | None,
             taught += add(taught_report.examples)
             warnings.extend(taught_report.warnings)
         parts.append(f'{taught} from the teaching folder {folder} ({len(teach_bags)} bag(s))')
-    add(session)
-    if session:
-        parts.append(f'{len(session)} recorded in this session')
+    mine = [e for e in session if set(robot.joint_names) <= set(e.joints)]  # another robot's are left out
+    add(mine)
+    if mine:
+        parts.append(f'{len(mine)} recorded in this session')
     return examples, '; '.join(parts), warnings

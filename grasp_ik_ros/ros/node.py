@@ -45,6 +45,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PolygonStamped, PoseArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
@@ -78,6 +79,10 @@ MAX_CONTOUR_MESSAGE_VERTICES = 100_000
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: robot_state_publisher's /robot_description: reliable, transient local, depth 1.
+DESCRIPTION_QOS = LATCHED
+#: Longest wait (s) at start-up for the robot description on ``robot_description_topic``.
+ROBOT_DESCRIPTION_WAIT = 10.0
 
 
 def input_qos() -> QoSProfile:
@@ -152,6 +157,7 @@ class GraspIKNode(Node):
                 self.declare_parameter(row.name, row.default, descriptor(row))
             except Exception as exc:  # rclpy's range or type check of an override
                 raise StartupError(f'invalid parameter {row.name}: {exc}') from None
+        self._topic_description = ''  # the last URDF received on robot_description_topic
         self._robot = self.load_robot()
         try:
             self._params = solver_params(self._value)
@@ -175,17 +181,80 @@ class GraspIKNode(Node):
             f'{self._robot.base_frame!r}); contacts on {self._resolved("contacts_topic")}; '
             f'auto_solve={self._value("auto_solve")}')
 
-    def load_robot(self) -> Robot:
-        """The robot of the ``robot_description`` parameter (the one place the node reads its robot).
+    def load_robot(self, description: str | None = None, hand: str | None = None) -> Robot:
+        """The robot of the ``robot_description`` and ``hand_description`` parameters (or of the values given).
+
+        With ``robot_description_topic`` set and no description given, the node waits (up to
+        :data:`ROBOT_DESCRIPTION_WAIT` s) for the URDF on that topic.
 
         Raises:
-            StartupError: the description cannot be read.
+            StartupError: the description cannot be read (or did not arrive).
         """
-        return loading.load_robot(self.get_parameter('robot_description').value)
+        if description is None or not str(description).strip():
+            description = self.get_parameter('robot_description').value if description is None else description
+            topic = str(self._value('robot_description_topic') or '')
+            if topic and not str(description or '').strip():
+                if not self._topic_description:
+                    self._topic_description = self._wait_for_description(topic)
+                description = self._topic_description
+        if hand is None:
+            hand = self.get_parameter('hand_description').value
+        return loading.load_robot(description, hand)
+
+    def _wait_for_description(self, topic: str) -> str:
+        received: list[str] = []
+        sub = self.create_subscription(String, self._topic('robot_description_topic'),
+                                       lambda msg: received.append(msg.data), DESCRIPTION_QOS)
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(self)
+        try:
+            deadline = time.monotonic() + ROBOT_DESCRIPTION_WAIT
+            while not received and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            executor.remove_node(self)
+            executor.shutdown(timeout_sec=0)
+            self.destroy_subscription(sub)
+        if not received:
+            raise StartupError(f'no robot description arrived on {self.resolve_topic_name(topic)} within '
+                               f'{ROBOT_DESCRIPTION_WAIT:g} s (robot_description_topic); is robot_state_publisher '
+                               'running?')
+        return received[-1]
+
+    def _switch_robot(self, robot: Robot) -> tuple[bool, str]:
+        """Use another robot: a new solver, and the examples reloaded for it (a cold start when there are none)."""
+        with self._solve_lock, self._lock:
+            self._robot = robot
+            self._solver = GraspSolver(robot, None, self._params)
+            self._database = None
+            self._load_error = 'the examples of the new robot were not loaded'
+        ok, message = self.reload_examples()
+        text = f'robot {robot.name!r} ({robot.n_fingers} fingers, base frame {robot.base_frame!r}); {message}'
+        self._log(ok, text)
+        self._publish_status('robot', ok, text)
+        return ok, text
+
+    def _receive_description(self, msg) -> None:
+        try:
+            robot = self.load_robot(msg.data)
+            if not str(self._value('robot_description') or '').strip():
+                self._topic_description = msg.data
+        except GraspIKError as exc:
+            text = f'refused the robot description from {self._resolved("robot_description_topic")} (keeping ' \
+                   f'robot {self._robot.name!r}): {exc}'
+            self.get_logger().warning(text)
+            self._publish_status('refused', False, text)
+            return
+        if robot != self._robot:
+            self._switch_robot(robot)
 
     def _create_entities(self) -> None:
         topic = self._topic
         try:
+            if str(self._value('robot_description_topic') or ''):
+                self.create_subscription(String, topic('robot_description_topic'),
+                                         self._guarded(self._receive_description), DESCRIPTION_QOS,
+                                         callback_group=MutuallyExclusiveCallbackGroup())
             self._out_solution, self._out_assignment, self._out_markers, self._out_status = (
                 LatchedOutput(self, msgtype, topic(name), LATCHED, self._outbox) for msgtype, name in (
                     (JointState, 'solution_topic'), (Int32MultiArray, 'assignment_topic'),
@@ -231,6 +300,14 @@ class GraspIKNode(Node):
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
+        if 'robot_description' in changes or 'hand_description' in changes:
+            try:
+                robot = self.load_robot(changes.get('robot_description'),
+                                        changes.get('hand_description', self._value('hand_description')))
+            except GraspIKError as exc:
+                self.get_logger().warning(f'rejected the robot ({exc}); keeping robot {self._robot.name!r}')
+                return SetParametersResult(successful=False, reason=f'{exc} (the robot is kept)')
+            self._pending_robot = robot
         with self._lock:
             loaded = len(self._database) if self._database is not None else None
         for name, value in changes.items():
@@ -249,7 +326,19 @@ class GraspIKNode(Node):
                 self._params = params
             self.get_logger().info(f'parameters changed ({", ".join(f"{k}={v!r}" for k, v in changes.items())}):'
                                    ' used from the next solve')
+        robot, self._pending_robot = getattr(self, '_pending_robot', None), None
+        if robot is not None:  # after the new values are in place (the switch reads them)
+            self._timer_once(lambda: self._switch_robot(robot))
         return SetParametersResult(successful=True)
+
+    def _timer_once(self, action) -> None:
+        """Run ``action`` once, soon, on the executor (after the parameter callback has returned)."""
+        def fire():
+            timer.cancel()
+            self.destroy_timer(timer)
+            action()
+
+        timer = self.create_timer(0.0, fire)
 
     # -------------------------------------------------------------------------- loading
     def reload_examples(self) -> tuple[bool, str]:
@@ -261,9 +350,9 @@ class GraspIKNode(Node):
         with self._examples_lock:
             try:
                 examples, summary, warnings = loading.load_all(
-                    self._robot, loading.examples_path(self._value('examples')), self._teaching.folder,
+                    self._robot, loading.examples_path(self._value('examples'), self._robot), self._teaching.folder,
                     self._teaching.examples)
-                database = ExampleDatabase(examples, joint_names=self._robot.joint_names)
+                database = ExampleDatabase(examples, joint_names=self._robot.joint_names) if examples else None
                 self._use(database)
             except Exception as exc:
                 reason = str(exc) if isinstance(exc, (GraspIKError, OSError)) else f'{type(exc).__name__}: {exc}'
@@ -282,7 +371,8 @@ class GraspIKNode(Node):
                  f'T = {len(examples)} and say so') if count > len(examples) else ''
         return True, f'loaded {len(examples)} examples: {summary}{more}{clamp}'
 
-    def _use(self, database: ExampleDatabase) -> None:
+    def _use(self, database: ExampleDatabase | None) -> None:
+        """Solve with these examples (None: none, a cold start that imitates the home posture)."""
         with self._solve_lock, self._lock:
             self._solver.set_database(database)
             self._database = database
@@ -418,7 +508,7 @@ class GraspIKNode(Node):
                     params = self._params
                     database = self._database
                     load_error = self._load_error
-                if database is None:
+                if database is None and load_error:
                     return Outcome(False, f'failed: no examples loaded ({load_error}); fix the examples '
                                    'parameter and call ~/reload_examples', contour_rule=rule)
                 if self._solver.params != params:

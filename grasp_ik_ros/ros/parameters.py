@@ -56,7 +56,15 @@ _DATA_ROWS = (
                  'merged at the next start). Empty: recorded examples are used at once but not saved.',
                  'a writable folder path, or empty', True),
     ParameterRow('robot_description', '', 'The robot: a URDF file path or the URDF XML text itself. Empty: the '
-                 'shipped urdf/scara_gripper.urdf.', 'a URDF path or XML, or empty', True),
+                 'shipped urdf/scara_gripper.urdf (or the robot_description_topic). A change loads the new robot '
+                 '(and its examples); an invalid one is refused and the robot kept.', 'a URDF path or XML, or empty',
+                 False),
+    ParameterRow('hand_description', '', 'The hand description (YAML): which links touch the object (see the '
+                 'README, "Your robot"). Empty: the robot must be of the planar SCARA family. A change loads the '
+                 'new robot; an invalid one is refused and the robot kept.', 'a YAML path, or empty', False),
+    ParameterRow('robot_description_topic', '', 'Take the URDF from this topic (std_msgs/String, transient local, '
+                 'as robot_state_publisher publishes /robot_description) instead of robot_description; at start '
+                 'the node waits up to 10 s for it. Empty: not subscribed.', 'a topic name, or empty', True),
 )
 
 _NODE_ROWS = (

@@ -113,7 +113,10 @@ def test_invalid_runtime_values_are_rejected_with_the_reason(make_node, data):
         ('fingertip_tolerance', 0.0, 'tolerance'),
         ('friction', -1.0, 'friction'),
         ('examples', '/no/such/bag', 'no such bag or folder'),
-        ('robot_description', 'x.urdf', 'read-only'),
+        ('robot_description', 'x.urdf', 'x.urdf does not exist (give a URDF file) (the robot is kept)'),
+        ('robot_description', '<robot name="r"><link name="a"/></robot>', 'hand description'),
+        ('hand_description', 'no_hand.yaml', 'no_hand.yaml'),
+        ('robot_description_topic', '/robot_description', 'read-only'),
         ('contacts_topic', 'other', 'read-only'),
         ('auto_solve', 'yes', 'type'),
         ('alpha', 1, 'type'),  # an integer for a double parameter

@@ -231,7 +231,9 @@ def test_parameters_over_the_ros_parameter_services(env):
     assert not results[0].successful and results[0].reason
     results = client.set_parameters(examples_count=env.examples + 1)
     assert not results[0].successful and f'{env.examples} examples loaded' in results[0].reason
-    results = client.set_parameters(robot_description='other.urdf')
+    results = client.set_parameters(robot_description='other.urdf')  # refused, the robot kept
+    assert not results[0].successful and 'other.urdf does not exist' in results[0].reason
+    results = client.set_parameters(contacts_topic='other')
     assert not results[0].successful and 'read-only' in results[0].reason.lower()
     assert client.get_parameters('search_mode', 'alpha') == {'search_mode': 'imitate', 'alpha': 0.5}
     _, contacts = env.queries[2]
