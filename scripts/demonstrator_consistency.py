@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
-"""How consistent is the simulated demonstrator? Per object class: grasp types, abduction, posture.
+"""How consistent is the simulated demonstrator? Per object class: grasp types, the top joint, posture.
 
 Records ``--objects`` examples exactly as ``grasp-ik record --objects N --seed S`` does (the
 shipped default bag is ``--objects 50 --seed 0``), or reads them from ``--bag``, and prints per
 object class: the number of examples, the share of the class's preferred grasp type, the mean
-and spread (standard deviation) of the chosen abduction (over all examples of the class and over
-those of the preferred type), how often the preferred elbow posture was used, the rejected
+and spread (standard deviation) of the hierarchy's most relevant joint (``robot.hierarchy[0]``,
+the abduction on the shipped hand; over all examples of the class and over those of the preferred
+type), how often the preferred posture was used, the rejected
 attempts and the objects that could not be grasped (replaced by others).
 
 Usage::
@@ -34,8 +35,10 @@ def table(examples, robot, demonstrator, failures) -> list[str]:
     for ex in examples:
         by_class[ex.source.object_class].append(ex)
     failed = collections.Counter(f.object_class for f in failures)
-    head = (f'{"class":18s} {"n":>4s}  {"preferred type":14s} {"pref%":>6s}  {"abduction mean":>14s} {"std":>6s}  '
-            f'{"pref-type std":>13s}  {"elbow":>5s} {"pref%":>6s}  {"rejected":>8s} {"/ex":>5s}  {"not grasped":>11s}')
+    top = robot.hierarchy[0]
+    head = (f'{"class":18s} {"n":>4s}  {"preferred type":14s} {"pref%":>6s}  {(top + " mean")[:14]:>14s} '
+            f'{"std":>6s}  {"pref-type std":>13s}  {"posture":>7s} {"pref%":>6s}  {"rejected":>8s} {"/ex":>5s}  '
+            f'{"not grasped":>11s}')
     lines = [head, '-' * len(head)]
     tot = collections.Counter()
     for cls in [c for c in OBJECT_CLASSES if c in by_class or c in failed] + \
@@ -43,8 +46,8 @@ def table(examples, robot, demonstrator, failures) -> list[str]:
         exs = by_class.get(cls, [])
         style = demonstrator.styles.get(cls)
         pref = style.grasp_types[0] if style else '?'
-        a = np.array([ex.joints[robot.abduction_joint] for ex in exs])
-        a_pref = np.array([ex.joints[robot.abduction_joint] for ex in exs if ex.extra.get('grasp_type') == pref])
+        a = np.array([ex.joints[top] for ex in exs])
+        a_pref = np.array([ex.joints[top] for ex in exs if ex.extra.get('grasp_type') == pref])
         n = len(exs)
         ptype = sum(bool(ex.extra.get('preferred_grasp_type')) for ex in exs)
         ppost = sum(bool(ex.extra.get('preferred_posture')) for ex in exs)
@@ -56,12 +59,12 @@ def table(examples, robot, demonstrator, failures) -> list[str]:
         lines.append(
             f'{cls:18s} {n:4d}  {pref:14s} {pct(ptype):>6s}  {a.mean() if n else float("nan"):14.3f} '
             f'{a.std() if n else float("nan"):6.3f}  {a_pref.std() if len(a_pref) else float("nan"):13.3f}  '
-            f'{(style.elbow if style else "?"):>5s} {pct(ppost):>6s}  {rej:8d} {rej / n if n else 0:5.2f}  '
+            f'{(style.elbow if style else "?"):>7s} {pct(ppost):>6s}  {rej:8d} {rej / n if n else 0:5.2f}  '
             f'{failed.get(cls, 0):11d}')
     n = tot['n']
     lines += ['-' * len(head),
               f'{"all":18s} {n:4d}  {"":14s} {100.0 * tot["ptype"] / max(n, 1):5.1f}%  {"":14s} {"":6s}  {"":13s}  '
-              f'{"":>5s} {100.0 * tot["ppost"] / max(n, 1):5.1f}%  {tot["rej"]:8d} {tot["rej"] / max(n, 1):5.2f}  '
+              f'{"":>7s} {100.0 * tot["ppost"] / max(n, 1):5.1f}%  {tot["rej"]:8d} {tot["rej"] / max(n, 1):5.2f}  '
               f'{tot["failed"]:11d}']
     types = collections.Counter((ex.source.object_class, ex.extra.get('grasp_type', '?')) for ex in examples)
     lines += ['', 'grasp types used: ' + ', '.join(f'{c}/{t} {k}' for (c, t), k in sorted(types.items()))]

@@ -6,7 +6,8 @@ contacts). Any method with ``solve(contacts)`` returning an object with ``succes
 ``assignment``, ``positions`` and ``stats['time_ms']`` (the tree solver's
 :class:`~grasp_ik_ros.core.solver.SolveResult`, the baselines'
 :class:`~grasp_ik_ros.evaluation.baselines.BaselineResult`) is scored per query (:func:`score`) and
-summarized (:func:`summarize`):
+summarized (:func:`summarize`); every record names its query (``query_id``, the id of the
+demonstrator's example), so comparisons can check that methods answered the same queries:
 
 * ``success``: the method claims a solution *and* it passes the robot's validity check
   (:meth:`~grasp_ik_ros.core.robot.Robot.violations`: FK within 1e-6 m, limits, friction, collisions);
@@ -277,7 +278,7 @@ def score(robot: Robot, query: Query, answer, time_ms: float | None = None,
     rec = {'exists': bool(query.exists), 'claimed': bool(answer.success), 'success': False,
            'time_ms': float(time_ms), 'assignment_match': None, 'posture_match': None, 'top_joint_error': None,
            'joint_distance': None, 'joint_distance_raw': None, 'fk_error': None,
-           'object_class': query.object_class}
+           'object_class': query.object_class, 'query_id': query.truth.source.id}
     if not answer.success:
         return rec
     q = np.asarray(answer.positions, dtype=float)

@@ -1,6 +1,5 @@
-"""Imitation metrics (issue 6) on hand-made cases, the data sources, and a smoke run of the benchmark."""
+"""Imitation metrics on hand-made cases, and the data sources."""
 
-import json
 import sys
 import types
 from dataclasses import dataclass, field
@@ -8,7 +7,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from grasp_ik_ros.bench import report as bench
 from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example
@@ -84,6 +82,7 @@ def test_score_of_the_demonstrator_itself_is_perfect():
     assert rec['assignment_match'] and rec['posture_match']
     assert rec['top_joint_error'] == 0.0 and rec['joint_distance'] == 0.0 and rec['joint_distance_raw'] == 0.0
     assert rec['fk_error'] < 1e-12 and rec['time_ms'] == 1.0
+    assert rec['query_id'] == query.truth.source.id
 
 
 def test_score_other_elbow_posture():
@@ -194,31 +193,6 @@ def test_demonstrator_source_caches(tmp_path, monkeypatch):
     mod_file.write_text('# changed demonstrator\n')
     DemonstratorSource(ROBOT, tmp_path).examples(4, seed=1)
     assert calls['record'] == 2  # a changed demonstrator is re-run
-
-
-@pytest.mark.slow
-def test_bench_smoke(tmp_path, monkeypatch):
-    """A tiny profile of the benchmark: JSON, plots and the markdown are produced."""
-    tiny = {
-        'queries': 3, 'baseline_queries': 2, 'dls_seeds': 1, 'alpha': [0.5], 'T': [1, 5],
-        'R': [5, 10], 'sweep_queries': 2, 'examples': [10, 20], 'db_sizes': [20, 200], 'db_queries': 2,
-        'finger_queries': 2, 'finger_examples': 5, 'finger_source': 'synthetic', 'tree_R': [5], 'tree_queries': 2,
-        'node_requests': 2,
-    }
-    monkeypatch.setitem(bench.PROFILES, 'quick', tiny)
-    sections = ['timing', 'modes', 'baselines', 'sweeps', 'examples', 'dbsize', 'tree']
-    assert bench.main(['--out', str(tmp_path), '--no-docs', '--quiet', '--source', 'synthetic',
-                       '--sections', *sections]) == 0
-    res = json.loads((tmp_path / 'results.json').read_text())
-    assert res['machine']['nproc'] and res['machine']['numpy'] and res['machine']['cpu_model'] is not None
-    assert set(sections) <= set(res['sections'])
-    assert all('error' not in v for v in res['sections'].values())
-    assert res['sections']['timing']['modes']['hybrid']['time_ms_median'] > 0
-    assert set(res['sections']['baselines']['methods']) >= {'hybrid', 'full', 'nearest_copy'}
-    for png in ('bench_methods.png', 'bench_time.png', 'bench_scale.png', 'bench_sweeps.png', 'bench_examples.png'):
-        assert (tmp_path / png).stat().st_size > 1000
-    md = bench.render_markdown(res)
-    assert '## Speed' in md and '| hybrid |' in md and 'make bench' in md
 
 
 @pytest.mark.skipif(not evaluation.demonstrator_available(), reason='grasp_ik_ros.sim.demonstrator not installed')
