@@ -162,9 +162,10 @@ def _multi(secs: dict, data: dict) -> list[str]:
     lines = ['', '## Multi-assignment queries', '',
              f'On most contact sets of this hand a single finger assignment is feasible, so the assignment levels '
              f'of the tree hardly choose. Of {multi["considered"]} held-out queries drawn with seed {multi["seed"]}, '
-             f'**{multi["selected"]}** ({pct(share)}) have at least two feasible assignments ({counts}; the default '
-             f"solver's `stats['feasible_assignments']`); objects: {classes or '–'}. Every method answers exactly "
-             f"these; *assignment* is the share of them where it chose the demonstrator's assignment.", '']
+             f'**{multi["selected"]}** ({pct(share)}) have at least two feasible assignments ({counts}; the '
+             f"{PAPER_CHOICE} solver's `stats['feasible_assignments']`, as it decides every assignment); objects: "
+             f"{classes or '–'}. Every method answers exactly these; *assignment* is the share of them where it "
+             "chose the demonstrator's assignment.", '']
     if multi.get('methods'):
         lines += imitation_table(multi['methods'], data, extra=False)
         lines += ['', '![multi-assignment](images/bench_multi_assignment.png)']
@@ -172,8 +173,9 @@ def _multi(secs: dict, data: dict) -> list[str]:
     if v.get('considered'):
         v_share = v['selected'] / v['considered']
         comparison = ('more' if share is not None and v_share > share else 'no more')
-        cost = (f'{fmt(v["data_seconds"], "{:.1f}")} s to get the grasps, of them '
-                f'{fmt(v.get("recorded_seconds"), "{:.1f}")} s recorded in this run, and '
+        recorded = (f', {fmt(v.get("recorded_seconds"), "{:.1f}")} s of it recording in this run'
+                    if v['data'] != 'synthetic' else '')
+        cost = (f'{fmt(v["data_seconds"], "{:.1f}")} s to get the grasps{recorded}, '
                 f'{fmt(v["select_seconds"], "{:.1f}")} s to count')
         lines += ['', f'The {v["fingers"]}-finger variant ({v["urdf"]}, {v["data"]} grasps) gives {comparison} such '
                   f'queries per query drawn: {v["selected"]} of {v["considered"]} ({pct(v_share)}, against '
@@ -283,7 +285,7 @@ def _scale(results: dict) -> list[str]:
         lines += ['', f'Number of fingers ({f.get("data")} grasps of each URDF variant, {f.get("examples")} examples, '
                   'R = 20):', '']
         rows = [[r['fingers'], r.get('data', ''), r['assignments'],
-                 fmt(r[DEFAULT_MODE]['feasible_assignments_median'], '{:.0f}'),
+                 fmt(r[PAPER_CHOICE]['feasible_assignments_median'], '{:.0f}'),
                  *[fmt(r[m]['time_ms_median'], '{:.1f}') for m in modes],
                  fmt(r[DEFAULT_MODE]['nodes_median'], '{:.0f}'), fmt(r['full_tree']['nodes_median'], '{:.0f}'),
                  fmt(r['full_tree']['build_ms_median'], '{:.0f}'), pct(r[DEFAULT_MODE]['success_when_exists'])]

@@ -21,6 +21,7 @@ from grasp_ik_ros.bench.machine import percentile
 from grasp_ik_ros.bench.methods import (
     DEFAULT_MODE,
     NEAREST_COPY,
+    PAPER_CHOICE,
     PAPER_MODES,
     TREE_MODES,
     baselines,
@@ -187,7 +188,7 @@ def _variant_count(bench: BenchContext) -> dict:
     queries = src.queries(count, seed=bench.cfg['multi_seed'])
     data_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    picked = multi_assignment(queries, GraspSolver(robot, None, bench.params).solve)
+    picked = multi_assignment(queries, GraspSolver(robot, None, bench.params.replaced(mode=PAPER_CHOICE)).solve)
     return {'fingers': robot.n_fingers, 'urdf': variants[fingers].name, 'data': src.name,
             'considered': picked.considered, 'selected': len(picked.queries),
             'data_seconds': data_s, 'recorded_seconds': sum(getattr(src, 'record_seconds', {}).values()),
@@ -197,14 +198,15 @@ def _variant_count(bench: BenchContext) -> dict:
 def section_multi_assignment(bench: BenchContext) -> dict:
     """Held-out queries with >= 2 feasible finger assignments: every method's assignment match there.
 
-    The candidates are drawn with their own seed (``multi_seed``); the default solver's
-    ``stats['feasible_assignments']`` selects them. The tree modes and the baselines then answer
-    exactly the selected queries.
+    The candidates are drawn with their own seed (``multi_seed``); the paper's choice (which
+    decides every assignment's feasibility, where the default prunes) selects them by its
+    ``stats['feasible_assignments']``. The tree modes and the baselines then answer exactly the
+    selected queries.
     """
     t0 = time.perf_counter()
     candidates = bench.source.queries(bench.cfg['multi_queries'], seed=bench.cfg['multi_seed'])
     data_s = time.perf_counter() - t0
-    picked = multi_assignment(candidates, bench.solver.solve)
+    picked = multi_assignment(candidates, bench.solver_with(mode=PAPER_CHOICE).solve)
     queries = list(picked.queries)
     out = {'considered': picked.considered, 'selected': len(queries), 'seed': bench.cfg['multi_seed'],
            'feasible_counts': dict(collections.Counter(picked.feasible)), 'data_seconds': data_s,

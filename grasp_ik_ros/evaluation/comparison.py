@@ -15,6 +15,7 @@ No ROS imports.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -139,16 +140,26 @@ def multi_assignment(queries: Sequence[Query], solve: Callable[[ContactSet], obj
 
     Args:
         queries: the candidates.
-        solve: a tree solver's ``solve`` (its results' ``stats['feasible_assignments']`` count
-            the assignments with at least one solution).
+        solve: a tree solver's ``solve`` that decides every assignment's feasibility (its results'
+            ``stats['feasible_assignments']`` count the assignments with a solution; the paper's
+            modes decide all n!, the imitate mode prunes and is refused).
         minimum: the least number of feasible assignments kept (>= 2 for a real choice).
 
     Returns:
         A :class:`MultiAssignment`.
+
+    Raises:
+        ValueError: when a result says that not every assignment was decided
+            (``stats['assignments_checked']`` below n!).
     """
     kept, counts = [], []
     for query in queries:
-        feasible = int(solve(query.contacts).stats.get('feasible_assignments') or 0)
+        stats = solve(query.contacts).stats
+        checked, total = stats.get('assignments_checked'), math.factorial(query.contacts.n)
+        if checked is not None and checked < total:
+            raise ValueError(f'the solver decided {checked} of the {total} assignments of a query: '
+                             'select with a search that decides them all (heuristic, hybrid, full)')
+        feasible = int(stats.get('feasible_assignments') or 0)
         if feasible >= minimum:
             kept.append(query)
             counts.append(feasible)

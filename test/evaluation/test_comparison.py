@@ -81,13 +81,21 @@ def test_multi_assignment_keeps_exactly_the_queries_with_a_choice():
 def test_multi_assignment_queries_really_have_two_feasible_assignments():
     """Checked against the tree itself, apart from the solver that selected them."""
     queries = SOURCE.queries(60, seed=5000)
-    picked = multi_assignment(queries, GraspSolver(ROBOT, None).solve)
+    picked = multi_assignment(queries, GraspSolver(ROBOT, None, SolverParams(mode='hybrid')).solve)
     ik = ROBOT.partial_ik(DEFAULT_FRICTION)
     selected = {id(q) for q in picked.queries}
     assert selected, 'this seed should give at least one multi-assignment query'
     for query in queries:
         feasible = len(IKTree(ik, query.contacts, 20).feasible_assignments)
         assert (feasible >= 2) == (id(query) in selected)
+
+
+def test_multi_assignment_refuses_a_search_that_prunes_assignments():
+    queries = SOURCE.queries(2, seed=4)
+    pruned = Stats(1)
+    pruned.stats['assignments_checked'] = 2
+    with pytest.raises(ValueError, match='decided 2 of the 6 assignments'):
+        multi_assignment(queries, lambda contacts: pruned)
 
 
 def _records(ids, **columns):
