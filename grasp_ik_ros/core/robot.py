@@ -95,7 +95,8 @@ class Fingertips:
 
     Attributes:
         points: (..., n, d) contact points of the fingers, base frame (d = 2 planar, 3 spatial).
-        pressing: (..., n, d) unit directions in which the fingers press, base frame.
+        pressing: (..., n, d) unit directions in which the fingers press, base frame; a zero row
+            for a finger without a known pad (its friction cone is not checked).
     """
 
     points: np.ndarray
@@ -299,7 +300,8 @@ class Robot(ABC):
         """Independent check of a grasp by forward kinematics; an empty list means valid.
 
         Checks every fingertip within ``tol`` of its assigned contact, the joint limits
-        (:data:`LIMIT_TOL`), the friction cones, then :meth:`extra_violations`.
+        (:data:`LIMIT_TOL`), the friction cones (of the fingers with a pressing direction: a zero
+        row of ``fingertips().pressing`` means no pad, no cone), then :meth:`extra_violations`.
         """
         q = np.asarray(q, dtype=float)
         if q.shape != (len(self.joints),) or not np.all(np.isfinite(q)):
@@ -318,8 +320,9 @@ class Robot(ABC):
                 out.append(f'{j.name} = {v:.6g} outside [{j.lower:g}, {j.upper:g}]')
         cos_mu = 1.0 / math.sqrt(1.0 + friction * friction)
         dots = np.sum(tips.pressing * -normals, axis=1)
+        pressing = np.linalg.norm(tips.pressing, axis=1) > 1e-12  # a zero row: no pad, no friction check
         for i, f in enumerate(self.fingers):
-            if dots[i] < cos_mu - 1e-9:
+            if pressing[i] and dots[i] < cos_mu - 1e-9:
                 ang = math.degrees(math.acos(max(-1.0, min(1.0, dots[i]))))
                 out.append(f'{f.name} closes {ang:.1f} deg off the inward normal (cone half-angle '
                            f'{math.degrees(math.atan(friction)):.1f} deg)')

@@ -20,7 +20,7 @@ the partial IK objects (:mod:`grasp_ik_ros.robots.urdf.partial_ik`). Rules it do
   ``'default'``.
 * **Friction**: a finger with a ``pad_normal`` presses along it (``fingertips().pressing``) and
   its friction cone is checked; a finger without one has a zero pressing direction and no
-  friction check (:meth:`UrdfRobot.violations` leaves it out).
+  friction check (the base class's :meth:`~grasp_ik_ros.core.robot.Robot.violations` skips a zero row).
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 
 from grasp_ik_ros.core.config import DEFAULT_FRICTION
-from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.robot import LIMIT_TOL, FingerSpec, Fingertips, JointKind, JointSpec, PartialIK, Robot
 from grasp_ik_ros.errors import RobotDescriptionError
 from grasp_ik_ros.robots.urdf.description import UrdfDescription, UrdfJointType, read_description
@@ -290,34 +289,6 @@ class UrdfRobot(Robot):
                                  & (moved >= self.lower[i]) & (moved <= self.upper[i]), moved, value)
             out[:, i] = value
         return np.clip(out, self.lower, self.upper)
-
-    def violations(self, q, contacts: ContactSet, assignment, friction: float = DEFAULT_FRICTION,
-                   tol: float = 1e-6) -> list[str]:
-        """The base class's check, with friction cones only for the fingers that have a pad normal."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != (len(self.joints),) or not np.all(np.isfinite(q)):
-            return [f'joint vector must be {len(self.joints)} finite values, got {q.tolist()}']
-        out: list[str] = []
-        tips = self.fingertips(q)
-        assignment = tuple(int(i) for i in assignment)
-        points = contacts.points[list(assignment)]
-        normals = contacts.normals[list(assignment)]
-        err = np.linalg.norm(tips.points - points, axis=1)
-        for i, f in enumerate(self.fingers):
-            if err[i] > tol:
-                out.append(f'{f.name} tip is {err[i]:.3g} m from contact {assignment[i]}')
-        for j, v in zip(self.joints, q):
-            if v < j.lower - LIMIT_TOL or v > j.upper + LIMIT_TOL:
-                out.append(f'{j.name} = {v:.6g} outside [{j.lower:g}, {j.upper:g}]')
-        cos_mu = 1.0 / math.sqrt(1.0 + friction * friction)
-        dots = np.sum(tips.pressing * -normals, axis=1)
-        for i, f in enumerate(self.fingers):
-            if self.padded[i] and dots[i] < cos_mu - 1e-9:
-                ang = math.degrees(math.acos(max(-1.0, min(1.0, dots[i]))))
-                out.append(f'{f.name} presses {ang:.1f} deg off the inward normal (cone half-angle '
-                           f'{math.degrees(math.atan(friction)):.1f} deg)')
-        out.extend(self.extra_violations(q, contacts, assignment))
-        return out
 
 
 def default_hierarchy(kinematics: KinematicModel) -> tuple[str, ...]:
