@@ -118,7 +118,6 @@ __all__ = [
     'GRASP_TYPES',
     'GraspType',
     'HeldOutQuery',
-    'posture_of',
 ]
 
 #: Random streams (second SeedSequence entry) of the demonstrations and the object draws.
@@ -242,11 +241,6 @@ class HeldOutQuery(NamedTuple):
     object: GraspObject
     contacts: ContactSet
     example: Example
-
-
-def posture_of(elbow: float) -> str:
-    """``'elbow_up'`` for a negative elbow joint, else ``'elbow_down'``."""
-    return 'elbow_up' if elbow < 0.0 else 'elbow_down'
 
 
 @dataclass
@@ -532,7 +526,7 @@ class Demonstrator:
                     if problem:
                         book.reject(problem)
                         continue
-                    grasp = _Grasp(q, type_name, posture_of(q[1]), float(wrap_angle(phi - radial)))
+                    grasp = _Grasp(q, type_name, self.robot.posture(q), float(wrap_angle(phi - radial)))
                     if p == want:
                         return grasp
                     if other is None:

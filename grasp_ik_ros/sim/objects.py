@@ -96,10 +96,19 @@ MAX_DIAMETER = 0.11
 #: Vertices used for round outlines.
 ROUND_VERTICES = 128
 
-#: Reference-robot values used for placement (the URDF is the source of truth for the robot).
-LINK_LENGTHS = (0.30, 0.25)
-PALM_OFFSET = 0.06
-ELBOW_LIMIT = 2.6
+
+def _reference_robot():
+    from grasp_ik_ros.robots.scara.model import RobotModel
+
+    return RobotModel.from_urdf()
+
+
+_ROBOT = _reference_robot()
+#: The shipped robot's numbers used for placement, read from its URDF (the source of truth).
+LINK_LENGTHS = tuple(float(v) for v in _ROBOT.link_lengths)
+PALM_OFFSET = float(_ROBOT.palm_offset)
+ELBOW_LIMIT = float(min(abs(_ROBOT.lower[_ROBOT.layout.arm[1]]), abs(_ROBOT.upper[_ROBOT.layout.arm[1]])))
+#: How far (m) the palm frame sits from the object centre along the approach direction.
 PALM_TO_OBJECT = 0.08
 #: Distance (m) from the wrist joint to the object centre along the approach direction.
 WRIST_TO_OBJECT = PALM_OFFSET + PALM_TO_OBJECT
