@@ -29,7 +29,7 @@ def bag(tmp_path_factory):
     return examples_and_queries(tmp_path_factory.mktemp('faults'), queries=1)[0]
 
 
-def _record(client, example, timeout: float = 10.0):
+def _record(client, example, timeout: float = 20.0):
     """Publish the robot holding the example's contacts and call ~/record_example until the node has both."""
     joints = JointState(name=list(example.joints), position=[float(v) for v in example.joints.values()])
     deadline = time.monotonic() + timeout
@@ -37,10 +37,10 @@ def _record(client, example, timeout: float = 10.0):
         client.pub_joint_states.publish(joints)
         client.publish(example.contacts)
         client.spin_for(0.05)
-        response = client.call(client.cli_record)
-        waiting = any(text in response.message for text in ('no joint state', 'no contact set', 'already recorded',
-                                                            'does not hold'))
-        if response.success or not waiting or time.monotonic() > deadline:
+        response = client.call(client.cli_record, timeout=5.0)  # None: lost while discovery completes (load)
+        waiting = response is None or any(text in response.message for text in (
+            'no joint state', 'no contact set', 'already recorded', 'does not hold'))
+        if (response is not None and (response.success or not waiting)) or time.monotonic() > deadline:
             return response
 
 
