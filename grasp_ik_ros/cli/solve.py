@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from grasp_ik_ros.cli import inputs
 from grasp_ik_ros.core.config import SOLVER_SETTINGS, SolverParams
@@ -43,29 +42,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="joint hierarchy, most relevant first (default: the robot's; for the shipped URDF "
                              "the paper's)")
     parser.add_argument('--json', action='store_true', help='print the whole result as JSON')
-
-
-def read_contacts(path: str, robot=None):
-    """Read a contacts JSON document (see the README) into a ContactSet for ``robot`` (planar or spatial)."""
-    try:
-        text = sys.stdin.read() if path == '-' else Path(path).read_text()
-    except OSError as exc:
-        raise InvalidContactsError(f'cannot read contacts file {path}: {exc.strerror}') from None
-    return contacts_from_text(text, path, robot)
-
-
-def contacts_from_text(text: str, path: str, robot=None):
-    """One contacts document's text -> ContactSet (spatial for a spatial robot, untrusted-input checks)."""
-    from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
-
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InvalidContactsError(f'{path} is not valid JSON: {exc}') from None
-    kwargs = {'contour_tolerance': CONTOUR_CONTACT_TOLERANCE}
-    if robot is not None:
-        kwargs.update(default_frame=robot.base_frame, spatial=robot.spatial)
-    return ContactSet.from_dict(data, **kwargs)
 
 
 def _is_batch(path: str) -> bool:

@@ -256,8 +256,8 @@ class GraspSolver:
                              'posture': key[1], 'example': ctx.refs.example_id(c.example_index)})
             if len(alts) >= params.k_best - 1:
                 break
-        stats['time_ms'] = (time.perf_counter() - t0) * 1e3
         if best is None:
+            stats['time_ms'] = (time.perf_counter() - t0) * 1e3
             return SolveResult(False, 'internal error: no candidate passed the forward-kinematics check',
                                joint_names=r.joint_names, stats=stats, mode=params.mode.value,
                                missing_features=ctx.refs.missing, finger_names=r.finger_names)
@@ -265,6 +265,7 @@ class GraspSolver:
         pts = tree.contacts.points[list(best.assignment)]
         err = float(np.max(np.linalg.norm(tips - pts, axis=1)))
         example = ctx.refs.describe(best.example_index, float(best.terms.get('d_T', float('nan'))))
+        stats['time_ms'] = (time.perf_counter() - t0) * 1e3  # the whole solve, the check of the answer included
         return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), tips, err,
                            example, float(best.cost), best.terms, stats, alts, ctx.refs.missing, params.mode.value,
                            r.finger_names)
