@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import cache
 from pathlib import Path
 
 from grasp_ik_ros.bags.reader import LoadReport, load_examples
@@ -10,6 +11,18 @@ from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.errors import ExampleError
+
+
+@cache
+def _shipped_joint_names() -> tuple[str, ...]:
+    from grasp_ik_ros.robots.scara.model import RobotModel
+
+    return tuple(RobotModel.from_urdf().joint_names)
+
+
+def shipped_examples_fit(robot: Robot) -> bool:
+    """True when the shipped examples bag is for this robot (a planar robot with the shipped SCARA's joints)."""
+    return not robot.spatial and tuple(robot.joint_names) == _shipped_joint_names()
 
 
 def load_solver(examples: str | Path | None = None, robot: Robot | None = None, params: SolverParams | None = None,
@@ -38,7 +51,7 @@ def load_solver(examples: str | Path | None = None, robot: Robot | None = None, 
     robot = robot or RobotModel.from_urdf()
     if examples is None:
         path = default_examples_bag()
-        if robot.spatial or tuple(robot.joint_names) != tuple(RobotModel.from_urdf().joint_names):
+        if not shipped_examples_fit(robot):
             report = LoadReport(notes=[f'cold start: the shipped examples ({path}) are for the shipped SCARA '
                                        f'gripper, not for {robot.name}; the solver imitates the home posture '
                                        'until examples of this robot are given (--examples BAG)'])

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from grasp_ik_ros.bags.files import find_bags
 from grasp_ik_ros.bags.reader import load_examples
+from grasp_ik_ros.bags.solver import shipped_examples_fit
 from grasp_ik_ros.core.example import Example
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.errors import GraspIKError
@@ -54,13 +55,6 @@ def examples_path(value: str, robot: Robot | None = None) -> Path | None:
     except GraspIKError as exc:
         raise GraspIKError(f'examples is empty and the shipped example bag is missing ({exc}); set the '
                            'examples parameter to a bag or folder of bags') from None
-
-
-def shipped_examples_fit(robot: Robot) -> bool:
-    """True when the shipped examples bag is for this robot (a planar robot with the shipped SCARA's joints)."""
-    from grasp_ik_ros.robots.scara.model import RobotModel
-
-    return not robot.spatial and tuple(robot.joint_names) == tuple(RobotModel.from_urdf().joint_names)
 
 
 def teach_folder(value: str) -> Path | None:
