@@ -13,6 +13,10 @@ class InvalidContactsError(GraspIKError):
     """A contact set (points, normals, contour, frame) cannot be used."""
 
 
+class InvalidShapeError(GraspIKError):
+    """An object shape (triangle mesh, primitive, shape message) cannot be used."""
+
+
 class InvalidParameterError(GraspIKError):
     """A solver or node parameter is outside its valid range."""
 

@@ -3,10 +3,13 @@
 A contact set is n points on an object's surface, in the robot's base frame (metres),
 each with its outward surface normal, and optionally the object's centre of mass. A planar
 set (for planar robots) has (n, 2) points that must lie in z = 0 within a tolerance and may
-carry the object's contour (a closed polygon); a spatial set has (n, 3) points. The robot says
+carry the object's contour (a closed polygon); a spatial set has (n, 3) points and may carry the
+object's shape (:class:`~grasp_ik_ros.core.shapes.Shape`, a closed triangle mesh). The robot says
 which it needs (:attr:`grasp_ik_ros.core.robot.Robot.spatial`). Construction validates
 everything and raises
-:class:`~grasp_ik_ros.errors.InvalidContactsError` with a reason a person can act on.
+:class:`~grasp_ik_ros.errors.InvalidContactsError` with a reason a person can act on
+(:class:`~grasp_ik_ros.errors.InvalidShapeError` when only the shape is unusable: a caller may then
+solve the contacts alone).
 """
 
 from __future__ import annotations
@@ -15,7 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from grasp_ik_ros.errors import InvalidContactsError
+from grasp_ik_ros.core.shapes import Shape, shape_from_dict
+from grasp_ik_ros.errors import InvalidContactsError, InvalidShapeError
 
 #: Default tolerance (m) on |z| for points of a planar contact set.
 Z_TOLERANCE = 1e-3
@@ -171,9 +175,11 @@ class ContactSet:
         normals: (n, d) unit outward surface normals.
         contour: (k, 2) object contour, counter-clockwise, not repeating the first vertex;
             or None when unknown.
-        com: (d,) object centre of mass (area centroid of the contour, or as given); or None.
+        com: (d,) object centre of mass (area centroid of the contour, volume centroid of the
+            shape, or as given); or None.
         frame_id: the frame the points are expressed in.
         stamp: time of the contact set in seconds (ROS header stamp), or None.
+        shape: the object's closed triangle mesh (spatial sets only, same frame); or None.
     """
 
     points: np.ndarray
@@ -183,6 +189,7 @@ class ContactSet:
     frame_id: str = 'base_link'
     stamp: float | None = None
     meta: dict = field(default_factory=dict, compare=False)
+    shape: Shape | None = field(default=None, compare=False)
 
     @property
     def n(self) -> int:
@@ -202,6 +209,7 @@ class ContactSet:
         meta: dict | None = None,
         spatial: bool = False,
         contour_tolerance: float | None = None,
+        shape: Shape | dict | None = None,
     ) -> ContactSet:
         """Validate and build a contact set.
 
@@ -220,11 +228,16 @@ class ContactSet:
             meta: free-form information carried along (not compared).
             spatial: keep the contacts in 3-D (for spatial robots); a contour is then refused.
             contour_tolerance: when given (m; :data:`CONTOUR_CONTACT_TOLERANCE` is the inputs' default),
-                refuse a contour that passes farther than this from a contact: the outline of
-                another object, or one in another frame. None: not checked (trusted data).
+                refuse a contour (or shape) whose outline passes farther than this from a contact: the
+                outline of another object, or one in another frame. None: not checked (trusted data).
+            shape: optional object shape of a spatial set (a :class:`~grasp_ik_ros.core.shapes.Shape`
+                or its JSON form, :func:`~grasp_ik_ros.core.shapes.shape_from_dict`) in ``frame_id``;
+                ``com`` defaults to its volume centroid.
 
         Raises:
             InvalidContactsError: on any malformed input, with the reason.
+            InvalidShapeError: when only the shape is unusable (malformed, another frame, not at the
+                contacts, or given with a planar set).
         """
         pts = _as_array('points', points, (2, 3), MAX_CONTACTS)
         nrm = _as_array('normals', normals, (2, 3), MAX_CONTACTS)
@@ -235,7 +248,10 @@ class ContactSet:
                 f'{pts.shape[0]} points but {nrm.shape[0]} normals: give one outward normal per point'
             )
         if spatial:
-            return cls._spatial(pts, nrm, contour, com, frame_id, stamp, meta)
+            made = cls._spatial(pts, nrm, contour, com, frame_id, stamp, meta)
+            return made if shape is None else made.with_shape(shape, contour_tolerance, com is None)
+        if shape is not None:
+            raise InvalidShapeError('a shape is a 3-D object for spatial contact sets: a planar set takes a contour')
         for name, arr in (('points', pts), ('normals', nrm)):
             if arr.shape[1] == 3:
                 off = np.abs(arr[:, 2]) > z_tolerance
@@ -300,6 +316,38 @@ class ContactSet:
             raise InvalidContactsError(f'stamp must be finite, got {stamp}')
         return cls(pts, nrm, None, centre, str(frame_id), stamp, dict(meta or {}))
 
+    def with_shape(self, shape: Shape | dict, tolerance: float | None = None, com_from_shape: bool = True
+                   ) -> ContactSet:
+        """This spatial set with the object's shape (and, by default, its volume centroid as the COM).
+
+        Args:
+            shape: a :class:`~grasp_ik_ros.core.shapes.Shape` or its JSON form (in this set's frame when
+                it names none).
+            tolerance: when given (m), refuse a shape whose surface is farther than this from a contact.
+            com_from_shape: replace the centre of mass by the shape's volume centroid.
+
+        Raises:
+            InvalidShapeError: the shape is malformed, in another frame, not at the contacts, or this set is planar.
+        """
+        if not self.spatial:
+            raise InvalidShapeError('a shape is a 3-D object for spatial contact sets: a planar set takes a contour')
+        if isinstance(shape, dict):
+            shape = shape_from_dict(shape, self.frame_id)
+        if not isinstance(shape, Shape):
+            raise InvalidShapeError(f'shape must be a Shape or its JSON form, got {type(shape).__name__}')
+        if shape.frame_id != self.frame_id:
+            raise InvalidShapeError(f'the shape is in frame "{shape.frame_id}" but the contacts are in '
+                                    f'"{self.frame_id}": give both in the same frame (no transform is looked up)')
+        if tolerance is not None:
+            dist = shape.closest(self.points)[2]
+            if np.any(dist > tolerance):
+                i = int(np.argmax(dist))
+                raise InvalidShapeError(f'contact {i} is {dist[i]:.3g} m from the surface of the shape (at most '
+                                        f'{tolerance:g} m): the shape must be the object the contacts are on, '
+                                        'in the same frame')
+        com = shape.centroid if com_from_shape or self.com is None else self.com
+        return ContactSet(self.points, self.normals, None, com, self.frame_id, self.stamp, self.meta, shape)
+
     @property
     def spatial(self) -> bool:
         """True for a 3-D contact set (points (n, 3))."""
@@ -317,7 +365,7 @@ class ContactSet:
         """The same contacts, reordered: new[i] = old[order[i]]."""
         order = np.asarray(order, dtype=int)
         return ContactSet(self.points[order], self.normals[order], self.contour, self.com,
-                          self.frame_id, self.stamp, self.meta)
+                          self.frame_id, self.stamp, self.meta, self.shape)
 
     def to_dict(self) -> dict:
         """JSON-friendly form (the CLI's contacts-file format)."""
@@ -332,13 +380,16 @@ class ContactSet:
             out['com'] = [float(v) for v in self.com]
         if self.stamp is not None:
             out['stamp'] = float(self.stamp)
+        if self.shape is not None:
+            out['shape'] = self.shape.to_dict()
         return out
 
     @classmethod
     def from_dict(cls, data: dict, default_frame: str = 'base_link', **kwargs) -> ContactSet:
         """Build from the CLI's contacts-file format (see README); ``frame_id`` defaults to ``default_frame``.
 
-        ``kwargs`` go to :meth:`create` (e.g. ``spatial=True``, ``contour_tolerance=...``).
+        ``kwargs`` go to :meth:`create` (e.g. ``spatial=True``, ``contour_tolerance=...``); an optional
+        ``"shape"`` (:func:`~grasp_ik_ros.core.shapes.shape_from_dict`) is passed as ``shape``.
         """
         if not isinstance(data, dict):
             raise InvalidContactsError('a contacts document must be a JSON object with "points" and "normals"')
@@ -346,5 +397,7 @@ class ContactSet:
         if missing:
             raise InvalidContactsError(f'contacts document lacks {", ".join(missing)}: '
                                        'give "points" [[x, y, z], ...] and "normals" [[x, y, z], ...]')
+        if data.get('shape') is not None and 'shape' not in kwargs:
+            kwargs['shape'] = data['shape']
         return cls.create(data['points'], data['normals'], data.get('contour'), data.get('com'),
                           data.get('frame_id', default_frame), data.get('stamp'), **kwargs)
