@@ -1,58 +1,69 @@
-"""Grasp features (paper Sec. IV-A): what the example database compares.
+"""Grasp features (paper Sec. IV-A, generalized to surfaces): what the example database compares.
 
 The paper takes its features from earlier work; these are this package's definitions. Any
 :class:`FeatureSet` can replace them (the paper asks only that features be fast and tell grasp
 types apart). The default, :class:`ContourFeatures`, with scales r_1..r_K (default 0.01, 0.02,
 0.04 m), gives f_L = 1 + K local features per contact and f_G = 1 + K global features per set.
 
-Notation: contacts p_1..p_n (base frame, metres), the object's closed CCW contour C with
-perimeter P, its centre of mass c (the area centroid of C, or the COM given with the contacts),
-and gamma(s) the contour point at arc length s (CCW, modulo P). For the convexity, p_i is
-replaced by its projection q_i onto C (the nearest contour point, at arc length s_i; q_i = p_i
-when p_i lies on C, so a contact a little off the contour does not bias the measure); the
-distances and angles use p_i as given.
+The definition (any dimension d = 2, 3). Contacts p_1..p_n (base frame, metres) on the surface
+S of an object (a contour in 2-D, a closed mesh in 3-D) with centre of mass c. Each p_i is
+replaced for the convexity by its projection q_i onto S (its nearest surface point; q_i = p_i
+on the surface); the distances and angles use p_i as given. For a scale r, the patch
+D(q_i, r) is the part of S within geodesic distance r of q_i, its boundary dD(q_i, r) the points
+at geodesic distance exactly r, and N(q_i, r) = integral over D of n dA its vector area
+(:mod:`grasp_ik_ros.core.surface`). The plane (a line in 2-D) fitted to dD by least squares
+passes through the boundary's centroid m_ik with unit normal u_ik, oriented so that
+``u_ik . N(q_i, r_k) > 0`` (outward): the *estimated normal* at scale r_k.
 
 Local features of contact i:
 
 * ``com_distance``: ``l_0 = |p_i - c|``.
-* ``convexity_r<r_k>``, k = 1..K: with the chord ends ``a = gamma(s_i - r_k)`` and
-  ``b = gamma(s_i + r_k)`` and the chord's outward unit normal
-  ``u_ik = perp(b - a) / |b - a|`` where ``perp(x, y) = (y, -x)`` (to the right of the CCW
-  direction of travel, i.e. out of the object), ``l_k = ((q_i - a) . u_ik) / r_k``:
-  positive where the contour bulges out, 0 on a straight edge, negative in a concavity. On a
-  circle of radius R it is ``R (1 - cos(r_k / R)) / r_k ~ r_k / (2 R)``; at a right-angle
-  corner ``+1/sqrt(2)``, at a right-angle inner corner ``-1/sqrt(2)``; always in [-1, 1].
+* ``convexity_r<r_k>``: ``l_k = ((q_i - m_ik) . u_ik) / r_k``, the signed distance of q_i from
+  the fitted plane over r_k: positive where the surface bulges out, 0 on a flat patch, negative
+  in a concavity. On a circle or a sphere of radius R it is ``R (1 - cos(r_k / R)) / r_k``.
 
-Global features of the set, with the reference point h = the centre of the contacts' convex
-hull (the area centroid of the hull polygon; for 3 contacts the triangle's centroid; when the
-hull has no area, i.e. 1-2 contacts or collinear ones, the mean of the contacts):
+Global features of the set, with h the centre of the contacts' convex hull (its volume centroid
+when it has volume, else the area centroid of the hull polygon, else the mean of the contacts;
+:func:`~grasp_ik_ros.core.geometry.hull_centre` in 2-D, :func:`~grasp_ik_ros.core.surface.hull_centre_3d`):
 
 * ``hull_com_distance``: ``g_0 = |h - c|``.
-* ``normal_angle_r<r_k>``: ``g_k = (1 / |I|) sum_{i in I} angle(u_ik, h - p_i)``, the mean over
-  the contacts of the angle in [0, pi] between the outward normal estimated at scale r_k (the
-  chord normal u_ik above) and the line from p_i to h, computed as
-  ``atan2(|u x v|, u . v)``; I holds the contacts with ``|h - p_i| > 1e-9`` m (a contact at h
-  has no direction to it).
+* ``normal_angle_r<r_k>``: ``g_k = (1 / |I|) sum_{i in I} angle(u_ik, h - p_i)``, the mean angle
+  in [0, pi] between the estimated normals and the lines to h (``atan2(|u x v|, u . v)``); I holds
+  the contacts with ``|h - p_i| > 1e-9`` m.
 
-Missing data (never a silent substitute; a missing feature's value is 0.0 and its mask False):
+The planar case is this definition with d = 2 (what :meth:`ContourFeatures.compute` evaluates in
+closed form, and :meth:`ContourFeatures.compute_general` literally; they agree to 1e-12 on the
+shipped examples, test/core/test_surface_features.py). With gamma(s) the contour point at arc
+length s (CCW, modulo the perimeter) and s_i that of q_i, the geodesic distance along a contour
+is the arc length, so dD is the two *chord ends* ``a = gamma(s_i - r_k)`` and
+``b = gamma(s_i + r_k)``; the line fitted to two points is the line through them, the chord,
+with m_ik = (a + b) / 2 and normal +-perp(b - a) / |b - a|, ``perp(x, y) = (y, -x)``; the vector
+area of the arc is ``N = perp(b - a)`` (n = perp(t) integrated along the arc), so the outward
+normal is ``u_ik = perp(b - a) / |b - a|``, to the right of the CCW direction of travel; and as
+``(b - a) . u_ik = 0``, ``l_k = ((q_i - a) . u_ik) / r_k``. At a right-angle corner this is
+``+1/sqrt(2)``, at a right-angle inner corner ``-1/sqrt(2)``; always in [-1, 1]. For 3 contacts h
+is the triangle's centroid.
 
-* No contour: the convexity features are missing; the normal-angle features use the contact
-  normals given with the contact set instead of the chord normals, so all K of them are equal.
-* No centre of mass (no contour and no COM given): ``com_distance`` and ``hull_com_distance``
+Missing data (never a silent substitute; a missing feature's value is 0.0 and its mask False,
+:meth:`ContourFeatures.missing` names them):
+
+* No surface (no contour, no shape): the convexity features are missing; the normal-angle
+  features use the contact normals given with the contact set instead of the estimated ones, so
+  all K of them are equal.
+* No centre of mass (no contour, shape or COM given): ``com_distance`` and ``hull_com_distance``
   are missing.
 * No contact has a direction to h (e.g. a single contact): the normal-angle features are missing.
 
-Spatial contact sets (3-D, no object shape yet): the same definitions with ``h`` the mean of the
-contacts and the angles between the given normals and the lines to ``h`` (``atan2(|n x v|,
-n . v)``); the convexities are missing.
+Degenerate geometry does not divide by zero: when dD does not span a line (2-D: a chord shorter
+than 1e-12 m, only possible when 2 r_k is a multiple of the perimeter) or a plane (3-D), u_ik
+is N / |N|, or the surface normal at q_i when N vanishes; the scales are validated positive, so
+the division by r_k is safe. Values are always finite.
 
-Degenerate geometry does not divide by zero: a chord shorter than 1e-12 m (only possible when
-2 r_k is a multiple of P) takes the contour's normal at p_i instead of the chord normal; the
-scales are validated positive, so the division by r_k is safe. Values are always finite.
-
-Cost: one projection of the n contacts on the k contour edges and 2 n K contour look-ups,
-vectorized (complex arithmetic); about 0.1 ms for 3 contacts on a 128-vertex contour on the
-project's 2-core machine.
+Cost: planar, one projection of the n contacts on the k contour edges and 2 n K contour
+look-ups, vectorized; about 0.1 ms for 3 contacts on a 128-vertex contour. On a mesh, one graph
+per contact and scale of about 300 surface samples (:class:`~grasp_ik_ros.core.surface.MeshPatches`):
+``python -m grasp_ik_ros.bench.surface_features`` prints the median per contact set (4 contacts,
+a 2024-triangle mesh: about 20 ms on the project's 2-core machine under load 1, see that module).
 """
 
 from __future__ import annotations
@@ -64,6 +75,7 @@ import numpy as np
 
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.geometry import ContourGeometry, hull_centre
+from grasp_ik_ros.core.surface import FLAT_RTOL, ContourPatches, MeshPatches, Patches, hull_centre_3d
 from grasp_ik_ros.errors import InvalidParameterError
 
 __all__ = [
@@ -77,6 +89,8 @@ __all__ = [
 MIN_CHORD = 1e-12
 #: A contact closer than this (m) to the hull centre has no direction to it.
 MIN_DIRECTION = 1e-9
+#: A vector area shorter than this (m^(d-1)) has no direction; the surface normal is used instead.
+MIN_VECTOR_AREA = 1e-300
 
 
 @dataclass(frozen=True)
@@ -258,13 +272,24 @@ class ContourFeatures:
         glob[1:] = angles.sum(axis=0) / angles.shape[0]
         return FeatureValues(local, glob, lmask, gmask)
 
-    def _spatial(self, contacts: ContactSet) -> FeatureValues:
-        """The features of a spatial contact set from the contacts alone (no object shape).
+    def compute_general(self, contacts: ContactSet) -> FeatureValues:
+        """All features by the general definition, evaluated literally (module docstring).
 
-        The same definitions in 3-D, with ``h`` the mean of the contacts and the given contact
-        normals for the normal angles (``atan2(|n x v|, n . v)``); the convexities need a
-        surface and are missing.
+        The patches come from the contour (exact arc lengths) or from the shape (graph
+        geodesics); a set with neither gets the features of the contacts alone. For a planar set
+        this agrees with :meth:`compute` to rounding; :meth:`compute` uses it for spatial sets.
         """
+        if contacts.spatial:
+            return self._spatial(contacts)
+        if contacts.contour is None:
+            return self.compute(contacts)
+        return self._on_surface(contacts, ContourPatches(contacts.contour), hull_centre(contacts.points))
+
+    def _spatial(self, contacts: ContactSet) -> FeatureValues:
+        """The features of a spatial contact set: on its shape, or from the contacts alone."""
+        h = hull_centre_3d(contacts.points)
+        if contacts.shape is not None:
+            return self._on_surface(contacts, MeshPatches(contacts.shape), h)
         p = contacts.points
         n = p.shape[0]
         k = self._r.shape[0]
@@ -272,7 +297,6 @@ class ContourFeatures:
         glob = np.zeros(1 + k)
         lmask = np.zeros(1 + k, dtype=bool)
         gmask = np.ones(1 + k, dtype=bool)
-        h = p.mean(axis=0)
         if contacts.com is not None:
             local[:, 0] = np.linalg.norm(p - contacts.com, axis=1)
             glob[0] = float(np.linalg.norm(h - contacts.com))
@@ -282,11 +306,41 @@ class ContourFeatures:
         v = h - p
         ok = np.linalg.norm(v, axis=1) > MIN_DIRECTION
         if k and ok.any():
-            nv = contacts.normals[ok]
-            angles = np.arctan2(np.linalg.norm(np.cross(nv, v[ok]), axis=1), np.sum(nv * v[ok], axis=1))
-            glob[1:] = float(angles.mean())
+            glob[1:] = float(_angles(contacts.normals[ok], v[ok]).mean())
         elif k:
             gmask[1:] = False
+        return FeatureValues(local, glob, lmask, gmask)
+
+    def _on_surface(self, contacts: ContactSet, patches_of, h: np.ndarray) -> FeatureValues:
+        """The general definition with the patches from ``patches_of(points, scales) -> Patches``."""
+        p = contacts.points
+        n = p.shape[0]
+        k = self._r.shape[0]
+        local = np.zeros((n, 1 + k))
+        glob = np.zeros(1 + k)
+        lmask = np.ones(1 + k, dtype=bool)
+        gmask = np.ones(1 + k, dtype=bool)
+        if contacts.com is not None:
+            local[:, 0] = np.linalg.norm(p - contacts.com, axis=1)
+            glob[0] = float(np.linalg.norm(h - contacts.com))
+        else:
+            lmask[0] = gmask[0] = False
+        if not k:
+            return FeatureValues(local, glob, lmask, gmask)
+        patches: Patches = patches_of(p, self._r)
+        normals = np.zeros((n, k, p.shape[1]))
+        for i in range(n):
+            for j in range(k):
+                normals[i, j], centre = fitted_plane(patches.boundaries[i][j], patches.vector_areas[i, j],
+                                                     patches.surface_normals[i])
+                local[i, 1 + j] = float((patches.projected[i] - centre) @ normals[i, j]) / self._r[j]
+        v = h - p
+        ok = np.linalg.norm(v, axis=1) > MIN_DIRECTION
+        if not ok.any():
+            gmask[1:] = False
+            return FeatureValues(local, glob, lmask, gmask)
+        for j in range(k):
+            glob[1 + j] = float(_angles(normals[ok, j], v[ok]).mean())
         return FeatureValues(local, glob, lmask, gmask)
 
     def _chord_normals(self, contour: np.ndarray, p: np.ndarray, local: np.ndarray) -> np.ndarray:
@@ -325,3 +379,33 @@ class ContourFeatures:
         lmask, gmask = self.masks(contacts)
         return ([name for name, ok in zip(self.local_names, lmask, strict=True) if not ok]
                 + [name for name, ok in zip(self.global_names, gmask, strict=True) if not ok])
+
+
+def fitted_plane(boundary: np.ndarray, vector_area: np.ndarray, surface_normal: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares plane (2-D: line) of a patch boundary: ``(outward unit normal (d,), centroid (d,))``.
+
+    Oriented along the patch's vector area; when the boundary spans no plane (line) the normal is
+    the vector area's direction, or ``surface_normal`` when that vanishes (module docstring).
+    """
+    d = surface_normal.shape[0]
+    centre = boundary.mean(axis=0) if boundary.shape[0] else np.zeros(d)
+    length = float(np.linalg.norm(vector_area))
+    reference = vector_area / length if length > MIN_VECTOR_AREA else surface_normal
+    normal = reference
+    if boundary.shape[0] >= d:
+        _, sv, vt = np.linalg.svd(boundary - centre, full_matrices=False)
+        if sv[0] > MIN_CHORD and sv[d - 2] > FLAT_RTOL * sv[0]:
+            normal = vt[d - 1]
+    if float(normal @ reference) < 0.0:
+        normal = -normal
+    return normal, centre
+
+
+def _angles(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``atan2(|u x v|, u . v)`` row by row, for 2-D or 3-D vectors."""
+    if u.shape[-1] == 2:
+        cross = np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])
+    else:
+        cross = np.linalg.norm(np.cross(u, v), axis=-1)
+    return np.arctan2(cross, np.sum(u * v, axis=-1))

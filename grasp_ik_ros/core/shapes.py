@@ -30,7 +30,7 @@ import numpy as np
 
 from grasp_ik_ros.errors import InvalidShapeError
 
-__all__ = ['Shape', 'shape_from_dict']
+__all__ = ['Shape', 'closest_on_triangles', 'pose_matrix', 'shape_from_dict']
 
 #: A triangle with area below this times the squared bounding-box diagonal is degenerate.
 DEGENERATE_AREA_RTOL = 1e-12
@@ -424,7 +424,7 @@ class Shape:
         step = max(1, _CHUNK // self.faces.shape[0])
         for start in range(0, p.shape[0], step):
             q = p[start:start + step]
-            near = _closest_on_triangles(q, corners)
+            near = closest_on_triangles(q, corners)
             d2 = np.sum((near - q[:, None, :]) ** 2, axis=2)
             j = np.argmin(d2, axis=1)
             out_p[start:start + step] = near[np.arange(q.shape[0]), j]
@@ -448,7 +448,7 @@ class Shape:
         return inside
 
 
-def _closest_on_triangles(p: np.ndarray, corners: np.ndarray) -> np.ndarray:
+def closest_on_triangles(p: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """``(n, k, 3)`` the point of each triangle ``corners (k, 3, 3)`` nearest to each point ``p (n, 3)``."""
     a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
     ab, ac = b - a, c - a

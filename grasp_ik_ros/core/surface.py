@@ -1,0 +1,293 @@
+"""Surface patches for the features (:mod:`grasp_ik_ros.core.features`): geodesic discs on contours and meshes.
+
+For a contact projected to ``q`` on the object's surface S and a scale ``r``, the patch
+``D(q, r)`` is the set of surface points within geodesic distance ``r`` of ``q``, its boundary
+``dD(q, r)`` the points at geodesic distance exactly ``r``, and its vector area
+``N(q, r) = integral over D of n dA`` (``n`` the outward unit normal). The features fit a plane
+to ``dD`` and orient it by ``N``. Two sources give these, behind one :class:`Patches` result:
+
+* :class:`ContourPatches` (exact): on a contour, a 1-D surface, the geodesic distance is the
+  arc length, so ``dD = {gamma(s - r), gamma(s + r)}`` (``gamma(s)`` the contour point at arc
+  length ``s``, ``s`` that of ``q``), and since ``n = perp(t)`` with ``t`` the unit tangent,
+  ``N = integral_{s-r}^{s+r} perp(gamma'(u)) du = perp(gamma(s + r) - gamma(s - r))`` in closed form.
+* :class:`MeshPatches` (approximate): on a :class:`~grasp_ik_ros.core.shapes.Shape`. Per contact
+  and scale, the surface inside the ball of radius ``R = r + 2 h`` around ``q`` (a geodesic disc
+  of radius ``r`` lies inside the Euclidean ball of radius ``r``, so the restriction loses no
+  path) is sampled on a square grid of spacing ``h = r / resolution`` in each nearby triangle's
+  plane; sample points closer than ``2.3 h`` are joined by edges of their Euclidean length
+  (except between points whose normals are more than 120 degrees apart: the two sides of a thin
+  wall); the graph distances from ``q`` (Bellman-Ford, vectorized; equal to Dijkstra's) approximate
+  the geodesic distance. ``dD`` is the set of points where the distance crosses ``r`` along the
+  graph edges (linear interpolation), ``N`` the sum of the normals of the samples inside times
+  ``h^2``. When the disc covers all of the surface in reach (``r`` beyond the farthest point),
+  ``dD`` is the set of the farthest samples (within ``h`` of the largest distance) and, as the
+  vector area of a closed surface vanishes, ``N`` is taken along the surface normal at ``q``.
+
+Error of the mesh geodesics (graph paths over-estimate the straight one): on a plane the boundary
+found for ``r`` lies at a true distance 1.5 % below ``r`` (median), 4 % at most (resolution 5;
+test_mesh_geodesic_error in test/core/test_surface_features.py checks 2.5 % / 5 %); on a 2024-triangle
+sphere the convexity is within 6 % of ``R (1 - cos(r / R)) / r`` (part of it the mesh's own
+polygonal error). Examples and queries share the approximation, so much of it cancels in the
+comparison. Cost: ``python -m grasp_ik_ros.bench.surface_features``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasp_ik_ros.core.geometry import ContourGeometry, convex_hull, hull_centre
+from grasp_ik_ros.core.shapes import Shape, closest_on_triangles
+from grasp_ik_ros.errors import InvalidParameterError
+
+__all__ = ['ContourPatches', 'MeshPatches', 'Patches', 'hull_centre_3d']
+
+#: Sample points closer than this many grid spacings are neighbours in the geodesic graph.
+NEIGHBOUR_SPACINGS = 2.3
+#: The samples are thinned to one per cube of this many grid spacings.
+THINNING_SPACINGS = 0.75
+#: Neighbouring samples whose normals' dot product is below this are not joined (the sides of a thin wall).
+MIN_NORMAL_DOT = -0.5
+#: Singular-value ratio below which points are coplanar (3-D) or collinear.
+FLAT_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Patches:
+    """The geodesic patches of n contacts at K scales.
+
+    Attributes:
+        projected: ``(n, d)`` the contacts projected on the surface (``q_i``).
+        surface_normals: ``(n, d)`` the outward unit normal of the surface at ``q_i``.
+        boundaries: ``boundaries[i][k]``, an ``(m, d)`` array of points of ``dD(q_i, r_k)``.
+        vector_areas: ``(n, K, d)`` ``N(q_i, r_k)``.
+    """
+
+    projected: np.ndarray
+    surface_normals: np.ndarray
+    boundaries: tuple[tuple[np.ndarray, ...], ...]
+    vector_areas: np.ndarray
+
+
+@dataclass(frozen=True)
+class ContourPatches:
+    """Exact patches of a closed CCW contour (``(k, 2)``, see :mod:`grasp_ik_ros.core.geometry`)."""
+
+    contour: np.ndarray
+
+    def __call__(self, points: np.ndarray, scales: np.ndarray) -> Patches:
+        """The patches of ``points (n, 2)`` at ``scales (K,)`` (module docstring)."""
+        geo = ContourGeometry(self.contour, validate=False)
+        proj = geo.project(points)
+        a = geo.point_at(proj.arclength[:, None] - scales)
+        b = geo.point_at(proj.arclength[:, None] + scales)
+        chord = b - a
+        vector_areas = np.stack([chord[..., 1], -chord[..., 0]], axis=-1)
+        boundaries = tuple(tuple(np.stack([a[i, k], b[i, k]]) for k in range(scales.shape[0]))
+                           for i in range(points.shape[0]))
+        return Patches(proj.points, geo.normal_at(proj.points), boundaries, vector_areas)
+
+
+@dataclass(frozen=True)
+class MeshPatches:
+    """Approximate patches of a closed triangle mesh by graph geodesics on a local grid (module docstring).
+
+    Attributes:
+        shape: the object's mesh.
+        resolution: grid points per scale radius (``h = r / resolution``), >= 2.
+    """
+
+    shape: Shape
+    resolution: int = 5
+
+    def __post_init__(self) -> None:
+        """Validate the resolution.
+
+        Raises:
+            InvalidParameterError: unless it is an integer >= 2.
+        """
+        if isinstance(self.resolution, bool) or not isinstance(self.resolution, (int, np.integer)) \
+                or self.resolution < 2:
+            raise InvalidParameterError(f'resolution must be an integer >= 2, got {self.resolution!r}')
+
+    def __call__(self, points: np.ndarray, scales: np.ndarray) -> Patches:
+        """The patches of ``points (n, 3)`` at ``scales (K,)`` (module docstring)."""
+        corners = self.shape.vertices[self.shape.faces]
+        on_triangles = closest_on_triangles(points, corners)
+        tri_dist = np.linalg.norm(on_triangles - points[:, None, :], axis=2)
+        nearest = np.argmin(tri_dist, axis=1)
+        q = on_triangles[np.arange(points.shape[0]), nearest]
+        normals = self.shape.face_normals[nearest]
+        tri_dist += tri_dist[np.arange(points.shape[0]), nearest][:, None]  # >= the distance from q
+        boundaries = []
+        vector_areas = np.zeros((q.shape[0], scales.shape[0], 3))
+        for i in range(q.shape[0]):
+            row = []
+            for k, r in enumerate(scales):
+                h = float(r) / self.resolution
+                near = np.nonzero(tri_dist[i] <= r + 2.0 * h)[0]
+                boundary, vector_areas[i, k] = self._patch(q[i], normals[i], corners[near],
+                                                           self.shape.face_normals[near], float(r), h)
+                row.append(boundary)
+            boundaries.append(tuple(row))
+        return Patches(q, normals, tuple(boundaries), vector_areas)
+
+    def _patch(self, q: np.ndarray, normal: np.ndarray, corners: np.ndarray, face_normals: np.ndarray,
+               r: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(boundary (m, 3), vector area (3,))`` of the disc of radius r around q on these triangles."""
+        pts, nrm = _samples(q, corners, face_normals, h, r + 2.0 * h)
+        x = np.vstack([q, pts])
+        n = np.vstack([normal, nrm])
+        gap = (x[:, 0, None] - x[None, :, 0]) ** 2
+        gap += (x[:, 1, None] - x[None, :, 1]) ** 2
+        gap += (x[:, 2, None] - x[None, :, 2]) ** 2
+        turn = n[:, 0, None] * n[None, :, 0]
+        turn += n[:, 1, None] * n[None, :, 1]
+        turn += n[:, 2, None] * n[None, :, 2]
+        joined = (gap <= (NEIGHBOUR_SPACINGS * h) ** 2) & (turn >= MIN_NORMAL_DOT)
+        np.fill_diagonal(joined, False)
+        dst, src = np.nonzero(joined)
+        weight = np.linalg.norm(x[dst] - x[src], axis=1)
+        targets, starts = np.unique(dst, return_index=True)
+        d = np.full(x.shape[0], np.inf)
+        d[0] = 0.0
+        for _ in range(x.shape[0]):
+            relaxed = d.copy()
+            relaxed[targets] = np.minimum(d[targets], np.minimum.reduceat(d[src] + weight, starts))
+            if np.array_equal(relaxed, d):
+                break
+            d = relaxed
+        inside = d < r
+        vector_area = n[inside].sum(axis=0) * h * h
+        cross = inside[src] & (d[dst] >= r) & np.isfinite(d[dst])
+        i, j = src[cross], dst[cross]
+        if i.size:
+            t = (r - d[i]) / (d[j] - d[i])
+            return x[i] + t[:, None] * (x[j] - x[i]), vector_area
+        reached = np.isfinite(d)
+        far = reached & (d >= d[reached].max() - h)
+        return x[far], normal * float(np.sum(inside)) * h * h
+
+
+def _lattice(divisions: int) -> np.ndarray:
+    """``(P, 3)`` barycentric weights of the points (i, j) / divisions, i + j <= divisions, of a triangle."""
+    i, j = np.nonzero(np.add.outer(np.arange(divisions + 1), np.arange(divisions + 1)) <= divisions)
+    w1, w2 = i / divisions, j / divisions
+    return np.stack([1.0 - w1 - w2, w1, w2], axis=1)
+
+
+def _samples(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: float, radius: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Surface points of these triangles inside the ball (q, radius), about h apart, and their normals.
+
+    A triangle no longer than ``4 radius`` gives the points of its barycentric lattice with edges
+    of at most h (its corners included, so no triangle is skipped); a larger one the points of a
+    square grid of spacing h in its plane around q. The points are then thinned to one per cube
+    of edge ``0.75 h``.
+    """
+    longest = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
+    divisions = np.maximum(1, np.ceil(longest / h)).astype(int)
+    small = longest <= 4.0 * radius
+    out_p, out_n = [np.zeros((0, 3))], [np.zeros((0, 3))]
+    for count in np.unique(divisions[small]):
+        t = np.nonzero(small & (divisions == count))[0]
+        out_p.append(np.einsum('pc,tcd->tpd', _lattice(int(count)), corners[t]).reshape(-1, 3))
+        out_n.append(np.repeat(face_normals[t], out_p[-1].shape[0] // t.shape[0], axis=0))
+    if not small.all():
+        big_p, big_n = _plane_grid(q, corners[~small], face_normals[~small], h, radius)
+        out_p.append(big_p)
+        out_n.append(big_n)
+    pts, nrm = np.vstack(out_p), np.vstack(out_n)
+    keep = np.sum((pts - q) ** 2, axis=1) <= radius * radius
+    pts, nrm = pts[keep], nrm[keep]
+    cell = np.floor((pts - q) / (THINNING_SPACINGS * h)).astype(np.int64) + (1 << 20)
+    _, first = np.unique((cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2], return_index=True)
+    return pts[first], nrm[first]
+
+
+def _plane_grid(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: float, radius: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Points of a square grid of spacing h in each (large) triangle's plane, around q, inside the triangle."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    e1 = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
+    e2 = np.cross(face_normals, e1)
+    centre = q - np.einsum('td,td->t', q - a, face_normals)[:, None] * face_normals
+    m = int(np.ceil(radius / h))
+    steps = h * np.arange(-m, m + 1)
+    u, v = (g.reshape(-1) for g in np.meshgrid(steps, steps))
+    pts = centre[:, None, :] + u[None, :, None] * e1[:, None, :] + v[None, :, None] * e2[:, None, :]
+    ab, ac = b - a, c - a
+    rel = pts - a[:, None, :]
+    d00, d01, d11 = (np.sum(x * y, axis=1)[:, None] for x, y in ((ab, ab), (ab, ac), (ac, ac)))
+    d20, d21 = np.einsum('tgd,td->tg', rel, ab), np.einsum('tgd,td->tg', rel, ac)
+    den = d00 * d11 - d01 * d01
+    bv = (d11 * d20 - d01 * d21) / den
+    bw = (d00 * d21 - d01 * d20) / den
+    t, g = np.nonzero((bv >= -1e-12) & (bw >= -1e-12) & (bv + bw <= 1.0 + 1e-12))
+    return pts[t, g], face_normals[t]
+
+
+def hull_centre_3d(points) -> np.ndarray:
+    """Centre of the convex hull of 3-D points: its volume centroid, else its area centroid, else the mean.
+
+    The hull has volume when the points are not coplanar (for 4 points a tetrahedron, whose
+    volume centroid is the mean of its vertices); coplanar points give the area centroid of their
+    hull polygon (:func:`~grasp_ik_ros.core.geometry.hull_centre` in the plane); collinear ones the mean.
+    The hull's faces are found by testing every triple of points (``O(n^4)``: 0.1 ms for 5 points,
+    tens of ms for the largest contact sets of 64 points).
+
+    Args:
+        points: ``(m, 3)``, m >= 1.
+
+    Returns:
+        ``(3,)``.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    mean = p.mean(axis=0)
+    if p.shape[0] <= 2:
+        return mean
+    _, sv, vt = np.linalg.svd(p - mean, full_matrices=False)
+    if sv[0] <= 0.0 or sv[1] <= FLAT_RTOL * sv[0]:
+        return mean
+    if sv.shape[0] < 3 or sv[2] <= FLAT_RTOL * sv[0]:
+        plane = (p - mean) @ vt[:2].T
+        return mean + hull_centre(plane) @ vt[:2]
+    if p.shape[0] == 4:
+        return mean
+    return _hull_volume_centroid(p, mean, FLAT_RTOL * sv[0])
+
+
+def _hull_volume_centroid(p: np.ndarray, inner: np.ndarray, tol: float) -> np.ndarray:
+    """Volume centroid of the convex hull of ``p`` (not coplanar); ``inner`` a point inside it."""
+    i, j, k = _triples(p.shape[0])
+    normal = np.cross(p[j] - p[i], p[k] - p[i])
+    length = np.linalg.norm(normal, axis=1)
+    ok = length > tol * tol
+    i, j, k, normal = i[ok], j[ok], k[ok], normal[ok] / length[ok, None]
+    side = np.einsum('fpd,fd->fp', p[None, :, :] - p[i][:, None, :], normal)
+    above, below = np.all(side <= tol, axis=1), np.all(side >= -tol, axis=1)
+    normal = np.where(below[:, None] & ~above[:, None], -normal, normal)
+    faces = above | below
+    planes: list[tuple[np.ndarray, float]] = []
+    total, moment = 0.0, np.zeros(3)
+    for n_f, origin in zip(normal[faces], p[i[faces]], strict=True):
+        offset = float(n_f @ origin)
+        if any(abs(offset - o) <= tol and n_f @ m > 1.0 - 1e-9 for m, o in planes):
+            continue
+        planes.append((n_f, offset))
+        on = p[np.abs(p @ n_f - offset) <= tol]
+        basis = np.linalg.svd(on - on.mean(axis=0), full_matrices=False)[2][:2]
+        polygon = convex_hull((on - on.mean(axis=0)) @ basis.T) @ basis + on.mean(axis=0)
+        for t in range(1, polygon.shape[0] - 1):
+            a, b, c = polygon[0] - inner, polygon[t] - inner, polygon[t + 1] - inner
+            volume = abs(float(a @ np.cross(b, c))) / 6.0
+            total += volume
+            moment += volume * (inner + (a + b + c) / 4.0)
+    return moment / total
+
+
+def _triples(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    grid = np.array(np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')).reshape(3, -1)
+    keep = (grid[0] < grid[1]) & (grid[1] < grid[2])
+    return grid[0][keep], grid[1][keep], grid[2][keep]
