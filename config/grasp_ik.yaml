@@ -45,6 +45,7 @@ grasp_ik_node:
     # --- topics (read-only; remapping with -r works too)
     contacts_topic: contact_points
     contour_topic: object_contour
+    shape_topic: '~/shape'
     joint_states_topic: joint_states
     solution_topic: '~/joint_solution'
     assignment_topic: '~/assignment'

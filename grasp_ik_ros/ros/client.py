@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import Marker, MarkerArray
 
 from grasp_ik_ros.core.config import DEFAULT_FRICTION, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
@@ -174,6 +174,7 @@ class GraspIKClient:
         self.server = node_name.rstrip('/')
         self.pub_contacts = self.node.create_publisher(PoseArray, contacts_topic, 10)
         self.pub_contour = self.node.create_publisher(PolygonStamped, contour_topic, 10)
+        self.pub_shape = self.node.create_publisher(Marker, f'{self.server}/shape', 10)
         self.pub_joint_states = self.node.create_publisher(JointState, joint_states_topic, 10)
         self.solutions: list = []
         self.assignments: list = []
@@ -233,7 +234,8 @@ class GraspIKClient:
             return (self.cli_solve.service_is_ready() and self.cli_reload.service_is_ready()
                     and self.cli_record.service_is_ready() and self.cli_set.service_is_ready()
                     and self.pub_contacts.get_subscription_count() > 0
-                    and self.pub_contour.get_subscription_count() > 0)
+                    and self.pub_contour.get_subscription_count() > 0
+                    and self.pub_shape.get_subscription_count() > 0)
 
         ok = self.spin_until(ready, timeout)
         return ok and (process is None or process.alive())
@@ -255,8 +257,15 @@ class GraspIKClient:
             return None
         return future.result()
 
-    def publish(self, contacts: ContactSet, stamp=None, contour: bool = True):
-        """Publish a contact set (its contour first, with the same stamp, when it has one).
+    def publish(self, contacts: ContactSet, stamp=None, contour: bool = True, shape=None):
+        """Publish a contact set (its contour or shape first, with the same stamp, when it has one).
+
+        Args:
+            contacts: the contact set.
+            stamp: the stamp (default: :meth:`next_stamp`).
+            contour: publish the set's contour.
+            shape: a ``visualization_msgs/Marker`` to publish as the set's shape (its stamp is set to the
+                set's), instead of the set's own shape.
 
         Returns:
             The stamp used.
@@ -264,6 +273,11 @@ class GraspIKClient:
         stamp = stamp if stamp is not None else self.next_stamp()
         if contour and contacts.contour is not None:
             self.pub_contour.publish(messages.contour_to_polygon(contacts.contour, contacts.frame_id, stamp))
+        if shape is not None:
+            shape.header.stamp = messages.copy_stamp(stamp)
+            self.pub_shape.publish(shape)
+        elif contacts.shape is not None:
+            self.pub_shape.publish(messages.marker_from_shape(contacts.shape, stamp))
         self.pub_contacts.publish(messages.contacts_to_pose_array(contacts, stamp))
         return stamp
 
@@ -275,7 +289,7 @@ class GraspIKClient:
         """
         return self.call(self.cli_solve, timeout=timeout)
 
-    def solve_contacts(self, contacts: ContactSet, timeout: float = 20.0, contour: bool = True) -> dict:
+    def solve_contacts(self, contacts: ContactSet, timeout: float = 20.0, contour: bool = True, shape=None) -> dict:
         """Publish a contact set, call ``~/solve`` until the node answers for that set, get the outputs.
 
         The node answers for the latest contact set it has received; the message names that set's
@@ -286,7 +300,7 @@ class GraspIKClient:
             three are the published messages with that stamp (None on failure or timeout).
         """
         assignments = len(self.assignments)  # the node publishes one assignment per successful solve
-        stamp = self.publish(contacts, contour=contour)
+        stamp = self.publish(contacts, contour=contour, shape=shape)
         key = messages.stamp_key(stamp)
         deadline = time.monotonic() + timeout
         response, rtt = None, float('nan')

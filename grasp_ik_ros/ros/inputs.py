@@ -1,8 +1,11 @@
-"""What the node keeps of its inputs: contact sets, recent contours, the latest joint state, a mailbox.
+"""What the node keeps of its inputs: contact sets, recent contours and shapes, the latest joint state, a mailbox.
 
-Pairing is safe by default: a contact set gets the contour of its own stamp only; the latest contour
-of another stamp only within ``contour_max_age`` seconds (a positive value). A refused contour is
-remembered as refused: it is never replaced by an older one.
+Pairing is safe by default: a contact set gets the contour (shape) of its own stamp only; the latest
+one of another stamp only within ``contour_max_age`` seconds (a positive value). A refused contour or
+shape is remembered as refused: it is never replaced by an older one. A contour sent with a contact
+set that cannot be used fails the solve; a shape that cannot be used is ignored with the reason and
+the contacts are solved alone (the issue's rule for shapes: the contact set is the question, the shape
+only refines the features).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
+from grasp_ik_ros.core.shapes import Shape
 from grasp_ik_ros.errors import GraspIKError
 from grasp_ik_ros.ros.messages import format_stamp, stamp_key
 
@@ -46,15 +50,16 @@ class Query:
 
 @dataclass(frozen=True)
 class Contour:
-    """A received contour: its checked vertices (k, 2) and a note (how it was resampled), or why it was refused.
+    """A received contour (or shape): its checked value and a note (how it was resampled), or why it was refused.
 
-    ``vertices`` is None for a refused contour (``error`` says why).
+    ``vertices`` (the (k, 2) contour, or the :class:`~grasp_ik_ros.core.shapes.Shape`) is None for a
+    refused one (``error`` says why).
     """
 
     serial: int
     key: int
     stamp: object
-    vertices: np.ndarray | None
+    vertices: np.ndarray | Shape | None
     note: str = ''
     error: str = ''
 
@@ -109,8 +114,9 @@ class ContourBuffer:
                 self._by_stamp.popitem(last=False)
             self._latest = contour
 
-    def pair(self, query: Query, max_age: float) -> Pairing:
-        """The query's contact set with its contour (see the class docstring)."""
+    def pair(self, query: Query, max_age: float, contacts: ContactSet | None = None) -> Pairing:
+        """The query's contact set (or ``contacts``, the same set paired so far) with its contour (class docstring)."""
+        contacts = query.contacts if contacts is None else contacts
         key = stamp_key(query.stamp)
         with self._lock:
             contour = self._by_stamp.get(key)
@@ -118,17 +124,46 @@ class ContourBuffer:
             if not own and max_age > 0 and self._latest is not None and abs(self._latest.key - key) <= max_age * 1e9:
                 contour = self._latest
             if contour is None:
-                return Pairing(query.contacts, 'contour: none')
+                return Pairing(contacts, self._none)
             cache_key = (query.seq, contour.serial)
             cached = self._pairings.get(cache_key)
         if cached is not None:
             return cached
-        pairing = _paired(query.contacts, contour, own)
+        pairing = self._paired(contacts, contour, own)
         with self._lock:
             self._pairings[cache_key] = pairing
             while len(self._pairings) > PAIRING_CACHE:
                 self._pairings.popitem(last=False)
         return pairing
+
+    _none = 'contour: none'
+
+    @staticmethod
+    def _paired(contacts: ContactSet, contour: Contour, own: bool) -> Pairing:
+        return _paired(contacts, contour, own)
+
+
+class ShapeBuffer(ContourBuffer):
+    """The latest object shapes by stamp, paired with the contact sets as the contours are (thread-safe).
+
+    The same stamp and ``max_age`` rule as :class:`ContourBuffer`; a shape that was refused or that does
+    not fit the contacts (another frame, a contact farther than
+    :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from its surface, a planar set) is
+    ignored: the pairing's rule says why, and the contacts are solved alone.
+    """
+
+    _none = 'shape: none'
+
+    @staticmethod
+    def _paired(contacts: ContactSet, shape: Contour, own: bool) -> Pairing:
+        where = 'same stamp' if own else f'latest (stamp {format_stamp(shape.stamp)})'
+        if shape.vertices is None:
+            return Pairing(contacts, f'shape: {where}, ignored (it was refused: {shape.error})')
+        try:
+            paired = contacts.with_shape(shape.vertices, CONTOUR_CONTACT_TOLERANCE)
+        except GraspIKError as exc:
+            return Pairing(contacts, f'shape: {where}, ignored (it does not fit the contacts: {exc})')
+        return Pairing(paired, f'shape: {where}, {len(shape.vertices.faces)} triangles')
 
 
 def _paired(contacts: ContactSet, contour: Contour, own: bool) -> Pairing:

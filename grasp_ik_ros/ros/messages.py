@@ -14,6 +14,10 @@ Conventions (those of the example bags and of the node's topics, docs/node.md):
   normalized).
 * ``geometry_msgs/PolygonStamped``: the object's contour in the same frame (any orientation; at
   least 3 vertices; a repeated closing vertex is dropped).
+* ``visualization_msgs/Marker`` of type ``TRIANGLE_LIST`` (11), action ``ADD``: the object's shape
+  (3-D robots), a closed triangle mesh: every 3 consecutive ``points`` one triangle, counter-clockwise
+  seen from outside (an all-inward mesh is turned outward), in ``header.frame_id``; ``scale`` (each
+  > 0) then ``pose`` are applied to the points, as RViz draws them; equal points are welded.
 * ``sensor_msgs/JointState``: joint values by URDF name (any order; other names are ignored).
 * ``std_msgs/Int32MultiArray``: the finger assignment, ``data[i]`` = index of the contact held by
   finger ``i``; ``layout.dim[0] = (label 'finger', size n, stride n)``, ``data_offset`` 0.
@@ -37,7 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_ik_ros.core.contacts import Z_TOLERANCE, ContactSet
-from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
+from grasp_ik_ros.core.shapes import Shape
+from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidShapeError
 from grasp_ik_ros.ros.errors import MissingJointsError
 
 POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
@@ -45,6 +50,9 @@ POLYGON_STAMPED = 'geometry_msgs/msg/PolygonStamped'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 INT32_MULTI_ARRAY = 'std_msgs/msg/Int32MultiArray'
 STRING = 'std_msgs/msg/String'
+MARKER = 'visualization_msgs/msg/Marker'
+#: ``visualization_msgs/Marker`` type and action constants used for shapes.
+TRIANGLE_LIST, MARKER_ADD = 11, 0
 
 NS = 10**9
 
@@ -342,6 +350,74 @@ def contour_to_polygon(contour, frame_id: str, stamp, types: MessageTypes = RCLP
     points = [point(x=float(x), y=float(y), z=0.0) for x, y in np.asarray(contour, dtype=float)]
     return types.new(POLYGON_STAMPED, header=_header(stamp, frame_id, types),
                      polygon=types.new('geometry_msgs/msg/Polygon', points=points))
+
+
+# ------------------------------------------------------------------------------------------ shapes
+def shape_from_marker(msg) -> Shape:
+    """The object shape of a ``visualization_msgs/Marker`` TRIANGLE_LIST, in the marker's frame.
+
+    The marker's ``scale`` and then its ``pose`` are applied to the points (as RViz draws them).
+
+    Raises:
+        InvalidShapeError: another marker type or action, no frame, an invalid stamp, a scale not > 0,
+            a zero quaternion, a NaN, or a mesh that is not closed, consistently oriented and free of
+            degenerate triangles (the message names the triangle or edge).
+    """
+    if int(msg.type) != TRIANGLE_LIST or int(msg.action) != MARKER_ADD:
+        raise InvalidShapeError(f'the shape marker has type {int(msg.type)}, action {int(msg.action)}: give a '
+                                f'TRIANGLE_LIST ({TRIANGLE_LIST}) with action ADD ({MARKER_ADD})')
+    frame = str(msg.header.frame_id).removeprefix('/')
+    if not frame:
+        raise InvalidShapeError('the shape marker has no header.frame_id: set it to the frame of the contacts')
+    try:
+        check_stamp(msg.header.stamp, 'the shape marker')
+    except InvalidContactsError as exc:
+        raise InvalidShapeError(str(exc)) from None
+    scale = np.array([msg.scale.x, msg.scale.y, msg.scale.z], dtype=float)
+    if not np.all(np.isfinite(scale)) or np.any(scale <= 0.0):
+        raise InvalidShapeError(f'the shape marker has scale {scale.tolist()}: each must be > 0 (1, 1, 1 for '
+                                'points in metres)')
+    o, p = msg.pose.orientation, msg.pose.position
+    q = np.array([o.x, o.y, o.z, o.w], dtype=float)
+    t = np.array([p.x, p.y, p.z], dtype=float)
+    length = float(np.linalg.norm(q))
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(t))) or length < 1e-9:
+        raise InvalidShapeError('the shape marker has a NaN pose or a zero quaternion: give a finite position and '
+                                'a unit quaternion (identity: w = 1)')
+    x, y, z, w = q / length
+    rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    points = np.array([[pt.x, pt.y, pt.z] for pt in msg.points], dtype=float).reshape(-1, 3)
+    return Shape.from_triangle_list((points * scale) @ rotation.T + t, frame)
+
+
+def marker_from_shape(shape: Shape, stamp=None, types: MessageTypes = RCLPY, ns: str = 'shape', marker_id: int = 0,
+                      color: tuple[float, float, float, float] = (0.6, 0.6, 0.65, 0.8)):
+    """A shape as a ``visualization_msgs/Marker`` TRIANGLE_LIST in its frame (identity pose, scale 1).
+
+    Give it the contact set's stamp, so the node pairs them. Every field is set (rosbags' messages have
+    no defaults).
+    """
+    stamp = stamp if stamp is not None else make_stamp(0, types)
+    point = types.lookup('geometry_msgs/msg/Point')
+    empty = types.numbers(np.zeros(0, dtype=np.uint8))
+    return types.new(
+        MARKER, header=_header(stamp, shape.frame_id, types), ns=str(ns), id=int(marker_id), type=TRIANGLE_LIST,
+        action=MARKER_ADD,
+        pose=types.new('geometry_msgs/msg/Pose', position=types.new('geometry_msgs/msg/Point', x=0.0, y=0.0, z=0.0),
+                       orientation=types.new('geometry_msgs/msg/Quaternion', x=0.0, y=0.0, z=0.0, w=1.0)),
+        scale=types.new('geometry_msgs/msg/Vector3', x=1.0, y=1.0, z=1.0),
+        color=types.new('std_msgs/msg/ColorRGBA', r=float(color[0]), g=float(color[1]), b=float(color[2]),
+                        a=float(color[3])),
+        lifetime=types.new('builtin_interfaces/msg/Duration', sec=0, nanosec=0), frame_locked=False,
+        points=[point(x=float(a), y=float(b), z=float(c)) for a, b, c in shape.triangle_list()], colors=[],
+        texture_resource='',
+        texture=types.new('sensor_msgs/msg/CompressedImage', header=_header(make_stamp(0, types), '', types),
+                          format='', data=empty),
+        uv_coordinates=[], text='', mesh_resource='',
+        mesh_file=types.new('visualization_msgs/msg/MeshFile', filename='', data=empty),
+        mesh_use_embedded_materials=False)
 
 
 # ------------------------------------------------------------------------------------------ joints

@@ -4,7 +4,9 @@ Interface (names relative to the node; every name, type, QoS and rule is documen
 
 * subscriptions ``contact_points`` (``geometry_msgs/PoseArray``, robot base frame, pose x axis =
   outward normal), ``object_contour`` (``geometry_msgs/PolygonStamped``, optional; paired with a
-  contact set by equal stamp, or the latest one within a positive ``contour_max_age``),
+  contact set by equal stamp, or the latest one within a positive ``contour_max_age``), ``~/shape``
+  (``visualization_msgs/Marker`` TRIANGLE_LIST, optional, 3-D robots; paired by the same rule; an
+  unusable shape is ignored with the reason and the contacts solved alone),
   ``joint_states`` (``sensor_msgs/JointState``, for teaching); their QoS can be set with rclpy's
   ``qos_overrides`` parameters;
 * services ``~/solve``, ``~/reload_examples``, ``~/record_example`` (all ``std_srvs/Trigger``);
@@ -54,7 +56,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import Marker, MarkerArray
 
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
 from grasp_ik_ros.core.contacts import MAX_CONTACTS, ContactSet
@@ -65,7 +67,7 @@ from grasp_ik_ros.errors import GraspIKError
 from grasp_ik_ros.ros import loading, messages
 from grasp_ik_ros.ros.command import NODE_NAME
 from grasp_ik_ros.ros.errors import StartupError, one_line
-from grasp_ik_ros.ros.inputs import ContourBuffer, JointStateSlot, LatestSlot, Query
+from grasp_ik_ros.ros.inputs import ContourBuffer, JointStateSlot, LatestSlot, Query, ShapeBuffer
 from grasp_ik_ros.ros.markers import result_to_markers
 from grasp_ik_ros.ros.outbox import LatchedOutput, Outbox
 from grasp_ik_ros.ros.parameters import descriptor, parameter_problem, parameter_table, solver_params
@@ -76,6 +78,8 @@ SHUTDOWN_GRACE = 0.4
 #: Most vertices a contour message may have (larger ones are refused before they are decoded; the
 #: solver resamples a contour to :data:`~grasp_ik_ros.core.contacts.MAX_CONTOUR_VERTICES`).
 MAX_CONTOUR_MESSAGE_VERTICES = 100_000
+#: Largest shape message (bytes) the node decodes: 200 000 triangles of 3 points of 24 bytes, and the rest.
+MAX_SHAPE_MESSAGE_BYTES = 200_000 * 3 * 24 + 65_536
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -143,7 +147,7 @@ class GraspIKNode(Node):
         self._running: Counter[str] = Counter()  # callbacks running now, by name
         self._counters = Counters()
         self._latest: Query | None = None
-        self._contours = ContourBuffer()
+        self._contours, self._shapes = ContourBuffer(), ShapeBuffer()
         self._joint_states = JointStateSlot()
         self._database: ExampleDatabase | None = None
         self._load_error = 'the examples were not loaded yet'
@@ -263,6 +267,7 @@ class GraspIKNode(Node):
             # contacts and contours arrive undecoded: their size is checked before they are decoded
             for msgtype, name, callback, raw in ((PolygonStamped, 'contour_topic', self._receive_contour, True),
                                                  (PoseArray, 'contacts_topic', self._receive_contacts, True),
+                                                 (Marker, 'shape_topic', self._receive_shape, True),
                                                  (JointState, 'joint_states_topic', self.handle_joint_state, False)):
                 self.create_subscription(msgtype, topic(name), guard(callback), input_qos(), callback_group=inputs,
                                          qos_overriding_options=INPUT_OVERRIDES, raw=raw)
@@ -398,11 +403,27 @@ class GraspIKNode(Node):
             return
         self._contours.add(stamp, contour, note)
 
-    def _refuse_contour(self, stamp, reason: str) -> None:
+    def _refuse_contour(self, stamp, reason: str, what: str = 'contour') -> None:
         stamp = messages.copy_stamp(stamp)
-        self._contours.refuse(stamp, reason)
-        text = f'refused the contour at stamp {messages.format_stamp(stamp)}: {reason}'
+        (self._shapes if what == 'shape' else self._contours).refuse(stamp, reason)
+        text = f'refused the {what} at stamp {messages.format_stamp(stamp)}: {reason}'
         self._publish_status('refused', False, text, stamp=stamp, log=text)
+
+    def _receive_shape(self, raw: bytes) -> None:
+        peek = messages.peek_stamped_sequence(raw)
+        if len(raw) > MAX_SHAPE_MESSAGE_BYTES and peek is not None:
+            self._refuse_contour(Time(sec=peek[0], nanosec=peek[1]), f'it has {len(raw)} bytes, more than the '
+                                 f'{MAX_SHAPE_MESSAGE_BYTES} the node reads: simplify the mesh', 'shape')
+            return
+        self.handle_shape(deserialize_message(raw, Marker))
+
+    def handle_shape(self, msg) -> None:
+        """Keep a shape (Marker TRIANGLE_LIST) for pairing; a refused one is remembered as refused and reported."""
+        stamp = messages.copy_stamp(msg.header.stamp)
+        try:
+            self._shapes.add(stamp, messages.shape_from_marker(msg))
+        except GraspIKError as exc:
+            self._refuse_contour(stamp, str(exc), 'shape')
 
     def _receive_contacts(self, raw: bytes) -> None:
         peek = messages.peek_stamped_sequence(raw)
@@ -499,6 +520,12 @@ class GraspIKNode(Node):
             rule = pairing.rule
             if pairing.error:
                 return Outcome(False, f'failed: {pairing.error}', contour_rule=rule)
+            shaped = self._shapes.pair(query, float(self._value('contour_max_age')), pairing.contacts)
+            if shaped.rule != 'shape: none':
+                pairing, rule = shaped, f'{rule}; {shaped.rule}'
+            if shaped.contacts.shape is None and shaped.rule != 'shape: none':
+                self.get_logger().warning(f'solving the contacts at stamp {messages.format_stamp(query.stamp)} '
+                                          f'without their {shaped.rule.removeprefix("shape: ")}')
             with self._solve_lock:
                 with self._lock:
                     params = self._params

@@ -70,9 +70,9 @@ _DATA_ROWS = (
 _NODE_ROWS = (
     ParameterRow('z_tolerance', Z_TOLERANCE, 'Largest |z| (m) of a contact point, normal or contour vertex (the '
                  'model is planar).', Range('float', 0.0, 0.1), False),
-    ParameterRow('contour_max_age', 0.0, 'A contact set gets the contour of its own stamp; when this is positive, '
-                 'a contact set without one gets the latest contour received if their stamps differ by at most this '
-                 '(s). 0: equal stamps only.', Range('float', 0.0, 1.0e9), False),
+    ParameterRow('contour_max_age', 0.0, 'A contact set gets the contour (and shape) of its own stamp; when this is '
+                 'positive, a contact set without one gets the latest contour (shape) received if their stamps differ '
+                 'by at most this (s). 0: equal stamps only.', Range('float', 0.0, 1.0e9), False),
     ParameterRow('teach_tolerance', 0.005, 'Largest fingertip-to-contact distance (m) of a recorded example.',
                  Range('float', 0.0, 0.1), False),
     ParameterRow('joint_state_max_age', 1.0, '~/record_example uses the latest joint state only if it was '
@@ -84,6 +84,8 @@ _NODE_ROWS = (
                  None, True),
     ParameterRow('contour_topic', 'object_contour', 'Input topic of the object contours '
                  '(geometry_msgs/PolygonStamped).', None, True),
+    ParameterRow('shape_topic', '~/shape', 'Input topic of the object shapes (visualization_msgs/Marker '
+                 'TRIANGLE_LIST; 3-D robots).', None, True),
     ParameterRow('joint_states_topic', 'joint_states', "Input topic of the robot's joint states "
                  '(sensor_msgs/JointState), used by ~/record_example.', None, True),
     ParameterRow('solution_topic', '~/joint_solution', 'Output topic of the solution (sensor_msgs/JointState, '

@@ -1,7 +1,8 @@
 """The node takes its robot (the Franka Panda) from a /robot_description publisher in another process.
 
-It answers a 3-D contact set from a cold start, FK-verified (issue 11), and keeps its robot when a
-bad hand description is set at run time.
+It answers a 3-D contact set from a cold start, FK-verified (issue 11), keeps its robot when a
+bad hand description is set at run time, and pairs an object shape (Marker TRIANGLE_LIST) with the
+contact set, or ignores an unusable one with the reason and solves the contacts alone (issue 13).
 """
 
 import subprocess
@@ -12,7 +13,9 @@ import numpy as np
 import pytest
 from node_helpers import running_node
 
+from grasp_ik_ros.core.shapes import Shape, pose_matrix
 from grasp_ik_ros.robots.loading import load_robot
+from grasp_ik_ros.ros import messages
 from grasp_ik_ros.robots.urdf.examples import example_files
 from grasp_ik_ros.sim.random_grasps import random_grasp
 
@@ -62,3 +65,43 @@ def test_a_bad_hand_description_at_run_time_is_refused_and_the_robot_kept(tmp_pa
         _, contacts = random_grasp(ROBOT, np.random.default_rng(22))
         answer = client.solve_contacts(contacts, timeout=60.0)
         assert answer['response'] is not None and answer['response'].success, proc.log()[-3000:]
+
+
+def _sphere_through(contacts):
+    """A sphere through both contacts of a Panda grasp (centred between them), in their frame."""
+    centre = contacts.points.mean(axis=0)
+    radius = float(np.linalg.norm(contacts.points[0] - centre))
+    return Shape.sphere(radius, pose_matrix(centre), frame_id=contacts.frame_id, segments=48)
+
+
+def test_the_node_pairs_a_shape_with_a_3d_contact_set_and_ignores_a_bad_one_with_the_reason(
+        tmp_path, description_publisher):
+    params = {'robot_description_topic': '/robot_description', 'hand_description': str(HAND)}
+    with running_node(tmp_path, params, name='panda_shape') as (proc, client):
+        _, contacts = random_grasp(ROBOT, np.random.default_rng(23))
+        sphere = _sphere_through(contacts)
+        with_shape = contacts.with_shape(sphere, 5e-3)
+        answer = client.solve_contacts(with_shape, timeout=60.0)
+        response = answer['response']
+        assert response is not None and response.success, (response, proc.log()[-3000:])
+        assert f'shape: same stamp, {len(sphere.faces)} triangles' in response.message
+        q = np.array(answer['joint_state'].position)
+        assert not ROBOT.violations(q, contacts, tuple(answer['assignment'].data), tol=1e-6)
+
+        open_mesh = messages.marker_from_shape(sphere)
+        open_mesh.points = open_mesh.points[:-3]  # one triangle missing: the mesh is open
+        answer = client.solve_contacts(contacts, timeout=60.0, shape=open_mesh)
+        response = answer['response']
+        assert response is not None and response.success, (response, proc.log()[-3000:])
+        assert 'shape: same stamp, ignored (it was refused: edge' in response.message
+        assert 'the mesh is open there' in response.message
+        refused = [s for s in client.statuses if s['event'] == 'refused']
+        assert refused and 'refused the shape at stamp' in refused[-1]['message']
+
+        elsewhere = messages.marker_from_shape(sphere.transformed(np.eye(4), frame_id='world'))
+        answer = client.solve_contacts(contacts, timeout=60.0, shape=elsewhere)
+        response = answer['response']
+        assert response is not None and response.success, (response, proc.log()[-3000:])
+        assert 'ignored (it does not fit the contacts: the shape is in frame "world"' in response.message
+        assert 'without their same stamp, ignored' in proc.log()
+        assert proc.alive()
