@@ -3,12 +3,20 @@
 A contacts document is a JSON object (UTF-8, at most :data:`MAX_DOCUMENT_BYTES`)::
 
     {"frame_id": "base_link", "points": [[x, y, z], ...], "normals": [[x, y, z], ...],
-     "contour": [[x, y], ...], "com": [x, y], "stamp": 12.5}
+     "contour": [[x, y], ...], "com": [x, y], "stamp": 12.5,
+     "shape": {"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}}
 
 ``points`` and ``normals`` are required (at most :data:`~grasp_ik_ros.core.contacts.MAX_CONTACTS`
 each); the others are optional (``null`` means absent); any other key is refused, so a misspelt one
 is not ignored in silence. Every problem raises
 :class:`~grasp_ik_ros.errors.InvalidContactsError` naming the file, the field and what would be valid.
+
+``shape`` (3-D robots) is the object's closed triangle mesh or one primitive, e.g.
+``{"box": {"size": [0.06, 0.04, 0.1], "pose": {"position": [0.5, 0, 0.2], "orientation": [0, 0, 0, 1]}}}``
+(all forms: :mod:`grasp_ik_ros.core.shapes`), in the contacts' frame. An unusable shape (malformed,
+open, degenerate, another frame, farther than 5 mm from a contact, or given to a planar robot) does
+not refuse the document: the contacts are solved alone and the set's ``meta['shape']`` says why
+(``grasp-ik solve`` prints it as a warning and in its JSON answer).
 """
 
 from __future__ import annotations
@@ -17,14 +25,14 @@ import json
 import math
 import sys
 
-from grasp_ik_ros.errors import InvalidContactsError
+from grasp_ik_ros.errors import InvalidContactsError, InvalidShapeError
 
 #: Largest contacts document read (bytes).
 MAX_DOCUMENT_BYTES = 64 * 2**20
 #: Most contour vertices a document may give (the solver resamples a contour to 512 vertices).
 MAX_CONTOUR_VERTICES = 100_000
 #: The keys of a contacts document.
-KEYS = ('frame_id', 'points', 'normals', 'contour', 'com', 'stamp')
+KEYS = ('frame_id', 'points', 'normals', 'contour', 'com', 'stamp', 'shape')
 
 
 def read_contacts(path: str, robot=None):
@@ -128,10 +136,20 @@ def contacts_from_document(data, path: str = 'the document', robot=None):
     kwargs = {'contour_tolerance': CONTOUR_CONTACT_TOLERANCE}
     if robot is not None:
         kwargs.update(default_frame=robot.base_frame, spatial=robot.spatial)
+    shape = data.get('shape')
     try:
-        return ContactSet.from_dict(data, **kwargs)
+        contacts = ContactSet.from_dict({k: v for k, v in data.items() if k != 'shape'}, **kwargs)
     except InvalidContactsError as exc:
         raise InvalidContactsError(f'{path}: {exc}') from None
+    if shape is None:
+        return contacts
+    try:
+        contacts = contacts.with_shape(shape, CONTOUR_CONTACT_TOLERANCE)
+    except InvalidShapeError as exc:
+        contacts.meta['shape'] = f'ignored, the contacts are solved alone: {exc}'
+        return contacts
+    contacts.meta['shape'] = f'used ({len(contacts.shape.faces)} triangles)'
+    return contacts
 
 
 def _coordinates(value, key: str, path: str, most: int, widths: tuple[int, ...], why: str) -> None:

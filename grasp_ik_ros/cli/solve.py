@@ -26,8 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='examples bag, or folder of bags (default: the shipped default bag)')
     parser.add_argument('--contacts', metavar='FILE.json', required=True,
                         help='contact set: {"frame_id", "points": [[x,y,z],...], "normals": [[x,y,z],...], '
-                             '"contour": [[x,y],...] (optional)}; "-" reads standard input; a .jsonl file (one '
-                             'set per line) answers one JSON line per set')
+                             '"contour": [[x,y],...] (optional), "shape": {"vertices": [[x,y,z],...], "faces": '
+                             '[[i,j,k],...]} or {"box": {"size": [x,y,z]}} ... (optional, 3-D robots)}; "-" reads '
+                             'standard input; a .jsonl file (one set per line) answers one JSON line per set')
     parser.add_argument('--robot', metavar='URDF', help='robot description (default: the shipped URDF)')
     parser.add_argument('--hand', metavar='HAND.yaml',
                         help='hand description: which links touch the object (needed for any robot other than '
@@ -58,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot, args.hand, hierarchy)
     if not _is_batch(args.contacts):
         contacts = inputs.read_contacts(args.contacts, robot)
+        if contacts.meta.get('shape', '').startswith('ignored'):
+            print(f'warning: the shape is {contacts.meta["shape"]}', file=sys.stderr)
     solver, report = load_solver(args.examples, robot, params)
     for warning in report.warnings:
         print(f'warning: {warning}', file=sys.stderr)
@@ -74,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             return 3
         raise
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        print(json.dumps(_answer(result.to_dict(), contacts), indent=2))
     else:
         print(result.summary())
         if result.success:
@@ -96,7 +99,8 @@ def _run_batch(path: str, robot, solver) -> int:
                 continue
             where = f'{path}:{number}'
             try:
-                answer = solver.solve(inputs.contacts_from_text(line, where, robot)).to_dict()
+                contacts = inputs.contacts_from_text(line, where, robot)
+                answer = _answer(solver.solve(contacts).to_dict(), contacts)
             except GraspIKError as exc:
                 answer = {'success': False, 'reason': str(exc)}
             answer['line'] = number
@@ -104,3 +108,10 @@ def _run_batch(path: str, robot, solver) -> int:
                 status = 3
             print(json.dumps(answer), flush=True)
     return status
+
+
+def _answer(answer: dict, contacts) -> dict:
+    """The result's JSON with ``"shape"``: whether the document's shape was used, or why it was ignored."""
+    if 'shape' in contacts.meta:
+        answer['shape'] = contacts.meta['shape']
+    return answer

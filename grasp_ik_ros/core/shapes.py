@@ -72,11 +72,11 @@ def _faces(value, m: int) -> np.ndarray:
     if not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw)):
         bad = int(np.argwhere(~np.isfinite(raw) | (raw != np.round(raw)))[0][0])
         raise InvalidShapeError(f'triangle {bad} has a non-integer vertex index: {raw[bad].tolist()}')
-    f = raw.astype(np.int64)
-    out = (f < 0) | (f >= m)
+    out = (raw < 0) | (raw >= m)
     if np.any(out):
         bad = int(np.argwhere(out)[0][0])
-        raise InvalidShapeError(f'triangle {bad} uses vertex indices {f[bad].tolist()}; valid are 0..{m - 1}')
+        raise InvalidShapeError(f'triangle {bad} uses vertex indices {raw[bad].tolist()}; valid are 0..{m - 1}')
+    f = raw.astype(np.int64)
     if f.shape[0] < 4:
         raise InvalidShapeError(f'the shape has {f.shape[0]} triangles: a closed mesh needs at least 4')
     return f

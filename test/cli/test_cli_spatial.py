@@ -76,3 +76,30 @@ def test_a_urdf_without_a_hand_description_is_refused_with_what_to_do(tmp_path):
     out = solve('--robot', URDF, '--contacts', path)
     assert out.returncode == 1
     assert 'not a planar SCARA' in out.stderr and 'hand description' in out.stderr and 'Traceback' not in out.stderr
+
+
+def test_a_shape_in_the_contacts_document_is_used_or_ignored_with_the_reason(tmp_path):
+    doc = contact_documents(1, seed=13)[0]
+    centre = np.mean(doc['points'], axis=0)
+    radius = float(np.linalg.norm(np.array(doc['points'][0]) - centre))
+    sphere = {'sphere': {'radius': radius, 'pose': {'position': centre.tolist()}}}
+    lines = [dict(doc, shape=sphere),
+             dict(doc, shape={'vertices': [[0, 0, 0], [1, 0, 0], [0, 1, 0]], 'faces': [[0, 1, 2]]}),
+             dict(doc, shape=dict(sphere, frame_id='world')),
+             dict(doc, shape={'sphere': {'radius': radius, 'pose': {'position': (centre + 0.1).tolist()}}})]
+    path = tmp_path / 'shapes.jsonl'
+    path.write_text('\n'.join(json.dumps(d) for d in lines) + '\n')
+    out = solve('--robot', URDF, '--hand', HAND, '--contacts', path)
+    assert out.returncode == 0, out.stderr
+    answers = [json.loads(line) for line in out.stdout.splitlines()]
+    for answer in answers:
+        check_answer(answer, doc)
+    assert answers[0]['shape'].startswith('used (')
+    assert answers[1]['shape'].startswith('ignored, the contacts are solved alone: ')
+    assert 'at least 4' in answers[1]['shape']
+    assert 'frame "world"' in answers[2]['shape'] and 'from the surface of the shape' in answers[3]['shape']
+    single = tmp_path / 'bad.json'
+    single.write_text(json.dumps(lines[2]))
+    out = solve('--robot', URDF, '--hand', HAND, '--contacts', single, '--json')
+    assert out.returncode == 0 and 'warning: the shape is ignored' in out.stderr
+    assert 'frame "world"' in json.loads(out.stdout)['shape']

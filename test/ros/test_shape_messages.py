@@ -3,13 +3,16 @@
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker
 
 from grasp_ik_ros.bags.topics import ROSBAGS, TYPESTORE
 from grasp_ik_ros.core.contacts import ContactSet
-from grasp_ik_ros.core.shapes import Shape, pose_matrix
-from grasp_ik_ros.errors import InvalidShapeError
+from grasp_ik_ros.core.shapes import Shape, pose_matrix, shape_from_dict
+from grasp_ik_ros.errors import GraspIKError, InvalidShapeError
 from grasp_ik_ros.ros import messages
 from grasp_ik_ros.ros.inputs import Query, ShapeBuffer
 
@@ -123,3 +126,44 @@ def test_shape_pairing_follows_the_contour_rule_and_ignores_an_unusable_shape():
     planar = ContactSet.create([[0.55, 0.0], [0.45, 0.0]], [[1, 0], [-1, 0]], frame_id='panda_link0')
     buffer.add(Time(sec=15), sphere)
     assert 'a planar set takes a contour' in buffer.pair(_query(8, 15, planar), 0.0).rule
+
+
+FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True, width=64)
+SMALL_INT = st.integers(-2, 12)
+
+
+@FUZZ
+@given(st.lists(st.tuples(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT), max_size=15), st.sampled_from([0, 2, 11]),
+       st.tuples(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT), st.tuples(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT),
+       st.sampled_from(['base', '', '/base']))
+def test_any_marker_gives_a_shape_or_a_shape_error(points, kind, scale, quaternion, frame):
+    msg = _bad()
+    msg.type, msg.header.frame_id = kind, frame
+    msg.points = [Point(x=x, y=y, z=z) for x, y, z in points] + msg.points[: 3 * (len(points) % 2)]
+    msg.scale.x, msg.scale.y, msg.scale.z = scale
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion
+    try:
+        shape = messages.shape_from_marker(msg)
+    except GraspIKError:
+        return
+    assert shape.volume > 0.0 and np.all(np.isfinite(shape.vertices))
+
+
+JSON = st.recursive(st.one_of(st.none(), st.booleans(), ANY_FLOAT, SMALL_INT, st.text(max_size=5)),
+                    lambda inner: st.one_of(st.lists(inner, max_size=5),
+                                            st.dictionaries(st.sampled_from(
+                                                ['vertices', 'faces', 'box', 'sphere', 'size', 'radius', 'pose',
+                                                 'position', 'orientation', 'segments', 'length', 'frame_id']),
+                                                inner, max_size=4)), max_leaves=20)
+
+
+@FUZZ
+@given(JSON)
+def test_any_json_shape_gives_a_shape_or_a_shape_error(document):
+    try:
+        shape = shape_from_dict(document)
+    except GraspIKError:
+        return
+    assert shape.volume > 0.0
