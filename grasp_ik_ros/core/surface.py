@@ -11,20 +11,24 @@ to ``dD`` and orient it by ``N``. Two sources give these, behind one :class:`Pat
   length ``s``, ``s`` that of ``q``), and since ``n = perp(t)`` with ``t`` the unit tangent,
   ``N = integral_{s-r}^{s+r} perp(gamma'(u)) du = perp(gamma(s + r) - gamma(s - r))`` in closed form.
 * :class:`MeshPatches` (approximate): on a :class:`~grasp_ik_ros.core.shapes.Shape`. Per contact
-  and scale, the surface inside the ball of radius ``R = r + 2 h`` around ``q`` (a geodesic disc
-  of radius ``r`` lies inside the Euclidean ball of radius ``r``, so the restriction loses no
-  path) is sampled on a square grid of spacing ``h = r / resolution`` in each nearby triangle's
-  plane; sample points closer than ``2.3 h`` are joined by edges of their Euclidean length
-  (except between points whose normals are more than 120 degrees apart: the two sides of a thin
-  wall); the graph distances from ``q`` (Bellman-Ford, vectorized; equal to Dijkstra's) approximate
-  the geodesic distance. ``dD`` is the set of points where the distance crosses ``r`` along the
-  graph edges (linear interpolation), ``N`` the sum of the normals of the samples inside times
+  and scale, with ``h = r / resolution``, the surface inside the ball of radius ``R = r + 2 h``
+  around ``q`` (a geodesic disc of radius ``r`` lies inside the Euclidean ball of radius ``r``, so
+  the restriction loses no path) is sampled: each nearby triangle gives the points of its
+  barycentric lattice with edges of at most ``h`` (its corners included, so no triangle is
+  skipped), a triangle larger than ``4 R`` the points of a square grid of spacing ``h`` in its
+  plane around ``q``; the points are thinned to one per cube of edge ``0.75 h``. Sample points
+  closer than ``2.3 h`` are joined by edges of their Euclidean length (except between points whose
+  normals are more than 120 degrees apart: the two sides of a thin wall); the graph distances from
+  ``q`` (Bellman-Ford, vectorized; equal to Dijkstra's) approximate the geodesic distance. ``dD`` is
+  the set of points where the distance crosses ``r`` along the graph edges that cross it mostly
+  radially (gaining at least 0.8 of their length: a chord along the boundary would put the point
+  inside it), by linear interpolation; ``N`` is the sum of the normals of the samples inside times
   ``h^2``. When the disc covers all of the surface in reach (``r`` beyond the farthest point),
   ``dD`` is the set of the farthest samples (within ``h`` of the largest distance) and, as the
   vector area of a closed surface vanishes, ``N`` is taken along the surface normal at ``q``.
 
 Error of the mesh geodesics (graph paths over-estimate the straight one): on a plane the boundary
-found for ``r`` lies at a true distance 1.5 % below ``r`` (median), 4 % at most (resolution 5;
+found for ``r`` lies at a true distance 1.3 % below ``r`` (median), 2.6 % at most (resolution 5;
 test_mesh_geodesic_error in test/core/test_surface_features.py checks 2.5 % / 5 %); on a 2024-triangle
 sphere the convexity is within 6 % of ``R (1 - cos(r / R)) / r`` (part of it the mesh's own
 polygonal error). Examples and queries share the approximation, so much of it cancels in the
@@ -47,6 +51,9 @@ __all__ = ['ContourPatches', 'MeshPatches', 'Patches', 'hull_centre_3d']
 NEIGHBOUR_SPACINGS = 2.3
 #: The samples are thinned to one per cube of this many grid spacings.
 THINNING_SPACINGS = 0.75
+#: The boundary is interpolated on the graph edges that cross it at least this radially (distance gained over
+#: length): a chord along the boundary would put the point inside it.
+RADIAL_SHARE = 0.8
 #: Neighbouring samples whose normals' dot product is below this are not joined (the sides of a thin wall).
 MIN_NORMAL_DOT = -0.5
 #: Singular-value ratio below which points are coplanar (3-D) or collinear.
@@ -161,7 +168,8 @@ class MeshPatches:
         inside = d < r
         vector_area = n[inside].sum(axis=0) * h * h
         cross = inside[src] & (d[dst] >= r) & np.isfinite(d[dst])
-        i, j = src[cross], dst[cross]
+        radial = cross & (d[dst] - d[src] >= RADIAL_SHARE * weight)
+        i, j = (src[radial], dst[radial]) if radial.any() else (src[cross], dst[cross])
         if i.size:
             t = (r - d[i]) / (d[j] - d[i])
             return x[i] + t[:, None] * (x[j] - x[i]), vector_area

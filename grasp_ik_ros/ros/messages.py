@@ -380,16 +380,19 @@ def shape_from_marker(msg) -> Shape:
     o, p = msg.pose.orientation, msg.pose.position
     q = np.array([o.x, o.y, o.z, o.w], dtype=float)
     t = np.array([p.x, p.y, p.z], dtype=float)
-    length = float(np.linalg.norm(q))
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(t))) or length < 1e-9:
-        raise InvalidShapeError('the shape marker has a NaN pose or a zero quaternion: give a finite position and '
-                                'a unit quaternion (identity: w = 1)')
+    with np.errstate(over='ignore', invalid='ignore'):
+        length = float(np.linalg.norm(q))
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(t))) or not 1e-9 < length < 1e150:
+        raise InvalidShapeError('the shape marker has a NaN pose or a zero (or overflowing) quaternion: give a finite '
+                                'position and a unit quaternion (identity: w = 1)')
     x, y, z, w = q / length
     rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
     points = np.array([[pt.x, pt.y, pt.z] for pt in msg.points], dtype=float).reshape(-1, 3)
-    return Shape.from_triangle_list((points * scale) @ rotation.T + t, frame)
+    with np.errstate(over='ignore', invalid='ignore'):  # an overflow is refused as a non-finite vertex
+        placed = (points * scale) @ rotation.T + t
+    return Shape.from_triangle_list(placed, frame)
 
 
 def marker_from_shape(shape: Shape, stamp=None, types: MessageTypes = RCLPY, ns: str = 'shape', marker_id: int = 0,
