@@ -77,7 +77,7 @@ def _bad(**changes):
     ({'frame': ''}, 'no header.frame_id'),
     ({'nanosec': 2_000_000_000}, 'nanosec'),
     ({'scale': 0.0}, 'each must be > 0'),
-    ({'quaternion': 0.0}, 'zero quaternion'),
+    ({'quaternion': 0.0}, 'zero .or overflowing. quaternion'),
     ({'points': lambda p: []}, 'no triangles'),
     ({'points': lambda p: p[:-1]}, '3 points per triangle'),
     ({'points': lambda p: p[:-3]}, 'the mesh is open there'),
