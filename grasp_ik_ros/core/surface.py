@@ -146,15 +146,15 @@ class MeshPatches:
         pts, nrm = _samples(q, corners, face_normals, h, r + 2.0 * h)
         x = np.vstack([q, pts])
         n = np.vstack([normal, nrm])
-        gap = (x[:, 0, None] - x[None, :, 0]) ** 2
-        gap += (x[:, 1, None] - x[None, :, 1]) ** 2
-        gap += (x[:, 2, None] - x[None, :, 2]) ** 2
-        turn = n[:, 0, None] * n[None, :, 0]
-        turn += n[:, 1, None] * n[None, :, 1]
-        turn += n[:, 2, None] * n[None, :, 2]
-        joined = (gap <= (NEIGHBOUR_SPACINGS * h) ** 2) & (turn >= MIN_NORMAL_DOT)
+        near = (x - q).astype(np.float32) / np.float32(h)  # the neighbour search in single precision
+        gap = np.square(near[:, 0, None] - near[None, :, 0])
+        gap += np.square(near[:, 1, None] - near[None, :, 1])
+        gap += np.square(near[:, 2, None] - near[None, :, 2])
+        joined = gap <= np.float32(NEIGHBOUR_SPACINGS ** 2)
         np.fill_diagonal(joined, False)
         dst, src = np.nonzero(joined)
+        keep = np.einsum('ij,ij->i', n[dst], n[src]) >= MIN_NORMAL_DOT
+        dst, src = dst[keep], src[keep]
         weight = np.linalg.norm(x[dst] - x[src], axis=1)
         targets, starts = np.unique(dst, return_index=True)
         d = np.full(x.shape[0], np.inf)
