@@ -242,8 +242,8 @@ def hull_centre_3d(points) -> np.ndarray:
     The hull has volume when the points are not coplanar (for 4 points a tetrahedron, whose
     volume centroid is the mean of its vertices); coplanar points give the area centroid of their
     hull polygon (:func:`~grasp_ik_ros.core.geometry.hull_centre` in the plane); collinear ones the mean.
-    The hull's faces are found by testing every triple of points (``O(n^4)``: 0.1 ms for 5 points,
-    tens of ms for the largest contact sets of 64 points).
+    The hull's faces are found by testing every triple of points against all points (``O(n^4)``:
+    under a millisecond up to 16 points, about 0.1 s for the largest contact sets of 64 points).
 
     Args:
         points: ``(m, 3)``, m >= 1.
@@ -267,32 +267,40 @@ def hull_centre_3d(points) -> np.ndarray:
 
 
 def _hull_volume_centroid(p: np.ndarray, inner: np.ndarray, tol: float) -> np.ndarray:
-    """Volume centroid of the convex hull of ``p`` (not coplanar); ``inner`` a point inside it."""
+    """Volume centroid of the convex hull of ``p`` (not coplanar); ``inner`` a point inside it.
+
+    A face is a triple of points with all points on one side of its plane. A plane holding exactly
+    those 3 points is one triangle; one holding more (coplanar points) is the 2-D hull of its points.
+    The hull is cut into tetrahedra from ``inner``.
+    """
     i, j, k = _triples(p.shape[0])
     normal = np.cross(p[j] - p[i], p[k] - p[i])
     length = np.linalg.norm(normal, axis=1)
     ok = length > tol * tol
     i, j, k, normal = i[ok], j[ok], k[ok], normal[ok] / length[ok, None]
-    side = np.einsum('fpd,fd->fp', p[None, :, :] - p[i][:, None, :], normal)
-    above, below = np.all(side <= tol, axis=1), np.all(side >= -tol, axis=1)
-    normal = np.where(below[:, None] & ~above[:, None], -normal, normal)
-    faces = above | below
+    side = normal @ p.T - np.einsum('fd,fd->f', normal, p[i])[:, None]
+    outward = np.all(side <= tol, axis=1)
+    inward = np.all(side >= -tol, axis=1) & ~outward
+    normal[inward], side[inward] = -normal[inward], -side[inward]
+    face = outward | inward
+    on_plane = np.count_nonzero(np.abs(side) <= tol, axis=1)
+    triangles = [p[np.stack([i, j, k], axis=1)[face & (on_plane == 3)]]]
     planes: list[tuple[np.ndarray, float]] = []
-    total, moment = 0.0, np.zeros(3)
-    for n_f, origin in zip(normal[faces], p[i[faces]], strict=True):
-        offset = float(n_f @ origin)
+    for f in np.nonzero(face & (on_plane > 3))[0]:
+        n_f, offset = normal[f], float(normal[f] @ p[i[f]])
         if any(abs(offset - o) <= tol and n_f @ m > 1.0 - 1e-9 for m, o in planes):
             continue
         planes.append((n_f, offset))
-        on = p[np.abs(p @ n_f - offset) <= tol]
-        basis = np.linalg.svd(on - on.mean(axis=0), full_matrices=False)[2][:2]
-        polygon = convex_hull((on - on.mean(axis=0)) @ basis.T) @ basis + on.mean(axis=0)
-        for t in range(1, polygon.shape[0] - 1):
-            a, b, c = polygon[0] - inner, polygon[t] - inner, polygon[t + 1] - inner
-            volume = abs(float(a @ np.cross(b, c))) / 6.0
-            total += volume
-            moment += volume * (inner + (a + b + c) / 4.0)
-    return moment / total
+        on = p[np.abs(side[f]) <= tol]
+        centre = on.mean(axis=0)
+        basis = np.linalg.svd(on - centre, full_matrices=False)[2][:2]
+        polygon = convex_hull((on - centre) @ basis.T) @ basis + centre
+        fan = np.arange(1, polygon.shape[0] - 1)
+        triangles.append(np.stack([np.broadcast_to(polygon[0], (fan.shape[0], 3)), polygon[fan], polygon[fan + 1]],
+                                  axis=1))
+    corners = np.concatenate(triangles) - inner
+    volume = np.abs(np.einsum('td,td->t', corners[:, 0], np.cross(corners[:, 1], corners[:, 2]))) / 6.0
+    return inner + (volume[:, None] * corners.sum(axis=1)).sum(axis=0) / (4.0 * volume.sum())
 
 
 def _triples(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
