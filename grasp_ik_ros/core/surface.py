@@ -11,7 +11,7 @@ to ``dD`` and orient it by ``N``. Two sources give these, behind one :class:`Pat
   length ``s``, ``s`` that of ``q``), and since ``n = perp(t)`` with ``t`` the unit tangent,
   ``N = integral_{s-r}^{s+r} perp(gamma'(u)) du = perp(gamma(s + r) - gamma(s - r))`` in closed form.
 * :class:`MeshPatches` (approximate): on a :class:`~grasp_ik_ros.core.shapes.Shape`. Per contact
-  and scale, with ``h = r / resolution``, the surface inside the ball of radius ``R = r + 2 h``
+  and scale, with ``h = r / resolution``, the surface inside the ball of radius ``R = r + h``
   around ``q`` (a geodesic disc of radius ``r`` lies inside the Euclidean ball of radius ``r``, so
   the restriction loses no path) is sampled: each nearby triangle gives the points of its
   barycentric lattice with edges of at most ``h`` (its corners included, so no triangle is
@@ -49,6 +49,8 @@ __all__ = ['ContourPatches', 'MeshPatches', 'Patches', 'hull_centre_3d']
 
 #: Sample points closer than this many grid spacings are neighbours in the geodesic graph.
 NEIGHBOUR_SPACINGS = 2.3
+#: The surface is sampled inside the ball of radius r + this many grid spacings around the contact.
+BALL_MARGIN = 1.0
 #: The samples are thinned to one per cube of this many grid spacings.
 THINNING_SPACINGS = 0.75
 #: The boundary is interpolated on the graph edges that cross it at least this radially (distance gained over
@@ -133,7 +135,7 @@ class MeshPatches:
             row = []
             for k, r in enumerate(scales):
                 h = float(r) / self.resolution
-                near = np.nonzero(tri_dist[i] <= r + 2.0 * h)[0]
+                near = np.nonzero(tri_dist[i] <= r + BALL_MARGIN * h)[0]
                 boundary, vector_areas[i, k] = self._patch(q[i], normals[i], corners[near],
                                                            self.shape.face_normals[near], float(r), h)
                 row.append(boundary)
@@ -143,7 +145,7 @@ class MeshPatches:
     def _patch(self, q: np.ndarray, normal: np.ndarray, corners: np.ndarray, face_normals: np.ndarray,
                r: float, h: float) -> tuple[np.ndarray, np.ndarray]:
         """``(boundary (m, 3), vector area (3,))`` of the disc of radius r around q on these triangles."""
-        pts, nrm = _samples(q, corners, face_normals, h, r + 2.0 * h)
+        pts, nrm = _samples(q, corners, face_normals, h, r + BALL_MARGIN * h)
         x = np.vstack([q, pts])
         n = np.vstack([normal, nrm])
         near = (x - q).astype(np.float32) / np.float32(h)  # the neighbour search in single precision
