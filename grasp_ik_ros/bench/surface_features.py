@@ -5,7 +5,8 @@
 examples (closed form on the contour), then 3 and 4 contacts on meshes (a 2024-triangle sphere,
 a 1856-triangle cylinder, a 12-triangle box), each contact at a random surface point, and the
 machine's load. The mesh cost is one graph of a few hundred surface samples per contact and
-scale, so it grows with contacts x scales and hardly with the triangle count.
+scale, so it grows with contacts x scales and hardly with the triangle count. A run (load 2.2 on
+2 cores): planar 0.06 ms; 3 / 4 contacts: sphere 19 / 24 ms, cylinder 16 / 21 ms, box 10 / 13 ms.
 """
 
 from __future__ import annotations

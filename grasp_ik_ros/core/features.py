@@ -60,10 +60,11 @@ is N / |N|, or the surface normal at q_i when N vanishes; the scales are validat
 the division by r_k is safe. Values are always finite.
 
 Cost: planar, one projection of the n contacts on the k contour edges and 2 n K contour
-look-ups, vectorized; about 0.1 ms for 3 contacts on a 128-vertex contour. On a mesh, one graph
-per contact and scale of about 300 surface samples (:class:`~grasp_ik_ros.core.surface.MeshPatches`):
-``python -m grasp_ik_ros.bench.surface_features`` prints the median per contact set (4 contacts,
-a 2024-triangle mesh: about 20 ms on the project's 2-core machine under load 1, see that module).
+look-ups, vectorized; 0.06 ms per shipped SCARA example. On a mesh, one graph of a few hundred
+surface samples per contact and scale (:class:`~grasp_ik_ros.core.surface.MeshPatches`), so
+about 400 times the planar cost: ``python -m grasp_ik_ros.bench.surface_features`` printed, median
+per contact set, 24 ms for 4 contacts (19 ms for 3) on a 2024-triangle sphere, 21 ms on a
+1856-triangle cylinder, 13 ms on a 12-triangle box (2-core machine, load 2.2 from other jobs).
 """
 
 from __future__ import annotations
