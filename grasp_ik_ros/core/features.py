@@ -60,9 +60,9 @@ is N / |N|, or the surface normal at q_i when N vanishes; the scales are validat
 the division by r_k is safe. Values are always finite.
 
 Cost: planar, one projection of the n contacts on the k contour edges and 2 n K contour
-look-ups, vectorized; 0.06 ms per shipped SCARA example. On a mesh, one graph of a few hundred
-surface samples per contact and scale (:class:`~grasp_ik_ros.core.surface.MeshPatches`), so
-about 400 times the planar cost: ``python -m grasp_ik_ros.bench.surface_features`` printed, median
+look-ups, vectorized; 60 us per contact set of the shipped example bag. On a mesh, one graph of
+a few hundred surface samples per contact and scale (:class:`~grasp_ik_ros.core.surface.MeshPatches`),
+so about 400 times the planar cost: ``python -m grasp_ik_ros.bench.surface_features`` printed, median
 per contact set, 24 ms for 4 contacts (19 ms for 3) on a 2024-triangle sphere, 21 ms on a
 1856-triangle cylinder, 13 ms on a 12-triangle box (2-core machine, load 2.2 from other jobs).
 """
@@ -191,7 +191,7 @@ def evaluate(features: FeatureSet, contacts: ContactSet) -> FeatureValues:
 
 @dataclass(frozen=True)
 class ContourFeatures:
-    """The default feature set: distances to the COM and multi-scale convexity (module docstring).
+    """The default feature set: distances to the COM, multi-scale convexity on contours and meshes (module doc).
 
     Attributes:
         scales: the arc-length half-widths r_k (m) of the convexity and normal estimates.
