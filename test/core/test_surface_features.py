@@ -159,3 +159,35 @@ def test_a_patch_larger_than_the_object_stays_finite():
     values = FEATURES.compute(cs)
     assert np.all(np.isfinite(values.local)) and np.all(np.isfinite(values.global_))
     assert values.local[0, 3] > 0.0
+
+
+def _shaped(contacts):
+    centre = contacts.points.mean(axis=0)
+    radius = float(np.linalg.norm(contacts.points[0] - centre))
+    return contacts.with_shape(Shape.sphere(radius, pose_matrix(centre), frame_id=contacts.frame_id), 5e-3)
+
+
+def test_a_spatial_database_and_query_use_the_shapes():
+    """Examples and queries with shapes: the solver's answer lacks no feature; without a shape it names them."""
+    from grasp_ik_ros.core.database import ExampleDatabase
+    from grasp_ik_ros.core.example import Example, ExampleSource
+    from grasp_ik_ros.core.solver import GraspSolver
+    from grasp_ik_ros.robots.loading import load_robot
+    from grasp_ik_ros.robots.urdf.examples import example_files
+    from grasp_ik_ros.sim.random_grasps import random_grasp
+
+    robot = load_robot(*example_files('panda'))
+    rng = np.random.default_rng(31)
+    examples = []
+    for i in range(6):
+        q, contacts = random_grasp(robot, rng)
+        examples.append(Example(_shaped(contacts), (0, 1), robot.as_dict(q), ExampleSource(f'shaped:{i}')))
+    database = ExampleDatabase(examples, joint_names=robot.joint_names)
+    assert database.local_mask.all() and database.global_mask.all()
+    solver = GraspSolver(robot, database)
+    _, query = random_grasp(robot, rng)
+    with_shape = solver.solve(_shaped(query))
+    assert with_shape.success and with_shape.missing_features == ()
+    alone = solver.solve(ContactSet.create(query.points, query.normals, frame_id=query.frame_id, spatial=True))
+    assert alone.success
+    assert set(alone.missing_features) >= {'convexity_r0.01', 'convexity_r0.02', 'convexity_r0.04'}
