@@ -7,6 +7,7 @@ contact set, or ignores an unusable one with the reason and solves the contacts 
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -71,7 +72,22 @@ def _sphere_through(contacts):
     """A sphere through both contacts of a Panda grasp (centred between them), in their frame."""
     centre = contacts.points.mean(axis=0)
     radius = float(np.linalg.norm(contacts.points[0] - centre))
-    return Shape.sphere(radius, pose_matrix(centre), frame_id=contacts.frame_id, segments=48)
+    return Shape.sphere(radius, pose_matrix(centre), frame_id=contacts.frame_id, segments=24)
+
+
+def _solve_with_shape(client, contacts, shape=None):
+    """Solve a contact set published after its shape; re-solve (the same set) until the shape has arrived too.
+
+    The two topics are delivered independently: a contact set that arrives before its shape is solved
+    without it, as docs/node.md says; calling ~/solve again pairs it anew.
+    """
+    answer = client.solve_contacts(contacts, timeout=60.0, shape=shape)
+    deadline = time.monotonic() + 20.0
+    while (answer['response'] is not None and 'shape:' not in answer['response'].message
+           and time.monotonic() < deadline):
+        client.spin_for(0.05)
+        answer['response'] = client.solve(timeout=30.0)
+    return answer
 
 
 def test_the_node_pairs_a_shape_with_a_3d_contact_set_and_ignores_a_bad_one_with_the_reason(
@@ -81,7 +97,7 @@ def test_the_node_pairs_a_shape_with_a_3d_contact_set_and_ignores_a_bad_one_with
         _, contacts = random_grasp(ROBOT, np.random.default_rng(23))
         sphere = _sphere_through(contacts)
         with_shape = contacts.with_shape(sphere, 5e-3)
-        answer = client.solve_contacts(with_shape, timeout=60.0)
+        answer = _solve_with_shape(client, with_shape)
         response = answer['response']
         assert response is not None and response.success, (response, proc.log()[-3000:])
         assert f'shape: same stamp, {len(sphere.faces)} triangles' in response.message
@@ -90,7 +106,7 @@ def test_the_node_pairs_a_shape_with_a_3d_contact_set_and_ignores_a_bad_one_with
 
         open_mesh = messages.marker_from_shape(sphere)
         open_mesh.points = open_mesh.points[:-3]  # one triangle missing: the mesh is open
-        answer = client.solve_contacts(contacts, timeout=60.0, shape=open_mesh)
+        answer = _solve_with_shape(client, contacts, open_mesh)
         response = answer['response']
         assert response is not None and response.success, (response, proc.log()[-3000:])
         assert 'shape: same stamp, ignored (it was refused: edge' in response.message
@@ -99,7 +115,7 @@ def test_the_node_pairs_a_shape_with_a_3d_contact_set_and_ignores_a_bad_one_with
         assert refused and 'refused the shape at stamp' in refused[-1]['message']
 
         elsewhere = messages.marker_from_shape(sphere.transformed(np.eye(4), frame_id='world'))
-        answer = client.solve_contacts(contacts, timeout=60.0, shape=elsewhere)
+        answer = _solve_with_shape(client, contacts, elsewhere)
         response = answer['response']
         assert response is not None and response.success, (response, proc.log()[-3000:])
         assert 'ignored (it does not fit the contacts: the shape is in frame "world"' in response.message
