@@ -109,16 +109,46 @@ class BranchScan:
             e = self._spread_eval(x, rows[owners], want_q=False)
             return e.ok, e.margin
 
-        def probe(owner, x, b):
-            p = self._root_point(int(rows[owner]), x, b >> 1)
-            return p[2][b & 1], p[1][b & 1]
-
         if peaks:
             brackets.extend(_find_peaks(probe_batch, peaks))
-        edges = _refine(probe, brackets)
+        edges = self._refine_edges(rows, brackets)
         for i, aik in enumerate(aiks):
             aik.spread.intervals, aik.spread.points = _assemble(
                 lams[i][0], lams[i][-1], oks[i][0], oks[i][-1], [e for e in edges if e[0] == i], nb)
+
+    def _refine_edges(self, rows, brackets):
+        """:func:`_refine` of the spread brackets, the probes' collision tests made together.
+
+        Each bracket is refined with the probes' collision tests left pending
+        (``_root_point_deferred``); the pending poses are then tested at once (``_settle``), and
+        a bracket that probed a pose found colliding is refined again with exact probes. Every
+        probe's answer is thus the one :func:`_refine` would have had: the same edges, with one
+        collision test instead of one per probe.
+        """
+        pending: dict = {}
+        used: list = []
+
+        def deferred(owner, x, b):
+            row = int(rows[owner])
+            used.append((row, float(x), b >> 1))
+            p = self._root_point_deferred(row, x, b >> 1, pending)
+            return p[2][b & 1], p[1][b & 1]
+
+        edges, probed = [], []
+        for bracket in brackets:
+            edges.extend(_refine(deferred, [bracket]))
+            probed.append(set(used))
+            used.clear()
+        wrong = self._settle(pending)
+        if wrong:
+            def exact(owner, x, b):
+                p = self._root_point(int(rows[owner]), x, b >> 1)
+                return p[2][b & 1], p[1][b & 1]
+
+            for i, bracket in enumerate(brackets):
+                if probed[i] & wrong:
+                    edges[i] = _refine(exact, [bracket])[0]
+        return edges
 
     def _adapt(self, aiks, lams, oks, mars, ths, extras=None, passes: int = 4, dtheta: float = 0.1,
                most: int = 16):

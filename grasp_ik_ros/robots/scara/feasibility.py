@@ -21,6 +21,9 @@ import math
 
 import numpy as np
 
+#: Slack (m) of the bounding-box tests that skip the exact ones: far above rounding, far below any geometry.
+BOX_PAD = 1e-9
+
 
 class PolygonEdges:
     """A closed polygon with its edges precomputed (for repeated collision tests).
@@ -34,9 +37,12 @@ class PolygonEdges:
         xb: (1, k) end x.
         yb: (1, k) end y.
         dx: (1, k) x change per unit of y along each edge (inf or NaN for horizontal edges).
+        lo: (k, 2) lower corner of each edge's bounding box, less :data:`BOX_PAD`.
+        hi: (k, 2) upper corner, plus :data:`BOX_PAD`.
+        box: ``(x_lo, y_lo, x_hi, y_hi)`` of the whole polygon, padded the same way (plain floats).
     """
 
-    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx')
+    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx', 'lo', 'hi', 'box')
 
     def __init__(self, contour: np.ndarray):
         """Precompute the edges of a (k, 2) contour."""
@@ -47,10 +53,37 @@ class PolygonEdges:
         self.xb, self.yb = self.e1[None, :, 0], self.e1[None, :, 1]
         with np.errstate(divide='ignore', invalid='ignore'):
             self.dx = (self.xb - self.xa) / (self.yb - self.ya)
+        self.lo = np.minimum(self.e0, self.e1) - BOX_PAD
+        self.hi = np.maximum(self.e0, self.e1) + BOX_PAD
+        x_lo, y_lo = (float(v) for v in self.lo.min(axis=0))
+        x_hi, y_hi = (float(v) for v in self.hi.max(axis=0))
+        self.box = (x_lo, y_lo, x_hi, y_hi)
+
+
+def _pair_hits(p0, p1, e0, e1, e):
+    """The orientation test of aligned segment / edge pairs: (M, 2) each -> (M,) True where they cross or touch."""
+    d = p1 - p0
+    w0x = e0[:, 0] - p0[:, 0]
+    w0y = e0[:, 1] - p0[:, 1]
+    w1x = e1[:, 0] - p0[:, 0]
+    w1y = e1[:, 1] - p0[:, 1]
+    o1 = d[:, 0] * w0y - d[:, 1] * w0x
+    o2 = d[:, 0] * w1y - d[:, 1] * w1x
+    v1x = p1[:, 0] - e0[:, 0]
+    v1y = p1[:, 1] - e0[:, 1]
+    o3 = -(e[:, 0] * w0y - e[:, 1] * w0x)
+    o4 = e[:, 0] * v1y - e[:, 1] * v1x
+    return (o1 * o2 <= 0) & (o3 * o4 <= 0) & ((o1 != 0) | (o2 != 0))
 
 
 def segments_hit_polygon(p0: np.ndarray, p1: np.ndarray, poly: PolygonEdges) -> np.ndarray:
     """True where segment p0-p1 crosses or touches an edge of the polygon, or starts inside it.
+
+    Only the segment / edge pairs whose bounding boxes overlap (within :data:`BOX_PAD`) get the
+    orientation test, and only the start points inside the polygon's box the crossing-number
+    test: pairs farther apart cannot cross, points outside the box are outside. (Two segments
+    collinear to within rounding but apart are the one case where the all-pairs orientation test
+    could, by rounding, say they touch; here they do not.)
 
     Args:
         p0: (K, 2) start points.
@@ -60,21 +93,26 @@ def segments_hit_polygon(p0: np.ndarray, p1: np.ndarray, poly: PolygonEdges) -> 
     Returns:
         (K,) bool.
     """
-    e0, e1, e = poly.e0, poly.e1, poly.e
-    d = p1 - p0  # (K,2)
-    # orientation tests
-    w0x = e0[None, :, 0] - p0[:, None, 0]
-    w0y = e0[None, :, 1] - p0[:, None, 1]
-    w1x = e1[None, :, 0] - p0[:, None, 0]
-    w1y = e1[None, :, 1] - p0[:, None, 1]
-    o1 = d[:, None, 0] * w0y - d[:, None, 1] * w0x
-    o2 = d[:, None, 0] * w1y - d[:, None, 1] * w1x
-    v1x = p1[:, None, 0] - e0[None, :, 0]
-    v1y = p1[:, None, 1] - e0[None, :, 1]
-    o3 = -(e[None, :, 0] * w0y - e[None, :, 1] * w0x)
-    o4 = e[None, :, 0] * v1y - e[None, :, 1] * v1x
-    hit = np.any((o1 * o2 <= 0) & (o3 * o4 <= 0) & ((o1 != 0) | (o2 != 0)), axis=1)
-    return hit | points_in_polygon(p0, poly)
+    lo = np.minimum(p0, p1)
+    hi = np.maximum(p0, p1)
+    x_lo, y_lo, x_hi, y_hi = poly.box
+    hit = np.zeros(len(p0), dtype=bool)
+    near = np.nonzero((lo[:, 0] <= x_hi) & (hi[:, 0] >= x_lo) & (lo[:, 1] <= y_hi) & (hi[:, 1] >= y_lo))[0]
+    if not len(near):
+        return hit
+    slo, shi = lo[near], hi[near]
+    cand = ((slo[:, None, 0] <= poly.hi[None, :, 0]) & (shi[:, None, 0] >= poly.lo[None, :, 0])
+            & (slo[:, None, 1] <= poly.hi[None, :, 1]) & (shi[:, None, 1] >= poly.lo[None, :, 1]))
+    si, ei = np.nonzero(cand)
+    if len(si):
+        seg = near[si]
+        crossed = _pair_hits(p0[seg], p1[seg], poly.e0[ei], poly.e1[ei], poly.e[ei])
+        hit[seg[crossed]] = True
+    x, y = p0[near, 0], p0[near, 1]
+    test = near[(x >= x_lo) & (x <= x_hi) & (y >= y_lo) & (y <= y_hi) & ~hit[near]]
+    if len(test):
+        hit[test] = points_in_polygon(p0[test], poly)
+    return hit
 
 
 def points_in_polygon(p: np.ndarray, poly: PolygonEdges) -> np.ndarray:
@@ -129,12 +167,47 @@ def pose_collides(palm_half_width: float, poly: PolygonEdges, th: float, t_x: fl
         bxs: (n,) finger bases' x in the palm frame.
         bys: (n,) finger bases' y in the palm frame.
     """
-    ct, st = math.cos(th), math.sin(th)
-    bw = np.array([[ct * bx - st * by + t_x, st * bx + ct * by + t_y] for bx, by in zip(bxs, bys)])
-    dw = np.array([[ct * dx - st * dy, st * dx + ct * dy] for dx, dy in zip(dxs, dys)])
-    tips = bw + np.asarray(slides)[:, None] * dw
-    palm = np.array([[t_x, t_y, th]])
-    return bool(collisions(palm_half_width, bw[None], tips[None], dw[None], palm, poly)[0])
+    return poses_collide(palm_half_width, poly, [(th, t_x, t_y, slides, dxs, dys, bxs, bys)])[0]
+
+
+def poses_collide(palm_half_width: float, poly: PolygonEdges, poses, eps: float = 1e-6) -> list[bool]:
+    """:func:`pose_collides` of several poses in one test (the same answers, one pose or many).
+
+    Args:
+        palm_half_width: half the palm plate's length (m).
+        poly: the object's contour.
+        poses: ``(th, t_x, t_y, slides, dxs, dys, bxs, bys)`` per pose (see :func:`pose_collides`).
+        eps: as in :func:`collisions`.
+
+    Returns:
+        One bool per pose.
+    """
+    ths = np.array([pose[0] for pose in poses], dtype=float)
+    palm_c, palm_s = np.cos(ths).tolist(), np.sin(ths).tolist()  # as collisions computes them
+    w = palm_half_width
+    x_lo, y_lo, x_hi, y_hi = poly.box
+    segs, owners = [], []
+    for k, (th, t_x, t_y, slides, dxs, dys, bxs, bys) in enumerate(poses):
+        ct, st = math.cos(th), math.sin(th)
+        c, s = palm_c[k], palm_s[k]
+        mine = [(t_x + w * s, t_y - w * c, t_x - w * s, t_y + w * c)]
+        for bx, by, dx, dy, sl in zip(bxs, bys, dxs, dys, slides):
+            bwx, bwy = ct * bx - st * by + t_x, st * bx + ct * by + t_y
+            dwx, dwy = ct * dx - st * dy, st * dx + ct * dy
+            tip_x, tip_y = bwx + sl * dwx, bwy + sl * dwy
+            if (tip_x - bwx) * dwx + (tip_y - bwy) * dwy > eps:  # a finger shorter than eps has no body
+                mine.append((bwx, bwy, tip_x - eps * dwx, tip_y - eps * dwy))
+        for sg in mine:  # a segment off the polygon's box hits nothing
+            if min(sg[0], sg[2]) <= x_hi and max(sg[0], sg[2]) >= x_lo and min(sg[1], sg[3]) <= y_hi \
+                    and max(sg[1], sg[3]) >= y_lo:
+                segs.append(sg)
+                owners.append(k)
+    out = [False] * len(poses)
+    if segs:
+        arr = np.array(segs)
+        for k in np.asarray(owners)[segments_hit_polygon(arr[:, :2], arr[:, 2:], poly)].tolist():
+            out[k] = True
+    return out
 
 
 def friction_pairs(angle0: np.ndarray, gain: np.ndarray, a_lo: float, a_hi: float, parallel_abductions,

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from grasp_ik_ros.robots.scara.closed_form import EQUALITY_TOL, RESIDUAL_TOL, SPREAD_BRANCHES, TANGENT_TOL, Evaluation
-from grasp_ik_ros.robots.scara.feasibility import pose_collides
+from grasp_ik_ros.robots.scara.feasibility import pose_collides, poses_collide
 
 
 def _arm_point(wx: float, wy: float, l1: float, l2: float) -> tuple[float, float, float, float]:
@@ -107,6 +107,45 @@ class PointEvaluation:
             hit = self._point_scalar(row, x, (root,))[0]
             self._points[(row, x, root)] = hit
         return hit
+
+    def _root_point_deferred(self, row: int, x: float, root: int, pending: dict):
+        """:meth:`_root_point` with the collision test left to :meth:`_settle` (three-finger hands).
+
+        A result that needs no collision test is exact and cached as usual; one that does is
+        returned as if the pose were collision-free and kept in ``pending`` until it is settled.
+        """
+        x = float(x)
+        key = (row, x, root)
+        hit = self._points.get(key)
+        if hit is None:
+            wait = pending.get(key)
+            if wait is not None:
+                return wait[0]
+            if self.hand.n_fingers != 3:
+                return self._root_point(row, x, root)
+            hit = self._point3(row, x, (root,), defer=pending)[0]
+            if key not in pending:
+                self._points[key] = hit
+        return hit
+
+    def _settle(self, pending: dict) -> set:
+        """Test the pending poses of :meth:`_root_point_deferred` at once; cache the exact results.
+
+        Returns:
+            The keys ``(row, x, root)`` whose pose collides (their provisional result was wrong).
+        """
+        if not pending:
+            return set()
+        keys = list(pending)
+        hits = poses_collide(self.robot.palm_half_width, self._poly, [pending[k][1] for k in keys])
+        wrong = set()
+        for key, hit in zip(keys, hits):
+            free, _pose, colliding = pending[key]
+            self._points[key] = colliding if hit else free
+            if hit:
+                wrong.add(key)
+        pending.clear()
+        return wrong
 
     def _point_scalar(self, row: int, x: float, roots=(0, 1)):
         """The spread evaluation of :meth:`_spread_core` and :meth:`_finish` for one point, in plain floats.
@@ -240,8 +279,13 @@ class PointEvaluation:
             out.append((qs, margins, oks, thetas, (extras if n > 3 else None)))
         return out
 
-    def _point3(self, row: int, x: float, roots):
-        """:meth:`_point_scalar` unrolled for three fingers (the same operations in the same order)."""
+    def _point3(self, row: int, x: float, roots, defer: dict | None = None):
+        """:meth:`_point_scalar` unrolled for three fingers (the same operations in the same order).
+
+        With ``defer`` (a dict), a pose that needs the collision test is not tested: its result is
+        returned as if it were collision-free and put in ``defer`` under ``(row, x, root)`` with the
+        pose and the result if it collides (:meth:`_settle` decides them all in one test).
+        """
         self.evaluations += 1
         hand = self.hand
         cos, sin, isfinite = math.cos, math.sin, math.isfinite
@@ -328,14 +372,21 @@ class PointEvaluation:
                     qs.append([sh, el, wr, x, s0, s1, s2])
                     margins.append(mg)
                     oks.append(mg >= -1e-12 and extra_ok)
-                if self.contour is not None and (oks[0] or oks[1]) and pose_collides(
-                        self.robot.palm_half_width, self._poly, th, tx + self._ox, ty + self._oy, [s0, s1, s2],
-                        [dx0, dx1, dx2], [dy0, dy1, dy2], [bx0, bx1, bx2], [by0, by1, by2]):
-                    oks = [False, False]
+                pose = None
+                if self.contour is not None and (oks[0] or oks[1]):
+                    pose = (th, tx + self._ox, ty + self._oy, [s0, s1, s2], [dx0, dx1, dx2], [dy0, dy1, dy2],
+                            [bx0, bx1, bx2], [by0, by1, by2])
+                    if defer is None and pose_collides(self.robot.palm_half_width, self._poly, *pose):
+                        oks = [False, False]
+                        pose = None
+                if pose is not None and defer is not None:  # the answer if the pose collides, for later
+                    colliding = ([list(qs[0]), list(qs[1])], list(margins), [False, False], [th, th], None)
                 for b in (0, 1):
                     if oks[b]:
                         qs[b] = [lo_q[t] if v < lo_q[t] else (hi_q[t] if v > hi_q[t] else v)
                                  for t, v in enumerate(qs[b])]
+                if pose is not None and defer is not None:
+                    defer[(row, x, root)] = ((qs, margins, oks, [th, th], None), pose, colliding)
             else:
                 nan = math.nan
                 qs = [[nan, nan, nan, x, s0, s1, s2], [nan, nan, nan, x, s0, s1, s2]]
