@@ -457,8 +457,12 @@ class _Context:
             cands.extend(self._descend_joints(leaf, t, self.params.k_best > 1))
         return cands
 
-    def _descend_branching(self, node: Node, t: int) -> list[Candidate]:
-        """Every value of a finite domain, the value nearest to example t in a range (imitate mode)."""
+    def _descend_branching(self, node: Node, t: int) -> np.ndarray:
+        """The leaves below ``node``: every value of a finite domain, the value nearest example t in a range.
+
+        Returns:
+            (N, m) the leaves' joint vectors.
+        """
         tree = self.tree
         robot = self.solver.robot
         target = self.ex_q[t]
@@ -467,10 +471,7 @@ class _Context:
         while stack:
             cur = stack.pop()
             if tree.is_leaf(cur):
-                q = tree.solution(cur)
-                cost, terms = self.total(cur.assignment, q, t)
-                terms['posture'] = self.params.posture_weight * float(robot.posture(q) != self.posture)
-                out.append(Candidate(cur.assignment, q, t, cost + terms['posture'], terms, cur))
+                out.append(tree.solution(cur))
                 continue
             kids = tree.children(cur)
             if cur.children_domain is DomainKind.RANGE or len(kids) > FINITE_BRANCHING:
@@ -478,21 +479,69 @@ class _Context:
                 stack.append(kids[int(np.argmin([abs(k.value - target[j]) for k in kids]))])
             else:
                 stack.extend(reversed(kids))
+        return np.array(out).reshape(-1, len(robot.joints))
+
+    def _first_level_leaves(self, leaf: Node) -> np.ndarray | None:
+        """Every leaf below the first joint level's discretized values, from the partial IK in one batch.
+
+        None when the assignment's partial IK has no ``first_level_leaves`` (the tree is then descended).
+        """
+        aik = self.tree.assignment_ik(leaf.assignment)
+        complete = getattr(aik, 'first_level_leaves', None)
+        if complete is None:
+            return None
+        sols = complete([k.value for k in self.tree.children(leaf)], self.params.resolution)
+        if sols is None:
+            return None
+        qs = np.concatenate(sols) if sols else np.zeros((0, len(self.solver.robot.joints)))
+        self.tree.count_batch_leaves(len(qs))
+        return qs if len(qs) else None
+
+    def _ranked(self, assignment, qs: np.ndarray) -> list[Candidate]:
+        """Leaves of one assignment scored against every one of the T examples, the best kept as candidates.
+
+        A leaf's cost is the total cost against the example it is closest to (as the full
+        search scores it) plus ``posture_weight`` when its posture is not the consensus. Kept:
+        the cheapest few and the cheapest of each posture (the answer, alternatives, and spares
+        should the check of the answer fail).
+        """
+        robot = self.solver.robot
+        fixed = self.w_f * self.d_f + np.array([self.a_term(assignment, u) for u in range(len(self.ex_q))])
+        total = fixed[None, :] + np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j  # (N, T)
+        ts = np.argmin(total, axis=1)
+        postures = [robot.posture(q) for q in qs]
+        cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * np.array(
+            [p != self.posture for p in postures], dtype=float)
+        order = np.argsort(cost, kind='stable')
+        keep = list(order[: 2 * self.params.k_best + 2])
+        for p in set(postures):
+            first = next(int(i) for i in order if postures[i] == p)
+            if first not in keep:
+                keep.append(first)
+        out = []
+        for i in keep:
+            q = qs[i].copy()
+            c, terms = self.total(assignment, q, int(ts[i]))
+            terms['posture'] = self.params.posture_weight * float(postures[i] != self.posture)
+            out.append(Candidate(assignment, q, int(ts[i]), c + terms['posture'], terms, None))
         return out
 
     def _imitate(self) -> list[Candidate]:
         """Assignments in the order of their cost bound, until the bound exceeds the best leaf found.
 
+        Per assignment, every leaf below the first joint level's values (the partial IK's
+        batched first_level_leaves, or the tree descended: every value of a finite domain, ranges
+        greedily towards the nearest example) is scored against every one of the T examples.
         With one distinct answer asked for (k_best = 1), an assignment whose feature and
-        assignment terms alone cost more than the best leaf so far cannot win, so its
-        feasibility is never decided (branch and bound); with k_best > 1 every assignment is searched.
+        assignment terms alone (at the best example) cost more than the best leaf so far cannot
+        win, so its feasibility is never decided (branch and bound); with k_best > 1 every
+        assignment is searched.
         """
         tree = self.tree
         bounded = []
         for assignment in all_assignments(self.n):
-            t = int(np.argmin(self.d_t(assignment[0])))
-            bound = self.w_f * float(self.d_f[t]) + self.a_term(assignment, t)
-            bounded.append((bound, assignment, t))
+            fixed = self.w_f * self.d_f + np.array([self.a_term(assignment, u) for u in range(len(self.ex_q))])
+            bounded.append((float(fixed.min()), assignment, int(np.argmin(self.d_t(assignment[0])))))
         bounded.sort(key=lambda item: (item[0], item[1]))
         cands: list[Candidate] = []
         best = math.inf
@@ -503,7 +552,10 @@ class _Context:
             leaf = tree.assignment_leaf(assignment)
             if leaf is None:
                 continue
-            found = self._descend_branching(leaf, t)
+            qs = self._first_level_leaves(leaf)
+            if qs is None:
+                qs = self._descend_branching(leaf, t)
+            found = self._ranked(assignment, qs)
             cands.extend(found)
             best = min([best] + [c.cost for c in found])
         return cands

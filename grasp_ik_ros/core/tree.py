@@ -244,6 +244,15 @@ class IKTree:
         node.children_ = out
         return out
 
+    def count_batch_leaves(self, count: int) -> None:
+        """Count ``count`` leaves that a partial IK gave in one batch below a node (:attr:`stats`).
+
+        A search may ask the assignment's partial IK for every completion below the values of
+        the first joint level at once (``first_level_leaves``) instead of expanding the levels between;
+        those leaves are counted here, the levels between are not generated.
+        """
+        self.stats.nodes_per_level[-1] += int(count)
+
     def solution(self, leaf: Node) -> np.ndarray:
         """Joint vector (``robot.joint_names`` order) of a leaf."""
         if not self.is_leaf(leaf):

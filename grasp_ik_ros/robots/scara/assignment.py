@@ -303,6 +303,45 @@ class PlanarAssignmentIK:
                     return q[0].copy()
         raise InvalidParameterError(f'no solution with joint values {prefix} (not produced by this tree)')
 
+    def first_level_leaves(self, values, resolution: int = 20) -> list[np.ndarray] | None:
+        """Every solution whose first hierarchy joint takes each of ``values``, in one batched evaluation.
+
+        The leaves of the tree below each value of the first joint level, without descending the
+        levels in between: at an abduction the spread family has at most four solutions (two
+        palm angles, two elbows), and a sliding family living at that abduction contributes its
+        valid slide offsets discretized at ``resolution``. Each solution is checked as the
+        scan checks (limits, strokes, friction, collisions); a value outside the domain gets none.
+
+        Returns:
+            One ``(k, m)`` array of joint vectors per value (``k`` = 0 where none), or None when
+            the hierarchy does not start with the abduction (the spread family's parameter).
+        """
+        if self.robot.index(self.robot.hierarchy[0]) != self.spread.param_joint:
+            return None
+        vals = np.asarray(values, dtype=float).reshape(-1)
+        m = len(self.robot.joints)
+        out = [np.zeros((0, m)) for _ in vals]
+        if self.pruned or not len(vals):
+            return out
+        ev = self.spread.evaluate(vals)
+        for k in range(len(vals)):
+            if ev.ok[k].any():
+                out[k] = ev.q[k][ev.ok[k]]
+        for fam in self.families[1:]:
+            at = np.nonzero(np.abs(vals - fam.abduction) <= 1e-12)[0] if fam.abduction is not None else []
+            if not len(at):
+                continue
+            pts = [p for b in range(len(fam.points)) for p in fam.points[b]]
+            ivs = [iv for b in range(len(fam.intervals)) for iv in fam.intervals[b]]
+            if not pts and not ivs:
+                continue
+            lam = merge_domain('slide', pts, ivs).discretize(resolution)
+            fev = fam.evaluate(lam)
+            extra = fev.q[fev.ok]
+            for k in at:
+                out[k] = np.concatenate([out[k], extra])
+        return out
+
     def all_solutions(self, resolution: int = 20) -> np.ndarray:
         """Every leaf of the full tree at ``resolution``: (L, m) joint vectors (for tests, statistics)."""
         out = []

@@ -41,6 +41,7 @@ class Family:
         intervals: per branch, the valid ``(lo, hi)`` ranges (set by the scan).
         points: per branch, the isolated valid parameters (set by the scan).
         point: ``lam (float) -> (q (B, m), margin (B,), ok (B,), ...)``, cached; None: use ``evaluate``.
+        abduction: the abduction of a sliding family (it lives at one abduction); None for the spread family.
     """
 
     name: str
@@ -51,6 +52,7 @@ class Family:
     intervals: list = field(default_factory=list)
     points: list = field(default_factory=list)
     point: Callable | None = None
+    abduction: float | None = None
 
 
 def abduction_grid(a_lo: float, a_hi: float, parallel_abductions) -> np.ndarray:

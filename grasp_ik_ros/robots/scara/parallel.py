@@ -144,7 +144,7 @@ class ParallelFamilies:
                 return self._finish(np.full(kk, row), a, self._lines(a), th, tx, ty, np.full((kk, 1), np.inf),
                                     np.ones((kk, 1), bool))
 
-            fam = Family(f'parallel@{a_par:g}', lo, hi, evaluate, None)
+            fam = Family(f'parallel@{a_par:g}', lo, hi, evaluate, None, abduction=float(a_par))
             scan_family(fam)
             fams.append(fam)
         return fams
