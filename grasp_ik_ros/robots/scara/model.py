@@ -260,6 +260,8 @@ class RobotModel(Robot):
     source: str = ''
     _index: dict = field(default_factory=dict, compare=False, repr=False)
     _iks: dict = field(default_factory=dict, compare=False, repr=False)
+    #: The last single configuration's kinematics and the last contour's edges (a check of one answer asks twice).
+    _memo: dict = field(default_factory=dict, compare=False, repr=False)
     #: Where the arm joints, the abduction and the finger slides sit in ``q`` (set at construction).
     layout: JointLayout = field(init=False, compare=False, repr=False)
 
@@ -350,7 +352,7 @@ class RobotModel(Robot):
 
     def with_hierarchy(self, hierarchy) -> RobotModel:
         """The same robot with another joint hierarchy (relevance order)."""
-        return replace(self, hierarchy=tuple(hierarchy), _index={}, _iks={})
+        return replace(self, hierarchy=tuple(hierarchy), _index={}, _iks={}, _memo={})
 
     # ------------------------------------------------------------------ accessors
     @property
@@ -409,8 +411,11 @@ class RobotModel(Robot):
         if contacts.contour is None:
             return []
         k = self.fk(q)
-        hits = collisions(self.palm_half_width, k.bases[None], k.tips[None], k.directions[None], k.palm[None],
-                          PolygonEdges(contacts.contour))
+        contour = contacts.contour
+        last = self._memo.get('polygon')
+        if last is None or last[0] is not contour or not np.array_equal(last[1].e0, contour):
+            last = self._memo['polygon'] = (contour, PolygonEdges(contour))
+        hits = collisions(self.palm_half_width, k.bases[None], k.tips[None], k.directions[None], k.palm[None], last[1])
         return ['a finger or the palm passes through the object'] if hits[0] else []
 
     # ------------------------------------------------------------------ hand geometry
@@ -442,6 +447,19 @@ class RobotModel(Robot):
         q = np.asarray(q, dtype=float)
         if q.shape[-1] != len(self.joints):
             raise RobotDescriptionError(f'a joint vector has {len(self.joints)} values, got shape {q.shape}')
+        if q.ndim == 1:
+            key = q.tobytes()
+            last = self._memo.get('fk')
+            if last is not None and last[0] == key:
+                return last[1]
+            out = self._fk(q)
+            for v in vars(out).values():
+                v.flags.writeable = False  # shared by the callers that ask again
+            self._memo['fk'] = (key, out)
+            return out
+        return self._fk(q)
+
+    def _fk(self, q: np.ndarray) -> Kinematics:
         l1, l2 = self.link_lengths
         arm = self.layout.arm
         sh, el, wr = q[..., arm[0]], q[..., arm[1]], q[..., arm[2]]
