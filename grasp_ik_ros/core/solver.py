@@ -150,6 +150,7 @@ class GraspSolver:
         self.params = params or SolverParams()
         self.ik = robot.partial_ik(self.params.friction)
         self.database = None
+        self._habits: tuple | None = None
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -168,6 +169,39 @@ class GraspSolver:
                 raise InvalidParameterError(
                     f'the examples have {database.n_fingers} fingers but the robot has {self.robot.n_fingers}')
         self.database = database
+        self.posture_habits()  # once per database, before the first solve
+
+    def posture_habits(self) -> dict[str, dict[str, float]]:
+        """Per object class of the examples, the share of each posture among its examples (computed once).
+
+        Examples without a class are left out. A class's shares are the demonstrator's habit
+        for that kind of object; a single demonstration's posture may have been forced by where
+        the object lay (the preferred one out of reach or limits).
+        """
+        db = self.database
+        if self._habits is None or self._habits[0] is not db:
+            counts: dict[str, dict[str, int]] = {}
+            for ex, q in zip(db.examples if db is not None else (), db.joints if db is not None else ()):
+                cls = ex.source.object_class
+                if cls:
+                    per = counts.setdefault(cls, {})
+                    posture = self.robot.posture(q)
+                    per[posture] = per.get(posture, 0) + 1
+            shares = {c: {p: k / sum(per.values()) for p, k in per.items()} for c, per in counts.items()}
+            self._habits = (db, shares)
+        return self._habits[1]
+
+    def posture_votes(self, refs: _References) -> list:
+        """What each reference votes for in the imitate mode's consensus posture.
+
+        A reference of a known object class votes with its class's posture shares
+        (:meth:`posture_habits`), one without a class (or the home posture) with its own posture.
+        """
+        own = [self.robot.posture(q) for q in refs.joints]
+        if refs.cold:
+            return own
+        habits = self.posture_habits()
+        return [habits.get(nb.example.source.object_class) or p for nb, p in zip(refs.neighbours, own)]
 
     def with_params(self, **changes) -> GraspSolver:
         """A solver sharing the robot and database with some parameters changed (validated)."""
@@ -332,17 +366,22 @@ class _References:
 FINITE_BRANCHING = 8
 
 
-def _consensus_posture(postures: list[str], d_f: np.ndarray) -> str:
+def _consensus_posture(postures: list, d_f: np.ndarray) -> str:
     """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / d_F,min)``.
 
-    The nearest reference counts 1, one twice as far about 0.37; ties go to the nearer reference.
+    A vote is a posture, or a mapping posture -> share (a class's habit, summing to 1). The
+    nearest reference counts 1, one twice as far about 0.37; ties go to the posture voted for first.
     """
     d = np.asarray(d_f, dtype=float)
     scale = max(float(d.min()), 1e-3)
     votes: dict[str, float] = {}
-    for posture, w in zip(postures, np.exp(-(d - d.min()) / scale)):
-        votes[posture] = votes.get(posture, 0.0) + float(w)
-    return max(votes, key=lambda p: (votes[p], -postures.index(p)))
+    first = {}
+    for i, (posture, w) in enumerate(zip(postures, np.exp(-(d - d.min()) / scale))):
+        share = posture if isinstance(posture, dict) else {posture: 1.0}
+        for p, f in share.items():
+            votes[p] = votes.get(p, 0.0) + float(w) * f
+            first.setdefault(p, i)
+    return max(votes, key=lambda p: (votes[p], -first[p]))
 
 
 class _Context:
@@ -362,7 +401,7 @@ class _Context:
         self.w_c = (1.0 - params.alpha) / max(f_l, 1)
         self.ex_q = refs.joints
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
-        self.posture = _consensus_posture([robot.posture(q) for q in self.ex_q], self.d_f)
+        self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f)
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
