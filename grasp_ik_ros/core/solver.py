@@ -24,6 +24,17 @@ one of the T examples::
 hierarchy intends. ``heuristic`` makes one greedy descent (no backtracking); ``hybrid`` (the
 paper's choice) searches all assignment leaves fully and descends greedily below each, choosing
 the example at level 1 for that leaf's first node; ``full`` is exhaustive.
+
+``imitate`` (the default, not the paper's) visits the assignments in the order of a lower bound
+of their cost (the feature and assignment terms at the best example) and stops when the bound
+reaches the best leaf found (branch and bound). Below an assignment it takes every leaf under the
+first joint level's discretized values -- from the partial IK in one batch when it offers
+``first_level_leaves`` (the SCARA's closed form), else by descending the tree: every value of a
+finite domain, ranges greedily towards the nearest example -- and scores each against every one
+of the T examples, as ``full`` does, plus ``posture_weight`` when its posture is not the one the
+references agree on. In that vote a reference of a known object class votes with its class's
+posture shares among the examples (:meth:`GraspSolver.posture_habits`), one without a class with
+its own posture.
 """
 
 from __future__ import annotations
@@ -412,6 +423,12 @@ class _Context:
         """The assignment term of the total cost: contact distances of fingers 1..n-1 to example t (eq. 10)."""
         return self.w_c * float(sum(self.dc[assignment[k], t, k] for k in range(self.n - 1)))
 
+    def fixed_terms(self, assignment) -> np.ndarray:
+        """(T,) the feature and assignment terms of the total cost against each of the T examples."""
+        k = self.n - 1
+        a_terms = self.dc[list(assignment[:k]), :, list(range(k))].sum(axis=0) if k else np.zeros(len(self.d_f))
+        return self.w_f * self.d_f + self.w_c * a_terms
+
     def total(self, assignment, q, t: int) -> tuple[float, dict]:
         a_term = self.a_term(assignment, t)
         j_term = float(np.sum(self.w_j * np.abs(q - self.ex_q[t])))
@@ -545,8 +562,8 @@ class _Context:
         should the check of the answer fail).
         """
         robot = self.solver.robot
-        fixed = self.w_f * self.d_f + np.array([self.a_term(assignment, u) for u in range(len(self.ex_q))])
-        total = fixed[None, :] + np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j  # (N, T)
+        joints = np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j
+        total = self.fixed_terms(assignment)[None, :] + joints  # (N, T)
         ts = np.argmin(total, axis=1)
         postures = [robot.posture(q) for q in qs]
         cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * np.array(
@@ -579,8 +596,8 @@ class _Context:
         tree = self.tree
         bounded = []
         for assignment in all_assignments(self.n):
-            fixed = self.w_f * self.d_f + np.array([self.a_term(assignment, u) for u in range(len(self.ex_q))])
-            bounded.append((float(fixed.min()), assignment, int(np.argmin(self.d_t(assignment[0])))))
+            bound = float(self.fixed_terms(assignment).min())
+            bounded.append((bound, assignment, int(np.argmin(self.d_t(assignment[0])))))
         bounded.sort(key=lambda item: (item[0], item[1]))
         cands: list[Candidate] = []
         best = math.inf

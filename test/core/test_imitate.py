@@ -67,3 +67,63 @@ def test_the_posture_term_picks_the_consensus_posture_when_it_is_feasible(solver
         changed += plain.positions != res.positions
         assert plain.cost <= res.cost + 1e-12 or plain.positions != res.positions
     assert changed >= 1  # the term decides some answers (7 of the bench's 30)
+
+
+def test_imitate_is_the_full_searchs_optimum_with_the_posture_term(solver):
+    """Every leaf the full search scores is scored the same way (all T examples), plus the posture term.
+
+    So the answer costs no more than the full search's answer charged with the posture term
+    (0 when the full answer has the consensus posture, posture_weight otherwise).
+    """
+    w = solver.params.posture_weight
+    for contacts in QUERIES:
+        res = solver.solve(contacts)
+        full = solver.solve(contacts, mode='full')
+        posture_term = res.cost_terms['posture']
+        same = solver.robot.posture(full.positions) == solver.robot.posture(res.positions)
+        full_term = posture_term if same else w - posture_term  # two postures: the other one
+        assert res.cost <= full.cost + full_term + 1e-12
+
+
+def test_a_reference_votes_with_its_class_habit(solver):
+    """A demonstration whose posture was forced (not its class's habit) votes with its class's shares."""
+    import dataclasses
+
+    from grasp_ik_ros.core.database import ExampleDatabase
+    from grasp_ik_ros.core.solver import GraspSolver, _References
+
+    habits = solver.posture_habits()
+    assert habits and all(abs(sum(s.values()) - 1.0) < 1e-12 for s in habits.values())
+    # the shipped examples: one circle in elbow_down among elbow_up circles (a forced posture)
+    assert habits['circle']['elbow_up'] > habits['circle'].get('elbow_down', 0.0) > 0.0
+    refs = _References.nearest(solver.database, QUERIES[0], solver.params.examples_count)
+    for nb, vote in zip(refs.neighbours, solver.posture_votes(refs)):
+        assert vote == habits[nb.example.source.object_class]
+    # examples without a class: each votes with its own posture
+    robot = solver.robot
+    plain = [dataclasses.replace(ex, source=dataclasses.replace(ex.source, object_class=''))
+             for ex in solver.database.examples]
+    bare = GraspSolver(robot, ExampleDatabase(plain, joint_names=robot.joint_names), solver.params)
+    assert bare.posture_habits() == {}
+    refs = _References.nearest(bare.database, QUERIES[0], solver.params.examples_count)
+    assert bare.posture_votes(refs) == [robot.posture(q) for q in refs.joints]
+    # shares add up: a half-and-half class leaves the decision to the others
+    assert _consensus_posture([{'up': 0.5, 'down': 0.5}, 'down'], np.array([0.1, 0.3])) == 'down'
+    assert _consensus_posture([{'up': 0.8, 'down': 0.2}, 'down'], np.array([0.1, 0.3])) == 'up'
+
+
+def test_the_class_vote_keeps_a_forced_posture_when_it_is_the_only_one(solver):
+    """Leave out the one elbow_down circle: the vote says elbow_up, but only elbow_down is feasible there."""
+    from grasp_ik_ros.core.database import ExampleDatabase
+    from grasp_ik_ros.core.solver import GraspSolver
+
+    robot = solver.robot
+    examples = list(solver.database.examples)
+    forced = [i for i, ex in enumerate(examples) if ex.source.object_class == 'circle'
+              and robot.posture(ex.joint_vector(robot.joint_names)) == 'elbow_down']
+    assert len(forced) == 1
+    i = forced[0]
+    rest = ExampleDatabase(examples[:i] + examples[i + 1:], joint_names=robot.joint_names)
+    res = GraspSolver(robot, rest, solver.params).solve(examples[i].contacts, k_best=4)
+    assert res.success and robot.posture(res.positions) == 'elbow_down'
+    assert res.cost_terms['posture'] > 0.0  # against the consensus, because nothing else is feasible
