@@ -214,9 +214,9 @@ def _optimality(results: dict) -> list[str]:
     plain = results['sections'].get('modes', {}).get('without_posture_term') or {}
     if ours.get('optimal_share') is not None:
         lines += ['', f'{DEFAULT_MODE} reaches that optimum on {pct(ours["optimal_share"])} of the queries. It '
-                  'descends the ranges as greedily as hybrid, and its posture term moves the answer away from the '
-                  f'least total cost on purpose (it changed {plain.get("changed", "–")} of the '
-                  f'{plain.get("queries", "–")} answers).']
+                  'scores the leaves below the first joint level against every one of the T examples as the full '
+                  'search does, and its posture term moves the answer away from the least total cost on purpose '
+                  f'(it changed {plain.get("changed", "–")} of the {plain.get("queries", "–")} answers).']
     return lines
 
 

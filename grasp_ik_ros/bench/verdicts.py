@@ -94,17 +94,18 @@ def _mechanism(name: str, column: Column, data: dict, speed: str) -> str:
     """How the method answers, in the terms that explain its lead on one column."""
     if column.key == 'time_ms_median':
         if name in PAPER_MODES:
-            return (f'{DEFAULT_MODE} follows every value of a finite domain (e.g. both arm postures) where the '
-                    "paper's lazy modes follow one, so it generates and verifies more leaves")
+            return (f'{DEFAULT_MODE} scores every leaf below the first joint level (e.g. both arm postures) '
+                    "against every one of the T examples where the paper's lazy modes follow one descent, so it "
+                    'evaluates more leaves')
         return 'it does less work per query'
     if name == 'full':
         if column.key == 'posture_match':
             return (f"there the leaf of least total cost had the demonstrator's posture while the T examples' "
                     f"consensus, which {DEFAULT_MODE}'s posture term follows, had the other one")
-        return ('the full search finds the optimum of the total cost over every leaf and every one of the T '
-                f'examples; {DEFAULT_MODE} descends the discretized ranges greedily towards one example per '
-                f'assignment, so its {top_joint(data)} and the joints below it land a little farther from the '
-                f"examples' (and from the demonstrator's){speed}")
+        return ('both score the same leaves against every one of the T examples; where their answers differ, '
+                f"{DEFAULT_MODE}'s posture term moved its answer to the posture the references agree on, and "
+                f"there the full search's leaf of least total cost had its {top_joint(data)} nearer the "
+                f"demonstrator's{speed}")
     if name in PAPER_MODES:
         if column.key == 'posture_match':
             return ("there the value nearest the kept example at the posture-deciding level was right and the T "
@@ -228,9 +229,11 @@ def hybrid_analysis(results: dict) -> list[str]:
             text += (f"Putting {joint} before {above} changes hybrid's posture match from "
                      f'{pct(paper["posture_match"])} to {pct(swapped["posture_match"])} on the sweep queries '
                      '(Joint hierarchy, below). ')
-    text += (f"{DEFAULT_MODE} keeps the robot's hierarchy and instead follows every value of such a finite level "
-             '(both postures), ranks the leaves by their total cost plus a posture term against the posture the T '
-             'examples agree on, and verifies the answers lazily in cost order.')
+    text += (f"{DEFAULT_MODE} keeps the robot's hierarchy and instead scores every leaf below the first joint "
+             "level's values (both postures) against every one of the T examples, as the full search does, adds a "
+             'posture term against the posture the references agree on (a reference of a known object class '
+             "votes with its class's posture shares among the examples), and verifies the answers lazily in cost "
+             'order.')
     plain = secs.get('modes', {}).get('without_posture_term')
     if plain and plain.get('summary'):
         text += (f' Without its posture term (posture_weight 0) it matches the posture on '

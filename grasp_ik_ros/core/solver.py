@@ -29,7 +29,7 @@ the example at level 1 for that leaf's first node; ``full`` is exhaustive.
 of their cost (the feature and assignment terms at the best example) and stops when the bound
 reaches the best leaf found (branch and bound). Below an assignment it takes every leaf under the
 first joint level's discretized values -- from the partial IK in one batch when it offers
-``first_level_leaves`` (the SCARA's closed form), else by descending the tree: every value of a
+``first_level_leaves`` (a closed form can), else by descending the tree: every value of a
 finite domain, ranges greedily towards the nearest example -- and scores each against every one
 of the T examples, as ``full`` does, plus ``posture_weight`` when its posture is not the one the
 references agree on. In that vote a reference of a known object class votes with its class's
