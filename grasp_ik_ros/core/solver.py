@@ -162,6 +162,7 @@ class GraspSolver:
         self.ik = robot.partial_ik(self.params.friction)
         self.database = None
         self._habits: tuple | None = None
+        self._postures: dict[int, tuple] = {}
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -192,12 +193,17 @@ class GraspSolver:
         db = self.database
         if self._habits is None or self._habits[0] is not db:
             counts: dict[str, dict[str, int]] = {}
+            known, kept = self._postures, {}  # per example: a database extended by one asks for one posture
             for ex, q in zip(db.examples if db is not None else (), db.joints if db is not None else ()):
                 cls = ex.source.object_class
                 if cls:
                     per = counts.setdefault(cls, {})
-                    posture = self.robot.posture(q)
-                    per[posture] = per.get(posture, 0) + 1
+                    hit = known.get(id(ex))
+                    if hit is None or hit[0] is not ex:
+                        hit = (ex, self.robot.posture(q))
+                    kept[id(ex)] = hit
+                    per[hit[1]] = per.get(hit[1], 0) + 1
+            self._postures = kept
             shares = {c: {p: k / sum(per.values()) for p, k in per.items()} for c, per in counts.items()}
             self._habits = (db, shares)
         return self._habits[1]
