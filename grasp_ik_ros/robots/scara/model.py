@@ -411,12 +411,16 @@ class RobotModel(Robot):
         if contacts.contour is None:
             return []
         k = self.fk(q)
-        contour = contacts.contour
+        hits = collisions(self.palm_half_width, k.bases[None], k.tips[None], k.directions[None], k.palm[None],
+                          self.polygon_edges(contacts.contour))
+        return ['a finger or the palm passes through the object'] if hits[0] else []
+
+    def polygon_edges(self, contour: np.ndarray) -> PolygonEdges:
+        """The collision tests' edges of a contour; the last contour's are kept (the scan and the check share them)."""
         last = self._memo.get('polygon')
         if last is None or last[0] is not contour or not np.array_equal(last[1].e0, contour):
             last = self._memo['polygon'] = (contour, PolygonEdges(contour))
-        hits = collisions(self.palm_half_width, k.bases[None], k.tips[None], k.directions[None], k.palm[None], last[1])
-        return ['a finger or the palm passes through the object'] if hits[0] else []
+        return last[1]
 
     # ------------------------------------------------------------------ hand geometry
     def finger_lines(self, abduction):

@@ -34,7 +34,7 @@ from grasp_ik_ros.robots.scara.branch_scan import BranchScan, abduction_grid
 from grasp_ik_ros.robots.scara.closed_form import SPREAD_BRANCHES, BatchEvaluation, HandConstants
 from grasp_ik_ros.robots.scara.diagnosis import infeasible_reason
 from grasp_ik_ros.robots.scara.extra_fingers import ExtraFingerScan
-from grasp_ik_ros.robots.scara.feasibility import PolygonEdges, friction_pairs, friction_possible
+from grasp_ik_ros.robots.scara.feasibility import friction_pairs, friction_possible
 from grasp_ik_ros.robots.scara.parallel import ParallelFamilies, parallel_abductions, parallel_lines
 from grasp_ik_ros.robots.scara.single_point import PointEvaluation
 
@@ -114,7 +114,7 @@ class ContactIK(BatchEvaluation, PointEvaluation, BranchScan, ExtraFingerScan, P
         self.hand = ik.hand
         self.contacts = contacts
         self.contour = contacts.contour
-        self._poly = PolygonEdges(self.contour) if self.contour is not None else None
+        self._poly = self.robot.polygon_edges(self.contour) if self.contour is not None else None
         self.evaluations = 0
         self._aik: dict[tuple[int, ...], PlanarAssignmentIK] = {}
         # coordinates are relative to the contacts' centroid (better conditioned sums)
