@@ -24,6 +24,17 @@ one of the T examples::
 hierarchy intends. ``heuristic`` makes one greedy descent (no backtracking); ``hybrid`` (the
 paper's choice) searches all assignment leaves fully and descends greedily below each, choosing
 the example at level 1 for that leaf's first node; ``full`` is exhaustive.
+
+``imitate`` (the default, not the paper's) visits the assignments in the order of a lower bound
+of their cost (the feature and assignment terms at the best example) and stops when the bound
+reaches the best leaf found (branch and bound). Below an assignment it takes every leaf under the
+first joint level's discretized values -- from the partial IK in one batch when it offers
+``first_level_leaves`` (a closed form can), else by descending the tree: every value of a
+finite domain, ranges greedily towards the nearest example -- and scores each against every one
+of the T examples, as ``full`` does, plus ``posture_weight`` when its posture is not the one the
+references agree on. In that vote a reference of a known object class votes with its class's
+posture shares among the examples (:meth:`GraspSolver.posture_habits`), one without a class with
+its own posture.
 """
 
 from __future__ import annotations
@@ -150,6 +161,8 @@ class GraspSolver:
         self.params = params or SolverParams()
         self.ik = robot.partial_ik(self.params.friction)
         self.database = None
+        self._habits: tuple | None = None
+        self._postures: dict[int, tuple] = {}
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -168,6 +181,44 @@ class GraspSolver:
                 raise InvalidParameterError(
                     f'the examples have {database.n_fingers} fingers but the robot has {self.robot.n_fingers}')
         self.database = database
+        self.posture_habits()  # once per database, before the first solve
+
+    def posture_habits(self) -> dict[str, dict[str, float]]:
+        """Per object class of the examples, the share of each posture among its examples (computed once).
+
+        Examples without a class are left out. A class's shares are the demonstrator's habit
+        for that kind of object; a single demonstration's posture may have been forced by where
+        the object lay (the preferred one out of reach or limits).
+        """
+        db = self.database
+        if self._habits is None or self._habits[0] is not db:
+            counts: dict[str, dict[str, int]] = {}
+            known, kept = self._postures, {}  # per example: a database extended by one asks for one posture
+            for ex, q in zip(db.examples if db is not None else (), db.joints if db is not None else ()):
+                cls = ex.source.object_class
+                if cls:
+                    per = counts.setdefault(cls, {})
+                    hit = known.get(id(ex))
+                    if hit is None or hit[0] is not ex:
+                        hit = (ex, self.robot.posture(q))
+                    kept[id(ex)] = hit
+                    per[hit[1]] = per.get(hit[1], 0) + 1
+            self._postures = kept
+            shares = {c: {p: k / sum(per.values()) for p, k in per.items()} for c, per in counts.items()}
+            self._habits = (db, shares)
+        return self._habits[1]
+
+    def posture_votes(self, refs: _References) -> list:
+        """What each reference votes for in the imitate mode's consensus posture.
+
+        A reference of a known object class votes with its class's posture shares
+        (:meth:`posture_habits`), one without a class (or the home posture) with its own posture.
+        """
+        own = [self.robot.posture(q) for q in refs.joints]
+        if refs.cold:
+            return own
+        habits = self.posture_habits()
+        return [habits.get(nb.example.source.object_class) or p for nb, p in zip(refs.neighbours, own)]
 
     def with_params(self, **changes) -> GraspSolver:
         """A solver sharing the robot and database with some parameters changed (validated)."""
@@ -332,17 +383,22 @@ class _References:
 FINITE_BRANCHING = 8
 
 
-def _consensus_posture(postures: list[str], d_f: np.ndarray) -> str:
+def _consensus_posture(postures: list, d_f: np.ndarray) -> str:
     """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / d_F,min)``.
 
-    The nearest reference counts 1, one twice as far about 0.37; ties go to the nearer reference.
+    A vote is a posture, or a mapping posture -> share (a class's habit, summing to 1). The
+    nearest reference counts 1, one twice as far about 0.37; ties go to the posture voted for first.
     """
     d = np.asarray(d_f, dtype=float)
     scale = max(float(d.min()), 1e-3)
     votes: dict[str, float] = {}
-    for posture, w in zip(postures, np.exp(-(d - d.min()) / scale)):
-        votes[posture] = votes.get(posture, 0.0) + float(w)
-    return max(votes, key=lambda p: (votes[p], -postures.index(p)))
+    first = {}
+    for i, (posture, w) in enumerate(zip(postures, np.exp(-(d - d.min()) / scale))):
+        share = posture if isinstance(posture, dict) else {posture: 1.0}
+        for p, f in share.items():
+            votes[p] = votes.get(p, 0.0) + float(w) * f
+            first.setdefault(p, i)
+    return max(votes, key=lambda p: (votes[p], -first[p]))
 
 
 class _Context:
@@ -362,7 +418,7 @@ class _Context:
         self.w_c = (1.0 - params.alpha) / max(f_l, 1)
         self.ex_q = refs.joints
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
-        self.posture = _consensus_posture([robot.posture(q) for q in self.ex_q], self.d_f)
+        self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f)
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -372,6 +428,12 @@ class _Context:
     def a_term(self, assignment, t: int) -> float:
         """The assignment term of the total cost: contact distances of fingers 1..n-1 to example t (eq. 10)."""
         return self.w_c * float(sum(self.dc[assignment[k], t, k] for k in range(self.n - 1)))
+
+    def fixed_terms(self, assignment) -> np.ndarray:
+        """(T,) the feature and assignment terms of the total cost against each of the T examples."""
+        k = self.n - 1
+        a_terms = self.dc[list(assignment[:k]), :, list(range(k))].sum(axis=0) if k else np.zeros(len(self.d_f))
+        return self.w_f * self.d_f + self.w_c * a_terms
 
     def total(self, assignment, q, t: int) -> tuple[float, dict]:
         a_term = self.a_term(assignment, t)
@@ -457,8 +519,12 @@ class _Context:
             cands.extend(self._descend_joints(leaf, t, self.params.k_best > 1))
         return cands
 
-    def _descend_branching(self, node: Node, t: int) -> list[Candidate]:
-        """Every value of a finite domain, the value nearest to example t in a range (imitate mode)."""
+    def _descend_branching(self, node: Node, t: int) -> np.ndarray:
+        """The leaves below ``node``: every value of a finite domain, the value nearest example t in a range.
+
+        Returns:
+            (N, m) the leaves' joint vectors.
+        """
         tree = self.tree
         robot = self.solver.robot
         target = self.ex_q[t]
@@ -467,10 +533,7 @@ class _Context:
         while stack:
             cur = stack.pop()
             if tree.is_leaf(cur):
-                q = tree.solution(cur)
-                cost, terms = self.total(cur.assignment, q, t)
-                terms['posture'] = self.params.posture_weight * float(robot.posture(q) != self.posture)
-                out.append(Candidate(cur.assignment, q, t, cost + terms['posture'], terms, cur))
+                out.append(tree.solution(cur))
                 continue
             kids = tree.children(cur)
             if cur.children_domain is DomainKind.RANGE or len(kids) > FINITE_BRANCHING:
@@ -478,21 +541,69 @@ class _Context:
                 stack.append(kids[int(np.argmin([abs(k.value - target[j]) for k in kids]))])
             else:
                 stack.extend(reversed(kids))
+        return np.array(out).reshape(-1, len(robot.joints))
+
+    def _first_level_leaves(self, leaf: Node) -> np.ndarray | None:
+        """Every leaf below the first joint level's discretized values, from the partial IK in one batch.
+
+        None when the assignment's partial IK has no ``first_level_leaves`` (the tree is then descended).
+        """
+        aik = self.tree.assignment_ik(leaf.assignment)
+        complete = getattr(aik, 'first_level_leaves', None)
+        if complete is None:
+            return None
+        sols = complete([k.value for k in self.tree.children(leaf)], self.params.resolution)
+        if sols is None:
+            return None
+        qs = np.concatenate(sols) if sols else np.zeros((0, len(self.solver.robot.joints)))
+        self.tree.count_batch_leaves(len(qs))
+        return qs if len(qs) else None
+
+    def _ranked(self, assignment, qs: np.ndarray) -> list[Candidate]:
+        """Leaves of one assignment scored against every one of the T examples, the best kept as candidates.
+
+        A leaf's cost is the total cost against the example it is closest to (as the full
+        search scores it) plus ``posture_weight`` when its posture is not the consensus. Kept:
+        the cheapest few and the cheapest of each posture (the answer, alternatives, and spares
+        should the check of the answer fail).
+        """
+        robot = self.solver.robot
+        joints = np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j
+        total = self.fixed_terms(assignment)[None, :] + joints  # (N, T)
+        ts = np.argmin(total, axis=1)
+        postures = [robot.posture(q) for q in qs]
+        cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * np.array(
+            [p != self.posture for p in postures], dtype=float)
+        order = np.argsort(cost, kind='stable')
+        keep = list(order[: 2 * self.params.k_best + 2])
+        for p in set(postures):
+            first = next(int(i) for i in order if postures[i] == p)
+            if first not in keep:
+                keep.append(first)
+        out = []
+        for i in keep:
+            q = qs[i].copy()
+            c, terms = self.total(assignment, q, int(ts[i]))
+            terms['posture'] = self.params.posture_weight * float(postures[i] != self.posture)
+            out.append(Candidate(assignment, q, int(ts[i]), c + terms['posture'], terms, None))
         return out
 
     def _imitate(self) -> list[Candidate]:
         """Assignments in the order of their cost bound, until the bound exceeds the best leaf found.
 
+        Per assignment, every leaf below the first joint level's values (the partial IK's
+        batched first_level_leaves, or the tree descended: every value of a finite domain, ranges
+        greedily towards the nearest example) is scored against every one of the T examples.
         With one distinct answer asked for (k_best = 1), an assignment whose feature and
-        assignment terms alone cost more than the best leaf so far cannot win, so its
-        feasibility is never decided (branch and bound); with k_best > 1 every assignment is searched.
+        assignment terms alone (at the best example) cost more than the best leaf so far cannot
+        win, so its feasibility is never decided (branch and bound); with k_best > 1 every
+        assignment is searched.
         """
         tree = self.tree
         bounded = []
         for assignment in all_assignments(self.n):
-            t = int(np.argmin(self.d_t(assignment[0])))
-            bound = self.w_f * float(self.d_f[t]) + self.a_term(assignment, t)
-            bounded.append((bound, assignment, t))
+            bound = float(self.fixed_terms(assignment).min())
+            bounded.append((bound, assignment, int(np.argmin(self.d_t(assignment[0])))))
         bounded.sort(key=lambda item: (item[0], item[1]))
         cands: list[Candidate] = []
         best = math.inf
@@ -503,7 +614,10 @@ class _Context:
             leaf = tree.assignment_leaf(assignment)
             if leaf is None:
                 continue
-            found = self._descend_branching(leaf, t)
+            qs = self._first_level_leaves(leaf)
+            if qs is None:
+                qs = self._descend_branching(leaf, t)
+            found = self._ranked(assignment, qs)
             cands.extend(found)
             best = min([best] + [c.cost for c in found])
         return cands
