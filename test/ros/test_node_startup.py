@@ -10,7 +10,7 @@ import sys
 import pytest
 from node_helpers import corrupt_bag, examples_and_queries, running_node, wait_exit
 
-from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, answered_stamp, node_command
+from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, node_command
 
 pytestmark = pytest.mark.ros
 
@@ -70,9 +70,9 @@ def test_remapped_solution_topic(tmp_path, ros_env):
         got = []
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         client.node.create_subscription(JointState, '/solved_joint_states', got.append, qos)
-        stamp = client.publish(queries[0][1])
-        assert client.spin_until(lambda: answered_stamp(client.solve().message) == stamp.sec * 10**9 +
-                                 stamp.nanosec, 10.0)
+        result = client.solve_contacts(queries[0][1], timeout=30.0)
+        assert result['response'] is not None and result['response'].success, result
+        stamp = result['stamp']
         assert client.spin_until(lambda: got, 5.0)
         assert (got[0].header.stamp.sec, got[0].header.stamp.nanosec) == (stamp.sec, stamp.nanosec)
         assert not client.solutions  # nothing on the default name
