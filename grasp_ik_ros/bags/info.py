@@ -106,11 +106,15 @@ def apply_exact(contacts: ContactSet, exact: dict | None, contour_msg) -> tuple[
         return contacts, True
     changes = {}
     agreed = True
-    normals = _exact_array(exact.get('normals'), 2)
+    dim = contacts.points.shape[1]
+    normals = _exact_array(exact.get('normals'), dim)
     if normals is not None and normals.shape == contacts.normals.shape:
         lengths = np.linalg.norm(normals, axis=1)
         unit = normals / np.where(lengths > 0, lengths, 1.0)[:, None]
-        cross = unit[:, 0] * contacts.normals[:, 1] - unit[:, 1] * contacts.normals[:, 0]
+        if dim == 2:
+            cross = np.abs(unit[:, 0] * contacts.normals[:, 1] - unit[:, 1] * contacts.normals[:, 0])
+        else:
+            cross = np.linalg.norm(np.cross(unit, contacts.normals), axis=1)
         dot = np.sum(unit * contacts.normals, axis=1)
         if np.all(lengths > 0) and np.all(np.abs(np.arctan2(cross, dot)) <= NORMAL_AGREEMENT):
             changes['normals'] = np.ascontiguousarray(normals)
@@ -136,7 +140,7 @@ def apply_exact(contacts: ContactSet, exact: dict | None, contour_msg) -> tuple[
             agreed = False
     if 'com' in exact and contour_ok:
         com = np.asarray(exact.get('com'), dtype=float).reshape(-1)
-        if com.shape == (2,) and np.all(np.isfinite(com)):
+        if com.shape == (dim,) and np.all(np.isfinite(com)):
             changes['com'] = com
         else:
             agreed = False

@@ -27,6 +27,13 @@ every message of an example at that time, in nanoseconds). Topic names are the d
 ``/grasp_examples/assignment`` -- ``std_msgs/msg/Int32MultiArray`` (optional)
     ``data[i]`` is the index of the contact held by finger ``i`` (fingers in the robot's
     finger order); layout ``dim[0] = (label 'finger', size n, stride n)``, ``data_offset`` 0.
+``/grasp_examples/shape`` -- ``visualization_msgs/msg/Marker`` (optional; spatial robots)
+    The object's closed triangle mesh as a TRIANGLE_LIST (:mod:`grasp_ik_ros.bags.shape_marker`) in
+    the contact set's frame; paired like the contour. For a spatial robot (:attr:`Robot.spatial`)
+    the contacts are read in 3-D (``pose.position`` with z; the pose's x axis any 3-D outward
+    normal) with the shape attached (its volume centroid the centre of mass); a shape farther than
+    5 mm from a contact, in another frame, or not a closed mesh skips that example with the reason.
+    The base frame is then the robot's (``Robot.base_frame``, e.g. ``panda_link0``).
 ``/grasp_examples/info`` -- ``std_msgs/msg/String`` (optional)
     A JSON object with the example's provenance: ``"id"``, ``"object_name"``,
     ``"object_class"``; ``"extra"`` (free-form JSON, :attr:`Example.extra`); and
@@ -83,8 +90,9 @@ from rosbags.rosbag2 import Reader
 
 from grasp_ik_ros.bags.files import find_bags
 from grasp_ik_ros.bags.info import apply_exact, decode_info
+from grasp_ik_ros.bags.shape_marker import MARKER, shape_from_marker
 from grasp_ik_ros.bags.topics import BASE_FRAME, TYPESTORE, BagTopics, format_time, ns_to_stamp, stamp_to_ns
-from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.errors import BagError, GraspIKError, InvalidParameterError
@@ -331,6 +339,13 @@ class _BagLoader:
         contours = self._records(POLYGON_STAMPED, raw, _decode_contour, True)
         assignments = self._records(INT32_MULTI_ARRAY, raw, lambda m: messages.assignment_from_msg(m, n), False)
         infos = self._records(STRING, raw, decode_info, False)
+        shapes = sorted(self._records(MARKER, raw, shape_from_marker, True), key=lambda r: r.stamp)
+        valid_shapes = [r for r in shapes if not r.error]
+        shape_stamps = [r.stamp for r in valid_shapes]
+        shape_exact: dict[int, list[_Record]] = {}
+        for r in shapes:
+            shape_exact.setdefault(r.stamp, []).append(r)
+        spatial = bool(getattr(self.robot, 'spatial', False))
         js_topic = topic_of[JOINT_STATE]
         if not contacts:
             self.warnings.append(f'bag {self.bag}: no messages on {topic_of[POSE_ARRAY]}: no examples')
@@ -414,6 +429,26 @@ class _BagLoader:
                         skip(topic_of[POLYGON_STAMPED],
                              f"frame_id {cframe!r} differs from the contact set's {rec.value[0]!r}")
                         continue
+            # shape (spatial examples), paired like the contour
+            shape = None
+            if MARKER in topic_of:
+                exact = shape_exact.get(t)
+                srec = None
+                if exact:
+                    srec = next((r for r in exact if not r.error), None)
+                    if srec is None:
+                        skip(topic_of[MARKER], exact[0].error)
+                        continue
+                else:
+                    srec = self._nearest(valid_shapes, shape_stamps, t, at_or_before=True)
+                if srec is not None:
+                    shape = srec.value
+                    if shape.frame_id != rec.value[0]:
+                        skip(topic_of[MARKER], f"frame_id {shape.frame_id!r} differs from the contact set's "
+                                               f'{rec.value[0]!r}')
+                        continue
+                    if not spatial:
+                        shape = None  # a planar robot reads the contacts only
             # assignment and info (paired by log time)
             arec = self._by_log(assignments, assignment_logs, rec.log)
             if arec is not None and arec.error:
@@ -426,7 +461,9 @@ class _BagLoader:
             info = irec.value if irec is not None else {}
             frame, pts, normals = rec.value
             try:
-                cs = ContactSet.create(pts, normals, contour=contour, frame_id=frame, stamp=ns_to_stamp(t))
+                cs = ContactSet.create(pts, normals, contour=contour, frame_id=frame, stamp=ns_to_stamp(t),
+                                       spatial=spatial, shape=shape,
+                                       contour_tolerance=CONTOUR_CONTACT_TOLERANCE if shape is not None else None)
             except GraspIKError as exc:
                 skip(ctopic, str(exc))
                 continue
@@ -494,7 +531,7 @@ class _BagLoader:
 
 
 def load_examples(path, robot, topics: BagTopics | None = None, tolerance: float = DEFAULT_TOLERANCE,
-                  base_frame: str = BASE_FRAME) -> LoadReport:
+                  base_frame: str | None = None) -> LoadReport:
     """Read grasp examples from a bag, a bare ``.mcap``/``.db3`` file, or a folder of bags.
 
     Args:
@@ -504,7 +541,8 @@ def load_examples(path, robot, topics: BagTopics | None = None, tolerance: float
         topics: topic names (defaults: :class:`BagTopics`).
         tolerance: largest time difference (s) for pairing a contact set with a joint state, a
             contour, an assignment or an info message that has not the same stamp.
-        base_frame: the frame the contact sets must be expressed in.
+        base_frame: the frame the contact sets must be expressed in (None: the robot's
+            ``base_frame``, else ``base_link``).
 
     Returns:
         The examples and what was skipped or worth a warning.
@@ -521,6 +559,8 @@ def load_examples(path, robot, topics: BagTopics | None = None, tolerance: float
         raise InvalidParameterError(f'tolerance must be a number of seconds, got {tolerance!r}') from None
     if not math.isfinite(tolerance) or tolerance < 0:
         raise InvalidParameterError(f'tolerance must be a finite number of seconds >= 0, got {tolerance}')
+    if base_frame is None:
+        base_frame = str(getattr(robot, 'base_frame', '') or BASE_FRAME)
     report = LoadReport()
     seen: dict[str, Path] = {}
     for bag in find_bags(path):

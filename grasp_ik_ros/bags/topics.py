@@ -8,6 +8,7 @@ from fractions import Fraction
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 
+from grasp_ik_ros.bags.shape_marker import MARKER
 from grasp_ik_ros.errors import InvalidParameterError
 from grasp_ik_ros.ros.messages import (
     INT32_MULTI_ARRAY,
@@ -43,6 +44,8 @@ class BagTopics:
         joint_states: ``sensor_msgs/msg/JointState`` joint values (required).
         assignment: ``std_msgs/msg/Int32MultiArray`` finger-to-contact assignment ('' = not used).
         info: ``std_msgs/msg/String`` JSON provenance ('' = not used).
+        shape: ``visualization_msgs/msg/Marker`` TRIANGLE_LIST object shapes of spatial examples
+            ('' = not used; :mod:`grasp_ik_ros.bags.shape_marker`).
         joint_states_fallbacks: topics tried, in order, when the bag has no ``joint_states`` topic
             (reading only).
     """
@@ -52,12 +55,13 @@ class BagTopics:
     joint_states: str = '/grasp_examples/joint_states'
     assignment: str = '/grasp_examples/assignment'
     info: str = '/grasp_examples/info'
+    shape: str = '/grasp_examples/shape'
     joint_states_fallbacks: tuple[str, ...] = ('/joint_states',)
 
     def __post_init__(self):
         """Refuse a missing required topic, a non-string name and two uses of one name."""
         names = {}
-        for key in ('contacts', 'contour', 'joint_states', 'assignment', 'info'):
+        for key in ('contacts', 'contour', 'joint_states', 'assignment', 'info', 'shape'):
             value = getattr(self, key)
             if not isinstance(value, str):
                 raise InvalidParameterError(f'topic {key} must be a string, got {value!r}')
@@ -77,7 +81,8 @@ class BagTopics:
     def expected(self) -> dict[str, str]:
         """Topic name to message type of every topic in use."""
         pairs = ((self.contacts, POSE_ARRAY), (self.contour, POLYGON_STAMPED),
-                 (self.joint_states, JOINT_STATE), (self.assignment, INT32_MULTI_ARRAY), (self.info, STRING))
+                 (self.joint_states, JOINT_STATE), (self.assignment, INT32_MULTI_ARRAY), (self.info, STRING),
+                 (self.shape, MARKER))
         return {topic: msgtype for topic, msgtype in pairs if topic}
 
 

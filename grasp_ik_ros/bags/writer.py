@@ -26,6 +26,7 @@ from rosbags.rosbag2 import Writer
 
 from grasp_ik_ros.bags.files import check_target, fsync_directory, fsync_tree
 from grasp_ik_ros.bags.info import encode_info
+from grasp_ik_ros.bags.shape_marker import MARKER, marker_from_shape
 from grasp_ik_ros.bags.topics import (
     BAG_VERSION,
     ROSBAGS,
@@ -97,6 +98,9 @@ def _encode_example(example: Example, ns: int, topics: BagTopics) -> list[tuple[
         out.append((topics.assignment, INT32_MULTI_ARRAY, messages.assignment_to_msg(example.assignment, ROSBAGS)))
     if topics.info:
         out.append((topics.info, STRING, ROSBAGS.new(STRING, data=encode_info(example))))
+    shape = getattr(contacts, 'shape', None)
+    if shape is not None and topics.shape:
+        out.append((topics.shape, MARKER, marker_from_shape(shape, stamp, ROSBAGS)))
     return [(topic, msgtype, bytes(TYPESTORE.serialize_cdr(m, msgtype))) for topic, msgtype, m in out]
 
 
@@ -140,7 +144,8 @@ class ExampleBagWriter:
                                   storage_plugin=STORAGES[storage])
             self._writer.open()
             for topic, msgtype in self.topics.expected().items():
-                self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=TYPESTORE)
+                if msgtype != MARKER:  # the shape topic is added with the first spatial example's shape
+                    self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=TYPESTORE)
         except Exception as exc:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
             raise BagError(f'cannot write bag {self.path}: {exc}') from exc
@@ -195,7 +200,9 @@ class ExampleBagWriter:
                                'must be unique')
             encoded = _encode_example(example, ns, self.topics)
             try:
-                for topic, _, data in encoded:
+                for topic, msgtype, data in encoded:
+                    if topic not in self._connections:
+                        self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=TYPESTORE)
                     self._writer.write(self._connections[topic], ns, data)
             except Exception as exc:
                 raise BagError(f'cannot write {where} to bag {self.path}: {exc}') from exc
