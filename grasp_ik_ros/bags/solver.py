@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
@@ -12,26 +13,71 @@ from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.errors import ExampleError
 
+#: The shipped example bags (paths in the share directory): the planar SCARA's, then one per 3-D example robot.
+SHIPPED_BAGS = ('examples/default_examples', 'examples/panda_examples', 'examples/ur5_allegro_examples')
+
+
+@dataclass(frozen=True)
+class BagRobot:
+    """What robot a bag is for: its joint-state names and whether its examples are 3-D (a shape topic)."""
+
+    joint_names: frozenset
+    spatial: bool
+
 
 @cache
-def _shipped_joint_names() -> tuple[str, ...]:
-    from grasp_ik_ros.robots.scara.model import RobotModel
+def bag_robot(path: str) -> BagRobot | None:
+    """The joint names of a bag's first joint state and whether it carries shapes; None when unreadable."""
+    from rosbags.rosbag2 import Reader
 
-    return tuple(RobotModel.from_urdf().joint_names)
+    from grasp_ik_ros.bags.topics import TYPESTORE, BagTopics
+    from grasp_ik_ros.ros.messages import JOINT_STATE
+
+    topics = BagTopics()
+    try:
+        with Reader(Path(path)) as reader:
+            spatial = any(c.topic == topics.shape for c in reader.connections)
+            conns = [c for c in reader.connections if c.topic == topics.joint_states and c.msgtype == JOINT_STATE]
+            for _conn, _log, raw in reader.messages(connections=conns):
+                msg = TYPESTORE.deserialize_cdr(bytes(raw), JOINT_STATE)
+                return BagRobot(frozenset(str(n) for n in msg.name), spatial)
+    except Exception:  # a missing or unreadable shipped bag fits no robot
+        return None
+    return None
+
+
+def shipped_bag_for(robot: Robot) -> Path | None:
+    """The shipped examples bag of this robot, or None.
+
+    A bag fits when its examples are 3-D exactly when the robot is spatial and its joint states
+    name every actuated joint of the robot (the planar SCARA's bag also names the mimic joint).
+    """
+    from grasp_ik_ros.resources import share_file
+
+    wanted = set(robot.joint_names)
+    for relative in SHIPPED_BAGS:
+        try:
+            path = share_file(relative)
+        except Exception:  # not installed
+            continue
+        info = bag_robot(str(path))
+        if info is not None and info.spatial == bool(robot.spatial) and wanted <= info.joint_names:
+            return path
+    return None
 
 
 def shipped_examples_fit(robot: Robot) -> bool:
-    """True when the shipped examples bag is for this robot (a planar robot with the shipped SCARA's joints)."""
-    return not robot.spatial and tuple(robot.joint_names) == _shipped_joint_names()
+    """True when one of the shipped example bags is for this robot (:func:`shipped_bag_for`)."""
+    return shipped_bag_for(robot) is not None
 
 
 def load_solver(examples: str | Path | None = None, robot: Robot | None = None, params: SolverParams | None = None,
                 **load_kwargs) -> tuple[GraspSolver, LoadReport]:
     """Build a solver from an examples bag (or folder of bags) and the robot.
 
-    With no bag given, the shipped examples are used when they are this robot's (the shipped
-    SCARA's joints); for any other robot the solver starts cold (no examples: it imitates the
-    robot's home posture) and the report says so.
+    With no bag given, the shipped examples bag of this robot is used (:func:`shipped_bag_for`:
+    the SCARA's, the Panda's or the UR5 + Allegro's); for any other robot the solver starts cold
+    (no examples: it imitates the robot's home posture) and the report says so.
 
     Args:
         examples: bag, bag file or folder of bags; None for the shipped default examples.
@@ -45,15 +91,14 @@ def load_solver(examples: str | Path | None = None, robot: Robot | None = None, 
     Raises:
         ExampleError: when the bag given holds no usable example for this robot.
     """
-    from grasp_ik_ros.resources import default_examples_bag
     from grasp_ik_ros.robots.scara.model import RobotModel
 
     robot = robot or RobotModel.from_urdf()
     if examples is None:
-        path = default_examples_bag()
-        if not shipped_examples_fit(robot):
-            report = LoadReport(notes=[f'cold start: the shipped examples ({path}) are for the shipped SCARA '
-                                       f'gripper, not for {robot.name}; the solver imitates the home posture '
+        path = shipped_bag_for(robot)
+        if path is None:
+            report = LoadReport(notes=[f'cold start: none of the shipped example bags ({", ".join(SHIPPED_BAGS)}) '
+                                       f'is for {robot.name}; the solver imitates the home posture '
                                        'until examples of this robot are given (--examples BAG)'])
             return GraspSolver(robot, None, params), report
     else:

@@ -1,5 +1,9 @@
 """``grasp-ik show``: draw examples of a bag (object, palm, fingers, contacts, normals) to a picture.
 
+For a spatial robot (``--robot panda``, ``--robot ur5_allegro``, or ``--robot URDF --hand HAND.yaml``)
+the pictures are 3-D (:mod:`grasp_ik_ros.sim.plotting3d`: the object's mesh, the arm and fingers
+as segments, contacts and normals).
+
 The picture is written under a temporary name beside ``--out`` and renamed into place, so ``--out``
 never holds half a picture; what is refused (a format matplotlib cannot write, a folder as ``--out``,
 a picture of more than :data:`MAX_PIXELS`) is refused before the bag is read.
@@ -30,7 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--columns', type=int, default=3, help='pictures per row (default 3)')
     parser.add_argument('--dpi', type=int, default=110,
                         help=f'resolution, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default 110)')
-    parser.add_argument('--robot', metavar='URDF', help='robot description (default: the shipped URDF)')
+    parser.add_argument('--robot', metavar='URDF',
+                        help='robot description (default: the shipped URDF); "panda" or "ur5_allegro" for the '
+                             'example robots (3-D pictures)')
+    parser.add_argument('--hand', metavar='HAND.yaml', help='hand description of a URDF robot (3-D pictures)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,14 +47,17 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from grasp_ik_ros.bags.reader import load_examples
+    from grasp_ik_ros.cli.record import _robot
     from grasp_ik_ros.errors import InvalidParameterError
-    from grasp_ik_ros.robots.scara.model import RobotModel
     from grasp_ik_ros.sim.plotting import draw_examples
+    from grasp_ik_ros.sim.plotting3d import draw_examples_3d
 
     idx = list(args.index) if args.index else [0]
     out = Path(args.out)
     check_options(out, idx, args.columns, args.dpi)
-    robot = RobotModel.from_urdf(args.robot)
+    robot = _robot(args)
+    if robot.spatial:
+        draw_examples = draw_examples_3d  # noqa: F811 - a spatial robot's grasps are drawn in 3-D
     report = load_examples(args.bag, robot)
     for warning in report.warnings:
         print(f'warning: {warning}')

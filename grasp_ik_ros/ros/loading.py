@@ -8,7 +8,7 @@ from pathlib import Path
 
 from grasp_ik_ros.bags.files import find_bags
 from grasp_ik_ros.bags.reader import load_examples
-from grasp_ik_ros.bags.solver import shipped_examples_fit
+from grasp_ik_ros.bags.solver import shipped_bag_for
 from grasp_ik_ros.core.example import Example
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.errors import GraspIKError
@@ -39,8 +39,9 @@ def load_robot(description: str, hand: str = '') -> Robot:
 def examples_path(value: str, robot: Robot | None = None) -> Path | None:
     """The bag or folder of the ``examples`` parameter ('' = the shipped examples).
 
-    None when the parameter is empty and the shipped examples are not ``robot``'s (they are the
-    shipped SCARA's): the node then starts cold, imitating the robot's home posture.
+    With the parameter empty: the shipped bag of ``robot`` (:func:`~grasp_ik_ros.bags.solver.shipped_bag_for`:
+    the SCARA's, the Panda's, the UR5 + Allegro's), or None when none is: the node then starts cold,
+    imitating the robot's home posture.
 
     Raises:
         GraspIKError: the parameter is empty and the shipped bag is not installed.
@@ -48,8 +49,8 @@ def examples_path(value: str, robot: Robot | None = None) -> Path | None:
     value = str(value or '').strip()
     if value:
         return Path(os.path.expanduser(value))
-    if robot is not None and not shipped_examples_fit(robot):
-        return None
+    if robot is not None:
+        return shipped_bag_for(robot)
     try:
         return default_examples_bag()
     except GraspIKError as exc:

@@ -84,6 +84,8 @@ _MIN_CONTACT_GAP = 0.008
 _SEGMENT_SAMPLES = 12
 #: The last segment of a finger (to its contact) is checked this far (m) outside, along the contact normal.
 _PAD_THICKNESS = 0.004
+#: Largest angle (rad) between the hand's approach axis after closing and the approach chosen.
+_APPROACH_TOLERANCE = math.radians(45.0)
 #: Restarts of the arm IK from a jittered seed.
 _POSE_RESTARTS = 2
 
@@ -194,7 +196,7 @@ class Demonstrator3D:
 
     def __init__(self, robot, seed: int = 0, styles: dict[str, ClassStyle3D] | None = None, attempts: int = 3,
                  angle_noise: float = 0.06, offset_noise: float = 0.003, friction_margin: float = 0.05,
-                 replacements: int = 3):
+                 replacements: int = 6):
         """Check the parameters and read the robot's hand."""
         if not getattr(robot, 'spatial', False) or not hasattr(robot, 'kinematics'):
             raise InvalidParameterError('the 3-D demonstrator needs a spatial URDF robot (load_robot(urdf, hand)); '
@@ -401,7 +403,7 @@ class Demonstrator3D:
             for t in np.linspace(0.0, 1.0, 11):
                 q = home.copy()
                 q[hand] = home[hand] + t * (limit[hand] - home[hand])
-                _c, _a, _row, tips = self.hand.grasp_axes(q)
+                tips = r.fingertips(q).points
                 gap = float(np.linalg.norm(tips[self.hand.others].mean(axis=0) - tips[self.hand.thumb]))
                 if gap >= width + 0.01:
                     self._preshape_cache[key] = q[hand]
@@ -469,6 +471,10 @@ class Demonstrator3D:
         q = q[0]
         if not converged[0]:
             book.reject('fingers cannot close on the contacts')
+            return None
+        palm = hm.palm_pose(q)
+        if np.dot(palm[:3, :3] @ a_loc, a) < math.cos(_APPROACH_TOLERANCE):
+            book.reject('the hand turned away from its approach while closing')
             return None
         problem = self._check(obj, q, points, normals)
         if problem:

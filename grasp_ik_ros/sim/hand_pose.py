@@ -123,7 +123,7 @@ class HandModel:
         rest = (q if rest is None else np.asarray(rest, dtype=float))[arm].copy()
         lo, hi = r.lower[arm], r.upper[arm]
         h = 1e-6
-        err_p = err_a = np.inf
+        best = (np.inf, q.copy(), np.inf, np.inf)
         for _ in range(iterations):
             batch = np.tile(q, (len(arm) + 1, 1))
             batch[np.arange(1, len(arm) + 1), arm] += h
@@ -133,6 +133,8 @@ class HandModel:
             # the orientation error: 0.5 sum_i R_i x R*_i (columns), zero when R = R*
             err_p = float(np.linalg.norm(e[0, :3]))
             err_a = float(np.linalg.norm(e[0, 3:]))
+            if err_p + 0.1 * err_a < best[0]:  # the best vector measured (a last step is never returned unmeasured)
+                best = (err_p + 0.1 * err_a, q.copy(), err_p, err_a)
             if err_p < 1e-9 and err_a < 1e-9:
                 break
             jac = ((e[1:] - e[0]) / h).T  # (6, a)
@@ -141,4 +143,4 @@ class HandModel:
             step = inv @ e[0]
             null = (np.eye(len(arm)) - inv @ jac) @ (nullspace_gain * (rest - q[arm]))
             q[arm] = np.clip(q[arm] - step + null, lo, hi)
-        return PoseSolution(q, err_p, err_a)
+        return PoseSolution(best[1], best[2], best[3])
