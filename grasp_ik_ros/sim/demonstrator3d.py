@@ -86,6 +86,8 @@ _SEGMENT_SAMPLES = 12
 _PAD_THICKNESS = 0.004
 #: Largest angle (rad) between the hand's approach axis after closing and the approach chosen.
 _APPROACH_TOLERANCE = math.radians(45.0)
+#: How much of their row spread the fingers' rays keep at the grasp centre (1 = parallel rays).
+_SPREAD_KEPT = 0.5
 #: Restarts of the arm IK from a jittered seed.
 _POSE_RESTARTS = 2
 
@@ -427,13 +429,18 @@ class Demonstrator3D:
         offsets = (tips_loc - tips_loc[hm.others].mean(axis=0)) @ row_loc * gtype.row_scale
         if r.n_fingers > 2 and obj.width(row) < 1.5 * np.ptp(offsets[hm.others]):  # a short object: fingers closer
             offsets = offsets * 0.5
-        press = np.array([c if k == hm.thumb else -c for k in range(r.n_fingers)])
+        closing = np.array([c if k == hm.thumb else -c for k in range(r.n_fingers)])
         preferred = min(gtype.depth * reach, 0.5 * extent)
         found = None
         for depth in np.linspace(preferred, 0.5 * extent, 4):  # the style's depth, else deeper (round sections)
             centre = obj.com + (front + depth) * a + shift
             origins = np.array([centre - far * c if k == hm.thumb else centre + offsets[k] * row + far * c
                                 for k in range(r.n_fingers)])
+            # the others' rays converge towards the grasp centre's line (a hand wraps round things): each aims
+            # at the centre moved by _SPREAD_KEPT of its row offset
+            press = np.array(closing)
+            press[hm.others] = far * closing[hm.others] - (1.0 - _SPREAD_KEPT) * offsets[hm.others, None] * row
+            press /= np.linalg.norm(press, axis=1)[:, None]
             dist, points, normals = ray_cast(obj.shape, origins, press)
             if not np.all(np.isfinite(dist)):
                 book.reject('a finger misses the object')
@@ -467,7 +474,11 @@ class Demonstrator3D:
             return None
         settings = CompletionSettings(iterations=80, tolerance=1e-11)
         targets = CompletionTargets(points[None], -normals[None], friction_cosine(self.friction))
-        q, converged, _ = complete(r.kinematics, pose.q[None], np.ones(len(r.joints), dtype=bool), targets, settings)
+        # close the hand with the palm where it was placed; only if that fails let the arm move too
+        q, converged, _ = complete(r.kinematics, pose.q[None], hm.hand, targets, settings)
+        if not converged[0]:
+            q, converged, _ = complete(r.kinematics, pose.q[None], np.ones(len(r.joints), dtype=bool), targets,
+                                       settings)
         q = q[0]
         if not converged[0]:
             book.reject('fingers cannot close on the contacts')

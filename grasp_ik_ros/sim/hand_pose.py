@@ -128,18 +128,20 @@ class HandModel:
             batch = np.tile(q, (len(arm) + 1, 1))
             batch[np.arange(1, len(arm) + 1), arm] += h
             poses = km.poses(batch)[:, self.palm_frame]
+            # position and rotation-matrix differences: zero only at the target (a cross-product error
+            # vector also vanishes half a turn away)
             e = np.concatenate([poses[:, :3, 3] - target[:3, 3],
-                                0.5 * np.sum(np.cross(poses[:, :3, :3], target[None, :3, :3], axis=1), axis=2)], axis=1)
-            # the orientation error: 0.5 sum_i R_i x R*_i (columns), zero when R = R*
+                                0.1 * (poses[:, :3, :3] - target[None, :3, :3]).reshape(len(batch), 9)], axis=1)
             err_p = float(np.linalg.norm(e[0, :3]))
-            err_a = float(np.linalg.norm(e[0, 3:]))
+            cos = 0.5 * (float(np.trace(poses[0, :3, :3].T @ target[:3, :3])) - 1.0)
+            err_a = float(np.arccos(np.clip(cos, -1.0, 1.0)))
             if err_p + 0.1 * err_a < best[0]:  # the best vector measured (a last step is never returned unmeasured)
                 best = (err_p + 0.1 * err_a, q.copy(), err_p, err_a)
-            if err_p < 1e-9 and err_a < 1e-9:
+            if err_p < 1e-9 and float(np.linalg.norm(e[0, 3:])) < 1e-10:
                 break
-            jac = ((e[1:] - e[0]) / h).T  # (6, a)
-            lam = 1e-4 + 0.5 * (err_p ** 2 + err_a ** 2)
-            inv = jac.T @ np.linalg.inv(jac @ jac.T + lam * np.eye(6))
+            jac = ((e[1:] - e[0]) / h).T  # (12, a)
+            lam = 1e-4 + 0.5 * (err_p ** 2 + 0.01 * err_a ** 2)
+            inv = np.linalg.solve(jac.T @ jac + lam * np.eye(len(arm)), jac.T)  # (a, 12)
             step = inv @ e[0]
             null = (np.eye(len(arm)) - inv @ jac) @ (nullspace_gain * (rest - q[arm]))
             q[arm] = np.clip(q[arm] - step + null, lo, hi)

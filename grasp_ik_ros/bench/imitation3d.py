@@ -1,0 +1,106 @@
+"""Imitation on the 3-D robots (issue 13): the shipped examples, held-out objects, the planar table's columns.
+
+``python -m grasp_ik_ros.bench.imitation3d [--robots panda ur5_allegro] [--queries N]`` prints, per
+robot, for held-out objects the shipped bag never saw (:meth:`Demonstrator3D.held_out_queries`,
+the demonstrator's own grasp the truth, contacts shuffled): success (over the queries), assignment
+match, posture match (:meth:`Robot.posture`; the UR5's 8 sign patterns, the Panda's single
+``default``), *arm posture* match (the demonstrator's label, which adds the Panda's redundancy
+side), median joint distance (RMS of span-normalized differences) and the median and p95 time, for
+the default search ``imitate``, ``full``, the DLS baseline seeded from the nearest example (plus
+random seeds) and the nearest copy. The demonstrator's own consistency on the shipped examples
+(:func:`~grasp_ik_ros.sim.demonstrator3d.self_consistency`) is printed as the ceiling.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from grasp_ik_ros.bags.solver import load_solver
+from grasp_ik_ros.core.config import SolverParams
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.solver import GraspSolver
+from grasp_ik_ros.evaluation.baselines import JacobianBaseline, NearestCopyBaseline
+from grasp_ik_ros.evaluation.imitation import evaluate, make_query
+from grasp_ik_ros.robots.urdf.examples import example_robot
+from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D, self_consistency
+
+ROBOTS = ('panda', 'ur5_allegro')
+#: Random seeds of the DLS baseline besides the nearest example's joints.
+DLS_SEEDS = 4
+
+
+def methods(robot, db: ExampleDatabase, params: SolverParams) -> dict:
+    """``name -> solve(contacts)`` of the compared methods."""
+    return {
+        'imitate': GraspSolver(robot, db, params.replaced(mode='imitate')).solve,
+        'full': GraspSolver(robot, db, params.replaced(mode='full')).solve,
+        f'dls_example+random{DLS_SEEDS}': JacobianBaseline(robot, db, seeds=DLS_SEEDS, use_example=True,
+                                                           pick='closest', friction=robot.friction).solve,
+        'nearest_copy': NearestCopyBaseline(robot, db, friction=robot.friction).solve,
+    }
+
+
+def run(name: str, count: int, seed: int = 1, names=None) -> dict:
+    """The table of one robot: ``{'robot', 'examples', 'queries', 'consistency', 'rows': {method: summary}}``."""
+    robot = example_robot(name)
+    solver, report = load_solver(robot=robot)
+    examples = report.examples
+    db = ExampleDatabase(examples, joint_names=robot.joint_names)
+    demo = Demonstrator3D(robot, seed=0)
+    held = demo.held_out_queries(count, seed=seed)
+    queries = [make_query(robot, h.contacts, h.example, h.object, robot.friction) for h in held]
+    rows = {}
+    params = solver.params
+    for method, solve in methods(robot, db, params).items():
+        if names and method not in names:
+            continue
+        t0 = time.perf_counter()
+        ev = evaluate(robot, solve, queries, method, robot.friction, keep_results=True)
+        arm = [demo.arm_posture(res.positions) == demo.arm_posture(qr.q)
+               for res, qr, rec in zip(ev.results, queries, ev.records) if rec['success']]
+        rows[method] = dict(ev.summary, arm_posture_match=float(np.mean(arm)) if arm else None,
+                            wall_s=time.perf_counter() - t0)
+    return {'robot': name, 'examples': len(examples), 'queries': len(queries),
+            'exists': sum(q.exists for q in queries), 'consistency': self_consistency(examples), 'rows': rows}
+
+
+def _pct(value) -> str:
+    return '-' if value is None else f'{100 * value:.0f} %'
+
+
+def print_table(result: dict) -> None:
+    """The table of one robot."""
+    c = result['consistency']
+    print(f'\n{result["robot"]}: {result["examples"]} shipped examples, {result["queries"]} held-out queries '
+          f'({result["exists"]} with a valid demonstrated answer); the demonstrator itself, per class: arm posture '
+          f'{_pct(c["posture"])}, grasp type {_pct(c["grasp_type"])}, contact-order assignment {_pct(c["assignment"])}')
+    head = f'{"method":<22}{"success":>9}{"assign":>8}{"posture":>9}{"arm post.":>10}{"joint d.":>9}' \
+           f'{"median ms":>11}{"p95 ms":>9}'
+    print(head)
+    for method, s in result['rows'].items():
+        jd = '-' if s['joint_distance_median'] is None else f'{s["joint_distance_median"]:.3f}'
+        med = '-' if s['time_ms_median'] is None else f'{s["time_ms_median"]:.0f}'
+        p95 = '-' if s['time_ms_p95'] is None else f'{s["time_ms_p95"]:.0f}'
+        print(f'{method:<22}{_pct(s["success_rate"]):>9}{_pct(s["assignment_match"]):>8}'
+              f'{_pct(s["posture_match"]):>9}{_pct(s["arm_posture_match"]):>10}{jd:>9}{med:>11}{p95:>9}')
+
+
+def main(argv=None) -> int:
+    """Command line (see the module docstring)."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--robots', nargs='+', default=list(ROBOTS), choices=ROBOTS)
+    parser.add_argument('--queries', type=int, default=24, help='held-out queries per robot (default 24)')
+    parser.add_argument('--seed', type=int, default=1, help='seed of the held-out objects')
+    parser.add_argument('--methods', nargs='+', help='only these methods')
+    args = parser.parse_args(argv)
+    print('imitation on the 3-D robots (held-out objects; shipped examples bags)')
+    for name in args.robots:
+        print_table(run(name, args.queries, args.seed, args.methods))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

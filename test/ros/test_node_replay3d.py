@@ -1,0 +1,96 @@
+"""A 3-D examples bag's held-out contact sets replayed into a node running the Panda (issue 13).
+
+The node starts on the Panda's URDF and hand description with no ``examples`` parameter, so it
+loads the shipped Panda bag (examples/panda_examples, picked by joint names). Held-out contact sets
+of the 3-D demonstrator are written to a rosbag2 bag (3-D PoseArrays in ``panda_link0``, the
+outward normal as each pose's x axis) and replayed in time order into the node in ``auto_solve``
+mode; every answer must be FK-valid and equal what GraspSolver gives in-process on the same input.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseArray
+from rclpy.serialization import deserialize_message
+from rosbags.rosbag2 import Reader, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from grasp_ik_ros.bags.solver import load_solver
+from grasp_ik_ros.bags.topics import ROSBAGS
+from grasp_ik_ros.robots.urdf.examples import example_files, example_robot
+from grasp_ik_ros.ros import messages as ros_convert
+from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess
+from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
+
+pytestmark = pytest.mark.ros
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+NS = 10**9
+CONTACTS = '/contact_points'
+SPACING_NS = 500_000_000
+ROBOT = example_robot('panda')
+
+
+def write_replay_bag(path, queries, start_ns=100 * NS):
+    stamps = []
+    with Writer(path, version=9) as writer:
+        conn = writer.add_connection(CONTACTS, 'geometry_msgs/msg/PoseArray', typestore=TS)
+        for i, q in enumerate(queries):
+            ns = start_ns + i * SPACING_NS
+            msg = ros_convert.contacts_to_pose_array(q.contacts, ros_convert.make_stamp(ns, ROSBAGS), ROSBAGS)
+            writer.write(conn, ns, TS.serialize_cdr(msg, 'geometry_msgs/msg/PoseArray'))
+            stamps.append(ns)
+    return stamps
+
+
+def test_a_3d_bag_replayed_into_a_panda_node_is_answered_like_the_in_process_solver(tmp_path):
+    urdf, hand = example_files('panda')
+    queries = Demonstrator3D(ROBOT, seed=0).held_out_queries(5, seed=7)
+    bag = tmp_path / 'held_out_3d'
+    stamps = write_replay_bag(bag, queries)
+    solver, report = load_solver(robot=ROBOT)
+    assert len(report.examples) == 50
+    params = {'robot_description': str(urdf), 'hand_description': str(hand), 'auto_solve': True}
+    proc = NodeProcess(params, tmp_path, name='panda_replay').start()
+    client = GraspIKClient(client_name='test_node_replay3d_client')
+    try:
+        assert client.wait_ready(60.0, process=proc), proc.log()[-4000:]
+        with Reader(bag) as reader:
+            t0 = time.monotonic()
+            first = None
+            for _conn, log_ns, raw in reader.messages():
+                first = log_ns if first is None else first
+                delay = (log_ns - first) / NS - (time.monotonic() - t0)
+                if delay > 0:
+                    client.spin_for(delay)
+                client.pub_contacts.publish(deserialize_message(bytes(raw), PoseArray))
+        keys = {f'{k // NS}.{k % NS:09d}' for k in stamps}
+
+        def answered():
+            return keys <= {s['stamp'] for s in client.statuses if s.get('event') == 'solve'}
+
+        assert client.spin_until(answered, 60.0), proc.log()[-3000:]
+        client.spin_for(0.3)
+        solutions = {ros_convert.stamp_key(m.header.stamp): m for m in client.solutions}
+        solved = 0
+        for q, ns in zip(queries, stamps):
+            msg = ros_convert.contacts_to_pose_array(q.contacts, ros_convert.make_stamp(ns))
+            seen = ros_convert.pose_array_to_contacts(msg, ROBOT.base_frame, ROBOT.n_fingers, spatial=True)
+            want = solver.solve(seen)
+            if not want.success:
+                assert ns not in solutions
+                continue
+            solved += 1
+            js = solutions[ns]
+            assert list(js.name) == list(ROBOT.joint_names)
+            got = np.array(js.position)
+            assert np.allclose(got, want.positions, atol=1e-9)
+            assert ROBOT.violations(got, seen, want.assignment, ROBOT.friction, tol=1e-6) == []
+        assert solved >= 4
+        assert 'panda_examples' in proc.log() and 'cold start' not in proc.log(), proc.log()[-3000:]
+    finally:
+        client.close()
+        proc.stop()
