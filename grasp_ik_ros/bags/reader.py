@@ -28,7 +28,7 @@ every message of an example at that time, in nanoseconds). Topic names are the d
     ``data[i]`` is the index of the contact held by finger ``i`` (fingers in the robot's
     finger order); layout ``dim[0] = (label 'finger', size n, stride n)``, ``data_offset`` 0.
 ``/grasp_examples/shape`` -- ``visualization_msgs/msg/Marker`` (optional; spatial robots)
-    The object's closed triangle mesh as a TRIANGLE_LIST (:mod:`grasp_ik_ros.bags.shape_marker`) in
+    The object's closed triangle mesh as a TRIANGLE_LIST (:func:`grasp_ik_ros.ros.messages.shape_from_marker`) in
     the contact set's frame; paired like the contour. For a spatial robot (:attr:`Robot.spatial`)
     the contacts are read in 3-D (``pose.position`` with z; the pose's x axis any 3-D outward
     normal) with the shape attached (its volume centroid the centre of mass); a shape farther than
@@ -90,7 +90,6 @@ from rosbags.rosbag2 import Reader
 
 from grasp_ik_ros.bags.files import find_bags
 from grasp_ik_ros.bags.info import apply_exact, decode_info
-from grasp_ik_ros.bags.shape_marker import MARKER, shape_from_marker
 from grasp_ik_ros.bags.topics import BASE_FRAME, TYPESTORE, BagTopics, format_time, ns_to_stamp, stamp_to_ns
 from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
@@ -98,7 +97,7 @@ from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.errors import BagError, GraspIKError, InvalidParameterError
 from grasp_ik_ros.ros import messages
 from grasp_ik_ros.ros.errors import MissingJointsError
-from grasp_ik_ros.ros.messages import INT32_MULTI_ARRAY, JOINT_STATE, NS, POLYGON_STAMPED, POSE_ARRAY, STRING
+from grasp_ik_ros.ros.messages import INT32_MULTI_ARRAY, JOINT_STATE, MARKER, NS, POLYGON_STAMPED, POSE_ARRAY, STRING
 
 #: Default pairing tolerance (s) between a contact set and a streamed joint state / contour.
 DEFAULT_TOLERANCE = 0.05
@@ -174,6 +173,13 @@ def _decode_contacts(msg, n_fingers: int, base_frame: str):
 
 def _decode_contour(msg):
     return msg.header.frame_id, messages.read_polygon(msg)
+
+
+def _decode_shape(msg):
+    try:
+        return messages.shape_from_marker(msg)
+    except GraspIKError as exc:
+        raise ValueError(f'the shape is unusable: {exc}') from None
 
 
 def _decode_joint_state(msg, joint_names) -> dict[str, float]:
@@ -339,7 +345,7 @@ class _BagLoader:
         contours = self._records(POLYGON_STAMPED, raw, _decode_contour, True)
         assignments = self._records(INT32_MULTI_ARRAY, raw, lambda m: messages.assignment_from_msg(m, n), False)
         infos = self._records(STRING, raw, decode_info, False)
-        shapes = sorted(self._records(MARKER, raw, shape_from_marker, True), key=lambda r: r.stamp)
+        shapes = sorted(self._records(MARKER, raw, _decode_shape, True), key=lambda r: r.stamp)
         valid_shapes = [r for r in shapes if not r.error]
         shape_stamps = [r.stamp for r in valid_shapes]
         shape_exact: dict[int, list[_Record]] = {}

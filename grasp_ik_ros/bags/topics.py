@@ -8,11 +8,11 @@ from fractions import Fraction
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 
-from grasp_ik_ros.bags.shape_marker import MARKER
 from grasp_ik_ros.errors import InvalidParameterError
 from grasp_ik_ros.ros.messages import (
     INT32_MULTI_ARRAY,
     JOINT_STATE,
+    MARKER,
     NS,
     POLYGON_STAMPED,
     POSE_ARRAY,
@@ -45,7 +45,7 @@ class BagTopics:
         assignment: ``std_msgs/msg/Int32MultiArray`` finger-to-contact assignment ('' = not used).
         info: ``std_msgs/msg/String`` JSON provenance ('' = not used).
         shape: ``visualization_msgs/msg/Marker`` TRIANGLE_LIST object shapes of spatial examples
-            ('' = not used; :mod:`grasp_ik_ros.bags.shape_marker`).
+            ('' = not used; :func:`grasp_ik_ros.ros.messages.marker_from_shape`).
         joint_states_fallbacks: topics tried, in order, when the bag has no ``joint_states`` topic
             (reading only).
     """

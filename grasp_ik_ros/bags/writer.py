@@ -26,7 +26,6 @@ from rosbags.rosbag2 import Writer
 
 from grasp_ik_ros.bags.files import check_target, fsync_directory, fsync_tree
 from grasp_ik_ros.bags.info import encode_info
-from grasp_ik_ros.bags.shape_marker import MARKER, marker_from_shape
 from grasp_ik_ros.bags.topics import (
     BAG_VERSION,
     ROSBAGS,
@@ -41,7 +40,16 @@ from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.errors import BagError, ExampleError
 from grasp_ik_ros.ros import messages
-from grasp_ik_ros.ros.messages import INT32_MULTI_ARRAY, JOINT_STATE, NS, POLYGON_STAMPED, POSE_ARRAY, STRING
+from grasp_ik_ros.ros.messages import (
+    INT32_MULTI_ARRAY,
+    JOINT_STATE,
+    MARKER,
+    NS,
+    POLYGON_STAMPED,
+    POSE_ARRAY,
+    STRING,
+    marker_from_shape,
+)
 
 
 def _check_example(example, where: str) -> None:
@@ -100,7 +108,7 @@ def _encode_example(example: Example, ns: int, topics: BagTopics) -> list[tuple[
         out.append((topics.info, STRING, ROSBAGS.new(STRING, data=encode_info(example))))
     shape = getattr(contacts, 'shape', None)
     if shape is not None and topics.shape:
-        out.append((topics.shape, MARKER, marker_from_shape(shape, stamp, ROSBAGS)))
+        out.append((topics.shape, MARKER, marker_from_shape(shape, stamp, ROSBAGS, ns='grasp_examples')))
     return [(topic, msgtype, bytes(TYPESTORE.serialize_cdr(m, msgtype))) for topic, msgtype, m in out]
 
 

@@ -6,7 +6,7 @@ the demonstrator's own grasp the truth, contacts shuffled): success (over the qu
 match, posture match (:meth:`Robot.posture`; the UR5's 8 sign patterns, the Panda's single
 ``default``), *arm posture* match (the demonstrator's label, which adds the Panda's redundancy
 side), median joint distance (RMS of span-normalized differences) and the median and p95 time, for
-the default search ``imitate``, ``full``, the DLS baseline seeded from the nearest example (plus
+the default search ``imitate``, the paper's ``hybrid``, ``full``, the DLS baseline seeded from the nearest example (plus
 random seeds) and the nearest copy. The demonstrator's own consistency on the shipped examples
 (:func:`~grasp_ik_ros.sim.demonstrator3d.self_consistency`) is printed as the ceiling.
 """
@@ -32,15 +32,31 @@ ROBOTS = ('panda', 'ur5_allegro')
 DLS_SEEDS = 4
 
 
+#: Robots whose IK tree is too deep to enumerate (the full search, the nearest copy's tree fallback): 22 joints.
+DEEP_TREE_JOINTS = 12
+
+
 def methods(robot, db: ExampleDatabase, params: SolverParams) -> dict:
-    """``name -> solve(contacts)`` of the compared methods."""
-    return {
-        'imitate': GraspSolver(robot, db, params.replaced(mode='imitate')).solve,
-        'full': GraspSolver(robot, db, params.replaced(mode='full')).solve,
-        f'dls_example+random{DLS_SEEDS}': JacobianBaseline(robot, db, seeds=DLS_SEEDS, use_example=True,
-                                                           pick='closest', friction=robot.friction).solve,
-        'nearest_copy': NearestCopyBaseline(robot, db, friction=robot.friction).solve,
-    }
+    """``name -> solve(contacts)`` of the compared methods.
+
+    On a robot with more than :data:`DEEP_TREE_JOINTS` joints (the UR5 + Allegro) the methods that
+    enumerate every leaf of the tree (``full``; the nearest copy's fallback) would take hours per
+    query: ``full`` is left out and the nearest copy is DLS from the nearest example's joints and
+    assignment alone (``nearest_copy_dls``, no tree fallback).
+    """
+    deep = len(robot.joints) > DEEP_TREE_JOINTS
+    out = {'imitate': GraspSolver(robot, db, params.replaced(mode='imitate')).solve,
+           'hybrid': GraspSolver(robot, db, params.replaced(mode='hybrid')).solve}
+    if not deep:
+        out['full'] = GraspSolver(robot, db, params.replaced(mode='full')).solve
+    out[f'dls_example+random{DLS_SEEDS}'] = JacobianBaseline(robot, db, seeds=DLS_SEEDS, use_example=True,
+                                                             pick='closest', friction=robot.friction).solve
+    if deep:
+        out['nearest_copy_dls'] = JacobianBaseline(robot, db, seeds=0, use_example=True, pick='closest',
+                                                   friction=robot.friction).solve
+    else:
+        out['nearest_copy'] = NearestCopyBaseline(robot, db, friction=robot.friction).solve
+    return out
 
 
 def run(name: str, count: int, seed: int = 1, names=None) -> dict:
@@ -92,13 +108,17 @@ def main(argv=None) -> int:
     """Command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--robots', nargs='+', default=list(ROBOTS), choices=ROBOTS)
-    parser.add_argument('--queries', type=int, default=24, help='held-out queries per robot (default 24)')
+    parser.add_argument('--queries', type=int, nargs='+', default=[12, 6],
+                        help='held-out queries per robot, in --robots order (default 12 6)')
     parser.add_argument('--seed', type=int, default=1, help='seed of the held-out objects')
     parser.add_argument('--methods', nargs='+', help='only these methods')
     args = parser.parse_args(argv)
     print('imitation on the 3-D robots (held-out objects; shipped examples bags)')
-    for name in args.robots:
-        print_table(run(name, args.queries, args.seed, args.methods))
+    for i, name in enumerate(args.robots):
+        count = args.queries[min(i, len(args.queries) - 1)]
+        t0 = time.perf_counter()
+        print_table(run(name, count, args.seed, args.methods))
+        print(f'({time.perf_counter() - t0:.0f} s)', flush=True)
     return 0
 
 

@@ -57,8 +57,8 @@ def test_the_shipped_bag_of_each_robot_is_picked_and_loads():
 def _bad_marker(change):
     original = writer_module.marker_from_shape
 
-    def build(shape, stamp, types):
-        msg = original(shape, stamp, types)
+    def build(shape, stamp, types, **kwargs):
+        msg = original(shape, stamp, types, **kwargs)
         change(msg, types)
         return msg
 
@@ -66,9 +66,9 @@ def _bad_marker(change):
 
 
 @pytest.mark.parametrize('change, reason', [
-    (lambda m, t: setattr(m, 'type', 4), 'not TRIANGLE_LIST'),
-    (lambda m, t: setattr(m, 'points', m.points[:-1]), 'multiple of 3'),
-    (lambda m, t: setattr(m, 'points', m.points[:-3]), 'not a usable mesh'),
+    (lambda m, t: setattr(m, 'type', 4), 'shape is unusable.*TRIANGLE_LIST'),
+    (lambda m, t: setattr(m, 'points', m.points[:-1]), '3 points per triangle'),
+    (lambda m, t: setattr(m, 'points', m.points[:-3]), 'shape is unusable.*edge'),
     (lambda m, t: setattr(m.header, 'frame_id', 'camera'), 'differs from the contact set'),
     (lambda m, t: setattr(m.pose.position, 'x', m.pose.position.x + 0.5), 'shape'),
     (lambda m, t: setattr(m.points[0], 'x', float('nan')), 'NaN|finite'),

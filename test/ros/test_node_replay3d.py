@@ -3,8 +3,10 @@
 The node starts on the Panda's URDF and hand description with no ``examples`` parameter, so it
 loads the shipped Panda bag (examples/panda_examples, picked by joint names). Held-out contact sets
 of the 3-D demonstrator are written to a rosbag2 bag (3-D PoseArrays in ``panda_link0``, the
-outward normal as each pose's x axis) and replayed in time order into the node in ``auto_solve``
-mode; every answer must be FK-valid and equal what GraspSolver gives in-process on the same input.
+outward normal as each pose's x axis, and each object's shape as a Marker TRIANGLE_LIST with the same
+stamp, logged 0.1 s before its contacts) and replayed in time order into the node in ``auto_solve``
+mode; every answer must be FK-valid and equal what GraspSolver gives in-process on the same input
+(the contacts through the PoseArray, the shape paired).
 """
 
 from __future__ import annotations
@@ -17,9 +19,11 @@ from geometry_msgs.msg import PoseArray
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_typestore
+from visualization_msgs.msg import Marker
 
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.bags.topics import ROSBAGS
+from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE
 from grasp_ik_ros.robots.urdf.examples import example_files, example_robot
 from grasp_ik_ros.ros import messages as ros_convert
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess
@@ -30,7 +34,9 @@ pytestmark = pytest.mark.ros
 TS = get_typestore(Stores.ROS2_JAZZY)
 NS = 10**9
 CONTACTS = '/contact_points'
+SHAPE = '/grasp_ik_node/shape'
 SPACING_NS = 500_000_000
+SHAPE_LEAD_NS = 100_000_000  # a shape is logged this long before its contact set (same header stamp)
 ROBOT = example_robot('panda')
 
 
@@ -38,9 +44,13 @@ def write_replay_bag(path, queries, start_ns=100 * NS):
     stamps = []
     with Writer(path, version=9) as writer:
         conn = writer.add_connection(CONTACTS, 'geometry_msgs/msg/PoseArray', typestore=TS)
+        shapes = writer.add_connection(SHAPE, ros_convert.MARKER, typestore=TS)
         for i, q in enumerate(queries):
             ns = start_ns + i * SPACING_NS
-            msg = ros_convert.contacts_to_pose_array(q.contacts, ros_convert.make_stamp(ns, ROSBAGS), ROSBAGS)
+            stamp = ros_convert.make_stamp(ns, ROSBAGS)
+            marker = ros_convert.marker_from_shape(q.contacts.shape, stamp, ROSBAGS)
+            writer.write(shapes, ns - SHAPE_LEAD_NS, TS.serialize_cdr(marker, ros_convert.MARKER))
+            msg = ros_convert.contacts_to_pose_array(q.contacts, stamp, ROSBAGS)
             writer.write(conn, ns, TS.serialize_cdr(msg, 'geometry_msgs/msg/PoseArray'))
             stamps.append(ns)
     return stamps
@@ -61,12 +71,15 @@ def test_a_3d_bag_replayed_into_a_panda_node_is_answered_like_the_in_process_sol
         with Reader(bag) as reader:
             t0 = time.monotonic()
             first = None
-            for _conn, log_ns, raw in reader.messages():
+            for conn, log_ns, raw in reader.messages():
                 first = log_ns if first is None else first
                 delay = (log_ns - first) / NS - (time.monotonic() - t0)
                 if delay > 0:
                     client.spin_for(delay)
-                client.pub_contacts.publish(deserialize_message(bytes(raw), PoseArray))
+                if conn.topic == SHAPE:
+                    client.pub_shape.publish(deserialize_message(bytes(raw), Marker))
+                else:
+                    client.pub_contacts.publish(deserialize_message(bytes(raw), PoseArray))
         keys = {f'{k // NS}.{k % NS:09d}' for k in stamps}
 
         def answered():
@@ -79,6 +92,8 @@ def test_a_3d_bag_replayed_into_a_panda_node_is_answered_like_the_in_process_sol
         for q, ns in zip(queries, stamps):
             msg = ros_convert.contacts_to_pose_array(q.contacts, ros_convert.make_stamp(ns))
             seen = ros_convert.pose_array_to_contacts(msg, ROBOT.base_frame, ROBOT.n_fingers, spatial=True)
+            marker = ros_convert.marker_from_shape(q.contacts.shape, ros_convert.make_stamp(ns))
+            seen = seen.with_shape(ros_convert.shape_from_marker(marker), CONTOUR_CONTACT_TOLERANCE)
             want = solver.solve(seen)
             if not want.success:
                 assert ns not in solutions
@@ -91,6 +106,8 @@ def test_a_3d_bag_replayed_into_a_panda_node_is_answered_like_the_in_process_sol
             assert ROBOT.violations(got, seen, want.assignment, ROBOT.friction, tol=1e-6) == []
         assert solved >= 4
         assert 'panda_examples' in proc.log() and 'cold start' not in proc.log(), proc.log()[-3000:]
+        paired = [s for s in client.statuses if s.get('event') == 'solve']
+        assert all('triangles' in s['message'] and 'ignored' not in s['message'] for s in paired), paired
     finally:
         client.close()
         proc.stop()
