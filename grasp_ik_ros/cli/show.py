@@ -1,7 +1,8 @@
 """``grasp-ik show``: draw examples of a bag (object, palm, fingers, contacts, normals) to a picture.
 
-For a spatial robot (``--robot panda``, ``--robot ur5_allegro``, or ``--robot URDF --hand HAND.yaml``)
-the pictures are 3-D (:mod:`grasp_ik_ros.sim.plotting3d`: the object's mesh, the arm and fingers
+``--answer ANSWER.json --contacts CONTACTS.json`` draws a solve answer (``grasp-ik solve --json``)
+instead of a bag. For a spatial robot (``--robot panda``, ``--robot ur5_allegro``, or ``--robot URDF
+--hand HAND.yaml``) the pictures are 3-D (:mod:`grasp_ik_ros.sim.plotting3d`: the object's mesh, the arm and fingers
 as segments, contacts and normals).
 
 The picture is written under a temporary name beside ``--out`` and renamed into place, so ``--out``
@@ -25,7 +26,11 @@ DRAWING_INCHES = (3.6, 3.9)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``grasp-ik show``."""
-    parser.add_argument('bag', metavar='BAG', help='examples bag (or folder of bags)')
+    parser.add_argument('bag', metavar='BAG', nargs='?', help='examples bag (or folder of bags)')
+    parser.add_argument('--answer', metavar='ANSWER.json',
+                        help='draw a solve answer instead of a bag (the JSON of grasp-ik solve --json), with '
+                             '--contacts')
+    parser.add_argument('--contacts', metavar='CONTACTS.json', help="the answer's contacts document (with its shape)")
     parser.add_argument('--index', '-i', type=int, nargs='+', action='extend', metavar='I',
                         help='example indices, 0-based in the loaded order (repeatable; default: 0); '
                              f'several make a grid (at most {MAX_PICTURES})')
@@ -55,13 +60,19 @@ def run(args: argparse.Namespace) -> int:
     idx = list(args.index) if args.index else [0]
     out = Path(args.out)
     check_options(out, idx, args.columns, args.dpi)
+    if (args.bag is None) == (args.answer is None) or (args.answer is None) != (args.contacts is None):
+        raise InvalidParameterError('give a BAG, or --answer ANSWER.json with --contacts CONTACTS.json')
     robot = _robot(args)
     if robot.spatial:
         draw_examples = draw_examples_3d  # noqa: F811 - a spatial robot's grasps are drawn in 3-D
-    report = load_examples(args.bag, robot)
-    for warning in report.warnings:
-        print(f'warning: {warning}')
-    exs = report.examples
+    if args.answer is not None:
+        exs = [answer_example(args.answer, args.contacts, robot)]
+        args.bag = args.answer
+    else:
+        report = load_examples(args.bag, robot)
+        for warning in report.warnings:
+            print(f'warning: {warning}')
+        exs = report.examples
     bad = [i for i in idx if not 0 <= i < len(exs)]
     if bad:
         raise InvalidParameterError(f'--index {bad[:10]} out of range: {args.bag} has {len(exs)} examples '
@@ -81,6 +92,43 @@ def run(args: argparse.Namespace) -> int:
             os.unlink(temporary)
     print(f'wrote {out} ({len(idx)} of the {len(exs)} examples of {args.bag})')
     return 0
+
+
+def answer_example(answer_path: str, contacts_path: str, robot):
+    """A solve answer (``grasp-ik solve --json``) and its contacts as an :class:`Example` to draw.
+
+    Raises:
+        InvalidParameterError: the answer is unreadable, failed, or does not fit the robot.
+    """
+    import json
+    from pathlib import Path
+
+    from grasp_ik_ros.cli.inputs import read_contacts
+    from grasp_ik_ros.core.example import Example, ExampleSource
+    from grasp_ik_ros.errors import InvalidParameterError
+
+    try:
+        answer = json.loads(Path(answer_path).read_text())
+    except (OSError, ValueError) as exc:
+        raise InvalidParameterError(f'--answer {answer_path}: cannot read the JSON answer ({exc})') from None
+    if not isinstance(answer, dict) or not answer.get('success') or not isinstance(answer.get('joints'), dict):
+        raise InvalidParameterError(f'--answer {answer_path}: not a successful answer of grasp-ik solve --json '
+                                    '(it needs "success": true, "joints" and "assignment")')
+    missing = [n for n in robot.joint_names if n not in answer['joints']]
+    if missing:
+        raise InvalidParameterError(f'--answer {answer_path}: its joints lack {missing}: an answer for another robot?')
+    contacts = read_contacts(contacts_path, robot)
+    assignment = tuple(int(a) for a in answer.get('assignment', ()))
+    if sorted(assignment) != list(range(contacts.n)):
+        raise InvalidParameterError(f'--answer {answer_path}: assignment {list(assignment)} does not fit the '
+                                    f'{contacts.n} contacts of {contacts_path}')
+    joints = {n: float(answer['joints'][n]) for n in robot.joint_names}
+    example = answer.get('example') or {}
+    source = ExampleSource('answer', str(example.get('object_name', '')), str(example.get('object_class', '')))
+    extra = {'grasp_type': f'answer ({answer.get("mode", "?")})', 'approach': f'like {example.get("id", "?")}'}
+    if robot.spatial:
+        extra['arm_posture'] = robot.posture(robot.vector(joints))
+    return Example(contacts, assignment, joints, source, extra)
 
 
 def check_options(out, indices: list[int], columns: int, dpi: int) -> None:

@@ -3,8 +3,8 @@
 :func:`draw_grasp_3d` draws one grasp: the object's mesh (grey, translucent), the arm (light grey)
 and each finger (one colour per finger, thumb first) as the segments of
 :meth:`~grasp_ik_ros.core.robot.Robot.skeleton`, the contacts (black dots) and their outward
-normals (arrows). The view is centred on the contacts, so the hand fills the drawing; a small
-inset shows the whole arm. :func:`draw_examples_3d` lays examples out in a grid and writes the
+normals (arrows). The view holds the object, the fingers and the arm's last link, so the hand fills the drawing;
+a small inset (lower left) shows the whole arm. :func:`draw_examples_3d` lays examples out in a grid and writes the
 picture on a bare :class:`matplotlib.figure.Figure` (no display, pyplot's backend untouched).
 """
 
@@ -22,11 +22,17 @@ NORMAL_LENGTH = 0.03
 VIEW_HALF = 0.09
 
 
-def _segments(ax, robot, q, close: bool) -> None:
+def _segments(ax, robot, q, close: bool) -> np.ndarray:
+    """Draw the skeleton (close: the fingers and the arm's last link only); return the points drawn."""
+    drawn = []
     for k, (name, chain) in enumerate(robot.skeleton(q)):
-        colour = '0.65' if name == 'arm' else FINGER_COLOURS[(k - 1) % len(FINGER_COLOURS)]
+        if name == 'arm' and close:
+            chain = chain[-2:]
+        colour = '0.55' if name == 'arm' else FINGER_COLOURS[(k - 1) % len(FINGER_COLOURS)]
         ax.plot(chain[:, 0], chain[:, 1], chain[:, 2], '-o', color=colour, lw=1.2 if name == 'arm' else 2.0,
                 ms=2.0 if close else 1.0, label=None if name == 'arm' else name)
+        drawn.append(chain)
+    return np.vstack(drawn)
 
 
 def draw_grasp_3d(ax, robot, q, contacts=None, title: str = '', inset=None) -> None:
@@ -49,15 +55,15 @@ def draw_grasp_3d(ax, robot, q, contacts=None, title: str = '', inset=None) -> N
     if shape is not None:
         ax.add_collection3d(Poly3DCollection(shape.vertices[shape.faces], facecolor='0.75', edgecolor='0.55',
                                              linewidth=0.2, alpha=0.45))
-    _segments(ax, robot, q, True)
+    drawn = _segments(ax, robot, q, True)
     if contacts is not None:
         p, n = contacts.points, contacts.normals
         ax.scatter(p[:, 0], p[:, 1], p[:, 2], color='k', s=10, depthshade=False)
         ax.quiver(p[:, 0], p[:, 1], p[:, 2], n[:, 0], n[:, 1], n[:, 2], length=NORMAL_LENGTH, color='k',
                   linewidth=1.0, arrow_length_ratio=0.3)
-    half = VIEW_HALF
-    if shape is not None:
-        half = max(half, 0.6 * float(np.max(np.ptp(shape.vertices, axis=0))))
+    content = drawn if shape is None else np.vstack([drawn, shape.vertices])
+    centre = 0.5 * (content.min(axis=0) + content.max(axis=0))
+    half = max(VIEW_HALF, 0.55 * float(np.max(np.ptp(content, axis=0))))
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
@@ -81,11 +87,12 @@ def draw_grasp_3d(ax, robot, q, contacts=None, title: str = '', inset=None) -> N
 
 
 def example_title_3d(example) -> str:
-    """``<object>: <grasp type>, <approach>, <arm posture>`` of an example (what the bag's info says)."""
+    """``<object>: <grasp type>, <approach>`` and the arm posture below (what the bag's info says)."""
     extra = example.extra or {}
-    parts = [str(extra[k]) for k in ('grasp_type', 'approach', 'arm_posture') if extra.get(k)]
+    parts = [str(extra[k]) for k in ('grasp_type', 'approach') if extra.get(k)]
     name = example.source.object_name or example.source.id
-    return f'{name}: {", ".join(parts)}' if parts else name
+    title = f'{name}: {", ".join(parts)}' if parts else name
+    return f'{title}\n{extra["arm_posture"]}' if extra.get('arm_posture') else title
 
 
 def draw_examples_3d(examples, robot, out, columns: int = 3, titles=None, dpi: int = 110,
@@ -104,7 +111,7 @@ def draw_examples_3d(examples, robot, out, columns: int = 3, titles=None, dpi: i
     for i, ex in enumerate(examples):
         ax = fig.add_subplot(rows, cols, i + 1, projection='3d')
         left, bottom = (i % cols) / cols, 1.0 - (i // cols + 1) / rows
-        inset = fig.add_axes((left + 0.02 / cols, bottom + 0.70 / rows, 0.26 / cols, 0.26 / rows), projection='3d')
+        inset = fig.add_axes((left + 0.0 / cols, bottom + 0.02 / rows, 0.28 / cols, 0.28 / rows), projection='3d')
         title = titles[i] if titles is not None else example_title_3d(ex)
         draw_grasp_3d(ax, robot, ex.joint_vector(robot.joint_names), ex.contacts, title, inset)
         ax.view_init(elev=25, azim=-60 + 0 * i)

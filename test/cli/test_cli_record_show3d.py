@@ -27,3 +27,30 @@ def test_record_refuses_planar_classes_for_a_3d_robot(tmp_path, capsys):
                  str(tmp_path / 'x')]) != 0
     assert "unknown object classes ['circle']; choose from box, cylinder" in capsys.readouterr().err
     assert not (tmp_path / 'x').exists()
+
+
+def test_show_draws_a_3d_solve_answer(tmp_path, capsys):
+    import json
+
+    from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
+
+    robot = example_robot('panda')
+    query = Demonstrator3D(robot, seed=0).held_out_queries(1, seed=9)[0]
+    doc = query.contacts.to_dict()
+    doc['shape'] = query.contacts.shape.to_dict()
+    contacts = tmp_path / 'q.json'
+    contacts.write_text(json.dumps(doc))
+    urdf, hand = example_files('panda')
+    capsys.readouterr()
+    assert main(['solve', '--robot', str(urdf), '--hand', str(hand), '--contacts', str(contacts), '--json']) == 0
+    answer = tmp_path / 'answer.json'
+    answer.write_text(capsys.readouterr().out)
+    assert json.loads(answer.read_text())['shape'].startswith('used')
+    picture = tmp_path / 'answer.png'
+    assert main(['show', '--answer', str(answer), '--contacts', str(contacts), '--robot', 'panda',
+                 '--out', str(picture)]) == 0
+    assert picture.read_bytes()[:8] == PNG_MAGIC
+    # an answer of another robot is refused with the reason
+    assert main(['show', '--answer', str(answer), '--contacts', str(contacts), '--robot', 'ur5_allegro',
+                 '--out', str(picture)]) != 0
+    assert 'its joints lack' in capsys.readouterr().err
