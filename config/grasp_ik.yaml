@@ -8,7 +8,8 @@ grasp_ik_node:
   ros__parameters:
     # --- data
     # Example bag(s): a rosbag2 bag directory, a .mcap/.db3 file or a folder of bags.
-    # '' = the shipped examples/default_examples. A change is used by the next ~/reload_examples.
+    # '' = the shipped bag of the robot (default_examples, panda_examples, ur5_allegro_examples).
+    # A change is used by the next ~/reload_examples.
     examples: ''
     # Teaching bags (read-only; created when missing, must be writable): loaded with the examples;
     # ~/record_example saves each example to disk before it answers. '' = recorded examples are not saved.

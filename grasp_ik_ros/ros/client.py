@@ -293,7 +293,8 @@ class GraspIKClient:
         """Publish a contact set, call ``~/solve`` until the node answers for that set, get the outputs.
 
         The node answers for the latest contact set it has received; the message names that set's
-        stamp, so the call is repeated (briefly) until the node has the one just published.
+        stamp, so the call is repeated (briefly) until the node has the one just published (and, when a
+        shape was sent, until the message names the shape's pairing: the node has the shape too).
 
         Returns:
             ``{'stamp', 'response', 'round_trip_ms', 'joint_state', 'assignment', 'markers'}``; the last
@@ -301,6 +302,7 @@ class GraspIKClient:
         """
         assignments = len(self.assignments)  # the node publishes one assignment per successful solve
         stamp = self.publish(contacts, contour=contour, shape=shape)
+        sent_shape = shape is not None or contacts.shape is not None
         key = messages.stamp_key(stamp)
         deadline = time.monotonic() + timeout
         response, rtt = None, float('nan')
@@ -311,7 +313,9 @@ class GraspIKClient:
             if response is None:
                 break
             assignments += response.success
-            if answered_stamp(response.message) == key:
+            # with a shape sent, also until the node has it: the shape and the contacts are two subscriptions,
+            # and the node may take the (small) contact set before the (large) shape
+            if answered_stamp(response.message) == key and (not sent_shape or 'shape: ' in response.message):
                 break
             self.spin_for(0.005)
         else:

@@ -48,7 +48,9 @@ class ParameterRow(NamedTuple):
 
 _DATA_ROWS = (
     ParameterRow('examples', '', 'Example bag(s): a rosbag2 bag directory, a .mcap/.db3 file or a folder of bags '
-                 '(searched recursively). Empty: the shipped examples/default_examples. Read at start-up and by '
+                 '(searched recursively). Empty: the shipped bag of the robot (examples/default_examples, '
+                 'panda_examples or ur5_allegro_examples, picked by joint names; none: a cold start). Read at '
+                 'start-up and by '
                  '~/reload_examples (a change takes effect on the next reload).', 'an existing path, or empty', False),
     ParameterRow('teach_folder', '', 'Folder of the teaching bags (created when missing; must be writable): every '
                  'bag in it is loaded with the examples; ~/record_example writes each example to its own small bag '

@@ -13,8 +13,10 @@ Everything is read from the robot (a :class:`~grasp_ik_ros.robots.urdf.robot.Urd
   ``panda_joint3``, the upper arm's turn: it swings the elbow about the shoulder-wrist line).
 
 :meth:`HandModel.solve_pose` is the demonstrator's own arm IK: damped least squares on the palm
-frame's position and orientation, the arm joints only (finite-difference Jacobian, batched), with a
-null-space pull towards a seed (the style's posture), inside the limits.
+frame's position and rotation matrix (a residual that vanishes only at the target: the usual
+cross-product orientation error also vanishes half a turn away), the arm joints only
+(finite-difference Jacobian, batched), with a null-space pull towards a seed (the style's posture),
+inside the limits; the best configuration measured is returned.
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ def check_answer(answer, doc):
     assert 'panda_finger_joint2' not in answer['joints']
 
 
-def test_one_panda_contact_set_from_a_cold_start(tmp_path):
+def test_one_panda_contact_set_imitates_the_shipped_panda_examples(tmp_path):
     doc = contact_documents(1, seed=11)[0]
     path = tmp_path / 'q.json'
     path.write_text(json.dumps(doc))
@@ -50,8 +50,9 @@ def test_one_panda_contact_set_from_a_cold_start(tmp_path):
     assert out.returncode == 0, out.stderr
     answer = json.loads(out.stdout)
     check_answer(answer, doc)
-    assert answer['stats']['cold_start'] and answer['example']['id'] == 'home'
-    assert 'cold start' in out.stderr
+    # no --examples: the shipped bag of this robot (examples/panda_examples), not a cold start
+    assert not answer['stats'].get('cold_start') and answer['example']['id'].startswith('panda_examples:')
+    assert 'cold start' not in out.stderr
 
 
 def test_a_jsonl_batch_answers_one_line_per_set(tmp_path):

@@ -1,6 +1,6 @@
 """The node takes its robot (the Franka Panda) from a /robot_description publisher in another process.
 
-It answers a 3-D contact set from a cold start, FK-verified (issue 11), keeps its robot when a
+It answers a 3-D contact set with the shipped Panda examples, FK-verified (issues 11, 13), keeps its robot when a
 bad hand description is set at run time, and pairs an object shape (Marker TRIANGLE_LIST) with the
 contact set, or ignores an unusable one with the reason and solves the contacts alone (issue 13).
 """
@@ -46,7 +46,7 @@ def test_the_node_takes_the_panda_from_robot_description_and_answers_a_3d_contac
         answer = client.solve_contacts(contacts, timeout=60.0)
         response = answer['response']
         assert response is not None and response.success, (response, proc.log()[-3000:])
-        assert 'panda' in proc.log() and 'cold start' in proc.log()
+        assert 'panda' in proc.log() and 'panda_examples' in proc.log()  # the shipped bag of this robot
         js = answer['joint_state']
         assert list(js.name) == list(ROBOT.joint_names)  # actuated joints only: the mimic finger left out
         q = np.array(js.position)
