@@ -108,8 +108,8 @@ def main(argv=None) -> int:
     """Command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--robots', nargs='+', default=list(ROBOTS), choices=ROBOTS)
-    parser.add_argument('--queries', type=int, nargs='+', default=[12, 6],
-                        help='held-out queries per robot, in --robots order (default 12 6)')
+    parser.add_argument('--queries', type=int, nargs='+', default=[12, 12],
+                        help='held-out queries per robot, in --robots order (default 12 12)')
     parser.add_argument('--seed', type=int, default=1, help='seed of the held-out objects')
     parser.add_argument('--methods', nargs='+', help='only these methods')
     args = parser.parse_args(argv)

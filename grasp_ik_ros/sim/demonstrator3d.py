@@ -28,16 +28,21 @@ arm IK pulls it there). The arm posture label (:meth:`Demonstrator3D.arm_posture
 
 One demonstration (:meth:`Demonstrator3D.demonstrate`): for the class's grasp types and approaches
 in order, a few tries each (approach and roll jittered by ``angle_noise``, the grasp centre by
-``offset_noise``): cast rays across the object through the grasp centre along the closing axis (the
-thumb's from its side, the others' from theirs at their row offsets) to get the contact points and
-outward face normals; refuse when a normal is outside the friction cone of the closing direction
-(``friction_margin`` inside); place the palm so the hand's axes match (approach, closing) and the
-preshaped fingertips' centroid sits on the contacts' centroid (the arm IK, from the posture seed);
-then the numeric completion (:func:`~grasp_ik_ros.robots.urdf.completion.complete`, every joint free)
-puts each fingertip exactly on its contact with its pad inside the cone; accept when the fingertips
-are within 1e-9 m of the contacts, :meth:`Robot.violations` is empty at 1e-9 m and no hand or arm
-link point (the skeleton's segments, sampled) is inside the object (:meth:`Shape.contains`). A
-grasp in the non-preferred posture is kept aside as a fallback, as in the planar demonstrator.
+``offset_noise``): cast rays across the object through the grasp centre (``depth`` behind the
+object's face towards the hand; deeper, up to the centre, when the normals do not fit) along the
+closing axis -- the thumb's from its side, the others' from theirs at their row offsets, converging
+towards the centre line so the fingers wrap round things -- to get the contact points and outward
+face normals; refuse when a normal is outside the friction cone of its ray (``friction_margin``
+inside); place the palm so the hand's axes match (approach, closing) and the preshaped fingertips'
+centroid sits on the contacts' centroid (the arm IK of :mod:`grasp_ik_ros.sim.hand_pose`, from the
+posture seed); then the numeric completion (:func:`~grasp_ik_ros.robots.urdf.completion.complete`)
+puts each fingertip exactly on its contact with its pad inside the cone, first with the hand joints
+only (the palm stays where it was placed), else with every joint; accept when the palm kept its
+approach (within 45 degrees), the fingertips are within 1e-9 m of the contacts,
+:meth:`Robot.violations` is empty at 1e-9 m and no hand or arm link point (the skeleton's segments,
+sampled; a finger's last segment 4 mm outside, on the side of the contact normal, where the finger's
+body is) is inside the object (:meth:`Shape.contains`). A grasp in the non-preferred posture is kept
+aside as a fallback, as in the planar demonstrator.
 
 The example: contacts = the fingertips by forward kinematics (on the surface, 1e-9 m), normals =
 the outward face normals there, the object's shape attached (``ContactSet.shape``, the centre of
@@ -431,7 +436,7 @@ class Demonstrator3D:
             offsets = offsets * 0.5
         closing = np.array([c if k == hm.thumb else -c for k in range(r.n_fingers)])
         preferred = min(gtype.depth * reach, 0.5 * extent)
-        found = None
+        found, reason = None, ''
         for depth in np.linspace(preferred, 0.5 * extent, 4):  # the style's depth, else deeper (round sections)
             centre = obj.com + (front + depth) * a + shift
             origins = np.array([centre - far * c if k == hm.thumb else centre + offsets[k] * row + far * c
@@ -443,14 +448,15 @@ class Demonstrator3D:
             press /= np.linalg.norm(press, axis=1)[:, None]
             dist, points, normals = ray_cast(obj.shape, origins, press)
             if not np.all(np.isfinite(dist)):
-                book.reject('a finger misses the object')
+                reason = 'a finger misses the object'
                 continue
             if np.any(np.sum(press * -normals, axis=1) < self._cos_normal):
-                book.reject('a contact normal outside the friction cone')
+                reason = 'a contact normal outside the friction cone'
                 continue
             found = points, normals
             break
         if found is None:
+            book.reject(reason)  # one rejection per try (the deepest depth's reason)
             return None
         points, normals = found
         gaps = np.linalg.norm(points[:, None] - points[None], axis=2) + np.eye(r.n_fingers)

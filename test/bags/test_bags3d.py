@@ -89,3 +89,17 @@ def test_a_planar_robot_reads_no_3d_bag_and_a_3d_robot_no_planar_one(recorded):
         load_examples(default_examples_bag(), robot)
     with pytest.raises(BagError):
         load_examples(shipped_bag_for(robot), RobotModel.from_urdf())
+
+
+def test_the_shipped_panda_bag_is_current():
+    """The shipped Panda bag equals a fresh recording (``grasp-ik record --robot panda --objects 50 --seed 0``)."""
+    robot = example_robot('panda')
+    fresh = Demonstrator3D(robot, seed=0).record(50, seed=0, id_prefix='panda_examples')
+    shipped = load_examples(shipped_bag_for(robot), robot).examples
+    assert len(shipped) == len(fresh) == 50
+    for a, b in zip(fresh, shipped):
+        assert a.source.id == b.source.id and a.source.object_name == b.source.object_name
+        assert np.array_equal(a.contacts.points, b.contacts.points) and a.joints == b.joints
+        assert a.assignment == b.assignment
+        assert {k: a.extra[k] for k in ('grasp_type', 'approach', 'arm_posture', 'rejected_attempts')} == \
+            {k: b.extra[k] for k in ('grasp_type', 'approach', 'arm_posture', 'rejected_attempts')}
