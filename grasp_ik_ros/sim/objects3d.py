@@ -20,9 +20,11 @@ across, uniform in ``[0.35, 0.75] w``:
 =============  ================================================================================
 
 Placement (:class:`Workspace`): the workspace is read from the robot, not written per robot: the
-fingertip centroids of random in-limit configurations (a seeded pool), kept where the hand is
-above the base plane with its approach direction pointing down or sideways; an object's centre
-is one of them (jittered), shifted up so the object's lowest point clears the base plane by
+fingertip centroids of random in-limit arm configurations (a seeded pool, the hand at home), kept
+where the hand points down or sideways (the palm-to-fingertips direction's z at most 0.3), at a
+height of 0.05-0.6 R and a distance from the base's z axis of 0.3-0.75 R, R the 99th percentile of
+the centroids' distance from the base origin (the hand's reach); an object's centre is one of them
+(jittered by 2 cm), shifted up so the object's lowest point clears the base plane by
 :data:`TABLE_CLEARANCE`. Orientations: ``upright`` (object z up, a random yaw) or ``lying`` (object
 z horizontal, a random yaw); the class says which (:data:`ORIENTATIONS`); spheres any.
 

@@ -70,7 +70,7 @@ def _bad_marker(change):
     (lambda m, t: setattr(m, 'points', m.points[:-1]), '3 points per triangle'),
     (lambda m, t: setattr(m, 'points', m.points[:-3]), 'shape is unusable.*edge'),
     (lambda m, t: setattr(m.header, 'frame_id', 'camera'), 'differs from the contact set'),
-    (lambda m, t: setattr(m.pose.position, 'x', m.pose.position.x + 0.5), 'shape'),
+    (lambda m, t: setattr(m.pose.position, 'x', m.pose.position.x + 0.5), 'm from the surface of the shape'),
     (lambda m, t: setattr(m.points[0], 'x', float('nan')), 'NaN|finite'),
 ])
 def test_bad_shapes_are_refused_with_the_reason(tmp_path, recorded, monkeypatch, change, reason):
