@@ -11,20 +11,24 @@ to ``dD`` and orient it by ``N``. Two sources give these, behind one :class:`Pat
   length ``s``, ``s`` that of ``q``), and since ``n = perp(t)`` with ``t`` the unit tangent,
   ``N = integral_{s-r}^{s+r} perp(gamma'(u)) du = perp(gamma(s + r) - gamma(s - r))`` in closed form.
 * :class:`MeshPatches` (approximate): on a :class:`~grasp_ik_ros.core.shapes.Shape`. Per contact
-  and scale, the surface inside the ball of radius ``R = r + 2 h`` around ``q`` (a geodesic disc
-  of radius ``r`` lies inside the Euclidean ball of radius ``r``, so the restriction loses no
-  path) is sampled on a square grid of spacing ``h = r / resolution`` in each nearby triangle's
-  plane; sample points closer than ``2.3 h`` are joined by edges of their Euclidean length
-  (except between points whose normals are more than 120 degrees apart: the two sides of a thin
-  wall); the graph distances from ``q`` (Bellman-Ford, vectorized; equal to Dijkstra's) approximate
-  the geodesic distance. ``dD`` is the set of points where the distance crosses ``r`` along the
-  graph edges (linear interpolation), ``N`` the sum of the normals of the samples inside times
+  and scale, with ``h = r / resolution``, the surface inside the ball of radius ``R = r + h``
+  around ``q`` (a geodesic disc of radius ``r`` lies inside the Euclidean ball of radius ``r``, so
+  the restriction loses no path) is sampled: each nearby triangle gives the points of its
+  barycentric lattice with edges of at most ``h`` (its corners included, so no triangle is
+  skipped), a triangle larger than ``4 R`` the points of a square grid of spacing ``h`` in its
+  plane around ``q``; the points are thinned to one per cube of edge ``0.75 h``. Sample points
+  closer than ``2.3 h`` are joined by edges of their Euclidean length (except between points whose
+  normals are more than 120 degrees apart: the two sides of a thin wall); the graph distances from
+  ``q`` (Bellman-Ford, vectorized; equal to Dijkstra's) approximate the geodesic distance. ``dD`` is
+  the set of points where the distance crosses ``r`` along the graph edges that cross it mostly
+  radially (gaining at least 0.8 of their length: a chord along the boundary would put the point
+  inside it), by linear interpolation; ``N`` is the sum of the normals of the samples inside times
   ``h^2``. When the disc covers all of the surface in reach (``r`` beyond the farthest point),
   ``dD`` is the set of the farthest samples (within ``h`` of the largest distance) and, as the
   vector area of a closed surface vanishes, ``N`` is taken along the surface normal at ``q``.
 
 Error of the mesh geodesics (graph paths over-estimate the straight one): on a plane the boundary
-found for ``r`` lies at a true distance 1.5 % below ``r`` (median), 4 % at most (resolution 5;
+found for ``r`` lies at a true distance 1.3 % below ``r`` (median), 2.6 % at most (resolution 5;
 test_mesh_geodesic_error in test/core/test_surface_features.py checks 2.5 % / 5 %); on a 2024-triangle
 sphere the convexity is within 6 % of ``R (1 - cos(r / R)) / r`` (part of it the mesh's own
 polygonal error). Examples and queries share the approximation, so much of it cancels in the
@@ -45,8 +49,13 @@ __all__ = ['ContourPatches', 'MeshPatches', 'Patches', 'hull_centre_3d']
 
 #: Sample points closer than this many grid spacings are neighbours in the geodesic graph.
 NEIGHBOUR_SPACINGS = 2.3
+#: The surface is sampled inside the ball of radius r + this many grid spacings around the contact.
+BALL_MARGIN = 1.0
 #: The samples are thinned to one per cube of this many grid spacings.
 THINNING_SPACINGS = 0.75
+#: The boundary is interpolated on the graph edges that cross it at least this radially (distance gained over
+#: length): a chord along the boundary would put the point inside it.
+RADIAL_SHARE = 0.8
 #: Neighbouring samples whose normals' dot product is below this are not joined (the sides of a thin wall).
 MIN_NORMAL_DOT = -0.5
 #: Singular-value ratio below which points are coplanar (3-D) or collinear.
@@ -126,7 +135,7 @@ class MeshPatches:
             row = []
             for k, r in enumerate(scales):
                 h = float(r) / self.resolution
-                near = np.nonzero(tri_dist[i] <= r + 2.0 * h)[0]
+                near = np.nonzero(tri_dist[i] <= r + BALL_MARGIN * h)[0]
                 boundary, vector_areas[i, k] = self._patch(q[i], normals[i], corners[near],
                                                            self.shape.face_normals[near], float(r), h)
                 row.append(boundary)
@@ -136,18 +145,18 @@ class MeshPatches:
     def _patch(self, q: np.ndarray, normal: np.ndarray, corners: np.ndarray, face_normals: np.ndarray,
                r: float, h: float) -> tuple[np.ndarray, np.ndarray]:
         """``(boundary (m, 3), vector area (3,))`` of the disc of radius r around q on these triangles."""
-        pts, nrm = _samples(q, corners, face_normals, h, r + 2.0 * h)
+        pts, nrm = _samples(q, corners, face_normals, h, r + BALL_MARGIN * h)
         x = np.vstack([q, pts])
         n = np.vstack([normal, nrm])
-        gap = (x[:, 0, None] - x[None, :, 0]) ** 2
-        gap += (x[:, 1, None] - x[None, :, 1]) ** 2
-        gap += (x[:, 2, None] - x[None, :, 2]) ** 2
-        turn = n[:, 0, None] * n[None, :, 0]
-        turn += n[:, 1, None] * n[None, :, 1]
-        turn += n[:, 2, None] * n[None, :, 2]
-        joined = (gap <= (NEIGHBOUR_SPACINGS * h) ** 2) & (turn >= MIN_NORMAL_DOT)
+        near = (x - q).astype(np.float32) / np.float32(h)  # the neighbour search in single precision
+        gap = np.square(near[:, 0, None] - near[None, :, 0])
+        gap += np.square(near[:, 1, None] - near[None, :, 1])
+        gap += np.square(near[:, 2, None] - near[None, :, 2])
+        joined = gap <= np.float32(NEIGHBOUR_SPACINGS ** 2)
         np.fill_diagonal(joined, False)
         dst, src = np.nonzero(joined)
+        keep = np.einsum('ij,ij->i', n[dst], n[src]) >= MIN_NORMAL_DOT
+        dst, src = dst[keep], src[keep]
         weight = np.linalg.norm(x[dst] - x[src], axis=1)
         targets, starts = np.unique(dst, return_index=True)
         d = np.full(x.shape[0], np.inf)
@@ -161,7 +170,8 @@ class MeshPatches:
         inside = d < r
         vector_area = n[inside].sum(axis=0) * h * h
         cross = inside[src] & (d[dst] >= r) & np.isfinite(d[dst])
-        i, j = src[cross], dst[cross]
+        radial = cross & (d[dst] - d[src] >= RADIAL_SHARE * weight)
+        i, j = (src[radial], dst[radial]) if radial.any() else (src[cross], dst[cross])
         if i.size:
             t = (r - d[i]) / (d[j] - d[i])
             return x[i] + t[:, None] * (x[j] - x[i]), vector_area
@@ -234,8 +244,8 @@ def hull_centre_3d(points) -> np.ndarray:
     The hull has volume when the points are not coplanar (for 4 points a tetrahedron, whose
     volume centroid is the mean of its vertices); coplanar points give the area centroid of their
     hull polygon (:func:`~grasp_ik_ros.core.geometry.hull_centre` in the plane); collinear ones the mean.
-    The hull's faces are found by testing every triple of points (``O(n^4)``: 0.1 ms for 5 points,
-    tens of ms for the largest contact sets of 64 points).
+    The hull's faces are found by testing every triple of points against all points (``O(n^4)``:
+    under a millisecond up to 16 points, about 0.1 s for the largest contact sets of 64 points).
 
     Args:
         points: ``(m, 3)``, m >= 1.
@@ -259,32 +269,40 @@ def hull_centre_3d(points) -> np.ndarray:
 
 
 def _hull_volume_centroid(p: np.ndarray, inner: np.ndarray, tol: float) -> np.ndarray:
-    """Volume centroid of the convex hull of ``p`` (not coplanar); ``inner`` a point inside it."""
+    """Volume centroid of the convex hull of ``p`` (not coplanar); ``inner`` a point inside it.
+
+    A face is a triple of points with all points on one side of its plane. A plane holding exactly
+    those 3 points is one triangle; one holding more (coplanar points) is the 2-D hull of its points.
+    The hull is cut into tetrahedra from ``inner``.
+    """
     i, j, k = _triples(p.shape[0])
     normal = np.cross(p[j] - p[i], p[k] - p[i])
     length = np.linalg.norm(normal, axis=1)
     ok = length > tol * tol
     i, j, k, normal = i[ok], j[ok], k[ok], normal[ok] / length[ok, None]
-    side = np.einsum('fpd,fd->fp', p[None, :, :] - p[i][:, None, :], normal)
-    above, below = np.all(side <= tol, axis=1), np.all(side >= -tol, axis=1)
-    normal = np.where(below[:, None] & ~above[:, None], -normal, normal)
-    faces = above | below
+    side = normal @ p.T - np.einsum('fd,fd->f', normal, p[i])[:, None]
+    outward = np.all(side <= tol, axis=1)
+    inward = np.all(side >= -tol, axis=1) & ~outward
+    normal[inward], side[inward] = -normal[inward], -side[inward]
+    face = outward | inward
+    on_plane = np.count_nonzero(np.abs(side) <= tol, axis=1)
+    triangles = [p[np.stack([i, j, k], axis=1)[face & (on_plane == 3)]]]
     planes: list[tuple[np.ndarray, float]] = []
-    total, moment = 0.0, np.zeros(3)
-    for n_f, origin in zip(normal[faces], p[i[faces]], strict=True):
-        offset = float(n_f @ origin)
+    for f in np.nonzero(face & (on_plane > 3))[0]:
+        n_f, offset = normal[f], float(normal[f] @ p[i[f]])
         if any(abs(offset - o) <= tol and n_f @ m > 1.0 - 1e-9 for m, o in planes):
             continue
         planes.append((n_f, offset))
-        on = p[np.abs(p @ n_f - offset) <= tol]
-        basis = np.linalg.svd(on - on.mean(axis=0), full_matrices=False)[2][:2]
-        polygon = convex_hull((on - on.mean(axis=0)) @ basis.T) @ basis + on.mean(axis=0)
-        for t in range(1, polygon.shape[0] - 1):
-            a, b, c = polygon[0] - inner, polygon[t] - inner, polygon[t + 1] - inner
-            volume = abs(float(a @ np.cross(b, c))) / 6.0
-            total += volume
-            moment += volume * (inner + (a + b + c) / 4.0)
-    return moment / total
+        on = p[np.abs(side[f]) <= tol]
+        centre = on.mean(axis=0)
+        basis = np.linalg.svd(on - centre, full_matrices=False)[2][:2]
+        polygon = convex_hull((on - centre) @ basis.T) @ basis + centre
+        fan = np.arange(1, polygon.shape[0] - 1)
+        triangles.append(np.stack([np.broadcast_to(polygon[0], (fan.shape[0], 3)), polygon[fan], polygon[fan + 1]],
+                                  axis=1))
+    corners = np.concatenate(triangles) - inner
+    volume = np.abs(np.einsum('td,td->t', corners[:, 0], np.cross(corners[:, 1], corners[:, 2]))) / 6.0
+    return inner + (volume[:, None] * corners.sum(axis=1)).sum(axis=0) / (4.0 * volume.sum())
 
 
 def _triples(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
