@@ -306,6 +306,7 @@ class GraspIKClient:
         key = messages.stamp_key(stamp)
         deadline = time.monotonic() + timeout
         response, rtt = None, float('nan')
+        matched = 0  # successful answers for this stamp (each publishes a joint state with it)
         while time.monotonic() < deadline:
             t0 = time.perf_counter()
             response = self.solve(timeout=max(0.1, deadline - time.monotonic()))
@@ -313,6 +314,7 @@ class GraspIKClient:
             if response is None:
                 break
             assignments += response.success
+            matched += response.success and answered_stamp(response.message) == key
             # with a shape sent, also until the node has it: the shape and the contacts are two subscriptions,
             # and the node may take the (small) contact set before the (large) shape
             if answered_stamp(response.message) == key and (not sent_shape or 'shape: ' in response.message):
@@ -329,9 +331,9 @@ class GraspIKClient:
             def stamped(received):
                 return [m for m in received if messages.stamp_key(m.header.stamp) == key]
 
-            def have():
+            def have():  # every answer for this stamp has arrived: the last one's outputs go together
                 drawn = bool(self.markers) and bool(stamped(self.markers[-1].markers[:1]))
-                return bool(stamped(self.solutions)) and drawn and len(self.assignments) >= assignments
+                return len(stamped(self.solutions)) >= matched and drawn and len(self.assignments) >= assignments
 
             if self.spin_until(have, max(0.5, deadline - time.monotonic())):
                 out['joint_state'] = stamped(self.solutions)[-1]
