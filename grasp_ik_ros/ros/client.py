@@ -293,7 +293,8 @@ class GraspIKClient:
         """Publish a contact set, call ``~/solve`` until the node answers for that set, get the outputs.
 
         The node answers for the latest contact set it has received; the message names that set's
-        stamp, so the call is repeated (briefly) until the node has the one just published.
+        stamp, so the call is repeated (briefly) until the node has the one just published (and, when a
+        shape was sent, until the message names the shape's pairing: the node has the shape too).
 
         Returns:
             ``{'stamp', 'response', 'round_trip_ms', 'joint_state', 'assignment', 'markers'}``; the last
@@ -301,9 +302,11 @@ class GraspIKClient:
         """
         assignments = len(self.assignments)  # the node publishes one assignment per successful solve
         stamp = self.publish(contacts, contour=contour, shape=shape)
+        sent_shape = shape is not None or contacts.shape is not None
         key = messages.stamp_key(stamp)
         deadline = time.monotonic() + timeout
         response, rtt = None, float('nan')
+        matched = 0  # successful answers for this stamp (each publishes a joint state with it)
         while time.monotonic() < deadline:
             t0 = time.perf_counter()
             response = self.solve(timeout=max(0.1, deadline - time.monotonic()))
@@ -311,7 +314,10 @@ class GraspIKClient:
             if response is None:
                 break
             assignments += response.success
-            if answered_stamp(response.message) == key:
+            matched += response.success and answered_stamp(response.message) == key
+            # with a shape sent, also until the node has it: the shape and the contacts are two subscriptions,
+            # and the node may take the (small) contact set before the (large) shape
+            if answered_stamp(response.message) == key and (not sent_shape or 'shape: ' in response.message):
                 break
             self.spin_for(0.005)
         else:
@@ -325,9 +331,9 @@ class GraspIKClient:
             def stamped(received):
                 return [m for m in received if messages.stamp_key(m.header.stamp) == key]
 
-            def have():
+            def have():  # every answer for this stamp has arrived: the last one's outputs go together
                 drawn = bool(self.markers) and bool(stamped(self.markers[-1].markers[:1]))
-                return bool(stamped(self.solutions)) and drawn and len(self.assignments) >= assignments
+                return len(stamped(self.solutions)) >= matched and drawn and len(self.assignments) >= assignments
 
             if self.spin_until(have, max(0.5, deadline - time.monotonic())):
                 out['joint_state'] = stamped(self.solutions)[-1]
