@@ -126,22 +126,40 @@ def assignment_nodes(tree: IKTree) -> list[Node]:
     return out
 
 
-def hybrid_search(robot, contacts: ContactSet, friction: float, resolution: int, target: np.ndarray):
+def hybrid_search(robot, contacts: ContactSet, friction: float, resolution: int, target: np.ndarray,
+                  lockstep: bool = True):
     """Every feasible assignment, a greedy descent of each towards ``target``.
+
+    With ``lockstep`` the descents go down one level at a time together, each level's domains
+    computed at once for every assignment (:meth:`NumericContactIK.prefetch`, when the partial IK
+    has it: the scans of all assignments share their sequential iterations); the answers are those
+    of descending one assignment after the other.
 
     Returns:
         (answers [(assignment, q)], dead ends, feasible assignments).
     """
     tree = IKTree(robot.partial_ik(friction), contacts, resolution)
-    answers, dead = [], 0
     leaves = assignment_nodes(tree)
-    for node in leaves:
-        leaf = greedy_leaf(tree, node, target)
-        if leaf is None:
-            dead += 1
-            continue
-        answers.append((leaf.assignment, tree.solution(leaf)))
-    return answers, dead, len(leaves)
+    prefetch = getattr(tree.ctx, 'prefetch', None) if lockstep else None
+    if prefetch is None:
+        ends = [greedy_leaf(tree, node, target) for node in leaves]
+    else:
+        ends, current = [None] * len(leaves), dict(enumerate(leaves))
+        while current:
+            prefetch([(node.assignment, node.prefix) for node in current.values() if node.children_ is None],
+                     resolution)
+            for i, node in list(current.items()):
+                if tree.is_leaf(node):
+                    ends[i] = current.pop(i)
+                    continue
+                kids = tree.children(node)
+                if not kids:
+                    current.pop(i)
+                    continue
+                j = robot.index(tree.level_joint(node.level + 1))
+                current[i] = min(kids, key=lambda kid: abs(kid.value - target[j]))
+    answers = [(leaf.assignment, tree.solution(leaf)) for leaf in ends if leaf is not None]
+    return answers, sum(leaf is None for leaf in ends), len(leaves)
 
 
 def run(name: str, count: int, seed: int, resolution: int) -> Row:

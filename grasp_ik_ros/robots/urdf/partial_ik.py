@@ -47,7 +47,8 @@ from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
 from grasp_ik_ros.robots.urdf.completion import CompletionSettings, CompletionTargets, complete, friction_cosine
 from grasp_ik_ros.robots.urdf.placement import arm_joints, placed_points
 from grasp_ik_ros.robots.urdf.pruning import AssignmentBounds, Refusal
-from grasp_ik_ros.robots.urdf.scan import ScanRecord, distinct, scan_level
+from grasp_ik_ros.robots.urdf.scan import ScanRecord, VerifiedDomain, distinct, scan_level, verify_values
+from grasp_ik_ros.robots.urdf.steps import Need, Steps, run, together
 
 #: A cone cosine every direction satisfies: no friction term (the placement moves the hand as it is).
 NO_CONE = -2.0
@@ -61,7 +62,7 @@ class NumericIKSettings:
         scan_samples: values of a varying joint's range completed by a scan (its limits included).
         edge_steps: bisection steps refining each end of a range (the edge error is the scan step
             divided by ``2 ** edge_steps``).
-        random_starts: random configurations tried for each assignment after the first starts.
+        random_starts: random configurations tried for each assignment with the first starts.
         root_rows: random rows over all assignments when the first starts completed none (up to four
             times ``random_starts`` each).
         inner_random_starts: random configurations added to the multi-start searches below the root.
@@ -188,6 +189,34 @@ class NumericContactIK:
         self.evaluations += evaluations
         return q, ok
 
+    def need(self, start: np.ndarray, free: np.ndarray, targets: CompletionTargets,
+             settings: CompletionSettings | None = None) -> Need:
+        """The request a computation yields for a batch of completions (default settings when None)."""
+        return Need(np.asarray(start, dtype=float), np.asarray(free, dtype=bool), targets,
+                    settings or self.settings.completion)
+
+    def run(self, steps: Steps):
+        """Run one computation (:mod:`~grasp_ik_ros.robots.urdf.steps`), counting its completions; its result."""
+        return run(steps, self.complete)
+
+    def prefetch(self, requests: Sequence[tuple[tuple[int, ...], Sequence[float]]], resolution: int) -> None:
+        """Compute the domains of several (assignment, prefix) pairs together, for their :meth:`domain` calls.
+
+        A search that descends several assignments (the hybrid search) asks for their next
+        levels at once: the scans and multi-starts of all of them run in lockstep
+        (:func:`~grasp_ik_ros.robots.urdf.steps.together`), each range's values at the
+        resolution completed as the tree will ask for them. The answers are those
+        :meth:`NumericAssignmentIK.domain` gives one by one.
+        """
+        todo = []
+        for assignment, prefix in requests:
+            aik = self.assignment(assignment)
+            prefix = tuple(float(v) for v in prefix)
+            if aik.feasible() and len(prefix) < len(aik.order) and prefix not in aik.domains:
+                todo.append(aik._prefetch(prefix, int(resolution)))
+        if todo:
+            self.run(together(todo))
+
     # ------------------------------------------------------------------ the protocol
     def assignments(self, assignments: Sequence[tuple[int, ...]]) -> list[NumericAssignmentIK]:
         """The partial IKs of several assignments; multi-starts batched over them decide which are feasible.
@@ -195,9 +224,9 @@ class NumericContactIK:
         The starts of each assignment: the seeds, the home posture and the home hand on
         ``placement_starts`` random arm postures, each *placed* (its hand carried onto the contacts
         by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`), the home posture and the
-        middle of the ranges. Then random starts (more branches for the scans): ``random_starts``
-        each when an assignment is feasible already, else as many as make ``root_rows`` rows (up to
-        four times ``random_starts`` each).
+        middle of the ranges, and ``random_starts`` random configurations (more branches for the
+        scans), all in one batch. When that completes none, as many random starts as make
+        ``root_rows`` rows (up to four times ``random_starts`` each) in a second batch.
         """
         out = [self.assignment(a) for a in assignments]
         todo = [a for a in out if a._root is None and a.refusal is None]
@@ -219,14 +248,14 @@ class NumericContactIK:
             placed = moved.reshape(len(todo), len(base), m)
         r = self.robot
         plain = np.vstack([r.home_vector[None], 0.5 * (r.lower + r.upper)[None]])
-        found = self._first_search(todo, pts, inw, [np.vstack([placed[i], plain]) for i in range(len(todo))])
-        # random starts (more branches for the scans): a few each when some assignment is feasible
-        # already, many for each when none is
+        # random starts (more branches for the scans) in the same batch: one sequence of iterations
         s = self.settings
-        count = s.random_starts if any(len(f) for f in found) else int(
-            np.clip(s.root_rows // len(todo), s.random_starts, 4 * s.random_starts))
-        more = self._first_search(todo, pts, inw, [self.random_configurations(count) for _ in todo])
-        found = [distinct(np.vstack([a, b])) for a, b in zip(found, more)]
+        found = self._first_search(todo, pts, inw, [np.vstack([placed[i], plain, self.random_configurations(
+            s.random_starts)]) for i in range(len(todo))])
+        if not any(len(f) for f in found):  # none feasible yet: many more random starts for each
+            count = int(np.clip(s.root_rows // len(todo), s.random_starts, 4 * s.random_starts))
+            more = self._first_search(todo, pts, inw, [self.random_configurations(count) for _ in todo])
+            found = [distinct(np.vstack([a, b])) for a, b in zip(found, more)]
         for aik, completions in zip(todo, found):
             aik._root = completions
         return out
@@ -292,6 +321,10 @@ class NumericAssignmentIK:
         self.known: dict[tuple[float, ...], np.ndarray] = {}  # completions by prefix
         self._finite: set[tuple[float, ...]] = set()
         self.scans: dict[tuple[float, ...], ScanRecord] = {}
+        self.domains: dict[tuple[float, ...], JointDomain] = {}
+        self.unverified: set[tuple[float, ...]] = set()  # range values no completion was found for
+        # the assignment's own random starts: the same whether its levels run alone or in lockstep
+        self.rng = np.random.default_rng([ctx.settings.seed, *assignment])
 
     # ------------------------------------------------------------------ the protocol
     def feasible(self) -> bool:
@@ -307,22 +340,36 @@ class NumericAssignmentIK:
         if k >= len(self.order):
             raise InvalidParameterError('the prefix already fixes every joint')
         self.calls += 1
+        dom = self.domains.get(prefix)
+        if dom is None:
+            dom = self.domains[prefix] = self.ctx.run(self._domain(prefix))
+        return dom
+
+    def _domain(self, prefix: tuple[float, ...]) -> Steps:
+        """:meth:`domain`'s computation (yields the completions it needs)."""
+        k = len(prefix)
         name = self.robot.hierarchy[k]
-        known = self.completions(prefix)
+        known = yield from self._completions(prefix)
         if not len(known):
             return merge_domain(name, [], [])
         if prefix in self._finite:
             return self._values(prefix, known)
         fully, alone, nullity = self._analyse(known, k)
         if np.all(fully):
-            solutions = self._multistart(prefix, known)
+            solutions = yield from self._multistart(prefix, known)
             self.known[prefix] = solutions
             self._finite.add(prefix)
             return self._values(prefix, solutions)
         if np.all(alone):
-            found = known if k == 0 else self._multistart(prefix, known)
+            found = known if k == 0 else (yield from self._multistart(prefix, known))
             return self._values(prefix, found)
-        return scan_level(self, prefix, known, known[alone | fully], branches=bool(np.any(nullity == 1)))
+        return (yield from scan_level(self, prefix, known, known[alone | fully], branches=bool(np.any(nullity == 1))))
+
+    def _prefetch(self, prefix: tuple[float, ...], resolution: int) -> Steps:
+        """A level's domain and the completions of its values at ``resolution`` (for ``prefetch``)."""
+        dom = self.domains[prefix] = yield from self._domain(prefix)
+        if isinstance(dom, VerifiedDomain) and len(dom.intervals):
+            yield from verify_values(self, prefix, dom, JointDomain.discretize(dom, resolution))
 
     def solution(self, prefix: Sequence[float]) -> np.ndarray:
         """The joint vector (``robot.joint_names`` order) of a prefix fixing every joint."""
@@ -348,11 +395,11 @@ class NumericAssignmentIK:
             q[:, self.order[:len(prefix)]] = prefix
         return q
 
-    def _solve(self, start: np.ndarray, k: int) -> np.ndarray:
+    def _solve(self, start: np.ndarray, k: int) -> Steps:
         """Converged completions of starts whose first ``k`` hierarchy joints are fixed."""
         if not len(start):
             return start
-        q, ok = self.ctx.complete(start, self.free_joints(k), self.ctx.targets(self.assignment, len(start)))
+        q, ok = yield self.ctx.need(start, self.free_joints(k), self.ctx.targets(self.assignment, len(start)))
         return q[ok]
 
     def completions(self, prefix: Sequence[float] = ()) -> np.ndarray:
@@ -363,6 +410,10 @@ class NumericAssignmentIK:
         ``value_tolerance`` for the values of a finite set). For the tree's own values
         (those :meth:`domain` returned) there is at least one row.
         """
+        return self.ctx.run(self._completions(prefix))
+
+    def _completions(self, prefix: Sequence[float]) -> Steps:
+        """:meth:`completions`' computation (yields the completions it needs)."""
         prefix = tuple(float(v) for v in prefix)
         hit = self.known.get(prefix)
         if hit is not None:
@@ -374,7 +425,7 @@ class NumericAssignmentIK:
         parent = prefix[:-1]
         value = prefix[-1]
         j = self.order[len(parent)]
-        above = self.completions(parent)
+        above = yield from self._completions(parent)
         tol = self.ctx.settings.value_tolerance
         if parent in self._finite:
             out = above[np.abs(above[:, j] - value) <= tol]
@@ -383,26 +434,27 @@ class NumericAssignmentIK:
             if scan is not None:
                 out = scan.completions_at(value)
                 if out is None:
-                    out = self._solve(self.with_prefix(scan.neighbours(value), prefix), len(prefix))
+                    out = yield from self._solve(self.with_prefix(scan.neighbours(value), prefix), len(prefix))
                 if not len(out):
-                    out = self.follow(prefix, scan.nearest(value))
+                    out = yield from self.follow(prefix, scan.nearest(value))
             else:
                 exact = above[np.abs(above[:, j] - value) <= tol]
-                out = exact if len(exact) else self._solve(self.with_prefix(above, prefix), len(prefix))
+                out = exact if len(exact) else (yield from self._solve(self.with_prefix(above, prefix), len(prefix)))
             if not len(out):
-                out = self._multistart(prefix, above[:0])
+                out = yield from self._multistart(prefix, above[:0])
             out = distinct(out)
         if parent in self._finite:
             self._finite.add(prefix)
         self.known[prefix] = out
         return out
 
-    def follow(self, prefix: tuple[float, ...], start: np.ndarray, steps: int = 40) -> np.ndarray:
+    def follow(self, prefix: tuple[float, ...], start: np.ndarray, steps: int = 40) -> Steps:
         """Completions of ``prefix`` by continuation from completions of a nearby value of its last joint.
 
         The last joint moves from the starts' value towards the prefix's in steps that double after
         a success and halve after a failure (a branch that varies fast, near a singular
-        configuration, is followed where a single jump loses it).
+        configuration, is followed where a single jump loses it); each step is a short completion
+        from the last one reached (the scans' settings).
         """
         k = len(prefix)
         j = self.order[k - 1]
@@ -416,14 +468,15 @@ class NumericAssignmentIK:
             to = goal if abs(goal - here) <= abs(step) else here + step
             trial = cur.copy()
             trial[:, j] = to
-            q, ok = self.ctx.complete(trial, self.free_joints(k), self.ctx.targets(self.assignment, len(trial)))
+            q, ok = yield self.ctx.need(trial, self.free_joints(k), self.ctx.targets(self.assignment, len(trial)),
+                                        self.ctx.scan_settings)
             if np.any(ok):
                 cur, here, step = q[ok], to, 2.0 * step
             else:
                 step *= 0.5
         return cur if here == goal else cur[:0]
 
-    def _multistart(self, prefix: tuple[float, ...], known: np.ndarray) -> np.ndarray:
+    def _multistart(self, prefix: tuple[float, ...], known: np.ndarray) -> Steps:
         """Solutions with the prefix fixed, from starts with the prefix imposed.
 
         The starts: the known solutions' posture flips (:meth:`UrdfRobot.flip_posture` of each
@@ -437,10 +490,15 @@ class NumericAssignmentIK:
                  if free[self.robot.index(name)] and len(known)]
         above = [self.known[prefix[:i]][:2] for i in range(k) if prefix[:i] in self.known]
         starts = np.vstack(flips + above + [ctx.seeds, self.robot.home_vector[None],
-                                            ctx.random_configurations(ctx.settings.inner_random_starts)])
-        q, ok = ctx.complete(self.with_prefix(starts, prefix), free, ctx.targets(self.assignment, len(starts)),
-                             ctx.settings.inner_completion)
+                                            self.random_configurations(ctx.settings.inner_random_starts)])
+        q, ok = yield ctx.need(self.with_prefix(starts, prefix), free, ctx.targets(self.assignment, len(starts)),
+                               ctx.settings.inner_completion)
         return distinct(np.vstack([known, q[ok]]))
+
+    def random_configurations(self, count: int) -> np.ndarray:
+        """(count, m) uniform joint vectors within the limits, from this assignment's own generator."""
+        lo, hi = self.robot.lower, self.robot.upper
+        return lo + self.rng.random((count, len(lo))) * (hi - lo)
 
     # ------------------------------------------------------------------ the kinds of level
     def _analyse(self, known: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

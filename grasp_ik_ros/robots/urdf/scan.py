@@ -19,13 +19,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from grasp_ik_ros.core.domain import JointDomain, merge_domain
+from grasp_ik_ros.robots.urdf.steps import Steps, together
 
 if TYPE_CHECKING:
     from grasp_ik_ros.robots.urdf.partial_ik import NumericAssignmentIK
 
 
 def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.ndarray, isolated: np.ndarray,
-               branches: bool = True) -> JointDomain:
+               branches: bool = True) -> Steps:
     """The domain of a varying joint: the valid runs of a scan of its range (see the module docstring).
 
     Args:
@@ -38,7 +39,8 @@ def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.nd
             then also starts from the elbow flips of the nearest completions.
 
     Returns:
-        The joint's domain; the completions found are filed in ``aik.scans[prefix]``.
+        A computation (it yields the completions it needs, :meth:`NumericContactIK.run` drives it)
+        whose result is the joint's domain; the completions found are filed in ``aik.scans[prefix]``.
     """
     ctx, s = aik.ctx, aik.ctx.settings
     k = len(prefix)
@@ -64,12 +66,12 @@ def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.nd
     starts = np.vstack([starts] + flips)
     owner = np.tile(owner, 1 + len(flips))
     starts[:, j] = samples[owner]
-    _collect(aik, starts, owner, k + 1, found)
+    yield from _collect(aik, starts, owner, k + 1, found)
     scan = ScanRecord(j, ctx.settings.value_tolerance)
     for v, f in zip(samples, found):
         if f is not None:
             scan.add(float(v), f)
-    runs = _walk_edges(aik, prefix, samples, found, scan)
+    runs = yield from _walk_edges(aik, prefix, samples, found, scan)
     # a window narrower than a scan step is only known at its verified values (near a singular
     # configuration a branch can vary too fast for the values between them to be completed)
     step = (joint.upper - joint.lower) / max(s.scan_samples - 1, 1)
@@ -80,7 +82,8 @@ def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.nd
     for v in values:
         scan.add(v, isolated[np.abs(isolated[:, j] - v) <= s.value_tolerance])
     dom = merge_domain(aik.robot.hierarchy[k], values + thin, intervals)
-    return VerifiedDomain(dom.joint, dom.values, dom.intervals, lambda vs: verify_values(aik, prefix, dom, vs))
+    return VerifiedDomain(dom.joint, dom.values, dom.intervals,
+                          lambda vs: aik.ctx.run(verify_values(aik, prefix, dom, vs)))
 
 
 @dataclass(frozen=True)
@@ -104,27 +107,37 @@ class VerifiedDomain(JointDomain):
 
 
 def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: JointDomain,
-                  values: np.ndarray) -> np.ndarray:
+                  values: np.ndarray) -> Steps:
     """The values of a scanned level, each with a completion filed (replaced by a scanned value when none is found).
 
     The values without a completion yet are completed in one batch from their scanned neighbours
-    (and their interpolation), then one by one by continuation (:meth:`NumericAssignmentIK.follow`).
+    (and their interpolation), then by continuation (:meth:`NumericAssignmentIK.follow`, all such
+    values in lockstep). A computation: its result is the values.
     """
     scan = aik.scans[prefix]
     k = len(prefix)
-    todo = [float(v) for v in values if scan.completions_at(float(v)) is None and prefix + (float(v),) not in aik.known]
+    todo = [float(v) for v in values if scan.completions_at(float(v)) is None and prefix + (float(v),) not in aik.known
+            and prefix + (float(v),) not in aik.unverified]
     if todo:
         starts = [aik.with_prefix(scan.neighbours(v, per_side=1)[:2], prefix) for v in todo]
         owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
         rows = np.vstack(starts)
-        q, ok = aik.ctx.complete(rows, aik.free_joints(k + 1), aik.ctx.targets(aik.assignment, len(rows)),
-                                 aik.ctx.scan_settings)
+        q, ok = yield aik.ctx.need(rows, aik.free_joints(k + 1), aik.ctx.targets(aik.assignment, len(rows)),
+                                   aik.ctx.scan_settings)
+        missed = []
         for i, v in enumerate(todo):
             got = q[(owner == i) & ok]
-            if not len(got):
-                got = aik.follow(prefix + (v,), scan.nearest(v))
             if len(got):
                 aik.known[prefix + (v,)] = distinct(got)
+            else:
+                missed.append(v)
+        if missed:
+            followed = yield from together([aik.follow(prefix + (v,), scan.nearest(v)) for v in missed])
+            for v, got in zip(missed, followed):
+                if len(got):
+                    aik.known[prefix + (v,)] = distinct(got)
+                else:
+                    aik.unverified.add(prefix + (v,))
     out = []
     for v in (float(x) for x in values):
         if scan.completions_at(v) is not None or len(aik.known.get(prefix + (v,), ())):
@@ -137,18 +150,18 @@ def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: Join
     return np.unique(np.array(out, dtype=float))
 
 
-def _collect(aik: NumericAssignmentIK, starts: np.ndarray, owner: np.ndarray, k: int, found: list) -> None:
+def _collect(aik: NumericAssignmentIK, starts: np.ndarray, owner: np.ndarray, k: int, found: list) -> Steps:
     """Complete the starts (joints hierarchy[:k] fixed) and file the converged ones under their sample."""
     if not len(starts):
         return
-    q, ok = aik.ctx.complete(starts, aik.free_joints(k), aik.ctx.targets(aik.assignment, len(starts)),
-                              aik.ctx.scan_settings)
+    q, ok = yield aik.ctx.need(starts, aik.free_joints(k), aik.ctx.targets(aik.assignment, len(starts)),
+                               aik.ctx.scan_settings)
     for i in np.unique(owner[ok]):
         got = q[ok & (owner == i)]
         found[i] = distinct(got if found[i] is None else np.vstack([found[i], got]))
 
 
-def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanRecord) -> list[tuple[float, float]]:
+def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanRecord) -> Steps:
     """The runs of valid samples as intervals, their ends walked outwards.
 
     Each round completes, for every end of a run (a valid value next to an invalid one),
@@ -181,8 +194,8 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
         branches = [completions[g][:ctx.settings.nearest_starts + 2] for g, _d in edges]
         starts = np.concatenate([np.repeat(b, parts, axis=0) for b in branches])
         starts[:, j] = np.concatenate([np.tile(grid[e], len(b)) for e, b in enumerate(branches)])
-        q, ok = ctx.complete(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
-                             ctx.scan_settings)
+        q, ok = yield ctx.need(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
+                               ctx.scan_settings)
         row, added = 0, []
         for e, (g, d) in enumerate(edges):
             reached, best = 0, None
@@ -206,7 +219,7 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
             i = int(np.searchsorted(values_at, value))
             values_at.insert(i, value)
             completions.insert(i, completion)
-    _check_jumps(aik, k, values_at, completions, links, scan)
+    yield from _check_jumps(aik, k, values_at, completions, links, scan)
     runs: list[list[int]] = []
     for i, f in enumerate(completions):
         if runs and runs[-1][1] == i - 1 and f is not None and (values_at[i - 1], values_at[i]) in links:
@@ -217,7 +230,7 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
 
 
 def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], completions: list, links: set,
-                 scan: ScanRecord) -> None:
+                 scan: ScanRecord) -> Steps:
     """Link neighbouring valid values, walking between those whose completions jump (in place).
 
     Neighbours whose completions are close (:func:`_continuous`) are linked, and so are those
@@ -243,8 +256,8 @@ def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], compl
         mids = np.array([0.5 * (values_at[a] + values_at[b]) for a, b in pairs] * 2)
         starts = np.array([completions[a][0] for a, _b in pairs] + [completions[b][0] for _a, b in pairs])
         starts[:, j] = mids
-        q, ok = ctx.complete(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
-                             ctx.scan_settings)
+        q, ok = yield ctx.need(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
+                               ctx.scan_settings)
         left = []
         for p, (a, b) in enumerate(pairs):
             hit = [r for r in (p, p + len(pairs)) if ok[r]]
@@ -262,7 +275,8 @@ def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], compl
     grid = np.array([values_at[g] + t * (values_at[h] - values_at[g]) for g, h in walks])
     starts = np.repeat(np.array([completions[g][0] for g, _h in walks]), parts, axis=0)
     starts[:, j] = grid.reshape(-1)
-    q, ok = ctx.complete(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)), ctx.scan_settings)
+    q, ok = yield ctx.need(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
+                           ctx.scan_settings)
     q, ok = q.reshape(len(walks), parts, -1), ok.reshape(len(walks), parts)
     reached = [parts if np.all(ok[w]) else int(np.argmin(ok[w])) for w in range(len(walks))]
     for w in range(len(walks)):
