@@ -12,7 +12,8 @@ the paths from the base frame to the tip links (fixed joints folded into constan
 * **Speed**: every function is batched over configurations ``(B, m)``; joints at the same depth of
   the tree (the fingers of a hand) are computed together, so a 22-joint arm-and-hand takes 10 numpy
   steps, not 22. Rotations use ``R_origin @ rot(axis, q) = A + sin(q) A K + (1 - cos(q)) A K^2``
-  with the three constant matrices precomputed.
+  with the three constant matrices precomputed: the local poses of all joints are one batched
+  product of ``[1, sin q, 1 - cos q, q]`` with the constant terms.
 
 Jacobians are analytic: a revolute joint with world axis z through o moves contact c at
 ``z x (c - o)`` and turns a pad direction d at ``z x d``; a prismatic joint moves c at ``z``.
@@ -100,6 +101,9 @@ class ContactKinematics:
     def direction_jacobian(self) -> np.ndarray:
         """(B, n, 3, f) d directions / d q."""
         return self.direction_jacobian_cm().transpose(0, 2, 1, 3)
+
+
+_EYE4 = np.eye(4)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -232,6 +236,15 @@ class KinematicModel:
         self._rot_c = np.where(revolute[:, None, None], a_rot @ skews @ skews, 0.0)
         self.frame_translations = np.array([f[:3, 3] for f in fixed]).reshape(nf, 3)
         self._slide = np.where(revolute[:, None], 0.0, np.einsum('fij,fj->fi', a_rot, axes))
+        # local pose of each moving joint = [1, sin q, 1 - cos q, q] @ _local_terms (one batched matmul)
+        terms = np.zeros((nf, 4, 4, 4))
+        terms[:, 0, :3, :3] = a_rot
+        terms[:, 0, :3, 3] = self.frame_translations
+        terms[:, 0, 3, 3] = 1.0
+        terms[:, 1, :3, :3] = self._rot_s
+        terms[:, 2, :3, :3] = self._rot_c
+        terms[:, 3, :3, 3] = self._slide
+        self._local_terms = terms.reshape(nf, 4, 16)
         self._axis_joint = axes
         self._levels: list[tuple[slice, slice | np.ndarray]] = []
         for d in sorted(set(depth)):
@@ -311,13 +324,14 @@ class KinematicModel:
         b = q.shape[0]
         nf = len(self.frame_names)
         theta = self.frame_values(q)
-        local = np.empty((b, nf, 4, 4))
-        local[..., :3, :3] = (self._rot_a + np.sin(theta)[..., None, None] * self._rot_s
-                              + (1.0 - np.cos(theta))[..., None, None] * self._rot_c)
-        local[..., :3, 3] = self.frame_translations + theta[..., None] * self._slide
-        local[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+        coef = np.empty((b, nf, 1, 4))
+        coef[..., 0, 0] = 1.0
+        coef[..., 0, 1] = np.sin(theta)
+        coef[..., 0, 2] = 1.0 - np.cos(theta)
+        coef[..., 0, 3] = theta
+        local = (coef @ self._local_terms).reshape(b, nf, 4, 4)
         out = np.empty((b, nf + 1, 4, 4))
-        out[:, nf] = np.eye(4)
+        out[:, nf] = _EYE4
         for level, par in self._levels:
             out[:, level] = out[:, par] @ local[:, level]
         return out

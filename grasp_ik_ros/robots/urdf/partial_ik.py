@@ -62,9 +62,10 @@ class NumericIKSettings:
         scan_samples: values of a varying joint's range completed by a scan (its limits included).
         edge_steps: bisection steps refining each end of a range (the edge error is the scan step
             divided by ``2 ** edge_steps``).
-        random_starts: random configurations tried for each assignment with the first starts.
-        root_rows: random rows over all assignments when the first starts completed none (up to four
-            times ``random_starts`` each).
+        random_starts: most random configurations tried for each assignment with the first starts.
+        root_rows: random rows over all assignments with the first starts (between 4 and
+            ``random_starts`` each), and again when those completed none (up to four times
+            ``random_starts`` each).
         inner_random_starts: random configurations added to the multi-start searches below the root.
         placement_starts: random arm postures (with the home hand) placed as starts of the first search.
         nearest_starts: known completions that warm-start each scan sample.
@@ -74,6 +75,8 @@ class NumericIKSettings:
         completion: the Levenberg-Marquardt settings of the multi-start searches and single completions.
         scan_completion: the (shorter) settings of the scans' completions, warm-started from neighbours.
         inner_completion: the settings of the multi-start searches below the root.
+        placement_completion: the settings of the hand placement (a start, not an answer: a few
+            iterations carry the hand near the contacts).
         seed: seed of the random starts (the same query gives the same answer).
     """
 
@@ -92,6 +95,8 @@ class NumericIKSettings:
         default_factory=lambda: CompletionSettings(iterations=15, stall_iterations=3))
     inner_completion: CompletionSettings = field(
         default_factory=lambda: CompletionSettings(iterations=25, stall_iterations=4))
+    placement_completion: CompletionSettings = field(
+        default_factory=lambda: CompletionSettings(iterations=15, stall_iterations=3))
     seed: int = 0
 
 
@@ -224,9 +229,11 @@ class NumericContactIK:
         The starts of each assignment: the seeds, the home posture and the home hand on
         ``placement_starts`` random arm postures, each *placed* (its hand carried onto the contacts
         by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`), the home posture and the
-        middle of the ranges, and ``random_starts`` random configurations (more branches for the
-        scans), all in one batch. When that completes none, as many random starts as make
-        ``root_rows`` rows (up to four times ``random_starts`` each) in a second batch.
+        middle of the ranges, and random configurations (more branches for the scans; ``root_rows``
+        over all assignments, between 4 and ``random_starts`` each: on a hand with many
+        assignments the rows, not the iterations, cost), all in one batch. When that completes
+        none, as many random starts as make ``root_rows`` rows (up to four times ``random_starts``
+        each) in a second batch.
         """
         out = [self.assignment(a) for a in assignments]
         todo = [a for a in out if a._root is None and a.refusal is None]
@@ -244,14 +251,16 @@ class NumericContactIK:
             rows = np.tile(base, (len(todo), 1))
             owner = np.repeat(np.arange(len(todo)), len(base))
             goal = placed_points(self.robot.kinematics, rows, pts[owner])
-            moved, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], NO_CONE))
+            moved, _ok = self.complete(rows, arm, CompletionTargets(goal, inw[owner], NO_CONE),
+                                       self.settings.placement_completion)
             placed = moved.reshape(len(todo), len(base), m)
         r = self.robot
         plain = np.vstack([r.home_vector[None], 0.5 * (r.lower + r.upper)[None]])
         # random starts (more branches for the scans) in the same batch: one sequence of iterations
         s = self.settings
-        found = self._first_search(todo, pts, inw, [np.vstack([placed[i], plain, self.random_configurations(
-            s.random_starts)]) for i in range(len(todo))])
+        each = int(np.clip(s.root_rows // len(todo), min(4, s.random_starts), s.random_starts))
+        found = self._first_search(todo, pts, inw, [np.vstack([placed[i], plain, self.random_configurations(each)])
+                                                    for i in range(len(todo))])
         if not any(len(f) for f in found):  # none feasible yet: many more random starts for each
             count = int(np.clip(s.root_rows // len(todo), s.random_starts, 4 * s.random_starts))
             more = self._first_search(todo, pts, inw, [self.random_configurations(count) for _ in todo])
