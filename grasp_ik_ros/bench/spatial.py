@@ -25,13 +25,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.example import Example, ExampleSource
+from grasp_ik_ros.core.lockstep import descend_together
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.core.tree import IKTree, Node
 from grasp_ik_ros.errors import InvalidContactsError
 from grasp_ik_ros.robots.urdf.examples import EXAMPLE_ROBOTS, example_robot
 
-#: Issue 11's time targets (ms, median).
+#: Issue 11's time targets (ms, median), from a cold start.
 TARGET_MS = {'panda': 30.0, 'ur5_allegro': 500.0, 'scara': 30.0}
+#: Issue 13's time target (ms, median of the solver's hybrid search with 100 examples).
+TARGET_EXAMPLES_MS = {'ur5_allegro': 500.0}
 #: Issue 11's solved target.
 TARGET_SOLVED = 0.98
 
@@ -51,6 +58,7 @@ class Row:
         times_ms: search time per contact set (wall clock).
         cpu_ms: search time per contact set (this process's CPU time: what a loaded machine does not inflate).
         assignments: feasible assignments per contact set.
+        examples: examples the solver searched with (0: the cold start, towards the home posture).
     """
 
     robot: str
@@ -63,6 +71,7 @@ class Row:
     times_ms: list[float]
     cpu_ms: list[float]
     assignments: list[int]
+    examples: int = 0
 
 
 def _tilt(direction: np.ndarray, angle: float, rng: np.random.Generator) -> np.ndarray:
@@ -127,37 +136,24 @@ def assignment_nodes(tree: IKTree) -> list[Node]:
 
 
 def hybrid_search(robot, contacts: ContactSet, friction: float, resolution: int, target: np.ndarray,
-                  lockstep: bool = True):
+                  lockstep: bool = True, seeds: np.ndarray | None = None):
     """Every feasible assignment, a greedy descent of each towards ``target``.
 
-    With ``lockstep`` the descents go down one level at a time together, each level's domains
-    computed at once for every assignment (:meth:`NumericContactIK.prefetch`, when the partial IK
-    has it: the scans of all assignments share their sequential iterations); the answers are those
-    of descending one assignment after the other.
+    With ``lockstep`` the descents go down one level at a time together
+    (:func:`~grasp_ik_ros.core.lockstep.descend_together`: the numeric IK computes each level of
+    every assignment at once), as the solver's hybrid search does; the answers are those of
+    descending one assignment after the other. ``seeds`` (k, m) warm-start the numeric IK (the
+    solver passes the T nearest examples' joints).
 
     Returns:
         (answers [(assignment, q)], dead ends, feasible assignments).
     """
-    tree = IKTree(robot.partial_ik(friction), contacts, resolution)
+    tree = IKTree(robot.partial_ik(friction), contacts, resolution, seeds=seeds)
     leaves = assignment_nodes(tree)
-    prefetch = getattr(tree.ctx, 'prefetch', None) if lockstep else None
-    if prefetch is None:
-        ends = [greedy_leaf(tree, node, target) for node in leaves]
+    if lockstep:
+        ends = descend_together(tree, leaves, [target] * len(leaves))
     else:
-        ends, current = [None] * len(leaves), dict(enumerate(leaves))
-        while current:
-            prefetch([(node.assignment, node.prefix) for node in current.values() if node.children_ is None],
-                     resolution)
-            for i, node in list(current.items()):
-                if tree.is_leaf(node):
-                    ends[i] = current.pop(i)
-                    continue
-                kids = tree.children(node)
-                if not kids:
-                    current.pop(i)
-                    continue
-                j = robot.index(tree.level_joint(node.level + 1))
-                current[i] = min(kids, key=lambda kid: abs(kid.value - target[j]))
+        ends = [greedy_leaf(tree, node, target) for node in leaves]
     answers = [(leaf.assignment, tree.solution(leaf)) for leaf in ends if leaf is not None]
     return answers, sum(leaf is None for leaf in ends), len(leaves)
 
@@ -183,19 +179,55 @@ def run(name: str, count: int, seed: int, resolution: int) -> Row:
     return row
 
 
+def fk_examples(robot, count: int, seed: int) -> ExampleDatabase:
+    """A stand-in example database: ``count`` grasps from the FK of random in-limit configurations.
+
+    Each is a reachable contact set (:func:`random_contact_sets`) with the configuration it came
+    from (finger i on contact i). Not a demonstrator: no object, no preferences; it gives the
+    search what examples give it (the T nearest examples' joints as warm starts and as the
+    descent's target) until the 3-D demonstrator exists.
+    """
+    ident = tuple(range(robot.n_fingers))
+    return ExampleDatabase([Example(contacts, ident, robot.as_dict(q), ExampleSource(f'fk:{i}'))
+                            for i, (contacts, q) in enumerate(random_contact_sets(robot, count, seed, robot.friction))])
+
+
+def run_examples(name: str, count: int, seed: int, resolution: int, examples: int) -> Row:
+    """The solver's hybrid search (T = 5) with ``examples`` FK examples (:func:`fk_examples`) on one robot."""
+    robot = example_robot(name)
+    friction = robot.friction
+    solver = GraspSolver(robot, fk_examples(robot, examples, seed + 1000),
+                         SolverParams(mode='hybrid', resolution=resolution, friction=friction))
+    sets = random_contact_sets(robot, count, seed, friction)
+    row = Row(name, len(robot.joints), robot.n_fingers, len(sets), 0, 0, 0, [], [], [], examples)
+    for contacts, _q in sets:
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = solver.solve(contacts)
+        row.times_ms.append(1e3 * (time.perf_counter() - t0))
+        row.cpu_ms.append(1e3 * (time.process_time() - c0))
+        row.assignments.append(int(res.stats.get('feasible_assignments', 0)))
+        if res.success:
+            bad = robot.violations(robot.vector(res.joints), contacts, res.assignment, friction, 1e-6)
+            row.invalid += bool(bad)
+            row.solved += not bad
+    return row
+
+
 def print_table(rows: list[Row], resolution: int) -> None:
     """The benchmark table with the targets."""
-    print(f'numeric partial IK, hybrid search (greedy towards home), R = {resolution}')
-    head = f'{"robot":<12}{"joints":>7}{"fingers":>8}{"sets":>6}{"solved":>9}{"invalid":>8}{"dead":>6}' \
-           f'{"assign":>8}{"median ms":>11}{"p95 ms":>9}{"cpu ms":>8}{"target":>20}'
+    print(f'numeric partial IK, hybrid search, R = {resolution}; examples 0: the cold start (greedy towards home, '
+          'the tree search alone); examples > 0: GraspSolver.solve in hybrid mode, T = 5, FK stand-in examples')
+    head = f'{"robot":<12}{"joints":>7}{"fingers":>8}{"examples":>9}{"sets":>6}{"solved":>9}{"invalid":>8}' \
+           f'{"dead":>6}{"assign":>8}{"median ms":>11}{"p95 ms":>9}{"cpu ms":>8}{"target":>22}'
     print(head)
     for r in rows:
         t = np.array(r.times_ms)
         solved = r.solved / max(r.sets, 1)
-        target = f'>= {TARGET_SOLVED:.0%}, <= {TARGET_MS[r.robot]:.0f} ms'
-        print(f'{r.robot:<12}{r.joints:>7}{r.fingers:>8}{r.sets:>6}{solved:>9.1%}{r.invalid:>8}{r.dead_ends:>6}'
-              f'{np.mean(r.assignments):>8.1f}{np.median(t):>11.1f}{np.percentile(t, 95):>9.1f}'
-              f'{np.median(r.cpu_ms):>8.1f}{target:>20}')
+        limit = TARGET_EXAMPLES_MS.get(r.robot) if r.examples else TARGET_MS[r.robot]
+        target = f'>= {TARGET_SOLVED:.0%}' + (f', <= {limit:.0f} ms' if limit else '')
+        print(f'{r.robot:<12}{r.joints:>7}{r.fingers:>8}{r.examples:>9}{r.sets:>6}{solved:>9.1%}{r.invalid:>8}'
+              f'{r.dead_ends:>6}{np.mean(r.assignments):>8.1f}{np.median(t):>11.1f}{np.percentile(t, 95):>9.1f}'
+              f'{np.median(r.cpu_ms):>8.1f}{target:>22}')
 
 
 class PinocchioContacts:
@@ -302,12 +334,16 @@ def main(argv=None) -> int:
     parser.add_argument('--count', type=int, default=30, help='random contact sets per robot (>= 30 for the targets)')
     parser.add_argument('--seed', type=int, default=1)
     parser.add_argument('--resolution', type=int, default=20, help='R')
+    parser.add_argument('--examples', type=int, default=100,
+                        help='FK stand-in examples for the rows through the solver (0: cold start only)')
     parser.add_argument('--kinematics', action='store_true', help='time FK + Jacobians: numpy against pin')
     args = parser.parse_args(argv)
     if args.kinematics:
         print_kinematics_table()
         return 0
     rows = [run(name, args.count, args.seed, args.resolution) for name in args.robots]
+    if args.examples:
+        rows += [run_examples(name, args.count, args.seed, args.resolution, args.examples) for name in args.robots]
     print_table(rows, args.resolution)
     return 0
 

@@ -38,6 +38,7 @@ from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour
 from grasp_ik_ros.core.domain import DomainKind
+from grasp_ik_ros.core.lockstep import descend_together
 from grasp_ik_ros.core.robot import Robot, all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
@@ -451,9 +452,12 @@ class _Context:
         return out
 
     def _hybrid(self) -> list[Candidate]:
+        leaves = self._assignment_leaves()
+        ts = [int(np.argmin(self.d_t(leaf.assignment[0]))) for leaf in leaves]
+        # the greedy paths first, every assignment's levels together (a numeric IK batches them)
+        descend_together(self.tree, leaves, [self.ex_q[t] for t in ts])
         cands = []
-        for leaf in self._assignment_leaves():
-            t = int(np.argmin(self.d_t(leaf.assignment[0])))
+        for leaf, t in zip(leaves, ts):
             cands.extend(self._descend_joints(leaf, t, self.params.k_best > 1))
         return cands
 
