@@ -190,6 +190,23 @@ class UrdfRobot(Robot):
         return Fingertips(ev.points.reshape(lead + ev.points.shape[1:]),
                           ev.directions.reshape(lead + ev.directions.shape[1:]))
 
+    def fingertip_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Contact points and their analytic Jacobian (the kinematics', not the base class's differences).
+
+        Args:
+            q: (..., m) joint vectors.
+
+        Returns:
+            ``(points (..., n, 3), J (..., 3 n, m))``, rows ``(x_1, y_1, z_1, x_2, ...)``.
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape[-1] != len(self.joints):
+            raise RobotDescriptionError(f'a joint vector has {len(self.joints)} values, got shape {q.shape}')
+        ev = self.kinematics.evaluate(q.reshape(-1, q.shape[-1]))
+        lead = q.shape[:-1]
+        n = self.n_fingers
+        return (ev.points.reshape(lead + (n, 3)), ev.jacobian.reshape(lead + (3 * n, len(self.joints))))
+
     def partial_ik(self, friction: float) -> PartialIK:
         """The numeric partial IK at ``friction`` (made once per friction and kept)."""
         key = float(friction)

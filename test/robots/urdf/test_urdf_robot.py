@@ -65,6 +65,20 @@ def test_fingertips_are_batched_over_leading_dimensions():
         r.fingertips(np.zeros(7))
 
 
+@pytest.mark.parametrize('name', ['panda', 'ur5_allegro'])
+def test_fingertip_jacobian_is_analytic_and_agrees_with_central_differences(name):
+    r = example_robot(name)
+    m = len(r.joints)
+    qs = in_limits(r, 6, seed=2)[:6].reshape(2, 3, m)
+    points, jac = r.fingertip_jacobian(qs)
+    assert points.shape == (2, 3, r.n_fingers, 3) and jac.shape == (2, 3, 3 * r.n_fingers, m)
+    numeric_points, numeric_jac = super(UrdfRobot, r).fingertip_jacobian(qs)  # the base class's differences
+    np.testing.assert_array_equal(points, numeric_points)
+    np.testing.assert_allclose(jac, numeric_jac, atol=1e-7)
+    with pytest.raises(RobotDescriptionError, match=f'{m} values'):
+        r.fingertip_jacobian(np.zeros(m - 1))
+
+
 def test_panda_pads_face_each_other():
     r = example_robot('panda')
     tips = r.fingertips(in_limits(r, 20, seed=3))

@@ -1,0 +1,50 @@
+"""Greedy descents together: the same leaves as one descent after the other, with or without prefetching."""
+
+import numpy as np
+
+from grasp_ik_ros.bench.spatial import assignment_nodes, greedy_leaf, random_contact_sets
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.lockstep import descend_together
+from grasp_ik_ros.core.tree import IKTree
+from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.robots.urdf.examples import example_robot
+
+
+def _leaves_both_ways(robot, contacts, friction, targets):
+    alone = IKTree(robot.partial_ik(friction), contacts, 20)
+    one_by_one = [greedy_leaf(alone, node, t) for node, t in zip(assignment_nodes(alone), targets)]
+    together = IKTree(robot.partial_ik(friction), contacts, 20)
+    both = descend_together(together, assignment_nodes(together), targets)
+    return alone, one_by_one, together, both
+
+
+def test_numeric_ik_prefetched_descents_reach_the_leaves_of_one_by_one():
+    """The Panda's two assignments descended together give the same joint values, bit for bit."""
+    robot = example_robot('panda')
+    mu = robot.friction
+    for contacts, q in random_contact_sets(robot, 2, seed=21, friction=mu):
+        targets = [robot.home_vector, q]
+        alone, one_by_one, together, both = _leaves_both_ways(robot, contacts, mu, targets)
+        assert len(both) == 2 and None not in both
+        for a, b in zip(one_by_one, both):
+            assert a.assignment == b.assignment and a.prefix == b.prefix
+            np.testing.assert_array_equal(alone.solution(a), together.solution(b))
+            assert robot.violations(together.solution(b), contacts, b.assignment, mu) == []
+        assert together.stats.nodes == alone.stats.nodes
+
+
+def test_closed_form_descents_together_are_the_plain_greedy_descents():
+    """The SCARA's closed form has no prefetch: the descents are made level by level, same leaves."""
+    robot = RobotModel.from_urdf()
+    rng = np.random.default_rng(3)
+    done = 0
+    while done < 3:
+        q = robot.lower + rng.random(len(robot.joints)) * (robot.upper - robot.lower)
+        tips = robot.fingertips(q)
+        contacts = ContactSet.create(tips.points, -tips.pressing, frame_id=robot.base_frame)
+        targets = [q] * 6
+        alone, one_by_one, together, both = _leaves_both_ways(robot, contacts, 0.5, targets)
+        if not one_by_one:
+            continue
+        assert [(a.assignment, a.prefix) for a in one_by_one] == [(b.assignment, b.prefix) for b in both]
+        done += 1
