@@ -111,8 +111,7 @@ class _Residual:
         short = g < s.friction_margin
         r_fric = s.friction_weight * np.minimum(g - s.friction_margin, 0.0)
         if np.any(short):
-            djac = ev.direction_jacobian_cm()[:, :, self.padded]  # (B, 3, k, f)
-            dg = np.einsum('bikf,bki->bkf', djac, inward)
+            dg = ev.alignment_gradient(targets.inward)[:, self.padded]  # (B, k, f)
             j_fric = (s.friction_weight * dg) * short[..., None]
         else:
             j_fric = np.zeros((b, len(self.padded), self.nfree))
@@ -121,8 +120,9 @@ class _Residual:
 
 
 def _step(jac: np.ndarray, r: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> np.ndarray:
-    """Damped least-squares steps ``J^T (J J^T + lam I)^-1 (-r)`` of (B, rows, f) Jacobians."""
-    a = jac @ np.swapaxes(jac, 1, 2) + lam[:, None, None] * eye
+    """Damped least-squares steps ``J^T (J J^T + lam I)^-1 (-r)`` of (B, rows, f) Jacobians (``eye``: arange(rows))."""
+    a = jac @ np.swapaxes(jac, 1, 2)
+    a[:, eye, eye] += lam[:, None]
     y = np.linalg.solve(a, -r[..., None])
     return (np.swapaxes(jac, 1, 2) @ y)[..., 0]
 
@@ -143,7 +143,8 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
         which rows converged, and how many configurations were evaluated in all.
     """
     s = settings or CompletionSettings()
-    q = np.clip(np.array(start, dtype=float), model.lower, model.upper)
+    lower, upper = model.lower, model.upper
+    q = np.clip(np.array(start, dtype=float), lower, upper)
     b = q.shape[0]
     converged = np.zeros(b, dtype=bool)
     free = np.asarray(free, dtype=bool)
@@ -153,7 +154,7 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
             converged = (pos_err <= s.tolerance) & cone_ok
         return q, converged, b
     residual = _Residual(model, free, s)
-    lo, hi = model.lower[free], model.upper[free]
+    lo, hi = lower[free], upper[free]
     active = np.arange(b)
     tg = targets
     r, jac, pos_err, cone_ok = residual(q, tg)
@@ -162,23 +163,25 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
     scale = np.ones(b)
     best_ref = err.copy()
     since = np.zeros(b, dtype=int)
-    eye = np.eye(r.shape[1])
+    eye = np.arange(r.shape[1])
     factors = np.asarray(s.damping_factors, dtype=float)
     tries = len(factors)
     tg_tries = targets.rows(np.tile(active, tries))
     for _ in range(s.iterations + 1):
-        done = (pos_err <= s.tolerance) & cone_ok
-        if np.any(done):
-            converged[active[done]] = True
+        done = pos_err <= s.tolerance
+        done &= cone_ok
         # give up on rows that stall: little progress over stall_iterations, or damping exploded
-        stalled = (since >= s.stall_iterations) | (scale > 1e6)
-        keep = ~(done | stalled)
-        if not np.any(keep):
-            break
-        if not np.all(keep):
+        leave = since >= s.stall_iterations
+        leave |= scale > 1e6
+        leave |= done
+        if leave.any():
+            converged[active[done]] = True
+            keep = ~leave
+            if not keep.any():
+                break
             active, r, jac, pos_err, cone_ok = active[keep], r[keep], jac[keep], pos_err[keep], cone_ok[keep]
             err, scale, best_ref, since = err[keep], scale[keep], best_ref[keep], since[keep]
-            tg_tries = targets.rows(np.tile(active, tries))
+            tg_tries = targets.rows(np.tile(active, tries) if tries > 1 else active)
         rows = len(active)
         qa = q[active]
         if tries == 1:
@@ -190,30 +193,34 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
             lam = (np.outer(factors, scale * (err + s.damping))).reshape(-1)
         step = _step(jac_t, r_t, lam, eye)
         # joints on a limit that the step pushes beyond it leave the step, which is solved again
-        low, high = qf <= lo + 1e-12, qf >= hi - 1e-12
-        if np.any(low) or np.any(high):
-            blocked = (low & (step < 0)) | (high & (step > 0))
-            again = np.any(blocked, axis=1)
-            if np.any(again):
-                step[again] = _step(jac_t[again] * ~blocked[again][:, None, :], r_t[again], lam[again], eye)
+        blocked = ((qf <= lo + 1e-12) & (step < 0)) | ((qf >= hi - 1e-12) & (step > 0))
+        again = blocked.any(axis=1)
+        if again.any():
+            step[again] = _step(jac_t[again] * ~blocked[again][:, None, :], r_t[again], lam[again], eye)
         trial = qa if tries == 1 else np.tile(qa, (tries, 1))
         trial[:, free] = np.clip(qf + step, lo, hi)
         r_new, jac_new, pos_new, cone_new = residual(trial, tg_tries)
         evaluations += len(trial)
-        err_new = np.einsum('br,br->b', r_new, r_new).reshape(tries, rows)
-        pick = np.argmin(err_new, axis=0) if tries > 1 else np.zeros(rows, dtype=int)
-        best_err = err_new[pick, np.arange(rows)]
-        better = best_err < err
-        if tries == 1 and np.all(better):
-            q[active] = trial
-            r, jac, pos_err, cone_ok = r_new, jac_new, pos_new, cone_new
+        if tries == 1:
+            best_err = np.einsum('br,br->b', r_new, r_new)
+            pick = None
         else:
-            take = (pick * rows + np.arange(rows))[better]
+            err_new = np.einsum('br,br->b', r_new, r_new).reshape(tries, rows)
+            pick = np.argmin(err_new, axis=0)
+            best_err = err_new[pick, np.arange(rows)]
+        better = best_err < err
+        if pick is None and better.all():
+            q[active] = trial
+            r, jac, pos_err, cone_ok, err = r_new, jac_new, pos_new, cone_new, best_err
+            scale = np.maximum(scale * 0.1, 1.0)
+        else:
+            take = better.nonzero()[0] if pick is None else (pick * rows + np.arange(rows))[better]
             q[active[better]] = trial[take]
             r[better], jac[better], pos_err[better], cone_ok[better] = (r_new[take], jac_new[take], pos_new[take],
                                                                         cone_new[take])
-        err = np.where(better, best_err, err)
-        scale = np.where(better, np.maximum(scale * factors[pick] * 0.1, 1.0), scale * factors[-1] * 10.0)
+            err = np.where(better, best_err, err)
+            up = factors[pick] if pick is not None else 1.0
+            scale = np.where(better, np.maximum(scale * up * 0.1, 1.0), scale * factors[-1] * 10.0)
         progress = err < s.stall_ratio * best_ref
         best_ref = np.where(progress, err, best_ref)
         since = np.where(progress, 0, since + 1)

@@ -97,6 +97,19 @@ class ContactKinematics:
             self._djac = (np.swapaxes(col, 1, 2) @ self._scatter).reshape(b, 3, n, -1)
         return self._djac
 
+    def alignment_gradient(self, inward: np.ndarray) -> np.ndarray:
+        """(B, n, f) d (directions . inward) / d q for fixed (B, n, 3) vectors ``inward``.
+
+        A revolute joint with world axis z turns a direction d at ``z x d``, so the derivative is
+        ``(z x d) . w = z . (d x w)``: one product per (contact, moving joint) pair, summed into the
+        joints by the scatter matrix, without the full direction Jacobian.
+        """
+        m = self._model
+        pair_d = self.directions[:, m._pair_tip]
+        col = np.sum(self._axes * _cross(pair_d, inward[:, m._pair_tip]), axis=-1) * m._pair_revolute[..., 0]
+        b, n = self.points.shape[:2]
+        return (col @ self._scatter).reshape(b, n, -1)
+
     @property
     def direction_jacobian(self) -> np.ndarray:
         """(B, n, 3, f) d directions / d q."""

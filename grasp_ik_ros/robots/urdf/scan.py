@@ -112,7 +112,7 @@ def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: Join
 
     The values without a completion yet are completed in one batch from their scanned neighbours
     (and their interpolation), then by continuation (:meth:`NumericAssignmentIK.follow`, all such
-    values in lockstep). A computation: its result is the values.
+    values in lockstep, at most :data:`VERIFY_FOLLOW_STEPS` steps). A computation: its result is the values.
     """
     scan = aik.scans[prefix]
     k = len(prefix)
@@ -132,7 +132,8 @@ def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: Join
             else:
                 missed.append(v)
         if missed:
-            followed = yield from together([aik.follow(prefix + (v,), scan.nearest(v)) for v in missed])
+            followed = yield from together([aik.follow(prefix + (v,), scan.nearest(v), steps=VERIFY_FOLLOW_STEPS)
+                                            for v in missed])
             for v, got in zip(missed, followed):
                 if len(got):
                     aik.known[prefix + (v,)] = distinct(got)
@@ -184,7 +185,8 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
     completions = list(found)
     final: set[tuple[float, int]] = set()
     links: set[tuple[float, float]] = set()
-    for _ in range(ctx.settings.continuation_rounds + 1):
+    tried: set[tuple[float, float]] = set()
+    for rnd in range(ctx.settings.continuation_rounds + 1):
         edges = [(g, d) for g, f in enumerate(completions) for d in (-1, 1)
                  if f is not None and 0 <= g + d < len(completions) and completions[g + d] is None
                  and (values_at[g], d) not in final]
@@ -194,8 +196,16 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
         branches = [completions[g][:ctx.settings.nearest_starts + 2] for g, _d in edges]
         starts = np.concatenate([np.repeat(b, parts, axis=0) for b in branches])
         starts[:, j] = np.concatenate([np.tile(grid[e], len(b)) for e, b in enumerate(branches)])
-        q, ok = yield ctx.need(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
-                               ctx.scan_settings)
+        # the first round also tries the midpoints of the first pass's neighbours that jump (see
+        # _check_jumps): one batch fewer
+        pairs = _unlinked(values_at, completions, links) if rnd == 0 else []
+        mids, mid_starts = _midpoints(pairs, values_at, completions, j)
+        q, ok = yield ctx.need(np.vstack([starts, mid_starts]), aik.free_joints(k + 1),
+                               ctx.targets(aik.assignment, len(starts) + len(mid_starts)), ctx.scan_settings)
+        if pairs:
+            left = _midpoint_links(pairs, values_at, mids, q[len(starts):], ok[len(starts):], links, scan)
+            tried.update((values_at[a], values_at[b]) for a, b in left)
+            q, ok = q[:len(starts)], ok[:len(starts)]
         row, added = 0, []
         for e, (g, d) in enumerate(edges):
             reached, best = 0, None
@@ -219,7 +229,7 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
             i = int(np.searchsorted(values_at, value))
             values_at.insert(i, value)
             completions.insert(i, completion)
-    yield from _check_jumps(aik, k, values_at, completions, links, scan)
+    yield from _check_jumps(aik, k, values_at, completions, links, scan, tried)
     runs: list[list[int]] = []
     for i, f in enumerate(completions):
         if runs and runs[-1][1] == i - 1 and f is not None and (values_at[i - 1], values_at[i]) in links:
@@ -229,19 +239,8 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
     return [(values_at[a], values_at[b]) for a, b in runs]
 
 
-def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], completions: list, links: set,
-                 scan: ScanRecord) -> Steps:
-    """Link neighbouring valid values, walking between those whose completions jump (in place).
-
-    Neighbours whose completions are close (:func:`_continuous`) are linked, and so are those
-    whose midpoint is completed from either side. The others are
-    walked between, from each side (all pairs in one batch): a walk that gets through, or two
-    walks that overlap (two branches whose valid ranges overlap), link them; otherwise the
-    farthest values reached from each side join as valid values and the hole between them
-    separates two runs.
-    """
-    ctx = aik.ctx
-    j = aik.order[k]
+def _unlinked(values_at: list[float], completions: list, links: set) -> list[tuple[int, int]]:
+    """Neighbouring valid values not linked yet whose completions jump; the close ones are linked (in place)."""
     valid = [i for i, f in enumerate(completions) if f is not None]
     pairs = []
     for a, b in zip(valid, valid[1:]):
@@ -252,21 +251,57 @@ def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], compl
             links.add(key)
         else:
             pairs.append((a, b))
+    return pairs
+
+
+def _midpoints(pairs: list[tuple[int, int]], values_at: list[float], completions: list,
+               j: int) -> tuple[np.ndarray, np.ndarray]:
+    """The midpoint of each pair, twice, and starts there from each side's first completion (no rows for none)."""
+    m = len(next(f for f in completions if f is not None)[0])
+    if not pairs:
+        return np.zeros(0), np.zeros((0, m))
+    mids = np.array([0.5 * (values_at[a] + values_at[b]) for a, b in pairs] * 2)
+    starts = np.array([completions[a][0] for a, _b in pairs] + [completions[b][0] for _a, b in pairs])
+    starts[:, j] = mids
+    return mids, starts
+
+
+def _midpoint_links(pairs, values_at, mids, q, ok, links: set, scan: ScanRecord) -> list[tuple[int, int]]:
+    """Link the pairs whose midpoint was completed from either side (filed in the record); the others."""
+    left = []
+    for p, (a, b) in enumerate(pairs):
+        hit = [r for r in (p, p + len(pairs)) if ok[r]]
+        if hit:
+            scan.add(float(mids[p]), q[hit])
+            links.add((values_at[a], values_at[b]))
+        else:
+            left.append((a, b))
+    return left
+
+
+def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], completions: list, links: set,
+                 scan: ScanRecord, tried: set = frozenset()) -> Steps:
+    """Link neighbouring valid values, walking between those whose completions jump (in place).
+
+    Neighbours whose completions are close (:func:`_continuous`) are linked, and so are those
+    whose midpoint is completed from either side (unless ``tried`` already: the first walk
+    round tries the first pass's pairs). The others are
+    walked between, from each side (all pairs in one batch): a walk that gets through, or two
+    walks that overlap (two branches whose valid ranges overlap), link them; otherwise the
+    farthest values reached from each side join as valid values and the hole between them
+    separates two runs.
+    """
+    ctx = aik.ctx
+    j = aik.order[k]
+    pairs = _unlinked(values_at, completions, links)
+    known = [(a, b) for a, b in pairs if (values_at[a], values_at[b]) in tried]
+    pairs = [(a, b) for a, b in pairs if (values_at[a], values_at[b]) not in tried]
     if pairs:  # first the midpoint from each side: one completion there links the pair
-        mids = np.array([0.5 * (values_at[a] + values_at[b]) for a, b in pairs] * 2)
-        starts = np.array([completions[a][0] for a, _b in pairs] + [completions[b][0] for _a, b in pairs])
-        starts[:, j] = mids
+        mids, starts = _midpoints(pairs, values_at, completions, j)
         q, ok = yield ctx.need(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
                                ctx.scan_settings)
-        left = []
-        for p, (a, b) in enumerate(pairs):
-            hit = [r for r in (p, p + len(pairs)) if ok[r]]
-            if hit:
-                scan.add(float(mids[p]), q[hit])
-                links.add((values_at[a], values_at[b]))
-            else:
-                left.append((a, b))
-        pairs = left
+        pairs = _midpoint_links(pairs, values_at, mids, q, ok, links, scan)
+    pairs = sorted(pairs + known)
     if not pairs:
         return
     parts = 2 ** ctx.settings.edge_steps
@@ -362,6 +397,9 @@ class ScanRecord:
         return out
 
 
+#: Continuation steps tried for a value of a range that its neighbours did not complete (a value that
+#: fails them is replaced by the nearest scanned one, which has a completion).
+VERIFY_FOLLOW_STEPS = 8
 #: Most completions kept per value (a family of solutions, near a singular configuration, has no end).
 MAX_COMPLETIONS = 12
 
