@@ -87,7 +87,7 @@ class NumericIKSettings:
     inner_random_starts: int = 6
     placement_starts: int = 3
     nearest_starts: int = 1
-    continuation_rounds: int = 4
+    continuation_rounds: int = 1
     value_tolerance: float = 1e-5
     rank_tolerance: float = 1e-8
     completion: CompletionSettings = field(default_factory=CompletionSettings)
