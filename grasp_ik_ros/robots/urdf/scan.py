@@ -399,7 +399,7 @@ class ScanRecord:
 
 #: Continuation steps tried for a value of a range that its neighbours did not complete (a value that
 #: fails them is replaced by the nearest scanned one, which has a completion).
-VERIFY_FOLLOW_STEPS = 8
+VERIFY_FOLLOW_STEPS = 5
 #: Most completions kept per value (a family of solutions, near a singular configuration, has no end).
 MAX_COMPLETIONS = 12
 
