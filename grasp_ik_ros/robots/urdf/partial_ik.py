@@ -67,7 +67,8 @@ class NumericIKSettings:
             ``random_starts`` each), and again when those completed none (up to four times
             ``random_starts`` each).
         inner_random_starts: random configurations added to the multi-start searches below the root.
-        placement_starts: random arm postures (with the home hand) placed as starts of the first search.
+        placement_starts: random arm postures (with the home hand) placed as starts of the first search
+            (less one per seed: the seeds are placed too).
         nearest_starts: known completions that warm-start each scan sample.
         continuation_rounds: rounds walking the ends of the valid runs past missed samples.
         value_tolerance: two values of a joint closer than this are one value of a finite set.
@@ -227,7 +228,7 @@ class NumericContactIK:
         """The partial IKs of several assignments; multi-starts batched over them decide which are feasible.
 
         The starts of each assignment: the seeds, the home posture and the home hand on
-        ``placement_starts`` random arm postures, each *placed* (its hand carried onto the contacts
+        ``placement_starts`` random arm postures (fewer by the number of seeds), each *placed* (its hand carried onto the contacts
         by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`), the home posture and the
         middle of the ranges, and random configurations (more branches for the scans; ``root_rows``
         over all assignments, between 4 and ``random_starts`` each: on a hand with many
@@ -243,7 +244,9 @@ class NumericContactIK:
         pts = np.array([self.points[list(a.assignment)] for a in todo])
         inw = np.array([self.inward[list(a.assignment)] for a in todo])
         arm = arm_joints(self.robot.kinematics)
-        varied = np.repeat(self.robot.home_vector[None], self.settings.placement_starts, axis=0)
+        # the seeds (examples' grasps) stand in for random arm postures
+        varied = np.repeat(self.robot.home_vector[None], max(self.settings.placement_starts - len(self.seeds), 0),
+                           axis=0)
         varied[:, arm] = self.random_configurations(len(varied))[:, arm]
         base = np.vstack([self.seeds, self.robot.home_vector[None], varied])
         placed = np.zeros((len(todo), 0, m))
