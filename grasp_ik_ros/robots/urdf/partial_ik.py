@@ -228,8 +228,9 @@ class NumericContactIK:
         """The partial IKs of several assignments; multi-starts batched over them decide which are feasible.
 
         The starts of each assignment: the seeds, the home posture and the home hand on
-        ``placement_starts`` random arm postures (fewer by the number of seeds), each *placed* (its hand carried onto the contacts
-        by the arm alone, :mod:`~grasp_ik_ros.robots.urdf.placement`), the home posture and the
+        ``placement_starts`` random arm postures (fewer by the number of seeds), each *placed*
+        (its hand carried onto the contacts by the arm alone,
+        :mod:`~grasp_ik_ros.robots.urdf.placement`), the home posture and the
         middle of the ranges, and random configurations (more branches for the scans; ``root_rows``
         over all assignments, between 4 and ``random_starts`` each: on a hand with many
         assignments the rows, not the iterations, cost), all in one batch. When that completes

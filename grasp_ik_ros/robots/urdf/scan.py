@@ -110,16 +110,17 @@ def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: Join
                   values: np.ndarray) -> Steps:
     """The values of a scanned level, each with a completion filed (replaced by a scanned value when none is found).
 
-    The values without a completion yet are completed in one batch from their scanned neighbours
-    (and their interpolation), then by continuation (:meth:`NumericAssignmentIK.follow`, all such
-    values in lockstep, at most :data:`VERIFY_FOLLOW_STEPS` steps). A computation: its result is the values.
+    The values without a completion yet are completed in one batch, each from one start (the
+    interpolation of its scanned neighbours' completions; a neighbour's own beyond the last), then
+    by continuation (:meth:`NumericAssignmentIK.follow`, all such values in lockstep, at most
+    :data:`VERIFY_FOLLOW_STEPS` steps). A computation: its result is the values.
     """
     scan = aik.scans[prefix]
     k = len(prefix)
     todo = [float(v) for v in values if scan.completions_at(float(v)) is None and prefix + (float(v),) not in aik.known
             and prefix + (float(v),) not in aik.unverified]
     if todo:
-        starts = [aik.with_prefix(scan.neighbours(v, per_side=1)[:2], prefix) for v in todo]
+        starts = [aik.with_prefix(scan.neighbours(v, per_side=1)[:1], prefix) for v in todo]
         owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
         rows = np.vstack(starts)
         q, ok = yield aik.ctx.need(rows, aik.free_joints(k + 1), aik.ctx.targets(aik.assignment, len(rows)),
