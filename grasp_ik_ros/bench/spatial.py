@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -341,10 +342,13 @@ def main(argv=None) -> int:
     if args.kinematics:
         print_kinematics_table()
         return 0
+    load = os.getloadavg()[0]
     rows = [run(name, args.count, args.seed, args.resolution) for name in args.robots]
     if args.examples:
         rows += [run_examples(name, args.count, args.seed, args.resolution, args.examples) for name in args.robots]
     print_table(rows, args.resolution)
+    print(f'load average (1 min, {os.cpu_count()} cores): {load:.2f} at the start, {os.getloadavg()[0]:.2f} at the end '
+          "(wall times grow with it; cpu ms is this process's CPU time)")
     return 0
 
 
