@@ -130,6 +130,11 @@ class AssignmentIK(Protocol):
 class ContactIK(Protocol):
     """The partial IK of one contact set, for all its assignments.
 
+    Optional: ``prefetch(requests, resolution)``, requests ``[(assignment, prefix), ...]``: compute
+    those domains together (and complete their range values at the resolution) before the tree
+    asks for them one by one; the answers must be the same. The core looks it up with ``getattr``
+    (:func:`grasp_ik_ros.core.lockstep.descend_together`); a numeric IK batches there.
+
     Attributes:
         evaluations: IK evaluations made so far (statistics; robots count what they compute).
     """

@@ -26,6 +26,12 @@ dead-ends. How a level is answered, from the completions known for its prefix:
 Assignments: the cheap tests of :mod:`grasp_ik_ros.robots.urdf.pruning` first, then one batched
 multi-start over every surviving assignment (a completion found = feasible).
 
+**Lockstep**: every level is a computation that yields the completion batches it needs
+(:mod:`~grasp_ik_ros.robots.urdf.steps`); :meth:`NumericContactIK.prefetch` runs the next levels of
+several assignments together, their batches joined, for a search that descends them all (the
+hybrid search, :func:`grasp_ik_ros.core.lockstep.descend_together`). Each assignment draws its own
+random starts, so a level's domain is the same whether it is computed alone or in lockstep.
+
 **Seeds** (e.g. the T nearest examples' joint vectors) warm-start every search: give them per
 contact set (``for_contacts(contacts, seeds=...)``) or bind them to a partial IK that is then
 handed to the tree (``robot.partial_ik(mu).seeded(seeds)``).
