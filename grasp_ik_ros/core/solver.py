@@ -38,7 +38,7 @@ from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour
 from grasp_ik_ros.core.domain import DomainKind
-from grasp_ik_ros.core.lockstep import descend_together
+from grasp_ik_ros.core.lockstep import descend_together, expand_together
 from grasp_ik_ros.core.robot import Robot, all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
@@ -507,6 +507,8 @@ class _Context:
             leaf = tree.assignment_leaf(assignment)
             if leaf is None:
                 continue
+            # the nodes the descent visits first, each level's together (a numeric IK batches them)
+            expand_together(tree, [leaf], [self.ex_q[t]], FINITE_BRANCHING)
             found = self._descend_branching(leaf, t)
             cands.extend(found)
             best = min([best] + [c.cost for c in found])

@@ -1,10 +1,14 @@
-"""Greedy descents together: the same leaves as one descent after the other, with or without prefetching."""
+"""Descents together (hybrid: greedy; imitate: finite domains followed): the same leaves and answers as one by one."""
 
 import numpy as np
+import pytest
 
-from grasp_ik_ros.bench.spatial import assignment_nodes, greedy_leaf, random_contact_sets
+from grasp_ik_ros.bench.spatial import assignment_nodes, fk_examples, greedy_leaf, random_contact_sets
+from grasp_ik_ros.core import solver as solver_module
+from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.lockstep import descend_together
+from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.robots.urdf.examples import example_robot
@@ -48,3 +52,18 @@ def test_closed_form_descents_together_are_the_plain_greedy_descents():
             continue
         assert [(a.assignment, a.prefix) for a in one_by_one] == [(b.assignment, b.prefix) for b in both]
         done += 1
+
+
+@pytest.mark.parametrize('mode', ['hybrid', 'imitate'])
+def test_the_solvers_lockstep_pass_does_not_change_its_answers(mode, monkeypatch):
+    """The hybrid and imitate searches answer the same with the levels made together first as without."""
+    robot = example_robot('panda')
+    solver = GraspSolver(robot, fk_examples(robot, 20, seed=5), SolverParams(mode=mode, friction=robot.friction))
+    queries = [c for c, _q in random_contact_sets(robot, 2, seed=22, friction=robot.friction)]
+    together = [solver.solve(c) for c in queries]
+    monkeypatch.setattr(solver_module, 'descend_together', lambda *a, **k: None)
+    monkeypatch.setattr(solver_module, 'expand_together', lambda *a, **k: None)
+    alone = [solver.solve(c) for c in queries]
+    for a, b in zip(together, alone):
+        assert a.success and b.success
+        assert a.assignment == b.assignment and a.joints == b.joints
