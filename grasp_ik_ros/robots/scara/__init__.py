@@ -25,4 +25,6 @@ Build it with ``RobotModel.from_urdf()``; the core reaches everything else throu
 * :mod:`~.diagnosis` -- why a contact set has no grasp.
 * :mod:`~.jacobian` -- the analytic Jacobian of the fingertips (the DLS baselines use it).
 * :mod:`~.roots` -- one-dimensional numerics (Brent minimum, regula falsi).
+* :mod:`~.short_axis` -- reductions over a short last axis (the fingers) as column operations,
+  bit for bit numpy's.
 """

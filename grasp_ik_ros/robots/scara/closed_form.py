@@ -32,6 +32,7 @@ import numpy as np
 
 from grasp_ik_ros.errors import RobotDescriptionError
 from grasp_ik_ros.robots.scara.feasibility import collisions
+from grasp_ik_ros.robots.scara.short_axis import all_last, any_last, min_last, sum_last
 
 #: Largest distance (m) of a contact from its finger line accepted in a solution.
 RESIDUAL_TOL = 1e-10
@@ -188,9 +189,8 @@ class BatchEvaluation:
             dwx, dwy = dw
         db = (dx * bx + dy * by)[:, None, :]
         slides = dwx * (cx - tx[..., None]) + dwy * (cy - ty[..., None]) - db  # (K,R,n)
-        m_sl = np.minimum(slides - self.hand.slide_lo, self.hand.slide_hi - slides).min(axis=-1)
-        m_fr = (-(dwx * self._NX[rows][:, None, :] + dwy * self._NY[rows][:, None, :])).min(axis=-1) \
-            - self.ik.cos_mu
+        m_sl = min_last(np.minimum(slides - self.hand.slide_lo, self.hand.slide_hi - slides))
+        m_fr = min_last(-(dwx * self._NX[rows][:, None, :] + dwy * self._NY[rows][:, None, :])) - self.ik.cos_mu
         m_hand = np.minimum(np.minimum(m_sl, m_fr), exist_margin)
         m_hand[~np.isfinite(m_hand)] = -np.inf
         # arm: wrist point, two postures (index 0 elbow up: elbow < 0), only where the hand
@@ -230,7 +230,7 @@ class BatchEvaluation:
         margin = margin.reshape(kk, nr, 2)
         ok = (margin >= -1e-12) & extra_ok[..., None]
         if self.contour is not None and ok.any():
-            hand_ok = ok.any(axis=-1).reshape(-1)
+            hand_ok = any_last(ok).reshape(-1)
             sel = np.nonzero(hand_ok)[0]
             ks = sel // nr
             cs, sn = ct.reshape(-1)[sel][:, None], st.reshape(-1)[sel][:, None]
@@ -286,9 +286,9 @@ class BatchEvaluation:
             al, be, kv3 = al[:, :3], be[:, :3], kv[:, :3]
         else:
             kv3 = kv
-        A = (cc * al).sum(axis=1)  # c0 al0 + c1 al1 + c2 al2, summed in that order
-        B = (cc * be).sum(axis=1)
-        C = -(cc * kv3).sum(axis=1)
+        A = sum_last(cc * al)  # c0 al0 + c1 al1 + c2 al2, summed in that order
+        B = sum_last(cc * be)
+        C = -sum_last(cc * kv3)
         rho = np.hypot(A, B)
         acc = np.abs(cc)
         piv = np.argmax(acc, axis=1)  # the finger whose equation is implied by the other two
@@ -339,10 +339,9 @@ class BatchEvaluation:
             return self._points_eval(lam, rows)
         a, lines, theta, tx, ty, exist_m, resid, dw, aux = self._spread_core(lam, rows)
         if resid.shape[-1] <= 3:
-            extra_ok = np.all(np.abs(resid) <= RESIDUAL_TOL, axis=-1)
+            extra_ok = all_last(np.abs(resid) <= RESIDUAL_TOL)
             return self._finish(rows, a, lines, theta, tx, ty, exist_m, extra_ok, dw, aux, want_q)
-        extra_ok = np.all(np.abs(resid[..., :3]) <= RESIDUAL_TOL, axis=-1) & np.all(
-            np.abs(resid[..., 3:]) <= EQUALITY_TOL, axis=-1)
+        extra_ok = all_last(np.abs(resid[..., :3]) <= RESIDUAL_TOL) & all_last(np.abs(resid[..., 3:]) <= EQUALITY_TOL)
         ev = self._finish(rows, a, lines, theta, tx, ty, exist_m, extra_ok, dw, aux, want_q)
         extra = np.where((np.isfinite(exist_m) & (exist_m >= -1e-12))[..., None], resid[..., 3:], np.nan)
         ev.extra = np.repeat(extra, 2, axis=1)

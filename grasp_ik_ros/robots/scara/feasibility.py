@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from grasp_ik_ros.robots.scara.short_axis import any_last, sum_last
+
 #: Slack (m) of the bounding-box tests that skip the exact ones: far above rounding, far below any geometry.
 BOX_PAD = 1e-9
 
@@ -140,14 +142,14 @@ def collisions(palm_half_width: float, bases, tips, dirs, palm, poly: PolygonEdg
     ends = tips - eps * dirs
     p0 = bases.reshape(-1, 2)
     p1 = ends.reshape(-1, 2)
-    length = np.sum((tips - bases) * dirs, axis=-1).reshape(-1)
+    length = sum_last((tips - bases) * dirs).reshape(-1)
     w = palm_half_width
     c, s = np.cos(palm[:, 2]), np.sin(palm[:, 2])
     a0 = palm[:, :2] + np.stack([w * s, -w * c], axis=-1)
     a1 = palm[:, :2] + np.stack([-w * s, w * c], axis=-1)
     # one test for the finger bodies and the palm plates together
     hit = segments_hit_polygon(np.concatenate([p0, a0]), np.concatenate([p1, a1]), poly)
-    fingers_hit = (hit[: kk * n] & (length > eps)).reshape(kk, n).any(axis=1)
+    fingers_hit = any_last((hit[: kk * n] & (length > eps)).reshape(kk, n))
     return fingers_hit | hit[kk * n:]
 
 
