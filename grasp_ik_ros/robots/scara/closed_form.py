@@ -234,7 +234,10 @@ class BatchEvaluation:
             sel = np.nonzero(hand_ok)[0]
             ks = sel // nr
             cs, sn = ct.reshape(-1)[sel][:, None], st.reshape(-1)[sel][:, None]
-            b_x, b_y = np.broadcast_to(bx, dx.shape)[ks], np.broadcast_to(by, dx.shape)[ks]
+            if self.hand.has_offset:
+                b_x, b_y = bx[ks], by[ks]
+            else:  # the bases are the pivots at every abduction (no gather of the broadcast rows)
+                b_x, b_y = self.hand.pivot_x, self.hand.pivot_y
             t_x, t_y = tx.reshape(-1)[sel][:, None] + self._ox, ty.reshape(-1)[sel][:, None] + self._oy
             bwx = cs * b_x - sn * b_y + t_x
             bwy = sn * b_x + cs * b_y + t_y

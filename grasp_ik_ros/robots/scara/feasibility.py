@@ -42,9 +42,13 @@ class PolygonEdges:
         lo: (k, 2) lower corner of each edge's bounding box, less :data:`BOX_PAD`.
         hi: (k, 2) upper corner, plus :data:`BOX_PAD`.
         box: ``(x_lo, y_lo, x_hi, y_hi)`` of the whole polygon, padded the same way (plain floats).
+        cols: the columns the batched tests gather from, each (k,): ``e0x, e0y, e1x, e1y, ex, ey``
+            (of ``e0``, ``e1``, ``e``), ``lox, loy, hix, hiy`` (of ``lo``, ``hi``), and ``slope``:
+            ``dx`` with 0 for the horizontal edges (which no horizontal ray crosses, so their
+            value never counts; without the NaN the test needs no floating-point error state).
     """
 
-    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx', 'lo', 'hi', 'box')
+    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx', 'lo', 'hi', 'box', 'cols')
 
     def __init__(self, contour: np.ndarray):
         """Precompute the edges of a (k, 2) contour."""
@@ -60,21 +64,25 @@ class PolygonEdges:
         x_lo, y_lo = (float(v) for v in self.lo.min(axis=0))
         x_hi, y_hi = (float(v) for v in self.hi.max(axis=0))
         self.box = (x_lo, y_lo, x_hi, y_hi)
+        slope = np.where(np.isfinite(self.dx), self.dx, 0.0)
+        cols = [self.e0[:, 0], self.e0[:, 1], self.e1[:, 0], self.e1[:, 1], self.e[:, 0], self.e[:, 1],
+                self.lo[:, 0], self.lo[:, 1], self.hi[:, 0], self.hi[:, 1], slope]
+        self.cols = tuple(np.ascontiguousarray(c).reshape(-1) for c in cols)
 
 
-def _pair_hits(p0, p1, e0, e1, e):
-    """The orientation test of aligned segment / edge pairs: (M, 2) each -> (M,) True where they cross or touch."""
-    d = p1 - p0
-    w0x = e0[:, 0] - p0[:, 0]
-    w0y = e0[:, 1] - p0[:, 1]
-    w1x = e1[:, 0] - p0[:, 0]
-    w1y = e1[:, 1] - p0[:, 1]
-    o1 = d[:, 0] * w0y - d[:, 1] * w0x
-    o2 = d[:, 0] * w1y - d[:, 1] * w1x
-    v1x = p1[:, 0] - e0[:, 0]
-    v1y = p1[:, 1] - e0[:, 1]
-    o3 = -(e[:, 0] * w0y - e[:, 1] * w0x)
-    o4 = e[:, 0] * v1y - e[:, 1] * v1x
+def _pair_hits(p0x, p0y, p1x, p1y, e0x, e0y, e1x, e1y, ex, ey):
+    """The orientation test of aligned segment / edge pairs: (M,) coordinate columns -> (M,) True where they touch."""
+    dx, dy = p1x - p0x, p1y - p0y
+    w0x = e0x - p0x
+    w0y = e0y - p0y
+    w1x = e1x - p0x
+    w1y = e1y - p0y
+    o1 = dx * w0y - dy * w0x
+    o2 = dx * w1y - dy * w1x
+    v1x = p1x - e0x
+    v1y = p1y - e0y
+    o3 = -(ex * w0y - ey * w0x)
+    o4 = ex * v1y - ey * v1x
     return (o1 * o2 <= 0) & (o3 * o4 <= 0) & ((o1 != 0) | (o2 != 0))
 
 
@@ -85,7 +93,8 @@ def segments_hit_polygon(p0: np.ndarray, p1: np.ndarray, poly: PolygonEdges) -> 
     orientation test, and only the start points inside the polygon's box the crossing-number
     test: pairs farther apart cannot cross, points outside the box are outside. (Two segments
     collinear to within rounding but apart are the one case where the all-pairs orientation test
-    could, by rounding, say they touch; here they do not.)
+    could, by rounding, say they touch; here they do not.) The coordinates are handled as
+    columns (gathers of 1-D arrays cost a fraction of 2-D ones).
 
     Args:
         p0: (K, 2) start points.
@@ -95,22 +104,23 @@ def segments_hit_polygon(p0: np.ndarray, p1: np.ndarray, poly: PolygonEdges) -> 
     Returns:
         (K,) bool.
     """
-    lo = np.minimum(p0, p1)
-    hi = np.maximum(p0, p1)
+    ax, ay, bx, by = p0[:, 0], p0[:, 1], p1[:, 0], p1[:, 1]
+    lox, hix = np.minimum(ax, bx), np.maximum(ax, bx)
+    loy, hiy = np.minimum(ay, by), np.maximum(ay, by)
     x_lo, y_lo, x_hi, y_hi = poly.box
     hit = np.zeros(len(p0), dtype=bool)
-    near = np.nonzero((lo[:, 0] <= x_hi) & (hi[:, 0] >= x_lo) & (lo[:, 1] <= y_hi) & (hi[:, 1] >= y_lo))[0]
+    near = np.nonzero((lox <= x_hi) & (hix >= x_lo) & (loy <= y_hi) & (hiy >= y_lo))[0]
     if not len(near):
         return hit
-    slo, shi = lo[near], hi[near]
-    cand = ((slo[:, None, 0] <= poly.hi[None, :, 0]) & (shi[:, None, 0] >= poly.lo[None, :, 0])
-            & (slo[:, None, 1] <= poly.hi[None, :, 1]) & (shi[:, None, 1] >= poly.lo[None, :, 1]))
+    e0x, e0y, e1x, e1y, ex, ey, elox, eloy, ehix, ehiy, _slope = poly.cols
+    cand = ((lox[near][:, None] <= ehix) & (hix[near][:, None] >= elox)
+            & (loy[near][:, None] <= ehiy) & (hiy[near][:, None] >= eloy))
     si, ei = np.nonzero(cand)
     if len(si):
         seg = near[si]
-        crossed = _pair_hits(p0[seg], p1[seg], poly.e0[ei], poly.e1[ei], poly.e[ei])
+        crossed = _pair_hits(ax[seg], ay[seg], bx[seg], by[seg], e0x[ei], e0y[ei], e1x[ei], e1y[ei], ex[ei], ey[ei])
         hit[seg[crossed]] = True
-    x, y = p0[near, 0], p0[near, 1]
+    x, y = ax[near], ay[near]
     test = near[(x >= x_lo) & (x <= x_hi) & (y >= y_lo) & (y <= y_hi) & ~hit[near]]
     if len(test):
         hit[test] = points_in_polygon(p0[test], poly)
@@ -120,10 +130,9 @@ def segments_hit_polygon(p0: np.ndarray, p1: np.ndarray, poly: PolygonEdges) -> 
 def points_in_polygon(p: np.ndarray, poly: PolygonEdges) -> np.ndarray:
     """Crossing-number point-in-polygon test, (K, 2) points -> (K,) bool."""
     x, y = p[:, 0:1], p[:, 1:2]
-    cond = (poly.ya > y) != (poly.yb > y)
-    with np.errstate(invalid='ignore'):
-        xint = poly.xa + (y - poly.ya) * poly.dx
-    return (np.sum(cond & (x < xint), axis=1) % 2) == 1
+    cond = (poly.ya > y) != (poly.yb > y)  # the edge spans the point's height (never a horizontal one)
+    xint = poly.xa + (y - poly.ya) * poly.cols[10]
+    return (np.count_nonzero(cond & (x < xint), axis=1) & 1) == 1
 
 
 def collisions(palm_half_width: float, bases, tips, dirs, palm, poly: PolygonEdges, eps: float = 1e-6):

@@ -1,7 +1,8 @@
 """The SCARA scan's shortcuts change no answer.
 
-The shortcuts: the collision prefilter, the batched collision tests of the refinement, the kept
-kinematics, and the batched leaves below the first joint level (imitate mode).
+The shortcuts: the collision prefilter (and the crossing-number test without NaN slopes), the
+batched collision tests of the refinement, the kept kinematics, and the batched leaves below the
+first joint level (imitate mode).
 
 Each shortcut is compared with the plain computation it replaces, on the shipped held-out contact sets
 (with their contours) and on random segments, including grid-aligned (degenerate) ones.
@@ -37,7 +38,35 @@ def all_pairs_hit(p0, p1, poly):
     o3 = -(e[None, :, 0] * w0y - e[None, :, 1] * w0x)
     o4 = e[None, :, 0] * v1y - e[None, :, 1] * v1x
     hit = np.any((o1 * o2 <= 0) & (o3 * o4 <= 0) & ((o1 != 0) | (o2 != 0)), axis=1)
-    return hit | feasibility.points_in_polygon(p0, poly)
+    return hit | plain_points_in_polygon(p0, poly)
+
+
+def plain_points_in_polygon(p, poly):
+    """The reference crossing-number test: each edge's crossing abscissa with NaN / inf slopes kept."""
+    x, y = p[:, 0:1], p[:, 1:2]
+    cond = (poly.ya > y) != (poly.yb > y)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        xint = poly.xa + (y - poly.ya) * ((poly.xb - poly.xa) / (poly.yb - poly.ya))
+    return (np.sum(cond & (x < xint), axis=1) % 2) == 1
+
+
+@pytest.mark.parametrize('aligned', [False, True])
+def test_point_in_polygon_equals_the_plain_crossing_number(aligned):
+    rng = np.random.default_rng(11)
+    inside = 0
+    for _ in range(60):
+        k = int(rng.integers(3, 30))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        poly = np.c_[np.cos(ang), np.sin(ang)] * rng.uniform(0.5, 1.0, (k, 1))
+        p = rng.uniform(-1.2, 1.2, (200, 2))
+        if aligned:  # horizontal edges, points at vertex heights and on edges
+            poly, p = np.round(poly * 4) / 4, np.round(p * 4) / 4
+            p[:20] = poly[rng.integers(0, k, 20)]
+        edges = feasibility.PolygonEdges(poly)
+        got = feasibility.points_in_polygon(p, edges)
+        np.testing.assert_array_equal(got, plain_points_in_polygon(p, edges))
+        inside += int(got.sum())
+    assert 0 < inside < 60 * 200
 
 
 @pytest.mark.parametrize('aligned', [False, True])
