@@ -148,7 +148,11 @@ class BatchEvaluation:
     """
 
     def _lines(self, a):
-        """Finger lines at abduction values a (K,): base and direction components, each (K, n)."""
+        """Finger lines at abduction values a (K,): base and direction components, each (K, n).
+
+        For a hand without base offsets the bases are the pivots at every abduction and come as the
+        (n,) pivot arrays themselves (they broadcast against the (K, n) directions alike).
+        """
         a = np.asarray(a, dtype=float).reshape(-1, 1)
         ang = self.hand.angle0 + self.hand.gain * a
         dx, dy = np.cos(ang), np.sin(ang)
@@ -158,8 +162,7 @@ class BatchEvaluation:
             bx = self.hand.pivot_x + cr * self.hand.offset_x - sr * self.hand.offset_y
             by = self.hand.pivot_y + sr * self.hand.offset_x + cr * self.hand.offset_y
         else:
-            bx = np.broadcast_to(self.hand.pivot_x, ang.shape)
-            by = np.broadcast_to(self.hand.pivot_y, ang.shape)
+            bx, by = self.hand.pivot_x, self.hand.pivot_y
         return bx, by, dx, dy
 
     def _finish(self, rows, a, lines, theta, tx, ty, exist_margin, extra_ok, dw=None, aux=None, want_q=True):
