@@ -419,6 +419,7 @@ class _Context:
         self.ex_q = refs.joints
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
         self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f)
+        self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -433,6 +434,15 @@ class _Context:
         """(T,) the feature and assignment terms of the total cost against each of the T examples."""
         k = self.n - 1
         a_terms = self.dc[list(assignment[:k]), :, list(range(k))].sum(axis=0) if k else np.zeros(len(self.d_f))
+        return self.w_f * self.d_f + self.w_c * a_terms
+
+    def every_fixed_terms(self, assignments: list) -> np.ndarray:
+        """(P, T) :meth:`fixed_terms` of several assignments in one gather (the same numbers, row by row)."""
+        k = self.n - 1
+        if not k:
+            return np.broadcast_to(self.w_f * self.d_f, (len(assignments), len(self.d_f)))
+        idx = np.array([a[:k] for a in assignments], dtype=int).reshape(len(assignments), k)
+        a_terms = self.dc[idx, :, np.arange(k)].sum(axis=1)  # (P, k, T) summed over k, as fixed_terms does
         return self.w_f * self.d_f + self.w_c * a_terms
 
     def total(self, assignment, q, t: int) -> tuple[float, dict]:
@@ -569,7 +579,8 @@ class _Context:
         """
         robot = self.solver.robot
         joints = np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j
-        total = self.fixed_terms(assignment)[None, :] + joints  # (N, T)
+        fixed = self._fixed.get(assignment) if self._fixed else None
+        total = (self.fixed_terms(assignment) if fixed is None else fixed)[None, :] + joints  # (N, T)
         ts = np.argmin(total, axis=1)
         postures = [robot.posture(q) for q in qs]
         cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * np.array(
@@ -600,15 +611,15 @@ class _Context:
         assignment is searched.
         """
         tree = self.tree
-        bounded = []
-        for assignment in all_assignments(self.n):
-            bound = float(self.fixed_terms(assignment).min())
-            bounded.append((bound, assignment, int(np.argmin(self.d_t(assignment[0])))))
-        bounded.sort(key=lambda item: (item[0], item[1]))
+        assignments = all_assignments(self.n)
+        fixed = self.every_fixed_terms(assignments)
+        self._fixed = dict(zip(assignments, fixed))
+        bounds = fixed.min(axis=1).tolist()
+        bounded = sorted(zip(bounds, assignments))
         cands: list[Candidate] = []
         best = math.inf
         tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
-        for bound, assignment, t in bounded:
+        for bound, assignment in bounded:
             if self.params.k_best == 1 and bound >= best:
                 break
             leaf = tree.assignment_leaf(assignment)
@@ -616,7 +627,7 @@ class _Context:
                 continue
             qs = self._first_level_leaves(leaf)
             if qs is None:
-                qs = self._descend_branching(leaf, t)
+                qs = self._descend_branching(leaf, int(np.argmin(self.d_t(assignment[0]))))
             found = self._ranked(assignment, qs)
             cands.extend(found)
             best = min([best] + [c.cost for c in found])

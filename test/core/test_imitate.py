@@ -127,3 +127,19 @@ def test_the_class_vote_keeps_a_forced_posture_when_it_is_the_only_one(solver):
     res = GraspSolver(robot, rest, solver.params).solve(examples[i].contacts, k_best=4)
     assert res.success and robot.posture(res.positions) == 'elbow_down'
     assert res.cost_terms['posture'] > 0.0  # against the consensus, because nothing else is feasible
+
+
+def test_the_bounds_of_every_assignment_at_once_equal_one_by_one(solver):
+    """The branch-and-bound order rests on every assignment's fixed terms, gathered in one go: the same numbers."""
+    from grasp_ik_ros.core.robot import all_assignments
+    from grasp_ik_ros.core.solver import _Context, _References
+    from grasp_ik_ros.core.tree import IKTree
+
+    for contacts in QUERIES[:4]:
+        refs = _References.nearest(solver.database, contacts, solver.params.examples_count)
+        ctx = _Context(solver, refs, solver.params, IKTree(solver.ik, contacts, solver.params.resolution))
+        perms = all_assignments(solver.robot.n_fingers)
+        every = ctx.every_fixed_terms(perms)
+        assert every.shape == (len(perms), len(refs.joints))
+        for row, assignment in zip(every, perms):
+            assert np.array_equal(row, ctx.fixed_terms(assignment))  # bit for bit: the same sums
