@@ -4,11 +4,12 @@ Usage::
 
     python scripts/imitate_timing.py [--old DIR] [--rounds 3] [--repeat 10] [--modes imitate hybrid]
 
-``--old DIR`` is a directory holding another version's ``grasp_ik_ros`` package (e.g. made by
-``git archive main | tar -x -C DIR``). Each round runs one worker process per version, old and new
-alternating, so both see the same machine load; every worker times every mode on the 30 held-out
-queries of the benchmark (R = 20, T = 5) and reports, per query, the best of ``--repeat`` solves.
-The script prints the median of those per round, mode and version, and the load average.
+``--old DIR`` is a source tree of another version (e.g. ``git archive main | tar -x -C DIR``: the
+package with its share files; the workers import ``grasp_ik_ros`` from it through PYTHONPATH).
+Each round runs one worker process per version, old and new alternating, so both see the same
+machine load; every worker times every mode on the 30 held-out queries of the benchmark (R = 20,
+T = 5) and reports, per query, the best of ``--repeat`` solves. The script prints the median of
+those per round, mode and version, and the load average.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def median(values: list[float]) -> float:
 def main() -> None:
     """Parse the arguments, alternate the versions, print the medians."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--old', type=Path, default=None, help='directory holding the other version\'s package')
+    ap.add_argument('--old', type=Path, default=None, help='directory holding the other version of the package')
     ap.add_argument('--rounds', type=int, default=3)
     ap.add_argument('--repeat', type=int, default=10)
     ap.add_argument('--modes', nargs='+', default=['imitate', 'hybrid'])
@@ -90,5 +91,5 @@ def main() -> None:
     print(f'load average after: {os.getloadavg()}')
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()
