@@ -83,12 +83,21 @@ def main() -> None:
     if args.old is not None:
         versions = {'old': args.old.resolve(), 'new': HERE}
     print(f'load average before: {os.getloadavg()}')
+    rounds: dict[str, dict[str, list[float]]] = {name: {m: [] for m in args.modes} for name in versions}
     for r in range(args.rounds):
         for name, path in versions.items():
             res = run_worker(path, args.modes, args.repeat, args.out)
+            for m, v in res.items():
+                rounds[name][m].append(median(v))
             cols = '  '.join(f'{m} {1e3 * median(v):.2f} ms' for m, v in res.items())
             print(f'round {r + 1} {name:>3}: {cols}', flush=True)
     print(f'load average after: {os.getloadavg()}')
+    for m in args.modes:
+        line = '  '.join(f'{name} {1e3 * median(rounds[name][m]):.2f} ms' for name in versions)
+        if 'old' in versions:
+            ratios = [n / o for n, o in zip(rounds['new'][m], rounds['old'][m])]
+            line += f'  (new / old per round: median {median(ratios):.3f}, {min(ratios):.3f}-{max(ratios):.3f})'
+        print(f'median over the rounds, {m}: {line}')
 
 
 if __name__ == '__main__':

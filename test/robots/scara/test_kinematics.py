@@ -488,11 +488,25 @@ def test_joint_domain_kinds_and_discretization():
 
 
 # ---------------------------------------------------------------------------- the two evaluation paths
+def offset_model() -> RobotModel:
+    """The shipped hand with its finger bases off their pivots (the closed form's other base formula)."""
+    from dataclasses import replace
+
+    model = model_of()
+    shifts = [(0.004, -0.003), (-0.002, 0.005), (0.003, 0.002)]
+    return replace(model, fingers=tuple(replace(f, offset=s) for f, s in zip(model.fingers, shifts)))
+
+
 @pytest.mark.parametrize('name, contour', [('scara_gripper.urdf', False), ('scara_gripper.urdf', True),
-                                           ('scara_gripper_5f.urdf', False)])
+                                           ('scara_gripper_5f.urdf', False), ('offset', True)])
 def test_single_point_and_batch_evaluations_agree(name, contour):
     """The plain-float single-point evaluation and the numpy batch one give the same answers."""
-    model, ik = model_of(name), ik_of(name)
+    if name == 'offset':
+        model = offset_model()
+        assert model.partial_ik(MU).hand.has_offset
+        ik = model.partial_ik(MU)
+    else:
+        model, ik = model_of(name), ik_of(name)
     rng = np.random.default_rng(12)
     for q0, cs in random_cases(model, 8, seed=13):
         if contour:
