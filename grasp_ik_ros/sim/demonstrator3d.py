@@ -258,11 +258,15 @@ class Demonstrator3D:
         return q
 
     def arm_posture(self, q) -> str:
-        """The posture label: :meth:`Robot.posture`, plus the redundancy joint's side for a redundant arm."""
+        """The posture label: :meth:`Robot.posture`, plus the redundancy joint's side for a redundant arm.
+
+        The side is added only when the robot's posture does not already hold it (the Panda's hand
+        description names ``panda_joint3`` as its posture joint): the label is ``panda_joint3+`` either way.
+        """
         q = np.asarray(q, dtype=float)
         label = self.robot.posture(q)
         j = self.hand.redundancy
-        if j is not None:
+        if j is not None and self.robot.joint_names[j] not in getattr(self.robot, 'posture_joints', ()):
             r = self.robot
             side = '+' if q[j] >= 0.5 * (r.lower[j] + r.upper[j]) else '-'
             label = f'{r.joint_names[j]}{side}' if label == 'default' else f'{label} {r.joint_names[j]}{side}'

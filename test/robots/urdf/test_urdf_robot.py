@@ -18,7 +18,12 @@ def test_panda_joints_leave_out_the_mimic_finger_and_follow_the_default_hierarch
     assert r.joint_names == tuple(f'panda_joint{i}' for i in range(1, 8)) + ('panda_finger_joint1',)
     # the joints nearest the contacts first: the gripper, then the arm from the wrist down
     assert r.hierarchy == ('panda_finger_joint1',) + tuple(f'panda_joint{i}' for i in range(7, 0, -1))
-    assert r.postures == ('default',) and r.posture(r.home_vector) == 'default'
+    # the 7-DOF arm's posture class is its redundancy side (the hand description's posture_joints)
+    assert r.postures == ('panda_joint3+', 'panda_joint3-')
+    q = r.home_vector.copy()
+    assert r.posture(q) == 'panda_joint3+'  # home: panda_joint3 = 0
+    q[r.index('panda_joint3')] = -0.4
+    assert r.posture(q) == 'panda_joint3-'
     assert r.home_vector[r.index('panda_finger_joint1')] == 0.02
 
 
