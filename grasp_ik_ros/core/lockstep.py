@@ -59,11 +59,43 @@ def descend_together(tree: IKTree, nodes: Sequence[Node], targets: Sequence[np.n
     return ends
 
 
-def expand_together(tree: IKTree, nodes: Sequence[Node], targets: Sequence[np.ndarray], branching: int) -> None:
+def branch_level(tree: IKTree, frontier: list, targets: Sequence[np.ndarray], branching: int, beam: int | None,
+                 weights: np.ndarray) -> tuple[list, list]:
+    """One level of the imitate search's descents: ``(deeper, leaves)`` of a frontier of ``(node, i, cost)``.
+
+    A node's children are every value of a finite domain of at most ``branching`` values, in a range
+    (or a larger finite domain) the value closest to target ``i``'s (the first on a tie). ``cost`` is
+    the path's weighted joint distance to its target (``weights`` per joint, ``robot.joint_names``
+    order). With a ``beam``, each descent ``i`` keeps at most that many children per level, those of
+    the least cost (the first on a tie), so a deep tree with many small finite domains (a many-finger
+    hand on a numeric IK) is not followed into every combination of them.
+    """
+    robot = tree.robot
+    made: dict[int, list] = {}
+    for node, i, cost in frontier:
+        kids = tree.children(node)
+        if not kids:
+            continue
+        j = robot.index(tree.level_joint(node.level + 1))
+        target = float(targets[i][j])
+        if node.children_domain is DomainKind.RANGE or len(kids) > branching:
+            kids = [kids[int(np.argmin([abs(k.value - target) for k in kids]))]]
+        made.setdefault(i, []).extend((kid, i, cost + float(weights[j]) * abs(kid.value - target)) for kid in kids)
+    deeper, leaves = [], []
+    for items in made.values():
+        if beam is not None and len(items) > beam:
+            order = sorted(range(len(items)), key=lambda k: items[k][2])[:beam]
+            items = [items[k] for k in sorted(order)]
+        for item in items:
+            (leaves if tree.is_leaf(item[0]) else deeper).append(item)
+    return deeper, leaves
+
+
+def expand_together(tree: IKTree, nodes: Sequence[Node], targets: Sequence[np.ndarray], branching: int,
+                    beam: int | None = None, weights: np.ndarray | None = None) -> None:
     """Make the children the imitate search's descents will visit, level by level for all nodes together.
 
-    A descent follows every value of a finite domain of at most ``branching`` values and, in a
-    range (or a larger finite domain), the value closest to its target (the first on a tie): the
+    The descents follow :func:`branch_level`'s rule (``weights``: ones when not given), which is the
     rule of ``GraspSolver``'s imitate mode, which then finds every child it needs made. Before each
     level the partial IK is told every domain the frontier will ask for (``prefetch``, when it has it).
 
@@ -72,20 +104,15 @@ def expand_together(tree: IKTree, nodes: Sequence[Node], targets: Sequence[np.nd
         nodes: nodes at or below the last assignment level.
         targets: one (m,) joint vector (``robot.joint_names`` order) per node.
         branching: the largest finite domain whose every value is followed.
+        beam: the most children a descent keeps per level (None: every one).
+        weights: (m,) per-joint weights of the beam's joint distance.
     """
-    robot = tree.robot
     prefetch = getattr(tree.ctx, 'prefetch', None)
-    frontier = [(node, i) for i, node in enumerate(nodes) if not tree.is_leaf(node)]
+    weights = np.ones(len(tree.robot.joints)) if weights is None else weights
+    frontier = [(node, i, 0.0) for i, node in enumerate(nodes) if not tree.is_leaf(node)]
     while frontier:
         if prefetch is not None:
-            asked = [(n.assignment, n.prefix) for n, _i in frontier if n.children_ is None]
+            asked = [(n.assignment, n.prefix) for n, _i, _c in frontier if n.children_ is None]
             if asked:
                 prefetch(asked, tree.resolution)
-        deeper = []
-        for node, i in frontier:
-            kids = tree.children(node)
-            if node.children_domain is DomainKind.RANGE or len(kids) > branching:
-                j = robot.index(tree.level_joint(node.level + 1))
-                kids = [kids[int(np.argmin([abs(k.value - targets[i][j]) for k in kids]))]] if kids else []
-            deeper.extend((kid, i) for kid in kids if not tree.is_leaf(kid))
-        frontier = deeper
+        frontier, _leaves = branch_level(tree, frontier, targets, branching, beam, weights)

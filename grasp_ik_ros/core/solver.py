@@ -30,7 +30,9 @@ of their cost (the feature and assignment terms at the best example) and stops w
 reaches the best leaf found (branch and bound). Below an assignment it takes every leaf under the
 first joint level's discretized values -- from the partial IK in one batch when it offers
 ``first_level_leaves`` (a closed form can), else by descending the tree: every value of a
-finite domain, ranges greedily towards the nearest example -- and scores each against every one
+finite domain, ranges greedily towards the nearest example, at most ``IMITATE_BEAM`` nodes per
+level kept (the nearest to that example), up to ``IMITATE_ROUND`` assignments descended together
+before the bound is checked again -- and scores each against every one
 of the T examples, as ``full`` does, plus ``posture_weight`` when its posture is not the one the
 references agree on. In that vote a reference of a known object class votes with its class's
 posture shares among the examples (:meth:`GraspSolver.posture_habits`), one without a class with
@@ -48,8 +50,7 @@ import numpy as np
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour
-from grasp_ik_ros.core.domain import DomainKind
-from grasp_ik_ros.core.lockstep import descend_together, expand_together
+from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
 from grasp_ik_ros.core.robot import Robot, all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 from grasp_ik_ros.errors import InvalidContactsError, InvalidParameterError
@@ -382,6 +383,13 @@ class _References:
 
 #: A finite domain with at most this many values is searched exhaustively by the imitate mode.
 FINITE_BRANCHING = 8
+#: The imitate mode's descents keep at most this many nodes per level below one assignment (the
+#: nearest to the example, by the cost's weighted joint distance): a four-finger hand on a numeric IK
+#: otherwise follows every combination of its fingers' small finite domains (hundreds of arm completions).
+IMITATE_BEAM = 16
+#: The imitate mode descends up to this many feasible assignments (in bound order) together, each level of all of
+#: them in one batch of the numeric IK (a four-finger hand's 24 in one round: 1.6-1.7 s against 1.9-2.0 s one by one).
+IMITATE_ROUND = 24
 
 
 def _consensus_posture(postures: list, d_f: np.ndarray) -> str:
@@ -534,28 +542,24 @@ class _Context:
         return cands
 
     def _descend_branching(self, node: Node, t: int) -> np.ndarray:
-        """The leaves below ``node``: every value of a finite domain, the value nearest example t in a range.
+        """The leaves below ``node`` by :func:`~grasp_ik_ros.core.lockstep.branch_level`'s rule, towards example t.
+
+        Every value of a finite domain of at most :data:`FINITE_BRANCHING` values, the value nearest
+        example t in a range; at most :data:`IMITATE_BEAM` children kept per level, those nearest
+        example t (the weighted joint distance of the cost).
 
         Returns:
             (N, m) the leaves' joint vectors.
         """
         tree = self.tree
-        robot = self.solver.robot
-        target = self.ex_q[t]
         out = []
-        stack = [node]
-        while stack:
-            cur = stack.pop()
-            if tree.is_leaf(cur):
-                out.append(tree.solution(cur))
-                continue
-            kids = tree.children(cur)
-            if cur.children_domain is DomainKind.RANGE or len(kids) > FINITE_BRANCHING:
-                j = robot.index(tree.level_joint(cur.level + 1))
-                stack.append(kids[int(np.argmin([abs(k.value - target[j]) for k in kids]))])
-            else:
-                stack.extend(reversed(kids))
-        return np.array(out).reshape(-1, len(robot.joints))
+        frontier = [] if tree.is_leaf(node) else [(node, 0, 0.0)]
+        if tree.is_leaf(node):
+            out.append(tree.solution(node))
+        while frontier:
+            frontier, leaves = branch_level(tree, frontier, [self.ex_q[t]], FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
+            out.extend(tree.solution(leaf) for leaf, _i, _c in leaves)
+        return np.array(out).reshape(-1, len(self.solver.robot.joints))
 
     def _first_level_leaves(self, leaf: Node) -> np.ndarray | None:
         """Every leaf below the first joint level's discretized values, from the partial IK in one batch.
@@ -608,11 +612,13 @@ class _Context:
 
         Per assignment, every leaf below the first joint level's values (the partial IK's
         batched first_level_leaves, or the tree descended: every value of a finite domain, ranges
-        greedily towards the nearest example) is scored against every one of the T examples.
-        With one distinct answer asked for (k_best = 1), an assignment whose feature and
-        assignment terms alone (at the best example) cost more than the best leaf so far cannot
-        win, so its feasibility is never decided (branch and bound); with k_best > 1 every
-        assignment is searched.
+        greedily towards the nearest example, at most :data:`IMITATE_BEAM` nodes per level) is scored
+        against every one of the T examples. The descended assignments go in rounds of
+        :data:`IMITATE_ROUND` feasible ones, each round's levels made together (a numeric IK batches
+        them); the bound is checked before each assignment joins a round. With one distinct answer
+        asked for (k_best = 1), an assignment whose feature and assignment terms alone (at the best
+        example) cost more than the best leaf so far cannot win, so its feasibility is never decided
+        (branch and bound); with k_best > 1 every assignment is searched.
         """
         tree = self.tree
         assignments = all_assignments(self.n)
@@ -623,21 +629,35 @@ class _Context:
         cands: list[Candidate] = []
         best = math.inf
         tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
-        for bound, assignment in bounded:
-            if self.params.k_best == 1 and bound >= best:
-                break
-            leaf = tree.assignment_leaf(assignment)
-            if leaf is None:
+        pending = list(bounded)
+        while pending:
+            # the next IMITATE_ROUND feasible assignments (bound order) are descended together: a
+            # numeric IK makes one level of all of them at once
+            batch = []
+            while pending and len(batch) < IMITATE_ROUND:
+                bound, assignment = pending.pop(0)
+                if self.params.k_best == 1 and bound >= best:
+                    pending = []
+                    break
+                leaf = tree.assignment_leaf(assignment)
+                if leaf is None:
+                    continue
+                qs = self._first_level_leaves(leaf)
+                if qs is not None:
+                    found = self._ranked(assignment, qs)
+                    cands.extend(found)
+                    best = min([best] + [c.cost for c in found])
+                else:
+                    batch.append((assignment, leaf, int(np.argmin(self.d_t(assignment[0])))))
+            if not batch:
                 continue
-            qs = self._first_level_leaves(leaf)
-            if qs is None:
-                t = int(np.argmin(self.d_t(assignment[0])))
-                # the nodes the descent visits first, each level's together (a numeric IK batches them)
-                expand_together(tree, [leaf], [self.ex_q[t]], FINITE_BRANCHING)
-                qs = self._descend_branching(leaf, t)
-            found = self._ranked(assignment, qs)
-            cands.extend(found)
-            best = min([best] + [c.cost for c in found])
+            # the nodes the descents visit, each level's together for the whole batch
+            expand_together(tree, [leaf for _a, leaf, _t in batch], [self.ex_q[t] for _a, _l, t in batch],
+                            FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
+            for assignment, leaf, t in batch:
+                found = self._ranked(assignment, self._descend_branching(leaf, t))
+                cands.extend(found)
+                best = min([best] + [c.cost for c in found])
         return cands
 
     def _full(self) -> list[Candidate]:
