@@ -3,11 +3,12 @@
 ``python -m grasp_ik_ros.bench.imitation3d [--robots panda ur5_allegro] [--queries N]`` prints, per
 robot, for held-out objects the shipped bag never saw (:meth:`Demonstrator3D.held_out_queries`,
 the demonstrator's own grasp the truth, contacts shuffled): success (over the queries), assignment
-match, posture match (:meth:`Robot.posture`; the UR5's 8 sign patterns, the Panda's single
-``default``), *arm posture* match (the demonstrator's label, which adds the Panda's redundancy
-side), median joint distance (RMS of span-normalized differences) and the median and p95 time, for
-the default search ``imitate``, the paper's ``hybrid``, ``full``, the DLS baseline seeded from the nearest example (plus
-random seeds) and the nearest copy. The demonstrator's own consistency on the shipped examples
+match, posture match (:meth:`Robot.posture`; the UR5's 8 sign patterns, the Panda's redundancy
+side ``panda_joint3+/-``), *arm posture* match (the demonstrator's label: the same classes on both
+robots since the Panda's hand description names ``panda_joint3``), median joint distance (RMS of
+span-normalized differences) and the median and p95 time, for the default search ``imitate``, the
+paper's ``hybrid``, ``full``, the DLS baseline seeded from the nearest example (plus random seeds)
+and the nearest copy. The demonstrator's own consistency on the shipped examples
 (:func:`~grasp_ik_ros.sim.demonstrator3d.self_consistency`) is printed as the ceiling.
 """
 
@@ -108,8 +109,9 @@ def main(argv=None) -> int:
     """Command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--robots', nargs='+', default=list(ROBOTS), choices=ROBOTS)
-    parser.add_argument('--queries', type=int, nargs='+', default=[12, 12],
-                        help='held-out queries per robot, in --robots order (default 12 12)')
+    parser.add_argument('--queries', type=int, nargs='+', default=[30, 24],
+                        help='held-out queries per robot, in --robots order (default 30 24: one query is '
+                             '3-4 points)')
     parser.add_argument('--seed', type=int, default=1, help='seed of the held-out objects')
     parser.add_argument('--methods', nargs='+', help='only these methods')
     args = parser.parse_args(argv)
