@@ -7,7 +7,7 @@ from grasp_ik_ros.bench.spatial import assignment_nodes, fk_examples, greedy_lea
 from grasp_ik_ros.core import solver as solver_module
 from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
-from grasp_ik_ros.core.lockstep import descend_together
+from grasp_ik_ros.core.lockstep import branch_level, descend_together
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.robots.scara.model import RobotModel
@@ -67,3 +67,30 @@ def test_the_solvers_lockstep_pass_does_not_change_its_answers(mode, monkeypatch
     for a, b in zip(together, alone):
         assert a.success and b.success
         assert a.assignment == b.assignment and a.joints == b.joints
+
+
+def test_the_imitate_beam_keeps_the_children_nearest_the_example_and_no_more():
+    """Per level a descent keeps at most ``beam`` children, the least weighted joint distance to its target."""
+    robot = example_robot('panda')
+    weights = np.linspace(1.0, 2.0, len(robot.joints))
+    beam, cut = 3, 0
+    for contacts, q in random_contact_sets(robot, 3, seed=21, friction=robot.friction):
+        tree = IKTree(robot.partial_ik(robot.friction), contacts, 20)
+        for node in assignment_nodes(tree):
+            frontier = [(node, 0, 0.0)]
+            while frontier:
+                every = sum(branch_level(tree, frontier, [q], 8, None, weights), [])
+                deeper, leaves = branch_level(tree, frontier, [q], 8, beam, weights)
+                kept = deeper + leaves
+                assert len(kept) == min(beam, len(every))
+                dropped = [c for n, _i, c in every if all(n is not k for k, _j, _c in kept)]
+                if dropped:
+                    cut += 1
+                    assert max(c for _n, _i, c in kept) <= min(dropped)
+                # the cost is the path's weighted joint distance to the target
+                for n, _i, c in kept:
+                    path = np.array(n.prefix)
+                    joints = [robot.index(tree.level_joint(lv)) for lv in range(n.level - len(path) + 1, n.level + 1)]
+                    assert c == pytest.approx(float(np.sum(weights[joints] * np.abs(path - q[joints]))))
+                frontier = deeper
+    assert cut  # the seeded contact sets do branch beyond the beam
