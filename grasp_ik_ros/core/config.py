@@ -22,9 +22,11 @@ class SearchMode(str, Enum):
     """How the IK tree is searched (a ``str`` enum: ``SearchMode.HYBRID == 'hybrid'``).
 
     Attributes:
-        IMITATE: the default: HYBRID, but every value of a finite domain is followed (a handful
-            of branches, e.g. the two arm postures) and the leaves are ranked by the total cost
-            plus a penalty when their posture differs from the one the T examples agree on.
+        IMITATE: the default: the assignments by a cost bound (branch and bound); below each, the
+            leaves under the first joint level's values (the robot's batched first_level_leaves) or
+            the tree descended (every value of a finite domain, at most IMITATE_BEAM nodes per level,
+            ranges greedily), scored against every one of the T examples plus a penalty when their
+            posture differs from the one the T examples agree on.
         HEURISTIC: one greedy descent, no backtracking (the paper's).
         HYBRID: every assignment leaf, a greedy descent of the joints below each (the paper's choice).
         FULL: every leaf of the tree against every one of the T examples (the paper's).
@@ -106,8 +108,9 @@ class Setting:
 #: Every solver parameter, in the order the node declares them.
 SOLVER_SETTINGS: tuple[Setting, ...] = (
     Setting('search_mode', 'mode', str,
-            "Tree search: 'imitate' (the default: every assignment, greedy in ranges, every value of a finite "
-            "set, posture-aware ranking), or the paper's 'heuristic' (one greedy descent), 'hybrid' (every "
+            "Tree search: 'imitate' (the default: assignments by a cost bound, greedy in ranges, the values of "
+            "finite sets followed (a beam of nodes per level), leaves scored against every one of the T "
+            "examples, posture-aware ranking), or the paper's 'heuristic' (one greedy descent), 'hybrid' (every "
             "assignment, greedy joints) or 'full' (exhaustive).", choices=tuple(m.value for m in SearchMode)),
     Setting('resolution', 'resolution', int, 'R: values per discretized joint range (the paper used 20).', 2, 1000),
     Setting('examples_count', 'examples_count', int, 'T: nearest examples considered (at most the number loaded).',
