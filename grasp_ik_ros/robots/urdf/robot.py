@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from itertools import product
 from pathlib import Path
 
@@ -238,10 +239,14 @@ class UrdfRobot(Robot):
             parts.append((finger.name, np.array([arm[-1]] + own + [points[k]])))
         return parts
 
-    @property
+    @cached_property
     def flippable_joints(self) -> tuple[str, ...]:
-        """The posture joints that :meth:`flip_posture` flips geometrically (elbow-like: parallel to the previous)."""
-        return tuple(n for n in self.posture_joints if n in elbow_like_joints(self.kinematics))
+        """The posture joints that :meth:`flip_posture` flips geometrically (elbow-like: parallel to the previous).
+
+        Computed once per robot (the robot is immutable; the scan of the tree asks on every level).
+        """
+        elbows = elbow_like_joints(self.kinematics)
+        return tuple(n for n in self.posture_joints if n in elbows)
 
     def flip_posture(self, q, joint: str) -> np.ndarray:
         """Joint vectors with one posture joint in its other posture, the contacts (nearly) kept.
