@@ -309,8 +309,12 @@ def test_record_example_teaches_at_once(env):
     # contacts the hand does not hold are refused
     other = env.queries[3][1]
     client.publish(other)
-    client.spin_for(0.2)
-    response = client.call(client.cli_record)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:  # until the node has the new contact set (not the recorded one)
+        response = client.call(client.cli_record)
+        if 'already recorded' not in response.message:
+            break
+        client.spin_for(0.01)
     assert not response.success and 'does not hold these contacts' in response.message
     env.state['taught'] = (example_id, taught)
 
