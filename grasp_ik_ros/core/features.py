@@ -298,12 +298,7 @@ class ContourFeatures:
         glob = np.zeros(1 + k)
         lmask = np.zeros(1 + k, dtype=bool)
         gmask = np.ones(1 + k, dtype=bool)
-        if contacts.com is not None:
-            local[:, 0] = np.linalg.norm(p - contacts.com, axis=1)
-            glob[0] = float(np.linalg.norm(h - contacts.com))
-            lmask[0] = True
-        else:
-            gmask[0] = False
+        lmask[0] = gmask[0] = _com_distances(contacts, h, local, glob)
         v = h - p
         ok = np.linalg.norm(v, axis=1) > MIN_DIRECTION
         if k and ok.any():
@@ -321,11 +316,7 @@ class ContourFeatures:
         glob = np.zeros(1 + k)
         lmask = np.ones(1 + k, dtype=bool)
         gmask = np.ones(1 + k, dtype=bool)
-        if contacts.com is not None:
-            local[:, 0] = np.linalg.norm(p - contacts.com, axis=1)
-            glob[0] = float(np.linalg.norm(h - contacts.com))
-        else:
-            lmask[0] = gmask[0] = False
+        lmask[0] = gmask[0] = _com_distances(contacts, h, local, glob)
         if not k:
             return FeatureValues(local, glob, lmask, gmask)
         patches: Patches = patches_of(p, self._r)
@@ -401,6 +392,15 @@ def fitted_plane(boundary: np.ndarray, vector_area: np.ndarray, surface_normal: 
     if float(normal @ reference) < 0.0:
         normal = -normal
     return normal, centre
+
+
+def _com_distances(contacts: ContactSet, h: np.ndarray, local: np.ndarray, glob: np.ndarray) -> bool:
+    """Write ``com_distance`` (``local[:, 0]``) and ``hull_com_distance`` (``glob[0]``); False without a COM."""
+    if contacts.com is None:
+        return False
+    local[:, 0] = np.linalg.norm(contacts.points - contacts.com, axis=1)
+    glob[0] = float(np.linalg.norm(h - contacts.com))
+    return True
 
 
 def _angles(u: np.ndarray, v: np.ndarray) -> np.ndarray:

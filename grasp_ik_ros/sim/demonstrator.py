@@ -232,7 +232,7 @@ class HeldOutQuery(NamedTuple):
     """A query with a known answer (unpacks as ``obj, contacts, example``).
 
     Attributes:
-        object: the held-out object.
+        object: the held-out object (a planar GraspObject, or sim.objects3d's GraspObject3D).
         contacts: the demonstrator's contacts, shuffled (the query to solve).
         example: the demonstrator's own grasp, its contacts in the query's order (so its
             ``assignment`` is directly comparable to a solver's).
@@ -244,8 +244,8 @@ class HeldOutQuery(NamedTuple):
 
 
 @dataclass
-class _Attempt:
-    """Bookkeeping of one demonstration."""
+class Attempt:
+    """Bookkeeping of one demonstration: why its attempts were rejected (the planar and 3-D demonstrators)."""
 
     rejections: dict = field(default_factory=dict)
 
@@ -372,7 +372,7 @@ class Demonstrator:
         """
         rng = self._rng if rng is None else rng
         style = self.style(obj.object_class)
-        book = _Attempt()
+        book = Attempt()
         grasp = self._grasp(obj, style, rng, book)
         self.last_rejections = dict(book.rejections)
         if grasp is None:
@@ -483,7 +483,7 @@ class Demonstrator:
         return out
 
     # ------------------------------------------------------------------ one demonstration
-    def _grasp(self, obj: GraspObject, style: ClassStyle, rng: np.random.Generator, book: _Attempt) -> _Grasp | None:
+    def _grasp(self, obj: GraspObject, style: ClassStyle, rng: np.random.Generator, book: Attempt) -> _Grasp | None:
         centre = obj.com
         radial = math.atan2(centre[1], centre[0])
         local = obj.contour - centre
@@ -647,7 +647,7 @@ class Demonstrator:
         return offsets[choice].copy(), dist[choice].copy()
 
     # ------------------------------------------------------------------ the example
-    def _example(self, obj: GraspObject, grasp: _Grasp, style: ClassStyle, book: _Attempt, example_id: str,
+    def _example(self, obj: GraspObject, grasp: _Grasp, style: ClassStyle, book: Attempt, example_id: str,
                  stamp: float | None) -> Example:
         k = self.robot.fk(grasp.q)
         tips = k.tips

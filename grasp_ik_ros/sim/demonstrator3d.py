@@ -60,7 +60,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -68,6 +68,7 @@ from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.errors import GraspIKError, InvalidParameterError
 from grasp_ik_ros.robots.urdf.completion import CompletionSettings, CompletionTargets, complete, friction_cosine
+from grasp_ik_ros.sim.demonstrator import Attempt, HeldOutQuery
 from grasp_ik_ros.sim.hand_pose import HandModel
 from grasp_ik_ros.sim.objects3d import (
     OBJECT_CLASSES_3D,
@@ -149,31 +150,6 @@ CLASS_STYLES_3D: dict[str, ClassStyle3D] = {
     'capsule': ClassStyle3D(('power', 'precision'), ('top', 'oblique'), 'right', True, 0.4),
     'prism': ClassStyle3D(('pinch', 'precision'), ('oblique', 'top'), 'left', False, -0.4),
 }
-
-
-@dataclass(frozen=True)
-class HeldOutQuery3D:
-    """A held-out query with the demonstrator's answer (``obj, contacts, example``)."""
-
-    object: GraspObject3D
-    contacts: ContactSet
-    example: Example
-
-    def __iter__(self):
-        """Unpack as ``obj, contacts, example``."""
-        return iter((self.object, self.contacts, self.example))
-
-
-@dataclass
-class _Book:
-    rejections: dict = field(default_factory=dict)
-
-    def reject(self, reason: str) -> None:
-        self.rejections[reason] = self.rejections.get(reason, 0) + 1
-
-    @property
-    def count(self) -> int:
-        return int(sum(self.rejections.values()))
 
 
 @dataclass
@@ -294,7 +270,7 @@ class Demonstrator3D:
         """Grasp one object the operator's way; None when nothing worked (``last_rejections`` says why)."""
         rng = self._rng if rng is None else rng
         style = self.style(obj.object_class)
-        book = _Book()
+        book = Attempt()
         grasp = self._grasp(obj, style, rng, book)
         self.last_rejections = dict(book.rejections)
         if grasp is None:
@@ -334,13 +310,13 @@ class Demonstrator3D:
         return out
 
     def held_out_queries(self, count: int, seed: int = 0, classes: Sequence[str] | None = None
-                         ) -> list[HeldOutQuery3D]:
+                         ) -> list[HeldOutQuery]:
         """Queries on objects the recordings never saw, with the demonstrator's own grasp; contacts shuffled."""
         pool = list(OBJECT_CLASSES_3D if classes is None else classes)
         obj_rng = np.random.default_rng(np.random.SeedSequence([int(seed), _STREAM_HELD_OUT]))
         shuffle = np.random.default_rng(np.random.SeedSequence([int(seed), _STREAM_SHUFFLE]))
         self.failures = []
-        out: list[HeldOutQuery3D] = []
+        out: list[HeldOutQuery] = []
         drawn = 0
         while len(out) < count and drawn <= 20 * count + 20:
             cls = pool[drawn % len(pool)]
@@ -356,11 +332,11 @@ class Demonstrator3D:
             inv = np.argsort(perm)
             known = Example(query, tuple(int(inv[c]) for c in ex.assignment), dict(ex.joints), ex.source,
                             dict(ex.extra))
-            out.append(HeldOutQuery3D(obj, query, known))
+            out.append(HeldOutQuery(obj, query, known))
         return out
 
     # ------------------------------------------------------------------ one demonstration
-    def _grasp(self, obj: GraspObject3D, style: ClassStyle3D, rng: np.random.Generator, book: _Book):
+    def _grasp(self, obj: GraspObject3D, style: ClassStyle3D, rng: np.random.Generator, book: Attempt):
         want = self.arm_posture(self._seed(style))
         fallback = None
         for type_name in style.grasp_types:
@@ -534,7 +510,7 @@ class Demonstrator3D:
         return ''
 
     # ------------------------------------------------------------------ the example
-    def _example(self, obj, grasp: _Grasp, style: ClassStyle3D, book: _Book, example_id: str,
+    def _example(self, obj, grasp: _Grasp, style: ClassStyle3D, book: Attempt, example_id: str,
                  stamp: float | None) -> Example:
         r = self.robot
         tips = r.fingertips(grasp.q).points
