@@ -17,6 +17,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <!--
     pip dependencies without a rosdep key, installed from PyPI (pins in requirements.txt):

@@ -39,7 +39,7 @@ setup(
         (f'share/{PACKAGE_NAME}/urdf', _files('urdf/*.urdf')),
         *_example_bags(),
     ],
-    install_requires=['numpy', 'rosbags'],
+    install_requires=['numpy', 'rosbags', 'numba'],
     python_requires='>=3.10',
     zip_safe=False,  # py.typed (PEP 561)
     maintainer='grasp_ik_ros maintainers',

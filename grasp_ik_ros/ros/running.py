@@ -91,6 +91,10 @@ class NodeRunner:
                                              throttle_duration_sec=1.0)
 
 
+#: The interpreter's thread switch interval (s) while the node shuts down (see ``_stop``).
+SHUTDOWN_SWITCH_INTERVAL = 2e-4
+
+
 def _cannot_start(reason: str) -> int:
     print(f'{NODE_NAME}: cannot start: {reason}', file=sys.stderr, flush=True)
     return 2
@@ -160,6 +164,10 @@ def main(args: Sequence[str] | None = None) -> int:
 
 def _stop(node: GraspIKNode, runner: NodeRunner | None, status: int) -> int:
     stop_started = time.monotonic()
+    # A solve still running holds the GIL between its switch intervals; every file operation of the
+    # teaching bag's save gives the GIL up and waits up to one interval to get it back (5 ms by
+    # default: ~0.9 s for one save seen). A short interval from here on keeps the exit within 1 s.
+    sys.setswitchinterval(SHUTDOWN_SWITCH_INTERVAL)
     finished = node.close()
     if node.close_error and status == 0:
         status = 1

@@ -92,14 +92,20 @@ def test_a_planar_robot_reads_no_3d_bag_and_a_3d_robot_no_planar_one(recorded):
 
 
 def test_the_shipped_panda_bag_is_current():
-    """The shipped Panda bag equals a fresh recording (``grasp-ik record --robot panda --objects 50 --seed 0``)."""
+    """The shipped Panda bag equals a fresh recording (``grasp-ik record --robot panda --objects 50 --seed 0``).
+
+    Joint values to 1e-6 rad: the completion converges to 1e-11 m, and the compiled and the numpy
+    completions (robots/urdf/compiled.py) round differently; every discrete choice must be the same.
+    """
     robot = example_robot('panda')
     fresh = Demonstrator3D(robot, seed=0).record(50, seed=0, id_prefix='panda_examples')
     shipped = load_examples(shipped_bag_for(robot), robot).examples
     assert len(shipped) == len(fresh) == 50
     for a, b in zip(fresh, shipped):
         assert a.source.id == b.source.id and a.source.object_name == b.source.object_name
-        assert np.array_equal(a.contacts.points, b.contacts.points) and a.joints == b.joints
+        assert np.allclose(a.contacts.points, b.contacts.points, rtol=0.0, atol=1e-9)
+        assert a.joints.keys() == b.joints.keys()
+        assert max(abs(a.joints[k] - b.joints[k]) for k in a.joints) < 1e-6
         assert a.assignment == b.assignment
         assert {k: a.extra[k] for k in ('grasp_type', 'approach', 'arm_posture', 'rejected_attempts')} == \
             {k: b.extra[k] for k in ('grasp_type', 'approach', 'arm_posture', 'rejected_attempts')}

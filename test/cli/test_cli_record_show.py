@@ -50,9 +50,11 @@ def test_default_bag_is_small_loads_in_the_solver_and_is_current(solver):
     for old, new in zip(report.examples, fresh):
         assert old.source.id == new.source.id and old.source.object_name == new.source.object_name, \
             'the shipped bag is stale: regenerate it (see grasp_ik_ros/cli_record.py)'
-        assert old.assignment == new.assignment and old.joints == new.joints
-        assert np.array_equal(old.contacts.points, new.contacts.points)
-        assert np.array_equal(old.contacts.normals, new.contacts.normals)
+        # to rounding: numpy's sin/cos and sums differ in the last bits between CPUs (3.6e-15 rad seen)
+        assert old.assignment == new.assignment and old.joints.keys() == new.joints.keys()
+        assert max(abs(old.joints[k] - new.joints[k]) for k in old.joints) < 1e-9
+        assert np.allclose(old.contacts.points, new.contacts.points, rtol=0.0, atol=1e-12)
+        assert np.allclose(old.contacts.normals, new.contacts.normals, rtol=0.0, atol=1e-12)
         q = old.joint_vector(ROBOT.joint_names)
         assert ROBOT.violations(q, old.contacts, old.assignment, friction=0.5, tol=1e-9) == []
 

@@ -127,6 +127,16 @@ def _step(jac: np.ndarray, r: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> n
     return (np.swapaxes(jac, 1, 2) @ y)[..., 0]
 
 
+def _compiled(model: KinematicModel):
+    """The model's compiled completion, or None (numba absent or switched off).
+
+    Imported on first use: a robot that never completes numerically (the closed-form SCARA) never loads numba.
+    """
+    from grasp_ik_ros.robots.urdf.compiled import kernel_for
+
+    return kernel_for(model)
+
+
 def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets: CompletionTargets,
              settings: CompletionSettings | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Complete B starting configurations (see the module docstring).
@@ -153,6 +163,9 @@ def complete(model: KinematicModel, start: np.ndarray, free: np.ndarray, targets
             _, _, pos_err, cone_ok = _Residual(model, free, s)(q, targets)
             converged = (pos_err <= s.tolerance) & cone_ok
         return q, converged, b
+    kernel = _compiled(model)
+    if kernel is not None:
+        return kernel(q, free, targets, s)
     residual = _Residual(model, free, s)
     lo, hi = lower[free], upper[free]
     active = np.arange(b)

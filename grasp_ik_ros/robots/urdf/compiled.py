@@ -1,0 +1,340 @@
+"""The Levenberg-Marquardt completion compiled with numba: one call per batch, every row to the end.
+
+:func:`~grasp_ik_ros.robots.urdf.completion.complete` in numpy runs each iteration as a dozen
+batched numpy calls over the rows still going; at the batch sizes of the partial IK (tens of rows,
+8-22 joints) the per-call cost of numpy, not the arithmetic, is most of the time (a Panda solve
+makes ~170 such iterations). This module runs the same algorithm row by row in compiled code:
+the forward kinematics, the analytic Jacobian, the friction-cone rows, the damped least-squares
+step (a Cholesky solve of ``J J^T + lambda I``), the active set of joints on a limit, the damping
+schedule and the stall test are those of the numpy version, statement for statement, so a row
+takes the same steps (to rounding: the sums run in another order).
+
+numba is optional: :func:`kernel_for` returns None when it is not importable or when the
+environment variable ``GRASP_IK_NUMPY_COMPLETION`` is set (non-empty, not ``0``), and the numpy
+path runs. Compiled functions are cached on disk (``cache=True``: the first process compiles
+them, about 5 s; later ones load them).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+try:  # optional: the numpy path is the fallback
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
+#: Set (non-empty, not "0") to use the numpy completion even where numba is installed.
+NUMPY_SWITCH = 'GRASP_IK_NUMPY_COMPLETION'
+
+
+def enabled() -> bool:
+    """True when the compiled completion is used (numba importable, not switched off)."""
+    flag = os.environ.get(NUMPY_SWITCH, '')
+    return numba is not None and flag in ('', '0')
+
+
+if numba is not None:
+    _jit = numba.njit(cache=True, nogil=True, fastmath=False)
+
+    @_jit
+    def _residual(q, free_idx, col_of, targets, inward, cos_mu, parent, leader, gain, offset, rot_a, rot_s,
+                  rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm, padded, pair_tip, pair_frame,
+                  weight, margin, rot, pos, r, jac):
+        """Residual r and Jacobian jac (rows: x of every contact, y, z, then friction) of one row.
+
+        Returns (pos_err, cone_ok). ``rot`` (F + 1, 3, 3) and ``pos`` (F + 1, 3) are work arrays
+        (slot F: the base frame).
+        """
+        nf = parent.shape[0]
+        n = tip_slot.shape[0]
+        for f in range(nf):
+            theta = gain[f] * q[leader[f]] + offset[f]
+            s = np.sin(theta)
+            c1 = 1.0 - np.cos(theta)
+            p = parent[f]
+            # pose[f] = pose[p] @ local
+            for i in range(3):
+                for j in range(3):
+                    acc = 0.0
+                    for k in range(3):
+                        acc += rot[p, i, k] * (rot_a[f, k, j] + s * rot_s[f, k, j] + c1 * rot_c[f, k, j])
+                    rot[f, i, j] = acc
+            for i in range(3):
+                acc = pos[p, i]
+                for k in range(3):
+                    acc += rot[p, i, k] * (trans[f, k] + theta * slide[f, k])
+                pos[f, i] = acc
+        rows = r.shape[0]
+        for a in range(rows):
+            for b in range(jac.shape[1]):
+                jac[a, b] = 0.0
+        pos_err = 0.0
+        pts = np.empty((n, 3))
+        dirs = np.empty((n, 3))
+        for t in range(n):
+            sl = tip_slot[t]
+            for i in range(3):
+                acc = pos[sl, i]
+                accd = 0.0
+                for k in range(3):
+                    acc += rot[sl, i, k] * tip_off[t, k]
+                    accd += rot[sl, i, k] * tip_nrm[t, k]
+                pts[t, i] = acc
+                dirs[t, i] = accd
+                d = acc - targets[t, i]
+                r[i * n + t] = d
+                if abs(d) > pos_err:
+                    pos_err = abs(d)
+        # position Jacobian, (contact, moving ancestor) pairs summed into the free joints
+        for e in range(pair_tip.shape[0]):
+            t = pair_tip[e]
+            f = pair_frame[e]
+            col = col_of[leader[f]]
+            if col < 0:
+                continue
+            zx = rot[f, 0, 0] * axis[f, 0] + rot[f, 0, 1] * axis[f, 1] + rot[f, 0, 2] * axis[f, 2]
+            zy = rot[f, 1, 0] * axis[f, 0] + rot[f, 1, 1] * axis[f, 1] + rot[f, 1, 2] * axis[f, 2]
+            zz = rot[f, 2, 0] * axis[f, 0] + rot[f, 2, 1] * axis[f, 1] + rot[f, 2, 2] * axis[f, 2]
+            g = gain[f]
+            if revolute[f]:
+                lx = pts[t, 0] - pos[f, 0]
+                ly = pts[t, 1] - pos[f, 1]
+                lz = pts[t, 2] - pos[f, 2]
+                jac[t, col] += g * (zy * lz - zz * ly)
+                jac[n + t, col] += g * (zz * lx - zx * lz)
+                jac[2 * n + t, col] += g * (zx * ly - zy * lx)
+            else:
+                jac[t, col] += g * zx
+                jac[n + t, col] += g * zy
+                jac[2 * n + t, col] += g * zz
+        cone_ok = True
+        kp = padded.shape[0]
+        for a in range(kp):
+            t = padded[a]
+            gval = dirs[t, 0] * inward[t, 0] + dirs[t, 1] * inward[t, 1] + dirs[t, 2] * inward[t, 2] - cos_mu
+            if gval < 0.0:
+                cone_ok = False
+            row = 3 * n + a
+            if gval < margin:
+                r[row] = weight * (gval - margin)
+                # d (d . w) / dq = z . (d x w) for revolute ancestors
+                cx = dirs[t, 1] * inward[t, 2] - dirs[t, 2] * inward[t, 1]
+                cy = dirs[t, 2] * inward[t, 0] - dirs[t, 0] * inward[t, 2]
+                cz = dirs[t, 0] * inward[t, 1] - dirs[t, 1] * inward[t, 0]
+                for e in range(pair_tip.shape[0]):
+                    if pair_tip[e] != t:
+                        continue
+                    f = pair_frame[e]
+                    col = col_of[leader[f]]
+                    if col < 0 or not revolute[f]:
+                        continue
+                    zx = rot[f, 0, 0] * axis[f, 0] + rot[f, 0, 1] * axis[f, 1] + rot[f, 0, 2] * axis[f, 2]
+                    zy = rot[f, 1, 0] * axis[f, 0] + rot[f, 1, 1] * axis[f, 1] + rot[f, 1, 2] * axis[f, 2]
+                    zz = rot[f, 2, 0] * axis[f, 0] + rot[f, 2, 1] * axis[f, 1] + rot[f, 2, 2] * axis[f, 2]
+                    jac[row, col] += weight * gain[f] * (zx * cx + zy * cy + zz * cz)
+            else:
+                r[row] = 0.0
+        return pos_err, cone_ok
+
+    @_jit
+    def _dls(jac, r, lam, blocked, use_blocked, a, y, step):
+        """``step = J^T (J J^T + lam I)^-1 (-r)`` by Cholesky (columns in ``blocked`` left out when asked)."""
+        rows, nfree = jac.shape
+        for i in range(rows):
+            for j in range(i + 1):
+                acc = 0.0
+                for k in range(nfree):
+                    if use_blocked and blocked[k]:
+                        continue
+                    acc += jac[i, k] * jac[j, k]
+                a[i, j] = acc
+            a[i, i] += lam
+        # Cholesky: a = L L^T in the lower triangle
+        for j in range(rows):
+            d = a[j, j]
+            for k in range(j):
+                d -= a[j, k] * a[j, k]
+            d = np.sqrt(d)
+            a[j, j] = d
+            for i in range(j + 1, rows):
+                acc = a[i, j]
+                for k in range(j):
+                    acc -= a[i, k] * a[j, k]
+                a[i, j] = acc / d
+        for i in range(rows):  # L z = -r
+            acc = -r[i]
+            for k in range(i):
+                acc -= a[i, k] * y[k]
+            y[i] = acc / a[i, i]
+        for i in range(rows - 1, -1, -1):  # L^T y = z
+            acc = y[i]
+            for k in range(i + 1, rows):
+                acc -= a[k, i] * y[k]
+            y[i] = acc / a[i, i]
+        for k in range(nfree):
+            if use_blocked and blocked[k]:
+                step[k] = 0.0
+                continue
+            acc = 0.0
+            for i in range(rows):
+                acc += jac[i, k] * y[i]
+            step[k] = acc
+
+    @_jit
+    def _complete(q, free_idx, lower, upper, targets, inward, cos_mu, parent, leader, gain, offset, rot_a, rot_s,
+                  rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm, padded, pair_tip, pair_frame,
+                  iterations, tolerance, damping, weight, margin, stall_iterations, stall_ratio, factors, converged):
+        """Complete every row of ``q`` in place (see the numpy ``complete``); returns the evaluations."""
+        nb, m = q.shape
+        nf = parent.shape[0]
+        n = tip_slot.shape[0]
+        nfree = free_idx.shape[0]
+        rows = 3 * n + padded.shape[0]
+        tries = factors.shape[0]
+        col_of = np.full(m, -1, dtype=np.int64)
+        for j in range(nfree):
+            col_of[free_idx[j]] = j
+        rot = np.zeros((nf + 1, 3, 3))
+        pos = np.zeros((nf + 1, 3))
+        for i in range(3):
+            rot[nf, i, i] = 1.0
+        r = np.empty(rows)
+        jac = np.empty((rows, nfree))
+        r_t = np.empty(rows)
+        jac_t = np.empty((rows, nfree))
+        r_best = np.empty(rows)
+        jac_best = np.empty((rows, nfree))
+        q_t = np.empty(m)
+        q_best = np.empty(m)
+        a = np.empty((rows, rows))
+        y = np.empty(rows)
+        step = np.empty(nfree)
+        blocked = np.zeros(nfree, dtype=np.bool_)
+        evaluations = 0
+        for b in range(nb):
+            qb = q[b]
+            for j in range(m):
+                qb[j] = min(max(qb[j], lower[j]), upper[j])
+            tg = targets[b]
+            inw = inward[b]
+            pos_err, cone_ok = _residual(qb, free_idx, col_of, tg, inw, cos_mu, parent, leader, gain, offset, rot_a,
+                                         rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
+                                         padded, pair_tip, pair_frame, weight, margin, rot, pos, r, jac)
+            evaluations += 1
+            err = 0.0
+            for i in range(rows):
+                err += r[i] * r[i]
+            scale = 1.0
+            best_ref = err
+            since = 0
+            for _it in range(iterations + 1):
+                if pos_err <= tolerance and cone_ok:
+                    converged[b] = True
+                    break
+                if since >= stall_iterations or scale > 1e6:
+                    break
+                base = scale * (err + damping)
+                best_err = np.inf
+                pick = -1
+                best_pe = 0.0
+                best_co = False
+                for fi in range(tries):
+                    lam = factors[fi] * base
+                    _dls(jac, r, lam, blocked, False, a, y, step)
+                    again = False
+                    for j in range(nfree):
+                        jj = free_idx[j]
+                        v = qb[jj]
+                        blk = (v <= lower[jj] + 1e-12 and step[j] < 0.0) or \
+                            (v >= upper[jj] - 1e-12 and step[j] > 0.0)
+                        blocked[j] = blk
+                        if blk:
+                            again = True
+                    if again:
+                        _dls(jac, r, lam, blocked, True, a, y, step)
+                    for j in range(m):
+                        q_t[j] = qb[j]
+                    for j in range(nfree):
+                        jj = free_idx[j]
+                        q_t[jj] = min(max(qb[jj] + step[j], lower[jj]), upper[jj])
+                    pe, co = _residual(q_t, free_idx, col_of, tg, inw, cos_mu, parent, leader, gain, offset, rot_a,
+                                       rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
+                                       padded, pair_tip, pair_frame, weight, margin, rot, pos, r_t, jac_t)
+                    evaluations += 1
+                    e = 0.0
+                    for i in range(rows):
+                        e += r_t[i] * r_t[i]
+                    if e < best_err:
+                        best_err, pick, best_pe, best_co = e, fi, pe, co
+                        q_best[:] = q_t
+                        r_best[:] = r_t
+                        jac_best[:, :] = jac_t
+                if best_err < err:
+                    qb[:] = q_best
+                    r[:] = r_best
+                    jac[:, :] = jac_best
+                    pos_err, cone_ok, err = best_pe, best_co, best_err
+                    scale = max(scale * factors[pick] * 0.1, 1.0)
+                else:
+                    scale = scale * factors[tries - 1] * 10.0
+                if err < stall_ratio * best_ref:
+                    best_ref = err
+                    since = 0
+                else:
+                    since += 1
+        return evaluations
+
+
+class CompiledCompletion:
+    """The compiled completion of one :class:`~grasp_ik_ros.robots.urdf.kinematics.KinematicModel`."""
+
+    def __init__(self, model):
+        def arr(x, dtype=float):
+            return np.ascontiguousarray(x, dtype=dtype)
+
+        nf = len(model.frame_names)
+        self.lower, self.upper = arr(model.lower), arr(model.upper)
+        self._model_args = (
+            arr(np.where(model.frame_parent < 0, nf, model.frame_parent), np.int64), arr(model.frame_leader, np.int64),
+            arr(model.frame_gain), arr(model.frame_offset), arr(model._rot_a), arr(model._rot_s), arr(model._rot_c),
+            arr(model.frame_translations), arr(model._slide), arr(model._axis_joint),
+            arr(model.frame_revolute, np.bool_), arr(model._tip_slot, np.int64), arr(model.tip_offsets),
+            arr(model._tip_normal), arr(np.nonzero(model.padded)[0], np.int64), arr(model._pair_tip, np.int64),
+            arr(model._pair_frame, np.int64))
+
+    def __call__(self, start, free, targets, settings) -> tuple[np.ndarray, np.ndarray, int]:
+        """(q, converged, evaluations) as :func:`~grasp_ik_ros.robots.urdf.completion.complete` returns them."""
+        q = np.array(start, dtype=float, order='C')
+        b = q.shape[0]
+        converged = np.zeros(b, dtype=np.bool_)
+        free_idx = np.nonzero(np.asarray(free, dtype=bool))[0].astype(np.int64)
+        s = settings
+        evaluations = _complete(
+            q, free_idx, self.lower, self.upper, _writable(targets.points), _writable(targets.inward),
+            float(targets.cos_mu), *self._model_args,
+            int(s.iterations), float(s.tolerance), float(s.damping), float(s.friction_weight),
+            float(s.friction_margin), int(s.stall_iterations), float(s.stall_ratio),
+            np.asarray(s.damping_factors, dtype=float), converged)
+        return q, converged, int(evaluations)
+
+
+def _writable(x) -> np.ndarray:
+    """``x`` as a writable C-contiguous float array.
+
+    numba compiles once per array type; a read-only or broadcast array would be a type of its own.
+    """
+    return np.require(x, dtype=float, requirements=('C', 'W'))
+
+
+def kernel_for(model) -> CompiledCompletion | None:
+    """The model's compiled completion (built once per model), or None where it is not :func:`enabled`."""
+    if not enabled():
+        return None
+    kernel = getattr(model, '_compiled_completion', None)
+    if kernel is None:
+        kernel = CompiledCompletion(model)
+        model._compiled_completion = kernel
+    return kernel
