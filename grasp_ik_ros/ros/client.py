@@ -289,16 +289,25 @@ class GraspIKClient:
         """
         return self.call(self.cli_solve, timeout=timeout)
 
-    def solve_contacts(self, contacts: ContactSet, timeout: float = 20.0, contour: bool = True, shape=None) -> dict:
+    def solve_contacts(self, contacts: ContactSet, timeout: float = 20.0, contour: bool = True, shape=None,
+                       outputs: bool = True) -> dict:
         """Publish a contact set, call ``~/solve`` until the node answers for that set, get the outputs.
 
         The node answers for the latest contact set it has received; the message names that set's
         stamp, so the call is repeated (briefly) until the node has the one just published (and, when a
         shape was sent, until the message names the shape's pairing: the node has the shape too).
 
+        Args:
+            contacts: the contact set to publish.
+            timeout: how long to try in all (s).
+            contour: publish the contact set's contour too (when it has one).
+            shape: a ``visualization_msgs/Marker`` to publish as the set's shape (None: its own, if any).
+            outputs: wait for the published outputs too (False: the answer alone; for a caller that
+                remapped or does not subscribe them, which would otherwise wait out the timeout).
+
         Returns:
             ``{'stamp', 'response', 'round_trip_ms', 'joint_state', 'assignment', 'markers'}``; the last
-            three are the published messages with that stamp (None on failure or timeout).
+            three are the published messages with that stamp (None on failure or timeout, or without ``outputs``).
         """
         assignments = len(self.assignments)  # the node publishes one assignment per successful solve
         stamp = self.publish(contacts, contour=contour, shape=shape)
@@ -326,7 +335,7 @@ class GraspIKClient:
                'assignment': None, 'markers': None}
         if response is None:
             return out
-        if response.success and self.subscribe_outputs:
+        if response.success and self.subscribe_outputs and outputs:
             # the outputs follow the answer, each topic in order (the assignment has no stamp: it is counted)
             def stamped(received):
                 return [m for m in received if messages.stamp_key(m.header.stamp) == key]

@@ -70,7 +70,7 @@ def test_remapped_solution_topic(tmp_path, ros_env):
         got = []
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         client.node.create_subscription(JointState, '/solved_joint_states', got.append, qos)
-        result = client.solve_contacts(queries[0][1], timeout=30.0)
+        result = client.solve_contacts(queries[0][1], timeout=30.0, outputs=False)  # its outputs are remapped
         assert result['response'] is not None and result['response'].success, result
         stamp = result['stamp']
         assert client.spin_until(lambda: got, 5.0)
