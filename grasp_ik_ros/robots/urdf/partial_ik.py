@@ -89,8 +89,8 @@ class NumericIKSettings:
 
     scan_samples: int = 17
     edge_steps: int = 2
-    random_starts: int = 12
-    root_rows: int = 96
+    random_starts: int = 24
+    root_rows: int = 192
     inner_random_starts: int = 6
     placement_starts: int = 3
     nearest_starts: int = 1
