@@ -94,12 +94,12 @@ class NumericIKSettings:
     inner_random_starts: int = 6
     placement_starts: int = 3
     nearest_starts: int = 1
-    continuation_rounds: int = 1
+    continuation_rounds: int = 6
     value_tolerance: float = 1e-5
     rank_tolerance: float = 1e-8
     completion: CompletionSettings = field(default_factory=CompletionSettings)
     scan_completion: CompletionSettings = field(
-        default_factory=lambda: CompletionSettings(iterations=15, stall_iterations=3))
+        default_factory=lambda: CompletionSettings(iterations=30, stall_iterations=5))
     inner_completion: CompletionSettings = field(
         default_factory=lambda: CompletionSettings(iterations=25, stall_iterations=4))
     placement_completion: CompletionSettings = field(

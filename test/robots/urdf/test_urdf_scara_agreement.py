@@ -58,14 +58,17 @@ def robots():
     return closed, numeric
 
 
-def test_numeric_domains_agree_with_the_closed_form(robots):
+# seeds 23-25 each held a set on which the numeric path of an earlier version (half the root's random
+# starts, one continuation round, 15-iteration scan completions) missed a feasible assignment or part of a range
+@pytest.mark.parametrize('seed', [21, 23, 24, 25])
+def test_numeric_domains_agree_with_the_closed_form(robots, seed):
     closed, numeric = robots
     cik, nik = closed.partial_ik(MU), numeric.partial_ik(MU)
     step = (numeric.upper[numeric.index('abduction')] - numeric.lower[numeric.index('abduction')]) / (
         nik.settings.scan_samples - 1)
     perms = all_assignments(3)
     compared = {'feasible': 0, 'intervals': 0, 'finite levels': 0, 'two postures': 0}
-    for planar, spatial in planar_cases(closed, CASES, seed=21):
+    for planar, spatial in planar_cases(closed, CASES, seed=seed):
         exact = dict(zip(perms, cik.for_contacts(planar).assignments(perms)))
         numer = dict(zip(perms, nik.for_contacts(spatial).assignments(perms)))
         for p in perms:
