@@ -112,3 +112,15 @@ def ros_env() -> dict[str, str]:
 def foreign_python_env() -> dict[str, str]:
     """Environment for a child process that runs another venv's or the system's Python."""
     return child_env(foreign_python=True)
+
+
+@pytest.fixture(scope='session', autouse=True)
+def compiled_completion_ready() -> None:
+    """Compile (fresh clone) or load the numeric IK's compiled completion once, before any test.
+
+    Its disk cache is then there for every node process the tests start: they load it (about
+    0.4 s) instead of each compiling it (about 10 s) while a test waits for them.
+    """
+    from grasp_ik_ros.robots.urdf.examples import example_robot
+
+    example_robot('scara').warm_up()

@@ -239,6 +239,19 @@ class UrdfRobot(Robot):
             parts.append((finger.name, np.array([arm[-1]] + own + [points[k]])))
         return parts
 
+    def warm_up(self) -> None:
+        """Load the compiled completion now, so that the first solve does not wait for it.
+
+        After an install the first call compiles it (about 10 s, then cached on disk); later
+        processes load it (about 0.4 s). A node calls this before it says it is ready. No-op
+        where the numpy completion is in use.
+        """
+        from grasp_ik_ros.robots.urdf.completion import CompletionTargets, complete
+
+        q = self.home_vector[None]
+        ev = self.kinematics.evaluate(q, jacobian=False)
+        complete(self.kinematics, q, np.ones(q.shape[1], dtype=bool), CompletionTargets(ev.points, ev.directions, 0.0))
+
     @cached_property
     def flippable_joints(self) -> tuple[str, ...]:
         """The posture joints that :meth:`flip_posture` flips geometrically (elbow-like: parallel to the previous).

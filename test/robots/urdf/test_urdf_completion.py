@@ -80,3 +80,13 @@ def test_read_only_and_broadcast_targets_are_accepted(monkeypatch):
     shared = CompletionTargets.repeat(targets.points[0], targets.inward[0], targets.cos_mu, 6)  # read-only views
     q, ok, _ = complete(km, np.repeat(start, 6, axis=0), free, shared)
     assert q.shape == (6, len(km.lower)) and len(set(ok.tolist())) == 1  # six equal rows, one answer
+
+
+def test_the_node_loads_a_numeric_robot_with_its_compiled_completion_ready():
+    from grasp_ik_ros.robots.urdf.examples import example_files
+    from grasp_ik_ros.ros.loading import load_robot
+
+    urdf, hand = example_files('panda')
+    robot = load_robot(str(urdf), str(hand))
+    assert getattr(robot.kinematics, '_compiled_completion', None) is not None  # before the first solve
+    assert not hasattr(load_robot(''), 'warm_up')  # the closed-form SCARA has nothing to load
