@@ -61,7 +61,11 @@ def load_robot(description: str | Path | None = None, hand: str | Path | None = 
 
                 description = default_robot_description()
             robot = UrdfRobot.from_files(description, spec)
-    return robot.with_hierarchy(tuple(hierarchy)) if hierarchy else robot
+    robot = robot.with_hierarchy(tuple(hierarchy)) if hierarchy else robot
+    warm_up = getattr(robot, 'warm_up', None)  # optional: compiled code loaded now, not in the first solve
+    if warm_up is not None:
+        warm_up()
+    return robot
 
 
 def _scara(description, hierarchy):

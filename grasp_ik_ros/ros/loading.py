@@ -31,11 +31,7 @@ def load_robot(description: str, hand: str = '') -> Robot:
         hand_path = str(hand or '').strip()
         if text and not text.startswith('<'):
             text = os.path.expanduser(text)
-        robot = robots_loading.load_robot(text or None, os.path.expanduser(hand_path) if hand_path else None)
-        warm_up = getattr(robot, 'warm_up', None)  # optional: the numeric IK's compiled code, loaded before 'ready'
-        if warm_up is not None:
-            warm_up()
-        return robot
+        return robots_loading.load_robot(text or None, os.path.expanduser(hand_path) if hand_path else None)
     except (GraspIKError, OSError) as exc:
         raise StartupError(f'cannot read the robot description: {exc}') from None
 

@@ -243,7 +243,8 @@ class UrdfRobot(Robot):
         """Load the compiled completion now, so that the first solve does not wait for it.
 
         After an install the first call compiles it (about 10 s, then cached on disk); later
-        processes load it (about 0.4 s). A node calls this before it says it is ready. No-op
+        processes load it (about 0.4 s). :func:`grasp_ik_ros.robots.loading.load_robot` calls it (so the
+        CLI and a node have it before their first solve; a node before it says it is ready). No-op
         where the numpy completion is in use.
         """
         from grasp_ik_ros.robots.urdf.completion import CompletionTargets, complete
