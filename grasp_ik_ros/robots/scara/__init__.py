@@ -11,6 +11,8 @@ Build it with ``RobotModel.from_urdf()``; the core reaches everything else throu
   modules below).
 * :mod:`~.closed_form` -- the per-robot constants and the closed-form evaluation of the spread
   branches (palm poses, joint vectors, constraint margins), batched with numpy.
+* :mod:`~.compiled` -- the same batched evaluation of a three-finger hand compiled with numba
+  (collisions included; bit for bit the numpy path's here, which stays the fallback).
 * :mod:`~.single_point` -- the same closed form at one abduction in plain floats (refinement
   and tree restrictions), cached.
 * :mod:`~.branch_scan` -- branch families, scans, adaptive refinement, edge refinement and the

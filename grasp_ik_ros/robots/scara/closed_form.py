@@ -21,7 +21,9 @@ when feasible) that the scans refine edges on.
 This module holds the per-robot numbers (:class:`HandConstants`) and the numpy evaluation of
 many points (:class:`BatchEvaluation`, a part of
 :class:`~grasp_ik_ros.robots.scara.partial_ik.ContactIK`); the same formulas for one point in
-plain floats are in :mod:`grasp_ik_ros.robots.scara.single_point`.
+plain floats are in :mod:`grasp_ik_ros.robots.scara.single_point`. A three-finger hand's batches
+go to the compiled copy of the numpy evaluation (:mod:`grasp_ik_ros.robots.scara.compiled`, the
+same bits) when numba is there and ``GRASP_IK_NUMPY_SCAN`` is not set.
 """
 
 from __future__ import annotations
@@ -44,6 +46,22 @@ EQUALITY_TOL = 1e-9
 SMALL_BATCH = 4
 #: Spread branches per abduction: (palm-angle root 0, 1) x (elbow up, elbow down), in that order.
 SPREAD_BRANCHES = 4
+
+
+def _compiled_kernel(ik):
+    """The compiled three-finger evaluation (:func:`~grasp_ik_ros.robots.scara.compiled.spread3`), or None.
+
+    The module (and numba) is imported here, by the first batched evaluation, not before; the
+    switch (:func:`~grasp_ik_ros.robots.scara.compiled.enabled`) is read on every call; the
+    hand's constants are packed once per partial IK (``ik._packed_hand``).
+    """
+    from grasp_ik_ros.robots.scara import compiled
+
+    if not compiled.enabled():
+        return None
+    if getattr(ik, '_packed_hand', None) is None:
+        ik._packed_hand = compiled.pack_hand(ik.hand, ik.cos_mu, ik.robot.palm_half_width)
+    return compiled.spread3
 
 
 class HandConstants:
@@ -343,6 +361,14 @@ class BatchEvaluation:
         lam = np.asarray(lam, dtype=float).reshape(-1)
         if len(lam) <= SMALL_BATCH:
             return self._points_eval(lam, rows)
+        if self.hand.n_fingers == 3:
+            kernel = _compiled_kernel(self.ik)
+            if kernel is not None:
+                self.evaluations += 1
+                q, margin, ok, theta = kernel(lam, np.broadcast_to(rows, lam.shape), self._CX, self._CY, self._NX,
+                                              self._NY, self.ik._packed_hand, self._ox, self._oy, self.hand.lower,
+                                              self.hand.upper, self._poly, want_q)
+                return Evaluation(q, margin, ok, theta)
         a, lines, theta, tx, ty, exist_m, resid, dw, aux = self._spread_core(lam, rows)
         if resid.shape[-1] <= 3:
             extra_ok = all_last(np.abs(resid) <= RESIDUAL_TOL)

@@ -46,9 +46,10 @@ class PolygonEdges:
             (of ``e0``, ``e1``, ``e``), ``lox, loy, hix, hiy`` (of ``lo``, ``hi``), and ``slope``:
             ``dx`` with 0 for the horizontal edges (which no horizontal ray crosses, so their
             value never counts; without the NaN the test needs no floating-point error state).
+        packed: None, or the compiled evaluation's ``(cols (11, k), box (4,))`` (set by it).
     """
 
-    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx', 'lo', 'hi', 'box', 'cols')
+    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx', 'lo', 'hi', 'box', 'cols', 'packed')
 
     def __init__(self, contour: np.ndarray):
         """Precompute the edges of a (k, 2) contour."""
@@ -68,6 +69,7 @@ class PolygonEdges:
         cols = [self.e0[:, 0], self.e0[:, 1], self.e1[:, 0], self.e1[:, 1], self.e[:, 0], self.e[:, 1],
                 self.lo[:, 0], self.lo[:, 1], self.hi[:, 0], self.hi[:, 1], slope]
         self.cols = tuple(np.ascontiguousarray(c).reshape(-1) for c in cols)
+        self.packed = None  # the compiled scan's copy of cols and box (robots/scara/compiled.py), made there
 
 
 def _pair_hits(p0x, p0y, p1x, p1y, e0x, e0y, e1x, e1y, ex, ey):

@@ -1,0 +1,353 @@
+"""The three-finger closed form's batched evaluation compiled with numba: one call per batch of abductions.
+
+:meth:`~grasp_ik_ros.robots.scara.closed_form.BatchEvaluation._spread_eval` in numpy runs the
+closed form (:meth:`~.closed_form.BatchEvaluation._spread_core`), the margins and the arm
+(:meth:`~.closed_form.BatchEvaluation._finish`) and the collision test
+(:func:`~grasp_ik_ros.robots.scara.feasibility.collisions`) as about two hundred numpy calls on
+arrays of a few hundred numbers; per-call cost, not arithmetic, is most of a scan's time. This
+module runs the same formulas point by point in compiled code, statement for statement in the
+numpy version's order (the same operands, the same association of sums, NaN propagated where
+``np.minimum`` propagates it), so that the two give the same bits wherever the elementary functions
+(``sin``, ``cos``, ``arccos``, ``arctan2``, ``hypot``) of numba and numpy agree, and rounding-level
+differences otherwise (``test/robots/scara/test_compiled.py`` compares the two paths).
+
+Only three-finger hands take this path (hands with more fingers keep numpy: they also need the
+residuals of the extra fingers). numba is optional: :func:`enabled` is False when it is not
+importable or when the environment variable ``GRASP_IK_NUMPY_SCAN`` is set (non-empty, not
+``0``), and the numpy path runs. This module is imported only by the first batched evaluation
+that can use it (nothing imports numba before); compiled functions are cached on disk
+(``cache=True``: the first process compiles, about 4 s; later ones load the cache in about 0.3 s).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+try:  # optional: the numpy path is the fallback
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
+#: Set (non-empty, not "0") to use the numpy closed-form evaluation even where numba is installed.
+NUMPY_SWITCH = 'GRASP_IK_NUMPY_SCAN'
+
+# the packed hand constants: per-finger (3,) blocks, then scalars
+_ANGLE0, _GAIN, _PIVX, _PIVY, _OFFX, _OFFY, _XANG, _XGAIN, _SLO, _SHI, _ALO, _AHI = (3 * i for i in range(12))
+_SCALARS = 36
+_HAS_OFFSET, _COS_MU, _L1, _L2, _PALM_OFF, _HALF_W = (_SCALARS + i for i in range(6))
+
+
+def enabled() -> bool:
+    """True when the compiled evaluation is used (numba importable, not switched off)."""
+    flag = os.environ.get(NUMPY_SWITCH, '')
+    return numba is not None and flag in ('', '0')
+
+
+if numba is not None:
+    # error_model='numpy': a division by zero gives inf / NaN as in numpy (the numpy path relies on it)
+    _jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model='numpy')
+
+    @_jit
+    def _nmin(a, b):
+        """``np.minimum`` of two floats: NaN when either is NaN."""
+        if a != a or b != b:
+            return math.nan
+        return a if a <= b else b
+
+    @_jit
+    def _clip(x, lo, hi):
+        """``np.clip`` of one float (NaN stays NaN)."""
+        if x != x:
+            return x
+        y = lo if x < lo else x
+        return hi if y > hi else y
+
+    @_jit
+    def _pair_hits(p0x, p0y, p1x, p1y, e0x, e0y, e1x, e1y, ex, ey):
+        """:func:`~grasp_ik_ros.robots.scara.feasibility._pair_hits` of one segment / edge pair."""
+        dx = p1x - p0x
+        dy = p1y - p0y
+        w0x = e0x - p0x
+        w0y = e0y - p0y
+        w1x = e1x - p0x
+        w1y = e1y - p0y
+        o1 = dx * w0y - dy * w0x
+        o2 = dx * w1y - dy * w1x
+        v1x = p1x - e0x
+        v1y = p1y - e0y
+        o3 = -(ex * w0y - ey * w0x)
+        o4 = ex * v1y - ey * v1x
+        return (o1 * o2 <= 0) and (o3 * o4 <= 0) and ((o1 != 0) or (o2 != 0))
+
+    @_jit
+    def _segment_hits(ax, ay, bx, by, cols, box):
+        """:func:`~grasp_ik_ros.robots.scara.feasibility.segments_hit_polygon` of one segment."""
+        lox = min(ax, bx)
+        hix = max(ax, bx)
+        loy = min(ay, by)
+        hiy = max(ay, by)
+        if not (lox <= box[2] and hix >= box[0] and loy <= box[3] and hiy >= box[1]):
+            return False
+        k = cols.shape[1]
+        for e in range(k):
+            if lox <= cols[8, e] and hix >= cols[6, e] and loy <= cols[9, e] and hiy >= cols[7, e]:
+                if _pair_hits(ax, ay, bx, by, cols[0, e], cols[1, e], cols[2, e], cols[3, e], cols[4, e], cols[5, e]):
+                    return True
+        if not (ax >= box[0] and ax <= box[2] and ay >= box[1] and ay <= box[3]):
+            return False
+        count = 0  # crossing number of the start point (points_in_polygon)
+        for e in range(k):
+            ya = cols[1, e]
+            yb = cols[3, e]
+            if (ya > ay) != (yb > ay):
+                xint = cols[0, e] + (ay - ya) * cols[10, e]
+                if ax < xint:
+                    count += 1
+        return (count & 1) == 1
+
+    @_jit
+    def _spread3(lam, rows, cxs, cys, nxs, nys, hp, ox, oy, lower, upper, cols, box, has_poly, want_q,
+                 q, margin, ok, theta):
+        """The spread branches of a three-finger hand at abductions lam (K,) of assignment rows (K,).
+
+        Writes ``margin`` (K, 4), ``ok`` (K, 4), ``theta`` (K, 4) and, with ``want_q``, ``q`` (K, 4, m),
+        branch ``2 * root + elbow`` as :meth:`~.closed_form.BatchEvaluation._finish` orders them.
+        """
+        pi = math.pi
+        two_pi = 2.0 * math.pi
+        inf = math.inf
+        nan = math.nan
+        cos_mu = hp[_COS_MU]
+        l1 = hp[_L1]
+        l2 = hp[_L2]
+        lp = hp[_PALM_OFF]
+        half_w = hp[_HALF_W]
+        has_offset = hp[_HAS_OFFSET] != 0.0
+        m = lower.shape[0]
+        dx = np.empty(3)
+        dy = np.empty(3)
+        bx = np.empty(3)
+        by = np.empty(3)
+        kv = np.empty(3)
+        db = np.empty(3)
+        cc = np.empty(3)
+        ux = np.empty(3)
+        uy = np.empty(3)
+        rhs = np.empty(3)
+        sl = np.empty(3)
+        cx = np.empty(3)
+        cy = np.empty(3)
+        seg = np.empty((4, 4))
+        for p in range(lam.shape[0]):
+            a = lam[p]
+            row = rows[p]
+            for i in range(3):
+                cx[i] = cxs[row, i]
+                cy[i] = cys[row, i]
+            # _lines
+            for i in range(3):
+                ang = hp[_ANGLE0 + i] + hp[_GAIN + i] * a
+                dx[i] = np.cos(ang)
+                dy[i] = np.sin(ang)
+                if has_offset:
+                    rot = hp[_GAIN + i] * a
+                    cr = np.cos(rot)
+                    sr = np.sin(rot)
+                    bx[i] = hp[_PIVX + i] + cr * hp[_OFFX + i] - sr * hp[_OFFY + i]
+                    by[i] = hp[_PIVY + i] + sr * hp[_OFFX + i] + cr * hp[_OFFY + i]
+                else:
+                    bx[i] = hp[_PIVX + i]
+                    by[i] = hp[_PIVY + i]
+            # _spread_core
+            big_a = 0.0
+            big_b = 0.0
+            big_c = 0.0
+            for i in range(3):
+                mx = -dy[i]
+                kv[i] = mx * bx[i] + dx[i] * by[i]
+                db[i] = dx[i] * bx[i] + dy[i] * by[i]
+                cc[i] = np.sin(hp[_XANG + i] + hp[_XGAIN + i] * a)
+                al = mx * cx[i] + dx[i] * cy[i]
+                be = mx * cy[i] - dx[i] * cx[i]
+                if i == 0:  # sum_last: the first term plus 0.0, then the others in order
+                    big_a = cc[0] * al + 0.0
+                    big_b = cc[0] * be + 0.0
+                    big_c = cc[0] * kv[0] + 0.0
+                else:
+                    big_a += cc[i] * al
+                    big_b += cc[i] * be
+                    big_c += cc[i] * kv[i]
+            big_c = -big_c
+            rho = np.hypot(big_a, big_b)
+            piv = 0
+            scale = abs(cc[0])
+            for i in range(1, 3):
+                if abs(cc[i]) > scale:
+                    piv = i
+                    scale = abs(cc[i])
+            det = cc[piv]
+            ratio = -big_c / rho
+            exist = (rho - abs(big_c)) / rho
+            if not (scale > 1e-9):
+                exist = -inf
+            phi0 = np.arctan2(big_b, big_a)
+            ratio = _clip(ratio, -1.0, 1.0)
+            dth = np.arccos(ratio)
+            if ratio >= 1.0 - 1e-13:  # TANGENT_TOL
+                dth = 0.0
+            if ratio <= 1e-13 - 1.0:
+                dth = pi
+            jj = (piv + 1) % 3
+            kk = (piv + 2) % 3
+            for r in range(2):
+                th = phi0 + dth if r == 0 else phi0 - dth
+                ct = np.cos(th)
+                st = np.sin(th)
+                for i in range(3):
+                    ux[i] = -(ct * dy[i] + st * dx[i])
+                    uy[i] = ct * dx[i] - st * dy[i]
+                    rhs[i] = ux[i] * cx[i] + uy[i] * cy[i] - kv[i]
+                tx = (rhs[jj] * uy[kk] - rhs[kk] * uy[jj]) / det
+                ty = (ux[jj] * rhs[kk] - ux[kk] * rhs[jj]) / det
+                good = np.isfinite(tx) and np.isfinite(ty) and scale > 1e-9
+                extra_ok = True
+                if good:
+                    exist_m = exist
+                    for i in range(3):
+                        res = ux[i] * tx + uy[i] * ty - rhs[i]
+                        if not np.isfinite(res) or not (abs(res) <= 1e-10):  # RESIDUAL_TOL
+                            extra_ok = False
+                else:
+                    exist_m = -inf
+                    tx = 0.0
+                    ty = 0.0
+                    extra_ok = False
+                # _finish: slides, stroke and friction margins (world closing directions (uy, -ux))
+                m_sl = inf
+                m_fr = inf
+                for i in range(3):
+                    dwx = uy[i]
+                    dwy = -ux[i]
+                    s = dwx * (cx[i] - tx) + dwy * (cy[i] - ty) - db[i]
+                    sl[i] = s
+                    v = _nmin(s - hp[_SLO + i], hp[_SHI + i] - s)
+                    f = -(dwx * nxs[row, i] + dwy * nys[row, i])
+                    if i == 0:
+                        m_sl = v
+                        m_fr = f
+                    else:
+                        m_sl = _nmin(m_sl, v)
+                        m_fr = _nmin(m_fr, f)
+                m_fr = m_fr - cos_mu
+                m_hand = _nmin(_nmin(m_sl, m_fr), exist_m)
+                if not np.isfinite(m_hand):
+                    m_hand = -inf
+                c0 = 2 * r
+                if want_q:
+                    for b in range(2):
+                        for t in range(3):
+                            q[p, c0 + b, t] = nan
+                if m_hand > -0.05:
+                    wx = tx + (ox - lp * ct)
+                    wy = ty + (oy - lp * st)
+                    ce = (wx * wx + wy * wy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+                    m_reach = 1.0 - abs(ce)
+                    e = np.arccos(_clip(ce, -1.0, 1.0))
+                    base_ang = np.arctan2(wy, wx)
+                    off = np.arctan2(l2 * np.sin(e), l1 + l2 * np.cos(e))
+                    hr = _nmin(m_hand, m_reach)
+                    for b in range(2):
+                        if b == 0:
+                            s_ = base_ang + off
+                            e_ = -e
+                        else:
+                            s_ = base_ang - off
+                            e_ = e
+                        s_ = (s_ + pi) % two_pi - pi
+                        w_ = (th - s_ - e_ + pi) % two_pi - pi
+                        m_arm = _nmin(_nmin(_nmin(s_ - hp[_ALO], hp[_AHI] - s_),
+                                            _nmin(e_ - hp[_ALO + 1], hp[_AHI + 1] - e_)),
+                                      _nmin(w_ - hp[_ALO + 2], hp[_AHI + 2] - w_))
+                        margin[p, c0 + b] = _nmin(hr, m_arm)
+                        if want_q:
+                            q[p, c0 + b, 0] = s_
+                            q[p, c0 + b, 1] = e_
+                            q[p, c0 + b, 2] = w_
+                else:
+                    margin[p, c0] = m_hand
+                    margin[p, c0 + 1] = m_hand
+                for b in range(2):
+                    ok[p, c0 + b] = margin[p, c0 + b] >= -1e-12 and extra_ok
+                    theta[p, c0 + b] = th
+                if has_poly and (ok[p, c0] or ok[p, c0 + 1]):
+                    # collisions: the finger bodies (base to 1e-6 before the tip) and the palm plate
+                    t_x = tx + ox
+                    t_y = ty + oy
+                    hit = False
+                    for i in range(3):
+                        bwx = ct * bx[i] - st * by[i] + t_x
+                        bwy = st * bx[i] + ct * by[i] + t_y
+                        dwx = uy[i]
+                        dwy = -ux[i]
+                        tip_x = bwx + sl[i] * dwx
+                        tip_y = bwy + sl[i] * dwy
+                        length = ((tip_x - bwx) * dwx + 0.0) + (tip_y - bwy) * dwy
+                        seg[i, 0] = bwx
+                        seg[i, 1] = bwy
+                        seg[i, 2] = tip_x - 1e-6 * dwx
+                        seg[i, 3] = tip_y - 1e-6 * dwy
+                        if length > 1e-6 and _segment_hits(seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], cols, box):
+                            hit = True
+                            break
+                    if not hit:
+                        c = np.cos(th)
+                        s = np.sin(th)
+                        hit = _segment_hits(t_x + half_w * s, t_y + -half_w * c, t_x + -half_w * s,
+                                            t_y + half_w * c, cols, box)
+                    if hit:
+                        ok[p, c0] = False
+                        ok[p, c0 + 1] = False
+                if want_q:
+                    for b in range(2):
+                        q[p, c0 + b, 3] = a
+                        for i in range(3):
+                            q[p, c0 + b, 4 + i] = sl[i]
+                        if ok[p, c0 + b]:
+                            for t in range(m):
+                                q[p, c0 + b, t] = _clip(q[p, c0 + b, t], lower[t], upper[t])
+
+
+def pack_hand(hand, cos_mu: float, palm_half_width: float) -> np.ndarray:
+    """The hand constants of a three-finger :class:`~.closed_form.HandConstants` as one float array."""
+    blocks = [hand.angle0, hand.gain, hand.pivot_x, hand.pivot_y, hand.offset_x, hand.offset_y, hand.cross_angle,
+              hand.cross_gain, hand.slide_lo, hand.slide_hi, hand.arm_lo, hand.arm_hi]
+    scalars = [1.0 if hand.has_offset else 0.0, cos_mu, hand.l1, hand.l2, hand.palm_offset, palm_half_width]
+    return np.ascontiguousarray(np.concatenate([np.asarray(b, dtype=float).reshape(3) for b in blocks] + [scalars]))
+
+
+def pack_polygon(poly) -> tuple[np.ndarray, np.ndarray]:
+    """The columns (11, k) and the padded box (4,) of a :class:`~.feasibility.PolygonEdges` (cached on it)."""
+    if poly.packed is None:
+        poly.packed = (np.ascontiguousarray(np.stack(poly.cols)), np.array(poly.box, dtype=float))
+    return poly.packed
+
+
+_NO_POLY = (np.zeros((11, 0)), np.zeros(4))
+
+
+def spread3(lam: np.ndarray, rows: np.ndarray, cxs, cys, nxs, nys, hp: np.ndarray, ox: float, oy: float,
+            lower: np.ndarray, upper: np.ndarray, poly, want_q: bool):
+    """Run the compiled evaluation; returns ``(q (K, 4, m) or None, margin (K, 4), ok (K, 4), theta (K, 4))``."""
+    kk = lam.shape[0]
+    m = lower.shape[0]
+    q = np.empty((kk, 4, m)) if want_q else np.empty((0, 4, m))
+    margin = np.empty((kk, 4))
+    ok = np.empty((kk, 4), dtype=np.bool_)
+    theta = np.empty((kk, 4))
+    cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
+    _spread3(np.ascontiguousarray(lam, dtype=float), np.ascontiguousarray(rows, dtype=np.int64), cxs, cys, nxs, nys,
+             hp, float(ox), float(oy), lower, upper, cols, box, poly is not None, bool(want_q), q, margin, ok, theta)
+    return (q if want_q else None), margin, ok, theta

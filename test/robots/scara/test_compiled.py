@@ -1,0 +1,106 @@
+"""The compiled closed-form evaluation (robots/scara/compiled.py) against the numpy one.
+
+Both compute the same formulas in the same order; on the held-out and the shipped examples' contact
+sets (contours included, so the collision test runs), at the scan grid and random abductions, for
+every assignment, they must agree: the same feasibility, margins, palm angles and joint vectors (to
+1e-12: bit for bit where numba's and numpy's elementary functions agree, as on this project's
+machines), and the same answers of a solve.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from itertools import permutations
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grasp_ik_ros.core.config import SolverParams
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.solver import GraspSolver
+from grasp_ik_ros.robots.scara import compiled
+from grasp_ik_ros.robots.scara.model import RobotModel
+from grasp_ik_ros.robots.scara.partial_ik import PlanarHandIK
+
+pytestmark = pytest.mark.skipif(compiled.numba is None, reason='numba is not installed')
+
+GOLDEN = json.loads((Path(__file__).parents[2] / 'core' / 'data' / 'golden_answers.json').read_text())
+ROBOT = RobotModel.from_urdf()
+# examples 26 and 27 have branches that only the collision test rules out
+CONTACTS = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out'][:6] + GOLDEN['leave_one_out'][24:30]]
+
+
+def _same(x, y, label):
+    assert x.shape == y.shape, label
+    assert np.array_equal(np.isnan(x), np.isnan(y)), label
+    assert np.array_equal(np.isinf(x), np.isinf(y)), label
+    fin = np.isfinite(x)
+    assert np.max(np.abs(x[fin] - y[fin]), initial=0.0) <= 1e-12, label
+
+
+def test_compiled_and_numpy_evaluations_agree(monkeypatch):
+    ik = PlanarHandIK(ROBOT)
+    rng = np.random.default_rng(11)
+    lam = np.concatenate([ik.scan_grid, np.linspace(ik.a_lo, ik.a_hi, 400), rng.uniform(ik.a_lo, ik.a_hi, 100)])
+    feasible = collided = 0
+    for c, contacts in enumerate(CONTACTS):
+        ctx = ik.for_contacts(contacts)
+        ctx.assignments(list(permutations(range(3))))
+        rows = np.repeat(np.arange(6), len(lam))
+        x = np.tile(lam, 6)
+        for want_q in (False, True):
+            monkeypatch.delenv(compiled.NUMPY_SWITCH, raising=False)
+            fast = ctx._spread_eval(x, rows, want_q=want_q)
+            monkeypatch.setenv(compiled.NUMPY_SWITCH, '1')
+            slow = ctx._spread_eval(x, rows, want_q=want_q)
+            label = f'contact set {c}, want_q={want_q}'
+            assert np.array_equal(fast.ok, slow.ok), label
+            _same(fast.margin, slow.margin, label)
+            _same(fast.theta, slow.theta, label)
+            if want_q:
+                _same(fast.q, slow.q, label)
+            else:
+                assert fast.q is None and slow.q is None
+        feasible += int(fast.ok.sum())
+        collided += int(((fast.margin >= -1e-12) & ~fast.ok).sum())
+    assert feasible > 100, 'the contact sets should have feasible branches'
+    assert collided >= 10, 'some branches should be ruled out by the collision test alone'
+
+
+def test_solves_agree_on_both_paths(monkeypatch):
+    for mode in ('imitate', 'hybrid'):
+        solver = GraspSolver(ROBOT, None, SolverParams(mode=mode))
+        for contacts in CONTACTS[:4]:
+            monkeypatch.delenv(compiled.NUMPY_SWITCH, raising=False)
+            fast = solver.solve(contacts)
+            monkeypatch.setenv(compiled.NUMPY_SWITCH, '1')
+            slow = solver.solve(contacts)
+            assert fast.success and slow.success
+            assert fast.assignment == slow.assignment
+            np.testing.assert_allclose(fast.positions, slow.positions, rtol=0, atol=1e-12)
+
+
+def test_the_numpy_switch(monkeypatch):
+    monkeypatch.delenv(compiled.NUMPY_SWITCH, raising=False)
+    assert compiled.enabled()
+    for off in ('1', 'yes'):
+        monkeypatch.setenv(compiled.NUMPY_SWITCH, off)
+        assert not compiled.enabled()
+    monkeypatch.setenv(compiled.NUMPY_SWITCH, '0')
+    assert compiled.enabled()
+
+
+def test_numba_is_imported_by_the_first_solve_only():
+    code = ('import sys\n'
+            'from grasp_ik_ros.core.solver import GraspSolver\n'
+            'from grasp_ik_ros.core.contacts import ContactSet\n'
+            'from grasp_ik_ros.robots.scara.model import RobotModel\n'
+            'solver = GraspSolver(RobotModel.from_urdf(), None)\n'
+            'before = "numba" in sys.modules\n'
+            f'solver.solve(ContactSet.from_dict({GOLDEN["held_out"][0]["contacts"]!r}))\n'
+            'print(before, "numba" in sys.modules)\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ['False', 'True']
