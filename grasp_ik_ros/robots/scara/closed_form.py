@@ -48,8 +48,8 @@ SMALL_BATCH = 4
 SPREAD_BRANCHES = 4
 
 
-def _compiled_kernel(ik):
-    """The compiled three-finger evaluation (:func:`~grasp_ik_ros.robots.scara.compiled.spread3`), or None.
+def compiled_kernel(ik, name: str = 'spread3'):
+    """A compiled three-finger evaluation (:func:`~grasp_ik_ros.robots.scara.compiled.spread3` or ``slide3``), or None.
 
     The module (and numba) is imported here, by the first batched evaluation, not before; the
     switch (:func:`~grasp_ik_ros.robots.scara.compiled.enabled`) is read on every call; the
@@ -61,7 +61,7 @@ def _compiled_kernel(ik):
         return None
     if getattr(ik, '_packed_hand', None) is None:
         ik._packed_hand = compiled.pack_hand(ik.hand, ik.cos_mu, ik.robot.palm_half_width)
-    return compiled.spread3
+    return getattr(compiled, name)
 
 
 class HandConstants:
@@ -362,7 +362,7 @@ class BatchEvaluation:
         if len(lam) <= SMALL_BATCH:
             return self._points_eval(lam, rows)
         if self.hand.n_fingers == 3:
-            kernel = _compiled_kernel(self.ik)
+            kernel = compiled_kernel(self.ik)
             if kernel is not None:
                 self.evaluations += 1
                 q, margin, ok, theta = kernel(lam, np.broadcast_to(rows, lam.shape), self._CX, self._CY, self._NX,

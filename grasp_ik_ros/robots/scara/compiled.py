@@ -109,12 +109,35 @@ if numba is not None:
         return (count & 1) == 1
 
     @_jit
-    def _spread3(lam, rows, cxs, cys, nxs, nys, hp, ox, oy, lower, upper, cols, box, has_poly, want_q,
-                 q, margin, ok, theta):
-        """The spread branches of a three-finger hand at abductions lam (K,) of assignment rows (K,).
+    def _lines3(a, hp, dx, dy, bx, by, db):
+        """:meth:`~.closed_form.BatchEvaluation._lines` at one abduction: directions, bases and ``d_i . b_i`` (3,)."""
+        has_offset = hp[_HAS_OFFSET] != 0.0
+        for i in range(3):
+            ang = hp[_ANGLE0 + i] + hp[_GAIN + i] * a
+            dx[i] = np.cos(ang)
+            dy[i] = np.sin(ang)
+            if has_offset:
+                rot = hp[_GAIN + i] * a
+                cr = np.cos(rot)
+                sr = np.sin(rot)
+                bx[i] = hp[_PIVX + i] + cr * hp[_OFFX + i] - sr * hp[_OFFY + i]
+                by[i] = hp[_PIVY + i] + sr * hp[_OFFX + i] + cr * hp[_OFFY + i]
+            else:
+                bx[i] = hp[_PIVX + i]
+                by[i] = hp[_PIVY + i]
+            db[i] = dx[i] * bx[i] + dy[i] * by[i]
 
-        Writes ``margin`` (K, 4), ``ok`` (K, 4), ``theta`` (K, 4) and, with ``want_q``, ``q`` (K, 4, m),
-        branch ``2 * root + elbow`` as :meth:`~.closed_form.BatchEvaluation._finish` orders them.
+    @_jit
+    def _poses3(lam, rows, slide, cxs, cys, nxs, nys, hp, ox, oy, lower, upper, cols, box, has_poly, want_q,
+                q, margin, ok, theta):
+        """The branches of a three-finger hand at parameters lam (K,) of assignment rows (K,).
+
+        ``slide`` empty: the spread family, lam the abductions, (K, 4) branches ``2 * root + elbow``;
+        else a sliding family (:mod:`~.parallel`) ``(abduction, palm angle, h, v_x, v_y, w_x, w_y)``,
+        lam the slide offsets, the palm position ``h v + lam w`` (relative to the contacts'
+        centroid), (K, 2) branches. Writes ``margin``, ``ok``, ``theta`` and, with ``want_q``, ``q``
+        (K, B, m) as :meth:`~.closed_form.BatchEvaluation._finish` orders them, the same operations
+        in the same order.
         """
         pi = math.pi
         two_pi = 2.0 * math.pi
@@ -125,7 +148,6 @@ if numba is not None:
         l2 = hp[_L2]
         lp = hp[_PALM_OFF]
         half_w = hp[_HALF_W]
-        has_offset = hp[_HAS_OFFSET] != 0.0
         m = lower.shape[0]
         dx = np.empty(3)
         dy = np.empty(3)
@@ -137,104 +159,125 @@ if numba is not None:
         ux = np.empty(3)
         uy = np.empty(3)
         rhs = np.empty(3)
+        dwx = np.empty(3)
+        dwy = np.empty(3)
         sl = np.empty(3)
         cx = np.empty(3)
         cy = np.empty(3)
-        seg = np.empty((4, 4))
+        nx = np.empty(3)
+        ny = np.empty(3)
+        sliding = slide.shape[0] > 0
+        nroots = 1 if sliding else 2
+        # a sliding family: one abduction, one palm angle for every point
+        s_th = s_ct = s_st = s_h = s_v0 = s_v1 = s_w0 = s_w1 = 0.0
+        if sliding:
+            _lines3(slide[0], hp, dx, dy, bx, by, db)
+            s_th = slide[1]
+            s_ct = np.cos(s_th)
+            s_st = np.sin(s_th)
+            s_h, s_v0, s_v1, s_w0, s_w1 = slide[2], slide[3], slide[4], slide[5], slide[6]
+            for i in range(3):
+                dwx[i] = s_ct * dx[i] - s_st * dy[i]
+                dwy[i] = s_st * dx[i] + s_ct * dy[i]
+        phi0 = dth = det = scale = exist = 0.0
+        jj = kk = 0
         for p in range(lam.shape[0]):
-            a = lam[p]
             row = rows[p]
             for i in range(3):
                 cx[i] = cxs[row, i]
                 cy[i] = cys[row, i]
-            # _lines
-            for i in range(3):
-                ang = hp[_ANGLE0 + i] + hp[_GAIN + i] * a
-                dx[i] = np.cos(ang)
-                dy[i] = np.sin(ang)
-                if has_offset:
-                    rot = hp[_GAIN + i] * a
-                    cr = np.cos(rot)
-                    sr = np.sin(rot)
-                    bx[i] = hp[_PIVX + i] + cr * hp[_OFFX + i] - sr * hp[_OFFY + i]
-                    by[i] = hp[_PIVY + i] + sr * hp[_OFFX + i] + cr * hp[_OFFY + i]
-                else:
-                    bx[i] = hp[_PIVX + i]
-                    by[i] = hp[_PIVY + i]
-            # _spread_core
-            big_a = 0.0
-            big_b = 0.0
-            big_c = 0.0
-            for i in range(3):
-                mx = -dy[i]
-                kv[i] = mx * bx[i] + dx[i] * by[i]
-                db[i] = dx[i] * bx[i] + dy[i] * by[i]
-                cc[i] = np.sin(hp[_XANG + i] + hp[_XGAIN + i] * a)
-                al = mx * cx[i] + dx[i] * cy[i]
-                be = mx * cy[i] - dx[i] * cx[i]
-                if i == 0:  # sum_last: the first term plus 0.0, then the others in order
-                    big_a = cc[0] * al + 0.0
-                    big_b = cc[0] * be + 0.0
-                    big_c = cc[0] * kv[0] + 0.0
-                else:
-                    big_a += cc[i] * al
-                    big_b += cc[i] * be
-                    big_c += cc[i] * kv[i]
-            big_c = -big_c
-            rho = np.hypot(big_a, big_b)
-            piv = 0
-            scale = abs(cc[0])
-            for i in range(1, 3):
-                if abs(cc[i]) > scale:
-                    piv = i
-                    scale = abs(cc[i])
-            det = cc[piv]
-            ratio = -big_c / rho
-            exist = (rho - abs(big_c)) / rho
-            if not (scale > 1e-9):
-                exist = -inf
-            phi0 = np.arctan2(big_b, big_a)
-            ratio = _clip(ratio, -1.0, 1.0)
-            dth = np.arccos(ratio)
-            if ratio >= 1.0 - 1e-13:  # TANGENT_TOL
-                dth = 0.0
-            if ratio <= 1e-13 - 1.0:
-                dth = pi
-            jj = (piv + 1) % 3
-            kk = (piv + 2) % 3
-            for r in range(2):
-                th = phi0 + dth if r == 0 else phi0 - dth
-                ct = np.cos(th)
-                st = np.sin(th)
+                nx[i] = nxs[row, i]
+                ny[i] = nys[row, i]
+            if sliding:
+                a = slide[0]
+            else:
+                a = lam[p]
+                _lines3(a, hp, dx, dy, bx, by, db)
+                # _spread_core: the palm-angle roots of A cos + B sin + C = 0
+                big_a = 0.0
+                big_b = 0.0
+                big_c = 0.0
                 for i in range(3):
-                    ux[i] = -(ct * dy[i] + st * dx[i])
-                    uy[i] = ct * dx[i] - st * dy[i]
-                    rhs[i] = ux[i] * cx[i] + uy[i] * cy[i] - kv[i]
-                tx = (rhs[jj] * uy[kk] - rhs[kk] * uy[jj]) / det
-                ty = (ux[jj] * rhs[kk] - ux[kk] * rhs[jj]) / det
-                good = np.isfinite(tx) and np.isfinite(ty) and scale > 1e-9
-                extra_ok = True
-                if good:
-                    exist_m = exist
-                    for i in range(3):
-                        res = ux[i] * tx + uy[i] * ty - rhs[i]
-                        if not np.isfinite(res) or not (abs(res) <= 1e-10):  # RESIDUAL_TOL
-                            extra_ok = False
+                    mx = -dy[i]
+                    kv[i] = mx * bx[i] + dx[i] * by[i]
+                    cc[i] = np.sin(hp[_XANG + i] + hp[_XGAIN + i] * a)
+                    al = mx * cx[i] + dx[i] * cy[i]
+                    be = mx * cy[i] - dx[i] * cx[i]
+                    if i == 0:  # sum_last: the first term plus 0.0, then the others in order
+                        big_a = cc[0] * al + 0.0
+                        big_b = cc[0] * be + 0.0
+                        big_c = cc[0] * kv[0] + 0.0
+                    else:
+                        big_a += cc[i] * al
+                        big_b += cc[i] * be
+                        big_c += cc[i] * kv[i]
+                big_c = -big_c
+                rho = np.hypot(big_a, big_b)
+                piv = 0
+                scale = abs(cc[0])
+                for i in range(1, 3):
+                    if abs(cc[i]) > scale:
+                        piv = i
+                        scale = abs(cc[i])
+                det = cc[piv]
+                ratio = -big_c / rho
+                exist = (rho - abs(big_c)) / rho
+                if not (scale > 1e-9):
+                    exist = -inf
+                phi0 = np.arctan2(big_b, big_a)
+                ratio = _clip(ratio, -1.0, 1.0)
+                dth = np.arccos(ratio)
+                if ratio >= 1.0 - 1e-13:  # TANGENT_TOL
+                    dth = 0.0
+                if ratio <= 1e-13 - 1.0:
+                    dth = pi
+                jj = (piv + 1) % 3
+                kk = (piv + 2) % 3
+            for r in range(nroots):
+                c0 = 2 * r
+                if sliding:
+                    th = s_th
+                    ct = s_ct
+                    st = s_st
+                    tx = s_h * s_v0 + lam[p] * s_w0
+                    ty = s_h * s_v1 + lam[p] * s_w1
+                    exist_m = inf
+                    extra_ok = True
                 else:
-                    exist_m = -inf
-                    tx = 0.0
-                    ty = 0.0
-                    extra_ok = False
-                # _finish: slides, stroke and friction margins (world closing directions (uy, -ux))
+                    th = phi0 + dth if r == 0 else phi0 - dth
+                    ct = np.cos(th)
+                    st = np.sin(th)
+                    for i in range(3):
+                        ux[i] = -(ct * dy[i] + st * dx[i])
+                        uy[i] = ct * dx[i] - st * dy[i]
+                        rhs[i] = ux[i] * cx[i] + uy[i] * cy[i] - kv[i]
+                    tx = (rhs[jj] * uy[kk] - rhs[kk] * uy[jj]) / det
+                    ty = (ux[jj] * rhs[kk] - ux[kk] * rhs[jj]) / det
+                    good = np.isfinite(tx) and np.isfinite(ty) and scale > 1e-9
+                    extra_ok = True
+                    if good:
+                        exist_m = exist
+                        for i in range(3):
+                            res = ux[i] * tx + uy[i] * ty - rhs[i]
+                            if not np.isfinite(res) or not (abs(res) <= 1e-10):  # RESIDUAL_TOL
+                                extra_ok = False
+                    else:
+                        exist_m = -inf
+                        tx = 0.0
+                        ty = 0.0
+                        extra_ok = False
+                    for i in range(3):  # world closing directions (uy, -ux)
+                        dwx[i] = uy[i]
+                        dwy[i] = -ux[i]
+                # _finish of this palm pose: branches c0 (elbow up) and c0 + 1
+                # slides, stroke and friction margins
                 m_sl = inf
                 m_fr = inf
                 for i in range(3):
-                    dwx = uy[i]
-                    dwy = -ux[i]
-                    s = dwx * (cx[i] - tx) + dwy * (cy[i] - ty) - db[i]
+                    s = dwx[i] * (cx[i] - tx) + dwy[i] * (cy[i] - ty) - db[i]
                     sl[i] = s
                     v = _nmin(s - hp[_SLO + i], hp[_SHI + i] - s)
-                    f = -(dwx * nxs[row, i] + dwy * nys[row, i])
+                    f = -(dwx[i] * nx[i] + dwy[i] * ny[i])
                     if i == 0:
                         m_sl = v
                         m_fr = f
@@ -245,12 +288,11 @@ if numba is not None:
                 m_hand = _nmin(_nmin(m_sl, m_fr), exist_m)
                 if not np.isfinite(m_hand):
                     m_hand = -inf
-                c0 = 2 * r
                 if want_q:
                     for b in range(2):
                         for t in range(3):
                             q[p, c0 + b, t] = nan
-                if m_hand > -0.05:
+                if m_hand > -0.05:  # the arm: the wrist point, two postures (elbow up: elbow < 0)
                     wx = tx + (ox - lp * ct)
                     wy = ty + (oy - lp * st)
                     ce = (wx * wx + wy * wy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
@@ -290,23 +332,18 @@ if numba is not None:
                     for i in range(3):
                         bwx = ct * bx[i] - st * by[i] + t_x
                         bwy = st * bx[i] + ct * by[i] + t_y
-                        dwx = uy[i]
-                        dwy = -ux[i]
-                        tip_x = bwx + sl[i] * dwx
-                        tip_y = bwy + sl[i] * dwy
-                        length = ((tip_x - bwx) * dwx + 0.0) + (tip_y - bwy) * dwy
-                        seg[i, 0] = bwx
-                        seg[i, 1] = bwy
-                        seg[i, 2] = tip_x - 1e-6 * dwx
-                        seg[i, 3] = tip_y - 1e-6 * dwy
-                        if length > 1e-6 and _segment_hits(seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], cols, box):
+                        tip_x = bwx + sl[i] * dwx[i]
+                        tip_y = bwy + sl[i] * dwy[i]
+                        length = ((tip_x - bwx) * dwx[i] + 0.0) + (tip_y - bwy) * dwy[i]
+                        if length > 1e-6 and _segment_hits(bwx, bwy, tip_x - 1e-6 * dwx[i], tip_y - 1e-6 * dwy[i],
+                                                           cols, box):
                             hit = True
                             break
                     if not hit:
                         c = np.cos(th)
                         s = np.sin(th)
-                        hit = _segment_hits(t_x + half_w * s, t_y + -half_w * c, t_x + -half_w * s,
-                                            t_y + half_w * c, cols, box)
+                        hit = _segment_hits(t_x + half_w * s, t_y + -half_w * c, t_x + -half_w * s, t_y + half_w * c,
+                                            cols, box)
                     if hit:
                         ok[p, c0] = False
                         ok[p, c0 + 1] = False
@@ -318,6 +355,16 @@ if numba is not None:
                         if ok[p, c0 + b]:
                             for t in range(m):
                                 q[p, c0 + b, t] = _clip(q[p, c0 + b, t], lower[t], upper[t])
+
+
+
+
+
+
+
+
+
+
 
 
 def pack_hand(hand, cos_mu: float, palm_half_width: float) -> np.ndarray:
@@ -336,6 +383,7 @@ def pack_polygon(poly) -> tuple[np.ndarray, np.ndarray]:
 
 
 _NO_POLY = (np.zeros((11, 0)), np.zeros(4))
+_SPREAD = np.zeros(0)  # the slide argument of the spread family
 
 
 def spread3(lam: np.ndarray, rows: np.ndarray, cxs, cys, nxs, nys, hp: np.ndarray, ox: float, oy: float,
@@ -348,6 +396,23 @@ def spread3(lam: np.ndarray, rows: np.ndarray, cxs, cys, nxs, nys, hp: np.ndarra
     ok = np.empty((kk, 4), dtype=np.bool_)
     theta = np.empty((kk, 4))
     cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
-    _spread3(np.ascontiguousarray(lam, dtype=float), np.ascontiguousarray(rows, dtype=np.int64), cxs, cys, nxs, nys,
-             hp, float(ox), float(oy), lower, upper, cols, box, poly is not None, bool(want_q), q, margin, ok, theta)
+    _poses3(np.ascontiguousarray(lam, dtype=float), np.ascontiguousarray(rows, dtype=np.int64), _SPREAD, cxs, cys, nxs,
+            nys, hp, float(ox), float(oy), lower, upper, cols, box, poly is not None, bool(want_q), q, margin, ok,
+            theta)
+    return (q if want_q else None), margin, ok, theta
+
+
+def slide3(lam: np.ndarray, row: int, a_par: float, th: float, h: float, v, w, cxs, cys, nxs, nys, hp: np.ndarray,
+           ox: float, oy: float, lower: np.ndarray, upper: np.ndarray, poly, want_q: bool = True):
+    """Run the compiled sliding family; returns ``(q (K, 2, m) or None, margin (K, 2), ok (K, 2), theta (K, 2))``."""
+    kk = lam.shape[0]
+    m = lower.shape[0]
+    q = np.empty((kk, 2, m)) if want_q else np.empty((0, 2, m))
+    margin = np.empty((kk, 2))
+    ok = np.empty((kk, 2), dtype=np.bool_)
+    theta = np.empty((kk, 2))
+    cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
+    slide = np.array([a_par, th, h, v[0], v[1], w[0], w[1]], dtype=float)
+    _poses3(np.ascontiguousarray(lam, dtype=float), np.full(kk, row, dtype=np.int64), slide, cxs, cys, nxs, nys, hp,
+            float(ox), float(oy), lower, upper, cols, box, poly is not None, bool(want_q), q, margin, ok, theta)
     return (q if want_q else None), margin, ok, theta

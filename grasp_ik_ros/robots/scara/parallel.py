@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from grasp_ik_ros.robots.scara.branch_scan import Family, scan_family
+from grasp_ik_ros.robots.scara.closed_form import Evaluation, compiled_kernel
 
 #: How far (m) contacts may be from exactly fitting a parallel-finger family.
 PARALLEL_TOL = 1e-7
@@ -137,6 +138,13 @@ class ParallelFamilies:
             def evaluate(lam, theta=theta, h=h, v=v, w=w, lo=lo, hi=hi, row=aik.pidx):
                 lam = np.clip(np.asarray(lam, dtype=float).reshape(-1), lo, hi)
                 kk = lam.shape[0]
+                kernel = compiled_kernel(self.ik, 'slide3') if self.hand.n_fingers == 3 else None
+                if kernel is not None:
+                    self.evaluations += 1
+                    q, margin, ok, th2 = kernel(lam, row, a_par, theta, h, v, w, self._CX, self._CY, self._NX, self._NY,
+                                                self.ik._packed_hand, self._ox, self._oy, self.hand.lower,
+                                                self.hand.upper, self._poly)
+                    return Evaluation(q, margin, ok, th2)
                 a = np.full(kk, a_par)
                 tx = (h * v[0] + lam * w[0])[:, None]
                 ty = (h * v[1] + lam * w[1])[:, None]
