@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from grasp_ik_ros.robots.scara.closed_form import compiled_kernel
+
 #: Width (rad or m of the branch parameter) to which feasibility edges are refined.
 EDGE_TOL = 1e-9
 #: Uniform scan points over a branch parameter's range (independent of the tree's resolution R).
@@ -127,6 +129,13 @@ class BranchScan:
         probe's answer is thus the one :func:`_refine` would have had: the same edges, with one
         collision test instead of one per probe.
         """
+        if self.hand.n_fingers == 3:
+            refine = compiled_kernel(self.ik, 'refine3')
+            if refine is not None:  # the same probes, each exact, in one compiled call
+                edges, probes = refine(brackets, rows, self._CX, self._CY, self._NX, self._NY, self.ik._packed_hand,
+                                       self._ox, self._oy, self._poly, EDGE_TOL)
+                self.evaluations += probes
+                return edges
         pending: dict = {}
         used: list = []
 

@@ -104,3 +104,36 @@ def test_numba_is_imported_by_the_first_solve_only():
             'print(before, "numba" in sys.modules)\n')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ['False', 'True']
+
+
+def test_compiled_refinement_finds_the_same_edges(monkeypatch):
+    from grasp_ik_ros.robots.scara import branch_scan
+    from grasp_ik_ros.sim.random_grasps import random_grasp
+
+    rng = np.random.default_rng(4)
+    sets = CONTACTS + [random_grasp(ROBOT, rng)[1] for _ in range(40)]
+
+    def scans():
+        ik = PlanarHandIK(ROBOT)
+        every = list(permutations(range(3)))
+        return [[(a.spread.intervals, a.spread.points) for a in ik.for_contacts(c).assignments(every)] for c in sets]
+
+    fast = scans()
+    kernel = branch_scan.compiled_kernel
+    monkeypatch.setattr(branch_scan, 'compiled_kernel', lambda ik, name='spread3': None if name == 'refine3'
+                        else kernel(ik, name))
+    slow = scans()
+    assert sum(len(iv) for s in fast for a in s for iv in a[0]) > 50, 'the scans should find many intervals'
+    assert fast == slow
+
+
+def test_python_hypot_is_cpythons():
+    import math
+
+    rng = np.random.default_rng(2)
+    for scale in (1e-300, 1e-8, 1.0, 1e8, 1e300):
+        xs, ys = rng.normal(size=(2, 3000)) * scale
+        assert all(compiled.py_hypot(x, y) == math.hypot(x, y) for x, y in zip(xs.tolist(), ys.tolist()))
+    for x, y in ((0.0, -0.0), (math.inf, math.nan), (math.nan, 1.0), (3.0, 4.0)):
+        a, b = compiled.py_hypot(x, y), math.hypot(x, y)
+        assert a == b or (math.isnan(a) and math.isnan(b))
