@@ -11,8 +11,10 @@ Build it with ``RobotModel.from_urdf()``; the core reaches everything else throu
   modules below).
 * :mod:`~.closed_form` -- the per-robot constants and the closed-form evaluation of the spread
   branches (palm poses, joint vectors, constraint margins), batched with numpy.
-* :mod:`~.compiled` -- the same batched evaluation of a three-finger hand compiled with numba
-  (collisions included; bit for bit the numpy path's here, which stays the fallback).
+* :mod:`~.compiled` -- the scan of a three-finger hand compiled with numba: the batched
+  evaluation (collisions included), the transitions, the friction pre-check; bit for bit the
+  numpy path's here, which stays the fallback (``GRASP_IK_NUMPY_SCAN=1``).
+* :mod:`~.compiled_refine` -- the compiled edge refinement, its probes the plain-float path's.
 * :mod:`~.single_point` -- the same closed form at one abduction in plain floats (refinement
   and tree restrictions), cached.
 * :mod:`~.branch_scan` -- branch families, scans, adaptive refinement, edge refinement and the

@@ -276,6 +276,9 @@ def _transitions(lam, ok, margin):
         carry above zero within a step (a Lipschitz estimate with a safety factor of 2; slopes
         per unit of the parameter, as the samples need not be evenly spaced).
     """
+    fast = compiled_kernel(None, 'transitions')
+    if fast is not None:  # the same lists, from one compiled loop
+        return fast(lam, ok, margin)
     ch_c, ch_b = np.nonzero(ok[1:, :] != ok[:-1, :])
     left_ok = ok[ch_c, ch_b]
     c_ok = np.where(left_ok, ch_c, ch_c + 1)

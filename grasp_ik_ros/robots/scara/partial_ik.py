@@ -31,7 +31,7 @@ from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.errors import InvalidParameterError
 from grasp_ik_ros.robots.scara.assignment import PlanarAssignmentIK, as_assignment
 from grasp_ik_ros.robots.scara.branch_scan import BranchScan, abduction_grid
-from grasp_ik_ros.robots.scara.closed_form import SPREAD_BRANCHES, BatchEvaluation, HandConstants
+from grasp_ik_ros.robots.scara.closed_form import SPREAD_BRANCHES, BatchEvaluation, HandConstants, compiled_kernel
 from grasp_ik_ros.robots.scara.diagnosis import infeasible_reason
 from grasp_ik_ros.robots.scara.extra_fingers import ExtraFingerScan
 from grasp_ik_ros.robots.scara.feasibility import friction_pairs, friction_possible
@@ -162,7 +162,11 @@ class ContactIK(BatchEvaluation, PointEvaluation, BranchScan, ExtraFingerScan, P
         for a, aik in zip(new, aiks):
             self._aik[a] = aik
         rows = np.array([x.pidx for x in aiks])
-        cone_ok = friction_possible(self.ik.friction_pairs, self._NX[rows], self._NY[rows])
+        fast = compiled_kernel(None, 'friction_possible')
+        if fast is not None:
+            cone_ok = fast(self.ik, self._NX[rows], self._NY[rows])
+        else:
+            cone_ok = friction_possible(self.ik.friction_pairs, self._NX[rows], self._NY[rows])
         for aik, possible in zip(aiks, cone_ok):
             if not possible:
                 aik.pruned = True

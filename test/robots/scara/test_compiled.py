@@ -137,3 +137,27 @@ def test_python_hypot_is_cpythons():
     for x, y in ((0.0, -0.0), (math.inf, math.nan), (math.nan, 1.0), (3.0, 4.0)):
         a, b = compiled.py_hypot(x, y), math.hypot(x, y)
         assert a == b or (math.isnan(a) and math.isnan(b))
+
+
+def test_compiled_transitions_and_friction_check_agree(monkeypatch):
+    from grasp_ik_ros.robots.scara import branch_scan, feasibility
+
+    rng = np.random.default_rng(8)
+    for case in range(300):
+        g, nb = int(rng.integers(1, 40)), int(rng.integers(1, 5))
+        lam = np.sort(rng.uniform(-1.0, 1.0, g))
+        margin = rng.normal(size=(g, nb)) * rng.choice([1e-6, 1.0])
+        margin[rng.random((g, nb)) < 0.1] = -np.inf
+        margin[rng.random((g, nb)) < 0.05] = np.nan
+        ok = (margin >= 0) & (rng.random((g, nb)) < 0.9)
+        with np.errstate(all='ignore'):
+            monkeypatch.delenv(compiled.NUMPY_SWITCH, raising=False)
+            fast = branch_scan._transitions(lam, ok, margin)
+            monkeypatch.setenv(compiled.NUMPY_SWITCH, '1')
+            slow = branch_scan._transitions(lam, ok, margin)
+        assert repr(fast) == repr(slow), case  # repr: NaN margins compare equal
+    ik = PlanarHandIK(ROBOT, 0.4)
+    ang = rng.uniform(-np.pi, np.pi, (4000, 3))
+    fast = compiled.friction_possible(ik, np.cos(ang), np.sin(ang))
+    assert 0 < fast.sum() < len(fast)
+    assert np.array_equal(fast, feasibility.friction_possible(ik.friction_pairs, np.cos(ang), np.sin(ang)))
