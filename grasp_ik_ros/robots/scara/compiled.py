@@ -88,23 +88,44 @@ if numba is not None:
         return (o1 * o2 <= 0) and (o3 * o4 <= 0) and ((o1 != 0) or (o2 != 0))
 
     @_jit
+    def _band(y, box):
+        """The horizontal band of height y (``box``: see :func:`pack_polygon`), clipped to the bands."""
+        nb = int(box[4])
+        if nb == 1:
+            return 0
+        b = math.floor((y - box[5]) / box[6])
+        return 0 if b < 0 else (nb - 1 if b > nb - 1 else int(b))
+
+    @_jit
     def _segment_hits(ax, ay, bx, by, cols, box):
-        """:func:`~grasp_ik_ros.robots.scara.feasibility.segments_hit_polygon` of one segment."""
+        """:func:`~grasp_ik_ros.robots.scara.feasibility.segments_hit_polygon` of one segment.
+
+        The edges are visited band by band (:func:`pack_polygon`): every edge whose padded box
+        meets the segment's is in a band the segment's height range covers, and every edge that
+        spans the start point's height is in that height's band, so the tests made are those of
+        the numpy version (an edge in several bands may be tested twice: the same answer).
+        """
         lox = min(ax, bx)
         hix = max(ax, bx)
         loy = min(ay, by)
         hiy = max(ay, by)
         if not (lox <= box[2] and hix >= box[0] and loy <= box[3] and hiy >= box[1]):
             return False
-        k = cols.shape[1]
-        for e in range(k):
-            if lox <= cols[8, e] and hix >= cols[6, e] and loy <= cols[9, e] and hiy >= cols[7, e]:
-                if _pair_hits(ax, ay, bx, by, cols[0, e], cols[1, e], cols[2, e], cols[3, e], cols[4, e], cols[5, e]):
-                    return True
+        nb = int(box[4])
+        first = 7 + nb + 1  # the band lists start here
+        for band in range(_band(loy, box), _band(hiy, box) + 1):
+            for j in range(int(box[7 + band]), int(box[8 + band])):
+                e = int(box[first + j])
+                if lox <= cols[8, e] and hix >= cols[6, e] and loy <= cols[9, e] and hiy >= cols[7, e]:
+                    if _pair_hits(ax, ay, bx, by, cols[0, e], cols[1, e], cols[2, e], cols[3, e], cols[4, e],
+                                  cols[5, e]):
+                        return True
         if not (ax >= box[0] and ax <= box[2] and ay >= box[1] and ay <= box[3]):
             return False
         count = 0  # crossing number of the start point (points_in_polygon)
-        for e in range(k):
+        band = _band(ay, box)
+        for j in range(int(box[7 + band]), int(box[8 + band])):
+            e = int(box[first + j])
             ya = cols[1, e]
             yb = cols[3, e]
             if (ya > ay) != (yb > ay):
@@ -112,6 +133,23 @@ if numba is not None:
                 if ax < xint:
                     count += 1
         return (count & 1) == 1
+
+    @_jit
+    def _bands(cols, box, nb):
+        """The band lists of :func:`pack_polygon`: ``(start (nb + 1,), edges)``, an edge in every band it meets."""
+        k = cols.shape[1]
+        counts = np.zeros(nb + 1, dtype=np.int64)
+        for e in range(k):
+            for b in range(_band(cols[7, e], box), _band(cols[9, e], box) + 1):
+                counts[b + 1] += 1
+        start = np.cumsum(counts)
+        fill = start[:-1].copy()
+        edges = np.empty(start[-1], dtype=np.int64)
+        for e in range(k):
+            for b in range(_band(cols[7, e], box), _band(cols[9, e], box) + 1):
+                edges[fill[b]] = e
+                fill[b] += 1
+        return start, edges
 
     @_jit
     def _lines3(a, hp, dx, dy, bx, by, db):
@@ -455,13 +493,26 @@ def pack_hand(hand, cos_mu: float, palm_half_width: float) -> np.ndarray:
 
 
 def pack_polygon(poly) -> tuple[np.ndarray, np.ndarray]:
-    """The columns (11, k) and the padded box (4,) of a :class:`~.feasibility.PolygonEdges` (cached on it)."""
+    """The columns (11, k) and the box of a :class:`~.feasibility.PolygonEdges` (cached on it, ``poly.packed``).
+
+    The box array holds ``x_lo, y_lo, x_hi, y_hi`` (padded, as ``poly.box``), then the horizontal
+    bands the edges are listed by (for the collision test): their count ``nb``, the lowest height,
+    the band height, ``nb + 1`` offsets into the list, and the list of edge indices per band.
+    """
     if poly.packed is None:
-        poly.packed = (np.ascontiguousarray(np.stack(poly.cols)), np.array(poly.box, dtype=float))
+        cols = np.ascontiguousarray(np.stack(poly.cols))
+        x_lo, y_lo, x_hi, y_hi = poly.box
+        nb = int(min(64, max(1, cols.shape[1] // 4)))
+        height = (y_hi - y_lo) / nb
+        if not height > 0.0:
+            nb, height = 1, 1.0
+        head = np.array([x_lo, y_lo, x_hi, y_hi, nb, y_lo, height], dtype=float)
+        start, edges = _bands(cols, head, nb)
+        poly.packed = (cols, np.concatenate([head, start.astype(float), edges.astype(float)]))
     return poly.packed
 
 
-_NO_POLY = (np.zeros((11, 0)), np.zeros(4))
+_NO_POLY = (np.zeros((11, 0)), np.array([0.0, 0.0, -1.0, -1.0, 1.0, 0.0, 1.0, 0.0, 0.0]))
 _SPREAD = np.zeros(0)  # the slide argument of the spread family
 
 

@@ -161,3 +161,22 @@ def test_compiled_transitions_and_friction_check_agree(monkeypatch):
     fast = compiled.friction_possible(ik, np.cos(ang), np.sin(ang))
     assert 0 < fast.sum() < len(fast)
     assert np.array_equal(fast, feasibility.friction_possible(ik.friction_pairs, np.cos(ang), np.sin(ang)))
+
+
+def test_compiled_segment_test_is_the_numpy_one():
+    from grasp_ik_ros.robots.scara.feasibility import PolygonEdges, segments_hit_polygon
+
+    rng = np.random.default_rng(6)
+    for contacts in sorted(CONTACTS, key=lambda c: -len(c.contour))[:4]:
+        poly = PolygonEdges(contacts.contour)
+        cols, box = compiled.pack_polygon(poly)
+        assert int(box[4]) > 1  # the edges are listed by bands
+        lo, hi = contacts.contour.min(axis=0), contacts.contour.max(axis=0)
+        p0 = rng.uniform(lo - 0.02, hi + 0.02, (3000, 2))
+        p1 = p0 + rng.normal(scale=0.02, size=p0.shape)
+        p1[:300] = p0[:300] + [0.01, 0.0]  # horizontal segments
+        p0[300:600] = contacts.contour[rng.integers(0, len(contacts.contour), 300)]  # from a vertex
+        slow = segments_hit_polygon(p0, p1, poly)
+        fast = [compiled._segment_hits(a[0], a[1], b[0], b[1], cols, box) for a, b in zip(p0.tolist(), p1.tolist())]
+        assert 100 < slow.sum() < len(slow) - 100
+        assert np.array_equal(np.array(fast), slow)
