@@ -484,6 +484,19 @@ if numba is not None:
                     break
             out[p] = found
 
+    @_jit
+    def _pose_hits(bases, tips, dirs, palm, half_w, cols, box, eps):
+        """:func:`~.feasibility.collisions` of one hand pose: bases, tips, dirs (n, 2), palm (3,)."""
+        for i in range(bases.shape[0]):
+            length = ((tips[i, 0] - bases[i, 0]) * dirs[i, 0] + 0.0) + (tips[i, 1] - bases[i, 1]) * dirs[i, 1]
+            if length > eps and _segment_hits(bases[i, 0], bases[i, 1], tips[i, 0] - eps * dirs[i, 0],
+                                              tips[i, 1] - eps * dirs[i, 1], cols, box):
+                return True
+        c = np.cos(palm[2])
+        s = np.sin(palm[2])
+        return _segment_hits(palm[0] + half_w * s, palm[1] + -half_w * c, palm[0] + -half_w * s, palm[1] + half_w * c,
+                             cols, box)
+
 def pack_hand(hand, cos_mu: float, palm_half_width: float) -> np.ndarray:
     """The hand constants of a three-finger :class:`~.closed_form.HandConstants` as one float array."""
     blocks = [hand.angle0, hand.gain, hand.pivot_x, hand.pivot_y, hand.offset_x, hand.offset_y, hand.cross_angle,
@@ -573,6 +586,15 @@ def friction_possible(ik, normals_x: np.ndarray, normals_y: np.ndarray) -> np.nd
     _friction_kernel(np.ascontiguousarray(normals_x, dtype=float), np.ascontiguousarray(normals_y, dtype=float),
                      *packed, out)
     return out
+
+
+def pose_collides(palm_half_width: float, bases: np.ndarray, tips: np.ndarray, dirs: np.ndarray, palm: np.ndarray,
+                  poly, eps: float = 1e-6) -> bool:
+    """:func:`~.feasibility.collisions` of one hand pose (``bases, tips, dirs`` (n, 2), ``palm`` (3,)), compiled."""
+    cols, box = pack_polygon(poly)
+    return bool(_pose_hits(np.ascontiguousarray(bases, dtype=float), np.ascontiguousarray(tips, dtype=float),
+                           np.ascontiguousarray(dirs, dtype=float), np.ascontiguousarray(palm, dtype=float),
+                           float(palm_half_width), cols, box, float(eps)))
 
 
 if numba is not None:  # the single-point probes and the edge refinement: a module of their own (it uses the above)

@@ -30,6 +30,7 @@ import numpy as np
 
 from grasp_ik_ros.core.robot import FingerSpec, Fingertips, JointKind, JointSpec, PartialIK, Robot
 from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.robots.scara.closed_form import compiled_kernel
 from grasp_ik_ros.robots.scara.feasibility import PolygonEdges, collisions
 from grasp_ik_ros.robots.scara.urdf import PLANAR_TOL, UrdfJoint, parse_urdf, read_urdf
 
@@ -411,9 +412,14 @@ class RobotModel(Robot):
         if contacts.contour is None:
             return []
         k = self.fk(q)
-        hits = collisions(self.palm_half_width, k.bases[None], k.tips[None], k.directions[None], k.palm[None],
-                          self.polygon_edges(contacts.contour))
-        return ['a finger or the palm passes through the object'] if hits[0] else []
+        poly = self.polygon_edges(contacts.contour)
+        fast = compiled_kernel(None, 'pose_collides')  # the same test compiled (robots/scara/compiled.py)
+        if fast is not None:
+            hit = fast(self.palm_half_width, k.bases, k.tips, k.directions, k.palm, poly)
+        else:
+            hit = bool(collisions(self.palm_half_width, k.bases[None], k.tips[None], k.directions[None], k.palm[None],
+                                  poly)[0])
+        return ['a finger or the palm passes through the object'] if hit else []
 
     def polygon_edges(self, contour: np.ndarray) -> PolygonEdges:
         """The collision tests' edges of a contour; the last contour's are kept (the scan and the check share them)."""
@@ -456,12 +462,46 @@ class RobotModel(Robot):
             last = self._memo.get('fk')
             if last is not None and last[0] == key:
                 return last[1]
-            out = self._fk(q)
+            out = self._fk_one(q)
             for v in vars(out).values():
                 v.flags.writeable = False  # shared by the callers that ask again
             self._memo['fk'] = (key, out)
             return out
         return self._fk(q)
+
+    def _fk_one(self, q: np.ndarray) -> Kinematics:
+        """:meth:`_fk` of one joint vector in plain floats, the same operations in the same order.
+
+        numpy's per-call cost is most of a single configuration's time; ``test_kinematics`` pins
+        the agreement.
+        """
+        cos, sin = math.cos, math.sin
+        l1, l2 = self.link_lengths
+        arm = self.layout.arm
+        qs = q.tolist()
+        sh, el, wr = qs[arm[0]], qs[arm[1]], qs[arm[2]]
+        a = qs[self.layout.abduction]
+        ex, ey = l1 * cos(sh), l1 * sin(sh)
+        se = sh + el
+        wx, wy = ex + l2 * cos(se), ey + l2 * sin(se)
+        phi = se + wr
+        cph, sph = cos(phi), sin(phi)
+        px, py = wx + self.palm_offset * cph, wy + self.palm_offset * sph
+        tips, bases, dirs = [], [], []
+        for f, i_slide in zip(self.fingers, self.layout.slides):
+            gain = f.abduction_gain
+            ang = f.angle0 + gain * a
+            rot = gain * a
+            c, s_ = cos(rot), sin(rot)
+            bx = f.pivot[0] + c * f.offset[0] - s_ * f.offset[1]
+            by = f.pivot[1] + s_ * f.offset[0] + c * f.offset[1]
+            dx, dy = cos(ang), sin(ang)
+            tx, ty = bx + qs[i_slide] * dx, by + qs[i_slide] * dy
+            tips.append((cph * tx - sph * ty + px, sph * tx + cph * ty + py))
+            bases.append((cph * bx - sph * by + px, sph * bx + cph * by + py))
+            dirs.append((cph * dx - sph * dy, sph * dx + cph * dy))
+        return Kinematics(tips=np.array(tips), bases=np.array(bases), directions=np.array(dirs),
+                          palm=np.array([px, py, phi]), wrist_point=np.array([wx, wy]), elbow_point=np.array([ex, ey]))
 
     def _fk(self, q: np.ndarray) -> Kinematics:
         l1, l2 = self.link_lengths

@@ -180,3 +180,23 @@ def test_compiled_segment_test_is_the_numpy_one():
         fast = [compiled._segment_hits(a[0], a[1], b[0], b[1], cols, box) for a, b in zip(p0.tolist(), p1.tolist())]
         assert 100 < slow.sum() < len(slow) - 100
         assert np.array_equal(np.array(fast), slow)
+
+
+def test_compiled_pose_check_is_the_numpy_one():
+    from grasp_ik_ros.robots.scara.feasibility import PolygonEdges, collisions
+
+    rng = np.random.default_rng(9)
+    hits = 0
+    for contacts in sorted(CONTACTS, key=lambda c: -len(c.contour))[:3] + CONTACTS[:3]:
+        poly = PolygonEdges(contacts.contour)
+        centre = contacts.contour.mean(axis=0)
+        for _ in range(300):
+            q = ROBOT.home() + rng.normal(scale=0.4, size=len(ROBOT.joints))
+            k = ROBOT.fk(q)
+            shift = centre - k.palm[:2] + rng.normal(scale=0.03, size=2)  # the hand moved onto the object
+            bases, tips, palm = k.bases + shift, k.tips + shift, k.palm + np.r_[shift, 0.0]
+            slow = bool(collisions(ROBOT.palm_half_width, bases[None], tips[None], k.directions[None], palm[None],
+                                   poly)[0])
+            assert compiled.pose_collides(ROBOT.palm_half_width, bases, tips, k.directions, palm, poly) == slow
+            hits += slow
+    assert 100 < hits < 1700

@@ -530,3 +530,17 @@ def test_single_point_and_batch_evaluations_agree(name, contour):
                     assert np.all(np.abs(margin[fin] - batch.margin[k][fin]) <= 1e-12 * scale)
                     if ok.any():
                         assert np.abs(q[ok] - batch.q[k][ok]).max() <= 1e-12
+
+
+def test_single_configuration_fk_is_the_batched_one():
+    from grasp_ik_ros.bench.context import urdf_variants
+
+    rng = np.random.default_rng(12)
+    for path in urdf_variants().values():
+        robot = RobotModel.from_urdf(str(path))
+        qs = robot.lower + rng.random((300, len(robot.joints))) * (robot.upper - robot.lower)
+        batch = robot.fk(qs)
+        for k, q in enumerate(qs):
+            one = robot.fk(q)  # the plain-float path
+            for name, value in vars(one).items():
+                assert np.array_equal(value, getattr(batch, name)[k]), (path.name, name)
