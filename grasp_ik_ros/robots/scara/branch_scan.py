@@ -172,13 +172,17 @@ class BranchScan:
         resolved by the grid.)
         """
         grid = lams[0]
-        jump = palm_angle_jumps(np.stack(ths), dtheta)  # (npa, G-1)
-        bad_cell = np.diff(grid) < 1e-9
-        par = np.asarray(self.ik.parallel_abductions, dtype=float)
-        if len(par):
-            near = np.min(np.abs(grid[:, None] - par[None, :]), axis=1) < 1e-12
-            bad_cell |= near[:-1] | near[1:]
-        jump[:, bad_cell] = 0.0
+        fast = compiled_kernel(None, 'jump_cells')
+        if fast is not None:  # the same numbers from one compiled loop
+            jump = fast(grid, ths, self.ik.parallel_abductions, dtheta)
+        else:
+            jump = palm_angle_jumps(np.stack(ths), dtheta)  # (npa, G-1)
+            bad_cell = np.diff(grid) < 1e-9
+            par = np.asarray(self.ik.parallel_abductions, dtype=float)
+            if len(par):
+                near = np.min(np.abs(grid[:, None] - par[None, :]), axis=1) < 1e-12
+                bad_cell |= near[:-1] | near[1:]
+            jump[:, bad_cell] = 0.0
         ci, cc = np.nonzero(jump > 1.0)
         # a cell: (assignment, lo, hi, k, palm angles at both ends)
         cells = [(i, grid[c], grid[c + 1], int(min(most, math.ceil(jump[i, c]))),

@@ -497,6 +497,53 @@ if numba is not None:
         return _segment_hits(palm[0] + half_w * s, palm[1] + -half_w * c, palm[0] + -half_w * s, palm[1] + half_w * c,
                              cols, box)
 
+    @_jit
+    def _jump_cells(grid, ths, par, dtheta, jump):
+        """The first part of :meth:`~.branch_scan.BranchScan._adapt`: ``jump`` (npa, G-1), the cells to refine.
+
+        ``ths`` (npa, G, nb) palm angles on the shared grid (G,), ``par`` the parallel abductions;
+        ``jump`` as :func:`~.branch_scan.palm_angle_jumps` with the degenerate cells set to 0.
+        Returns the number of cells above 1 (their ``(assignment, cell)`` in row-major order are
+        those of ``np.nonzero(jump > 1)``).
+        """
+        npa, g, nb = ths.shape
+        two_pi = 2.0 * np.pi
+        half_inv_pi = 0.5 / np.pi
+        inv = 1.0 / dtheta
+        count = 0
+        for c in range(g - 1):
+            bad = grid[c + 1] - grid[c] < 1e-9
+            if not bad and par.shape[0]:
+                for end in (c, c + 1):
+                    near = np.inf
+                    for v in par:
+                        d = abs(grid[end] - v)
+                        if d < near:
+                            near = d
+                    if near < 1e-12:
+                        bad = True
+            for i in range(npa):
+                val = 0.0
+                if not bad:
+                    vals = np.empty(2)
+                    ncol = (nb + 1) // 2
+                    for k in range(ncol):
+                        d = ths[i, c + 1, 2 * k] - ths[i, c, 2 * k]
+                        d -= two_pi * np.rint(d * half_inv_pi)
+                        vals[k] = abs(d)
+                    if ncol == 1:
+                        val = vals[0]
+                    else:  # np.fmax: NaN only when both are
+                        a, b = vals[0], vals[1]
+                        val = b if a != a else (a if b != b else (a if a >= b else b))
+                    val *= inv
+                    if val != val:
+                        val = 0.0
+                jump[i, c] = val
+                if val > 1.0:
+                    count += 1
+        return count
+
 def pack_hand(hand, cos_mu: float, palm_half_width: float) -> np.ndarray:
     """The hand constants of a three-finger :class:`~.closed_form.HandConstants` as one float array."""
     blocks = [hand.angle0, hand.gain, hand.pivot_x, hand.pivot_y, hand.offset_x, hand.offset_y, hand.cross_angle,
@@ -586,6 +633,14 @@ def friction_possible(ik, normals_x: np.ndarray, normals_y: np.ndarray) -> np.nd
     _friction_kernel(np.ascontiguousarray(normals_x, dtype=float), np.ascontiguousarray(normals_y, dtype=float),
                      *packed, out)
     return out
+
+
+def jump_cells(grid: np.ndarray, ths: list, par, dtheta: float) -> np.ndarray:
+    """:func:`~.branch_scan.palm_angle_jumps` of the stacked palm angles with the degenerate cells zeroed, compiled."""
+    jump = np.empty((len(ths), len(grid) - 1))
+    _jump_cells(np.ascontiguousarray(grid, dtype=float), np.ascontiguousarray(np.stack(ths), dtype=float),
+                np.asarray(par, dtype=float).reshape(-1), float(dtheta), jump)
+    return jump
 
 
 def pose_collides(palm_half_width: float, bases: np.ndarray, tips: np.ndarray, dirs: np.ndarray, palm: np.ndarray,

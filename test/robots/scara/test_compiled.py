@@ -200,3 +200,25 @@ def test_compiled_pose_check_is_the_numpy_one():
             assert compiled.pose_collides(ROBOT.palm_half_width, bases, tips, k.directions, palm, poly) == slow
             hits += slow
     assert 100 < hits < 1700
+
+
+def test_compiled_palm_angle_jumps_agree():
+    from grasp_ik_ros.robots.scara.branch_scan import palm_angle_jumps
+
+    rng = np.random.default_rng(10)
+    for case in range(200):
+        g, npa = int(rng.integers(2, 60)), int(rng.integers(1, 4))
+        grid = np.sort(rng.uniform(-1.0, 1.0, g))
+        grid[1:][rng.random(g - 1) < 0.05] = grid[0]  # degenerate cells
+        grid.sort()
+        par = rng.choice(grid, size=int(rng.integers(0, 3)))
+        ths = [rng.uniform(-10.0, 10.0, (g, 4)) * (rng.random((g, 4)) < 0.9) for _ in range(npa)]
+        for th in ths:
+            th[rng.random((g, 4)) < 0.05] = np.nan
+        slow = palm_angle_jumps(np.stack(ths), 0.1)
+        bad = np.diff(grid) < 1e-9
+        if len(par):
+            near = np.min(np.abs(grid[:, None] - par[None, :]), axis=1) < 1e-12
+            bad |= near[:-1] | near[1:]
+        slow[:, bad] = 0.0
+        assert np.array_equal(compiled.jump_cells(grid, ths, list(par), 0.1), slow), case
