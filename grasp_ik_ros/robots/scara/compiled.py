@@ -560,7 +560,7 @@ def pack_polygon(poly) -> tuple[np.ndarray, np.ndarray]:
     the band height, ``nb + 1`` offsets into the list, and the list of edge indices per band.
     """
     if poly.packed is None:
-        cols = np.ascontiguousarray(np.stack(poly.cols))
+        cols = poly.matrix
         x_lo, y_lo, x_hi, y_hi = poly.box
         nb = int(min(64, max(1, cols.shape[1] // 4)))
         height = (y_hi - y_lo) / nb

@@ -46,15 +46,16 @@ class PolygonEdges:
             (of ``e0``, ``e1``, ``e``), ``lox, loy, hix, hiy`` (of ``lo``, ``hi``), and ``slope``:
             ``dx`` with 0 for the horizontal edges (which no horizontal ray crosses, so their
             value never counts; without the NaN the test needs no floating-point error state).
-        packed: None, or the compiled evaluation's ``(cols (11, k), box (4,))`` (set by it).
+        matrix: (11, k) the columns as rows (``cols`` are its rows).
+        packed: None, or the compiled evaluation's ``(cols (11, k), box)`` (set by it).
     """
 
-    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx', 'lo', 'hi', 'box', 'cols', 'packed')
+    __slots__ = ('e0', 'e1', 'e', 'xa', 'ya', 'xb', 'yb', 'dx', 'lo', 'hi', 'box', 'cols', 'matrix', 'packed')
 
     def __init__(self, contour: np.ndarray):
         """Precompute the edges of a (k, 2) contour."""
         self.e0 = np.asarray(contour, dtype=float)
-        self.e1 = np.roll(self.e0, -1, axis=0)
+        self.e1 = np.concatenate((self.e0[1:], self.e0[:1]))  # np.roll(e0, -1, axis=0)
         self.e = self.e1 - self.e0
         self.xa, self.ya = self.e0[None, :, 0], self.e0[None, :, 1]
         self.xb, self.yb = self.e1[None, :, 0], self.e1[None, :, 1]
@@ -62,13 +63,19 @@ class PolygonEdges:
             self.dx = (self.xb - self.xa) / (self.yb - self.ya)
         self.lo = np.minimum(self.e0, self.e1) - BOX_PAD
         self.hi = np.maximum(self.e0, self.e1) + BOX_PAD
-        x_lo, y_lo = (float(v) for v in self.lo.min(axis=0))
-        x_hi, y_hi = (float(v) for v in self.hi.max(axis=0))
+        x_lo, y_lo = self.lo.min(axis=0).tolist()
+        x_hi, y_hi = self.hi.max(axis=0).tolist()
         self.box = (x_lo, y_lo, x_hi, y_hi)
-        slope = np.where(np.isfinite(self.dx), self.dx, 0.0)
-        cols = [self.e0[:, 0], self.e0[:, 1], self.e1[:, 0], self.e1[:, 1], self.e[:, 0], self.e[:, 1],
-                self.lo[:, 0], self.lo[:, 1], self.hi[:, 0], self.hi[:, 1], slope]
-        self.cols = tuple(np.ascontiguousarray(c).reshape(-1) for c in cols)
+        # the columns as the rows of one (11, k) array (each row a contiguous 1-D array)
+        mat = np.empty((11, len(self.e0)))
+        mat[0:2] = self.e0.T
+        mat[2:4] = self.e1.T
+        mat[4:6] = self.e.T
+        mat[6:8] = self.lo.T
+        mat[8:10] = self.hi.T
+        mat[10] = np.where(np.isfinite(self.dx[0]), self.dx[0], 0.0)
+        self.cols = tuple(mat)
+        self.matrix = mat
         self.packed = None  # the compiled scan's copy of cols and box (robots/scara/compiled.py), made there
 
 

@@ -150,14 +150,15 @@ class ContactIK(BatchEvaluation, PointEvaluation, BranchScan, ExtraFingerScan, P
         base = len(self._aik)
         idx = np.array(new)
         pts, nrm = self.contacts.points, self.contacts.normals
-        self._CX = np.vstack([self._CX, pts[idx, 0] - self._ox])
-        self._CY = np.vstack([self._CY, pts[idx, 1] - self._oy])
-        self._NX = np.vstack([self._NX, nrm[idx, 0]])
-        self._NY = np.vstack([self._NY, nrm[idx, 1]])
-        for a in new:
-            sel = list(a)
-            self._rowc.append(((pts[sel, 0] - self._ox).tolist(), (pts[sel, 1] - self._oy).tolist(),
-                               nrm[sel, 0].tolist(), nrm[sel, 1].tolist()))
+        cx, cy, nx, ny = pts[idx, 0] - self._ox, pts[idx, 1] - self._oy, nrm[idx, 0], nrm[idx, 1]
+        if base:
+            self._CX = np.vstack([self._CX, cx])
+            self._CY = np.vstack([self._CY, cy])
+            self._NX = np.vstack([self._NX, nx])
+            self._NY = np.vstack([self._NY, ny])
+        else:  # the first rows (the same numbers as stacking them under the empty ones)
+            self._CX, self._CY, self._NX, self._NY = cx, cy, nx, ny
+        self._rowc.extend(zip(cx.tolist(), cy.tolist(), nx.tolist(), ny.tolist()))
         aiks = [PlanarAssignmentIK(self, a, base + i) for i, a in enumerate(new)]
         for a, aik in zip(new, aiks):
             self._aik[a] = aik
