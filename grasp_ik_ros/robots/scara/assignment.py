@@ -324,9 +324,8 @@ class PlanarAssignmentIK:
         if self.pruned or not len(vals):
             return out
         ev = self.spread.evaluate(vals)
-        for k in range(len(vals)):
-            if ev.ok[k].any():
-                out[k] = ev.q[k][ev.ok[k]]
+        if ev.ok.any():  # each value's feasible rows in branch order: one gather, split per value
+            out = np.split(ev.q[ev.ok], np.cumsum(ev.ok.sum(axis=1))[:-1])
         for fam in self.families[1:]:
             at = np.nonzero(np.abs(vals - fam.abduction) <= 1e-12)[0] if fam.abduction is not None else []
             if not len(at):
