@@ -21,7 +21,7 @@ when it is not importable or when the environment variable ``GRASP_IK_NUMPY_SCAN
 (non-empty, not ``0``), and the numpy path runs (the switch is read on every scan). This module is
 imported by the first scan (:func:`~.closed_form.compiled_kernel`; nothing imports numba before);
 compiled functions are cached on disk (``cache=True``: the first process compiles them, about
-6 s; later ones load the cache, about 0.5 s with numba's import).
+9 s on the project's machine; later ones load the cache, about 0.5 s with numba's import).
 """
 
 from __future__ import annotations
