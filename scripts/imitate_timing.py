@@ -10,6 +10,11 @@ Each round runs one worker process per version, old and new alternating, so both
 machine load; every worker times every mode on the 30 held-out queries of the benchmark (R = 20,
 T = 5) and reports, per query, the best of ``--repeat`` solves. The script prints the median of
 those per round, mode and version, and the load average.
+
+The repeats of one query find the robot's memos of the last contour and the last FK warm (the
+benchmark's timing section solves each query once, after other queries): these best-of medians run
+a little below ``python -m grasp_ik_ros.bench.report --sections timing`` (about 0.1-0.2 ms on the
+SCARA at 2 ms).
 """
 
 from __future__ import annotations

@@ -544,6 +544,15 @@ if numba is not None:
                     count += 1
         return count
 
+def _writable(x) -> np.ndarray:
+    """``x`` as a writable C-contiguous float array.
+
+    numba compiles once per array type: a read-only or broadcast array would be a type of its own,
+    compiled (or loaded) again in the middle of a solve.
+    """
+    return np.require(x, dtype=float, requirements=('C', 'W'))
+
+
 def pack_hand(hand, cos_mu: float, palm_half_width: float) -> np.ndarray:
     """The hand constants of a three-finger :class:`~.closed_form.HandConstants` as one float array."""
     blocks = [hand.angle0, hand.gain, hand.pivot_x, hand.pivot_y, hand.offset_x, hand.offset_y, hand.cross_angle,
@@ -586,7 +595,7 @@ def spread3(lam: np.ndarray, rows: np.ndarray, cxs, cys, nxs, nys, hp: np.ndarra
     ok = np.empty((kk, 4), dtype=np.bool_)
     theta = np.empty((kk, 4))
     cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
-    _poses3(np.ascontiguousarray(lam, dtype=float), np.ascontiguousarray(rows, dtype=np.int64), _SPREAD, cxs, cys, nxs,
+    _poses3(_writable(lam), np.require(rows, dtype=np.int64, requirements=('C', 'W')), _SPREAD, cxs, cys, nxs,
             nys, hp, float(ox), float(oy), lower, upper, cols, box, poly is not None, bool(want_q), q, margin, ok,
             theta)
     return (q if want_q else None), margin, ok, theta
@@ -603,7 +612,7 @@ def slide3(lam: np.ndarray, row: int, a_par: float, th: float, h: float, v, w, c
     theta = np.empty((kk, 2))
     cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
     slide = np.array([a_par, th, h, v[0], v[1], w[0], w[1]], dtype=float)
-    _poses3(np.ascontiguousarray(lam, dtype=float), np.full(kk, row, dtype=np.int64), slide, cxs, cys, nxs, nys, hp,
+    _poses3(_writable(lam), np.full(kk, row, dtype=np.int64), slide, cxs, cys, nxs, nys, hp,
             float(ox), float(oy), lower, upper, cols, box, poly is not None, bool(want_q), q, margin, ok, theta)
     return (q if want_q else None), margin, ok, theta
 
@@ -613,8 +622,8 @@ def transitions(lam: np.ndarray, ok: np.ndarray, margin: np.ndarray) -> tuple[li
     g, nb = ok.shape
     brackets = np.empty((max(g - 1, 0) * nb, 5))
     peaks = np.empty((max(g - 2, 0) * nb, 3))
-    nbr, npk = _transitions_kernel(np.ascontiguousarray(lam, dtype=float), np.ascontiguousarray(ok),
-                                   np.ascontiguousarray(margin, dtype=float), brackets, peaks)
+    nbr, npk = _transitions_kernel(_writable(lam), np.require(ok, dtype=np.bool_, requirements=('C', 'W')),
+                                   _writable(margin), brackets, peaks)
     br = [(int(b), lo, hi, mg, mb) for b, lo, hi, mg, mb in brackets[:nbr].tolist()]
     pk = [(int(b), lo, hi) for b, lo, hi in peaks[:npk].tolist()]
     return br, pk
@@ -630,16 +639,15 @@ def friction_possible(ik, normals_x: np.ndarray, normals_y: np.ndarray) -> np.nd
                                      np.ascontiguousarray(np.array([p[2] for p in pairs], dtype=float)),
                                      np.array([p[3] for p in pairs], dtype=float))
     out = np.empty(normals_x.shape[0], dtype=np.bool_)
-    _friction_kernel(np.ascontiguousarray(normals_x, dtype=float), np.ascontiguousarray(normals_y, dtype=float),
-                     *packed, out)
+    _friction_kernel(_writable(normals_x), _writable(normals_y), *packed, out)
     return out
 
 
 def jump_cells(grid: np.ndarray, ths: list, par, dtheta: float) -> np.ndarray:
     """:func:`~.branch_scan.palm_angle_jumps` of the stacked palm angles with the degenerate cells zeroed, compiled."""
     jump = np.empty((len(ths), len(grid) - 1))
-    _jump_cells(np.ascontiguousarray(grid, dtype=float), np.ascontiguousarray(np.stack(ths), dtype=float),
-                np.asarray(par, dtype=float).reshape(-1), float(dtheta), jump)
+    _jump_cells(_writable(grid), _writable(np.stack(ths)), _writable(np.asarray(par, dtype=float).reshape(-1)),
+                float(dtheta), jump)
     return jump
 
 
@@ -647,9 +655,37 @@ def pose_collides(palm_half_width: float, bases: np.ndarray, tips: np.ndarray, d
                   poly, eps: float = 1e-6) -> bool:
     """:func:`~.feasibility.collisions` of one hand pose (``bases, tips, dirs`` (n, 2), ``palm`` (3,)), compiled."""
     cols, box = pack_polygon(poly)
-    return bool(_pose_hits(np.ascontiguousarray(bases, dtype=float), np.ascontiguousarray(tips, dtype=float),
-                           np.ascontiguousarray(dirs, dtype=float), np.ascontiguousarray(palm, dtype=float),
-                           float(palm_half_width), cols, box, float(eps)))
+
+    return bool(_pose_hits(_writable(bases), _writable(tips), _writable(dirs), _writable(palm), float(palm_half_width),
+                           cols, box, float(eps)))
+
+
+def warm_up(ik) -> None:
+    """Load (or compile) every compiled function a solve of ``ik``'s robot uses, with tiny inputs of the real types.
+
+    Called when the partial IK is made (the solver's construction, a node's start), so that the
+    first solve does not pay numba's import and the loading of the cached functions (or, with no
+    cache yet, their compilation).
+    """
+    from grasp_ik_ros.robots.scara.feasibility import PolygonEdges
+
+    n = ik.robot.n_fingers
+    poly = PolygonEdges(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]))
+    pts = np.full((1, n), 0.5)
+    if n == 3:
+        hp = ik._packed_hand
+        lam = np.linspace(ik.a_lo, ik.a_hi, 5)
+        rows = np.zeros(5, dtype=np.int64)
+        for want_q in (False, True):
+            spread3(lam, rows, pts, pts, pts, pts, hp, 0.0, 0.0, ik.hand.lower, ik.hand.upper, poly, want_q)
+        slide3(lam, 0, 0.0, 0.0, 0.0, (1.0, 0.0), (0.0, 1.0), pts, pts, pts, pts, hp, 0.0, 0.0, ik.hand.lower,
+               ik.hand.upper, poly)
+        refine3([(0, 0, ik.a_lo, ik.a_hi, 0.1, -0.1)], np.zeros(1, dtype=np.int64), pts, pts, pts, pts, hp, 0.0, 0.0,
+                poly, 1e-9, 3)
+    transitions(np.linspace(0.0, 1.0, 4), np.zeros((4, 4), dtype=bool), np.zeros((4, 4)))
+    friction_possible(ik, pts, pts)
+    jump_cells(np.linspace(0.0, 1.0, 4), [np.zeros((4, 4))], [0.5], 0.1)
+    pose_collides(0.01, np.zeros((n, 2)), np.ones((n, 2)), np.ones((n, 2)), np.zeros(3), poly)
 
 
 if numba is not None:  # the single-point probes and the edge refinement: a module of their own (it uses the above)

@@ -80,6 +80,9 @@ class PlanarHandIK:
         self.scan_grid = abduction_grid(self.a_lo, self.a_hi, self.parallel_abductions)
         self.friction_pairs = friction_pairs(self.hand.angle0, self.hand.gain, self.a_lo, self.a_hi,
                                              self.parallel_abductions, self.friction)
+        warm_up = compiled_kernel(self, 'warm_up')  # numba's import and its functions now, not in the first solve
+        if warm_up is not None:
+            warm_up(self)
 
     def for_contacts(self, contacts: ContactSet, seeds: np.ndarray | None = None) -> ContactIK:
         """Prepare the partial IK of every assignment of one contact set (closed form: no seeds needed)."""

@@ -93,17 +93,27 @@ def test_the_numpy_switch(monkeypatch):
     assert compiled.enabled()
 
 
-def test_numba_is_imported_by_the_first_solve_only():
+def test_numba_comes_with_the_partial_ik_and_the_first_solve_compiles_nothing():
     code = ('import sys\n'
             'from grasp_ik_ros.core.solver import GraspSolver\n'
             'from grasp_ik_ros.core.contacts import ContactSet\n'
-            'from grasp_ik_ros.robots.scara.model import RobotModel\n'
-            'solver = GraspSolver(RobotModel.from_urdf(), None)\n'
+            'from grasp_ik_ros.robots.scara import model\n'
+            'robot = model.RobotModel.from_urdf()\n'
             'before = "numba" in sys.modules\n'
-            f'solver.solve(ContactSet.from_dict({GOLDEN["held_out"][0]["contacts"]!r}))\n'
-            'print(before, "numba" in sys.modules)\n')
+            'solver = GraspSolver(robot, None)  # makes the partial IK: numba and its functions are loaded\n'
+            'from grasp_ik_ros.robots.scara import compiled, compiled_refine\n'
+            'def sigs():\n'
+            '    return {(m.__name__, k): len(f.signatures) for m in (compiled, compiled_refine)\n'
+            '            for k, f in vars(m).items() if hasattr(f, "signatures")}\n'
+            'warm = sigs()\n'
+            f'for c in {[e["contacts"] for e in GOLDEN["held_out"][:6]]!r}:\n'
+            '    assert solver.solve(ContactSet.from_dict(c)).success\n'
+            'entries = ("_poses3", "_refine3", "_transitions_kernel", "_friction_kernel", "_jump_cells",\n'
+            '           "_pose_hits")\n'
+            'least = min(v for (_m, k), v in warm.items() if k in entries)\n'
+            'print(before, "numba" in sys.modules, sigs() == warm, least)\n')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ['False', 'True']
+    assert out.stdout.split() == ['False', 'True', 'True', '1']
 
 
 def test_compiled_refinement_finds_the_same_edges(monkeypatch):
