@@ -51,15 +51,16 @@ SPREAD_BRANCHES = 4
 def compiled_kernel(ik, name: str = 'spread3'):
     """A compiled function of :mod:`~grasp_ik_ros.robots.scara.compiled` (``spread3``, ``slide3``, ...), or None.
 
-    The module (and numba) is imported here, by the first scan, not before; the switch
-    (:func:`~grasp_ik_ros.robots.scara.compiled.enabled`) is read on every call; the hand's
-    constants are packed once per partial IK (``ik._packed_hand``; ``ik`` None: no hand needed).
+    The module (and numba) is imported here, first when the partial IK is made (its warm-up), not
+    before; the switch (:func:`~grasp_ik_ros.robots.scara.compiled.enabled`) is read on every
+    call; the hand's constants are packed once per partial IK of a three-finger hand
+    (``ik._packed_hand``; ``ik`` None: no hand needed).
     """
     from grasp_ik_ros.robots.scara import compiled
 
     if not compiled.enabled():
         return None
-    if ik is not None and getattr(ik, '_packed_hand', None) is None:
+    if ik is not None and ik.hand.n_fingers == 3 and getattr(ik, '_packed_hand', None) is None:
         ik._packed_hand = compiled.pack_hand(ik.hand, ik.cos_mu, ik.robot.palm_half_width)
     return getattr(compiled, name)
 

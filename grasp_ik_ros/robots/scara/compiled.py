@@ -19,7 +19,9 @@ The closed form takes this path for three-finger hands only (hands with more fin
 they also need the residuals of the extra fingers). numba is optional: :func:`enabled` is False
 when it is not importable or when the environment variable ``GRASP_IK_NUMPY_SCAN`` is set
 (non-empty, not ``0``), and the numpy path runs (the switch is read on every scan). This module is
-imported by the first scan (:func:`~.closed_form.compiled_kernel`; nothing imports numba before);
+imported when the SCARA's partial IK is made (:func:`warm_up`, through
+:func:`~.closed_form.compiled_kernel`: the solver's construction; importing the package or
+building the robot does not import numba), which also loads every compiled function;
 compiled functions are cached on disk (``cache=True``: the first process compiles them, about
 9 s on the project's machine; later ones load the cache, about 0.5 s with numba's import).
 """
