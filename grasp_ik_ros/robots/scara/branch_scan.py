@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from grasp_ik_ros.robots.scara.closed_form import compiled_kernel
+
 #: Width (rad or m of the branch parameter) to which feasibility edges are refined.
 EDGE_TOL = 1e-9
 #: Uniform scan points over a branch parameter's range (independent of the tree's resolution R).
@@ -127,6 +129,13 @@ class BranchScan:
         probe's answer is thus the one :func:`_refine` would have had: the same edges, with one
         collision test instead of one per probe.
         """
+        if self.hand.n_fingers == 3:
+            refine = compiled_kernel(self.ik, 'refine3')
+            if refine is not None:  # the same probes, each exact, in one compiled call
+                edges, probes = refine(brackets, rows, self._CX, self._CY, self._NX, self._NY, self.ik._packed_hand,
+                                       self._ox, self._oy, self._poly, EDGE_TOL)
+                self.evaluations += probes
+                return edges
         pending: dict = {}
         used: list = []
 
@@ -163,13 +172,17 @@ class BranchScan:
         resolved by the grid.)
         """
         grid = lams[0]
-        jump = palm_angle_jumps(np.stack(ths), dtheta)  # (npa, G-1)
-        bad_cell = np.diff(grid) < 1e-9
-        par = np.asarray(self.ik.parallel_abductions, dtype=float)
-        if len(par):
-            near = np.min(np.abs(grid[:, None] - par[None, :]), axis=1) < 1e-12
-            bad_cell |= near[:-1] | near[1:]
-        jump[:, bad_cell] = 0.0
+        fast = compiled_kernel(None, 'jump_cells')
+        if fast is not None:  # the same numbers from one compiled loop
+            jump = fast(grid, ths, self.ik.parallel_abductions, dtheta)
+        else:
+            jump = palm_angle_jumps(np.stack(ths), dtheta)  # (npa, G-1)
+            bad_cell = np.diff(grid) < 1e-9
+            par = np.asarray(self.ik.parallel_abductions, dtype=float)
+            if len(par):
+                near = np.min(np.abs(grid[:, None] - par[None, :]), axis=1) < 1e-12
+                bad_cell |= near[:-1] | near[1:]
+            jump[:, bad_cell] = 0.0
         ci, cc = np.nonzero(jump > 1.0)
         # a cell: (assignment, lo, hi, k, palm angles at both ends)
         cells = [(i, grid[c], grid[c + 1], int(min(most, math.ceil(jump[i, c]))),
@@ -267,6 +280,9 @@ def _transitions(lam, ok, margin):
         carry above zero within a step (a Lipschitz estimate with a safety factor of 2; slopes
         per unit of the parameter, as the samples need not be evenly spaced).
     """
+    fast = compiled_kernel(None, 'transitions')
+    if fast is not None:  # the same lists, from one compiled loop
+        return fast(lam, ok, margin)
     ch_c, ch_b = np.nonzero(ok[1:, :] != ok[:-1, :])
     left_ok = ok[ch_c, ch_b]
     c_ok = np.where(left_ok, ch_c, ch_c + 1)

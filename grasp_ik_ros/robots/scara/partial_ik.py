@@ -31,7 +31,7 @@ from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.errors import InvalidParameterError
 from grasp_ik_ros.robots.scara.assignment import PlanarAssignmentIK, as_assignment
 from grasp_ik_ros.robots.scara.branch_scan import BranchScan, abduction_grid
-from grasp_ik_ros.robots.scara.closed_form import SPREAD_BRANCHES, BatchEvaluation, HandConstants
+from grasp_ik_ros.robots.scara.closed_form import SPREAD_BRANCHES, BatchEvaluation, HandConstants, compiled_kernel
 from grasp_ik_ros.robots.scara.diagnosis import infeasible_reason
 from grasp_ik_ros.robots.scara.extra_fingers import ExtraFingerScan
 from grasp_ik_ros.robots.scara.feasibility import friction_pairs, friction_possible
@@ -80,6 +80,9 @@ class PlanarHandIK:
         self.scan_grid = abduction_grid(self.a_lo, self.a_hi, self.parallel_abductions)
         self.friction_pairs = friction_pairs(self.hand.angle0, self.hand.gain, self.a_lo, self.a_hi,
                                              self.parallel_abductions, self.friction)
+        warm_up = compiled_kernel(self, 'warm_up')  # numba's import and its functions now, not in the first solve
+        if warm_up is not None:
+            warm_up(self)
 
     def for_contacts(self, contacts: ContactSet, seeds: np.ndarray | None = None) -> ContactIK:
         """Prepare the partial IK of every assignment of one contact set (closed form: no seeds needed)."""
@@ -150,19 +153,24 @@ class ContactIK(BatchEvaluation, PointEvaluation, BranchScan, ExtraFingerScan, P
         base = len(self._aik)
         idx = np.array(new)
         pts, nrm = self.contacts.points, self.contacts.normals
-        self._CX = np.vstack([self._CX, pts[idx, 0] - self._ox])
-        self._CY = np.vstack([self._CY, pts[idx, 1] - self._oy])
-        self._NX = np.vstack([self._NX, nrm[idx, 0]])
-        self._NY = np.vstack([self._NY, nrm[idx, 1]])
-        for a in new:
-            sel = list(a)
-            self._rowc.append(((pts[sel, 0] - self._ox).tolist(), (pts[sel, 1] - self._oy).tolist(),
-                               nrm[sel, 0].tolist(), nrm[sel, 1].tolist()))
+        cx, cy, nx, ny = pts[idx, 0] - self._ox, pts[idx, 1] - self._oy, nrm[idx, 0], nrm[idx, 1]
+        if base:
+            self._CX = np.vstack([self._CX, cx])
+            self._CY = np.vstack([self._CY, cy])
+            self._NX = np.vstack([self._NX, nx])
+            self._NY = np.vstack([self._NY, ny])
+        else:  # the first rows (the same numbers as stacking them under the empty ones)
+            self._CX, self._CY, self._NX, self._NY = cx, cy, nx, ny
+        self._rowc.extend(zip(cx.tolist(), cy.tolist(), nx.tolist(), ny.tolist()))
         aiks = [PlanarAssignmentIK(self, a, base + i) for i, a in enumerate(new)]
         for a, aik in zip(new, aiks):
             self._aik[a] = aik
         rows = np.array([x.pidx for x in aiks])
-        cone_ok = friction_possible(self.ik.friction_pairs, self._NX[rows], self._NY[rows])
+        fast = compiled_kernel(None, 'friction_possible')
+        if fast is not None:
+            cone_ok = fast(self.ik, self._NX[rows], self._NY[rows])
+        else:
+            cone_ok = friction_possible(self.ik.friction_pairs, self._NX[rows], self._NY[rows])
         for aik, possible in zip(aiks, cone_ok):
             if not possible:
                 aik.pruned = True
