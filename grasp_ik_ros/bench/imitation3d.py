@@ -9,7 +9,10 @@ robots since the Panda's hand description names ``panda_joint3``), median joint 
 span-normalized differences) and the median and p95 time, for the default search ``imitate``, the
 paper's ``hybrid``, ``full``, the DLS baseline seeded from the nearest example (plus random seeds)
 and the nearest copy. The demonstrator's own consistency on the shipped examples
-(:func:`~grasp_ik_ros.sim.demonstrator3d.self_consistency`) is printed as the ceiling.
+(:func:`~grasp_ik_ros.sim.demonstrator3d.self_consistency`) is printed as the ceiling, and beside its
+contact-order assignment share (which turns with where an object lies, so it is no ceiling of the
+assignment match) the share of its assignments that its class's other examples predict, seen from
+the robot (:func:`~grasp_ik_ros.evaluation.habits.side_consistency`): the ceiling of the assignment match.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.evaluation.baselines import JacobianBaseline, NearestCopyBaseline
+from grasp_ik_ros.evaluation.habits import side_consistency
 from grasp_ik_ros.evaluation.imitation import evaluate, make_query
 from grasp_ik_ros.robots.urdf.examples import example_robot
 from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D, self_consistency
@@ -81,7 +85,8 @@ def run(name: str, count: int, seed: int = 1, names=None) -> dict:
         rows[method] = dict(ev.summary, arm_posture_match=float(np.mean(arm)) if arm else None,
                             wall_s=time.perf_counter() - t0)
     return {'robot': name, 'examples': len(examples), 'queries': len(queries),
-            'exists': sum(q.exists for q in queries), 'consistency': self_consistency(examples), 'rows': rows}
+            'exists': sum(q.exists for q in queries), 'consistency': self_consistency(examples),
+            'side_consistency': side_consistency(examples), 'rows': rows}
 
 
 def _pct(value) -> str:
@@ -93,7 +98,8 @@ def print_table(result: dict) -> None:
     c = result['consistency']
     print(f'\n{result["robot"]}: {result["examples"]} shipped examples, {result["queries"]} held-out queries '
           f'({result["exists"]} with a valid demonstrated answer); the demonstrator itself, per class: arm posture '
-          f'{_pct(c["posture"])}, grasp type {_pct(c["grasp_type"])}, contact-order assignment {_pct(c["assignment"])}')
+          f'{_pct(c["posture"])}, grasp type {_pct(c["grasp_type"])}, contact-order assignment '
+          f'{_pct(c["assignment"])}, assignment seen from the robot {_pct(result["side_consistency"]["assignment"])}')
     head = f'{"method":<22}{"success":>9}{"assign":>8}{"posture":>9}{"arm post.":>10}{"joint d.":>9}' \
            f'{"median ms":>11}{"p95 ms":>9}'
     print(head)

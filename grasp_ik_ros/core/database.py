@@ -52,7 +52,7 @@ import numpy as np
 
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.example import Example
-from grasp_ik_ros.core.features import ContourFeatures, FeatureSet, evaluate
+from grasp_ik_ros.core.features import FeatureSet, default_features, evaluate
 from grasp_ik_ros.errors import ExampleError, InvalidContactsError, InvalidParameterError
 
 __all__ = [
@@ -208,7 +208,8 @@ class ExampleDatabase:
 
         Args:
             examples: the examples (at least one).
-            features: the feature set; default :class:`~grasp_ik_ros.core.features.ContourFeatures`.
+            features: the feature set; default :func:`~grasp_ik_ros.core.features.default_features` of the
+                examples (:class:`~grasp_ik_ros.core.features.SurfaceFeatures` for 3-D ones).
             joint_names: the robot's joint names (a sequence, or a robot model with a
                 ``joint_names`` attribute); every example must give exactly these joints. None:
                 the first example's joints, which every other example must then match.
@@ -219,7 +220,7 @@ class ExampleDatabase:
                 non-finite joint values; the message names the example.
         """
         examples = self._check_examples(examples)
-        feature_set = ContourFeatures() if features is None else features
+        feature_set = default_features(examples[0].contacts.spatial) if features is None else features
         f_l, f_g = len(feature_set.local_names), len(feature_set.global_names)
         n = examples[0].contacts.n
         count = len(examples)
@@ -253,7 +254,7 @@ class ExampleDatabase:
             ExampleError: as in the constructor, or when the arrays do not fit the examples.
         """
         examples = cls._check_examples(examples)
-        feature_set = ContourFeatures() if features is None else features
+        feature_set = default_features(examples[0].contacts.spatial) if features is None else features
         f_l, f_g = len(feature_set.local_names), len(feature_set.global_names)
         count, n = len(examples), examples[0].contacts.n
         local = np.asarray(local, dtype=float)

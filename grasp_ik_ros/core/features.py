@@ -59,6 +59,21 @@ than 1e-12 m, only possible when 2 r_k is a multiple of the perimeter) or a plan
 is N / |N|, or the surface normal at q_i when N vanishes; the scales are validated positive, so
 the division by r_k is safe. Values are always finite.
 
+Spatial grasps (:class:`SurfaceFeatures`, the default for 3-D examples, :func:`default_features`): the
+definition above plus what a 3-D demonstrator's habits depend on and the above leaves out -- the
+object's shape as a whole, and where each contact lies as seen from the robot (the definitions
+above are invariant to every rigid motion, so they cannot tell the two fingers of a gripper apart
+on a symmetric grasp, nor a grasp from above from one from the side):
+
+* local ``side_radial``, ``side_left``, ``side_up``: the unit direction from h to p_i in the frame of
+  :func:`~grasp_ik_ros.core.surface.egocentric_frame` (the horizontal direction from the base's z
+  axis to h, left of it seen from above, up): which side of the grasp a contact is on, from the
+  robot (missing when h is on the base's z axis or p_i at h);
+* global ``elongation``, ``flatness``, ``fill``, ``axis_up``: the shape's second-moment descriptors
+  (:func:`~grasp_ik_ros.core.surface.shape_descriptors`; missing without a shape).
+
+The planar sets keep :class:`ContourFeatures` (the shipped SCARA examples' numbers unchanged).
+
 Cost: planar, one projection of the n contacts on the k contour edges and 2 n K contour
 look-ups, vectorized; 60 us per contact set of the shipped example bag. On a mesh, one graph of
 a few hundred surface samples per contact and scale (:class:`~grasp_ik_ros.core.surface.MeshPatches`),
@@ -76,13 +91,23 @@ import numpy as np
 
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.geometry import ContourGeometry, hull_centre
-from grasp_ik_ros.core.surface import FLAT_RTOL, ContourPatches, MeshPatches, Patches, hull_centre_3d
+from grasp_ik_ros.core.surface import (
+    FLAT_RTOL,
+    ContourPatches,
+    MeshPatches,
+    Patches,
+    egocentric_frame,
+    hull_centre_3d,
+    shape_descriptors,
+)
 from grasp_ik_ros.errors import InvalidParameterError
 
 __all__ = [
     'ContourFeatures',
     'FeatureSet',
     'FeatureValues',
+    'SurfaceFeatures',
+    'default_features',
     'evaluate',
 ]
 
@@ -371,6 +396,62 @@ class ContourFeatures:
         lmask, gmask = self.masks(contacts)
         return ([name for name, ok in zip(self.local_names, lmask, strict=True) if not ok]
                 + [name for name, ok in zip(self.global_names, gmask, strict=True) if not ok])
+
+
+#: The local features :class:`SurfaceFeatures` adds: a contact's direction from the hull centre, seen from the robot.
+SIDE_NAMES = ('side_radial', 'side_left', 'side_up')
+#: The global features :class:`SurfaceFeatures` adds: the shape's second-moment descriptors.
+SHAPE_NAMES = ('elongation', 'flatness', 'fill', 'axis_up')
+
+
+@dataclass(frozen=True)
+class SurfaceFeatures(ContourFeatures):
+    """The 3-D feature set: :class:`ContourFeatures` plus the contacts' sides seen from the robot and the shape's form.
+
+    See the module docstring ("Spatial grasps"). A planar contact set gets the added features missing.
+    """
+
+    @property
+    def local_names(self) -> tuple[str, ...]:
+        """:attr:`ContourFeatures.local_names` and :data:`SIDE_NAMES`."""
+        return super().local_names + SIDE_NAMES
+
+    @property
+    def global_names(self) -> tuple[str, ...]:
+        """:attr:`ContourFeatures.global_names` and :data:`SHAPE_NAMES`."""
+        return super().global_names + SHAPE_NAMES
+
+    def compute(self, contacts: ContactSet) -> FeatureValues:
+        """:meth:`ContourFeatures.compute`, then the sides and the shape descriptors (module docstring)."""
+        base = super().compute(contacts)
+        n = contacts.n
+        side = np.zeros((n, len(SIDE_NAMES)))
+        side_mask = np.zeros(len(SIDE_NAMES), dtype=bool)
+        form = np.zeros(len(SHAPE_NAMES))
+        form_mask = np.zeros(len(SHAPE_NAMES), dtype=bool)
+        if contacts.spatial:
+            h = hull_centre_3d(contacts.points)
+            frame = egocentric_frame(h)
+            d = contacts.points - h
+            length = np.linalg.norm(d, axis=1)
+            if frame is not None and np.all(length > MIN_DIRECTION):
+                side = (d / length[:, None]) @ frame.T
+                side_mask[:] = True
+            if contacts.shape is not None:
+                form = shape_descriptors(contacts.shape)
+                form_mask[:] = True
+        return FeatureValues(np.hstack([base.local, side]), np.concatenate([base.global_, form]),
+                             np.concatenate([base.local_mask, side_mask]),
+                             np.concatenate([base.global_mask, form_mask]))
+
+    def compute_general(self, contacts: ContactSet) -> FeatureValues:
+        """:meth:`compute` (the added features have one definition)."""
+        return self.compute(contacts)
+
+
+def default_features(spatial: bool) -> ContourFeatures:
+    """The default feature set: :class:`SurfaceFeatures` for 3-D contact sets, else :class:`ContourFeatures`."""
+    return SurfaceFeatures() if spatial else ContourFeatures()
 
 
 def fitted_plane(boundary: np.ndarray, vector_area: np.ndarray, surface_normal: np.ndarray

@@ -50,6 +50,7 @@ import numpy as np
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour
+from grasp_ik_ros.core.domain import DomainKind
 from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
 from grasp_ik_ros.core.robot import Robot, all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
@@ -387,6 +388,12 @@ FINITE_BRANCHING = 8
 #: nearest to the example, by the cost's weighted joint distance): a four-finger hand on a numeric IK
 #: otherwise follows every combination of its fingers' small finite domains (hundreds of arm completions).
 IMITATE_BEAM = 16
+#: The imitate mode's descents of one round start from at most this many values of the assignments' first ranges
+#: together: each assignment gets ``IMITATE_SPREAD // len(round)`` of its first range's values (at least one, its
+#: ends included, evenly spaced). The first range's choice shapes the whole arm (the Panda's wrist roll decides its
+#: swivel): a gripper's two assignments get 8 values each; a four-finger hand's 24 assignments a single one each
+#: (UR5 + Allegro, seed 7: 8 each measured assignment match 92 % against 88 %, 6.9 s against 0.8 s a solve).
+IMITATE_SPREAD = 16
 #: The imitate mode descends up to this many feasible assignments (in bound order) together, each level of all of
 #: them in one batch of the numeric IK (a four-finger hand's 24 in one round: 1.6-1.7 s against 1.9-2.0 s one by one).
 IMITATE_ROUND = 24
@@ -428,6 +435,11 @@ class _Context:
         self.ex_q = refs.joints
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
         self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f)
+        self._ref_postures = [robot.posture(q) for q in refs.joints]
+        #: The assignment the references agree on: each votes with its best ordering of the query's contacts
+        #: (the one of its d_F, eq. 8), weighted as the posture votes (None at a cold start).
+        self.assignment = _consensus_posture([nb.ordering for nb in refs.neighbours], self.d_f) \
+            if refs.neighbours else None
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
 
     # -- costs
@@ -604,7 +616,9 @@ class _Context:
             q = qs[i].copy()
             c, terms = self.total(assignment, q, int(ts[i]))
             terms['posture'] = self.params.posture_weight * float(postures[i] != self.posture)
-            out.append(Candidate(assignment, q, int(ts[i]), c + terms['posture'], terms, None))
+            terms['assignment_vote'] = float(self._assignment_votes([assignment])[0])
+            out.append(Candidate(assignment, q, int(ts[i]), c + terms['posture'] + terms['assignment_vote'], terms,
+                                 None))
         return out
 
     def _imitate(self) -> list[Candidate]:
@@ -622,7 +636,7 @@ class _Context:
         """
         tree = self.tree
         assignments = all_assignments(self.n)
-        fixed = self.every_fixed_terms(assignments)
+        fixed = self.every_fixed_terms(assignments) + self._assignment_votes(assignments)[:, None]
         self._fixed = dict(zip(assignments, fixed))
         bounds = fixed.min(axis=1).tolist()
         bounded = sorted(zip(bounds, assignments))
@@ -648,17 +662,83 @@ class _Context:
                     cands.extend(found)
                     best = min([best] + [c.cost for c in found])
                 else:
-                    batch.append((assignment, leaf, int(np.argmin(self.d_t(assignment[0])))))
+                    batch.append((assignment, leaf, self._descent_targets(assignment)))
             if not batch:
                 continue
-            # the nodes the descents visit, each level's together for the whole batch
-            expand_together(tree, [leaf for _a, leaf, _t in batch], [self.ex_q[t] for _a, _l, t in batch],
+            # the descents start below the first range of each assignment (every value of it), and
+            # the nodes they visit are made each level together for the whole batch
+            starts = self._spread_starts([leaf for _a, leaf, _ts in batch], max(1, IMITATE_SPREAD // len(batch)))
+            pairs = [(node, t) for (_a, _leaf, ts), nodes in zip(batch, starts) for node in nodes for t in ts]
+            expand_together(tree, [node for node, _t in pairs], [self.ex_q[t] for _n, t in pairs],
                             FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
-            for assignment, leaf, t in batch:
-                found = self._ranked(assignment, self._descend_branching(leaf, t))
+            for (assignment, _leaf, ts), nodes in zip(batch, starts):
+                found = self._ranked(assignment, np.concatenate(
+                    [self._descend_branching(node, t) for node in nodes for t in ts]))
                 cands.extend(found)
                 best = min([best] + [c.cost for c in found])
         return cands
+
+    def _assignment_votes(self, assignments: list) -> np.ndarray:
+        """(P,) the imitate mode's consensus term of each assignment: ``posture_weight`` unless it is the consensus.
+
+        The references' best orderings (:attr:`assignment`) are what the features say about which
+        finger holds which contact; the joint term compares raw joint values, which depend on where
+        each reference's object lay, and may otherwise outvote them.
+        """
+        if self.assignment is None:
+            return np.zeros(len(assignments))
+        return self.params.posture_weight * np.array([tuple(a) != self.assignment for a in assignments], dtype=float)
+
+    def _spread_starts(self, leaves: list[Node], spread: int) -> list[list[Node]]:
+        """Per assignment leaf, the nodes its descents start from: ``spread`` values of its first range.
+
+        The levels of a single value below the assignment are walked down (each level for every
+        leaf together, :meth:`~grasp_ik_ros.core.robot.ContactIK.prefetch` when the partial IK has it);
+        at the first range the descents start from ``spread`` of its discretized values (evenly spaced, its
+        ends included), as below the first joint level of ``first_level_leaves``: a greedy choice in
+        the first range that shapes the whole arm (a redundant arm's wrist roll decides its swivel
+        below) would otherwise follow the reference's raw joint value, which depends on where its
+        object lay. With a spread of one, or at a finite domain of several values (a hand's finger
+        joints) or a leaf, the descents start where the walk stopped (the range greedy, as before).
+        """
+        tree = self.tree
+        prefetch = getattr(tree.ctx, 'prefetch', None)
+        out: list[list[Node] | None] = [None] * len(leaves)
+        current = dict(enumerate(leaves))
+        while current:
+            if prefetch is not None:
+                asked = [(n.assignment, n.prefix) for n in current.values()
+                         if n.children_ is None and not tree.is_leaf(n)]
+                if asked:
+                    prefetch(asked, tree.resolution)
+            for i, node in list(current.items()):
+                kids = [] if tree.is_leaf(node) else tree.children(node)
+                if kids and node.children_domain is DomainKind.RANGE and spread > 1:
+                    picks = np.unique(np.linspace(0, len(kids) - 1, min(len(kids), spread)).round().astype(int))
+                    out[i] = [kids[k] for k in picks]
+                elif len(kids) == 1:
+                    current[i] = kids[0]
+                    continue
+                else:
+                    out[i] = [node]
+                current.pop(i)
+        return out
+
+    def _descent_targets(self, assignment) -> list[int]:
+        """The references the imitate mode descends towards below one assignment: one, or two.
+
+        The reference of the least d_T for the assignment's first finger (the paper's choice of
+        example at level 1); and when its posture is not the consensus (:attr:`posture`), also the
+        reference of the consensus posture with the least d_T. A descent keeps one value per range,
+        the nearest to its reference's: a posture that a range holds on one side of a value (a
+        redundant arm's swivel) is found only by a descent towards a reference in that posture.
+        """
+        d_t = self.d_t(assignment[0])
+        first = int(np.argmin(d_t))
+        if self._ref_postures[first] == self.posture:
+            return [first]
+        same = [t for t in np.argsort(d_t, kind='stable') if self._ref_postures[t] == self.posture]
+        return [first, int(same[0])] if same else [first]
 
     def _full(self) -> list[Candidate]:
         tree = self.tree

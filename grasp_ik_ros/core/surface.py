@@ -37,6 +37,7 @@ comparison. Cost: ``python -m grasp_ik_ros.bench.surface_features``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +46,7 @@ from grasp_ik_ros.core.geometry import ContourGeometry, convex_hull, hull_centre
 from grasp_ik_ros.core.shapes import Shape, closest_on_triangles
 from grasp_ik_ros.errors import InvalidParameterError
 
-__all__ = ['ContourPatches', 'MeshPatches', 'Patches', 'hull_centre_3d']
+__all__ = ['ContourPatches', 'MeshPatches', 'Patches', 'egocentric_frame', 'hull_centre_3d', 'shape_descriptors']
 
 #: Sample points closer than this many grid spacings are neighbours in the geodesic graph.
 NEIGHBOUR_SPACINGS = 2.3
@@ -309,3 +310,51 @@ def _triples(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     grid = np.array(np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')).reshape(3, -1)
     keep = (grid[0] < grid[1]) & (grid[1] < grid[2])
     return grid[0][keep], grid[1][keep], grid[2][keep]
+
+
+#: A hull centre closer than this (m) to the base frame's z axis has no horizontal direction from the base.
+MIN_RADIAL = 1e-9
+
+
+def egocentric_frame(h) -> np.ndarray | None:
+    """``(3, 3)`` rows: the horizontal unit ``r`` from the base's z axis to ``h``, ``l = z x r``, ``z``; or None.
+
+    The frame in which a grasp is seen from the robot: its radial direction (towards the object),
+    left of it seen from above, and up (the base frame's z). None when ``h`` is on the z axis.
+    """
+    h = np.asarray(h, dtype=float)
+    radial = np.array([h[0], h[1], 0.0])
+    length = float(np.linalg.norm(radial))
+    if length <= MIN_RADIAL:
+        return None
+    radial /= length
+    up = np.array([0.0, 0.0, 1.0])
+    return np.stack([radial, np.cross(up, radial), up])
+
+
+def shape_descriptors(shape: Shape) -> np.ndarray:
+    """``(4,)`` ``(elongation, flatness, fill, axis_up)`` of a closed mesh, from its solid's second moments.
+
+    With ``l_1 >= l_2 >= l_3`` the eigenvalues of the solid's covariance about its centroid (a
+    uniform solid) and ``e_1, e_2, e_3`` its principal axes: ``elongation = sqrt(l_2 / l_1)`` and
+    ``flatness = sqrt(l_3 / l_1)`` (1 and 1 for a sphere, ~0.3 and ~0.3 for a rod); ``fill`` the
+    volume over that of the box spanned by the mesh's extents along the principal axes (1 for a
+    box, pi / 4 for a cylinder, pi / 6 for an ellipsoid); ``axis_up = |e_1 . z|``, 1 for an object
+    whose longest axis is vertical, 0 when it lies. All are unit-free and do not change with the
+    object's position or its turn about the vertical.
+    """
+    v = shape.vertices
+    o = shape.centroid
+    corners = v[shape.faces] - o
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    vol = np.einsum('ij,ij->i', a, np.cross(b, c)) / 6.0  # signed tetrahedra from the centroid
+    s = a + b + c
+    # the second moment of a tetrahedron (0, a, b, c): vol / 20 (a a' + b b' + c c' + s s')
+    moment = sum(np.einsum('i,ij,ik->jk', vol, x, x) for x in (a, b, c, s)) / 20.0
+    volume = float(vol.sum())
+    w, vec = np.linalg.eigh(moment / volume)
+    w, vec = np.maximum(w[::-1], 0.0), vec[:, ::-1]
+    extents = np.ptp((v[np.unique(shape.faces)] - o) @ vec, axis=0)
+    top = max(float(w[0]), 1e-300)
+    return np.array([math.sqrt(w[1] / top), math.sqrt(w[2] / top), volume / max(float(np.prod(extents)), 1e-300),
+                     abs(float(vec[2, 0]))])

@@ -27,7 +27,8 @@ def _problem(name: str, rows: int, seed: int):
     goal = lo + rng.random((rows, len(lo))) * (hi - lo)
     ev = km.evaluate(goal, jacobian=False)
     start = np.clip(goal + rng.normal(scale=0.15, size=goal.shape), lo, hi)
-    start[::4, -3:] = np.where(rng.random(3) < 0.5, lo[-3:], hi[-3:])  # every 4th row starts on its limits (a few joints)
+    # every 4th row starts on its limits (a few joints)
+    start[::4, -3:] = np.where(rng.random(3) < 0.5, lo[-3:], hi[-3:])
     free = np.ones(len(lo), dtype=bool)
     free[0] = False  # a level: the joints above are fixed
     start[:, 0] = goal[:, 0]
