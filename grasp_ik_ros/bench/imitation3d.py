@@ -13,6 +13,8 @@ and the nearest copy. The demonstrator's own consistency on the shipped examples
 contact-order assignment share (which turns with where an object lies, so it is no ceiling of the
 assignment match) the share of its assignments that its class's other examples predict, seen from
 the robot (:func:`~grasp_ik_ros.evaluation.habits.side_consistency`): the ceiling of the assignment match.
+The share of the held-out answers in which the demonstrator took its class's preferred arm posture
+is printed too: an imitator of the class habit matches the others' postures only by chance.
 """
 
 from __future__ import annotations
@@ -86,7 +88,9 @@ def run(name: str, count: int, seed: int = 1, names=None) -> dict:
                             wall_s=time.perf_counter() - t0)
     return {'robot': name, 'examples': len(examples), 'queries': len(queries),
             'exists': sum(q.exists for q in queries), 'consistency': self_consistency(examples),
-            'side_consistency': side_consistency(examples), 'rows': rows}
+            'side_consistency': side_consistency(examples),
+            'held_out_preferred': float(np.mean([bool(h.example.extra.get('preferred_posture')) for h in held])),
+            'rows': rows}
 
 
 def _pct(value) -> str:
@@ -99,7 +103,8 @@ def print_table(result: dict) -> None:
     print(f'\n{result["robot"]}: {result["examples"]} shipped examples, {result["queries"]} held-out queries '
           f'({result["exists"]} with a valid demonstrated answer); the demonstrator itself, per class: arm posture '
           f'{_pct(c["posture"])}, grasp type {_pct(c["grasp_type"])}, contact-order assignment '
-          f'{_pct(c["assignment"])}, assignment seen from the robot {_pct(result["side_consistency"]["assignment"])}')
+          f'{_pct(c["assignment"])}, assignment seen from the robot {_pct(result["side_consistency"]["assignment"])}; '
+          f'on the held-out objects it took its preferred arm posture {_pct(result["held_out_preferred"])}')
     head = f'{"method":<22}{"success":>9}{"assign":>8}{"posture":>9}{"arm post.":>10}{"joint d.":>9}' \
            f'{"median ms":>11}{"p95 ms":>9}'
     print(head)

@@ -1,0 +1,85 @@
+"""The imitate mode's descents and votes (what the 3-D imitation numbers rest on, bench.imitation3d)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grasp_ik_ros.bags.solver import load_solver
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.domain import DomainKind
+from grasp_ik_ros.core.solver import IMITATE_SPREAD, _consensus_posture, _Context, _References
+from grasp_ik_ros.core.tree import IKTree
+
+GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
+QUERIES = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out'][:6]]
+
+
+@pytest.fixture(scope='module')
+def solver():
+    return load_solver()[0]
+
+
+def context(solver, contacts):
+    refs = _References.nearest(solver.database, contacts, solver.params.examples_count)
+    return _Context(solver, refs, solver.params, IKTree(solver.ik, contacts, solver.params.resolution,
+                                                        seeds=refs.joints))
+
+
+def test_the_descents_also_go_towards_the_nearest_reference_of_the_consensus_posture(solver):
+    robot = solver.robot
+    two = 0
+    for contacts in QUERIES:
+        ctx = context(solver, contacts)
+        for assignment in ctx.tree.feasible_assignments[:2]:
+            d_t = ctx.d_t(assignment[0])
+            first = int(np.argmin(d_t))
+            assert ctx._descent_targets(assignment)[0] == first
+            for posture in robot.postures:  # whichever posture the references agree on
+                ctx.posture = posture
+                targets = ctx._descent_targets(assignment)
+                same = [t for t in np.argsort(d_t, kind='stable') if robot.posture(ctx.ex_q[t]) == posture]
+                if robot.posture(ctx.ex_q[first]) == posture or not same:
+                    assert targets == [first]
+                else:
+                    assert targets == [first, int(same[0])]
+                    two += 1
+    assert two  # the second target was asked for
+
+
+def test_the_assignment_vote_is_the_references_orderings_weighted_like_the_posture_vote(solver):
+    for contacts in QUERIES:
+        ctx = context(solver, contacts)
+        orderings = [nb.ordering for nb in ctx.refs.neighbours]
+        assert ctx.assignment == _consensus_posture(orderings, ctx.d_f)
+        votes = ctx._assignment_votes([ctx.assignment, tuple(reversed(ctx.assignment))])
+        assert votes.tolist() == [0.0, solver.params.posture_weight]
+        res = solver.solve(contacts)
+        assert res.cost_terms['assignment_vote'] == (0.0 if tuple(res.assignment) == ctx.assignment
+                                                     else solver.params.posture_weight)
+    cold = solver.with_params()
+    cold.database = None
+    ctx = _Context(cold, _References.cold_start(solver.robot), solver.params, IKTree(solver.ik, QUERIES[0], 20))
+    assert ctx.assignment is None and not ctx._assignment_votes([(0, 1, 2)]).any()
+
+
+def test_the_descents_start_from_spread_values_of_the_first_range():
+    """The Panda: below the finger joint's single value, the wrist roll's range; its values spread, the ends kept."""
+    from grasp_ik_ros.robots.urdf.examples import example_robot
+
+    robot = example_robot('panda')
+    solver, report = load_solver(robot=robot)
+    contacts = report.examples[0].contacts
+    ctx = context(solver, contacts)
+    leaf = ctx.tree.assignment_leaf(tuple(report.examples[0].assignment))
+    (starts,) = ctx._spread_starts([leaf], 8)
+    parent = starts[0].parent
+    assert parent.children_domain is DomainKind.RANGE and all(s.parent is parent for s in starts)
+    values = [k.value for k in ctx.tree.children(parent)]
+    assert len(starts) == min(8, len(values)) and starts[0].value == values[0] and starts[-1].value == values[-1]
+    (one,) = ctx._spread_starts([leaf], 1)
+    assert one == [parent]  # a spread of one: the range is descended greedily, as before
+    assert IMITATE_SPREAD // 2 > 1 >= IMITATE_SPREAD // 24  # a gripper's two assignments spread, a hand's 24 not
+    res = solver.solve(contacts)
+    assert res.success and tuple(res.assignment) == tuple(report.examples[0].assignment)
