@@ -72,7 +72,7 @@ on a symmetric grasp, nor a grasp from above from one from the side):
 * global ``elongation``, ``flatness``, ``fill``, ``axis_up``: the shape's second-moment descriptors
   (:func:`~grasp_ik_ros.core.surface.shape_descriptors`; missing without a shape).
 
-The planar sets keep :class:`ContourFeatures` (the shipped SCARA examples' numbers unchanged).
+The planar sets keep :class:`ContourFeatures` (the shipped planar examples' numbers unchanged).
 
 Cost: planar, one projection of the n contacts on the k contour edges and 2 n K contour
 look-ups, vectorized; 60 us per contact set of the shipped example bag. On a mesh, one graph of
@@ -410,6 +410,10 @@ class SurfaceFeatures(ContourFeatures):
 
     See the module docstring ("Spatial grasps"). A planar contact set gets the added features missing.
     """
+
+    #: The features tell which side of the grasp each contact is on, seen from the robot, so the best ordering of
+    #: d_F (eq. 8) is evidence of which finger holds which contact (the imitate mode's assignment vote).
+    sees_sides = True
 
     @property
     def local_names(self) -> tuple[str, ...]:

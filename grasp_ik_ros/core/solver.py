@@ -36,7 +36,15 @@ before the bound is checked again -- and scores each against every one
 of the T examples, as ``full`` does, plus ``posture_weight`` when its posture is not the one the
 references agree on. In that vote a reference of a known object class votes with its class's
 posture shares among the examples (:meth:`GraspSolver.posture_habits`), one without a class with
-its own posture.
+its own posture. The descents go towards the reference of the least d_T and, when its posture is
+not the consensus, also towards the nearest reference in the consensus posture (a range keeps one
+value per descent: a posture decided inside a range is reached only towards a reference in it);
+with a tree descended (a numeric IK) they start from ``IMITATE_SPREAD // n!`` evenly spaced values of
+each assignment's first range (a redundant arm's hand roll decides its swivel below, and the
+reference's raw value of it depends on where its object lay). When the features see which side of
+the grasp each contact is on, seen from the robot (3-D examples, :class:`~grasp_ik_ros.core.features.SurfaceFeatures`),
+the references also vote for an assignment (each with the best ordering of its d_F), and an
+assignment other than the consensus pays ``posture_weight`` too (in its bound and its leaves).
 """
 
 from __future__ import annotations
@@ -388,11 +396,12 @@ FINITE_BRANCHING = 8
 #: nearest to the example, by the cost's weighted joint distance): a four-finger hand on a numeric IK
 #: otherwise follows every combination of its fingers' small finite domains (hundreds of arm completions).
 IMITATE_BEAM = 16
-#: The imitate mode's descents of one round start from at most this many values of the assignments' first ranges
-#: together: each assignment gets ``IMITATE_SPREAD // len(round)`` of its first range's values (at least one, its
-#: ends included, evenly spaced). The first range's choice shapes the whole arm (the Panda's wrist roll decides its
-#: swivel): a gripper's two assignments get 8 values each; a four-finger hand's 24 assignments a single one each
-#: (UR5 + Allegro, seed 7: 8 each measured assignment match 92 % against 88 %, 6.9 s against 0.8 s a solve).
+#: The imitate mode's descents start from at most this many values of the first ranges of all the hand's
+#: assignments together: each assignment gets ``IMITATE_SPREAD // n!`` of its first range's values (at least one,
+#: its ends included, evenly spaced). The first range's choice shapes the whole arm (a redundant arm's hand roll
+#: decides its swivel): a gripper's two assignments get 8 values each, a three-finger hand's 6 two, a four-finger
+#: hand's 24 one (a four-finger hand on a 6-joint arm, 24 held-out queries: 8 each measured assignment match 92 %
+#: against 88 %, 6.9 s against 0.8 s a solve).
 IMITATE_SPREAD = 16
 #: The imitate mode descends up to this many feasible assignments (in bound order) together, each level of all of
 #: them in one batch of the numeric IK (a four-finger hand's 24 in one round: 1.6-1.7 s against 1.9-2.0 s one by one).
@@ -437,9 +446,14 @@ class _Context:
         self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f)
         self._ref_postures = [robot.posture(q) for q in refs.joints]
         #: The assignment the references agree on: each votes with its best ordering of the query's contacts
-        #: (the one of its d_F, eq. 8), weighted as the posture votes (None at a cold start).
+        #: (the one of its d_F, eq. 8), weighted as the posture votes. None at a cold start, and when the features
+        #: do not see which side of the grasp a contact is on (a feature set's ``sees_sides``, as SurfaceFeatures
+        #: do): features invariant to every rigid motion (the planar ones) cannot tell the fingers of a symmetric
+        #: grasp apart, and their orderings are no evidence of the examples' assignments (the planar robot's
+        #: multi-assignment queries: 100 % assignment match without the vote, 53 % with it).
+        sided = solver.database is not None and getattr(solver.database.features, 'sees_sides', False)
         self.assignment = _consensus_posture([nb.ordering for nb in refs.neighbours], self.d_f) \
-            if refs.neighbours else None
+            if refs.neighbours and sided else None
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
 
     # -- costs
@@ -593,7 +607,8 @@ class _Context:
         """Leaves of one assignment scored against every one of the T examples, the best kept as candidates.
 
         A leaf's cost is the total cost against the example it is closest to (as the full
-        search scores it) plus ``posture_weight`` when its posture is not the consensus. Kept:
+        search scores it) plus ``posture_weight`` when its posture is not the consensus, and the
+        assignment's vote term (:meth:`_assignment_votes`, in its fixed terms). Kept:
         the cheapest few and the cheapest of each posture (the answer, alternatives, and spares
         should the check of the answer fail).
         """
@@ -632,7 +647,8 @@ class _Context:
         them); the bound is checked before each assignment joins a round. With one distinct answer
         asked for (k_best = 1), an assignment whose feature and assignment terms alone (at the best
         example) cost more than the best leaf so far cannot win, so its feasibility is never decided
-        (branch and bound); with k_best > 1 every assignment is searched.
+        (branch and bound); with k_best > 1 every assignment is searched. The descents' references and
+        starts: :meth:`_descent_targets`, :meth:`_spread_starts`.
         """
         tree = self.tree
         assignments = all_assignments(self.n)
@@ -643,6 +659,7 @@ class _Context:
         cands: list[Candidate] = []
         best = math.inf
         tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
+        spread = max(1, IMITATE_SPREAD // len(assignments))
         pending = list(bounded)
         while pending:
             # the next IMITATE_ROUND feasible assignments (bound order) are descended together: a
@@ -667,7 +684,7 @@ class _Context:
                 continue
             # the descents start below the first range of each assignment (every value of it), and
             # the nodes they visit are made each level together for the whole batch
-            starts = self._spread_starts([leaf for _a, leaf, _ts in batch], max(1, IMITATE_SPREAD // len(batch)))
+            starts = self._spread_starts([leaf for _a, leaf, _ts in batch], spread)
             pairs = [(node, t) for (_a, _leaf, ts), nodes in zip(batch, starts) for node in nodes for t in ts]
             expand_together(tree, [node for node, _t in pairs], [self.ex_q[t] for _n, t in pairs],
                             FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
@@ -696,7 +713,7 @@ class _Context:
         leaf together, :meth:`~grasp_ik_ros.core.robot.ContactIK.prefetch` when the partial IK has it);
         at the first range the descents start from ``spread`` of its discretized values (evenly spaced, its
         ends included), as below the first joint level of ``first_level_leaves``: a greedy choice in
-        the first range that shapes the whole arm (a redundant arm's wrist roll decides its swivel
+        the first range that shapes the whole arm (a redundant arm's hand roll decides its swivel
         below) would otherwise follow the reference's raw joint value, which depends on where its
         object lay. With a spread of one, or at a finite domain of several values (a hand's finger
         joints) or a leaf, the descents start where the walk stopped (the range greedy, as before).

@@ -337,7 +337,7 @@ def shape_descriptors(shape: Shape) -> np.ndarray:
 
     With ``l_1 >= l_2 >= l_3`` the eigenvalues of the solid's covariance about its centroid (a
     uniform solid) and ``e_1, e_2, e_3`` its principal axes: ``elongation = sqrt(l_2 / l_1)`` and
-    ``flatness = sqrt(l_3 / l_1)`` (1 and 1 for a sphere, ~0.3 and ~0.3 for a rod); ``fill`` the
+    ``flatness = sqrt(l_3 / l_1)`` (1 and 1 for a sphere, small for a rod); ``fill`` the
     volume over that of the box spanned by the mesh's extents along the principal axes (1 for a
     box, pi / 4 for a cylinder, pi / 6 for an ellipsoid); ``axis_up = |e_1 . z|``, 1 for an object
     whose longest axis is vertical, 0 when it lies. All are unit-free and do not change with the

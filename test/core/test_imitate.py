@@ -73,8 +73,7 @@ def test_imitate_is_the_full_searchs_optimum_with_the_posture_term(solver):
     """Every leaf the full search scores is scored the same way (all T examples), plus the posture term.
 
     So the answer costs no more than the full search's answer charged with the posture term
-    (0 when the full answer has the consensus posture, posture_weight otherwise) and the
-    assignment vote's (0 when the full answer has the references' consensus assignment).
+    (0 when the full answer has the consensus posture, posture_weight otherwise).
     """
     w = solver.params.posture_weight
     for contacts in QUERIES:
@@ -83,8 +82,6 @@ def test_imitate_is_the_full_searchs_optimum_with_the_posture_term(solver):
         posture_term = res.cost_terms['posture']
         same = solver.robot.posture(full.positions) == solver.robot.posture(res.positions)
         full_term = posture_term if same else w - posture_term  # two postures: the other one
-        vote = res.cost_terms['assignment_vote']
-        full_term += vote if tuple(full.assignment) == tuple(res.assignment) else w  # else at most w
         assert res.cost <= full.cost + full_term + 1e-12
 
 

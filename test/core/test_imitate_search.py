@@ -9,6 +9,7 @@ import pytest
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.domain import DomainKind
+from grasp_ik_ros.core.features import ContourFeatures, SurfaceFeatures
 from grasp_ik_ros.core.solver import IMITATE_SPREAD, _consensus_posture, _Context, _References
 from grasp_ik_ros.core.tree import IKTree
 
@@ -19,6 +20,14 @@ QUERIES = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out'][:6]]
 @pytest.fixture(scope='module')
 def solver():
     return load_solver()[0]
+
+
+@pytest.fixture(scope='module')
+def panda():
+    from grasp_ik_ros.robots.urdf.examples import example_robot
+
+    solver, report = load_solver(robot=example_robot('panda'))
+    return solver, report.examples
 
 
 def context(solver, contacts):
@@ -48,31 +57,32 @@ def test_the_descents_also_go_towards_the_nearest_reference_of_the_consensus_pos
     assert two  # the second target was asked for
 
 
-def test_the_assignment_vote_is_the_references_orderings_weighted_like_the_posture_vote(solver):
-    for contacts in QUERIES:
+def test_the_assignment_vote_is_the_references_orderings_weighted_like_the_posture_vote(solver, panda):
+    """Only with features that see the contacts' sides (3-D): the planar ones' orderings are no evidence."""
+    assert not ContourFeatures.__dict__.get('sees_sides') and SurfaceFeatures.sees_sides
+    for contacts in QUERIES[:2]:  # the SCARA's planar features: no vote
         ctx = context(solver, contacts)
+        assert ctx.assignment is None and not ctx._assignment_votes([(0, 1, 2), (1, 0, 2)]).any()
+    psolver, examples = panda
+    for example in examples[:4]:
+        ctx = context(psolver, example.contacts)
         orderings = [nb.ordering for nb in ctx.refs.neighbours]
         assert ctx.assignment == _consensus_posture(orderings, ctx.d_f)
         votes = ctx._assignment_votes([ctx.assignment, tuple(reversed(ctx.assignment))])
-        assert votes.tolist() == [0.0, solver.params.posture_weight]
-        res = solver.solve(contacts)
-        assert res.cost_terms['assignment_vote'] == (0.0 if tuple(res.assignment) == ctx.assignment
-                                                     else solver.params.posture_weight)
-    cold = solver.with_params()
+        assert votes.tolist() == [0.0, psolver.params.posture_weight]
+    cold = psolver.with_params()
     cold.database = None
-    ctx = _Context(cold, _References.cold_start(solver.robot), solver.params, IKTree(solver.ik, QUERIES[0], 20))
-    assert ctx.assignment is None and not ctx._assignment_votes([(0, 1, 2)]).any()
+    ctx = _Context(cold, _References.cold_start(psolver.robot), psolver.params,
+                   IKTree(psolver.ik, examples[0].contacts, 20))
+    assert ctx.assignment is None
 
 
-def test_the_descents_start_from_spread_values_of_the_first_range():
+def test_the_descents_start_from_spread_values_of_the_first_range(panda):
     """The Panda: below the finger joint's single value, the wrist roll's range; its values spread, the ends kept."""
-    from grasp_ik_ros.robots.urdf.examples import example_robot
-
-    robot = example_robot('panda')
-    solver, report = load_solver(robot=robot)
-    contacts = report.examples[0].contacts
+    solver, examples = panda
+    contacts = examples[0].contacts
     ctx = context(solver, contacts)
-    leaf = ctx.tree.assignment_leaf(tuple(report.examples[0].assignment))
+    leaf = ctx.tree.assignment_leaf(tuple(examples[0].assignment))
     (starts,) = ctx._spread_starts([leaf], 8)
     parent = starts[0].parent
     assert parent.children_domain is DomainKind.RANGE and all(s.parent is parent for s in starts)
@@ -80,6 +90,6 @@ def test_the_descents_start_from_spread_values_of_the_first_range():
     assert len(starts) == min(8, len(values)) and starts[0].value == values[0] and starts[-1].value == values[-1]
     (one,) = ctx._spread_starts([leaf], 1)
     assert one == [parent]  # a spread of one: the range is descended greedily, as before
-    assert IMITATE_SPREAD // 2 > 1 >= IMITATE_SPREAD // 24  # a gripper's two assignments spread, a hand's 24 not
+    assert IMITATE_SPREAD // 2 > 1 >= IMITATE_SPREAD // 24  # a gripper's two assignments spread, a 4-finger hand's not
     res = solver.solve(contacts)
-    assert res.success and tuple(res.assignment) == tuple(report.examples[0].assignment)
+    assert res.success and tuple(res.assignment) == tuple(examples[0].assignment)
