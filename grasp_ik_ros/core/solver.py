@@ -408,14 +408,23 @@ IMITATE_SPREAD = 16
 IMITATE_ROUND = 24
 
 
-def _consensus_posture(postures: list, d_f: np.ndarray) -> str:
-    """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / d_F,min)``.
+#: The assignment vote's kernel width, as a fraction of the posture vote's (d_F,min): an ordering of the query's
+#: contacts is a relation between two grasps and carries over only from a grasp made alike (a class's posture habit
+#: carries over from any of its grasps). Measured on held-out seeds 3, 7 and 11 (a gripper on a redundant arm, 30
+#: queries, and a four-finger hand, 24, on each: 162 in all): 144 consensus assignments right at 0.1, 142 at a quarter,
+#: 139 at 1 (the posture vote's width); the nearest reference's ordering alone 142.
+ASSIGNMENT_VOTE_WIDTH = 0.1
+
+
+def _consensus_posture(postures: list, d_f: np.ndarray, width: float = 1.0) -> str:
+    """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / (width d_F,min))``.
 
     A vote is a posture, or a mapping posture -> share (a class's habit, summing to 1). The
-    nearest reference counts 1, one twice as far about 0.37; ties go to the posture voted for first.
+    nearest reference counts 1, one twice as far about 0.37 (width 1); ties go to the posture voted
+    for first. Any hashable vote works (the assignment vote's orderings).
     """
     d = np.asarray(d_f, dtype=float)
-    scale = max(float(d.min()), 1e-3)
+    scale = max(float(d.min()), 1e-3) * width
     votes: dict[str, float] = {}
     first = {}
     for i, (posture, w) in enumerate(zip(postures, np.exp(-(d - d.min()) / scale))):
@@ -446,14 +455,15 @@ class _Context:
         self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f)
         self._ref_postures = [robot.posture(q) for q in refs.joints]
         #: The assignment the references agree on: each votes with its best ordering of the query's contacts
-        #: (the one of its d_F, eq. 8), weighted as the posture votes. None at a cold start, and when the features
-        #: do not see which side of the grasp a contact is on (a feature set's ``sees_sides``, as SurfaceFeatures
-        #: do): features invariant to every rigid motion (the planar ones) cannot tell the fingers of a symmetric
-        #: grasp apart, and their orderings are no evidence of the examples' assignments (the planar robot's
-        #: multi-assignment queries: 100 % assignment match without the vote, 53 % with it).
+        #: (the one of its d_F, eq. 8), weighted as the posture votes with a narrower kernel. None at a cold
+        #: start, and when the features do not see which side of the grasp a contact is on (a feature set's
+        #: ``sees_sides``, as SurfaceFeatures do): features invariant to every rigid motion (the planar ones)
+        #: cannot tell the fingers of a symmetric grasp apart, and their orderings are no evidence of the
+        #: examples' assignments (the planar robot's multi-assignment queries: 100 % assignment match without
+        #: the vote, 53 % with it).
         sided = solver.database is not None and getattr(solver.database.features, 'sees_sides', False)
-        self.assignment = _consensus_posture([nb.ordering for nb in refs.neighbours], self.d_f) \
-            if refs.neighbours and sided else None
+        self.assignment = _consensus_posture([nb.ordering for nb in refs.neighbours], self.d_f,
+                                             ASSIGNMENT_VOTE_WIDTH) if refs.neighbours and sided else None
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
 
     # -- costs

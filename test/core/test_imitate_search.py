@@ -10,7 +10,7 @@ from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.domain import DomainKind
 from grasp_ik_ros.core.features import ContourFeatures, SurfaceFeatures
-from grasp_ik_ros.core.solver import IMITATE_SPREAD, _consensus_posture, _Context, _References
+from grasp_ik_ros.core.solver import ASSIGNMENT_VOTE_WIDTH, IMITATE_SPREAD, _consensus_posture, _Context, _References
 from grasp_ik_ros.core.tree import IKTree
 
 GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
@@ -57,7 +57,7 @@ def test_the_descents_also_go_towards_the_nearest_reference_of_the_consensus_pos
     assert two  # the second target was asked for
 
 
-def test_the_assignment_vote_is_the_references_orderings_weighted_like_the_posture_vote(solver, panda):
+def test_the_assignment_vote_is_the_references_orderings_weighted_as_the_posture_vote_narrower(solver, panda):
     """Only with features that see the contacts' sides (3-D): the planar ones' orderings are no evidence."""
     assert not ContourFeatures.__dict__.get('sees_sides') and SurfaceFeatures.sees_sides
     for contacts in QUERIES[:2]:  # the SCARA's planar features: no vote
@@ -67,7 +67,7 @@ def test_the_assignment_vote_is_the_references_orderings_weighted_like_the_postu
     for example in examples[:4]:
         ctx = context(psolver, example.contacts)
         orderings = [nb.ordering for nb in ctx.refs.neighbours]
-        assert ctx.assignment == _consensus_posture(orderings, ctx.d_f)
+        assert ctx.assignment == _consensus_posture(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH)
         votes = ctx._assignment_votes([ctx.assignment, tuple(reversed(ctx.assignment))])
         assert votes.tolist() == [0.0, psolver.params.posture_weight]
     cold = psolver.with_params()
