@@ -399,10 +399,11 @@ IMITATE_BEAM = 16
 #: The imitate mode's descents start from at most this many values of the first ranges of all the hand's
 #: assignments together: each assignment gets ``IMITATE_SPREAD // n!`` of its first range's values (at least one,
 #: its ends included, evenly spaced). The first range's choice shapes the whole arm (a redundant arm's hand roll
-#: decides its swivel): a gripper's two assignments get 8 values each, a three-finger hand's 6 two, a four-finger
-#: hand's 24 one (a four-finger hand on a 6-joint arm, 24 held-out queries: 8 each measured assignment match 92 %
-#: against 88 %, 6.9 s against 0.8 s a solve).
-IMITATE_SPREAD = 16
+#: decides its swivel): a gripper's two assignments get 4 values each (held-out seeds 3, 7, 11 of a gripper on a
+#: redundant arm: the same matches as with 8 each, in 60 ms against 100 ms), a three-finger hand's 6 one, a four-finger
+#: hand's 24 one (a four-finger hand on a 6-joint arm, 24 queries: 8 each measured assignment match 92 % against
+#: 88 %, 6.9 s against 0.8 s a solve).
+IMITATE_SPREAD = 8
 #: The imitate mode descends up to this many feasible assignments (in bound order) together, each level of all of
 #: them in one batch of the numeric IK (a four-finger hand's 24 in one round: 1.6-1.7 s against 1.9-2.0 s one by one).
 IMITATE_ROUND = 24

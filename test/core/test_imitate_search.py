@@ -90,6 +90,6 @@ def test_the_descents_start_from_spread_values_of_the_first_range(panda):
     assert len(starts) == min(8, len(values)) and starts[0].value == values[0] and starts[-1].value == values[-1]
     (one,) = ctx._spread_starts([leaf], 1)
     assert one == [parent]  # a spread of one: the range is descended greedily, as before
-    assert IMITATE_SPREAD // 2 > 1 >= IMITATE_SPREAD // 24  # a gripper's two assignments spread, a 4-finger hand's not
+    assert IMITATE_SPREAD // 2 > 1 >= IMITATE_SPREAD // 6  # a gripper's two assignments spread, a 3-finger hand's not
     res = solver.solve(contacts)
     assert res.success and tuple(res.assignment) == tuple(examples[0].assignment)
