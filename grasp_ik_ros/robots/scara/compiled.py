@@ -33,6 +33,8 @@ import os
 
 import numpy as np
 
+from grasp_ik_ros.robots.arrays import writable as _writable
+
 try:  # optional: the numpy path is the fallback
     import numba
 except ImportError:  # pragma: no cover - exercised where numba is absent
@@ -546,15 +548,6 @@ if numba is not None:
                     count += 1
         return count
 
-def _writable(x) -> np.ndarray:
-    """``x`` as a writable C-contiguous float array.
-
-    numba compiles once per array type: a read-only or broadcast array would be a type of its own,
-    compiled (or loaded) again in the middle of a solve.
-    """
-    return np.require(x, dtype=float, requirements=('C', 'W'))
-
-
 def pack_hand(hand, cos_mu: float, palm_half_width: float) -> np.ndarray:
     """The hand constants of a three-finger :class:`~.closed_form.HandConstants` as one float array."""
     blocks = [hand.angle0, hand.gain, hand.pivot_x, hand.pivot_y, hand.offset_x, hand.offset_y, hand.cross_angle,
@@ -587,36 +580,34 @@ _NO_POLY = (np.zeros((11, 0)), np.array([0.0, 0.0, -1.0, -1.0, 1.0, 0.0, 1.0, 0.
 _SPREAD = np.zeros(0)  # the slide argument of the spread family
 
 
+def _run_poses3(lam: np.ndarray, rows: np.ndarray, slide: np.ndarray, branches: int, cxs, cys, nxs, nys,
+                hp: np.ndarray, ox: float, oy: float, lower: np.ndarray, upper: np.ndarray, poly, want_q: bool):
+    """``_poses3`` with its output arrays made: ``(q (K, branches, m) or None, margin, ok, theta)``."""
+    kk = lam.shape[0]
+    m = lower.shape[0]
+    q = np.empty((kk, branches, m)) if want_q else np.empty((0, branches, m))
+    margin = np.empty((kk, branches))
+    ok = np.empty((kk, branches), dtype=np.bool_)
+    theta = np.empty((kk, branches))
+    cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
+    _poses3(_writable(lam), rows, slide, cxs, cys, nxs, nys, hp, float(ox), float(oy), lower, upper, cols, box,
+            poly is not None, bool(want_q), q, margin, ok, theta)
+    return (q if want_q else None), margin, ok, theta
+
+
 def spread3(lam: np.ndarray, rows: np.ndarray, cxs, cys, nxs, nys, hp: np.ndarray, ox: float, oy: float,
             lower: np.ndarray, upper: np.ndarray, poly, want_q: bool):
     """Run the compiled evaluation; returns ``(q (K, 4, m) or None, margin (K, 4), ok (K, 4), theta (K, 4))``."""
-    kk = lam.shape[0]
-    m = lower.shape[0]
-    q = np.empty((kk, 4, m)) if want_q else np.empty((0, 4, m))
-    margin = np.empty((kk, 4))
-    ok = np.empty((kk, 4), dtype=np.bool_)
-    theta = np.empty((kk, 4))
-    cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
-    _poses3(_writable(lam), np.require(rows, dtype=np.int64, requirements=('C', 'W')), _SPREAD, cxs, cys, nxs,
-            nys, hp, float(ox), float(oy), lower, upper, cols, box, poly is not None, bool(want_q), q, margin, ok,
-            theta)
-    return (q if want_q else None), margin, ok, theta
+    return _run_poses3(lam, np.require(rows, dtype=np.int64, requirements=('C', 'W')), _SPREAD, 4, cxs, cys, nxs,
+                       nys, hp, ox, oy, lower, upper, poly, want_q)
 
 
 def slide3(lam: np.ndarray, row: int, a_par: float, th: float, h: float, v, w, cxs, cys, nxs, nys, hp: np.ndarray,
            ox: float, oy: float, lower: np.ndarray, upper: np.ndarray, poly, want_q: bool = True):
     """Run the compiled sliding family; returns ``(q (K, 2, m) or None, margin (K, 2), ok (K, 2), theta (K, 2))``."""
-    kk = lam.shape[0]
-    m = lower.shape[0]
-    q = np.empty((kk, 2, m)) if want_q else np.empty((0, 2, m))
-    margin = np.empty((kk, 2))
-    ok = np.empty((kk, 2), dtype=np.bool_)
-    theta = np.empty((kk, 2))
-    cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
     slide = np.array([a_par, th, h, v[0], v[1], w[0], w[1]], dtype=float)
-    _poses3(_writable(lam), np.full(kk, row, dtype=np.int64), slide, cxs, cys, nxs, nys, hp,
-            float(ox), float(oy), lower, upper, cols, box, poly is not None, bool(want_q), q, margin, ok, theta)
-    return (q if want_q else None), margin, ok, theta
+    return _run_poses3(lam, np.full(lam.shape[0], row, dtype=np.int64), slide, 2, cxs, cys, nxs, nys, hp, ox, oy,
+                       lower, upper, poly, want_q)
 
 
 def transitions(lam: np.ndarray, ok: np.ndarray, margin: np.ndarray) -> tuple[list, list]:

@@ -21,6 +21,8 @@ import os
 
 import numpy as np
 
+from grasp_ik_ros.robots.arrays import writable as _writable
+
 try:  # optional: the numpy path is the fallback
     import numba
 except ImportError:  # pragma: no cover - exercised where numba is absent
@@ -40,14 +42,14 @@ if numba is not None:
     _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 
     @_jit
-    def _residual(q, free_idx, col_of, targets, inward, cos_mu, parent, leader, gain, offset, rot_a, rot_s,
-                  rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm, padded, pair_tip, pair_frame,
-                  weight, margin, rot, pos, r, jac):
+    def _residual(q, free_idx, col_of, targets, inward, cos_mu, model, weight, margin, rot, pos, r, jac):
         """Residual r and Jacobian jac (rows: x of every contact, y, z, then friction) of one row.
 
-        Returns (pos_err, cone_ok). ``rot`` (F + 1, 3, 3) and ``pos`` (F + 1, 3) are work arrays
-        (slot F: the base frame).
+        ``model``: the model's arrays (:attr:`CompiledCompletion.model`). Returns (pos_err, cone_ok).
+        ``rot`` (F + 1, 3, 3) and ``pos`` (F + 1, 3) are work arrays (slot F: the base frame).
         """
+        (parent, leader, gain, offset, rot_a, rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
+         padded, pair_tip, pair_frame) = model
         nf = parent.shape[0]
         n = tip_slot.shape[0]
         for f in range(nf):
@@ -184,10 +186,10 @@ if numba is not None:
             step[k] = acc
 
     @_jit
-    def _complete(q, free_idx, lower, upper, targets, inward, cos_mu, parent, leader, gain, offset, rot_a, rot_s,
-                  rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm, padded, pair_tip, pair_frame,
-                  iterations, tolerance, damping, weight, margin, stall_iterations, stall_ratio, factors, converged):
+    def _complete(q, free_idx, lower, upper, targets, inward, cos_mu, model, iterations, tolerance, damping, weight,
+                  margin, stall_iterations, stall_ratio, factors, converged):
         """Complete every row of ``q`` in place (see the numpy ``complete``); returns the evaluations."""
+        parent, tip_slot, padded = model[0], model[11], model[14]
         nb, m = q.shape
         nf = parent.shape[0]
         n = tip_slot.shape[0]
@@ -220,9 +222,7 @@ if numba is not None:
                 qb[j] = min(max(qb[j], lower[j]), upper[j])
             tg = targets[b]
             inw = inward[b]
-            pos_err, cone_ok = _residual(qb, free_idx, col_of, tg, inw, cos_mu, parent, leader, gain, offset, rot_a,
-                                         rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
-                                         padded, pair_tip, pair_frame, weight, margin, rot, pos, r, jac)
+            pos_err, cone_ok = _residual(qb, free_idx, col_of, tg, inw, cos_mu, model, weight, margin, rot, pos, r, jac)
             evaluations += 1
             err = 0.0
             for i in range(rows):
@@ -260,9 +260,8 @@ if numba is not None:
                     for j in range(nfree):
                         jj = free_idx[j]
                         q_t[jj] = min(max(qb[jj] + step[j], lower[jj]), upper[jj])
-                    pe, co = _residual(q_t, free_idx, col_of, tg, inw, cos_mu, parent, leader, gain, offset, rot_a,
-                                       rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
-                                       padded, pair_tip, pair_frame, weight, margin, rot, pos, r_t, jac_t)
+                    pe, co = _residual(q_t, free_idx, col_of, tg, inw, cos_mu, model, weight, margin, rot, pos, r_t,
+                                       jac_t)
                     evaluations += 1
                     e = 0.0
                     for i in range(rows):
@@ -297,7 +296,9 @@ class CompiledCompletion:
 
         nf = len(model.frame_names)
         self.lower, self.upper = arr(model.lower), arr(model.upper)
-        self._model_args = (
+        #: the arrays ``_residual`` unpacks: parent slots, leaders, gains, offsets, the rotation terms,
+        #: translations, slides, axes, revolute flags, tip slots, offsets and normals, padded contacts, pairs
+        self.model = (
             arr(np.where(model.frame_parent < 0, nf, model.frame_parent), np.int64), arr(model.frame_leader, np.int64),
             arr(model.frame_gain), arr(model.frame_offset), arr(model._rot_a), arr(model._rot_s), arr(model._rot_c),
             arr(model.frame_translations), arr(model._slide), arr(model._axis_joint),
@@ -314,19 +315,11 @@ class CompiledCompletion:
         s = settings
         evaluations = _complete(
             q, free_idx, self.lower, self.upper, _writable(targets.points), _writable(targets.inward),
-            float(targets.cos_mu), *self._model_args,
+            float(targets.cos_mu), self.model,
             int(s.iterations), float(s.tolerance), float(s.damping), float(s.friction_weight),
             float(s.friction_margin), int(s.stall_iterations), float(s.stall_ratio),
             np.asarray(s.damping_factors, dtype=float), converged)
         return q, converged, int(evaluations)
-
-
-def _writable(x) -> np.ndarray:
-    """``x`` as a writable C-contiguous float array.
-
-    numba compiles once per array type; a read-only or broadcast array would be a type of its own.
-    """
-    return np.require(x, dtype=float, requirements=('C', 'W'))
 
 
 def kernel_for(model) -> CompiledCompletion | None:
