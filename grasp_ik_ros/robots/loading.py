@@ -61,11 +61,7 @@ def load_robot(description: str | Path | None = None, hand: str | Path | None = 
 
                 description = default_robot_description()
             robot = UrdfRobot.from_files(description, spec)
-    robot = robot.with_hierarchy(tuple(hierarchy)) if hierarchy else robot
-    warm_up = getattr(robot, 'warm_up', None)  # optional: compiled code loaded now, not in the first solve
-    if warm_up is not None:
-        warm_up()
-    return robot
+    return robot.with_hierarchy(tuple(hierarchy)) if hierarchy else robot
 
 
 def _scara(description, hierarchy):

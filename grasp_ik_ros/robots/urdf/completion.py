@@ -130,7 +130,7 @@ def _step(jac: np.ndarray, r: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> n
 def _compiled(model: KinematicModel):
     """The model's compiled completion, or None (numba absent or switched off).
 
-    Imported on first use (``UrdfRobot.warm_up`` makes that the robot's loading), not at the package's import.
+    Imported on first use (``UrdfRobot.warm_up`` makes that the partial IK's creation), not at the package's import.
     """
     from grasp_ik_ros.robots.urdf.compiled import kernel_for
 

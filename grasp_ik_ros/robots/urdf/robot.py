@@ -215,6 +215,7 @@ class UrdfRobot(Robot):
         if ik is None:
             from grasp_ik_ros.robots.urdf.partial_ik import NumericPartialIK
 
+            self.warm_up()  # as the SCARA's partial IK: the compiled code is loaded with it, not in the first solve
             ik = self._iks[key] = NumericPartialIK(self, friction)
         return ik
 
@@ -243,12 +244,15 @@ class UrdfRobot(Robot):
         """Load the compiled completion now, so that the first solve does not wait for it.
 
         After an install the first call compiles it (about 10 s, then cached on disk); later
-        processes load it (about 0.4 s). :func:`grasp_ik_ros.robots.loading.load_robot` calls it (so the
-        CLI and a node have it before their first solve; a node before it says it is ready). No-op
-        where the numpy completion is in use.
+        processes load it (about 0.4 s). :meth:`partial_ik` calls it, so the solver's construction loads
+        it (the CLI's and a node's before their first solve; a node's before it says it is ready). No-op
+        where the numpy completion is in use, or once loaded.
         """
+        from grasp_ik_ros.robots.urdf import compiled
         from grasp_ik_ros.robots.urdf.completion import CompletionTargets, complete
 
+        if not compiled.enabled() or getattr(self.kinematics, '_compiled_completion', None) is not None:
+            return
         q = self.home_vector[None]
         ev = self.kinematics.evaluate(q, jacobian=False)
         complete(self.kinematics, q, np.ones(q.shape[1], dtype=bool), CompletionTargets(ev.points, ev.directions, 0.0))

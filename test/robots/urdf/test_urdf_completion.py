@@ -82,11 +82,13 @@ def test_read_only_and_broadcast_targets_are_accepted(monkeypatch):
     assert q.shape == (6, len(km.lower)) and len(set(ok.tolist())) == 1  # six equal rows, one answer
 
 
-def test_the_node_loads_a_numeric_robot_with_its_compiled_completion_ready():
+def test_the_solver_of_a_numeric_robot_loads_its_compiled_completion_before_the_first_solve():
+    from grasp_ik_ros.core.solver import GraspSolver
     from grasp_ik_ros.robots.urdf.examples import example_files
     from grasp_ik_ros.ros.loading import load_robot
 
     urdf, hand = example_files('panda')
-    robot = load_robot(str(urdf), str(hand))
-    assert getattr(robot.kinematics, '_compiled_completion', None) is not None  # before the first solve
-    assert not hasattr(load_robot(''), 'warm_up')  # the closed-form SCARA has nothing to load
+    robot = load_robot(str(urdf), str(hand))  # a robot of its own: nothing loaded for it yet
+    assert getattr(robot.kinematics, '_compiled_completion', None) is None
+    GraspSolver(robot, None)  # what the node and the CLI make before they answer
+    assert getattr(robot.kinematics, '_compiled_completion', None) is not None
