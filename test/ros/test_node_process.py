@@ -311,6 +311,10 @@ def test_record_example_teaches_at_once(env):
     client.publish(other)
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:  # until the node has the new contact set (not the recorded one)
+        # the joint state kept fresh (joint_state_max_age 1 s): the refusal must be about the contacts
+        # (a fresh-clone CI run got 'the latest joint state is 2.07 s old' here)
+        client.pub_joint_states.publish(_joint_state(q))
+        client.spin_for(0.01)
         response = client.call(client.cli_record)
         if 'already recorded' not in response.message:
             break
