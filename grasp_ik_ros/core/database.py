@@ -581,6 +581,6 @@ class ExampleDatabase:
         exact = self._squared_exact(q, candidates)
         which = exact.argmin(axis=0)
         dist2 = exact[which, np.arange(candidates.size)]
-        order = np.lexsort((candidates, dist2))[:count]
-        return [Neighbour(int(candidates[k]), self.examples[int(candidates[k])], float(math.sqrt(dist2[k])),
-                          tuple(int(c) for c in self.orderings[which[k]])) for k in order]
+        order = np.lexsort((candidates, dist2))[:count].tolist()
+        index, d2, orderings = candidates.tolist(), dist2.tolist(), self.orderings[which].tolist()
+        return [Neighbour(index[k], self.examples[index[k]], math.sqrt(d2[k]), tuple(orderings[k])) for k in order]

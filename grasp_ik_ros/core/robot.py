@@ -202,6 +202,10 @@ class Robot(ABC):
     def posture(self, q) -> str:
         """The posture class (one of :attr:`postures`) of one joint vector."""
 
+    def postures_of(self, qs) -> list[str]:
+        """:meth:`posture` of each row of ``qs`` (N, m); robots may answer a batch at once (the same classes)."""
+        return [self.posture(q) for q in qs]
+
     @abstractmethod
     def with_hierarchy(self, hierarchy: Sequence[str]) -> Robot:
         """The same robot with another joint hierarchy (relevance order)."""
@@ -314,21 +318,24 @@ class Robot(ABC):
         out: list[str] = []
         tips = self.fingertips(q)
         assignment = tuple(int(i) for i in assignment)
-        points = contacts.points[list(assignment)]
-        normals = contacts.normals[list(assignment)]
-        err = np.linalg.norm(tips.points - points, axis=1)
+        # plain floats: a few fingers' numbers, where numpy's per-call cost would be most of the check's time
+        tip_pts, pressing = tips.points.tolist(), tips.pressing.tolist()
+        points, normals = contacts.points.tolist(), contacts.normals.tolist()
         for i, f in enumerate(self.fingers):
-            if err[i] > tol:
-                out.append(f'{f.name} tip is {err[i]:.3g} m from contact {assignment[i]}')
-        for j, v in zip(self.joints, q):
+            err = math.dist(tip_pts[i], points[assignment[i]])
+            if not err <= tol:
+                out.append(f'{f.name} tip is {err:.3g} m from contact {assignment[i]}')
+        for j, v in zip(self.joints, q.tolist()):
             if v < j.lower - LIMIT_TOL or v > j.upper + LIMIT_TOL:
                 out.append(f'{j.name} = {v:.6g} outside [{j.lower:g}, {j.upper:g}]')
         cos_mu = 1.0 / math.sqrt(1.0 + friction * friction)
-        dots = np.sum(tips.pressing * -normals, axis=1)
-        pressing = np.linalg.norm(tips.pressing, axis=1) > 1e-12  # a zero row: no pad, no friction check
         for i, f in enumerate(self.fingers):
-            if pressing[i] and dots[i] < cos_mu - 1e-9:
-                ang = math.degrees(math.acos(max(-1.0, min(1.0, dots[i]))))
+            press, normal = pressing[i], normals[assignment[i]]
+            if math.hypot(*press) <= 1e-12:
+                continue  # a zero row: no pad, no friction check
+            dot = -sum(a * b for a, b in zip(press, normal))
+            if dot < cos_mu - 1e-9:
+                ang = math.degrees(math.acos(max(-1.0, min(1.0, dot))))
                 out.append(f'{f.name} closes {ang:.1f} deg off the inward normal (cone half-angle '
                            f'{math.degrees(math.atan(friction)):.1f} deg)')
         out.extend(self.extra_violations(q, contacts, assignment))

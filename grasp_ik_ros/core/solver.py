@@ -628,22 +628,28 @@ class _Context:
         fixed = self._fixed.get(assignment) if self._fixed else None
         total = (self.fixed_terms(assignment) if fixed is None else fixed)[None, :] + joints  # (N, T)
         ts = np.argmin(total, axis=1)
-        postures = [robot.posture(q) for q in qs]
-        cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * np.array(
-            [p != self.posture for p in postures], dtype=float)
-        order = np.argsort(cost, kind='stable')
-        keep = list(order[: 2 * self.params.k_best + 2])
+        postures = robot.postures_of(qs)
+        off = np.array([p != self.posture for p in postures], dtype=float)
+        cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * off
+        order = np.argsort(cost, kind='stable').tolist()
+        keep = order[: 2 * self.params.k_best + 2]
         for p in set(postures):
-            first = next(int(i) for i in order if postures[i] == p)
+            first = next(i for i in order if postures[i] == p)
             if first not in keep:
                 keep.append(first)
+        # the kept leaves' terms as :meth:`total` gives them (the same operations), the per-example ones once
+        vote = float(self._assignment_votes([assignment])[0])
+        d_t = self.d_t(assignment[0])
+        kept_ts = ts[keep].tolist()
+        a_terms = {t: self.a_term(assignment, t) for t in set(kept_ts)}
+        j_terms = np.sum(self.w_j * np.abs(qs[keep] - self.ex_q[kept_ts]), axis=1).tolist()
         out = []
-        for i in keep:
-            q = qs[i].copy()
-            c, terms = self.total(assignment, q, int(ts[i]))
-            terms['posture'] = self.params.posture_weight * float(postures[i] != self.posture)
-            terms['assignment_vote'] = float(self._assignment_votes([assignment])[0])
-            out.append(Candidate(assignment, q, int(ts[i]), c + terms['posture'] + terms['assignment_vote'], terms,
+        for i, t, j_term in zip(keep, kept_ts, j_terms):
+            f_term = self.w_f * float(self.d_f[t])
+            posture = self.params.posture_weight * float(off[i])
+            terms = {'features': f_term, 'assignment': a_terms[t], 'joints': j_term, 'd_T': float(d_t[t]),
+                     'posture': posture, 'assignment_vote': vote}
+            out.append(Candidate(assignment, qs[i].copy(), t, f_term + a_terms[t] + j_term + posture + vote, terms,
                                  None))
         return out
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from itertools import permutations
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -356,8 +357,17 @@ class PlanarAssignmentIK:
         return np.array(out).reshape(-1, len(self.robot.joints))
 
 
+#: Per finger count, every valid assignment (a tuple of plain ints: the validation's fast path).
+_VALID: dict[int, frozenset] = {}
+
+
 def as_assignment(assignment, n: int) -> tuple[int, ...]:
     """Validate a finger assignment: a permutation of 0..n-1 (``assignment[i]`` = contact of finger i)."""
+    valid = _VALID.get(n)
+    if valid is None:
+        valid = _VALID[n] = frozenset(permutations(range(n)))
+    if type(assignment) is tuple and assignment in valid and all(type(v) is int for v in assignment):
+        return assignment  # already a permutation of plain ints (what the tree passes)
     what = f'an assignment must be a permutation of 0..{n - 1} (assignment[i] = contact held by finger i)'
     try:
         items = list(assignment)

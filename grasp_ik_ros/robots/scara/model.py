@@ -390,6 +390,11 @@ class RobotModel(Robot):
         """``'elbow_up'`` when the elbow joint is negative, else ``'elbow_down'``."""
         return self.postures[0] if float(np.asarray(q, dtype=float)[self.layout.arm[1]]) < 0 else self.postures[1]
 
+    def postures_of(self, qs) -> list[str]:
+        """:meth:`posture` of each row of ``qs`` (N, m), from one comparison of the elbow column."""
+        up, down = self.postures[0], self.postures[1]
+        return [up if neg else down for neg in (np.asarray(qs, dtype=float)[:, self.layout.arm[1]] < 0).tolist()]
+
     def fingertip_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Fingertips and their analytic Jacobian (:func:`~grasp_ik_ros.robots.scara.jacobian.fingertip_jacobian`)."""
         from grasp_ik_ros.robots.scara.jacobian import fingertip_jacobian
