@@ -114,7 +114,14 @@ class BranchScan:
             return e.ok, e.margin
 
         if peaks:
-            brackets.extend(_find_peaks(probe_batch, peaks))
+            fast = compiled_kernel(self.ik, 'peaks3')
+            if fast is not None:  # the same windows, sub-grids and brackets in one compiled call
+                found, passes = fast(peaks, rows, self._CX, self._CY, self._NX, self._NY, self.ik._packed_hand,
+                                     self._ox, self._oy, self.hand.lower, self.hand.upper, self._poly)
+                self.evaluations += passes
+                brackets.extend(found)
+            else:
+                brackets.extend(_find_peaks(probe_batch, peaks))
         edges = self._refine_edges(rows, brackets)
         for i, aik in enumerate(aiks):
             aik.spread.intervals, aik.spread.points = _assemble(

@@ -675,6 +675,8 @@ def warm_up(ik) -> None:
                ik.hand.upper, poly)
         refine3([(0, 0, ik.a_lo, ik.a_hi, 0.1, -0.1)], np.zeros(1, dtype=np.int64), pts, pts, pts, pts, hp, 0.0, 0.0,
                 poly, 1e-9, 3)
+        peaks3([(0, 0, ik.a_lo, ik.a_hi)], np.zeros(1, dtype=np.int64), pts, pts, pts, pts, hp, 0.0, 0.0, ik.hand.lower,
+               ik.hand.upper, poly)
     transitions(np.linspace(0.0, 1.0, 4), np.zeros((4, 4), dtype=bool), np.zeros((4, 4)))
     friction_possible(ik, pts, pts)
     jump_cells(np.linspace(0.0, 1.0, 4), [np.zeros((4, 4))], [0.5], 0.1)
@@ -682,4 +684,4 @@ def warm_up(ik) -> None:
 
 
 if numba is not None:  # the single-point probes and the edge refinement: a module of their own (it uses the above)
-    from grasp_ik_ros.robots.scara.compiled_refine import py_hypot, refine3  # noqa: E402, F401
+    from grasp_ik_ros.robots.scara.compiled_refine import peaks3, py_hypot, refine3  # noqa: E402, F401

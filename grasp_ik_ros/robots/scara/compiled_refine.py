@@ -7,6 +7,10 @@ probe is the plain-float path's evaluation of one palm-angle root
 (:meth:`~.single_point.PointEvaluation._point3`: the same operations in the same order, CPython's
 ``math.hypot`` included, :func:`py_hypot`) with the collision test made at once, which is what
 the numpy path's deferred probes come to (:meth:`~.branch_scan.BranchScan._refine_edges`).
+
+:func:`peaks3` is :func:`~.branch_scan._find_peaks` of the spread family in one compiled call: its two
+passes of sub-grids evaluated by the batch evaluation (``_poses3``, as the numpy path's batched probes are)
+and the windows' brackets read off as there.
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ from grasp_ik_ros.robots.scara.compiled import (
 )
 
 if numba is not None:
-    from grasp_ik_ros.robots.scara.compiled import _jit, _segment_hits
+    from grasp_ik_ros.robots.scara.compiled import _SPREAD, _jit, _poses3, _segment_hits
 
     @_jit
     def _two_prod(a, b):
@@ -345,6 +349,82 @@ if numba is not None:
             edges[k] = good
         return probes
 
+    @_jit
+    def _peaks3(todo, sub, cxs, cys, nxs, nys, hp, ox, oy, lower, upper, cols, box, has_poly, out):
+        """:func:`~.branch_scan._find_peaks` of spread windows ``todo`` (K, 5): ``(owner, row, branch, lo, hi)``.
+
+        Writes the brackets ``(owner, branch, good, bad, margin_good, margin_bad)`` into ``out`` in the
+        order of the numpy path; returns ``(brackets, evaluations)`` (one evaluation per pass made).
+        """
+        nout = 0
+        passes = 0
+        m = lower.shape[0]
+        for _level in range(2):
+            k_n = todo.shape[0]
+            if k_n == 0:
+                break
+            passes += 1
+            lam = np.empty(k_n * sub)
+            rows = np.empty(k_n * sub, dtype=np.int64)
+            for k in range(k_n):
+                lo = todo[k, 3]
+                step = (todo[k, 4] - lo) / (sub + 1)  # np.linspace(lo, hi, sub + 2)[1:-1]
+                for j in range(sub):
+                    lam[k * sub + j] = (j + 1) * step + lo
+                    rows[k * sub + j] = int(todo[k, 1])
+            q = np.empty((0, 4, m))
+            margin = np.empty((k_n * sub, 4))
+            ok = np.empty((k_n * sub, 4), dtype=np.bool_)
+            theta = np.empty((k_n * sub, 4))
+            _poses3(lam, rows, _SPREAD, cxs, cys, nxs, nys, hp, ox, oy, lower, upper, cols, box, has_poly, False,
+                    q, margin, ok, theta)
+            again = np.empty((k_n, 5))
+            n_again = 0
+            for k in range(k_n):
+                b = int(todo[k, 2])
+                lo = todo[k, 3]
+                hi = todo[k, 4]
+                base = k * sub
+                any_ok = False
+                for j in range(sub):
+                    if ok[base + j, b]:
+                        any_ok = True
+                        break
+                if not any_ok:
+                    best = -math.inf
+                    c = -1
+                    for j in range(sub):
+                        v = margin[base + j, b]
+                        if math.isfinite(v) and (c < 0 or v > best):
+                            best = v
+                            c = j
+                    if c >= 0:
+                        step = lam[base + 1] - lam[base]
+                        again[n_again, 0] = todo[k, 0]
+                        again[n_again, 1] = todo[k, 1]
+                        again[n_again, 2] = b
+                        again[n_again, 3] = lam[base + c] - step
+                        again[n_again, 4] = lam[base + c] + step
+                        n_again += 1
+                    continue
+                # the window's samples with its (infeasible) ends: every change of feasibility is a bracket
+                for c in range(sub + 1):
+                    ok_c = False if c == 0 else ok[base + c - 1, b]
+                    ok_n = False if c == sub else ok[base + c, b]
+                    if ok_c == ok_n:
+                        continue
+                    g_ = c if ok_c else c + 1
+                    b_ = c + 1 if ok_c else c
+                    out[nout, 0] = todo[k, 0]
+                    out[nout, 1] = b
+                    out[nout, 2] = lo if g_ == 0 else (hi if g_ == sub + 1 else lam[base + g_ - 1])
+                    out[nout, 3] = lo if b_ == 0 else (hi if b_ == sub + 1 else lam[base + b_ - 1])
+                    out[nout, 4] = -math.inf if (g_ == 0 or g_ == sub + 1) else margin[base + g_ - 1, b]
+                    out[nout, 5] = -math.inf if (b_ == 0 or b_ == sub + 1) else margin[base + b_ - 1, b]
+                    nout += 1
+            todo = again[:n_again].copy()
+        return nout, passes
+
 
 def refine3(brackets: list, rows: np.ndarray, cxs, cys, nxs, nys, hp: np.ndarray, ox: float, oy: float, poly,
             xtol: float, iters: int = 200) -> tuple[list, int]:
@@ -362,3 +442,19 @@ def refine3(brackets: list, rows: np.ndarray, cxs, cys, nxs, nys, hp: np.ndarray
     out = [(o, b, e, 'end' if float(g) < float(bd) else 'start')
            for (o, b, g, bd, _mg, _mb), e in zip(brackets, edges.tolist())]
     return out, int(probes)
+
+
+def peaks3(peaks: list, rows: np.ndarray, cxs, cys, nxs, nys, hp: np.ndarray, ox: float, oy: float,
+           lower: np.ndarray, upper: np.ndarray, poly, sub: int = 24) -> tuple[list, int]:
+    """:func:`~.branch_scan._find_peaks` of spread windows ``(owner, b, lo, hi)`` in one compiled call.
+
+    ``rows[owner]`` is the owner's assignment row. Returns ``(brackets (owner, b, good, bad, mg, mb), evaluations)``.
+    """
+    if not peaks:
+        return [], 0
+    todo = np.array([(o, rows[o], b, lo, hi) for o, b, lo, hi in peaks], dtype=float)
+    out = np.empty((2 * len(peaks) * (sub + 1), 6))
+    cols, box = pack_polygon(poly) if poly is not None else _NO_POLY
+    n, passes = _peaks3(todo, int(sub), cxs, cys, nxs, nys, hp, float(ox), float(oy), lower, upper, cols, box,
+                        poly is not None, out)
+    return [(int(o), int(b), g, bd, mg, mb) for o, b, g, bd, mg, mb in out[:n].tolist()], int(passes)

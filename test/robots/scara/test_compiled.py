@@ -137,6 +137,42 @@ def test_compiled_refinement_finds_the_same_edges(monkeypatch):
     assert fast == slow
 
 
+def test_compiled_peak_search_finds_the_same_brackets():
+    """peaks3 = _find_peaks with the batch evaluation: windows across edges, inside ranges, where nothing is valid."""
+    from grasp_ik_ros.robots.scara import branch_scan
+    from grasp_ik_ros.robots.scara.compiled_refine import peaks3
+    from grasp_ik_ros.sim.random_grasps import random_grasp
+
+    rng = np.random.default_rng(6)
+    ik = PlanarHandIK(ROBOT)
+    brackets = second_passes = 0
+    for contacts in CONTACTS + [random_grasp(ROBOT, rng)[1] for _ in range(20)]:
+        ctx = ik.for_contacts(contacts)
+        aiks = ctx.assignments(list(permutations(range(3))))
+        rows = np.array([a.pidx for a in aiks])
+        windows = []
+        for owner, aik in enumerate(aiks):
+            for b in range(4):
+                for lo, hi in aik.spread.intervals[b]:
+                    for edge in (lo, hi):
+                        w = rng.uniform(1e-4, 0.05)
+                        windows.append((owner, b, edge - w, edge + rng.uniform(1e-4, 0.05)))
+            lo = rng.uniform(ik.a_lo, ik.a_hi)
+            windows.append((owner, int(rng.integers(4)), lo, lo + rng.uniform(1e-3, 0.1)))
+
+        def probe_batch(x, owners, ctx=ctx, rows=rows):
+            e = ctx._spread_eval(x, rows[owners], want_q=False)
+            return e.ok, e.margin
+
+        expect = branch_scan._find_peaks(probe_batch, windows)
+        got, passes = peaks3(windows, rows, ctx._CX, ctx._CY, ctx._NX, ctx._NY, ik._packed_hand, ctx._ox, ctx._oy,
+                             ik.hand.lower, ik.hand.upper, ctx._poly)
+        assert got == expect
+        brackets += len(got)
+        second_passes += passes == 2
+    assert brackets > 50 and second_passes > 5, (brackets, second_passes)
+
+
 def test_python_hypot_is_cpythons():
     import math
 
