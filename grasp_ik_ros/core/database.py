@@ -299,6 +299,7 @@ class ExampleDatabase:
     def _setup(self, examples, feature_set, joint_names, local, glob, local_mask, global_mask) -> None:
         self.examples = examples
         self.features = feature_set
+        self._feature_names = tuple(feature_set.local_names) + tuple(feature_set.global_names)
         self.n_fingers = int(local.shape[1])
         self.local = local
         self.global_ = glob
@@ -438,9 +439,9 @@ class ExampleDatabase:
         global_mask = values.global_mask & self._global_used
         local_hat = np.where(local_mask, self.normalize_local(values.local), 0.0)
         global_hat = np.where(global_mask, self.normalize_global(values.global_), 0.0)
-        names = tuple(self.features.local_names) + tuple(self.features.global_names)
         have = np.concatenate((values.local_mask, values.global_mask))
-        missing = tuple(name for name, ok in zip(names, have, strict=True) if not ok)
+        missing = () if have.all() else tuple(name for name, ok in zip(self._feature_names, have.tolist(), strict=True)
+                                              if not ok)
         return QueryFeatures(contacts, values.local, values.global_, local_hat, global_hat, local_mask,
                              global_mask, missing)
 

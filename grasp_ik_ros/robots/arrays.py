@@ -11,4 +11,8 @@ def writable(x) -> np.ndarray:
     numba compiles once per array type: a read-only or broadcast array would be a type of its own,
     compiled (or loaded) again in the middle of a solve.
     """
+    if type(x) is np.ndarray and x.dtype == np.float64:
+        flags = x.flags
+        if flags.c_contiguous and flags.writeable:
+            return x  # what np.require would return, without its generic checks
     return np.require(x, dtype=float, requirements=('C', 'W'))

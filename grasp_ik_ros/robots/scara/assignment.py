@@ -326,7 +326,9 @@ class PlanarAssignmentIK:
             return out
         ev = self.spread.evaluate(vals)
         if ev.ok.any():  # each value's feasible rows in branch order: one gather, split per value
-            out = np.split(ev.q[ev.ok], np.cumsum(ev.ok.sum(axis=1))[:-1])
+            rows = ev.q[ev.ok]
+            ends = np.cumsum(ev.ok.sum(axis=1)).tolist()
+            out = [rows[lo:hi] for lo, hi in zip([0] + ends[:-1], ends)]
         for fam in self.families[1:]:
             at = np.nonzero(np.abs(vals - fam.abduction) <= 1e-12)[0] if fam.abduction is not None else []
             if not len(at):
