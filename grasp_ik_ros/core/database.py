@@ -65,6 +65,9 @@ __all__ = [
 
 #: Squared-distance slack within which candidates are re-measured exactly.
 CANDIDATE_SLACK = 1e-9
+#: A database with at most this many (example, ordering) pairs is measured exactly throughout: the
+#: expanded form's pre-selection of candidates costs more than it saves there (the same neighbours).
+EXACT_PAIRS = 2048
 #: Absolute and relative thresholds below which a feature's range counts as zero.
 RANGE_ATOL = 1e-12
 RANGE_RTOL = 1e-9
@@ -320,6 +323,7 @@ class ExampleDatabase:
                                           (local - self.local_min) * self.local_scale, 0.0)
         self.example_global_hat = np.where(self._global_weight,
                                            (glob - self.global_min) * self.global_scale, 0.0)
+        self._all_local = bool(self._local_weight.all())
         self._uniform = bool(np.all(self._local_weight == self._local_used)
                              and np.all(self._global_weight == self._global_used))
         self._fast_blocks = self._blocks(self._fast_columns()) if self._uniform else None
@@ -488,8 +492,11 @@ class ExampleDatabase:
         e_hat = self.example_local_hat[index]
         q_ordered = q.local_hat[self.orderings]
         diff = q_ordered[:, None, :, :] - e_hat[None, :, :, :]
-        weight = self._local_weight[index] & q.local_mask
-        local_sq = np.where(weight[None, :, None, :], diff * diff, 0.0).sum(axis=(2, 3))
+        if self._all_local and q.local_mask.all():  # every weight 1: the same sums
+            local_sq = (diff * diff).sum(axis=(2, 3))
+        else:
+            weight = self._local_weight[index] & q.local_mask
+            local_sq = np.where(weight[None, :, None, :], diff * diff, 0.0).sum(axis=(2, 3))
         return local_sq + self._global_sq(q, index)[None, :]
 
     def feature_distances(self, contacts: ContactSet | QueryFeatures,
@@ -573,8 +580,8 @@ class ExampleDatabase:
         """
         count = self.check_count(T)
         q = self.prepare(contacts)
-        best = self._best_squared(q)
-        if count < self.size:
+        if count < self.size and self.size * len(self.orderings) > EXACT_PAIRS:
+            best = self._best_squared(q)
             kth = np.partition(best, count - 1)[count - 1]
             candidates = np.flatnonzero(best <= kth + CANDIDATE_SLACK)
         else:

@@ -240,16 +240,18 @@ class ContourFeatures:
         object.__setattr__(self, 'scales', scales)
         object.__setattr__(self, '_r', np.array(scales, dtype=float))
         object.__setattr__(self, '_offsets', np.concatenate((-self._r, self._r)))
+        object.__setattr__(self, '_names', (('com_distance',) + tuple(f'convexity_r{r:g}' for r in scales),
+                                            ('hull_com_distance',) + tuple(f'normal_angle_r{r:g}' for r in scales)))
 
     @property
     def local_names(self) -> tuple[str, ...]:
         """``('com_distance', 'convexity_r0.01', ...)``."""
-        return ('com_distance',) + tuple(f'convexity_r{r:g}' for r in self.scales)
+        return self._names[0]
 
     @property
     def global_names(self) -> tuple[str, ...]:
         """``('hull_com_distance', 'normal_angle_r0.01', ...)``."""
-        return ('hull_com_distance',) + tuple(f'normal_angle_r{r:g}' for r in self.scales)
+        return self._names[1]
 
     def compute(self, contacts: ContactSet) -> FeatureValues:
         """All features and masks of a contact set in one pass (the formulas of the module docstring).

@@ -371,6 +371,20 @@ def test_from_features_validates_shapes(examples, db):
     assert again.example_local_hat == pytest.approx(db.example_local_hat)
 
 
+def test_exact_search_and_expanded_pre_selection_find_the_same_neighbours(examples, db, monkeypatch):
+    """Small databases are measured exactly throughout; larger ones pre-select by the expanded form: same answers."""
+    from grasp_ik_ros.core import database
+
+    rng = np.random.default_rng(5)
+    queries = [e.contacts for e in examples[:10]] + [make_example(rng, 100 + i).contacts for i in range(20)]
+    assert db.size * len(db.orderings) <= database.EXACT_PAIRS  # the exact path by default
+    exact = [db.nearest(q, T) for q in queries for T in (1, 5, 17)]
+    monkeypatch.setattr(database, 'EXACT_PAIRS', 0)  # every query pre-selected
+    pre = [db.nearest(q, T) for q in queries for T in (1, 5, 17)]
+    assert [[(n.index, n.ordering) for n in a] for a in pre] == [[(n.index, n.ordering) for n in a] for a in exact]
+    assert max(abs(x.distance - y.distance) for a, b in zip(pre, exact) for x, y in zip(a, b)) == 0.0
+
+
 # --- scale ----------------------------------------------------------------------------------------
 
 @pytest.mark.slow
