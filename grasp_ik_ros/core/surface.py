@@ -171,7 +171,8 @@ class MeshPatches:
         inside = d < r
         vector_area = n[inside].sum(axis=0) * h * h
         cross = inside[src] & (d[dst] >= r) & np.isfinite(d[dst])
-        radial = cross & (d[dst] - d[src] >= RADIAL_SHARE * weight)
+        radial = cross.copy()  # the step measured where it crosses (both ends reached: no inf - inf)
+        radial[cross] = d[dst[cross]] - d[src[cross]] >= RADIAL_SHARE * weight[cross]
         i, j = (src[radial], dst[radial]) if radial.any() else (src[cross], dst[cross])
         if i.size:
             t = (r - d[i]) / (d[j] - d[i])
