@@ -414,6 +414,9 @@ class SurfaceFeatures(ContourFeatures):
     #: The features tell which side of the grasp each contact is on, seen from the robot, so the best ordering of
     #: d_F (eq. 8) is evidence of which finger holds which contact (the imitate mode's assignment vote).
     sees_sides = True
+    #: The global features that describe the object's form (its class), not the grasp: the imitate mode's
+    #: class affinity (:meth:`~grasp_ik_ros.core.solver.GraspSolver.form_classes`).
+    form_names = SHAPE_NAMES
 
     @property
     def local_names(self) -> tuple[str, ...]:

@@ -36,7 +36,9 @@ before the bound is checked again -- and scores each against every one
 of the T examples, as ``full`` does, plus ``posture_weight`` when its posture is not the one the
 references agree on. In that vote a reference of a known object class votes with its class's
 posture shares among the examples (:meth:`GraspSolver.posture_habits`), one without a class with
-its own posture. The descents go towards the reference of the least d_T and, when its posture is
+its own posture, and counts ``share + AFFINITY_FLOOR`` of its weight when the query's object has a form
+(3-D shape descriptors): its class's share among the classes of the examples nearest in form
+(:meth:`GraspSolver.form_classes`). The descents go towards the reference of the least d_T and, when its posture is
 not the consensus, also towards the nearest reference in the consensus posture (a range keeps one
 value per descent: a posture decided inside a range is reached only towards a reference in it);
 with a tree descended (a numeric IK) they start from ``IMITATE_SPREAD // n!`` evenly spaced values of
@@ -57,7 +59,7 @@ import numpy as np
 
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
-from grasp_ik_ros.core.database import ExampleDatabase, Neighbour
+from grasp_ik_ros.core.database import ExampleDatabase, Neighbour, QueryFeatures
 from grasp_ik_ros.core.domain import DomainKind
 from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
 from grasp_ik_ros.core.robot import Robot, all_assignments
@@ -231,6 +233,34 @@ class GraspSolver:
         habits = self.posture_habits()
         return [habits.get(nb.example.source.object_class) or p for nb, p in zip(refs.neighbours, own)]
 
+    def form_classes(self, refs: _References) -> dict[str, float] | None:
+        """The object classes of the :data:`FORM_NEIGHBOURS` examples nearest the query in its object's form, as shares.
+
+        The form is the global features the feature set names in ``form_names`` (the 3-D
+        :class:`~grasp_ik_ros.core.features.SurfaceFeatures`' shape descriptors), normalized as in d_F (eq. 9);
+        examples without a class or a form are left out. None when the features have no form (the
+        planar ones), the query lacks it (no shape attached), or no example has both.
+        """
+        db, q = self.database, refs.query
+        names = tuple(getattr(db.features, 'form_names', ())) if db is not None and q is not None else ()
+        cols = [c for c in (db.features.global_names.index(name) for name in names) if q.global_mask[c]]
+        if not cols:
+            return None
+        classes = [ex.source.object_class for ex in db.examples]
+        have = np.flatnonzero(np.array([bool(c) for c in classes]) & db.global_mask[:, cols].all(axis=1))
+        if not len(have):
+            return None
+        d = np.linalg.norm(db.example_global_hat[np.ix_(have, cols)] - q.global_hat[cols], axis=1)
+        nearest = [classes[int(i)] for i in have[np.argsort(d, kind='stable')[:FORM_NEIGHBOURS]]]
+        return {c: nearest.count(c) / len(nearest) for c in set(nearest)}
+
+    def class_affinity(self, refs: _References) -> np.ndarray | None:
+        """(T,) each reference's class share in the query's :meth:`form_classes` (0 for another class), or None."""
+        shares = self.form_classes(refs)
+        if shares is None:
+            return None
+        return np.array([shares.get(nb.example.source.object_class, 0.0) for nb in refs.neighbours])
+
     def with_params(self, **changes) -> GraspSolver:
         """A solver sharing the robot and database with some parameters changed (validated)."""
         return GraspSolver(self.robot, self.database, self.params.replaced(**changes))
@@ -347,6 +377,7 @@ class _References:
         missing: features the query lacked.
         database_size: examples in the database (0 at a cold start).
         cold: True at a cold start.
+        query: the query's features (None at a cold start).
     """
 
     joints: np.ndarray
@@ -358,6 +389,7 @@ class _References:
     missing: tuple[str, ...]
     database_size: int
     cold: bool = False
+    query: QueryFeatures | None = None
 
     @classmethod
     def nearest(cls, db: ExampleDatabase, contacts: ContactSet, count: int) -> _References:
@@ -366,7 +398,7 @@ class _References:
         neighbours = db.nearest(query, count)
         idx = np.array([nb.index for nb in neighbours])
         return cls(db.joints[idx], np.array([nb.distance for nb in neighbours]), db.contact_distances(query, idx),
-                   db.f_local, db.f_global, neighbours, tuple(query.missing), len(db))
+                   db.f_local, db.f_global, neighbours, tuple(query.missing), len(db), query=query)
 
     @classmethod
     def cold_start(cls, robot: Robot) -> _References:
@@ -409,6 +441,21 @@ IMITATE_SPREAD = 8
 IMITATE_ROUND = 24
 
 
+#: The examples nearest the query in its object's form that give its form classes (:meth:`GraspSolver.form_classes`).
+FORM_NEIGHBOURS = 3
+#: In the posture vote, a reference of a class the query's form does not share (affinity 0) still counts this much
+#: of its kernel weight, one of a form class ``share + AFFINITY_FLOOR`` (:func:`_consensus_posture`). A
+#: cylinder's T nearest by d_F are often capsules (the contacts' geometry alike; their forms are not: a cylinder
+#: fills 0.79 of its box, a capsule 0.65), and vote for the capsules' habit. Measured on held-out seeds 3, 7 and 11
+#: (the gripper on the redundant arm, 30 queries each, and the four-finger hand on a 6-joint arm, 24): posture match
+#: 69 -> 72 of 90 and 57 -> 57 of 72 at 0.1 (the same at three times that); at 0 (only the form's classes vote)
+#: 72 of 90 and 55 of 72: where a class's habit is split (the four-finger hand's cylinders, 8 against 8) the
+#: others decide. The form's classes alone predict a held-out object's class 86 of 90 times (3 nearest in form;
+#: 1: 87). The assignment vote weighted alike (or by the references' own postures being the consensus) gained 1-3
+#: of 90 on the gripper and lost 2-4 of 72 on the four-finger hand: left unweighted.
+AFFINITY_FLOOR = 0.1
+
+
 #: The assignment vote's kernel width, as a fraction of the posture vote's (d_F,min): an ordering of the query's
 #: contacts is a relation between two grasps and carries over only from a grasp made alike (a class's posture habit
 #: carries over from any of its grasps). Measured on held-out seeds 3, 7 and 11 (a gripper on a redundant arm, 30
@@ -417,18 +464,24 @@ IMITATE_ROUND = 24
 ASSIGNMENT_VOTE_WIDTH = 0.1
 
 
-def _consensus_posture(postures: list, d_f: np.ndarray, width: float = 1.0) -> str:
+def _consensus_posture(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np.ndarray | None = None
+                       ) -> str:
     """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / (width d_F,min))``.
 
     A vote is a posture, or a mapping posture -> share (a class's habit, summing to 1). The
     nearest reference counts 1, one twice as far about 0.37 (width 1); ties go to the posture voted
-    for first. Any hashable vote works (the assignment vote's orderings).
+    for first. Any hashable vote works (the assignment vote's orderings). With an ``affinity`` (per
+    reference, >= 0: its class's share among the query's form classes) the weights are multiplied by
+    ``affinity + AFFINITY_FLOOR``.
     """
     d = np.asarray(d_f, dtype=float)
     scale = max(float(d.min()), 1e-3) * width
+    weights = np.exp(-(d - d.min()) / scale)
+    if affinity is not None:
+        weights = weights * (np.asarray(affinity, dtype=float) + AFFINITY_FLOOR)
     votes: dict[str, float] = {}
     first = {}
-    for i, (posture, w) in enumerate(zip(postures, np.exp(-(d - d.min()) / scale))):
+    for i, (posture, w) in enumerate(zip(postures, weights)):
         share = posture if isinstance(posture, dict) else {posture: 1.0}
         for p, f in share.items():
             votes[p] = votes.get(p, 0.0) + float(w) * f
@@ -453,7 +506,8 @@ class _Context:
         self.w_c = (1.0 - params.alpha) / max(f_l, 1)
         self.ex_q = refs.joints
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
-        self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f)
+        affinity = solver.class_affinity(refs)
+        self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f, affinity=affinity)
         self._ref_postures = [robot.posture(q) for q in refs.joints]
         #: The assignment the references agree on: each votes with its best ordering of the query's contacts
         #: (the one of its d_F, eq. 8), weighted as the posture votes with a narrower kernel. None at a cold

@@ -10,7 +10,15 @@ from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.domain import DomainKind
 from grasp_ik_ros.core.features import ContourFeatures, SurfaceFeatures
-from grasp_ik_ros.core.solver import ASSIGNMENT_VOTE_WIDTH, IMITATE_SPREAD, _consensus_posture, _Context, _References
+from grasp_ik_ros.core.solver import (
+    AFFINITY_FLOOR,
+    ASSIGNMENT_VOTE_WIDTH,
+    FORM_NEIGHBOURS,
+    IMITATE_SPREAD,
+    _consensus_posture,
+    _Context,
+    _References,
+)
 from grasp_ik_ros.core.tree import IKTree
 
 GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
@@ -93,3 +101,41 @@ def test_the_descents_start_from_spread_values_of_the_first_range(panda):
     assert IMITATE_SPREAD // 2 > 1 >= IMITATE_SPREAD // 6  # a gripper's two assignments spread, a 3-finger hand's not
     res = solver.solve(contacts)
     assert res.success and tuple(res.assignment) == tuple(examples[0].assignment)
+
+
+def test_the_form_classes_are_the_classes_of_the_examples_nearest_in_the_objects_form(solver, panda):
+    """The shape descriptors (normalized as in d_F) pick the FORM_NEIGHBOURS nearest examples; planar features: none."""
+    assert SurfaceFeatures.form_names and not getattr(ContourFeatures, 'form_names', ())
+    assert solver.form_classes(_References.nearest(solver.database, QUERIES[0], 5)) is None  # the SCARA's contours
+    psolver, examples = panda
+    db = psolver.database
+    cols = [db.features.global_names.index(name) for name in SurfaceFeatures.form_names]
+    for example in examples[:6]:
+        refs = _References.nearest(db, example.contacts, 5)
+        shares = psolver.form_classes(refs)
+        d = np.linalg.norm(db.example_global_hat[:, cols] - refs.query.global_hat[cols], axis=1)
+        nearest = [db.examples[i].source.object_class for i in np.argsort(d, kind='stable')[:FORM_NEIGHBOURS]]
+        assert shares == {c: nearest.count(c) / FORM_NEIGHBOURS for c in nearest}
+        assert shares.get(example.source.object_class, 0) > 0  # its own form is nearest
+        affinity = psolver.class_affinity(refs)
+        assert affinity.tolist() == [shares.get(nb.example.source.object_class, 0.0) for nb in refs.neighbours]
+    bare = ContactSet.create(examples[0].contacts.points, examples[0].contacts.normals, spatial=True,
+                             frame_id=examples[0].contacts.frame_id)  # no shape attached: no form
+    assert psolver.form_classes(_References.nearest(db, bare, 5)) is None
+
+
+def test_the_posture_vote_counts_each_reference_by_its_class_affinity_plus_the_floor(panda):
+    """A class the query's form shares outvotes nearer references of another class; without affinity they win."""
+    d_f = np.array([0.5, 0.55, 0.6])
+    postures = ['capsule habit', 'capsule habit', 'cylinder habit']
+    assert _consensus_posture(postures, d_f) == 'capsule habit'
+    assert _consensus_posture(postures, d_f, affinity=np.array([0.0, 0.0, 1.0])) == 'cylinder habit'
+    # the floor: where the form's classes do not decide (a split habit), the other references do
+    split = [{'a': 0.5, 'b': 0.5}, 'b', 'b']
+    assert _consensus_posture(split, d_f, affinity=np.array([1.0, 0.0, 0.0])) == 'b'
+    assert AFFINITY_FLOOR > 0
+    psolver, examples = panda
+    for example in examples[:4]:
+        ctx = context(psolver, example.contacts)
+        assert ctx.posture == _consensus_posture(psolver.posture_votes(ctx.refs), ctx.d_f,
+                                                 affinity=psolver.class_affinity(ctx.refs))
