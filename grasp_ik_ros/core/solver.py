@@ -176,6 +176,7 @@ class GraspSolver:
         self.database = None
         self._habits: tuple | None = None
         self._postures: dict[int, tuple] = {}
+        self._form_index: tuple | None = None  # form_classes' classes and rows of the current database
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -246,8 +247,12 @@ class GraspSolver:
         cols = [c for c in (db.features.global_names.index(name) for name in names) if q.global_mask[c]]
         if not cols:
             return None
-        classes = [ex.source.object_class for ex in db.examples]
-        have = np.flatnonzero(np.array([bool(c) for c in classes]) & db.global_mask[:, cols].all(axis=1))
+        key = (id(db), tuple(cols))
+        if self._form_index is None or self._form_index[0] != key or self._form_index[1] is not db:
+            classes = [ex.source.object_class for ex in db.examples]
+            rows = np.flatnonzero(np.array([bool(c) for c in classes]) & db.global_mask[:, cols].all(axis=1))
+            self._form_index = (key, db, classes, rows)  # once per database and form (not per solve)
+        _key, _db, classes, have = self._form_index
         if not len(have):
             return None
         d = np.linalg.norm(db.example_global_hat[np.ix_(have, cols)] - q.global_hat[cols], axis=1)
