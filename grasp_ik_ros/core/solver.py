@@ -657,21 +657,38 @@ class _Context:
             out.extend(tree.solution(leaf) for leaf, _i, _c in leaves)
         return np.array(out).reshape(-1, len(self.solver.robot.joints))
 
-    def _first_level_leaves(self, leaf: Node) -> np.ndarray | None:
+    def _first_level_leaves(self, leaf: Node, best: float = math.inf) -> np.ndarray | None:
         """Every leaf below the first joint level's discretized values, from the partial IK in one batch.
 
         None when the assignment's partial IK has no ``first_level_leaves`` (the tree is then descended).
+        With one answer asked for (k_best = 1), no leaf (an empty array) when the first level's values
+        already bound every leaf's cost at ``best`` or more (:meth:`_first_level_bound`): the batch is not made.
         """
         aik = self.tree.assignment_ik(leaf.assignment)
         complete = getattr(aik, 'first_level_leaves', None)
         if complete is None:
             return None
-        sols = complete([k.value for k in self.tree.children(leaf)], self.params.resolution)
+        values = [k.value for k in self.tree.children(leaf)]
+        if self.params.k_best == 1 and values and self._first_level_bound(leaf, values) >= best:
+            return np.zeros((0, len(self.solver.robot.joints)))
+        sols = complete(values, self.params.resolution)
         if sols is None:
             return None
         qs = np.concatenate(sols) if sols else np.zeros((0, len(self.solver.robot.joints)))
         self.tree.count_batch_leaves(len(qs))
         return qs if len(qs) else None
+
+    def _first_level_bound(self, leaf: Node, values: list) -> float:
+        """A lower bound of the cost of every leaf below ``leaf`` whose first joint takes one of ``values``.
+
+        A leaf's cost against example t is at least the fixed terms (features, assignment, vote) plus
+        the first joint's share of the joint term, ``w_j |v - q_t|`` for its value v; the posture term
+        and the other joints' shares are >= 0.
+        """
+        joint = self.solver.robot.index(self.tree.level_joint(leaf.level + 1))
+        gap = np.abs(np.asarray(values, dtype=float)[:, None] - self.ex_q[None, :, joint]).min(axis=0)  # (T,)
+        fixed = self._fixed.get(leaf.assignment) if self._fixed else None
+        return float(np.min((self.fixed_terms(leaf.assignment) if fixed is None else fixed) + self.w_j[joint] * gap))
 
     def _ranked(self, assignment, qs: np.ndarray) -> list[Candidate]:
         """Leaves of one assignment scored against every one of the T examples, the best kept as candidates.
@@ -749,11 +766,12 @@ class _Context:
                 leaf = tree.assignment_leaf(assignment)
                 if leaf is None:
                     continue
-                qs = self._first_level_leaves(leaf)
+                qs = self._first_level_leaves(leaf, best)
                 if qs is not None:
-                    found = self._ranked(assignment, qs)
-                    cands.extend(found)
-                    best = min([best] + [c.cost for c in found])
+                    if len(qs):  # (none: bounded out)
+                        found = self._ranked(assignment, qs)
+                        cands.extend(found)
+                        best = min([best] + [c.cost for c in found])
                 else:
                     batch.append((assignment, leaf, self._descent_targets(assignment)))
             if not batch:

@@ -143,3 +143,41 @@ def test_the_bounds_of_every_assignment_at_once_equal_one_by_one(solver):
         assert every.shape == (len(perms), len(refs.joints))
         for row, assignment in zip(every, perms):
             assert np.array_equal(row, ctx.fixed_terms(assignment))  # bit for bit: the same sums
+
+
+def test_the_first_levels_bound_is_below_every_leaf_and_prunes_without_changing_answers(solver, monkeypatch):
+    """An assignment is skipped when its first level's values bound its leaves' costs above the best: a true bound."""
+    from grasp_ik_ros.core.solver import _Context, _References
+    from grasp_ik_ros.core.tree import IKTree
+
+    queries = QUERIES + [ContactSet.from_dict(e['contacts']) for e in GOLDEN['leave_one_out']]
+    checked = 0
+    for contacts in queries:
+        refs = _References.nearest(solver.database, contacts, solver.params.examples_count)
+        tree = IKTree(solver.ik, contacts, solver.params.resolution)
+        ctx = _Context(solver, refs, solver.params, tree)
+        ctx.search()  # the fixed terms of every assignment
+        for assignment in tree.feasible_assignments:
+            leaf = tree.assignment_leaf(assignment)
+            values = [k.value for k in tree.children(leaf)]
+            qs = np.concatenate(tree.assignment_ik(assignment).first_level_leaves(values, solver.params.resolution))
+            costs = [c.cost for c in ctx._ranked(assignment, qs)]
+            assert ctx._first_level_bound(leaf, values) <= min(costs) + 1e-12
+            checked += 1
+    assert checked > len(queries)  # some queries have several feasible assignments
+    pruned = []
+    leaves = _Context._first_level_leaves
+
+    def counted(self, leaf, best=np.inf):
+        out = leaves(self, leaf, best)
+        pruned.append(out is not None and not len(out))
+        return out
+
+    monkeypatch.setattr(_Context, '_first_level_leaves', counted)
+    answers = [solver.solve(c) for c in queries]
+    monkeypatch.setattr(_Context, '_first_level_bound', lambda self, leaf, values: -np.inf)  # never prunes
+    unpruned = [solver.solve(c) for c in queries]
+    assert sum(pruned) > 0  # the bound pruned some assignment (counted in the first pass; none in the second)
+    for a, b in zip(answers, unpruned):
+        assert a.assignment == b.assignment and a.cost == b.cost
+        np.testing.assert_array_equal(a.positions, b.positions)
