@@ -10,6 +10,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
+
 from grasp_ik_ros.bench.machine import machine_info, repository_root
 from grasp_ik_ros.bench.methods import DEFAULT_MODE, TREE_MODES
 from grasp_ik_ros.bench.profiles import PAPER_SECONDS, PROFILES
@@ -18,7 +20,7 @@ from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example
 from grasp_ik_ros.core.robot import JointKind, Robot
 from grasp_ik_ros.core.solver import GraspSolver
-from grasp_ik_ros.evaluation.imitation import Evaluation, data_source, evaluate
+from grasp_ik_ros.evaluation.imitation import Evaluation, data_source, evaluate, summarize
 from grasp_ik_ros.robots.scara.model import RobotModel
 
 
@@ -126,13 +128,31 @@ class BenchContext:
         return self.solver.with_params(**changes) if changes else self.solver
 
     def mode_evaluations(self) -> dict[str, Evaluation]:
-        """Every tree mode on the held-out queries (the default first), each after one warm-up solve."""
+        """Every tree mode on the held-out queries (the default first), each after one warm-up solve.
+
+        Then ``timing_rounds`` more passes of every mode (the modes' order rotated per pass, each
+        query solved once per pass): each answer's time (its record's and its ``stats['time_ms']``)
+        is the median of its solves, so that every mode's time is measured over the same stretches
+        of a noisy machine. The answers scored are the first pass's (the later ones are the same).
+        """
         if self._mode_evals is None:
             self._mode_evals = {}
             for mode in TREE_MODES:
                 solver = self.solver_with(mode=mode)
                 solver.solve(self.queries[0].contacts)  # warm-up (imports, caches)
                 self._mode_evals[mode] = evaluate(self.robot, solver.solve, self.queries, mode, keep_results=True)
+            rounds = int(self.cfg.get('timing_rounds') or 0)
+            times = {m: [[rec['time_ms']] for rec in ev.records] for m, ev in self._mode_evals.items()}
+            for r in range(rounds):
+                for mode in TREE_MODES[r % len(TREE_MODES):] + TREE_MODES[:r % len(TREE_MODES)]:
+                    solve = self.solver_with(mode=mode).solve
+                    for per, q in zip(times[mode], self.queries):
+                        per.append(float(solve(q.contacts).stats.get('time_ms', float('nan'))))
+            for mode, ev in self._mode_evals.items():
+                for rec, res, per in zip(ev.records, ev.results, times[mode]):
+                    rec['time_ms'] = float(np.median(per))
+                    res.stats['time_ms'] = rec['time_ms']
+                ev.summary = summarize(ev.records)
         return self._mode_evals
 
     def pool(self, count: int) -> list[Example]:

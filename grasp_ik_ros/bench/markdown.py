@@ -84,7 +84,11 @@ def _speed(results: dict) -> list[str]:
         t = secs['timing']
         lines += ['', '## Speed', '',
                   f'R = {t["R"]}, T = {t["T"]}, {t["examples"]} examples, {t["queries"]} queries. The paper reports '
-                  f'about {results["paper_seconds"]} s for tree generation and search at R = 20 (1.7 GHz PC).', '']
+                  f'about {results["paper_seconds"]} s for tree generation and search at R = 20 (1.7 GHz PC).'
+                  + (f' A time is the median of the query\'s {t["solves_per_query"]} solves, one per pass of every '
+                     "mode over the queries, the modes' order rotated per pass (here and in the held-out imitation "
+                     "table): a slowdown of the machine during one pass does not become one mode's time."
+                     if t.get('solves_per_query', 1) > 1 else ''), '']
         rows = [[method_cell(mode), fmt(v['time_ms_median'], '{:.1f}'), fmt(v['time_ms_p95'], '{:.1f}'),
                  fmt(v.get('nodes_median'), '{:.0f}'), fmt(v['paper_over_ours'], '{:.0f}x')]
                 for mode, v in ((mo, t['modes'][mo]) for mo in ordered(t['modes']))]

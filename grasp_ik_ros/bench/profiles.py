@@ -12,7 +12,10 @@ PAPER_SECONDS = 0.3
 #: database-size timing; ``finger_*`` the URDF variants; ``tree_*`` the tree-size counts;
 #: ``node_requests`` service calls; ``loo_examples`` leave-one-out queries (None: every example);
 #: ``multi_queries`` / ``multi_seed`` the candidates of the multi-assignment benchmark;
-#: ``multi_variant_*`` the same count on a URDF variant (0 queries: not run).
+#: ``multi_variant_*`` the same count on a URDF variant (0 queries: not run); ``timing_rounds`` further
+#: passes of every tree mode over the held-out queries, the modes' order rotated per pass, whose times
+#: with the first pass's give each answer's time as the median of its solves (a transient slowdown of the
+#: machine during one mode's pass would otherwise be that mode's time).
 PROFILES: dict[str, dict] = {
     'quick': {
         'queries': 30, 'baseline_queries': 30, 'dls_seeds': 8,
@@ -22,6 +25,7 @@ PROFILES: dict[str, dict] = {
         'tree_R': [5, 10, 20, 50], 'tree_queries': 10, 'node_requests': 20,
         'loo_examples': None, 'multi_queries': 200, 'multi_seed': 5000,
         'multi_variant_fingers': 4, 'multi_variant_source': 'synthetic', 'multi_variant_queries': 100,
+        'timing_rounds': 3,
     },
     'full': {
         'queries': 200, 'baseline_queries': 100, 'dls_seeds': 16,
@@ -32,5 +36,6 @@ PROFILES: dict[str, dict] = {
         'tree_R': [5, 10, 20, 50, 100, 200], 'tree_queries': 30, 'node_requests': 200,
         'loo_examples': None, 'multi_queries': 500, 'multi_seed': 5000,
         'multi_variant_fingers': 4, 'multi_variant_source': 'auto', 'multi_variant_queries': 20,
+        'timing_rounds': 3,
     },
 }

@@ -41,11 +41,13 @@ def section_timing(bench: BenchContext) -> dict:
 
     The time of a query is the solver's own ``stats['time_ms']``: features, the T nearest
     examples, the tree and its search, and the FK check of the answer (everything
-    :meth:`GraspSolver.solve` does). One warm-up solve per mode comes first.
+    :meth:`GraspSolver.solve` does), the median of its solves over the passes of
+    :meth:`~grasp_ik_ros.bench.context.BenchContext.mode_evaluations`. One warm-up solve per mode comes first.
     """
     evs = bench.mode_evaluations()
     out = {'R': bench.params.resolution, 'T': bench.params.examples_count, 'examples': len(bench.db),
-           'queries': len(evs[DEFAULT_MODE].records), 'modes': {}}
+           'queries': len(evs[DEFAULT_MODE].records), 'solves_per_query': 1 + int(bench.cfg.get('timing_rounds') or 0),
+           'modes': {}}
     for mode in TREE_MODES:
         results = evs[mode].results
         times = [r.stats['time_ms'] for r in results]
