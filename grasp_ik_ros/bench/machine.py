@@ -51,6 +51,20 @@ def machine_info() -> dict:
     }
 
 
+def speed_probe(repeat: int = 5) -> float:
+    """The machine's speed at the moment: ms of a fixed pure-Python loop (``sum(range(100_000))``), best of ``repeat``.
+
+    On this project's 2-core VM it reads about 1.8 ms when the machine runs at its usual speed and up
+    to 3 ms a few seconds later: the benchmark's times move with it.
+    """
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        sum(range(100_000))
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e3
+
+
 def jsonable(value):
     """A JSON-friendly copy (numpy scalars and arrays, non-finite floats as None, tuples as lists)."""
     if isinstance(value, dict):

@@ -88,7 +88,10 @@ def _speed(results: dict) -> list[str]:
                   + (f' A time is the median of the query\'s {t["solves_per_query"]} solves, one per pass of every '
                      "mode over the queries, the modes' order rotated per pass (here and in the held-out imitation "
                      "table): a slowdown of the machine during one pass does not become one mode's time."
-                     if t.get('solves_per_query', 1) > 1 else ''), '']
+                     if t.get('solves_per_query', 1) > 1 else '')
+                  + (" The machine's speed before and after these solves (`bench.machine.speed_probe`, a fixed "
+                     f'pure-Python loop; about 1.8 ms at this VM\'s usual speed): {t["speed_probe_ms"][0]:.2f} and '
+                     f'{t["speed_probe_ms"][1]:.2f} ms.' if t.get('speed_probe_ms') else ''), '']
         rows = [[method_cell(mode), fmt(v['time_ms_median'], '{:.1f}'), fmt(v['time_ms_p95'], '{:.1f}'),
                  fmt(v.get('nodes_median'), '{:.0f}'), fmt(v['paper_over_ours'], '{:.0f}x')]
                 for mode, v in ((mo, t['modes'][mo]) for mo in ordered(t['modes']))]

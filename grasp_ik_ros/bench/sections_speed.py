@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from grasp_ik_ros.bench.context import BenchContext, urdf_variants
-from grasp_ik_ros.bench.machine import percentile
+from grasp_ik_ros.bench.machine import percentile, speed_probe
 from grasp_ik_ros.bench.methods import DEFAULT_MODE, PAPER_CHOICE, TREE_MODES
 from grasp_ik_ros.bench.profiles import PAPER_SECONDS
 from grasp_ik_ros.bench.scaling import tiled_database
@@ -44,8 +44,11 @@ def section_timing(bench: BenchContext) -> dict:
     :meth:`GraspSolver.solve` does), the median of its solves over the passes of
     :meth:`~grasp_ik_ros.bench.context.BenchContext.mode_evaluations`. One warm-up solve per mode comes first.
     """
+    probe = [speed_probe()]
     evs = bench.mode_evaluations()
-    out = {'R': bench.params.resolution, 'T': bench.params.examples_count, 'examples': len(bench.db),
+    probe.append(speed_probe())
+    out = {'R': bench.params.resolution, 'speed_probe_ms': probe, 'T': bench.params.examples_count,
+           'examples': len(bench.db),
            'queries': len(evs[DEFAULT_MODE].records), 'solves_per_query': 1 + int(bench.cfg.get('timing_rounds') or 0),
            'modes': {}}
     for mode in TREE_MODES:
