@@ -419,6 +419,9 @@ class SurfaceFeatures(ContourFeatures):
     #: The global features that describe the object's form (its class), not the grasp: the imitate mode's
     #: class affinity (:meth:`~grasp_ik_ros.core.solver.GraspSolver.form_classes`).
     form_names = SHAPE_NAMES
+    #: The local features that say which side of the grasp a contact is on, seen from the robot: the imitate mode's
+    #: classes' side habits (:meth:`~grasp_ik_ros.core.solver.GraspSolver.side_habits`).
+    side_names = SIDE_NAMES
 
     @property
     def local_names(self) -> tuple[str, ...]:

@@ -45,8 +45,10 @@ with a tree descended (a numeric IK) they start from ``IMITATE_SPREAD // n!`` ev
 each assignment's first range (a redundant arm's hand roll decides its swivel below, and the
 reference's raw value of it depends on where its object lay). When the features see which side of
 the grasp each contact is on, seen from the robot (3-D examples, :class:`~grasp_ik_ros.core.features.SurfaceFeatures`),
-the references also vote for an assignment (each with the best ordering of its d_F), and an
-assignment other than the consensus pays ``posture_weight`` too (in its bound and its leaves).
+the references also vote for an assignment (each with the best ordering of its d_F; when the query's
+object has a form, each counts by how far its class's side habit agrees with the query's form classes',
+:meth:`GraspSolver.side_agreement`), and an assignment other than the consensus pays ``posture_weight``
+too (in its bound and its leaves).
 """
 
 from __future__ import annotations
@@ -177,6 +179,7 @@ class GraspSolver:
         self._habits: tuple | None = None
         self._postures: dict[int, tuple] = {}
         self._form_index: tuple | None = None  # form_classes' classes and rows of the current database
+        self._side_habits: tuple | None = None  # side_habits' database and habits
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -259,12 +262,72 @@ class GraspSolver:
         nearest = [classes[int(i)] for i in have[np.argsort(d, kind='stable')[:FORM_NEIGHBOURS]]]
         return {c: nearest.count(c) / len(nearest) for c in set(nearest)}
 
-    def class_affinity(self, refs: _References) -> np.ndarray | None:
-        """(T,) each reference's class share in the query's :meth:`form_classes` (0 for another class), or None."""
-        shares = self.form_classes(refs)
+    def class_affinity(self, refs: _References, shares: dict | None = None) -> np.ndarray | None:
+        """(T,) each reference's class share in the query's :meth:`form_classes` (0 for another class), or None.
+
+        ``shares``: the query's form classes when already known (else computed).
+        """
+        shares = self.form_classes(refs) if shares is None else shares
         if shares is None:
             return None
         return np.array([shares.get(nb.example.source.object_class, 0.0) for nb in refs.neighbours])
+
+    def side_habits(self) -> dict[str, np.ndarray]:
+        """Per object class, the mean of its examples' side features in finger order, flattened (computed once).
+
+        The side features are the local features the feature set names in ``side_names`` (the 3-D
+        :class:`~grasp_ik_ros.core.features.SurfaceFeatures`' direction of each contact from the contacts' hull
+        centre, seen from the robot), raw (not normalized): row i of an example is the contact finger i
+        holds, so a class's mean says where, seen from the robot, the demonstrator puts each finger on
+        that kind of object (a gripper's thumb on the left, say). Examples without a class or the
+        features are left out; empty when the features name no sides (the planar ones).
+        """
+        db = self.database
+        if self._side_habits is None or self._side_habits[0] is not db:
+            habits: dict[str, np.ndarray] = {}
+            names = tuple(getattr(db.features, 'side_names', ())) if db is not None else ()
+            if names:
+                cols = [db.features.local_names.index(name) for name in names]
+                have = db.local_mask[:, cols].all(axis=1)
+                rows: dict[str, list[int]] = {}
+                for i, ex in enumerate(db.examples):
+                    if ex.source.object_class and have[i]:
+                        rows.setdefault(ex.source.object_class, []).append(i)
+                habits = {c: db.local[np.ix_(idx, range(db.n_fingers), cols)].mean(axis=0).ravel()
+                          for c, idx in rows.items()}
+            self._side_habits = (db, habits)
+        return self._side_habits[1]
+
+    def side_agreement(self, refs: _References, shares: dict | None = None) -> np.ndarray | None:
+        """(T,) how far each reference's class places the fingers as the query's form classes do, or None.
+
+        For reference r of class c: ``sum_f share_f max(0, cos(H_c, H_f))`` over the query's
+        :meth:`form_classes` f, H being the classes' :meth:`side_habits` (a class agrees with itself
+        fully; a reference without a class or a habit, or a form class without one, adds 0). A
+        reference of another class whose demonstrations put the fingers on the same sides (seen from
+        the robot) agrees as much as one of the query's class; one of a class with the mirrored habit
+        (the thumb on the other side) not at all: its ordering of the query's contacts is evidence of
+        the other habit. None when the query has no form classes or the features name no sides.
+        """
+        shares = self.form_classes(refs) if shares is None else shares
+        habits = self.side_habits()
+        if shares is None or not habits:
+            return None
+
+        def agree(a: str, b: str) -> float:
+            if a == b:
+                return 1.0
+            ha, hb = habits.get(a), habits.get(b)
+            if ha is None or hb is None:
+                return 0.0
+            norm = float(np.linalg.norm(ha) * np.linalg.norm(hb))
+            return max(0.0, float(ha @ hb) / norm) if norm > 1e-12 else 0.0
+
+        out = []
+        for nb in refs.neighbours:
+            c = nb.example.source.object_class
+            out.append(sum(share * agree(c, f) for f, share in shares.items()) if c and c in habits else 0.0)
+        return np.array(out)
 
     def with_params(self, **changes) -> GraspSolver:
         """A solver sharing the robot and database with some parameters changed (validated)."""
@@ -457,7 +520,8 @@ FORM_NEIGHBOURS = 3
 #: 72 of 90 and 55 of 72: where a class's habit is split (the four-finger hand's cylinders, 8 against 8) the
 #: others decide. The form's classes alone predict a held-out object's class 86 of 90 times (3 nearest in form;
 #: 1: 87). The assignment vote weighted alike (or by the references' own postures being the consensus) gained 1-3
-#: of 90 on the gripper and lost 2-4 of 72 on the four-finger hand: left unweighted.
+#: of 90 on the gripper and lost 2-4 of 72 on the four-finger hand: it is weighted by side agreement instead
+#: (:meth:`GraspSolver.side_agreement`, see :data:`ASSIGNMENT_VOTE_WIDTH`).
 AFFINITY_FLOOR = 0.1
 
 
@@ -465,25 +529,30 @@ AFFINITY_FLOOR = 0.1
 #: contacts is a relation between two grasps and carries over only from a grasp made alike (a class's posture habit
 #: carries over from any of its grasps). Measured on held-out seeds 3, 7 and 11 (a gripper on a redundant arm, 30
 #: queries, and a four-finger hand, 24, on each: 162 in all): 144 consensus assignments right at 0.1, 142 at a quarter,
-#: 139 at 1 (the posture vote's width); the nearest reference's ordering alone 142.
+#: 139 at 1 (the posture vote's width); the nearest reference's ordering alone 142. Each vote also counts by its
+#: reference's side agreement with the query's form classes (:meth:`GraspSolver.side_agreement`, floor 0): the same
+#: seeds' consensus assignments right 85 of 90 (gripper) and 61 of 72 (four-finger hand), against 83 and 61 unweighted
+#: and 84-85 and 59 weighted by the form classes' share of the reference's own class (``class_affinity``, floor 0 or
+#: 0.1): a cylinder's nearest are often capsules, whose thumb is on the other side, and a four-finger hand's
+#: cylinder learns as much from the ellipsoids, whose thumb is on the same side. Floor 0.1: 84 and 61.
 ASSIGNMENT_VOTE_WIDTH = 0.1
 
 
-def _consensus_posture(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np.ndarray | None = None
-                       ) -> str:
+def _consensus_posture(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np.ndarray | None = None,
+                       floor: float = AFFINITY_FLOOR) -> str:
     """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / (width d_F,min))``.
 
     A vote is a posture, or a mapping posture -> share (a class's habit, summing to 1). The
     nearest reference counts 1, one twice as far about 0.37 (width 1); ties go to the posture voted
     for first. Any hashable vote works (the assignment vote's orderings). With an ``affinity`` (per
     reference, >= 0: its class's share among the query's form classes) the weights are multiplied by
-    ``affinity + AFFINITY_FLOOR``.
+    ``affinity + floor`` (:data:`AFFINITY_FLOOR`; the assignment vote's side agreement: 0).
     """
     d = np.asarray(d_f, dtype=float)
     scale = max(float(d.min()), 1e-3) * width
     weights = np.exp(-(d - d.min()) / scale)
     if affinity is not None:
-        weights = weights * (np.asarray(affinity, dtype=float) + AFFINITY_FLOOR)
+        weights = weights * (np.asarray(affinity, dtype=float) + floor)
     votes: dict[str, float] = {}
     first = {}
     for i, (posture, w) in enumerate(zip(postures, weights)):
@@ -511,7 +580,8 @@ class _Context:
         self.w_c = (1.0 - params.alpha) / max(f_l, 1)
         self.ex_q = refs.joints
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
-        affinity = solver.class_affinity(refs)
+        shares = solver.form_classes(refs)
+        affinity = solver.class_affinity(refs, shares)
         self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f, affinity=affinity)
         self._ref_postures = [robot.posture(q) for q in refs.joints]
         #: The assignment the references agree on: each votes with its best ordering of the query's contacts
@@ -521,9 +591,16 @@ class _Context:
         #: cannot tell the fingers of a symmetric grasp apart, and their orderings are no evidence of the
         #: examples' assignments (the planar robot's multi-assignment queries: 100 % assignment match without
         #: the vote, 53 % with it).
+        #: With the query's form classes known, each reference's vote counts by its class's side agreement with
+        #: them (:meth:`GraspSolver.side_agreement`, no floor: a reference of the mirrored habit does not vote), as
+        #: before when no reference agrees.
         sided = solver.database is not None and getattr(solver.database.features, 'sees_sides', False)
+        agreement = solver.side_agreement(refs, shares) if refs.neighbours and sided else None
+        if agreement is not None and not agreement.any():
+            agreement = None
         self.assignment = _consensus_posture([nb.ordering for nb in refs.neighbours], self.d_f,
-                                             ASSIGNMENT_VOTE_WIDTH) if refs.neighbours and sided else None
+                                             ASSIGNMENT_VOTE_WIDTH, affinity=agreement, floor=0.0
+                                             ) if refs.neighbours and sided else None
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
 
     # -- costs

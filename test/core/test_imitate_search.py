@@ -8,18 +8,21 @@ import pytest
 
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.domain import DomainKind
-from grasp_ik_ros.core.features import ContourFeatures, SurfaceFeatures
+from grasp_ik_ros.core.features import SIDE_NAMES, ContourFeatures, SurfaceFeatures
 from grasp_ik_ros.core.solver import (
     AFFINITY_FLOOR,
     ASSIGNMENT_VOTE_WIDTH,
     FORM_NEIGHBOURS,
     IMITATE_SPREAD,
+    GraspSolver,
     _consensus_posture,
     _Context,
     _References,
 )
 from grasp_ik_ros.core.tree import IKTree
+from grasp_ik_ros.evaluation.habits import finger_sides
 
 GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
 QUERIES = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out'][:6]]
@@ -75,7 +78,10 @@ def test_the_assignment_vote_is_the_references_orderings_weighted_as_the_posture
     for example in examples[:4]:
         ctx = context(psolver, example.contacts)
         orderings = [nb.ordering for nb in ctx.refs.neighbours]
-        assert ctx.assignment == _consensus_posture(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH)
+        agreement = psolver.side_agreement(ctx.refs)
+        agreement = agreement if agreement is not None and agreement.any() else None
+        assert ctx.assignment == _consensus_posture(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH, affinity=agreement,
+                                                    floor=0.0)
         votes = ctx._assignment_votes([ctx.assignment, tuple(reversed(ctx.assignment))])
         assert votes.tolist() == [0.0, psolver.params.posture_weight]
     cold = psolver.with_params()
@@ -139,3 +145,70 @@ def test_the_posture_vote_counts_each_reference_by_its_class_affinity_plus_the_f
         ctx = context(psolver, example.contacts)
         assert ctx.posture == _consensus_posture(psolver.posture_votes(ctx.refs), ctx.d_f,
                                                  affinity=psolver.class_affinity(ctx.refs))
+
+
+def test_the_side_habits_are_each_classs_mean_finger_sides_seen_from_the_robot(solver, panda):
+    """Row i of an example is the contact finger i holds; planar features name no sides: no habits."""
+    assert SurfaceFeatures.side_names == SIDE_NAMES and not getattr(ContourFeatures, 'side_names', ())
+    assert solver.side_habits() == {} and solver.side_agreement(_References.nearest(solver.database, QUERIES[0],
+                                                                                     5)) is None
+    psolver, examples = panda
+    habits = psolver.side_habits()
+    classes = {ex.source.object_class for ex in examples}
+    assert set(habits) == classes and psolver.side_habits() is habits  # once per database
+    for cls in classes:
+        rows = [finger_sides(ex) for ex in examples if ex.source.object_class == cls]
+        assert np.allclose(habits[cls], np.mean(rows, axis=0).ravel())  # evaluation.habits' finger directions
+
+
+def test_the_side_agreement_is_the_form_classes_shares_by_the_cosine_of_their_habits(panda, monkeypatch):
+    """A class agrees with itself fully, with a class of the same habit as much, with a mirrored one not at all."""
+    psolver, examples = panda
+    refs = _References.nearest(psolver.database, examples[0].contacts, 5)
+    habits = psolver.side_habits()
+    got = psolver.side_agreement(refs)
+    shares = psolver.form_classes(refs)
+    for value, nb in zip(got, refs.neighbours):
+        c = nb.example.source.object_class
+        want = 0.0
+        for f, share in shares.items():
+            cos = habits[c] @ habits[f] / np.linalg.norm(habits[c]) / np.linalg.norm(habits[f])
+            want += share * (1.0 if c == f else max(0.0, cos))
+        assert value == pytest.approx(want)
+    classes = [nb.example.source.object_class for nb in refs.neighbours]
+    left, right = np.array([0.0, 1.0, 0.0, 0.0, -1.0, 0.0]), np.array([0.0, -1.0, 0.0, 0.0, 1.0, 0.0])
+    fake = {c: left for c in classes}
+    fake[classes[0]] = right  # the nearest reference's class puts the thumb on the other side
+    monkeypatch.setattr(psolver, 'side_habits', lambda: fake)
+    shares = {classes[-1]: 1.0} if classes[-1] != classes[0] else {'a class of the left habit': 1.0}
+    fake.setdefault('a class of the left habit', left)
+    agreement = psolver.side_agreement(refs, shares)
+    assert agreement[0] == 0.0 and all(a == pytest.approx(1.0) for a, c in zip(agreement, classes) if c != classes[0])
+
+
+def test_the_assignment_vote_counts_each_reference_by_its_side_agreement_without_a_floor(panda, monkeypatch):
+    """An agreeing reference outvotes a nearer one of the mirrored habit; when none agrees, the plain vote."""
+    panda_solver, examples = panda
+    # a query none of the examples is (at d_F = 0 a narrow kernel leaves the others no weight)
+    psolver = GraspSolver(panda_solver.robot, ExampleDatabase(examples[6:], joint_names=panda_solver.robot.joint_names),
+                          panda_solver.params)
+    for example in examples[:6]:
+        refs = _References.nearest(psolver.database, example.contacts, 5)
+        orderings = [nb.ordering for nb in refs.neighbours]
+        if len(set(orderings)) < 2:
+            continue
+        far = max(range(len(orderings)), key=lambda t: (orderings[t] != orderings[0], t))
+        only = np.zeros(len(orderings))
+        only[far] = 1.0
+        plain = _consensus_posture(orderings, refs.d_f, ASSIGNMENT_VOTE_WIDTH)
+        if plain == orderings[far]:
+            continue
+        monkeypatch.setattr(psolver, 'side_agreement', lambda refs, shares=None, v=only: v)
+        assert context(psolver, example.contacts).assignment == orderings[far]
+        none = np.zeros(len(orderings))
+        monkeypatch.setattr(psolver, 'side_agreement', lambda refs, shares=None, v=none: v)
+        assert context(psolver, example.contacts).assignment == plain
+        break
+    else:
+        pytest.fail('no example whose references disagree on the ordering')
+    assert _consensus_posture(['near', 'far'], np.array([0.5, 0.6]), affinity=np.array([0.0, 1.0]), floor=0.0) == 'far'
