@@ -241,9 +241,12 @@ class GraspSolver:
         """The object classes of the :data:`FORM_NEIGHBOURS` examples nearest the query in its object's form, as shares.
 
         The form is the global features the feature set names in ``form_names`` (the 3-D
-        :class:`~grasp_ik_ros.core.features.SurfaceFeatures`' shape descriptors), normalized as in d_F (eq. 9);
-        examples without a class or a form are left out. None when the features have no form (the
-        planar ones), the query lacks it (no shape attached), or no example has both.
+        :class:`~grasp_ik_ros.core.features.SurfaceFeatures`' shape descriptors), each divided by its spread
+        within the examples' classes (:func:`_within_class_spread`): a feature that a class's objects share
+        closely (how much of its box an object fills) tells classes apart more than one that varies within
+        a class (how long a cylinder is, whether it stands or lies). Examples without a class or a form are
+        left out. None when the features have no form (the planar ones), the query lacks it (no shape
+        attached), or no example has both.
         """
         db, q = self.database, refs.query
         names = tuple(getattr(db.features, 'form_names', ())) if db is not None and q is not None else ()
@@ -254,11 +257,13 @@ class GraspSolver:
         if self._form_index is None or self._form_index[0] != key or self._form_index[1] is not db:
             classes = [ex.source.object_class for ex in db.examples]
             rows = np.flatnonzero(np.array([bool(c) for c in classes]) & db.global_mask[:, cols].all(axis=1))
-            self._form_index = (key, db, classes, rows)  # once per database and form (not per solve)
-        _key, _db, classes, have = self._form_index
+            values = db.global_[np.ix_(rows, cols)]
+            spread = _within_class_spread(values, [classes[int(i)] for i in rows])
+            self._form_index = (key, db, classes, rows, values / spread, spread)  # once per database and form
+        _key, _db, classes, have, scaled, spread = self._form_index
         if not len(have):
             return None
-        d = np.linalg.norm(db.example_global_hat[np.ix_(have, cols)] - q.global_hat[cols], axis=1)
+        d = np.linalg.norm(scaled - q.global_[cols] / spread, axis=1)
         nearest = [classes[int(i)] for i in have[np.argsort(d, kind='stable')[:FORM_NEIGHBOURS]]]
         return {c: nearest.count(c) / len(nearest) for c in set(nearest)}
 
@@ -511,6 +516,32 @@ IMITATE_ROUND = 24
 
 #: The examples nearest the query in its object's form that give its form classes (:meth:`GraspSolver.form_classes`).
 FORM_NEIGHBOURS = 3
+#: A form feature's within-class spread (:func:`_within_class_spread`) is at least this fraction of its range over
+#: the examples (a feature every class holds exactly would otherwise divide by 0).
+FORM_SPREAD_FLOOR = 1e-3
+
+
+def _within_class_spread(values: np.ndarray, labels: list) -> np.ndarray:
+    """(f,) each column's pooled within-class standard deviation over the rows (labels: each row's class).
+
+    ``sqrt(sum_c sum_{i in c} (x_i - mean_c)^2 / (N - K))`` for N rows of K classes, at least
+    :data:`FORM_SPREAD_FLOOR` of the column's range (and > 0); the range itself when no class has two
+    rows (N = K: no spread within a class is known).
+    """
+    values = np.asarray(values, dtype=float)
+    if not len(values):
+        return np.ones(values.shape[1])
+    span = np.ptp(values, axis=0)
+    groups: dict = {}
+    for i, label in enumerate(labels):
+        groups.setdefault(label, []).append(i)
+    dof = len(values) - len(groups)
+    if dof < 1:
+        return np.where(span > 0, span, 1.0)
+    squares = sum(((values[idx] - values[idx].mean(axis=0)) ** 2).sum(axis=0) for idx in groups.values())
+    return np.maximum(np.sqrt(squares / dof), np.maximum(FORM_SPREAD_FLOOR * span, 1e-12))
+
+
 #: In the posture vote, a reference of a class the query's form does not share (affinity 0) still counts this much
 #: of its kernel weight, one of a form class ``share + AFFINITY_FLOOR`` (:func:`_consensus_posture`). A
 #: cylinder's T nearest by d_F are often capsules (the contacts' geometry alike; their forms are not: a cylinder
@@ -519,7 +550,10 @@ FORM_NEIGHBOURS = 3
 #: 69 -> 72 of 90 and 57 -> 57 of 72 at 0.1 (the same at three times that); at 0 (only the form's classes vote)
 #: 72 of 90 and 55 of 72: where a class's habit is split (the four-finger hand's cylinders, 8 against 8) the
 #: others decide. The form's classes alone predict a held-out object's class 86 of 90 times (3 nearest in form;
-#: 1: 87). The assignment vote weighted alike (or by the references' own postures being the consensus) gained 1-3
+#: 1: 87) with the descriptors normalized as in d_F, 89 of 90 (the four-finger hand's 100 examples: 87 = 87) with each
+#: divided by its spread within the classes (:func:`_within_class_spread`): imitate on the gripper's same seeds
+#: then matched posture 72 -> 73 and assignment 85 -> 86 of 90, the four-finger hand's (30 queries each) 71 = 71 and
+#: 72 = 72. The assignment vote weighted alike (or by the references' own postures being the consensus) gained 1-3
 #: of 90 on the gripper and lost 2-4 of 72 on the four-finger hand: it is weighted by side agreement instead
 #: (:meth:`GraspSolver.side_agreement`, see :data:`ASSIGNMENT_VOTE_WIDTH`).
 AFFINITY_FLOOR = 0.1

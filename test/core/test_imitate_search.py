@@ -15,11 +15,13 @@ from grasp_ik_ros.core.solver import (
     AFFINITY_FLOOR,
     ASSIGNMENT_VOTE_WIDTH,
     FORM_NEIGHBOURS,
+    FORM_SPREAD_FLOOR,
     IMITATE_SPREAD,
     GraspSolver,
     _consensus_posture,
     _Context,
     _References,
+    _within_class_spread,
 )
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.evaluation.habits import finger_sides
@@ -113,18 +115,29 @@ def test_the_form_classes_are_the_classes_of_the_examples_nearest_in_the_objects
     """The shape descriptors (normalized as in d_F) pick the FORM_NEIGHBOURS nearest examples; planar features: none."""
     assert SurfaceFeatures.form_names and not getattr(ContourFeatures, 'form_names', ())
     assert solver.form_classes(_References.nearest(solver.database, QUERIES[0], 5)) is None  # the SCARA's contours
-    psolver, examples = panda
+    panda_solver, examples = panda
+    for example in examples[:6]:  # its own form is nearest
+        assert panda_solver.form_classes(_References.nearest(panda_solver.database, example.contacts, 5)).get(
+            example.source.object_class, 0) > 0
+    # queries none of the examples is
+    robot = panda_solver.robot
+    psolver = GraspSolver(robot, ExampleDatabase(examples[12:], joint_names=robot.joint_names), panda_solver.params)
     db = psolver.database
     cols = [db.features.global_names.index(name) for name in SurfaceFeatures.form_names]
-    for example in examples[:6]:
+    spread = _within_class_spread(db.global_[:, cols], [ex.source.object_class for ex in db.examples])
+    differs = 0
+    for example in examples[:12]:
         refs = _References.nearest(db, example.contacts, 5)
         shares = psolver.form_classes(refs)
-        d = np.linalg.norm(db.example_global_hat[:, cols] - refs.query.global_hat[cols], axis=1)
+        d = np.linalg.norm((db.global_[:, cols] - refs.query.global_[cols]) / spread, axis=1)
         nearest = [db.examples[i].source.object_class for i in np.argsort(d, kind='stable')[:FORM_NEIGHBOURS]]
         assert shares == {c: nearest.count(c) / FORM_NEIGHBOURS for c in nearest}
-        assert shares.get(example.source.object_class, 0) > 0  # its own form is nearest
+        plain = np.linalg.norm(db.example_global_hat[:, cols] - refs.query.global_hat[cols], axis=1)
+        differs += sorted(nearest) != sorted(db.examples[i].source.object_class
+                                             for i in np.argsort(plain, kind='stable')[:FORM_NEIGHBOURS])
         affinity = psolver.class_affinity(refs)
         assert affinity.tolist() == [shares.get(nb.example.source.object_class, 0.0) for nb in refs.neighbours]
+    assert differs  # the spread within the classes decides some (normalized as in d_F they would differ)
     bare = ContactSet.create(examples[0].contacts.points, examples[0].contacts.normals, spatial=True,
                              frame_id=examples[0].contacts.frame_id)  # no shape attached: no form
     assert psolver.form_classes(_References.nearest(db, bare, 5)) is None
@@ -212,3 +225,15 @@ def test_the_assignment_vote_counts_each_reference_by_its_side_agreement_without
     else:
         pytest.fail('no example whose references disagree on the ordering')
     assert _consensus_posture(['near', 'far'], np.array([0.5, 0.6]), affinity=np.array([0.0, 1.0]), floor=0.0) == 'far'
+
+
+def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
+    """Pooled within-class standard deviation; a feature each class holds exactly: the floor; no class of two: range."""
+    values = np.array([[0.0, 0.0], [0.0, 2.0], [1.0, 0.0], [1.0, 2.0]])
+    spread = _within_class_spread(values, ['a', 'a', 'b', 'b'])
+    assert spread[0] == FORM_SPREAD_FLOOR * 1.0 and spread[1] == pytest.approx(np.sqrt(2.0))
+    assert _within_class_spread(values, ['a', 'b', 'c', 'd']).tolist() == [1.0, 2.0]
+    # the query's class is told by the feature its class shares, not by the one that varies within the classes
+    query = np.array([0.9, 0.1])
+    d = np.linalg.norm((values - query) / spread, axis=1)
+    assert np.argsort(d)[:2].tolist() == [2, 3]  # both of class b (unscaled, [0, 0] is nearer than [1, 2])
