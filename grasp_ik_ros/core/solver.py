@@ -47,8 +47,8 @@ reference's raw value of it depends on where its object lay). When the features 
 the grasp each contact is on, seen from the robot (3-D examples, :class:`~grasp_ik_ros.core.features.SurfaceFeatures`),
 the references also vote for an assignment (each with the best ordering of its d_F; when the query's
 object has a form, each counts by how far its class's side habit agrees with the query's form classes',
-:meth:`GraspSolver.side_agreement`), and an assignment other than the consensus pays ``posture_weight``
-too (in its bound and its leaves).
+:meth:`GraspSolver.side_agreement`, and those classes' habits vote too, :meth:`GraspSolver.habit_orderings`),
+and an assignment other than the consensus pays ``posture_weight`` too (in its bound and its leaves).
 """
 
 from __future__ import annotations
@@ -302,6 +302,34 @@ class GraspSolver:
                           for c, idx in rows.items()}
             self._side_habits = (db, habits)
         return self._side_habits[1]
+
+    def habit_orderings(self, refs: _References, shares: dict | None = None) -> dict[tuple, float] | None:
+        """The orderings of the query's contacts that its form classes' :meth:`side_habits` give, as shares.
+
+        Form class f (share ``share_f``, :meth:`form_classes`) gives the ordering sigma (finger i holds
+        query contact sigma[i]) whose contacts' side features are nearest the class's mean finger sides:
+        ``argmin_sigma sum_i |s_sigma[i] - H_f,i|^2``, the query's raw side features s (the rule of
+        :func:`~grasp_ik_ros.evaluation.habits.side_consistency`). None when the query has no form classes
+        or no side features, or the features name no sides.
+        """
+        shares = self.form_classes(refs) if shares is None else shares
+        habits = self.side_habits()
+        db, q = self.database, refs.query
+        if shares is None or not habits or q is None:
+            return None
+        cols = [db.features.local_names.index(name) for name in db.features.side_names]
+        if not q.local_mask[cols].all():
+            return None
+        sides = q.local[:, cols][db.orderings]  # (n!, n, 3): finger i's contact in each ordering
+        out: dict[tuple, float] = {}
+        for f, share in sorted(shares.items()):
+            h = habits.get(f)
+            if h is None:
+                continue
+            cost = ((sides - h.reshape(db.n_fingers, len(cols))) ** 2).sum(axis=(1, 2))
+            best = tuple(int(c) for c in db.orderings[int(np.argmin(cost))])
+            out[best] = out.get(best, 0.0) + share
+        return out or None
 
     def side_agreement(self, refs: _References, shares: dict | None = None) -> np.ndarray | None:
         """(T,) how far each reference's class places the fingers as the query's form classes do, or None.
@@ -559,6 +587,15 @@ def _within_class_spread(values: np.ndarray, labels: list) -> np.ndarray:
 AFFINITY_FLOOR = 0.1
 
 
+#: The weight of the query's form classes' side habits in the assignment vote (:meth:`GraspSolver.habit_orderings`),
+#: the references' weights summing to 1 (:func:`_consensus_posture`): below 1, the habit decides where the
+#: references disagree and never against all of them. Measured on held-out seeds 3, 7, 11 (30 queries each; the
+#: consensus alone, then imitate's answers): the gripper's consensus right 86 -> 88 of 90 and the four-finger hand's
+#: 74 -> 79 at 0.5 (at 0.20: 86, 77; 0.30: 87, 78; 0.7: 87, 81; 1: 84, 79; the habits alone: 84, 72); imitate's
+#: assignment match 86 -> 88 and 72 -> 77 of 90, the postures the same (73, 71).
+HABIT_VOTE = 0.5
+
+
 #: The assignment vote's kernel width, as a fraction of the posture vote's (d_F,min): an ordering of the query's
 #: contacts is a relation between two grasps and carries over only from a grasp made alike (a class's posture habit
 #: carries over from any of its grasps). Measured on held-out seeds 3, 7 and 11 (a gripper on a redundant arm, 30
@@ -573,14 +610,17 @@ ASSIGNMENT_VOTE_WIDTH = 0.1
 
 
 def _consensus_posture(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np.ndarray | None = None,
-                       floor: float = AFFINITY_FLOOR) -> str:
+                       floor: float = AFFINITY_FLOOR, habit: dict | None = None) -> str:
     """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / (width d_F,min))``.
 
     A vote is a posture, or a mapping posture -> share (a class's habit, summing to 1). The
     nearest reference counts 1, one twice as far about 0.37 (width 1); ties go to the posture voted
     for first. Any hashable vote works (the assignment vote's orderings). With an ``affinity`` (per
     reference, >= 0: its class's share among the query's form classes) the weights are multiplied by
-    ``affinity + floor`` (:data:`AFFINITY_FLOOR`; the assignment vote's side agreement: 0).
+    ``affinity + floor`` (:data:`AFFINITY_FLOOR`; the assignment vote's side agreement: 0). With a
+    ``habit`` (vote -> share, summing to 1: the assignment vote's :meth:`GraspSolver.habit_orderings`) the
+    references' weights are scaled to sum to 1 and the habit adds ``HABIT_VOTE`` times its shares
+    (voted for after the references): it decides where the references disagree, not against them all.
     """
     d = np.asarray(d_f, dtype=float)
     scale = max(float(d.min()), 1e-3) * width
@@ -589,6 +629,11 @@ def _consensus_posture(postures: list, d_f: np.ndarray, width: float = 1.0, affi
         weights = weights * (np.asarray(affinity, dtype=float) + floor)
     votes: dict[str, float] = {}
     first = {}
+    if habit:
+        total = float(weights.sum())
+        weights = weights / total if total > 0 else weights
+        postures = list(postures) + [dict(habit)]
+        weights = np.append(weights, HABIT_VOTE)
     for i, (posture, w) in enumerate(zip(postures, weights)):
         share = posture if isinstance(posture, dict) else {posture: 1.0}
         for p, f in share.items():
@@ -632,8 +677,9 @@ class _Context:
         agreement = solver.side_agreement(refs, shares) if refs.neighbours and sided else None
         if agreement is not None and not agreement.any():
             agreement = None
+        habit = solver.habit_orderings(refs, shares) if refs.neighbours and sided else None
         self.assignment = _consensus_posture([nb.ordering for nb in refs.neighbours], self.d_f,
-                                             ASSIGNMENT_VOTE_WIDTH, affinity=agreement, floor=0.0
+                                             ASSIGNMENT_VOTE_WIDTH, affinity=agreement, floor=0.0, habit=habit
                                              ) if refs.neighbours and sided else None
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
 

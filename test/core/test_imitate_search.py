@@ -16,6 +16,7 @@ from grasp_ik_ros.core.solver import (
     ASSIGNMENT_VOTE_WIDTH,
     FORM_NEIGHBOURS,
     FORM_SPREAD_FLOOR,
+    HABIT_VOTE,
     IMITATE_SPREAD,
     GraspSolver,
     _consensus_posture,
@@ -83,7 +84,7 @@ def test_the_assignment_vote_is_the_references_orderings_weighted_as_the_posture
         agreement = psolver.side_agreement(ctx.refs)
         agreement = agreement if agreement is not None and agreement.any() else None
         assert ctx.assignment == _consensus_posture(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH, affinity=agreement,
-                                                    floor=0.0)
+                                                    floor=0.0, habit=psolver.habit_orderings(ctx.refs))
         votes = ctx._assignment_votes([ctx.assignment, tuple(reversed(ctx.assignment))])
         assert votes.tolist() == [0.0, psolver.params.posture_weight]
     cold = psolver.with_params()
@@ -216,6 +217,7 @@ def test_the_assignment_vote_counts_each_reference_by_its_side_agreement_without
         plain = _consensus_posture(orderings, refs.d_f, ASSIGNMENT_VOTE_WIDTH)
         if plain == orderings[far]:
             continue
+        monkeypatch.setattr(psolver, 'habit_orderings', lambda refs, shares=None: None)  # the references alone
         monkeypatch.setattr(psolver, 'side_agreement', lambda refs, shares=None, v=only: v)
         assert context(psolver, example.contacts).assignment == orderings[far]
         none = np.zeros(len(orderings))
@@ -237,3 +239,39 @@ def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
     query = np.array([0.9, 0.1])
     d = np.linalg.norm((values - query) / spread, axis=1)
     assert np.argsort(d)[:2].tolist() == [2, 3]  # both of class b (unscaled, [0, 0] is nearer than [1, 2])
+
+
+def test_the_habit_orderings_are_the_orderings_nearest_each_form_classs_side_habit(solver, panda):
+    """Per form class, the ordering of the query's contacts nearest its mean finger sides; shares summed."""
+    assert solver.habit_orderings(_References.nearest(solver.database, QUERIES[0], 5)) is None  # planar
+    panda_solver, examples = panda
+    robot = panda_solver.robot
+    psolver = GraspSolver(robot, ExampleDatabase(examples[12:], joint_names=robot.joint_names), panda_solver.params)
+    db = psolver.database
+    cols = [db.features.local_names.index(name) for name in SIDE_NAMES]
+    habits = psolver.side_habits()
+    for example in examples[:12]:
+        refs = _References.nearest(db, example.contacts, 5)
+        got = psolver.habit_orderings(refs)
+        want: dict = {}
+        for f, share in psolver.form_classes(refs).items():
+            mean = habits[f].reshape(robot.n_fingers, len(cols))
+            cost = {tuple(o): float(((refs.query.local[list(o)][:, cols] - mean) ** 2).sum()) for o in db.orderings}
+            best = min(cost, key=cost.get)
+            want[best] = want.get(best, 0.0) + share
+        assert got == pytest.approx(want)
+    bare = ContactSet.create(examples[0].contacts.points, examples[0].contacts.normals, spatial=True,
+                             frame_id=examples[0].contacts.frame_id)  # no shape: no form classes
+    assert psolver.habit_orderings(_References.nearest(db, bare, 5)) is None
+
+
+def test_the_habit_decides_where_the_references_disagree_not_against_them_all():
+    """The references' weights sum to 1 and the habit adds HABIT_VOTE (< 1) of its shares."""
+    assert 0 < HABIT_VOTE < 1
+    d_f = np.array([0.5, 0.5, 0.5])
+    assert _consensus_posture(['x', 'x', 'x'], d_f, habit={'h': 1.0}) == 'x'  # unanimous references win
+    assert _consensus_posture(['x', 'x', 'h'], d_f, habit={'h': 1.0}) == 'h'  # 2/3 against 1/3 + HABIT_VOTE
+    assert _consensus_posture(['x', 'x', 'h'], d_f) == 'x'
+    # without a habit the scaling changes nothing; a habit split between two orderings counts by share
+    assert _consensus_posture(['x', 'h', 'g'], d_f, habit={'h': 0.5, 'g': 0.5}) in ('h', 'g')
+    assert _consensus_posture(['x', 'x', 'g'], d_f, habit={'h': 0.9, 'g': 0.1}) == 'x'
