@@ -592,7 +592,7 @@ AFFINITY_FLOOR = 0.1
 #: references disagree and never against all of them. Measured on held-out seeds 3, 7, 11 (30 queries each; the
 #: consensus alone, then imitate's answers): the gripper's consensus right 86 -> 88 of 90 and the four-finger hand's
 #: 74 -> 79 at 0.5 (at 0.20: 86, 77; 0.30: 87, 78; 0.7: 87, 81; 1: 84, 79; the habits alone: 84, 72); imitate's
-#: assignment match 86 -> 88 and 72 -> 77 of 90, the postures the same (73, 71).
+#: assignment match 86 -> 88 and 72 -> 77 of 90, the postures the same (73, 71); at 0.30 87 and 76, at 0.7 87 and 78.
 HABIT_VOTE = 0.5
 
 
