@@ -8,18 +8,24 @@ import pytest
 
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.domain import DomainKind
-from grasp_ik_ros.core.features import ContourFeatures, SurfaceFeatures
+from grasp_ik_ros.core.features import SIDE_NAMES, ContourFeatures, SurfaceFeatures
 from grasp_ik_ros.core.solver import (
     AFFINITY_FLOOR,
     ASSIGNMENT_VOTE_WIDTH,
     FORM_NEIGHBOURS,
+    FORM_SPREAD_FLOOR,
+    HABIT_VOTE,
     IMITATE_SPREAD,
+    GraspSolver,
     _consensus_posture,
     _Context,
     _References,
+    _within_class_spread,
 )
 from grasp_ik_ros.core.tree import IKTree
+from grasp_ik_ros.evaluation.habits import finger_sides
 
 GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
 QUERIES = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out'][:6]]
@@ -75,7 +81,10 @@ def test_the_assignment_vote_is_the_references_orderings_weighted_as_the_posture
     for example in examples[:4]:
         ctx = context(psolver, example.contacts)
         orderings = [nb.ordering for nb in ctx.refs.neighbours]
-        assert ctx.assignment == _consensus_posture(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH)
+        agreement = psolver.side_agreement(ctx.refs)
+        agreement = agreement if agreement is not None and agreement.any() else None
+        assert ctx.assignment == _consensus_posture(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH, affinity=agreement,
+                                                    floor=0.0, habit=psolver.habit_orderings(ctx.refs))
         votes = ctx._assignment_votes([ctx.assignment, tuple(reversed(ctx.assignment))])
         assert votes.tolist() == [0.0, psolver.params.posture_weight]
     cold = psolver.with_params()
@@ -107,18 +116,29 @@ def test_the_form_classes_are_the_classes_of_the_examples_nearest_in_the_objects
     """The shape descriptors (normalized as in d_F) pick the FORM_NEIGHBOURS nearest examples; planar features: none."""
     assert SurfaceFeatures.form_names and not getattr(ContourFeatures, 'form_names', ())
     assert solver.form_classes(_References.nearest(solver.database, QUERIES[0], 5)) is None  # the SCARA's contours
-    psolver, examples = panda
+    panda_solver, examples = panda
+    for example in examples[:6]:  # its own form is nearest
+        assert panda_solver.form_classes(_References.nearest(panda_solver.database, example.contacts, 5)).get(
+            example.source.object_class, 0) > 0
+    # queries none of the examples is
+    robot = panda_solver.robot
+    psolver = GraspSolver(robot, ExampleDatabase(examples[12:], joint_names=robot.joint_names), panda_solver.params)
     db = psolver.database
     cols = [db.features.global_names.index(name) for name in SurfaceFeatures.form_names]
-    for example in examples[:6]:
+    spread = _within_class_spread(db.global_[:, cols], [ex.source.object_class for ex in db.examples])
+    differs = 0
+    for example in examples[:12]:
         refs = _References.nearest(db, example.contacts, 5)
         shares = psolver.form_classes(refs)
-        d = np.linalg.norm(db.example_global_hat[:, cols] - refs.query.global_hat[cols], axis=1)
+        d = np.linalg.norm((db.global_[:, cols] - refs.query.global_[cols]) / spread, axis=1)
         nearest = [db.examples[i].source.object_class for i in np.argsort(d, kind='stable')[:FORM_NEIGHBOURS]]
         assert shares == {c: nearest.count(c) / FORM_NEIGHBOURS for c in nearest}
-        assert shares.get(example.source.object_class, 0) > 0  # its own form is nearest
+        plain = np.linalg.norm(db.example_global_hat[:, cols] - refs.query.global_hat[cols], axis=1)
+        differs += sorted(nearest) != sorted(db.examples[i].source.object_class
+                                             for i in np.argsort(plain, kind='stable')[:FORM_NEIGHBOURS])
         affinity = psolver.class_affinity(refs)
         assert affinity.tolist() == [shares.get(nb.example.source.object_class, 0.0) for nb in refs.neighbours]
+    assert differs  # the spread within the classes decides some (normalized as in d_F they would differ)
     bare = ContactSet.create(examples[0].contacts.points, examples[0].contacts.normals, spatial=True,
                              frame_id=examples[0].contacts.frame_id)  # no shape attached: no form
     assert psolver.form_classes(_References.nearest(db, bare, 5)) is None
@@ -139,3 +159,119 @@ def test_the_posture_vote_counts_each_reference_by_its_class_affinity_plus_the_f
         ctx = context(psolver, example.contacts)
         assert ctx.posture == _consensus_posture(psolver.posture_votes(ctx.refs), ctx.d_f,
                                                  affinity=psolver.class_affinity(ctx.refs))
+
+
+def test_the_side_habits_are_each_classs_mean_finger_sides_seen_from_the_robot(solver, panda):
+    """Row i of an example is the contact finger i holds; planar features name no sides: no habits."""
+    assert SurfaceFeatures.side_names == SIDE_NAMES and not getattr(ContourFeatures, 'side_names', ())
+    assert solver.side_habits() == {} and solver.side_agreement(_References.nearest(solver.database, QUERIES[0],
+                                                                                     5)) is None
+    psolver, examples = panda
+    habits = psolver.side_habits()
+    classes = {ex.source.object_class for ex in examples}
+    assert set(habits) == classes and psolver.side_habits() is habits  # once per database
+    for cls in classes:
+        rows = [finger_sides(ex) for ex in examples if ex.source.object_class == cls]
+        assert np.allclose(habits[cls], np.mean(rows, axis=0).ravel())  # evaluation.habits' finger directions
+
+
+def test_the_side_agreement_is_the_form_classes_shares_by_the_cosine_of_their_habits(panda, monkeypatch):
+    """A class agrees with itself fully, with a class of the same habit as much, with a mirrored one not at all."""
+    psolver, examples = panda
+    refs = _References.nearest(psolver.database, examples[0].contacts, 5)
+    habits = psolver.side_habits()
+    got = psolver.side_agreement(refs)
+    shares = psolver.form_classes(refs)
+    for value, nb in zip(got, refs.neighbours):
+        c = nb.example.source.object_class
+        want = 0.0
+        for f, share in shares.items():
+            cos = habits[c] @ habits[f] / np.linalg.norm(habits[c]) / np.linalg.norm(habits[f])
+            want += share * (1.0 if c == f else max(0.0, cos))
+        assert value == pytest.approx(want)
+    classes = [nb.example.source.object_class for nb in refs.neighbours]
+    left, right = np.array([0.0, 1.0, 0.0, 0.0, -1.0, 0.0]), np.array([0.0, -1.0, 0.0, 0.0, 1.0, 0.0])
+    fake = {c: left for c in classes}
+    fake[classes[0]] = right  # the nearest reference's class puts the thumb on the other side
+    monkeypatch.setattr(psolver, 'side_habits', lambda: fake)
+    shares = {classes[-1]: 1.0} if classes[-1] != classes[0] else {'a class of the left habit': 1.0}
+    fake.setdefault('a class of the left habit', left)
+    agreement = psolver.side_agreement(refs, shares)
+    assert agreement[0] == 0.0 and all(a == pytest.approx(1.0) for a, c in zip(agreement, classes) if c != classes[0])
+
+
+def test_the_assignment_vote_counts_each_reference_by_its_side_agreement_without_a_floor(panda, monkeypatch):
+    """An agreeing reference outvotes a nearer one of the mirrored habit; when none agrees, the plain vote."""
+    panda_solver, examples = panda
+    # a query none of the examples is (at d_F = 0 a narrow kernel leaves the others no weight)
+    psolver = GraspSolver(panda_solver.robot, ExampleDatabase(examples[6:], joint_names=panda_solver.robot.joint_names),
+                          panda_solver.params)
+    for example in examples[:6]:
+        refs = _References.nearest(psolver.database, example.contacts, 5)
+        orderings = [nb.ordering for nb in refs.neighbours]
+        if len(set(orderings)) < 2:
+            continue
+        far = max(range(len(orderings)), key=lambda t: (orderings[t] != orderings[0], t))
+        only = np.zeros(len(orderings))
+        only[far] = 1.0
+        plain = _consensus_posture(orderings, refs.d_f, ASSIGNMENT_VOTE_WIDTH)
+        if plain == orderings[far]:
+            continue
+        monkeypatch.setattr(psolver, 'habit_orderings', lambda refs, shares=None: None)  # the references alone
+        monkeypatch.setattr(psolver, 'side_agreement', lambda refs, shares=None, v=only: v)
+        assert context(psolver, example.contacts).assignment == orderings[far]
+        none = np.zeros(len(orderings))
+        monkeypatch.setattr(psolver, 'side_agreement', lambda refs, shares=None, v=none: v)
+        assert context(psolver, example.contacts).assignment == plain
+        break
+    else:
+        pytest.fail('no example whose references disagree on the ordering')
+    assert _consensus_posture(['near', 'far'], np.array([0.5, 0.6]), affinity=np.array([0.0, 1.0]), floor=0.0) == 'far'
+
+
+def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
+    """Pooled within-class standard deviation; a feature each class holds exactly: the floor; no class of two: range."""
+    values = np.array([[0.0, 0.0], [0.0, 2.0], [1.0, 0.0], [1.0, 2.0]])
+    spread = _within_class_spread(values, ['a', 'a', 'b', 'b'])
+    assert spread[0] == FORM_SPREAD_FLOOR * 1.0 and spread[1] == pytest.approx(np.sqrt(2.0))
+    assert _within_class_spread(values, ['a', 'b', 'c', 'd']).tolist() == [1.0, 2.0]
+    # the query's class is told by the feature its class shares, not by the one that varies within the classes
+    query = np.array([0.9, 0.1])
+    d = np.linalg.norm((values - query) / spread, axis=1)
+    assert np.argsort(d)[:2].tolist() == [2, 3]  # both of class b (unscaled, [0, 0] is nearer than [1, 2])
+
+
+def test_the_habit_orderings_are_the_orderings_nearest_each_form_classs_side_habit(solver, panda):
+    """Per form class, the ordering of the query's contacts nearest its mean finger sides; shares summed."""
+    assert solver.habit_orderings(_References.nearest(solver.database, QUERIES[0], 5)) is None  # planar
+    panda_solver, examples = panda
+    robot = panda_solver.robot
+    psolver = GraspSolver(robot, ExampleDatabase(examples[12:], joint_names=robot.joint_names), panda_solver.params)
+    db = psolver.database
+    cols = [db.features.local_names.index(name) for name in SIDE_NAMES]
+    habits = psolver.side_habits()
+    for example in examples[:12]:
+        refs = _References.nearest(db, example.contacts, 5)
+        got = psolver.habit_orderings(refs)
+        want: dict = {}
+        for f, share in psolver.form_classes(refs).items():
+            mean = habits[f].reshape(robot.n_fingers, len(cols))
+            cost = {tuple(o): float(((refs.query.local[list(o)][:, cols] - mean) ** 2).sum()) for o in db.orderings}
+            best = min(cost, key=cost.get)
+            want[best] = want.get(best, 0.0) + share
+        assert got == pytest.approx(want)
+    bare = ContactSet.create(examples[0].contacts.points, examples[0].contacts.normals, spatial=True,
+                             frame_id=examples[0].contacts.frame_id)  # no shape: no form classes
+    assert psolver.habit_orderings(_References.nearest(db, bare, 5)) is None
+
+
+def test_the_habit_decides_where_the_references_disagree_not_against_them_all():
+    """The references' weights sum to 1 and the habit adds HABIT_VOTE (< 1) of its shares."""
+    assert 0 < HABIT_VOTE < 1
+    d_f = np.array([0.5, 0.5, 0.5])
+    assert _consensus_posture(['x', 'x', 'x'], d_f, habit={'h': 1.0}) == 'x'  # unanimous references win
+    assert _consensus_posture(['x', 'x', 'h'], d_f, habit={'h': 1.0}) == 'h'  # 2/3 against 1/3 + HABIT_VOTE
+    assert _consensus_posture(['x', 'x', 'h'], d_f) == 'x'
+    # without a habit the scaling changes nothing; a habit split between two orderings counts by share
+    assert _consensus_posture(['x', 'h', 'g'], d_f, habit={'h': 0.5, 'g': 0.5}) in ('h', 'g')
+    assert _consensus_posture(['x', 'x', 'g'], d_f, habit={'h': 0.9, 'g': 0.1}) == 'x'
