@@ -253,7 +253,7 @@ class GraspSolver:
         cols = [c for c in (db.features.global_names.index(name) for name in names) if q.global_mask[c]]
         if not cols:
             return None
-        key = (id(db), tuple(cols))
+        key = tuple(cols)
         if self._form_index is None or self._form_index[0] != key or self._form_index[1] is not db:
             classes = [ex.source.object_class for ex in db.examples]
             rows = np.flatnonzero(np.array([bool(c) for c in classes]) & db.global_mask[:, cols].all(axis=1))
@@ -571,7 +571,7 @@ def _within_class_spread(values: np.ndarray, labels: list) -> np.ndarray:
 
 
 #: In the posture vote, a reference of a class the query's form does not share (affinity 0) still counts this much
-#: of its kernel weight, one of a form class ``share + AFFINITY_FLOOR`` (:func:`_consensus_posture`). A
+#: of its kernel weight, one of a form class ``share + AFFINITY_FLOOR`` (:func:`_consensus`). A
 #: cylinder's T nearest by d_F are often capsules (the contacts' geometry alike; their forms are not: a cylinder
 #: fills 0.79 of its box, a capsule 0.65), and vote for the capsules' habit. Measured on held-out seeds 3, 7 and 11
 #: (the gripper on the redundant arm, 30 queries each, and the four-finger hand on a 6-joint arm, 24): posture match
@@ -588,7 +588,7 @@ AFFINITY_FLOOR = 0.1
 
 
 #: The weight of the query's form classes' side habits in the assignment vote (:meth:`GraspSolver.habit_orderings`),
-#: the references' weights summing to 1 (:func:`_consensus_posture`): below 1, the habit decides where the
+#: the references' weights summing to 1 (:func:`_consensus`): below 1, the habit decides where the
 #: references disagree and never against all of them. Measured on held-out seeds 3, 7, 11 (30 queries each; the
 #: consensus alone, then imitate's answers): the gripper's consensus right 86 -> 88 of 90 and the four-finger hand's
 #: 74 -> 79 at 0.5 (at 0.20: 86, 77; 0.30: 87, 78; 0.7: 87, 81; 1: 84, 79; the habits alone: 84, 72); imitate's
@@ -609,9 +609,9 @@ HABIT_VOTE = 0.5
 ASSIGNMENT_VOTE_WIDTH = 0.1
 
 
-def _consensus_posture(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np.ndarray | None = None,
-                       floor: float = AFFINITY_FLOOR, habit: dict | None = None) -> str:
-    """The posture the references agree on: votes weighted ``exp(-(d_F - d_F,min) / (width d_F,min))``.
+def _consensus(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np.ndarray | None = None,
+               floor: float = AFFINITY_FLOOR, habit: dict | None = None) -> str:
+    """The posture (or assignment) the references agree on: votes weighted ``exp(-(d_F - d_F,min) / (width d_F,min))``.
 
     A vote is a posture, or a mapping posture -> share (a class's habit, summing to 1). The
     nearest reference counts 1, one twice as far about 0.37 (width 1); ties go to the posture voted
@@ -661,8 +661,8 @@ class _Context:
         self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
         shares = solver.form_classes(refs)
         affinity = solver.class_affinity(refs, shares)
-        self.posture = _consensus_posture(solver.posture_votes(refs), self.d_f, affinity=affinity)
-        self._ref_postures = [robot.posture(q) for q in refs.joints]
+        self.posture = _consensus(solver.posture_votes(refs), self.d_f, affinity=affinity)
+        self._ref_postures = robot.postures_of(refs.joints)
         #: The assignment the references agree on: each votes with its best ordering of the query's contacts
         #: (the one of its d_F, eq. 8), weighted as the posture votes with a narrower kernel. None at a cold
         #: start, and when the features do not see which side of the grasp a contact is on (a feature set's
@@ -678,7 +678,7 @@ class _Context:
         if agreement is not None and not agreement.any():
             agreement = None
         habit = solver.habit_orderings(refs, shares) if refs.neighbours and sided else None
-        self.assignment = _consensus_posture([nb.ordering for nb in refs.neighbours], self.d_f,
+        self.assignment = _consensus([nb.ordering for nb in refs.neighbours], self.d_f,
                                              ASSIGNMENT_VOTE_WIDTH, affinity=agreement, floor=0.0, habit=habit
                                              ) if refs.neighbours and sided else None
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once

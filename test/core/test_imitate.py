@@ -9,7 +9,7 @@ import pytest
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
-from grasp_ik_ros.core.solver import _consensus_posture
+from grasp_ik_ros.core.solver import _consensus
 
 GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
 QUERIES = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out'][:12]]
@@ -26,9 +26,9 @@ def test_imitate_is_the_default_and_the_papers_modes_stay():
 
 
 def test_the_consensus_is_the_closest_references_vote():
-    assert _consensus_posture(['up', 'down', 'down'], np.array([0.1, 0.5, 0.6])) == 'up'  # far ones weigh little
-    assert _consensus_posture(['up', 'down', 'down'], np.array([0.1, 0.11, 0.12])) == 'down'  # close ones add up
-    assert _consensus_posture(['a', 'b'], np.array([0.2, 0.2])) == 'a'  # a tie goes to the nearer (first)
+    assert _consensus(['up', 'down', 'down'], np.array([0.1, 0.5, 0.6])) == 'up'  # far ones weigh little
+    assert _consensus(['up', 'down', 'down'], np.array([0.1, 0.11, 0.12])) == 'down'  # close ones add up
+    assert _consensus(['a', 'b'], np.array([0.2, 0.2])) == 'a'  # a tie goes to the nearer (first)
 
 
 def test_branch_and_bound_never_loses_the_best_leaf(solver):
@@ -108,8 +108,8 @@ def test_a_reference_votes_with_its_class_habit(solver):
     refs = _References.nearest(bare.database, QUERIES[0], solver.params.examples_count)
     assert bare.posture_votes(refs) == [robot.posture(q) for q in refs.joints]
     # shares add up: a half-and-half class leaves the decision to the others
-    assert _consensus_posture([{'up': 0.5, 'down': 0.5}, 'down'], np.array([0.1, 0.3])) == 'down'
-    assert _consensus_posture([{'up': 0.8, 'down': 0.2}, 'down'], np.array([0.1, 0.3])) == 'up'
+    assert _consensus([{'up': 0.5, 'down': 0.5}, 'down'], np.array([0.1, 0.3])) == 'down'
+    assert _consensus([{'up': 0.8, 'down': 0.2}, 'down'], np.array([0.1, 0.3])) == 'up'
 
 
 def test_the_class_vote_keeps_a_forced_posture_when_it_is_the_only_one(solver):

@@ -19,7 +19,7 @@ from grasp_ik_ros.core.solver import (
     HABIT_VOTE,
     IMITATE_SPREAD,
     GraspSolver,
-    _consensus_posture,
+    _consensus,
     _Context,
     _References,
     _within_class_spread,
@@ -50,7 +50,7 @@ def context(solver, contacts):
                                                         seeds=refs.joints))
 
 
-def test_the_descents_also_go_towards_the_nearest_reference_of_the_consensus_posture(solver):
+def test_the_descents_also_go_towards_the_nearest_reference_of_the_consensus(solver):
     robot = solver.robot
     two = 0
     for contacts in QUERIES:
@@ -83,7 +83,7 @@ def test_the_assignment_vote_is_the_references_orderings_weighted_as_the_posture
         orderings = [nb.ordering for nb in ctx.refs.neighbours]
         agreement = psolver.side_agreement(ctx.refs)
         agreement = agreement if agreement is not None and agreement.any() else None
-        assert ctx.assignment == _consensus_posture(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH, affinity=agreement,
+        assert ctx.assignment == _consensus(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH, affinity=agreement,
                                                     floor=0.0, habit=psolver.habit_orderings(ctx.refs))
         votes = ctx._assignment_votes([ctx.assignment, tuple(reversed(ctx.assignment))])
         assert votes.tolist() == [0.0, psolver.params.posture_weight]
@@ -148,16 +148,16 @@ def test_the_posture_vote_counts_each_reference_by_its_class_affinity_plus_the_f
     """A class the query's form shares outvotes nearer references of another class; without affinity they win."""
     d_f = np.array([0.5, 0.55, 0.6])
     postures = ['capsule habit', 'capsule habit', 'cylinder habit']
-    assert _consensus_posture(postures, d_f) == 'capsule habit'
-    assert _consensus_posture(postures, d_f, affinity=np.array([0.0, 0.0, 1.0])) == 'cylinder habit'
+    assert _consensus(postures, d_f) == 'capsule habit'
+    assert _consensus(postures, d_f, affinity=np.array([0.0, 0.0, 1.0])) == 'cylinder habit'
     # the floor: where the form's classes do not decide (a split habit), the other references do
     split = [{'a': 0.5, 'b': 0.5}, 'b', 'b']
-    assert _consensus_posture(split, d_f, affinity=np.array([1.0, 0.0, 0.0])) == 'b'
+    assert _consensus(split, d_f, affinity=np.array([1.0, 0.0, 0.0])) == 'b'
     assert AFFINITY_FLOOR > 0
     psolver, examples = panda
     for example in examples[:4]:
         ctx = context(psolver, example.contacts)
-        assert ctx.posture == _consensus_posture(psolver.posture_votes(ctx.refs), ctx.d_f,
+        assert ctx.posture == _consensus(psolver.posture_votes(ctx.refs), ctx.d_f,
                                                  affinity=psolver.class_affinity(ctx.refs))
 
 
@@ -214,7 +214,7 @@ def test_the_assignment_vote_counts_each_reference_by_its_side_agreement_without
         far = max(range(len(orderings)), key=lambda t: (orderings[t] != orderings[0], t))
         only = np.zeros(len(orderings))
         only[far] = 1.0
-        plain = _consensus_posture(orderings, refs.d_f, ASSIGNMENT_VOTE_WIDTH)
+        plain = _consensus(orderings, refs.d_f, ASSIGNMENT_VOTE_WIDTH)
         if plain == orderings[far]:
             continue
         monkeypatch.setattr(psolver, 'habit_orderings', lambda refs, shares=None: None)  # the references alone
@@ -226,7 +226,7 @@ def test_the_assignment_vote_counts_each_reference_by_its_side_agreement_without
         break
     else:
         pytest.fail('no example whose references disagree on the ordering')
-    assert _consensus_posture(['near', 'far'], np.array([0.5, 0.6]), affinity=np.array([0.0, 1.0]), floor=0.0) == 'far'
+    assert _consensus(['near', 'far'], np.array([0.5, 0.6]), affinity=np.array([0.0, 1.0]), floor=0.0) == 'far'
 
 
 def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
@@ -269,9 +269,9 @@ def test_the_habit_decides_where_the_references_disagree_not_against_them_all():
     """The references' weights sum to 1 and the habit adds HABIT_VOTE (< 1) of its shares."""
     assert 0 < HABIT_VOTE < 1
     d_f = np.array([0.5, 0.5, 0.5])
-    assert _consensus_posture(['x', 'x', 'x'], d_f, habit={'h': 1.0}) == 'x'  # unanimous references win
-    assert _consensus_posture(['x', 'x', 'h'], d_f, habit={'h': 1.0}) == 'h'  # 2/3 against 1/3 + HABIT_VOTE
-    assert _consensus_posture(['x', 'x', 'h'], d_f) == 'x'
+    assert _consensus(['x', 'x', 'x'], d_f, habit={'h': 1.0}) == 'x'  # unanimous references win
+    assert _consensus(['x', 'x', 'h'], d_f, habit={'h': 1.0}) == 'h'  # 2/3 against 1/3 + HABIT_VOTE
+    assert _consensus(['x', 'x', 'h'], d_f) == 'x'
     # without a habit the scaling changes nothing; a habit split between two orderings counts by share
-    assert _consensus_posture(['x', 'h', 'g'], d_f, habit={'h': 0.5, 'g': 0.5}) in ('h', 'g')
-    assert _consensus_posture(['x', 'x', 'g'], d_f, habit={'h': 0.9, 'g': 0.1}) == 'x'
+    assert _consensus(['x', 'h', 'g'], d_f, habit={'h': 0.5, 'g': 0.5}) in ('h', 'g')
+    assert _consensus(['x', 'x', 'g'], d_f, habit={'h': 0.9, 'g': 0.1}) == 'x'
