@@ -15,6 +15,13 @@ assignment match) the share of its assignments that its class's other examples p
 the robot (:func:`~grasp_ik_ros.evaluation.habits.side_consistency`): the ceiling of the assignment match.
 The share of the held-out answers in which the demonstrator took its class's preferred arm posture
 is printed too: an imitator of the class habit matches the others' postures only by chance.
+
+Beside each method's rates (over its successes, as in the planar table) the matches over *all*
+queries (an unsolved query is a miss) and, against ``imitate``, the paired counts: on how many
+queries the method matches the demonstrator where ``imitate`` does not (``+``), and the other way
+round (``-``). The Panda's default is 90 held-out queries: at 30 one query is 3.3 points and the
+methods that reach what the examples can predict tie by construction (the first 30 of the 90 are
+the same 30 queries as with ``--queries 30``).
 """
 
 from __future__ import annotations
@@ -35,6 +42,8 @@ from grasp_ik_ros.robots.urdf.examples import example_robot
 from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D, self_consistency
 
 ROBOTS = ('panda', 'ur5_allegro')
+#: Held-out queries per robot by default (one UR5 + Allegro query costs ~1.7 s over the methods).
+DEFAULT_QUERIES = {'panda': 90, 'ur5_allegro': 24}
 #: Random seeds of the DLS baseline besides the nearest example's joints.
 DLS_SEEDS = 4
 
@@ -85,12 +94,36 @@ def run(name: str, count: int, seed: int = 1, names=None) -> dict:
         arm = [demo.arm_posture(res.positions) == demo.arm_posture(qr.q)
                for res, qr, rec in zip(ev.results, queries, ev.records) if rec['success']]
         rows[method] = dict(ev.summary, arm_posture_match=float(np.mean(arm)) if arm else None,
-                            wall_s=time.perf_counter() - t0)
+                            wall_s=time.perf_counter() - t0,
+                            assignment_all=_matches(ev.records, 'assignment_match'),
+                            posture_all=_matches(ev.records, 'posture_match'))
+    _paired(rows)
     return {'robot': name, 'examples': len(examples), 'queries': len(queries),
             'exists': sum(q.exists for q in queries), 'consistency': self_consistency(examples),
             'side_consistency': side_consistency(examples),
             'held_out_preferred': float(np.mean([bool(h.example.extra.get('preferred_posture')) for h in held])),
             'rows': rows}
+
+
+def _matches(records, key: str) -> list[bool]:
+    """Per query: solved and matching the demonstrator on ``key`` (an unsolved query is a miss)."""
+    return [bool(r['success'] and r[key]) for r in records]
+
+
+def _paired(rows: dict) -> None:
+    """Each method's paired counts against ``imitate``: ``{'assignment': (+, -), 'posture': (+, -)}``."""
+    ref = rows.get('imitate')
+    for row in rows.values():
+        row['paired'] = {}
+        if ref is None or row is ref:
+            continue
+        for name, key in (('assignment', 'assignment_all'), ('posture', 'posture_all')):
+            mine, theirs = np.array(row[key]), np.array(ref[key])
+            row['paired'][name] = (int(np.sum(mine & ~theirs)), int(np.sum(theirs & ~mine)))
+
+
+def _share(values: list[bool]) -> str:
+    return f'{sum(values)}/{len(values)}'
 
 
 def _pct(value) -> str:
@@ -106,29 +139,40 @@ def print_table(result: dict) -> None:
           f'{_pct(c["assignment"])}, assignment seen from the robot {_pct(result["side_consistency"]["assignment"])}; '
           f'on the held-out objects it took its preferred arm posture {_pct(result["held_out_preferred"])}')
     head = f'{"method":<22}{"success":>9}{"assign":>8}{"posture":>9}{"arm post.":>10}{"joint d.":>9}' \
-           f'{"median ms":>11}{"p95 ms":>9}'
+           f'{"median ms":>11}{"p95 ms":>9}{"assign/all":>12}{"posture/all":>13}{"vs imitate":>18}'
     print(head)
     for method, s in result['rows'].items():
         jd = '-' if s['joint_distance_median'] is None else f'{s["joint_distance_median"]:.3f}'
         med = '-' if s['time_ms_median'] is None else f'{s["time_ms_median"]:.0f}'
         p95 = '-' if s['time_ms_p95'] is None else f'{s["time_ms_p95"]:.0f}'
         print(f'{method:<22}{_pct(s["success_rate"]):>9}{_pct(s["assignment_match"]):>8}'
-              f'{_pct(s["posture_match"]):>9}{_pct(s["arm_posture_match"]):>10}{jd:>9}{med:>11}{p95:>9}')
+              f'{_pct(s["posture_match"]):>9}{_pct(s["arm_posture_match"]):>10}{jd:>9}{med:>11}{p95:>9}'
+              f'{_share(s["assignment_all"]):>12}{_share(s["posture_all"]):>13}{_vs(s["paired"]):>18}')
+    print('assign/all, posture/all: matches over all the queries (unsolved = miss); vs imitate: a +b -c '
+          'p +d -e = on b queries the method matches the assignment where imitate does not, on c the other '
+          'way round; d, e the same for the posture')
+
+
+def _vs(paired: dict) -> str:
+    if not paired:
+        return '-'
+    (ap, am), (pp, pm) = paired['assignment'], paired['posture']
+    return f'a +{ap} -{am} p +{pp} -{pm}'
 
 
 def main(argv=None) -> int:
     """Command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--robots', nargs='+', default=list(ROBOTS), choices=ROBOTS)
-    parser.add_argument('--queries', type=int, nargs='+', default=[30, 24],
-                        help='held-out queries per robot, in --robots order (default 30 24: one query is '
-                             '3-4 points)')
+    parser.add_argument('--queries', type=int, nargs='+',
+                        help='held-out queries per robot, in --robots order (default: panda 90, ur5_allegro 24; '
+                             'the first N of a larger count are the N queries of the smaller)')
     parser.add_argument('--seed', type=int, default=1, help='seed of the held-out objects')
     parser.add_argument('--methods', nargs='+', help='only these methods')
     args = parser.parse_args(argv)
     print('imitation on the 3-D robots (held-out objects; shipped examples bags)')
     for i, name in enumerate(args.robots):
-        count = args.queries[min(i, len(args.queries) - 1)]
+        count = DEFAULT_QUERIES[name] if not args.queries else args.queries[min(i, len(args.queries) - 1)]
         t0 = time.perf_counter()
         print_table(run(name, count, args.seed, args.methods))
         print(f'({time.perf_counter() - t0:.0f} s)', flush=True)

@@ -1,0 +1,30 @@
+"""bench.imitation3d's matches over all queries and its paired counts against imitate."""
+
+from grasp_ik_ros.bench.imitation3d import _matches, _paired, _vs
+
+
+def _rec(success, assignment, posture):
+    return {'success': success, 'assignment_match': assignment if success else None,
+            'posture_match': posture if success else None}
+
+
+def test_an_unsolved_query_is_a_miss():
+    records = [_rec(True, True, False), _rec(False, None, None), _rec(True, False, True)]
+    assert _matches(records, 'assignment_match') == [True, False, False]
+    assert _matches(records, 'posture_match') == [False, False, True]
+
+
+def test_paired_counts_each_side_of_the_disagreements():
+    rows = {'imitate': {'assignment_all': [True, True, False, True], 'posture_all': [True, False, False, True]},
+            'copy': {'assignment_all': [True, False, True, False], 'posture_all': [True, True, False, True]}}
+    _paired(rows)
+    assert rows['imitate']['paired'] == {}
+    assert rows['copy']['paired'] == {'assignment': (1, 2), 'posture': (1, 0)}
+    assert _vs(rows['copy']['paired']) == 'a +1 -2 p +1 -0'
+    assert _vs(rows['imitate']['paired']) == '-'
+
+
+def test_without_imitate_there_is_nothing_to_pair():
+    rows = {'copy': {'assignment_all': [True], 'posture_all': [False]}}
+    _paired(rows)
+    assert rows['copy']['paired'] == {}
