@@ -14,7 +14,9 @@ contact-order assignment share (which turns with where an object lies, so it is 
 assignment match) the share of its assignments that its class's other examples predict, seen from
 the robot (:func:`~grasp_ik_ros.evaluation.habits.side_consistency`): the ceiling of the assignment match.
 The share of the held-out answers in which the demonstrator took its class's preferred arm posture
-is printed too: an imitator of the class habit matches the others' postures only by chance.
+is printed too (an imitator of the class habit matches the others' postures only by chance), and
+the same consistency measures on the demonstrator's grasps of the held-out objects (a second, larger
+sample of the same demonstrator).
 
 Beside each method's rates (over its successes, as in the planar table) the matches over *all*
 queries (an unsolved query is a miss) and, against ``imitate``, the paired counts: on how many
@@ -101,6 +103,8 @@ def run(name: str, count: int, seed: int = 1, names=None) -> dict:
     return {'robot': name, 'examples': len(examples), 'queries': len(queries),
             'exists': sum(q.exists for q in queries), 'consistency': self_consistency(examples),
             'side_consistency': side_consistency(examples),
+            'held_out_consistency': self_consistency([h.example for h in held]),
+            'held_out_side_consistency': side_consistency([h.example for h in held]),
             'held_out_preferred': float(np.mean([bool(h.example.extra.get('preferred_posture')) for h in held])),
             'rows': rows}
 
@@ -137,7 +141,11 @@ def print_table(result: dict) -> None:
           f'({result["exists"]} with a valid demonstrated answer); the demonstrator itself, per class: arm posture '
           f'{_pct(c["posture"])}, grasp type {_pct(c["grasp_type"])}, contact-order assignment '
           f'{_pct(c["assignment"])}, assignment seen from the robot {_pct(result["side_consistency"]["assignment"])}; '
-          f'on the held-out objects it took its preferred arm posture {_pct(result["held_out_preferred"])}')
+          f'(mean habit {_pct(result["side_consistency"]["assignment_mean"])}, soft signs '
+          f'{_pct(result["side_consistency"]["assignment_sign"])}); on the held-out objects it took its preferred arm '
+          f'posture {_pct(result["held_out_preferred"])}, and measured the same way on its grasps of them: arm posture '
+          f'{_pct(result["held_out_consistency"]["posture"])}, assignment seen from the robot '
+          f'{_pct(result["held_out_side_consistency"]["assignment"])}')
     head = f'{"method":<22}{"success":>9}{"assign":>8}{"posture":>9}{"arm post.":>10}{"joint d.":>9}' \
            f'{"median ms":>11}{"p95 ms":>9}{"assign/all":>12}{"posture/all":>13}{"vs imitate":>18}'
     print(head)

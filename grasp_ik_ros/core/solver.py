@@ -180,6 +180,7 @@ class GraspSolver:
         self._postures: dict[int, tuple] = {}
         self._form_index: tuple | None = None  # form_classes' classes and rows of the current database
         self._side_habits: tuple | None = None  # side_habits' database and habits
+        self._sign_habits: tuple | None = None  # side_sign_habits' database and weights
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -303,12 +304,63 @@ class GraspSolver:
             self._side_habits = (db, habits)
         return self._side_habits[1]
 
+    def side_sign_habits(self) -> dict[str, np.ndarray | None]:
+        """Per object class, the soft-sign habit's weights, (n, 3), or None where the mean habit predicts better.
+
+        The weights are the log-odds that finger i's side feature a is positive among the class's examples
+        (Laplace: ``(k_+ + 1) / (k + 2)``); an ordering sigma of a query's contacts scores
+        ``sum_i,a w_i,a tanh(s_sigma[i],a / SIGN_SCALE)`` (:meth:`habit_orderings`): a contact clearly on
+        one side of an axis counts fully however far, an axis on which the class's fingers change sides
+        from one grasp to the next counts little. The mean habit (:meth:`side_habits`, the nearest squared
+        distance) weighs each axis by how far the fingers usually are along it, so a gripper's thumb a little
+        left of the hull centre on a class whose rule is "thumb on the left" loses against a large but
+        inconsistent radial offset; but where the fingers of a row differ by how far along an axis they are
+        (a four-finger hand), the signs cannot tell them apart. Per class the rule that predicts more of the
+        class's own examples, each left out in turn (the soft-sign one on a tie: it needs only the sides),
+        is used: None for the classes where the mean habit predicts more. Computed once per database.
+        """
+        db = self.database
+        if self._sign_habits is None or self._sign_habits[0] is not db:
+            out: dict[str, np.ndarray | None] = {}
+            for c, block in self._side_blocks().items():
+                k = len(block)
+                if k < 2:
+                    out[c] = None
+                    continue
+                orderings = db.orderings
+                identity = int(np.nonzero((orderings == np.arange(db.n_fingers)).all(axis=1))[0][0])
+                mean_hits = sign_hits = 0
+                for i in range(k):
+                    rest = np.delete(block, i, axis=0)
+                    sides = block[i][orderings]
+                    mean_hits += int(np.argmin(((sides - rest.mean(axis=0)) ** 2).sum(axis=(1, 2))) == identity)
+                    sign_hits += int(np.argmax(sign_habit_scores(sides, sign_habit_weights(rest))) == identity)
+                out[c] = sign_habit_weights(block) if sign_hits >= mean_hits else None
+            self._sign_habits = (db, out)
+        return self._sign_habits[1]
+
+    def _side_blocks(self) -> dict[str, np.ndarray]:
+        """Per object class, (k, n, 3): its examples' side features in finger order (rows without them left out)."""
+        db = self.database
+        names = tuple(getattr(db.features, 'side_names', ())) if db is not None else ()
+        if not names:
+            return {}
+        cols = [db.features.local_names.index(name) for name in names]
+        have = db.local_mask[:, cols].all(axis=1)
+        rows: dict[str, list[int]] = {}
+        for i, ex in enumerate(db.examples):
+            if ex.source.object_class and have[i]:
+                rows.setdefault(ex.source.object_class, []).append(i)
+        return {c: db.local[np.ix_(idx, range(db.n_fingers), cols)] for c, idx in rows.items()}
+
     def habit_orderings(self, refs: _References, shares: dict | None = None) -> dict[tuple, float] | None:
         """The orderings of the query's contacts that its form classes' :meth:`side_habits` give, as shares.
 
         Form class f (share ``share_f``, :meth:`form_classes`) gives the ordering sigma (finger i holds
-        query contact sigma[i]) whose contacts' side features are nearest the class's mean finger sides:
-        ``argmin_sigma sum_i |s_sigma[i] - H_f,i|^2``, the query's raw side features s (the rule of
+        query contact sigma[i]) its rule scores best: where the class has soft-sign weights W_f
+        (:meth:`side_sign_habits`) ``argmax_sigma sum_i,a W_f,i,a tanh(s_sigma[i],a / SIGN_SCALE)``, else the
+        ordering whose contacts' side features are nearest the class's mean finger sides,
+        ``argmin_sigma sum_i |s_sigma[i] - H_f,i|^2``; s the query's raw side features (the rules of
         :func:`~grasp_ik_ros.evaluation.habits.side_consistency`). None when the query has no form classes
         or no side features, or the features name no sides.
         """
@@ -322,11 +374,16 @@ class GraspSolver:
             return None
         sides = q.local[:, cols][db.orderings]  # (n!, n, 3): finger i's contact in each ordering
         out: dict[tuple, float] = {}
+        signs = self.side_sign_habits()
         for f, share in sorted(shares.items()):
             h = habits.get(f)
             if h is None:
                 continue
-            cost = ((sides - h.reshape(db.n_fingers, len(cols))) ** 2).sum(axis=(1, 2))
+            w = signs.get(f)
+            if w is not None:
+                cost = -sign_habit_scores(sides, w)
+            else:
+                cost = ((sides - h.reshape(db.n_fingers, len(cols))) ** 2).sum(axis=(1, 2))
             best = tuple(int(c) for c in db.orderings[int(np.argmin(cost))])
             out[best] = out.get(best, 0.0) + share
         return out or None
@@ -593,7 +650,27 @@ AFFINITY_FLOOR = 0.1
 #: consensus alone, then imitate's answers): the gripper's consensus right 86 -> 88 of 90 and the four-finger hand's
 #: 74 -> 79 at 0.5 (at 0.20: 86, 77; 0.30: 87, 78; 0.7: 87, 81; 1: 84, 79; the habits alone: 84, 72); imitate's
 #: assignment match 86 -> 88 and 72 -> 77 of 90, the postures the same (73, 71); at 0.30 87 and 76, at 0.7 87 and 78.
-HABIT_VOTE = 0.5
+#: With the soft-sign habits (:meth:`GraspSolver.side_sign_habits`), on the same seeds with 90 queries each for the
+#: gripper (270) and 24 each for the four-finger hand (72), imitate's assignment match: 258 and 62 at 0.5, 258 and 62
+#: at 0.7, 261 and 65 at 0.9, 265 and 62 at 1.2 (above 1 the habit overrules unanimous references), 265 at 1.5; the
+#: mean habits alone at 0.5: 255 and 62; postures 227 and 57 at every value.
+HABIT_VOTE = 0.9
+
+
+#: The side feature (a direction component, 0..1) at which a contact counts as clearly on one side of an axis in the
+#: soft-sign habit (:meth:`GraspSolver.side_sign_habits`): tanh(s / SIGN_SCALE).
+SIGN_SCALE = 0.1
+
+
+def sign_habit_weights(block: np.ndarray) -> np.ndarray:
+    """(n, 3) log-odds that each finger's side feature is positive over ``block`` (k, n, 3), Laplace-smoothed."""
+    p = ((block > 0).sum(axis=0) + 1.0) / (len(block) + 2.0)
+    return np.log(p) - np.log1p(-p)
+
+
+def sign_habit_scores(sides: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(P,) the soft-sign habit's score of each ordering: ``sides`` (P, n, 3), ``weights`` (n, 3)."""
+    return (np.tanh(sides / SIGN_SCALE) * weights).sum(axis=(1, 2))
 
 
 #: The assignment vote's kernel width, as a fraction of the posture vote's (d_F,min): an ordering of the query's

@@ -14,7 +14,11 @@ the contacts' hull centre, in :func:`~grasp_ik_ros.core.surface.egocentric_frame
 object, left, up), and predict the left-out example's assignment as the ordering of its contacts
 whose directions are nearest those means (the sum of squared differences); the share predicted
 right. A demonstrator that always puts its thumb on the same side of each class's objects scores
-1 however the objects lie. No ROS imports.
+1 however the objects lie. The same with the imitate mode's other rule, the soft signs
+(:meth:`~grasp_ik_ros.core.solver.GraspSolver.side_sign_habits`: the ordering whose contacts are
+on the sides the class's fingers usually take, each axis counted by how consistently they take it);
+per class the better of the two is the share reported (what the class's examples can predict). No
+ROS imports.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from grasp_ik_ros.core.example import Example
+from grasp_ik_ros.core.solver import sign_habit_scores, sign_habit_weights
 from grasp_ik_ros.core.surface import egocentric_frame, hull_centre_3d
 
 __all__ = ['finger_sides', 'side_consistency']
@@ -48,8 +53,9 @@ def side_consistency(examples: Sequence[Example]) -> dict:
     """Per class and overall, the share of examples whose assignment the class's other examples predict (module doc).
 
     Returns:
-        ``{'classes': {cls: share}, 'assignment': overall share}`` (classes with one example, or
-        examples without 3-D contacts, are left out; overall weighted by count; None when empty).
+        ``{'classes': {cls: share}, 'assignment': overall share, 'assignment_mean': the mean habit's,
+        'assignment_sign': the soft signs'}``: a class's share is the better of the two rules' (classes with
+        one example, or examples without 3-D contacts, are left out; overall weighted by count; None when empty).
     """
     by_class: dict[str, list[np.ndarray]] = {}
     for ex in examples:
@@ -57,21 +63,28 @@ def side_consistency(examples: Sequence[Example]) -> dict:
         if sides is not None:
             by_class.setdefault(ex.source.object_class, []).append(sides)
     out: dict = {'classes': {}}
-    hits = total = 0
+    hits = {'best': 0, 'mean': 0, 'sign': 0}
+    total = 0
     for cls, rows in sorted(by_class.items()):
         if len(rows) < 2:
             continue
         stack = np.array(rows)  # (k, n, 3) finger order
         n = stack.shape[1]
         perms = np.array(list(itertools.permutations(range(n))))
-        ok = 0
+        ok = {'mean': 0, 'sign': 0}
         for i in range(len(stack)):
-            mean = np.delete(stack, i, axis=0).mean(axis=0)
-            # the left-out example's fingers' directions, re-assigned by each ordering
-            cost = ((stack[i][perms] - mean[None]) ** 2).sum(axis=(1, 2))
-            ok += int(np.argmin(cost) == 0)  # the identity ordering: the demonstrator's own assignment
-        out['classes'][cls] = ok / len(stack)
-        hits += ok
+            rest = np.delete(stack, i, axis=0)
+            sides = stack[i][perms]  # the left-out example's fingers' directions, re-assigned by each ordering
+            cost = ((sides - rest.mean(axis=0)[None]) ** 2).sum(axis=(1, 2))
+            ok['mean'] += int(np.argmin(cost) == 0)  # the identity ordering: the demonstrator's own assignment
+            ok['sign'] += int(np.argmax(sign_habit_scores(sides, sign_habit_weights(rest))) == 0)
+        best = max(ok.values())
+        out['classes'][cls] = best / len(stack)
+        hits['best'] += best
+        hits['mean'] += ok['mean']
+        hits['sign'] += ok['sign']
         total += len(stack)
-    out['assignment'] = hits / total if total else None
+    out['assignment'] = hits['best'] / total if total else None
+    out['assignment_mean'] = hits['mean'] / total if total else None
+    out['assignment_sign'] = hits['sign'] / total if total else None
     return out

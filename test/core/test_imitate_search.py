@@ -18,11 +18,14 @@ from grasp_ik_ros.core.solver import (
     FORM_SPREAD_FLOOR,
     HABIT_VOTE,
     IMITATE_SPREAD,
+    SIGN_SCALE,
     GraspSolver,
     _consensus,
     _Context,
     _References,
     _within_class_spread,
+    sign_habit_scores,
+    sign_habit_weights,
 )
 from grasp_ik_ros.core.tree import IKTree
 from grasp_ik_ros.evaluation.habits import finger_sides
@@ -241,28 +244,85 @@ def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
     assert np.argsort(d)[:2].tolist() == [2, 3]  # both of class b (unscaled, [0, 0] is nearer than [1, 2])
 
 
-def test_the_habit_orderings_are_the_orderings_nearest_each_form_classs_side_habit(solver, panda):
-    """Per form class, the ordering of the query's contacts nearest its mean finger sides; shares summed."""
+def test_the_habit_orderings_are_the_orderings_each_form_classs_side_habit_scores_best(solver, panda, monkeypatch):
+    """Per form class, the ordering its rule scores best (soft signs or nearest mean sides); shares summed."""
     assert solver.habit_orderings(_References.nearest(solver.database, QUERIES[0], 5)) is None  # planar
     panda_solver, examples = panda
     robot = panda_solver.robot
     psolver = GraspSolver(robot, ExampleDatabase(examples[12:], joint_names=robot.joint_names), panda_solver.params)
     db = psolver.database
     cols = [db.features.local_names.index(name) for name in SIDE_NAMES]
-    habits = psolver.side_habits()
-    for example in examples[:12]:
-        refs = _References.nearest(db, example.contacts, 5)
-        got = psolver.habit_orderings(refs)
-        want: dict = {}
-        for f, share in psolver.form_classes(refs).items():
-            mean = habits[f].reshape(robot.n_fingers, len(cols))
-            cost = {tuple(o): float(((refs.query.local[list(o)][:, cols] - mean) ** 2).sum()) for o in db.orderings}
-            best = min(cost, key=cost.get)
-            want[best] = want.get(best, 0.0) + share
-        assert got == pytest.approx(want)
+    habits, learnt = psolver.side_habits(), psolver.side_sign_habits()
+    assert any(w is not None for w in learnt.values())
+    for signs in (learnt, dict.fromkeys(learnt)):  # as learnt; the mean habits everywhere
+        monkeypatch.setattr(psolver, 'side_sign_habits', lambda signs=signs: signs)
+        for example in examples[:12]:
+            refs = _References.nearest(db, example.contacts, 5)
+            got = psolver.habit_orderings(refs)
+            want: dict = {}
+            for f, share in psolver.form_classes(refs).items():
+                mean = habits[f].reshape(robot.n_fingers, len(cols))
+                side = {tuple(o): refs.query.local[list(o)][:, cols] for o in db.orderings}
+                if signs[f] is None:
+                    cost = {o: float(((s - mean) ** 2).sum()) for o, s in side.items()}
+                else:
+                    cost = {o: -float((np.tanh(s / SIGN_SCALE) * signs[f]).sum()) for o, s in side.items()}
+                best = min(cost, key=cost.get)
+                want[best] = want.get(best, 0.0) + share
+            assert got == pytest.approx(want)
     bare = ContactSet.create(examples[0].contacts.points, examples[0].contacts.normals, spatial=True,
                              frame_id=examples[0].contacts.frame_id)  # no shape: no form classes
     assert psolver.habit_orderings(_References.nearest(db, bare, 5)) is None
+
+
+def test_the_soft_sign_habit_is_the_log_odds_of_each_fingers_side_kept_where_it_predicts_as_well(panda):
+    """Laplace log-odds of the signs per class, kept where they predict as often as the mean habit.
+
+    A class keeps them where they predict its own examples (left out in turn) at least as often as the mean
+    habit does, else None.
+    """
+    solver_, examples = panda
+    psolver = GraspSolver(solver_.robot, solver_.database, solver_.params)
+    signs = psolver.side_sign_habits()
+    assert psolver.side_sign_habits() is signs  # once per database
+    orderings = [tuple(o) for o in psolver.database.orderings]
+    identity = tuple(range(solver_.robot.n_fingers))
+    for cls, w in signs.items():
+        rows = np.array([finger_sides(ex) for ex in examples if ex.source.object_class == cls])
+        p = ((rows > 0).sum(axis=0) + 1.0) / (len(rows) + 2.0)
+        hits = {'mean': 0, 'sign': 0}
+        for i in range(len(rows)):
+            rest = np.delete(rows, i, axis=0)
+            side = {o: rows[i][list(o)] for o in orderings}
+            mean = min(side, key=lambda o: ((side[o] - rest.mean(axis=0)) ** 2).sum())
+            q = ((rest > 0).sum(axis=0) + 1.0) / (len(rest) + 2.0)
+            sign = max(side, key=lambda o: (np.tanh(side[o] / SIGN_SCALE) * np.log(q / (1 - q))).sum())
+            hits['mean'] += mean == identity
+            hits['sign'] += sign == identity
+        if hits['sign'] >= hits['mean']:
+            assert w == pytest.approx(np.log(p / (1 - p)))
+        else:
+            assert w is None
+
+
+def test_a_contact_just_on_its_side_outweighs_a_large_offset_that_changes_sides():
+    """The soft signs follow a class's rule where the mean habit follows the larger offset.
+
+    The rule 'the thumb on the left' (small left components) against radial offsets of either sign.
+    """
+    rng = np.random.default_rng(0)
+    k = 12
+    left = rng.uniform(0.05, 0.3, k)
+    radial = rng.uniform(0.5, 0.9, k)
+    radial[8:] *= -1.0  # the thumb is more often on the far side (8 of 12), but not always
+    thumb = np.stack([radial, left, np.zeros(k)], axis=1)
+    block = np.stack([thumb, -thumb], axis=1)  # (k, 2 fingers, 3): a gripper's two contacts mirror
+    query = np.array([[-0.8, 0.05, 0.0], [0.8, -0.05, 0.0]])  # the thumb's contact first: left, near side
+    orderings = np.array([[0, 1], [1, 0]])
+    scores = sign_habit_scores(query[orderings], sign_habit_weights(block))
+    assert int(np.argmax(scores)) == 0
+    mean_cost = ((query[orderings] - block.mean(axis=0)) ** 2).sum(axis=(1, 2))
+    assert int(np.argmin(mean_cost)) == 1  # the mean habit takes the radial offset's usual side
 
 
 def test_the_habit_decides_where_the_references_disagree_not_against_them_all():
@@ -274,4 +334,5 @@ def test_the_habit_decides_where_the_references_disagree_not_against_them_all():
     assert _consensus(['x', 'x', 'h'], d_f) == 'x'
     # without a habit the scaling changes nothing; a habit split between two orderings counts by share
     assert _consensus(['x', 'h', 'g'], d_f, habit={'h': 0.5, 'g': 0.5}) in ('h', 'g')
-    assert _consensus(['x', 'x', 'g'], d_f, habit={'h': 0.9, 'g': 0.1}) == 'x'
+    votes = {'x': 2 / 3, 'g': 1 / 3 + HABIT_VOTE * 0.3, 'h': HABIT_VOTE * 0.7}
+    assert _consensus(['x', 'x', 'g'], d_f, habit={'h': 0.7, 'g': 0.3}) == max(votes, key=votes.get) == 'x'
