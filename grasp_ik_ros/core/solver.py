@@ -653,7 +653,10 @@ AFFINITY_FLOOR = 0.1
 #: With the soft-sign habits (:meth:`GraspSolver.side_sign_habits`), on the same seeds with 90 queries each for the
 #: gripper (270) and 24 each for the four-finger hand (72), imitate's assignment match: 258 and 62 at 0.5, 258 and 62
 #: at 0.7, 261 and 65 at 0.9, 265 and 62 at 1.2 (above 1 the habit overrules unanimous references), 265 at 1.5; the
-#: mean habits alone at 0.5: 255 and 62; postures 227 and 57 at every value.
+#: mean habits alone at 0.5: 255 and 62; postures 227 and 57 at every value. Checked on fresh seeds 2 and 4 (the
+#: gripper, 90 each): 170 of 180 before (mean habits, 0.5), 175 at 0.9; the four-finger hand (24 each) 45 = 45 of 48,
+#: its postures 34 -> 33. Not kept: a vote above 1 for the soft-sign
+#: classes alone (265 of 270 on the tuning seeds at 1.2 to 3, but 174 of 180 at 1.5 on seeds 2 and 4).
 HABIT_VOTE = 0.9
 
 
