@@ -290,17 +290,7 @@ class GraspSolver:
         """
         db = self.database
         if self._side_habits is None or self._side_habits[0] is not db:
-            habits: dict[str, np.ndarray] = {}
-            names = tuple(getattr(db.features, 'side_names', ())) if db is not None else ()
-            if names:
-                cols = [db.features.local_names.index(name) for name in names]
-                have = db.local_mask[:, cols].all(axis=1)
-                rows: dict[str, list[int]] = {}
-                for i, ex in enumerate(db.examples):
-                    if ex.source.object_class and have[i]:
-                        rows.setdefault(ex.source.object_class, []).append(i)
-                habits = {c: db.local[np.ix_(idx, range(db.n_fingers), cols)].mean(axis=0).ravel()
-                          for c, idx in rows.items()}
+            habits = {c: block.mean(axis=0).ravel() for c, block in self._side_blocks().items()}
             self._side_habits = (db, habits)
         return self._side_habits[1]
 
@@ -323,18 +313,10 @@ class GraspSolver:
         if self._sign_habits is None or self._sign_habits[0] is not db:
             out: dict[str, np.ndarray | None] = {}
             for c, block in self._side_blocks().items():
-                k = len(block)
-                if k < 2:
+                if len(block) < 2:
                     out[c] = None
                     continue
-                orderings = db.orderings
-                identity = int(np.nonzero((orderings == np.arange(db.n_fingers)).all(axis=1))[0][0])
-                mean_hits = sign_hits = 0
-                for i in range(k):
-                    rest = np.delete(block, i, axis=0)
-                    sides = block[i][orderings]
-                    mean_hits += int(np.argmin(((sides - rest.mean(axis=0)) ** 2).sum(axis=(1, 2))) == identity)
-                    sign_hits += int(np.argmax(sign_habit_scores(sides, sign_habit_weights(rest))) == identity)
+                mean_hits, sign_hits = habit_rule_hits(block, db.orderings)
                 out[c] = sign_habit_weights(block) if sign_hits >= mean_hits else None
             self._sign_habits = (db, out)
         return self._sign_habits[1]
@@ -674,6 +656,24 @@ def sign_habit_weights(block: np.ndarray) -> np.ndarray:
 def sign_habit_scores(sides: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """(P,) the soft-sign habit's score of each ordering: ``sides`` (P, n, 3), ``weights`` (n, 3)."""
     return (np.tanh(sides / SIGN_SCALE) * weights).sum(axis=(1, 2))
+
+
+def habit_rule_hits(block: np.ndarray, orderings: np.ndarray) -> tuple[int, int]:
+    """How many of a class's examples each habit rule predicts, each left out in turn: ``(mean, soft signs)``.
+
+    ``block`` (k, n, 3): the examples' side features in finger order; ``orderings`` (n!, n) with the
+    identity among them (an example's own assignment). The mean rule predicts the ordering of the
+    left-out example's contacts nearest the others' mean (squared distance), the soft-sign rule the
+    one :func:`sign_habit_scores` scores best with the others' :func:`sign_habit_weights`.
+    """
+    identity = int(np.nonzero((orderings == np.arange(orderings.shape[1])).all(axis=1))[0][0])
+    mean_hits = sign_hits = 0
+    for i in range(len(block)):
+        rest = np.delete(block, i, axis=0)
+        sides = block[i][orderings]  # the left-out example's fingers' sides, re-assigned by each ordering
+        mean_hits += int(np.argmin(((sides - rest.mean(axis=0)) ** 2).sum(axis=(1, 2))) == identity)
+        sign_hits += int(np.argmax(sign_habit_scores(sides, sign_habit_weights(rest))) == identity)
+    return mean_hits, sign_hits
 
 
 #: The assignment vote's kernel width, as a fraction of the posture vote's (d_F,min): an ordering of the query's

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from grasp_ik_ros.core.example import Example
-from grasp_ik_ros.core.solver import sign_habit_scores, sign_habit_weights
+from grasp_ik_ros.core.solver import habit_rule_hits
 from grasp_ik_ros.core.surface import egocentric_frame, hull_centre_3d
 
 __all__ = ['finger_sides', 'side_consistency']
@@ -71,18 +71,11 @@ def side_consistency(examples: Sequence[Example]) -> dict:
         stack = np.array(rows)  # (k, n, 3) finger order
         n = stack.shape[1]
         perms = np.array(list(itertools.permutations(range(n))))
-        ok = {'mean': 0, 'sign': 0}
-        for i in range(len(stack)):
-            rest = np.delete(stack, i, axis=0)
-            sides = stack[i][perms]  # the left-out example's fingers' directions, re-assigned by each ordering
-            cost = ((sides - rest.mean(axis=0)[None]) ** 2).sum(axis=(1, 2))
-            ok['mean'] += int(np.argmin(cost) == 0)  # the identity ordering: the demonstrator's own assignment
-            ok['sign'] += int(np.argmax(sign_habit_scores(sides, sign_habit_weights(rest))) == 0)
-        best = max(ok.values())
-        out['classes'][cls] = best / len(stack)
-        hits['best'] += best
-        hits['mean'] += ok['mean']
-        hits['sign'] += ok['sign']
+        mean_hits, sign_hits = habit_rule_hits(stack, perms)  # each example left out in turn
+        out['classes'][cls] = max(mean_hits, sign_hits) / len(stack)
+        hits['best'] += max(mean_hits, sign_hits)
+        hits['mean'] += mean_hits
+        hits['sign'] += sign_hits
         total += len(stack)
     out['assignment'] = hits['best'] / total if total else None
     out['assignment_mean'] = hits['mean'] / total if total else None
