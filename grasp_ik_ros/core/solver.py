@@ -752,12 +752,18 @@ class _Context:
         #: the vote, 53 % with it).
         #: With the query's form classes known, each reference's vote counts by its class's side agreement with
         #: them (:meth:`GraspSolver.side_agreement`, no floor: a reference of the mirrored habit does not vote), as
-        #: before when no reference agrees.
+        #: before when no reference agrees -- unless every reference is of a class whose habit is known to be
+        #: the mirrored one and the form classes' habits vote: then they alone decide (a cylinder whose 5 nearest
+        #: examples are capsules, whose thumb is on the other side). Held-out seeds 3, 7, 11 (the gripper, 270
+        #: queries): imitate's assignment match 261 -> 262; fresh seeds 2, 4 (180): 175 -> 176; the four-finger
+        #: hand's 65 = 65 of 72 and 45 = 45 of 48; postures unchanged.
         sided = solver.database is not None and getattr(solver.database.features, 'sees_sides', False)
         agreement = solver.side_agreement(refs, shares) if refs.neighbours and sided else None
-        if agreement is not None and not agreement.any():
-            agreement = None
         habit = solver.habit_orderings(refs, shares) if refs.neighbours and sided else None
+        if agreement is not None and not agreement.any():
+            known = solver.side_habits()
+            if habit is None or not all(nb.example.source.object_class in known for nb in refs.neighbours):
+                agreement = None
         self.assignment = _consensus([nb.ordering for nb in refs.neighbours], self.d_f,
                                              ASSIGNMENT_VOTE_WIDTH, affinity=agreement, floor=0.0, habit=habit
                                              ) if refs.neighbours and sided else None

@@ -232,6 +232,35 @@ def test_the_assignment_vote_counts_each_reference_by_its_side_agreement_without
     assert _consensus(['near', 'far'], np.array([0.5, 0.6]), affinity=np.array([0.0, 1.0]), floor=0.0) == 'far'
 
 
+def test_references_all_of_the_mirrored_habit_leave_the_assignment_to_the_query_classes_habit(panda, monkeypatch):
+    """No reference agrees and each is of a class with a known habit: the form classes' habit decides alone.
+
+    With a reference of no known class among them, the plain vote of the references, as before.
+    """
+    psolver, examples = panda
+    for example in examples:
+        refs = _References.nearest(psolver.database, example.contacts, psolver.params.examples_count)
+        orderings = {nb.ordering for nb in refs.neighbours}
+        if len(orderings) == 1:
+            break
+    else:
+        pytest.fail('no example whose references agree on one ordering')
+    plain = refs.neighbours[0].ordering
+    other = next(tuple(int(c) for c in o) for o in psolver.database.orderings if tuple(o) != plain)
+    zeros = np.zeros(len(refs.neighbours))
+    monkeypatch.setattr(psolver, 'side_agreement', lambda refs, shares=None: zeros)
+    monkeypatch.setattr(psolver, 'habit_orderings', lambda refs, shares=None: {other: HABIT_VOTE})
+    assert context(psolver, example.contacts).assignment == other  # unanimous references, but all mirrored
+    full = psolver.side_habits()
+    known = dict(full)
+    del known[refs.neighbours[-1].example.source.object_class]  # a reference whose class has no known habit
+    monkeypatch.setattr(psolver, 'side_habits', lambda: known)
+    assert context(psolver, example.contacts).assignment == plain
+    monkeypatch.setattr(psolver, 'side_habits', lambda: full)
+    monkeypatch.setattr(psolver, 'habit_orderings', lambda refs, shares=None: None)  # no habit votes
+    assert context(psolver, example.contacts).assignment == plain
+
+
 def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
     """Pooled within-class standard deviation; a feature each class holds exactly: the floor; no class of two: range."""
     values = np.array([[0.0, 0.0], [0.0, 2.0], [1.0, 0.0], [1.0, 2.0]])
