@@ -579,6 +579,12 @@ IMITATE_SPREAD = 8
 #: The imitate mode descends up to this many feasible assignments (in bound order) together, each level of all of
 #: them in one batch of the numeric IK (a four-finger hand's 24 in one round: 1.6-1.7 s against 1.9-2.0 s one by one).
 IMITATE_ROUND = 24
+#: The first round holds this many: the feasible assignment of the lowest bound alone, usually the references'
+#: consensus, whose best leaf then bounds out the others (each of which pays ``posture_weight``) before any of them is
+#: descended. The same answers as a first round of IMITATE_ROUND (held-out seeds 1, 3, 11 of a gripper on a redundant
+#: arm, 270 queries, and 3, 7 of a four-finger hand on a 6-joint arm, 48: every answer bit for bit), in 39-43 ms
+#: against 65-75 ms and 250-300 ms against 760-820 ms a solve.
+IMITATE_FIRST_ROUND = 1
 
 
 #: The examples nearest the query in its object's form that give its form classes (:meth:`GraspSolver.form_classes`).
@@ -980,7 +986,8 @@ class _Context:
         greedily towards the nearest example, at most :data:`IMITATE_BEAM` nodes per level) is scored
         against every one of the T examples. The descended assignments go in rounds of
         :data:`IMITATE_ROUND` feasible ones, each round's levels made together (a numeric IK batches
-        them); the bound is checked before each assignment joins a round. With one distinct answer
+        them), the first round the lowest bound's alone (:data:`IMITATE_FIRST_ROUND`); the bound is checked
+        before each assignment joins a round. With one distinct answer
         asked for (k_best = 1), an assignment whose feature and assignment terms alone (at the best
         example) cost more than the best leaf so far cannot win, so its feasibility is never decided
         (branch and bound); with k_best > 1 every assignment is searched. The descents' references and
@@ -997,11 +1004,14 @@ class _Context:
         tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
         spread = max(1, IMITATE_SPREAD // len(assignments))
         pending = list(bounded)
+        first_round = True
         while pending:
             # the next IMITATE_ROUND feasible assignments (bound order) are descended together: a
             # numeric IK makes one level of all of them at once
             batch = []
-            while pending and len(batch) < IMITATE_ROUND:
+            size = IMITATE_FIRST_ROUND if first_round else IMITATE_ROUND
+            first_round = False
+            while pending and len(batch) < size:
                 bound, assignment = pending.pop(0)
                 if self.params.k_best == 1 and bound >= best:
                     pending = []

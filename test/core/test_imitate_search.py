@@ -261,6 +261,23 @@ def test_references_all_of_the_mirrored_habit_leave_the_assignment_to_the_query_
     assert context(psolver, example.contacts).assignment == plain
 
 
+def test_the_first_round_alone_gives_the_answers_of_one_round_of_every_assignment(panda, monkeypatch):
+    """The imitate mode's first round (the lowest bound's assignment alone) changes what is descended, no answer."""
+    import grasp_ik_ros.core.solver as solver_module
+
+    panda_solver, examples = panda
+    robot = panda_solver.robot
+    psolver = GraspSolver(robot, ExampleDatabase(examples[8:], joint_names=robot.joint_names), panda_solver.params)
+    assert solver_module.IMITATE_FIRST_ROUND == 1
+    alone = [psolver.solve(ex.contacts) for ex in examples[:4]]
+    monkeypatch.setattr(solver_module, 'IMITATE_FIRST_ROUND', solver_module.IMITATE_ROUND)
+    together = [psolver.solve(ex.contacts) for ex in examples[:4]]
+    for a, b in zip(alone, together):
+        assert a.success and b.success
+        assert a.assignment == b.assignment and a.cost == b.cost
+        assert [a.joints[name] for name in robot.joint_names] == [b.joints[name] for name in robot.joint_names]
+
+
 def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
     """Pooled within-class standard deviation; a feature each class holds exactly: the floor; no class of two: range."""
     values = np.array([[0.0, 0.0], [0.0, 2.0], [1.0, 0.0], [1.0, 2.0]])
