@@ -238,6 +238,18 @@ class GraspSolver:
         habits = self.posture_habits()
         return [habits.get(nb.example.source.object_class) or p for nb, p in zip(refs.neighbours, own)]
 
+    def form_posture(self, shares: dict[str, float] | None) -> str | None:
+        """The posture the query's form classes' habits favour: ``argmax_p sum_f share_f habit_f(p)``, or None.
+
+        ``shares``: :meth:`form_classes`; the habits: :meth:`posture_habits` (None when no form class has one).
+        """
+        habits = self.posture_habits()
+        votes: dict[str, float] = {}
+        for f, share in sorted((shares or {}).items()):
+            for p, x in sorted(habits.get(f, {}).items()):
+                votes[p] = votes.get(p, 0.0) + share * x
+        return max(votes, key=votes.get) if votes else None
+
     def form_classes(self, refs: _References) -> dict[str, float] | None:
         """The object classes of the :data:`FORM_NEIGHBOURS` examples nearest the query in its object's form, as shares.
 
@@ -748,6 +760,13 @@ class _Context:
         shares = solver.form_classes(refs)
         affinity = solver.class_affinity(refs, shares)
         self.posture = _consensus(solver.posture_votes(refs), self.d_f, affinity=affinity)
+        #: When no reference is of the query's form classes (a cylinder whose 5 nearest examples are capsules),
+        #: the form classes' posture habits decide, not the other classes' (:meth:`GraspSolver.form_posture`).
+        #: Held-out seeds 3, 7, 11 (the gripper on a redundant arm, 270 queries): posture match 227 -> 229; fresh
+        #: seeds 2, 4 (180): 148 -> 147 (a query where the demonstrator did not take its class's posture and the
+        #: capsules' habit matched it by chance); the four-finger hand's 57 = 57 of 72 and 33 = 33 of 48.
+        if affinity is not None and not affinity.any():
+            self.posture = solver.form_posture(shares) or self.posture
         self._ref_postures = robot.postures_of(refs.joints)
         #: The assignment the references agree on: each votes with its best ordering of the query's contacts
         #: (the one of its d_F, eq. 8), weighted as the posture votes with a narrower kernel. None at a cold

@@ -278,6 +278,34 @@ def test_the_first_round_alone_gives_the_answers_of_one_round_of_every_assignmen
         assert [a.joints[name] for name in robot.joint_names] == [b.joints[name] for name in robot.joint_names]
 
 
+def test_no_reference_of_the_query_form_classes_leaves_the_posture_to_their_habits(panda, monkeypatch):
+    """The form classes' posture habits (shares summed by form share) decide when no reference is of those classes."""
+    psolver, examples = panda
+    habits = psolver.posture_habits()
+    classes = sorted(habits)
+    mixed = {classes[0]: 0.25, classes[1]: 0.75}
+    want: dict = {}
+    for f, share in mixed.items():
+        for p, x in habits[f].items():
+            want[p] = want.get(p, 0.0) + share * x
+    assert psolver.form_posture(mixed) == max(want, key=want.get)
+    assert psolver.form_posture(None) is None and psolver.form_posture({'no such class': 1.0}) is None
+    example = examples[0]
+    refs = _References.nearest(psolver.database, example.contacts, psolver.params.examples_count)
+    consensus = _consensus(psolver.posture_votes(refs), refs.d_f, affinity=psolver.class_affinity(refs))
+    # a form class whose habit is the other posture than the references' consensus
+    other = next((c for c in classes if max(habits[c], key=habits[c].get) != consensus), None)
+    assert other is not None
+    monkeypatch.setattr(psolver, 'form_classes', lambda refs: {other: 1.0})
+    monkeypatch.setattr(psolver, 'class_affinity', lambda refs, shares=None: np.zeros(len(refs.neighbours)))
+    assert context(psolver, example.contacts).posture == max(habits[other], key=habits[other].get)
+    some = np.zeros(len(refs.neighbours))
+    some[0] = 1.0  # one reference of the form's class: the references' consensus as before
+    monkeypatch.setattr(psolver, 'class_affinity', lambda refs, shares=None: some)
+    assert context(psolver, example.contacts).posture == _consensus(psolver.posture_votes(refs), refs.d_f,
+                                                                    affinity=some)
+
+
 def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
     """Pooled within-class standard deviation; a feature each class holds exactly: the floor; no class of two: range."""
     values = np.array([[0.0, 0.0], [0.0, 2.0], [1.0, 0.0], [1.0, 2.0]])
