@@ -597,6 +597,13 @@ IMITATE_ROUND = 24
 #: arm, 270 queries, and 3, 7 of a four-finger hand on a 6-joint arm, 48: every answer bit for bit), in 39-43 ms
 #: against 65-75 ms and 250-300 ms against 760-820 ms a solve.
 IMITATE_FIRST_ROUND = 1
+#: Values of the first range the imitate mode starts from when it searches the best leaf's assignment again because
+#: that leaf is not in the consensus posture (:meth:`_Context._posture_retry`). Held-out seeds 3, 7, 11 (270 queries of
+#: a gripper on a redundant arm, 72 of a four-finger hand on a 6-joint arm): posture match 229 -> 230 and 57 -> 56
+#: (the gripper wins one where the demonstrator took its class's posture; the hand wins one such and loses two where
+#: the demonstrator fell back to the other posture, which the search had matched by missing the habit); fresh seeds 2,
+#: 4 (180 and 48): 147 -> 149 and 33 -> 34; the same at 8, 16 and 32; assignments unchanged.
+RETRY_SPREAD = 8
 
 
 #: The examples nearest the query in its object's form that give its form classes (:meth:`GraspSolver.form_classes`).
@@ -1059,7 +1066,33 @@ class _Context:
                     [self._descend_branching(node, t) for node in nodes for t in ts]))
                 cands.extend(found)
                 best = min([best] + [c.cost for c in found])
+        cands.extend(self._posture_retry(cands))
         return cands
+
+    def _posture_retry(self, cands: list[Candidate]) -> list[Candidate]:
+        """The best leaf's assignment searched again when that leaf is not in the consensus posture.
+
+        From :data:`RETRY_SPREAD` values of the assignment's first range, towards every reference in the
+        consensus posture (every reference when none is): the descents below one value of a range keep the
+        value nearest their reference's, and a posture held on one side of a range (a redundant arm's swivel)
+        may lie between the values tried. Only where the tree is descended (a numeric partial IK): a closed
+        form's first level leaves are every leaf already.
+        """
+        if not cands:
+            return []
+        best = min(cands, key=lambda c: (c.cost, c.assignment))
+        robot = self.solver.robot
+        if robot.posture(best.q) == self.posture:
+            return []
+        leaf = self.tree.assignment_leaf(best.assignment)
+        if leaf is None or getattr(self.tree.assignment_ik(best.assignment), 'first_level_leaves', None) is not None:
+            return []
+        targets = [t for t, p in enumerate(self._ref_postures) if p == self.posture] or list(range(len(self.ex_q)))
+        starts = self._spread_starts([leaf], RETRY_SPREAD)[0]
+        pairs = [(node, t) for node in starts for t in targets]
+        expand_together(self.tree, [node for node, _t in pairs], [self.ex_q[t] for _n, t in pairs],
+                        FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
+        return self._ranked(best.assignment, np.concatenate([self._descend_branching(node, t) for node, t in pairs]))
 
     def _assignment_votes(self, assignments: list) -> np.ndarray:
         """(P,) the imitate mode's consensus term of each assignment: ``posture_weight`` unless it is the consensus.

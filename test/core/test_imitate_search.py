@@ -306,6 +306,30 @@ def test_no_reference_of_the_query_form_classes_leaves_the_posture_to_their_habi
                                                                     affinity=some)
 
 
+def test_the_posture_retry_searches_the_best_assignment_again_only_off_the_consensus_posture(solver, panda):
+    """Off the consensus posture the best leaf's assignment is descended again, towards the references in it.
+
+    In it, or on a closed form (every first-level leaf already scored), nothing more is searched.
+    """
+    ctx = context(solver, QUERIES[0])
+    cands = ctx.search()
+    ctx.posture = 'elbow_up' if solver.robot.posture(cands[0].q) != 'elbow_up' else 'elbow_down'
+    assert ctx._posture_retry(cands) == []  # the SCARA's closed form, even off the consensus
+    psolver, examples = panda
+    robot = psolver.robot
+    db = ExampleDatabase(examples[8:], joint_names=robot.joint_names)
+    psolver = GraspSolver(robot, db, psolver.params.replaced(mode='imitate'))
+    ctx = context(psolver, examples[0].contacts)
+    cands = ctx.search()
+    best = cands[0]
+    if robot.posture(best.q) == ctx.posture:
+        assert ctx._posture_retry(cands) == []
+    ctx.posture = next(p for p in set(robot.postures_of(db.joints)) if p != robot.posture(best.q))
+    again = ctx._posture_retry(cands)
+    assert again and {c.assignment for c in again} == {best.assignment}
+    assert all(np.isfinite(c.cost) for c in again)
+
+
 def test_the_form_features_are_scaled_by_their_spread_within_the_classes():
     """Pooled within-class standard deviation; a feature each class holds exactly: the floor; no class of two: range."""
     values = np.array([[0.0, 0.0], [0.0, 2.0], [1.0, 0.0], [1.0, 2.0]])
