@@ -23,7 +23,8 @@ queries (an unsolved query is a miss) and, against ``imitate``, the paired count
 queries the method matches the demonstrator where ``imitate`` does not (``+``), and the other way
 round (``-``). The Panda's default is 90 held-out queries: at 30 one query is 3.3 points and the
 methods that reach what the examples can predict tie by construction (the first 30 of the 90 are
-the same 30 queries as with ``--queries 30``).
+the same 30 queries as with ``--queries 30``). After the tables, a blind check on seeds used for
+nothing else (:data:`CHECK_SEEDS`): imitate against the nearest copy, matches over all queries.
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D, self_consistency
 ROBOTS = ('panda', 'ur5_allegro')
 #: Held-out queries per robot by default (one UR5 + Allegro query costs ~1.7 s over the methods).
 DEFAULT_QUERIES = {'panda': 90, 'ur5_allegro': 24}
+#: Seeds of the blind check (:func:`check`), used for nothing else: seed 1 is the table's, 2 and 4 checked the
+#: changes of the round that added this, 3, 7 and 11 are the tuning seeds.
+CHECK_SEEDS = (5, 6)
 #: Random seeds of the DLS baseline besides the nearest example's joints.
 DLS_SEEDS = 4
 
@@ -177,14 +181,42 @@ def main(argv=None) -> int:
                              'the first N of a larger count are the N queries of the smaller)')
     parser.add_argument('--seed', type=int, default=1, help='seed of the held-out objects')
     parser.add_argument('--methods', nargs='+', help='only these methods')
+    parser.add_argument('--check-seeds', type=int, nargs='*', default=list(CHECK_SEEDS),
+                        help='seeds of a blind check after the tables: imitate against the nearest copy only, '
+                             f'the counts summed (default {" ".join(map(str, CHECK_SEEDS))}; none to skip)')
     args = parser.parse_args(argv)
     print('imitation on the 3-D robots (held-out objects; shipped examples bags)')
+    counts = {}
     for i, name in enumerate(args.robots):
-        count = DEFAULT_QUERIES[name] if not args.queries else args.queries[min(i, len(args.queries) - 1)]
+        counts[name] = DEFAULT_QUERIES[name] if not args.queries else args.queries[min(i, len(args.queries) - 1)]
         t0 = time.perf_counter()
-        print_table(run(name, count, args.seed, args.methods))
+        print_table(run(name, counts[name], args.seed, args.methods))
+        print(f'({time.perf_counter() - t0:.0f} s)', flush=True)
+    for name in args.robots if args.check_seeds else ():
+        t0 = time.perf_counter()
+        print_check(name, check(name, counts[name], args.check_seeds), args.check_seeds)
         print(f'({time.perf_counter() - t0:.0f} s)', flush=True)
     return 0
+
+
+def check(name: str, count: int, seeds) -> dict:
+    """Imitate and the nearest copy over ``seeds``: ``{method: {'assignment', 'posture': hits, 'queries': n}}``."""
+    names = ('imitate', 'nearest_copy', 'nearest_copy_dls')
+    out: dict = {}
+    for seed in seeds:
+        for method, row in run(name, count, seed, names)['rows'].items():
+            acc = out.setdefault(method, {'assignment': 0, 'posture': 0, 'queries': 0})
+            acc['assignment'] += sum(row['assignment_all'])
+            acc['posture'] += sum(row['posture_all'])
+            acc['queries'] += len(row['assignment_all'])
+    return out
+
+
+def print_check(name: str, result: dict, seeds) -> None:
+    """One line per method of the blind check."""
+    print(f'\n{name}: blind check on seeds {", ".join(map(str, seeds))} (matches over all queries)')
+    for method, r in result.items():
+        print(f'{method:<22} assignment {r["assignment"]}/{r["queries"]}  posture {r["posture"]}/{r["queries"]}')
 
 
 if __name__ == '__main__':

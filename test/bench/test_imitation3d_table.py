@@ -1,6 +1,6 @@
 """bench.imitation3d's matches over all queries and its paired counts against imitate."""
 
-from grasp_ik_ros.bench.imitation3d import _matches, _paired, _vs
+from grasp_ik_ros.bench.imitation3d import CHECK_SEEDS, _matches, _paired, _vs, print_check
 
 
 def _rec(success, assignment, posture):
@@ -28,3 +28,10 @@ def test_without_imitate_there_is_nothing_to_pair():
     rows = {'copy': {'assignment_all': [True], 'posture_all': [False]}}
     _paired(rows)
     assert rows['copy']['paired'] == {}
+
+
+def test_the_blind_check_prints_the_summed_counts_and_uses_seeds_of_its_own(capsys):
+    print_check('panda', {'imitate': {'assignment': 170, 'posture': 150, 'queries': 180}}, (5, 6))
+    out = capsys.readouterr().out
+    assert 'seeds 5, 6' in out and 'assignment 170/180' in out and 'posture 150/180' in out
+    assert not set(CHECK_SEEDS) & {1, 2, 3, 4, 7, 11}  # the table's, the round's checks, the tuning seeds
