@@ -204,7 +204,12 @@ def check(name: str, count: int, seeds) -> dict:
     names = ('imitate', 'nearest_copy', 'nearest_copy_dls')
     out: dict = {}
     for seed in seeds:
-        for method, row in run(name, count, seed, names)['rows'].items():
+        result = run(name, count, seed, names)
+        demo = out.setdefault('(demonstrator: preferred posture)', {'assignment': 0, 'posture': 0, 'queries': 0})
+        demo['posture'] += round(result['held_out_preferred'] * result['queries'])
+        demo['assignment'] = None
+        demo['queries'] += result['queries']
+        for method, row in result['rows'].items():
             acc = out.setdefault(method, {'assignment': 0, 'posture': 0, 'queries': 0})
             acc['assignment'] += sum(row['assignment_all'])
             acc['posture'] += sum(row['posture_all'])
@@ -216,7 +221,8 @@ def print_check(name: str, result: dict, seeds) -> None:
     """One line per method of the blind check."""
     print(f'\n{name}: blind check on seeds {", ".join(map(str, seeds))} (matches over all queries)')
     for method, r in result.items():
-        print(f'{method:<22} assignment {r["assignment"]}/{r["queries"]}  posture {r["posture"]}/{r["queries"]}')
+        assign = '' if r['assignment'] is None else f'assignment {r["assignment"]}/{r["queries"]}  '
+        print(f'{method:<34} {assign}posture {r["posture"]}/{r["queries"]}')
 
 
 if __name__ == '__main__':

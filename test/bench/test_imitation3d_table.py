@@ -31,7 +31,9 @@ def test_without_imitate_there_is_nothing_to_pair():
 
 
 def test_the_blind_check_prints_the_summed_counts_and_uses_seeds_of_its_own(capsys):
-    print_check('panda', {'imitate': {'assignment': 170, 'posture': 150, 'queries': 180}}, (5, 6))
-    out = capsys.readouterr().out
-    assert 'seeds 5, 6' in out and 'assignment 170/180' in out and 'posture 150/180' in out
+    print_check('panda', {'(demonstrator: preferred posture)': {'assignment': None, 'posture': 151, 'queries': 180},
+                          'imitate': {'assignment': 170, 'posture': 150, 'queries': 180}}, (5, 6))
+    out = capsys.readouterr().out.splitlines()
+    assert 'seeds 5, 6' in out[1] and 'assignment' not in out[2] and 'posture 151/180' in out[2]
+    assert 'assignment 170/180' in out[3] and 'posture 150/180' in out[3]
     assert not set(CHECK_SEEDS) & {1, 2, 3, 4, 7, 11}  # the table's, the round's checks, the tuning seeds
