@@ -796,9 +796,8 @@ class _Context:
             known = solver.side_habits()
             if habit is None or not all(nb.example.source.object_class in known for nb in refs.neighbours):
                 agreement = None
-        self.assignment = _consensus([nb.ordering for nb in refs.neighbours], self.d_f,
-                                             ASSIGNMENT_VOTE_WIDTH, affinity=agreement, floor=0.0, habit=habit
-                                             ) if refs.neighbours and sided else None
+        self.assignment = _consensus([nb.ordering for nb in refs.neighbours], self.d_f, ASSIGNMENT_VOTE_WIDTH,
+                                     affinity=agreement, floor=0.0, habit=habit) if refs.neighbours and sided else None
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
 
     # -- costs
@@ -1053,21 +1052,28 @@ class _Context:
                         best = min([best] + [c.cost for c in found])
                 else:
                     batch.append((assignment, leaf, self._descent_targets(assignment)))
-            if not batch:
-                continue
-            # the descents start below the first range of each assignment (every value of it), and
-            # the nodes they visit are made each level together for the whole batch
-            starts = self._spread_starts([leaf for _a, leaf, _ts in batch], spread)
-            pairs = [(node, t) for (_a, _leaf, ts), nodes in zip(batch, starts) for node in nodes for t in ts]
-            expand_together(tree, [node for node, _t in pairs], [self.ex_q[t] for _n, t in pairs],
-                            FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
-            for (assignment, _leaf, ts), nodes in zip(batch, starts):
-                found = self._ranked(assignment, np.concatenate(
-                    [self._descend_branching(node, t) for node in nodes for t in ts]))
+            for found in self._descend_batch(batch, spread):
                 cands.extend(found)
                 best = min([best] + [c.cost for c in found])
         cands.extend(self._posture_retry(cands))
         return cands
+
+    def _descend_batch(self, batch: list, spread: int) -> list[list[Candidate]]:
+        """Per ``(assignment, leaf, targets)`` of ``batch``, the ranked leaves of its descents.
+
+        The descents start below the first range of each assignment (``spread`` values of it,
+        :meth:`_spread_starts`) and go towards each of its targets (reference indices); the nodes they
+        visit are made each level together for the whole batch.
+        """
+        if not batch:
+            return []
+        starts = self._spread_starts([leaf for _a, leaf, _ts in batch], spread)
+        pairs = [(node, t) for (_a, _leaf, ts), nodes in zip(batch, starts) for node in nodes for t in ts]
+        expand_together(self.tree, [node for node, _t in pairs], [self.ex_q[t] for _n, t in pairs],
+                        FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
+        return [self._ranked(assignment, np.concatenate([self._descend_branching(node, t) for node in nodes
+                                                         for t in ts]))
+                for (assignment, _leaf, ts), nodes in zip(batch, starts)]
 
     def _posture_retry(self, cands: list[Candidate]) -> list[Candidate]:
         """The best leaf's assignment searched again when that leaf is not in the consensus posture.
@@ -1088,11 +1094,7 @@ class _Context:
         if leaf is None or getattr(self.tree.assignment_ik(best.assignment), 'first_level_leaves', None) is not None:
             return []
         targets = [t for t, p in enumerate(self._ref_postures) if p == self.posture] or list(range(len(self.ex_q)))
-        starts = self._spread_starts([leaf], RETRY_SPREAD)[0]
-        pairs = [(node, t) for node in starts for t in targets]
-        expand_together(self.tree, [node for node, _t in pairs], [self.ex_q[t] for _n, t in pairs],
-                        FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
-        return self._ranked(best.assignment, np.concatenate([self._descend_branching(node, t) for node, t in pairs]))
+        return self._descend_batch([(best.assignment, leaf, targets)], RETRY_SPREAD)[0]
 
     def _assignment_votes(self, assignments: list) -> np.ndarray:
         """(P,) the imitate mode's consensus term of each assignment: ``posture_weight`` unless it is the consensus.
