@@ -146,7 +146,8 @@ def print_table(result: dict) -> None:
           f'{_pct(c["posture"])}, grasp type {_pct(c["grasp_type"])}, contact-order assignment '
           f'{_pct(c["assignment"])}, assignment seen from the robot {_pct(result["side_consistency"]["assignment"])}; '
           f'(mean habit {_pct(result["side_consistency"]["assignment_mean"])}, soft signs '
-          f'{_pct(result["side_consistency"]["assignment_sign"])}); on the held-out objects it took its preferred arm '
+          f'{_pct(result["side_consistency"]["assignment_sign"])}, one axis\'s '
+          f'{_pct(result["side_consistency"]["assignment_axis"])}); on the held-out objects it took its preferred arm '
           f'posture {_pct(result["held_out_preferred"])}, and measured the same way on its grasps of them: arm posture '
           f'{_pct(result["held_out_consistency"]["posture"])}, assignment seen from the robot '
           f'{_pct(result["held_out_side_consistency"]["assignment"])}')

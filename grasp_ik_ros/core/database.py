@@ -449,6 +449,21 @@ class ExampleDatabase:
         return QueryFeatures(contacts, values.local, values.global_, local_hat, global_hat, local_mask,
                              global_mask, missing)
 
+    def example_query(self, index: int) -> QueryFeatures:
+        """Example ``index`` as a query: its stored features, its contacts in finger order (assignment: identity).
+
+        The same features as ``prepare(example.contacts_in_finger_order())`` without evaluating them again (a
+        leave-one-out test of the examples, :meth:`~grasp_ik_ros.core.solver.GraspSolver.reference_hits`).
+        """
+        i = int(self._check_indices([index])[0])
+        local_mask = self.local_mask[i] & self._local_used
+        global_mask = self.global_mask[i] & self._global_used
+        have = np.concatenate((self.local_mask[i], self.global_mask[i]))
+        missing = tuple(name for name, ok in zip(self._feature_names, have.tolist(), strict=True) if not ok)
+        return QueryFeatures(self.examples[i].contacts_in_finger_order(), self.local[i], self.global_[i],
+                             np.where(local_mask, self.example_local_hat[i], 0.0),
+                             np.where(global_mask, self.example_global_hat[i], 0.0), local_mask, global_mask, missing)
+
     def _global_sq(self, q: QueryFeatures, index: np.ndarray) -> np.ndarray:
         """``(len(index),)`` squared global part of d_F, from differences."""
         diff = self.example_global_hat[index] - q.global_hat

@@ -180,7 +180,8 @@ class GraspSolver:
         self._postures: dict[int, tuple] = {}
         self._form_index: tuple | None = None  # form_classes' classes and rows of the current database
         self._side_habits: tuple | None = None  # side_habits' database and habits
-        self._sign_habits: tuple | None = None  # side_sign_habits' database and weights
+        self._sign_habits: tuple | None = None  # side_sign_habits' database, weights and rule hits
+        self._decides: tuple | None = None  # habit_decides' database, T and verdicts
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -250,7 +251,7 @@ class GraspSolver:
                 votes[p] = votes.get(p, 0.0) + share * x
         return max(votes, key=votes.get) if votes else None
 
-    def form_classes(self, refs: _References) -> dict[str, float] | None:
+    def form_classes(self, refs: _References, exclude: int | None = None) -> dict[str, float] | None:
         """The object classes of the :data:`FORM_NEIGHBOURS` examples nearest the query in its object's form, as shares.
 
         The form is the global features the feature set names in ``form_names`` (the 3-D
@@ -258,8 +259,9 @@ class GraspSolver:
         within the examples' classes (:func:`_within_class_spread`): a feature that a class's objects share
         closely (how much of its box an object fills) tells classes apart more than one that varies within
         a class (how long a cylinder is, whether it stands or lies). Examples without a class or a form are
-        left out. None when the features have no form (the planar ones), the query lacks it (no shape
-        attached), or no example has both.
+        left out, and example ``exclude`` (an index: the query is that example, :meth:`reference_hits`). None
+        when the features have no form (the planar ones), the query lacks it (no shape attached), or no
+        example has both.
         """
         db, q = self.database, refs.query
         names = tuple(getattr(db.features, 'form_names', ())) if db is not None and q is not None else ()
@@ -277,6 +279,8 @@ class GraspSolver:
         if not len(have):
             return None
         d = np.linalg.norm(scaled - q.global_[cols] / spread, axis=1)
+        if exclude is not None:
+            d[have == exclude] = np.inf
         nearest = [classes[int(i)] for i in have[np.argsort(d, kind='stable')[:FORM_NEIGHBOURS]]]
         return {c: nearest.count(c) / len(nearest) for c in set(nearest)}
 
@@ -317,21 +321,118 @@ class GraspSolver:
         distance) weighs each axis by how far the fingers usually are along it, so a gripper's thumb a little
         left of the hull centre on a class whose rule is "thumb on the left" loses against a large but
         inconsistent radial offset; but where the fingers of a row differ by how far along an axis they are
-        (a four-finger hand), the signs cannot tell them apart. Per class the rule that predicts more of the
-        class's own examples, each left out in turn (the soft-sign one on a tie: it needs only the sides),
-        is used: None for the classes where the mean habit predicts more. Computed once per database.
+        (a four-finger hand), the signs cannot tell them apart. Summed over every axis, axes the class's
+        fingers keep only mostly (a thumb usually nearer the robot) can together outvote the one they always
+        keep (the thumb left): the soft signs of one axis alone are a rule too. Per class the rule of
+        :data:`HABIT_RULES` that predicts most of the class's own examples, each left out in turn, is used
+        (:func:`habit_rule_hits`; ties in that order: every axis's soft signs, the mean, one axis's): None for
+        the classes where the mean habit wins. Computed once per database.
+
+        Measured (the gripper on a redundant arm, 50 shipped examples; the consensus of imitate replayed on
+        the held-out seeds 1-4, 7, 11, 540 queries): one axis (left) wins in one class (ellipsoids, 8 of 8
+        against 7 of 8), assignment match 516 -> 519; the four-finger hand's rules are unchanged.
         """
+        return self._habit_rules()[0]
+
+    def _habit_rules(self) -> tuple[dict[str, np.ndarray | None], dict[str, int]]:
+        """:meth:`side_sign_habits`' weights and, per class of two examples or more, its rule's left-out hits."""
         db = self.database
         if self._sign_habits is None or self._sign_habits[0] is not db:
             out: dict[str, np.ndarray | None] = {}
+            hits: dict[str, int] = {}
             for c, block in self._side_blocks().items():
                 if len(block) < 2:
                     out[c] = None
                     continue
-                mean_hits, sign_hits = habit_rule_hits(block, db.orderings)
-                out[c] = sign_habit_weights(block) if sign_hits >= mean_hits else None
-            self._sign_habits = (db, out)
-        return self._sign_habits[1]
+                rule_hits = habit_rule_hits(block, db.orderings)
+                rule = best_habit_rule(rule_hits)
+                out[c] = habit_rule_weights(block, rule)
+                hits[c] = rule_hits[rule]
+            self._sign_habits = (db, out, hits)
+        return self._sign_habits[1], self._sign_habits[2]
+
+    def reference_hits(self) -> dict[str, tuple[int, int]]:
+        """Per object class, how many of its examples the references' assignment vote predicts: ``(hits, count)``.
+
+        Each example of a class with side features is a query in turn (its features as stored, its contacts
+        in finger order, so its assignment is the identity), its references the T nearest *other* examples
+        and its form classes those of the others (:meth:`form_classes`); the vote is the imitate mode's
+        without the side habits (:meth:`assignment_consensus`). The features stay normalized with the
+        whole database. Empty when the features name no sides or there are fewer than two examples.
+        """
+        db = self.database
+        blocks = self._side_blocks()
+        if not blocks or len(db) < 2:
+            return {}
+        count = min(self.params.examples_count, len(db) - 1)
+        identity = tuple(range(db.n_fingers))
+        out: dict[str, tuple[int, int]] = {}
+        for i, ex in enumerate(db.examples):
+            c = ex.source.object_class
+            if c not in blocks:
+                continue
+            refs = _References.nearest(db, db.example_query(i), count, exclude=i)
+            vote = self.assignment_consensus(refs, self.form_classes(refs, exclude=i), habits=False)
+            hits, total = out.get(c, (0, 0))
+            out[c] = (hits + int(vote == identity), total + 1)
+        return out
+
+    def habit_decides(self) -> dict[str, bool]:
+        """Per object class: does its side habit alone decide a query's assignment? (once per database and T).
+
+        True where the class's habit rule (:meth:`side_sign_habits`) predicts more of the class's examples,
+        each left out in turn, than the references' vote does (:meth:`reference_hits`): a demonstrator that
+        always puts a gripper's thumb on the left of a class's objects is predicted by the habit every time,
+        while the nearest examples' orderings follow what their contacts look like -- one above the other,
+        the thumb left of the other by a few millimetres, looks like its mirror image. On a tie, or where the
+        references predict more (a four-finger hand, whose fingers of a row a habit tells apart less well),
+        the habit votes beside the references (:data:`HABIT_VOTE`).
+        """
+        db, count = self.database, self.params.examples_count
+        if self._decides is None or self._decides[0] is not db or self._decides[1] != count:
+            hits = self._habit_rules()[1]
+            refs = self.reference_hits()
+            self._decides = (db, count, {c: c in hits and hits[c] > refs.get(c, (0, 0))[0] for c in refs})
+        return self._decides[2]
+
+    def assignment_consensus(self, refs: _References, shares: dict | None, habits: bool = True) -> tuple | None:
+        """The assignment the references (and the query's form classes' side habits) agree on, or None.
+
+        Each reference votes with its best ordering of the query's contacts (the one of its d_F, eq. 8),
+        weighted as the posture votes with a narrower kernel (:data:`ASSIGNMENT_VOTE_WIDTH`). None at a cold
+        start, and when the features do not see which side of the grasp a contact is on (a feature set's
+        ``sees_sides``, as SurfaceFeatures do): features invariant to every rigid motion (the planar ones)
+        cannot tell the fingers of a symmetric grasp apart, and their orderings are no evidence of the
+        examples' assignments (the planar robot's multi-assignment queries: 100 % assignment match without
+        the vote, 53 % with it).
+
+        With the query's form classes known (``shares``, :meth:`form_classes`), each reference's vote counts
+        by its class's side agreement with them (:meth:`side_agreement`, no floor: a reference of the
+        mirrored habit does not vote), as before when no reference agrees -- unless every reference is of a
+        class whose habit is known to be the mirrored one and the form classes' habits vote: then they alone
+        decide (a cylinder whose 5 nearest examples are capsules, whose thumb is on the other side). The
+        habits (:meth:`habit_orderings`, left out with ``habits=False``) vote with :data:`HABIT_VOTE`, or
+        decide alone where every form class's habit predicts its examples better than the references do
+        (:meth:`habit_decides`; the references then only break the habit's ties).
+
+        Measured (held-out seeds 3, 7, 11, the gripper on a redundant arm, 270 queries): the mirrored-habit
+        rule, imitate's assignment match 261 -> 262; fresh seeds 2, 4 (180): 175 -> 176; the four-finger
+        hand's 65 = 65 of 72 and 45 = 45 of 48; postures unchanged.
+        """
+        db = self.database
+        sided = db is not None and getattr(db.features, 'sees_sides', False)
+        if not refs.neighbours or not sided:
+            return None
+        agreement = self.side_agreement(refs, shares)
+        habit = self.habit_orderings(refs, shares) if habits else None
+        if agreement is not None and not agreement.any():
+            known = self.side_habits()
+            if habit is None or not all(nb.example.source.object_class in known for nb in refs.neighbours):
+                agreement = None
+        decides = self.habit_decides() if habit else {}
+        vote = HABIT_DECISIVE if shares and all(decides.get(f, False) for f in shares) else HABIT_VOTE
+        return _consensus([nb.ordering for nb in refs.neighbours], refs.d_f, ASSIGNMENT_VOTE_WIDTH,
+                          affinity=agreement, floor=0.0, habit=habit, habit_vote=vote)
 
     def _side_blocks(self) -> dict[str, np.ndarray]:
         """Per object class, (k, n, 3): its examples' side features in finger order (rows without them left out)."""
@@ -544,10 +645,13 @@ class _References:
     query: QueryFeatures | None = None
 
     @classmethod
-    def nearest(cls, db: ExampleDatabase, contacts: ContactSet, count: int) -> _References:
-        """The ``count`` examples nearest to the contacts (eq. 8)."""
+    def nearest(cls, db: ExampleDatabase, contacts: ContactSet | QueryFeatures, count: int,
+                exclude: int | None = None) -> _References:
+        """The ``count`` examples nearest to the contacts (eq. 8), example ``exclude`` (an index) left out."""
         query = db.prepare(contacts)
-        neighbours = db.nearest(query, count)
+        neighbours = db.nearest(query, count + (exclude is not None))
+        if exclude is not None:
+            neighbours = [nb for nb in neighbours if nb.index != exclude][:count]
         idx = np.array([nb.index for nb in neighbours])
         return cls(db.joints[idx], np.array([nb.distance for nb in neighbours]), db.contact_distances(query, idx),
                    db.f_local, db.f_global, neighbours, tuple(query.missing), len(db), query=query)
@@ -665,6 +769,9 @@ AFFINITY_FLOOR = 0.1
 #: its postures 34 -> 33. Not kept: a vote above 1 for the soft-sign
 #: classes alone (265 of 270 on the tuning seeds at 1.2 to 3, but 174 of 180 at 1.5 on seeds 2 and 4).
 HABIT_VOTE = 0.9
+#: The habit's weight in the assignment vote where it decides alone (:meth:`GraspSolver.habit_decides`): the
+#: references' weights sum to 1, so they only break ties between the orderings the form classes' habits give.
+HABIT_DECISIVE = 1e3
 
 
 #: The side feature (a direction component, 0..1) at which a contact counts as clearly on one side of an axis in the
@@ -672,33 +779,81 @@ HABIT_VOTE = 0.9
 SIGN_SCALE = 0.1
 
 
+#: A side feature within this of 0 is on neither side of its axis (:func:`sign_habit_weights`,
+#: :func:`sign_habit_scores`): a grasp from above puts a gripper's two contacts at one height, their
+#: ``side_up`` +-1e-17 by rounding, whose signs would otherwise be learnt as a habit and "predict" examples by chance.
+SIGN_FLOOR = 1e-6
+
+
 def sign_habit_weights(block: np.ndarray) -> np.ndarray:
-    """(n, 3) log-odds that each finger's side feature is positive over ``block`` (k, n, 3), Laplace-smoothed."""
-    p = ((block > 0).sum(axis=0) + 1.0) / (len(block) + 2.0)
+    """(n, 3) log-odds that each finger's side feature is positive over ``block`` (k, n, 3), Laplace-smoothed.
+
+    ``(k_+ + 1) / (k_+ + k_- + 2)`` with k_+ and k_- the examples beyond :data:`SIGN_FLOOR` on either side.
+    """
+    plus = (block > SIGN_FLOOR).sum(axis=0)
+    minus = (block < -SIGN_FLOOR).sum(axis=0)
+    p = (plus + 1.0) / (plus + minus + 2.0)
     return np.log(p) - np.log1p(-p)
 
 
 def sign_habit_scores(sides: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """(P,) the soft-sign habit's score of each ordering: ``sides`` (P, n, 3), ``weights`` (n, 3)."""
-    return (np.tanh(sides / SIGN_SCALE) * weights).sum(axis=(1, 2))
+    """(P,) the soft-sign habit's score of each ordering: ``sides`` (P, n, 3), ``weights`` (n, 3).
+
+    ``sum tanh(s / SIGN_SCALE) w``, a side within :data:`SIGN_FLOOR` of 0 counting 0.
+    """
+    signs = np.where(np.abs(sides) > SIGN_FLOOR, np.tanh(sides / SIGN_SCALE), 0.0)
+    return (signs * weights).sum(axis=(1, 2))
 
 
-def habit_rule_hits(block: np.ndarray, orderings: np.ndarray) -> tuple[int, int]:
-    """How many of a class's examples each habit rule predicts, each left out in turn: ``(mean, soft signs)``.
+#: The side-habit rules a class can have (:meth:`GraspSolver.side_sign_habits`), in the order ties go: the soft signs
+#: of every robot-facing axis, the mean habit, the soft signs of one axis alone (``signs:a``, a = 0 towards the
+#: object, 1 left, 2 up).
+HABIT_RULES = ('signs', 'mean', 'signs:0', 'signs:1', 'signs:2')
+
+
+def habit_rule_weights(block: np.ndarray, rule: str) -> np.ndarray | None:
+    """A rule's soft-sign weights (n, 3) learnt from ``block`` (k, n, 3); None for the mean habit.
+
+    ``signs``: :func:`sign_habit_weights`; ``signs:a``: those of axis a alone (the others' 0).
+    """
+    if rule == 'mean':
+        return None
+    weights = sign_habit_weights(block)
+    if rule != 'signs':
+        keep = np.zeros(weights.shape[1])
+        keep[int(rule.split(':')[1])] = 1.0
+        weights = weights * keep
+    return weights
+
+
+def habit_rule_hits(block: np.ndarray, orderings: np.ndarray) -> dict[str, int]:
+    """How many of a class's examples each of :data:`HABIT_RULES` predicts, each example left out in turn.
 
     ``block`` (k, n, 3): the examples' side features in finger order; ``orderings`` (n!, n) with the
     identity among them (an example's own assignment). The mean rule predicts the ordering of the
-    left-out example's contacts nearest the others' mean (squared distance), the soft-sign rule the
-    one :func:`sign_habit_scores` scores best with the others' :func:`sign_habit_weights`.
+    left-out example's contacts nearest the others' mean (squared distance), a soft-sign rule the
+    one :func:`sign_habit_scores` scores best with the others' :func:`habit_rule_weights`; a rule that
+    scores another ordering as well (within 1e-9) predicts nothing (a miss).
     """
     identity = int(np.nonzero((orderings == np.arange(orderings.shape[1])).all(axis=1))[0][0])
-    mean_hits = sign_hits = 0
+    hits = dict.fromkeys(HABIT_RULES, 0)
     for i in range(len(block)):
         rest = np.delete(block, i, axis=0)
         sides = block[i][orderings]  # the left-out example's fingers' sides, re-assigned by each ordering
-        mean_hits += int(np.argmin(((sides - rest.mean(axis=0)) ** 2).sum(axis=(1, 2))) == identity)
-        sign_hits += int(np.argmax(sign_habit_scores(sides, sign_habit_weights(rest))) == identity)
-    return mean_hits, sign_hits
+        for rule in HABIT_RULES:
+            weights = habit_rule_weights(rest, rule)
+            if weights is None:
+                score = -((sides - rest.mean(axis=0)) ** 2).sum(axis=(1, 2))
+            else:
+                score = sign_habit_scores(sides, weights)
+            others = np.delete(score, identity)
+            hits[rule] += int(not len(others) or score[identity] > others.max() + 1e-9)
+    return hits
+
+
+def best_habit_rule(hits: dict[str, int]) -> str:
+    """The rule of :func:`habit_rule_hits` that predicts most, ties going in the order of :data:`HABIT_RULES`."""
+    return max(HABIT_RULES, key=lambda rule: (hits[rule], -HABIT_RULES.index(rule)))
 
 
 #: The assignment vote's kernel width, as a fraction of the posture vote's (d_F,min): an ordering of the query's
@@ -715,7 +870,7 @@ ASSIGNMENT_VOTE_WIDTH = 0.1
 
 
 def _consensus(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np.ndarray | None = None,
-               floor: float = AFFINITY_FLOOR, habit: dict | None = None) -> str:
+               floor: float = AFFINITY_FLOOR, habit: dict | None = None, habit_vote: float = HABIT_VOTE) -> str:
     """The posture (or assignment) the references agree on: votes weighted ``exp(-(d_F - d_F,min) / (width d_F,min))``.
 
     A vote is a posture, or a mapping posture -> share (a class's habit, summing to 1). The
@@ -724,8 +879,9 @@ def _consensus(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np
     reference, >= 0: its class's share among the query's form classes) the weights are multiplied by
     ``affinity + floor`` (:data:`AFFINITY_FLOOR`; the assignment vote's side agreement: 0). With a
     ``habit`` (vote -> share, summing to 1: the assignment vote's :meth:`GraspSolver.habit_orderings`) the
-    references' weights are scaled to sum to 1 and the habit adds ``HABIT_VOTE`` times its shares
-    (voted for after the references): it decides where the references disagree, not against them all.
+    references' weights are scaled to sum to 1 and the habit adds ``habit_vote`` times its shares
+    (voted for after the references): at :data:`HABIT_VOTE` it decides where the references disagree,
+    not against them all; at :data:`HABIT_DECISIVE` it decides, the references breaking its ties.
     """
     d = np.asarray(d_f, dtype=float)
     scale = max(float(d.min()), 1e-3) * width
@@ -738,7 +894,7 @@ def _consensus(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np
         total = float(weights.sum())
         weights = weights / total if total > 0 else weights
         postures = list(postures) + [dict(habit)]
-        weights = np.append(weights, HABIT_VOTE)
+        weights = np.append(weights, habit_vote)
     for i, (posture, w) in enumerate(zip(postures, weights)):
         share = posture if isinstance(posture, dict) else {posture: 1.0}
         for p, f in share.items():
@@ -775,29 +931,8 @@ class _Context:
         if affinity is not None and not affinity.any():
             self.posture = solver.form_posture(shares) or self.posture
         self._ref_postures = robot.postures_of(refs.joints)
-        #: The assignment the references agree on: each votes with its best ordering of the query's contacts
-        #: (the one of its d_F, eq. 8), weighted as the posture votes with a narrower kernel. None at a cold
-        #: start, and when the features do not see which side of the grasp a contact is on (a feature set's
-        #: ``sees_sides``, as SurfaceFeatures do): features invariant to every rigid motion (the planar ones)
-        #: cannot tell the fingers of a symmetric grasp apart, and their orderings are no evidence of the
-        #: examples' assignments (the planar robot's multi-assignment queries: 100 % assignment match without
-        #: the vote, 53 % with it).
-        #: With the query's form classes known, each reference's vote counts by its class's side agreement with
-        #: them (:meth:`GraspSolver.side_agreement`, no floor: a reference of the mirrored habit does not vote), as
-        #: before when no reference agrees -- unless every reference is of a class whose habit is known to be
-        #: the mirrored one and the form classes' habits vote: then they alone decide (a cylinder whose 5 nearest
-        #: examples are capsules, whose thumb is on the other side). Held-out seeds 3, 7, 11 (the gripper, 270
-        #: queries): imitate's assignment match 261 -> 262; fresh seeds 2, 4 (180): 175 -> 176; the four-finger
-        #: hand's 65 = 65 of 72 and 45 = 45 of 48; postures unchanged.
-        sided = solver.database is not None and getattr(solver.database.features, 'sees_sides', False)
-        agreement = solver.side_agreement(refs, shares) if refs.neighbours and sided else None
-        habit = solver.habit_orderings(refs, shares) if refs.neighbours and sided else None
-        if agreement is not None and not agreement.any():
-            known = solver.side_habits()
-            if habit is None or not all(nb.example.source.object_class in known for nb in refs.neighbours):
-                agreement = None
-        self.assignment = _consensus([nb.ordering for nb in refs.neighbours], self.d_f, ASSIGNMENT_VOTE_WIDTH,
-                                     affinity=agreement, floor=0.0, habit=habit) if refs.neighbours and sided else None
+        #: The assignment the references and the form classes' habits agree on (None without side features).
+        self.assignment = solver.assignment_consensus(refs, shares)
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
 
     # -- costs

@@ -16,9 +16,10 @@ whose directions are nearest those means (the sum of squared differences); the s
 right. A demonstrator that always puts its thumb on the same side of each class's objects scores
 1 however the objects lie. The same with the imitate mode's other rule, the soft signs
 (:meth:`~grasp_ik_ros.core.solver.GraspSolver.side_sign_habits`: the ordering whose contacts are
-on the sides the class's fingers usually take, each axis counted by how consistently they take it);
-per class the better of the two is the share reported (what the class's examples can predict). No
-ROS imports.
+on the sides the class's fingers usually take, each axis counted by how consistently they take it),
+and the soft signs of one axis alone; per class the best of these rules (as the imitate mode chooses
+it, :func:`~grasp_ik_ros.core.solver.best_habit_rule`) is the share reported (what the class's examples
+can predict). No ROS imports.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from grasp_ik_ros.core.example import Example
-from grasp_ik_ros.core.solver import habit_rule_hits
+from grasp_ik_ros.core.solver import best_habit_rule, habit_rule_hits
 from grasp_ik_ros.core.surface import egocentric_frame, hull_centre_3d
 
 __all__ = ['finger_sides', 'side_consistency']
@@ -54,8 +55,9 @@ def side_consistency(examples: Sequence[Example]) -> dict:
 
     Returns:
         ``{'classes': {cls: share}, 'assignment': overall share, 'assignment_mean': the mean habit's,
-        'assignment_sign': the soft signs'}``: a class's share is the better of the two rules' (classes with
-        one example, or examples without 3-D contacts, are left out; overall weighted by count; None when empty).
+        'assignment_sign': the soft signs' of every axis, 'assignment_axis': the best single axis's per class}``:
+        a class's share is its best rule's (:func:`~grasp_ik_ros.core.solver.best_habit_rule`; classes with one
+        example, or examples without 3-D contacts, are left out; overall weighted by count; None when empty).
     """
     by_class: dict[str, list[np.ndarray]] = {}
     for ex in examples:
@@ -63,7 +65,7 @@ def side_consistency(examples: Sequence[Example]) -> dict:
         if sides is not None:
             by_class.setdefault(ex.source.object_class, []).append(sides)
     out: dict = {'classes': {}}
-    hits = {'best': 0, 'mean': 0, 'sign': 0}
+    hits = {'best': 0, 'mean': 0, 'sign': 0, 'axis': 0}
     total = 0
     for cls, rows in sorted(by_class.items()):
         if len(rows) < 2:
@@ -71,13 +73,16 @@ def side_consistency(examples: Sequence[Example]) -> dict:
         stack = np.array(rows)  # (k, n, 3) finger order
         n = stack.shape[1]
         perms = np.array(list(itertools.permutations(range(n))))
-        mean_hits, sign_hits = habit_rule_hits(stack, perms)  # each example left out in turn
-        out['classes'][cls] = max(mean_hits, sign_hits) / len(stack)
-        hits['best'] += max(mean_hits, sign_hits)
-        hits['mean'] += mean_hits
-        hits['sign'] += sign_hits
+        rule_hits = habit_rule_hits(stack, perms)  # each example left out in turn
+        best = rule_hits[best_habit_rule(rule_hits)]
+        out['classes'][cls] = best / len(stack)
+        hits['best'] += best
+        hits['mean'] += rule_hits['mean']
+        hits['sign'] += rule_hits['signs']
+        hits['axis'] += max(v for rule, v in rule_hits.items() if rule.startswith('signs:'))
         total += len(stack)
     out['assignment'] = hits['best'] / total if total else None
     out['assignment_mean'] = hits['mean'] / total if total else None
     out['assignment_sign'] = hits['sign'] / total if total else None
+    out['assignment_axis'] = hits['axis'] / total if total else None
     return out

@@ -16,18 +16,24 @@ from grasp_ik_ros.core.solver import (
     ASSIGNMENT_VOTE_WIDTH,
     FORM_NEIGHBOURS,
     FORM_SPREAD_FLOOR,
+    HABIT_DECISIVE,
     HABIT_VOTE,
     IMITATE_SPREAD,
+    SIGN_FLOOR,
     SIGN_SCALE,
     GraspSolver,
     _consensus,
     _Context,
     _References,
     _within_class_spread,
+    best_habit_rule,
+    habit_rule_hits,
+    habit_rule_weights,
     sign_habit_scores,
     sign_habit_weights,
 )
 from grasp_ik_ros.core.tree import IKTree
+from grasp_ik_ros.errors import InvalidParameterError
 from grasp_ik_ros.evaluation.habits import finger_sides
 
 GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
@@ -86,8 +92,10 @@ def test_the_assignment_vote_is_the_references_orderings_weighted_as_the_posture
         orderings = [nb.ordering for nb in ctx.refs.neighbours]
         agreement = psolver.side_agreement(ctx.refs)
         agreement = agreement if agreement is not None and agreement.any() else None
+        decides = all(psolver.habit_decides().get(c) for c in psolver.form_classes(ctx.refs))
         assert ctx.assignment == _consensus(orderings, ctx.d_f, ASSIGNMENT_VOTE_WIDTH, affinity=agreement,
-                                                    floor=0.0, habit=psolver.habit_orderings(ctx.refs))
+                                            floor=0.0, habit=psolver.habit_orderings(ctx.refs),
+                                            habit_vote=HABIT_DECISIVE if decides else HABIT_VOTE)
         votes = ctx._assignment_votes([ctx.assignment, tuple(reversed(ctx.assignment))])
         assert votes.tolist() == [0.0, psolver.params.posture_weight]
     cold = psolver.with_params()
@@ -248,6 +256,7 @@ def test_references_all_of_the_mirrored_habit_leave_the_assignment_to_the_query_
     plain = refs.neighbours[0].ordering
     other = next(tuple(int(c) for c in o) for o in psolver.database.orderings if tuple(o) != plain)
     zeros = np.zeros(len(refs.neighbours))
+    monkeypatch.setattr(psolver, 'habit_decides', lambda: {})  # the habit votes beside the references
     monkeypatch.setattr(psolver, 'side_agreement', lambda refs, shares=None: zeros)
     monkeypatch.setattr(psolver, 'habit_orderings', lambda refs, shares=None: {other: HABIT_VOTE})
     assert context(psolver, example.contacts).assignment == other  # unanimous references, but all mirrored
@@ -373,11 +382,12 @@ def test_the_habit_orderings_are_the_orderings_each_form_classs_side_habit_score
     assert psolver.habit_orderings(_References.nearest(db, bare, 5)) is None
 
 
-def test_the_soft_sign_habit_is_the_log_odds_of_each_fingers_side_kept_where_it_predicts_as_well(panda):
-    """Laplace log-odds of the signs per class, kept where they predict as often as the mean habit.
+def test_each_class_keeps_the_side_habit_rule_that_predicts_most_of_its_examples(panda):
+    """Laplace log-odds of the signs (every axis, or one), or the mean: per class the rule predicting most, left out.
 
-    A class keeps them where they predict its own examples (left out in turn) at least as often as the mean
-    habit does, else None.
+    Rules in the order ties go: the soft signs of every axis, the mean, the soft signs of one axis; a side
+    within SIGN_FLOOR of 0 counts on neither side; a rule scoring another ordering as well predicts nothing.
+    Written out here apart from the solver's vectorized version.
     """
     solver_, examples = panda
     psolver = GraspSolver(solver_.robot, solver_.database, solver_.params)
@@ -385,22 +395,61 @@ def test_the_soft_sign_habit_is_the_log_odds_of_each_fingers_side_kept_where_it_
     assert psolver.side_sign_habits() is signs  # once per database
     orderings = [tuple(o) for o in psolver.database.orderings]
     identity = tuple(range(solver_.robot.n_fingers))
+
+    def log_odds(rows, axes):
+        plus, minus = (rows > SIGN_FLOOR).sum(axis=0), (rows < -SIGN_FLOOR).sum(axis=0)
+        p = (plus + 1.0) / (plus + minus + 2.0)
+        w = np.log(p / (1 - p))
+        w[:, [a for a in range(3) if a not in axes]] = 0.0
+        return w
+
+    def soft(x):
+        return np.where(np.abs(x) > SIGN_FLOOR, np.tanh(x / SIGN_SCALE), 0.0)
+
+    rules = {'signs': (0, 1, 2), 'mean': None, 'signs:0': (0,), 'signs:1': (1,), 'signs:2': (2,)}
+    chosen = set()
     for cls, w in signs.items():
         rows = np.array([finger_sides(ex) for ex in examples if ex.source.object_class == cls])
-        p = ((rows > 0).sum(axis=0) + 1.0) / (len(rows) + 2.0)
-        hits = {'mean': 0, 'sign': 0}
+        hits = dict.fromkeys(rules, 0)
         for i in range(len(rows)):
             rest = np.delete(rows, i, axis=0)
             side = {o: rows[i][list(o)] for o in orderings}
-            mean = min(side, key=lambda o: ((side[o] - rest.mean(axis=0)) ** 2).sum())
-            q = ((rest > 0).sum(axis=0) + 1.0) / (len(rest) + 2.0)
-            sign = max(side, key=lambda o: (np.tanh(side[o] / SIGN_SCALE) * np.log(q / (1 - q))).sum())
-            hits['mean'] += mean == identity
-            hits['sign'] += sign == identity
-        if hits['sign'] >= hits['mean']:
-            assert w == pytest.approx(np.log(p / (1 - p)))
-        else:
+            for name, axes in rules.items():
+                if axes is None:
+                    score = {o: -((side[o] - rest.mean(axis=0)) ** 2).sum() for o in orderings}
+                else:
+                    score = {o: (soft(side[o]) * log_odds(rest, axes)).sum() for o in orderings}
+                hits[name] += all(score[identity] > score[o] + 1e-9 for o in orderings if o != identity)
+        best = max(rules, key=lambda name: (hits[name], -list(rules).index(name)))
+        chosen.add(best)
+        if best == 'mean':
             assert w is None
+        else:
+            assert w == pytest.approx(log_odds(rows, rules[best]))
+    assert 'signs:1' in chosen  # a class whose left axis alone predicts more than every axis together
+
+
+def test_one_axis_the_class_always_keeps_outpredicts_every_axis_that_it_keeps_mostly():
+    """Summed over the axes, two the thumb keeps mostly outvote the one it always keeps; that axis alone does not."""
+    rng = np.random.default_rng(1)
+    k = 10
+    left = -rng.uniform(0.2, 0.7, k)  # the thumb always right of the hull centre
+    mostly = np.where(np.arange(k) < 9, 1.0, -1.0)  # 9 of 10 grasps: the thumb nearer the object and above
+    thumb = np.stack([rng.uniform(0.3, 0.6, k) * mostly, left, rng.uniform(0.3, 0.6, k) * mostly], axis=1)
+    block = np.stack([thumb, -thumb], axis=1)
+    orderings = np.array([[0, 1], [1, 0]])
+    hits = habit_rule_hits(block, orderings)
+    assert hits['signs:1'] == k and hits['signs'] == 9 and best_habit_rule(hits) == 'signs:1'
+    query = np.array([[-0.5, -0.4, -0.6], [0.5, 0.4, 0.6]])  # the thumb's contact first: right, but far and low
+    every, one = habit_rule_weights(block, 'signs'), habit_rule_weights(block, 'signs:1')
+    assert int(np.argmax(sign_habit_scores(query[orderings], every))) == 1  # the mostly-kept axes win together
+    assert int(np.argmax(sign_habit_scores(query[orderings], one))) == 0
+    assert one[:, [0, 2]].tolist() == [[0, 0], [0, 0]] and habit_rule_weights(block, 'mean') is None
+    # a side at rounding distance from 0 is on neither side: learnt as no habit, scored as nothing
+    flat = block.copy()
+    flat[:, :, 2] = 1e-17 * np.where(np.arange(k) % 2, 1.0, -1.0)[:, None] * np.array([1.0, -1.0])
+    assert habit_rule_weights(flat, 'signs:2').tolist() == [[0, 0, 0], [0, 0, 0]]
+    assert habit_rule_hits(flat, orderings)['signs:2'] == 0  # every ordering scores 0: no prediction
 
 
 def test_a_contact_just_on_its_side_outweighs_a_large_offset_that_changes_sides():
@@ -434,3 +483,59 @@ def test_the_habit_decides_where_the_references_disagree_not_against_them_all():
     assert _consensus(['x', 'h', 'g'], d_f, habit={'h': 0.5, 'g': 0.5}) in ('h', 'g')
     votes = {'x': 2 / 3, 'g': 1 / 3 + HABIT_VOTE * 0.3, 'h': HABIT_VOTE * 0.7}
     assert _consensus(['x', 'x', 'g'], d_f, habit={'h': 0.7, 'g': 0.3}) == max(votes, key=votes.get) == 'x'
+
+
+def test_an_example_as_a_query_has_the_features_of_its_contacts_in_finger_order(panda):
+    psolver, examples = panda
+    db = psolver.database
+    for i in (0, 7, len(db) - 1):
+        got, want = db.example_query(i), db.prepare(db.examples[i].contacts_in_finger_order())
+        np.testing.assert_allclose(got.local_hat, want.local_hat, atol=1e-12)
+        np.testing.assert_allclose(got.global_hat, want.global_hat, atol=1e-12)
+        assert got.local_mask.tolist() == want.local_mask.tolist() and got.missing == want.missing
+        assert db.nearest(got, 1)[0].index == i and db.nearest(got, 1)[0].ordering == tuple(range(2))
+    with pytest.raises(InvalidParameterError):
+        db.example_query(len(db))
+
+
+def test_the_habit_decides_alone_where_it_predicts_its_class_better_than_the_references(panda, monkeypatch):
+    """Per class: the habit rule's left-out hits against the references' vote's, each example left out."""
+    solver_, examples = panda
+    psolver = GraspSolver(solver_.robot, solver_.database, solver_.params)
+    db, count = psolver.database, psolver.params.examples_count
+    refs_hits, habit_hits = psolver.reference_hits(), psolver._habit_rules()[1]
+    classes = {ex.source.object_class for ex in examples}
+    assert set(refs_hits) == classes
+    assert {c: n for c, (_h, n) in refs_hits.items()} == {c: sum(e.source.object_class == c for e in examples)
+                                                          for c in classes}
+    decides = psolver.habit_decides()
+    assert decides == {c: habit_hits[c] > refs_hits[c][0] for c in classes}
+    assert any(decides.values()) and not all(decides.values())  # the shipped gripper examples have both
+    assert psolver.habit_decides() is decides  # once per database and T
+    # the left-out references: T others, nearest first
+    refs = _References.nearest(db, db.example_query(3), count, exclude=3)
+    assert 3 not in [nb.index for nb in refs.neighbours] and len(refs.neighbours) == count
+    assert [nb.index for nb in refs.neighbours] == [nb.index for nb in db.nearest(db.example_query(3), count + 1)
+                                                    if nb.index != 3][:count]
+    # a query of a class whose habit decides: the habit's ordering even against unanimous references
+    for example in examples:
+        r = _References.nearest(db, example.contacts, count)
+        orderings = {nb.ordering for nb in r.neighbours}
+        shares = psolver.form_classes(r)
+        if len(orderings) == 1 and shares and all(decides.get(c) for c in shares):
+            break
+    else:
+        pytest.fail('no example of a deciding class whose references agree on one ordering')
+    plain = orderings.pop()
+    other = next(tuple(int(c) for c in o) for o in db.orderings if tuple(o) != plain)
+    monkeypatch.setattr(psolver, 'habit_orderings', lambda refs, shares=None: {other: 1.0})
+    assert context(psolver, example.contacts).assignment == other
+    monkeypatch.setattr(psolver, 'habit_decides', lambda: {})
+    assert context(psolver, example.contacts).assignment == plain  # beside them, it cannot outvote them all
+
+
+def test_a_deciding_habit_outvotes_unanimous_references_which_break_its_ties():
+    d_f = np.array([0.5, 0.5, 0.5])
+    assert _consensus(['x', 'x', 'x'], d_f, habit={'h': 1.0}, habit_vote=HABIT_DECISIVE) == 'h'
+    assert _consensus(['x', 'g', 'g'], d_f, habit={'h': 0.5, 'g': 0.5}, habit_vote=HABIT_DECISIVE) == 'g'
+    assert _consensus(['x', 'x', 'g'], d_f, habit={'h': 0.6, 'g': 0.4}, habit_vote=HABIT_DECISIVE) == 'h'

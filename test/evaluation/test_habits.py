@@ -29,17 +29,18 @@ def test_the_side_habit_is_consistent_wherever_the_objects_lie():
     examples = [grasp(a) for a in np.linspace(-2.5, 2.5, 8)]
     assert self_consistency(examples)['assignment'] < 1.0  # the contact order turns with the object's azimuth
     assert side_consistency(examples) == {'classes': {'box': 1.0}, 'assignment': 1.0, 'assignment_mean': 1.0,
-                                          'assignment_sign': 1.0}
+                                          'assignment_sign': 1.0, 'assignment_axis': 1.0}
     np.testing.assert_allclose(finger_sides(examples[0]), [[0, 1, 0], [0, -1, 0]], atol=1e-12)
 
 
 def test_a_demonstrator_that_changes_sides_is_measured_so():
     examples = [grasp(a, thumb_left=k % 4 != 0) for k, a in enumerate(np.linspace(-2.5, 2.5, 8))]
     result = side_consistency(examples)
-    assert result['assignment'] == result['assignment_mean'] == result['assignment_sign'] == 6 / 8  # the two
+    assert result['assignment'] == result['assignment_mean'] == result['assignment_sign'] == \
+        result['assignment_axis'] == 6 / 8  # the two
     # on the other side, mispredicted by either rule
     # classes are judged apart; a class of one example predicts nothing and is left out
     mixed = [grasp(a, cls='box') for a in (0.1, 0.5, 0.9)] + [grasp(a, False, 'sphere') for a in (0.2, 0.6)] + \
         [grasp(0.3, cls='prism')]
     assert side_consistency(mixed) == {'classes': {'box': 1.0, 'sphere': 1.0}, 'assignment': 1.0,
-                                       'assignment_mean': 1.0, 'assignment_sign': 1.0}
+                                       'assignment_mean': 1.0, 'assignment_sign': 1.0, 'assignment_axis': 1.0}
