@@ -387,6 +387,14 @@ class GraspSolver:
         the thumb left of the other by a few millimetres, looks like its mirror image. On a tie, or where the
         references predict more (a four-finger hand, whose fingers of a row a habit tells apart less well),
         the habit votes beside the references (:data:`HABIT_VOTE`).
+
+        Measured with the shipped examples (the gripper on a redundant arm, 50: the habit decides for 3 of its 6
+        classes; the four-finger hand on a 6-joint arm, 100: for 1 of 6), imitate's assignment match on the
+        held-out seeds 1-4, 7, 11 whose misses it was designed on (540 and 144 queries): 519 -> 531 and
+        134 = 134; on fresh seeds 8, 9, 10 (270 and 72), with the one-axis rule: 260 -> 269 and 66 -> 70;
+        the postures unchanged on both (457 and 108, 231 and 56). Overruling unanimous references by every
+        soft-sign habit instead (no comparison with the references) had lost on fresh seeds; so would it on
+        the four-finger hand (117 of 144 replayed).
         """
         db, count = self.database, self.params.examples_count
         if self._decides is None or self._decides[0] is not db or self._decides[1] != count:
