@@ -48,7 +48,8 @@ ROBOTS = ('panda', 'ur5_allegro')
 #: Held-out queries per robot by default (one UR5 + Allegro query costs ~1.7 s over the methods).
 DEFAULT_QUERIES = {'panda': 90, 'ur5_allegro': 24}
 #: Seeds of the blind check (:func:`check`), used for nothing else: seed 1 is the table's, 2 and 4 checked the
-#: changes of the round that added this, 3, 7 and 11 are the tuning seeds.
+#: changes of the round that added this, 8, 9 and 10 those of the round after (the habit deciding alone), 3, 7 and
+#: 11 are the tuning seeds.
 CHECK_SEEDS = (5, 6)
 #: Random seeds of the DLS baseline besides the nearest example's joints.
 DLS_SEEDS = 4
@@ -110,7 +111,7 @@ def run(name: str, count: int, seed: int = 1, names=None) -> dict:
             'held_out_consistency': self_consistency([h.example for h in held]),
             'held_out_side_consistency': side_consistency([h.example for h in held]),
             'held_out_preferred': float(np.mean([bool(h.example.extra.get('preferred_posture')) for h in held])),
-            'rows': rows}
+            'held_out_examples': [h.example for h in held], 'rows': rows}
 
 
 def _matches(records, key: str) -> list[bool]:
@@ -201,11 +202,18 @@ def main(argv=None) -> int:
 
 
 def check(name: str, count: int, seeds) -> dict:
-    """Imitate and the nearest copy over ``seeds``: ``{method: {'assignment', 'posture': hits, 'queries': n}}``."""
+    """Imitate and the nearest copy over ``seeds``: ``{method: {'assignment', 'posture': hits, 'queries': n}}``.
+
+    Also ``'(demonstrator: consistency)'``: the demonstrator's own consistency measured on its grasps of these
+    queries' objects, all seeds pooled (:func:`self_consistency`'s arm posture, :func:`side_consistency`'s
+    assignment, as counts of the queries): a larger sample of the ceiling than the shipped examples.
+    """
     names = ('imitate', 'nearest_copy', 'nearest_copy_dls')
     out: dict = {}
+    grasps: list = []
     for seed in seeds:
         result = run(name, count, seed, names)
+        grasps.extend(result['held_out_examples'])
         demo = out.setdefault('(demonstrator: preferred posture)', {'assignment': 0, 'posture': 0, 'queries': 0})
         demo['posture'] += round(result['held_out_preferred'] * result['queries'])
         demo['assignment'] = None
@@ -215,6 +223,11 @@ def check(name: str, count: int, seeds) -> dict:
             acc['assignment'] += sum(row['assignment_all'])
             acc['posture'] += sum(row['posture_all'])
             acc['queries'] += len(row['assignment_all'])
+    if grasps:
+        side = side_consistency(grasps)['assignment']
+        out['(demonstrator: consistency)'] = {
+            'assignment': None if side is None else round(side * len(grasps)),
+            'posture': round(self_consistency(grasps)['posture'] * len(grasps)), 'queries': len(grasps)}
     return out
 
 

@@ -36,4 +36,4 @@ def test_the_blind_check_prints_the_summed_counts_and_uses_seeds_of_its_own(caps
     out = capsys.readouterr().out.splitlines()
     assert 'seeds 5, 6' in out[1] and 'assignment' not in out[2] and 'posture 151/180' in out[2]
     assert 'assignment 170/180' in out[3] and 'posture 150/180' in out[3]
-    assert not set(CHECK_SEEDS) & {1, 2, 3, 4, 7, 11}  # the table's, the round's checks, the tuning seeds
+    assert not set(CHECK_SEEDS) & {1, 2, 3, 4, 7, 8, 9, 10, 11}  # the table's, the rounds' checks, the tuning seeds
