@@ -69,8 +69,9 @@ on a symmetric grasp, nor a grasp from above from one from the side):
   :func:`~grasp_ik_ros.core.surface.egocentric_frame` (the horizontal direction from the base's z
   axis to h, left of it seen from above, up): which side of the grasp a contact is on, from the
   robot (missing when h is on the base's z axis or p_i at h);
-* global ``elongation``, ``flatness``, ``fill``, ``axis_up``: the shape's second-moment descriptors
-  (:func:`~grasp_ik_ros.core.surface.shape_descriptors`; missing without a shape).
+* global ``elongation``, ``flatness``, ``fill``, ``axis_up``, ``edges``: the shape's second-moment
+  descriptors and its sharp edges' length (:func:`~grasp_ik_ros.core.surface.shape_descriptors`; missing
+  without a shape).
 
 The planar sets keep :class:`ContourFeatures` (the shipped planar examples' numbers unchanged).
 
@@ -403,7 +404,7 @@ class ContourFeatures:
 #: The local features :class:`SurfaceFeatures` adds: a contact's direction from the hull centre, seen from the robot.
 SIDE_NAMES = ('side_radial', 'side_left', 'side_up')
 #: The global features :class:`SurfaceFeatures` adds: the shape's second-moment descriptors.
-SHAPE_NAMES = ('elongation', 'flatness', 'fill', 'axis_up')
+SHAPE_NAMES = ('elongation', 'flatness', 'fill', 'axis_up', 'edges')
 
 
 @dataclass(frozen=True)

@@ -3,13 +3,14 @@
 import math
 
 import numpy as np
+import pytest
 
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.features import SHAPE_NAMES, SIDE_NAMES, ContourFeatures, SurfaceFeatures, default_features
 from grasp_ik_ros.core.shapes import Shape, pose_matrix
-from grasp_ik_ros.core.surface import egocentric_frame, shape_descriptors
+from grasp_ik_ros.core.surface import egocentric_frame, shape_descriptors, sharp_edges
 
 FEATURES = SurfaceFeatures()
 
@@ -68,6 +69,33 @@ def test_shape_descriptors_of_primitives():
                                                                                          math.sqrt(0.5)])))
     np.testing.assert_allclose(lying[2], math.pi / 4, atol=0.02)
     assert lying[3] < 1e-9  # its axis lies
+
+
+def test_the_sharp_edges_tell_a_prism_from_a_cylinder():
+    """Edge length where faces meet at more than 40 degrees, over sqrt(area): the formulas of each primitive."""
+    assert sharp_edges(Shape.box([0.02, 0.04, 0.08])) == pytest.approx(4 * 0.14 / math.sqrt(2 * 0.0056))
+    assert shape_descriptors(Shape.box([0.02, 0.04, 0.08]))[4] == pytest.approx(4 * 0.14 / math.sqrt(2 * 0.0056))
+    assert sharp_edges(Shape.sphere(0.03, segments=32)) == 0.0
+    assert sharp_edges(Shape.capsule(0.02, 0.06, segments=24)) == 0.0
+    r, h, m = 0.02, 0.06, 24  # a 24-facet cylinder: only its two rims (15 degrees between its side's facets)
+    chord = 2 * r * math.sin(math.pi / m)
+    area = 2 * 0.5 * m * r * r * math.sin(2 * math.pi / m) + m * chord * h
+    cylinder = Shape.cylinder(r, h, segments=m)
+    assert sharp_edges(cylinder) == pytest.approx(2 * m * chord / math.sqrt(area))
+    moved = cylinder.transformed(pose_matrix([0.4, -0.2, 0.3], [0.3, 0.1, -0.2, math.sqrt(1 - 0.14)]))
+    assert sharp_edges(moved) == pytest.approx(sharp_edges(cylinder))  # pose-free
+    assert sharp_edges(Shape.cylinder(2 * r, 2 * h, segments=m)) == pytest.approx(sharp_edges(cylinder))  # unit-free
+    k = 6  # a hexagonal prism of the same size: its rims and its 6 side edges
+    ring = np.array([[r * math.cos(2 * math.pi * i / k), r * math.sin(2 * math.pi * i / k)] for i in range(k)])
+    verts = np.vstack([np.c_[ring, np.full(k, -h / 2)], np.c_[ring, np.full(k, h / 2)],
+                       [[0, 0, -h / 2], [0, 0, h / 2]]])
+    faces = [f for i in range(k) for j in [(i + 1) % k]
+             for f in ((i, j, k + j), (i, k + j, k + i), (2 * k, j, i), (2 * k + 1, k + i, k + j))]
+    prism = Shape.mesh(verts, np.array(faces))
+    side = r  # a regular hexagon's side is its radius
+    hex_area = 2 * 1.5 * math.sqrt(3) * r * r + k * side * h
+    assert sharp_edges(prism) == pytest.approx((2 * k * side + k * h) / math.sqrt(hex_area))
+    assert sharp_edges(prism) > 2 * sharp_edges(cylinder)
 
 
 def test_without_a_shape_the_form_is_missing_and_named():
