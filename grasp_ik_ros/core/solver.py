@@ -182,6 +182,7 @@ class GraspSolver:
         self._side_habits: tuple | None = None  # side_habits' database and habits
         self._sign_habits: tuple | None = None  # side_sign_habits' database, weights and rule hits
         self._decides: tuple | None = None  # habit_decides' database, T and verdicts
+        self._own_postures: tuple | None = None  # own_posture_classes' database, T and classes
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -231,13 +232,68 @@ class GraspSolver:
         """What each reference votes for in the imitate mode's consensus posture.
 
         A reference of a known object class votes with its class's posture shares
-        (:meth:`posture_habits`), one without a class (or the home posture) with its own posture.
+        (:meth:`posture_habits`), one without a class (or the home posture), or of a class whose
+        examples' own postures predict each other better than its habit does
+        (:meth:`own_posture_classes`), with its own posture.
         """
         own = [self.robot.posture(q) for q in refs.joints]
         if refs.cold:
             return own
-        habits = self.posture_habits()
-        return [habits.get(nb.example.source.object_class) or p for nb, p in zip(refs.neighbours, own)]
+        habits, mixed = self.posture_habits(), self.own_posture_classes()
+        return [p if nb.example.source.object_class in mixed else habits.get(nb.example.source.object_class) or p
+                for nb, p in zip(refs.neighbours, own)]
+
+    def own_posture_classes(self) -> frozenset[str]:
+        """The object classes whose references vote with their own postures, not the class's habit (once per database).
+
+        Each example is a query in turn (its T nearest *other* examples the references, its form classes
+        those of the others, the votes counted by class affinity as in a solve): the consensus posture
+        with the references voting their classes' posture shares (the left-out example's class's
+        without it) against the one with each voting its own posture; a class is here where the own
+        postures predict more of its examples. A class whose demonstrations split between two postures
+        (the demonstrator's arm fell back from its habit in about half of them) has a habit that
+        predicts nothing, while the nearest examples' own postures follow what made it fall back.
+
+        Measured (the four-finger hand on a 6-joint arm, 100 shipped examples: only its cylinders are
+        here, 8 of 17 predicted against 3, their habit split 8 against 9; none of the gripper's 6
+        classes): held-out seeds 1-4, 7, 11 (144 queries), on which it was chosen, posture match
+        109 -> 111, assignment 133 -> 135; fresh seeds 8-10, 12, 13 (120): posture 94 -> 97, assignment
+        118 = 118. (Every class whose habit's top share is under 0.6 voting its own postures, the
+        capsules too: 109 -> 113 on the first seeds; the left-out test keeps the capsules' habit, 9
+        against 7.)
+        """
+        db, count = self.database, self.params.examples_count
+        if self._own_postures is not None and self._own_postures[0] is db and self._own_postures[1] == count:
+            return self._own_postures[2]
+        out: frozenset[str] = frozenset()
+        if db is not None and len(db) > 1:
+            own = [self.robot.posture(q) for q in db.joints]
+            classes = [ex.source.object_class for ex in db.examples]
+            counts: dict[str, dict[str, int]] = {}
+            for c, p in zip(classes, own):
+                if c:
+                    per = counts.setdefault(c, {})
+                    per[p] = per.get(p, 0) + 1
+            hits: dict[str, list[int]] = {c: [0, 0] for c in counts}
+            t = min(count, len(db) - 1)
+            for i, c in enumerate(classes):
+                if not c:
+                    continue
+                refs = _References.nearest(db, db.example_query(i), t, exclude=i)
+                affinity = self.class_affinity(refs, self.form_classes(refs, exclude=i))
+                votes_habit = []
+                for nb in refs.neighbours:
+                    k = dict(counts.get(classes[nb.index], {}))
+                    if classes[nb.index] == c:
+                        k[own[i]] -= 1
+                    total = sum(k.values())
+                    votes_habit.append({p: v / total for p, v in k.items() if v} if total else own[nb.index])
+                votes_own = [own[nb.index] for nb in refs.neighbours]
+                hits[c][0] += _consensus(votes_habit, refs.d_f, affinity=affinity) == own[i]
+                hits[c][1] += _consensus(votes_own, refs.d_f, affinity=affinity) == own[i]
+            out = frozenset(c for c, (habit, mine) in hits.items() if mine > habit)
+        self._own_postures = (db, count, out)
+        return out
 
     def form_posture(self, shares: dict[str, float] | None) -> str | None:
         """The posture the query's form classes' habits favour: ``argmax_p sum_f share_f habit_f(p)``, or None.

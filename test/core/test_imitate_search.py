@@ -539,3 +539,34 @@ def test_a_deciding_habit_outvotes_unanimous_references_which_break_its_ties():
     assert _consensus(['x', 'x', 'x'], d_f, habit={'h': 1.0}, habit_vote=HABIT_DECISIVE) == 'h'
     assert _consensus(['x', 'g', 'g'], d_f, habit={'h': 0.5, 'g': 0.5}, habit_vote=HABIT_DECISIVE) == 'g'
     assert _consensus(['x', 'x', 'g'], d_f, habit={'h': 0.6, 'g': 0.4}, habit_vote=HABIT_DECISIVE) == 'h'
+
+
+def test_references_of_a_class_with_a_split_habit_vote_their_own_postures(panda, monkeypatch):
+    """Where a class's examples, each left out, are predicted better by the nearest examples' own postures.
+
+    The four-finger hand's cylinders split 8 against 9 between two postures (the demonstrator's arm fell
+    back from its habit about half the time): their habit predicts nothing and their references vote their
+    own postures; every class of a unanimous habit, and each of the gripper's, keeps its habit.
+    """
+    from grasp_ik_ros.robots.urdf.examples import example_robot
+
+    psolver, _examples = panda
+    assert psolver.own_posture_classes() == frozenset()
+    hand, _report = load_solver(robot=example_robot('ur5_allegro'))
+    mixed = hand.own_posture_classes()
+    habits = hand.posture_habits()
+    assert mixed == {'cylinder'} and max(habits['cylinder'].values()) < 0.55
+    assert all(max(habits[c].values()) < 1.0 for c in mixed)
+    assert hand.own_posture_classes() is mixed  # once per database and T
+    db = hand.database
+    cylinder = next(i for i, ex in enumerate(db.examples) if ex.source.object_class == 'cylinder')
+    refs = _References.nearest(db, db.examples[cylinder].contacts, 5)
+    votes = hand.posture_votes(refs)
+    for nb, vote, q in zip(refs.neighbours, votes, refs.joints):
+        if nb.example.source.object_class in mixed:
+            assert vote == hand.robot.posture(q)
+        else:
+            assert vote == habits[nb.example.source.object_class]
+    assert any(nb.example.source.object_class in mixed for nb in refs.neighbours)
+    monkeypatch.setattr(hand, 'own_posture_classes', lambda: frozenset())
+    assert hand.posture_votes(refs) == [habits[nb.example.source.object_class] for nb in refs.neighbours]
