@@ -275,12 +275,8 @@ class GraspSolver:
                     per = counts.setdefault(c, {})
                     per[p] = per.get(p, 0) + 1
             hits: dict[str, list[int]] = {c: [0, 0] for c in counts}
-            t = min(count, len(db) - 1)
-            for i, c in enumerate(classes):
-                if not c:
-                    continue
-                refs = _References.nearest(db, db.example_query(i), t, exclude=i)
-                affinity = self.class_affinity(refs, self.form_classes(refs, exclude=i))
+            for i, c, refs, shares in self._left_out():
+                affinity = self.class_affinity(refs, shares)
                 votes_habit = []
                 for nb in refs.neighbours:
                     k = dict(counts.get(classes[nb.index], {}))
@@ -416,22 +412,33 @@ class GraspSolver:
         without the side habits (:meth:`assignment_consensus`). The features stay normalized with the
         whole database. Empty when the features name no sides or there are fewer than two examples.
         """
-        db = self.database
         blocks = self._side_blocks()
-        if not blocks or len(db) < 2:
+        if not blocks:
             return {}
-        count = min(self.params.examples_count, len(db) - 1)
-        identity = tuple(range(db.n_fingers))
+        identity = tuple(range(self.database.n_fingers))
         out: dict[str, tuple[int, int]] = {}
-        for i, ex in enumerate(db.examples):
-            c = ex.source.object_class
-            if c not in blocks:
-                continue
-            refs = _References.nearest(db, db.example_query(i), count, exclude=i)
-            vote = self.assignment_consensus(refs, self.form_classes(refs, exclude=i), habits=False)
-            hits, total = out.get(c, (0, 0))
-            out[c] = (hits + int(vote == identity), total + 1)
+        for _i, c, refs, shares in self._left_out():
+            if c in blocks:
+                vote = self.assignment_consensus(refs, shares, habits=False)
+                hits, total = out.get(c, (0, 0))
+                out[c] = (hits + int(vote == identity), total + 1)
         return out
+
+    def _left_out(self):
+        """Per example of a class, each left out in turn: ``(index, class, references, form classes)``.
+
+        The example is the query (:meth:`ExampleDatabase.example_query`: its assignment the identity), its
+        references the T nearest *other* examples and its form classes those of the others. Nothing when
+        the database has fewer than two examples.
+        """
+        db = self.database
+        if db is None or len(db) < 2:
+            return
+        count = min(self.params.examples_count, len(db) - 1)
+        for i, ex in enumerate(db.examples):
+            if ex.source.object_class:
+                refs = _References.nearest(db, db.example_query(i), count, exclude=i)
+                yield i, ex.source.object_class, refs, self.form_classes(refs, exclude=i)
 
     def habit_decides(self) -> dict[str, bool]:
         """Per object class: does its side habit alone decide a query's assignment? (once per database and T).
