@@ -160,6 +160,10 @@ class SolveResult:
         }
 
 
+#: The GraspSolver attributes that hold what it learnt from its examples (each checks the database it is of).
+_LEARNT = ('_habits', '_postures', '_form_index', '_side_habits', '_sign_habits', '_decides', '_own_postures')
+
+
 class GraspSolver:
     """Answers contact sets with the examples' way of grasping (see the module docstring).
 
@@ -202,6 +206,17 @@ class GraspSolver:
                     f'the examples have {database.n_fingers} fingers but the robot has {self.robot.n_fingers}')
         self.database = database
         self.posture_habits()  # once per database, before the first solve
+
+    def prepare(self) -> None:
+        """Learn what the imitate mode's votes use from the examples now, not in the first solve.
+
+        The posture habits, the side habit rules and the left-out tests of the examples
+        (:meth:`habit_decides`, :meth:`own_posture_classes`): 50-150 ms for 50-100 3-D examples, once per
+        database (the node calls this when it loads examples; a solver made for one call need not).
+        """
+        self.posture_habits()
+        self.habit_decides()
+        self.own_posture_classes()
 
     def posture_habits(self) -> dict[str, dict[str, float]]:
         """Per object class of the examples, the share of each posture among its examples (computed once).
@@ -586,8 +601,15 @@ class GraspSolver:
         return np.array(out)
 
     def with_params(self, **changes) -> GraspSolver:
-        """A solver sharing the robot and database with some parameters changed (validated)."""
-        return GraspSolver(self.robot, self.database, self.params.replaced(**changes))
+        """A solver sharing the robot and database with some parameters changed (validated).
+
+        It shares what this one learnt from the examples too (each table is keyed by its database, and the
+        left-out tests by T: one of another T is learnt again).
+        """
+        other = GraspSolver(self.robot, self.database, self.params.replaced(**changes))
+        for name in _LEARNT:
+            setattr(other, name, getattr(self, name))
+        return other
 
     # ------------------------------------------------------------------ solving
     def solve(self, contacts: ContactSet, **overrides) -> SolveResult:

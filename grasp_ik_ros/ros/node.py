@@ -380,6 +380,7 @@ class GraspIKNode(Node):
         """Solve with these examples (None: none, a cold start that imitates the home posture)."""
         with self._solve_lock, self._lock:
             self._solver.set_database(database)
+            self._solver.prepare()  # the votes' left-out tests of the examples now, not in the first request
             self._database = database
             self._load_error = ''
 

@@ -570,3 +570,21 @@ def test_references_of_a_class_with_a_split_habit_vote_their_own_postures(panda,
     assert any(nb.example.source.object_class in mixed for nb in refs.neighbours)
     monkeypatch.setattr(hand, 'own_posture_classes', lambda: frozenset())
     assert hand.posture_votes(refs) == [habits[nb.example.source.object_class] for nb in refs.neighbours]
+
+
+def test_prepare_learns_the_votes_tables_and_a_copy_with_other_params_shares_them(panda, monkeypatch):
+    solver_, _examples = panda
+    psolver = GraspSolver(solver_.robot, solver_.database, solver_.params)
+    psolver.prepare()
+    decides, mixed, rules = psolver._decides, psolver._own_postures, psolver._sign_habits
+    assert decides is not None and mixed is not None and rules is not None
+    calls = []
+    monkeypatch.setattr(GraspSolver, '_left_out', lambda self: calls.append(self) or iter(()))
+    other = psolver.with_params(alpha=0.4)
+    other.prepare()
+    assert not calls and other.habit_decides() is psolver.habit_decides()  # shared: nothing learnt again
+    assert other.side_sign_habits() is psolver.side_sign_habits()
+    fewer = psolver.with_params(examples_count=4)
+    fewer.prepare()
+    assert calls  # the left-out tests depend on T: learnt again (here from nothing, the loop stubbed)
+    assert fewer.habit_decides() == {}
