@@ -160,6 +160,10 @@ class SolveResult:
         }
 
 
+#: The left-out tests of the examples (:meth:`GraspSolver.reference_hits`, :meth:`GraspSolver.own_posture_classes`)
+#: leave out at most this many examples of each class: their cost is bounded by the classes, not the examples (a
+#: node that records examples makes them again at each record: 150 examples of one class cost 14 ms, not 50).
+LEFT_OUT_PER_CLASS = 40
 #: The GraspSolver attributes that hold what it learnt from its examples (each checks the database it is of).
 _LEARNT = ('_habits', '_postures', '_form_index', '_side_habits', '_sign_habits', '_decides', '_own_postures')
 
@@ -443,17 +447,26 @@ class GraspSolver:
         """Per example of a class, each left out in turn: ``(index, class, references, form classes)``.
 
         The example is the query (:meth:`ExampleDatabase.example_query`: its assignment the identity), its
-        references the T nearest *other* examples and its form classes those of the others. Nothing when
-        the database has fewer than two examples.
+        references the T nearest *other* examples and its form classes those of the others. At most
+        :data:`LEFT_OUT_PER_CLASS` examples of a class, evenly spread over them. Nothing when the database
+        has fewer than two examples.
         """
         db = self.database
         if db is None or len(db) < 2:
             return
         count = min(self.params.examples_count, len(db) - 1)
+        rows: dict[str, list[int]] = {}
         for i, ex in enumerate(db.examples):
             if ex.source.object_class:
-                refs = _References.nearest(db, db.example_query(i), count, exclude=i)
-                yield i, ex.source.object_class, refs, self.form_classes(refs, exclude=i)
+                rows.setdefault(ex.source.object_class, []).append(i)
+        chosen = []
+        for idx in rows.values():
+            if len(idx) > LEFT_OUT_PER_CLASS:  # evenly spread over the class's examples, the first and last in
+                idx = [idx[k] for k in np.unique(np.linspace(0, len(idx) - 1, LEFT_OUT_PER_CLASS).round().astype(int))]
+            chosen.extend(idx)
+        for i in sorted(chosen):
+            refs = _References.nearest(db, db.example_query(i), count, exclude=i)
+            yield i, db.examples[i].source.object_class, refs, self.form_classes(refs, exclude=i)
 
     def habit_decides(self) -> dict[str, bool]:
         """Per object class: does its side habit alone decide a query's assignment? (once per database and T).

@@ -588,3 +588,17 @@ def test_prepare_learns_the_votes_tables_and_a_copy_with_other_params_shares_the
     fewer.prepare()
     assert calls  # the left-out tests depend on T: learnt again (here from nothing, the loop stubbed)
     assert fewer.habit_decides() == {}
+
+
+def test_the_left_out_tests_leave_out_a_bounded_spread_of_each_class(solver):
+    from grasp_ik_ros.core.solver import LEFT_OUT_PER_CLASS
+    from grasp_ik_ros.ros import demo
+
+    examples = demo.synthetic_examples(solver.robot, LEFT_OUT_PER_CLASS + 25, seed=3)  # one class
+    big = GraspSolver(solver.robot, ExampleDatabase(examples, joint_names=solver.robot.joint_names), solver.params)
+    left = [(i, c, refs) for i, c, refs, _shares in big._left_out()]
+    indices = [i for i, _c, _r in left]
+    assert len(indices) == LEFT_OUT_PER_CLASS and indices[0] == 0 and indices[-1] == len(examples) - 1
+    assert all(i not in [nb.index for nb in refs.neighbours] for i, _c, refs in left)
+    small = [(i, c) for i, c, _r, _s in solver._left_out()]  # the shipped 50: every example with a class
+    assert [i for i, _c in small] == [i for i, ex in enumerate(solver.database.examples) if ex.source.object_class]
