@@ -165,7 +165,8 @@ class SolveResult:
 #: node that records examples makes them again at each record: 150 examples of one class cost 14 ms, not 50).
 LEFT_OUT_PER_CLASS = 40
 #: The GraspSolver attributes that hold what it learnt from its examples (each checks the database it is of).
-_LEARNT = ('_habits', '_postures', '_form_index', '_side_habits', '_sign_habits', '_decides', '_own_postures')
+_LEARNT = ('_habits', '_postures', '_form_index', '_side_habits', '_sign_habits', '_decides', '_own_postures',
+           '_left_outs')
 
 
 class GraspSolver:
@@ -191,6 +192,7 @@ class GraspSolver:
         self._sign_habits: tuple | None = None  # side_sign_habits' database, weights and rule hits
         self._decides: tuple | None = None  # habit_decides' database, T and verdicts
         self._own_postures: tuple | None = None  # own_posture_classes' database, T and classes
+        self._left_outs: tuple | None = None  # _left_out's database, T and left-out references
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -286,7 +288,7 @@ class GraspSolver:
             return self._own_postures[2]
         out: frozenset[str] = frozenset()
         if db is not None and len(db) > 1:
-            own = [self.robot.posture(q) for q in db.joints]
+            own = self.robot.postures_of(db.joints)
             classes = [ex.source.object_class for ex in db.examples]
             counts: dict[str, dict[str, int]] = {}
             for c, p in zip(classes, own):
@@ -294,7 +296,9 @@ class GraspSolver:
                     per = counts.setdefault(c, {})
                     per[p] = per.get(p, 0) + 1
             hits: dict[str, list[int]] = {c: [0, 0] for c in counts}
-            for i, c, refs, shares in self._left_out():
+            # a class whose examples all hold one posture votes it either way: only the others are tested
+            split = {c for c, per in counts.items() if len(per) > 1}
+            for i, c, refs, shares in self._left_out(split):
                 affinity = self.class_affinity(refs, shares)
                 votes_habit = []
                 for nb in refs.neighbours:
@@ -436,37 +440,44 @@ class GraspSolver:
             return {}
         identity = tuple(range(self.database.n_fingers))
         out: dict[str, tuple[int, int]] = {}
-        for _i, c, refs, shares in self._left_out():
-            if c in blocks:
-                vote = self.assignment_consensus(refs, shares, habits=False)
-                hits, total = out.get(c, (0, 0))
-                out[c] = (hits + int(vote == identity), total + 1)
+        for _i, c, refs, shares in self._left_out(blocks):
+            vote = self.assignment_consensus(refs, shares, habits=False)
+            hits, total = out.get(c, (0, 0))
+            out[c] = (hits + int(vote == identity), total + 1)
         return out
 
-    def _left_out(self):
-        """Per example of a class, each left out in turn: ``(index, class, references, form classes)``.
+    def _left_out(self, classes) -> list[tuple[int, str, _References, dict | None]]:
+        """Per example of one of ``classes``, each left out in turn: ``(index, class, references, form classes)``.
 
         The example is the query (:meth:`ExampleDatabase.example_query`: its assignment the identity), its
         references the T nearest *other* examples and its form classes those of the others. At most
-        :data:`LEFT_OUT_PER_CLASS` examples of a class, evenly spread over them. Nothing when the database
-        has fewer than two examples.
+        :data:`LEFT_OUT_PER_CLASS` examples of a class, evenly spread over them. Empty when the database
+        has fewer than two examples. Each example's references are found once per database and T (both
+        left-out tests read them).
         """
         db = self.database
         if db is None or len(db) < 2:
-            return
+            return []
         count = min(self.params.examples_count, len(db) - 1)
+        if self._left_outs is None or self._left_outs[0] is not db or self._left_outs[1] != count:
+            self._left_outs = (db, count, {})
+        done = self._left_outs[2]
         rows: dict[str, list[int]] = {}
         for i, ex in enumerate(db.examples):
-            if ex.source.object_class:
+            if ex.source.object_class in classes:
                 rows.setdefault(ex.source.object_class, []).append(i)
         chosen = []
         for idx in rows.values():
             if len(idx) > LEFT_OUT_PER_CLASS:  # evenly spread over the class's examples, the first and last in
                 idx = [idx[k] for k in np.unique(np.linspace(0, len(idx) - 1, LEFT_OUT_PER_CLASS).round().astype(int))]
             chosen.extend(idx)
+        out = []
         for i in sorted(chosen):
-            refs = _References.nearest(db, db.example_query(i), count, exclude=i)
-            yield i, db.examples[i].source.object_class, refs, self.form_classes(refs, exclude=i)
+            if i not in done:
+                refs = _References.nearest(db, db.example_query(i), count, exclude=i)
+                done[i] = (refs, self.form_classes(refs, exclude=i))
+            out.append((i, db.examples[i].source.object_class) + done[i])
+        return out
 
     def habit_decides(self) -> dict[str, bool]:
         """Per object class: does its side habit alone decide a query's assignment? (once per database and T).
@@ -917,14 +928,15 @@ def sign_habit_scores(sides: np.ndarray, weights: np.ndarray) -> np.ndarray:
 HABIT_RULES = ('signs', 'mean', 'signs:0', 'signs:1', 'signs:2')
 
 
-def habit_rule_weights(block: np.ndarray, rule: str) -> np.ndarray | None:
+def habit_rule_weights(block: np.ndarray, rule: str, signs: np.ndarray | None = None) -> np.ndarray | None:
     """A rule's soft-sign weights (n, 3) learnt from ``block`` (k, n, 3); None for the mean habit.
 
-    ``signs``: :func:`sign_habit_weights`; ``signs:a``: those of axis a alone (the others' 0).
+    ``signs``: :func:`sign_habit_weights` (of ``block``, when already computed); ``signs:a``: those of axis a
+    alone (the others' 0).
     """
     if rule == 'mean':
         return None
-    weights = sign_habit_weights(block)
+    weights = sign_habit_weights(block) if signs is None else signs
     if rule != 'signs':
         keep = np.zeros(weights.shape[1])
         keep[int(rule.split(':')[1])] = 1.0
@@ -946,8 +958,9 @@ def habit_rule_hits(block: np.ndarray, orderings: np.ndarray) -> dict[str, int]:
     for i in range(len(block)):
         rest = np.delete(block, i, axis=0)
         sides = block[i][orderings]  # the left-out example's fingers' sides, re-assigned by each ordering
+        signs = sign_habit_weights(rest)
         for rule in HABIT_RULES:
-            weights = habit_rule_weights(rest, rule)
+            weights = habit_rule_weights(rest, rule, signs)
             if weights is None:
                 score = -((sides - rest.mean(axis=0)) ** 2).sum(axis=(1, 2))
             else:

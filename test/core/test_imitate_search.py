@@ -579,7 +579,7 @@ def test_prepare_learns_the_votes_tables_and_a_copy_with_other_params_shares_the
     decides, mixed, rules = psolver._decides, psolver._own_postures, psolver._sign_habits
     assert decides is not None and mixed is not None and rules is not None
     calls = []
-    monkeypatch.setattr(GraspSolver, '_left_out', lambda self: calls.append(self) or iter(()))
+    monkeypatch.setattr(GraspSolver, '_left_out', lambda self, classes: calls.append(self) or [])
     other = psolver.with_params(alpha=0.4)
     other.prepare()
     assert not calls and other.habit_decides() is psolver.habit_decides()  # shared: nothing learnt again
@@ -596,9 +596,10 @@ def test_the_left_out_tests_leave_out_a_bounded_spread_of_each_class(solver):
 
     examples = demo.synthetic_examples(solver.robot, LEFT_OUT_PER_CLASS + 25, seed=3)  # one class
     big = GraspSolver(solver.robot, ExampleDatabase(examples, joint_names=solver.robot.joint_names), solver.params)
-    left = [(i, c, refs) for i, c, refs, _shares in big._left_out()]
+    left = [(i, c, refs) for i, c, refs, _shares in big._left_out({'random'})]
     indices = [i for i, _c, _r in left]
     assert len(indices) == LEFT_OUT_PER_CLASS and indices[0] == 0 and indices[-1] == len(examples) - 1
     assert all(i not in [nb.index for nb in refs.neighbours] for i, _c, refs in left)
-    small = [(i, c) for i, c, _r, _s in solver._left_out()]  # the shipped 50: every example with a class
+    classes = {ex.source.object_class for ex in solver.database.examples} - {''}
+    small = [(i, c) for i, c, _r, _s in solver._left_out(classes)]  # the shipped 50: every example with a class
     assert [i for i, _c in small] == [i for i, ex in enumerate(solver.database.examples) if ex.source.object_class]
