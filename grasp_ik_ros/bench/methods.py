@@ -64,12 +64,23 @@ def baseline_factories(robot: Robot, dls_seeds: int) -> dict[str, Callable[[Exam
 
 def solve_factories(robot: Robot, params: SolverParams, dls_seeds: int,
                     names: Iterable[str]) -> dict[str, Callable[[ExampleDatabase], Callable[[ContactSet], object]]]:
-    """``database -> solve`` for the named methods (tree modes and baselines), in table order."""
+    """``database -> solve`` for the named methods (tree modes and baselines), in table order.
+
+    A tree mode's solver learns what its votes use from the database when it is made
+    (:meth:`GraspSolver.prepare`, as the node does when it loads examples): making a method is not timed.
+    """
     base = baseline_factories(robot, dls_seeds)
     out = {}
     for name in ordered(names):
         if name in TREE_MODES:
-            out[name] = (lambda mode: lambda db: GraspSolver(robot, db, params.replaced(mode=mode)).solve)(name)
+            out[name] = (lambda mode: lambda db: _prepared(robot, db, params.replaced(mode=mode)).solve)(name)
         else:
             out[name] = (lambda make: lambda db: make(db).solve)(base[name])
     return out
+
+
+def _prepared(robot: Robot, db: ExampleDatabase, params: SolverParams) -> GraspSolver:
+    """A solver of these examples, its votes' tables learnt (:meth:`GraspSolver.prepare`)."""
+    solver = GraspSolver(robot, db, params)
+    solver.prepare()
+    return solver
