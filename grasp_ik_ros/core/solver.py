@@ -35,9 +35,12 @@ level kept (the nearest to that example), up to ``IMITATE_ROUND`` assignments de
 before the bound is checked again -- and scores each against every one
 of the T examples, as ``full`` does, plus ``posture_weight`` when its posture is not the one the
 references agree on. In that vote a reference of a known object class votes with its class's
-posture shares among the examples (:meth:`GraspSolver.posture_habits`), one without a class with
-its own posture, and counts ``share + AFFINITY_FLOOR`` of its weight when the query's object has a form
-(3-D shape descriptors): its class's share among the classes of the examples nearest in form
+posture shares among the examples (:meth:`GraspSolver.posture_habits`) -- where its examples split
+between postures, the shares at the query's place in the workspace, its examples weighted by how near
+they were grasped (:meth:`GraspSolver.place_shares`, the width chosen on the examples,
+:meth:`GraspSolver.place_width`) --, one without a class with its own posture, and counts
+``share + AFFINITY_FLOOR`` of its weight when the query's object has a form (3-D shape
+descriptors): its class's share among the classes of the examples nearest in form
 (:meth:`GraspSolver.form_classes`). The descents go towards the reference of the least d_T and, when its posture is
 not the consensus, also towards the nearest reference in the consensus posture (a range keeps one
 value per descent: a posture decided inside a range is reached only towards a reference in it);
@@ -160,13 +163,19 @@ class SolveResult:
         }
 
 
-#: The left-out tests of the examples (:meth:`GraspSolver.reference_hits`, :meth:`GraspSolver.own_posture_classes`)
+#: The left-out tests of the examples (:meth:`GraspSolver.reference_hits`, :meth:`GraspSolver.own_posture_classes`,
+#: :meth:`GraspSolver.place_width`)
 #: leave out at most this many examples of each class: their cost is bounded by the classes, not the examples (a
 #: node that records examples makes them again at each record: 150 examples of one class cost 14 ms, not 50).
 LEFT_OUT_PER_CLASS = 40
 #: The GraspSolver attributes that hold what it learnt from its examples (each checks the database it is of).
 _LEARNT = ('_habits', '_postures', '_form_index', '_side_habits', '_sign_habits', '_decides', '_own_postures',
-           '_left_outs')
+           '_left_outs', '_places', '_place_width')
+#: The widths (m) a class's posture habit at a place may have (:meth:`GraspSolver.place_width`): its examples count
+#: ``exp(-d^2 / (2 w^2))``, d the distance of their grasp's place from the query's.
+PLACE_WIDTHS = tuple(0.05 * 2.0 ** k for k in range(5))  # 5 cm to 80 cm, doubling
+#: ... plus this many examples' worth of the class's shares over all its examples (:meth:`GraspSolver.posture_habits`).
+PLACE_PRIOR = 1.0
 
 
 class GraspSolver:
@@ -192,6 +201,8 @@ class GraspSolver:
         self._sign_habits: tuple | None = None  # side_sign_habits' database, weights and rule hits
         self._decides: tuple | None = None  # habit_decides' database, T and verdicts
         self._own_postures: tuple | None = None  # own_posture_classes' database, T and classes
+        self._places: tuple | None = None  # the examples' grasp places, classes and postures (place_shares)
+        self._place_width: tuple | None = None  # place_width's database and width
         self._left_outs: tuple | None = None  # _left_out's database, T and left-out references
         if database is not None:
             self.set_database(database)
@@ -222,6 +233,7 @@ class GraspSolver:
         """
         self.posture_habits()
         self.habit_decides()
+        self.place_width()
         self.own_posture_classes()
 
     def posture_habits(self) -> dict[str, dict[str, float]]:
@@ -252,8 +264,8 @@ class GraspSolver:
     def posture_votes(self, refs: _References) -> list:
         """What each reference votes for in the imitate mode's consensus posture.
 
-        A reference of a known object class votes with its class's posture shares
-        (:meth:`posture_habits`), one without a class (or the home posture), or of a class whose
+        A reference of a known object class votes with its class's posture habit at the query's place
+        (:meth:`place_shares`), one without a class (or the home posture), or of a class whose
         examples' own postures predict each other better than its habit does
         (:meth:`own_posture_classes`), with its own posture.
         """
@@ -261,27 +273,122 @@ class GraspSolver:
         if refs.cold:
             return own
         habits, mixed = self.posture_habits(), self.own_posture_classes()
-        return [p if nb.example.source.object_class in mixed else habits.get(nb.example.source.object_class) or p
-                for nb, p in zip(refs.neighbours, own)]
+        placed = refs.query is not None and self.place_width() is not None
+        where = grasp_place(refs.query.contacts) if placed else None
+        out = []
+        for nb, p in zip(refs.neighbours, own):
+            c = nb.example.source.object_class
+            if not c or c in mixed:
+                out.append(p)
+            elif placed and len(habits.get(c, ())) > 1:
+                out.append(self.place_shares(c, where))
+            else:
+                out.append(habits.get(c) or p)
+        return out
+
+    def place_shares(self, object_class: str, where, exclude: int | None = None,
+                     width: float | None = None) -> dict[str, float]:
+        """A class's posture habit at a place: its examples' postures weighted by how near they were grasped.
+
+        Example i of the class counts ``exp(-d_i^2 / (2 w^2))``, d_i the distance of its grasp's place
+        (:func:`grasp_place`) from ``where`` and w ``width`` (default :meth:`place_width`), and the class's
+        shares over all its examples count :data:`PLACE_PRIOR` examples more; normalized to sum to 1. Where
+        the demonstrator's arm fell back from its habit follows where the object lay (the preferred posture
+        out of reach there, or the arm sliding into another on its way), so near a fallback another is
+        likely; far from every example of the class, or where its examples agree, this is the habit. With no
+        width (the examples' postures do not follow their places) it is the habit. Example ``exclude`` (an
+        index) is left out (a left-out test). Empty when the class has no other example.
+        """
+        _db, places, codes, names, per = self._place_table()
+        if object_class not in per:
+            return {}
+        rows, order = per[object_class]
+        if exclude is not None:
+            rows = rows[rows != exclude]
+        if not len(rows):
+            return {}
+        width = self.place_width() if width is None else width
+        mine = codes[rows]
+        sums = np.bincount(mine, minlength=len(names)) * (PLACE_PRIOR / len(rows))
+        if width is not None and width != math.inf:
+            d2 = np.sum((places[rows] - np.asarray(where, dtype=float)) ** 2, axis=1)
+            sums = sums + np.bincount(mine, weights=np.exp(-0.5 * d2 / width ** 2), minlength=len(names))
+        order = order[sums[order] > 0]  # (a posture only the left-out example held is gone)
+        total = float(sums[order].sum())
+        return {names[k]: float(sums[k]) / total for k in order}
+
+    def _place_table(self) -> tuple:
+        """The examples' grasp places, posture codes and names, and per class its rows and postures (once per db).
+
+        Per class: its examples' indices and its postures' codes in the order its examples first hold them.
+        """
+        db = self.database
+        if self._places is None or self._places[0] is not db:
+            examples = db.examples if db is not None else []
+            places = np.array([grasp_place(ex.contacts) for ex in examples]) if examples else np.zeros((0, 3))
+            names, codes = np.unique(np.array(self.robot.postures_of(db.joints) if examples else [], dtype=object),
+                                     return_inverse=True)
+            codes = codes.reshape(-1)
+            members: dict[str, list[int]] = {}
+            for k, ex in enumerate(examples):
+                members.setdefault(ex.source.object_class, []).append(k)
+            per = {}
+            for c, idx in members.items():
+                kinds, first = np.unique(codes[idx], return_index=True)
+                per[c] = (np.array(idx), kinds[np.argsort(first, kind='stable')])
+            self._places = (db, places, codes, list(names), per)
+        return self._places
+
+    def place_width(self) -> float | None:
+        """The width of the posture habits at a place (:meth:`place_shares`), chosen on the examples (once per db).
+
+        Kernel bandwidth by leave-one-out: each example of a class whose examples hold more than one posture
+        is predicted by its class's others, at its place, for each width of :data:`PLACE_WIDTHS` and for none
+        (the habit); the width with most hits is kept, ties going to the wider and to none. None where no width
+        predicts more than the habit (a demonstrator whose splits do not follow where the objects lay), or no
+        class's examples split.
+        """
+        db = self.database
+        if self._place_width is not None and self._place_width[0] is db:
+            return self._place_width[1]
+        widths = (math.inf,) + tuple(sorted(PLACE_WIDTHS, reverse=True))
+        hits = np.zeros(len(widths), dtype=int)
+        if db is not None and len(db) > 1:
+            _db, places, codes, _names, per = self._place_table()
+            for c, (rows, order) in per.items():
+                if not c or len(order) < 2 or len(rows) < 2:
+                    continue
+                left = np.array(_evenly_spread(list(rows), LEFT_OUT_PER_CLASS))
+                mine = codes[rows]
+                onehot = (mine[:, None] == order[None, :]).astype(float)  # (rows, postures in the class's order)
+                others = (rows[None, :] != left[:, None]).astype(float)  # each left-out example not its own voter
+                prior = (others @ onehot) * (PLACE_PRIOR / (len(rows) - 1))
+                d2 = np.sum((places[left][:, None, :] - places[rows][None, :, :]) ** 2, axis=2)
+                column = {int(code): k for k, code in enumerate(order)}
+                truth = np.array([column[int(code)] for code in codes[left]])  # each left-out one's posture's column
+                for k, w in enumerate(widths):
+                    sums = prior if w == math.inf else prior + (np.exp(-0.5 * d2 / w ** 2) * others) @ onehot
+                    hits[k] += int(np.sum(np.argmax(sums, axis=1) == truth))  # ties: the class's first-held posture
+        best = int(np.argmax(hits))  # ties: none, then the wider
+        width = None if widths[best] == math.inf else widths[best]
+        self._place_width = (db, width)
+        return width
 
     def own_posture_classes(self) -> frozenset[str]:
         """The object classes whose references vote with their own postures, not the class's habit (once per database).
 
         Each example is a query in turn (its T nearest *other* examples the references, its form classes
         those of the others, the votes counted by class affinity as in a solve): the consensus posture
-        with the references voting their classes' posture shares (the left-out example's class's
-        without it) against the one with each voting its own posture; a class is here where the own
-        postures predict more of its examples. A class whose demonstrations split between two postures
-        (the demonstrator's arm fell back from its habit in about half of them) has a habit that
-        predicts nothing, while the nearest examples' own postures follow what made it fall back.
+        with the references voting their classes' habits at its place (:meth:`place_shares`, it left out)
+        against the one with each voting its own posture; a class is here where the own postures predict
+        more of its examples. Classes whose examples all hold one posture vote it either way and are not
+        tested.
 
-        Measured (the four-finger hand on a 6-joint arm, 100 shipped examples: only its cylinders are
-        here, 8 of 17 predicted against 3, their habit split 8 against 9; none of the gripper's 6
-        classes): held-out seeds 1-4, 7, 11 (144 queries), on which it was chosen, posture match
-        109 -> 111, assignment 133 -> 135; fresh seeds 8-10, 12, 13 (120): posture 94 -> 97, assignment
-        118 = 118. (Every class whose habit's top share is under 0.6 voting its own postures, the
-        capsules too: 109 -> 113 on the first seeds; the left-out test keeps the capsules' habit, 9
-        against 7.)
+        Measured before the habits were taken at the query's place (the four-finger hand on a 6-joint arm,
+        100 shipped examples: only its cylinders were here, 8 of 17 predicted against 3, their habit split 8
+        against 9; none of the gripper's 6 classes): held-out seeds 1-4, 7, 11 (144 queries), on which it was
+        chosen, posture match 109 -> 111, assignment 133 -> 135; fresh seeds 8-10, 12, 13 (120): posture 94 -> 97,
+        assignment 118 = 118.
         """
         db, count = self.database, self.params.examples_count
         if self._own_postures is not None and self._own_postures[0] is db and self._own_postures[1] == count:
@@ -290,23 +397,27 @@ class GraspSolver:
         if db is not None and len(db) > 1:
             own = self.robot.postures_of(db.joints)
             classes = [ex.source.object_class for ex in db.examples]
-            counts: dict[str, dict[str, int]] = {}
+            kinds: dict[str, set] = {}
             for c, p in zip(classes, own):
                 if c:
-                    per = counts.setdefault(c, {})
-                    per[p] = per.get(p, 0) + 1
-            hits: dict[str, list[int]] = {c: [0, 0] for c in counts}
+                    kinds.setdefault(c, set()).add(p)
+            hits: dict[str, list[int]] = {c: [0, 0] for c in kinds}
             # a class whose examples all hold one posture votes it either way: only the others are tested
-            split = {c for c, per in counts.items() if len(per) > 1}
+            split = {c for c, ps in kinds.items() if len(ps) > 1}
             for i, c, refs, shares in self._left_out(split):
                 affinity = self.class_affinity(refs, shares)
-                votes_habit = []
+                where = grasp_place(db.examples[i].contacts)
+                votes_habit, placed = [], {}
                 for nb in refs.neighbours:
-                    k = dict(counts.get(classes[nb.index], {}))
-                    if classes[nb.index] == c:
-                        k[own[i]] -= 1
-                    total = sum(k.values())
-                    votes_habit.append({p: v / total for p, v in k.items() if v} if total else own[nb.index])
+                    k = classes[nb.index]
+                    vote = None
+                    if k and len(kinds[k]) > 1:  # its class's habit at the left-out example's place, it left out
+                        if k not in placed:
+                            placed[k] = self.place_shares(k, where, exclude=i)
+                        vote = placed[k]
+                    elif k:
+                        vote = next(iter(kinds[k]))
+                    votes_habit.append(vote or own[nb.index])
                 votes_own = [own[nb.index] for nb in refs.neighbours]
                 hits[c][0] += _consensus(votes_habit, refs.d_f, affinity=affinity) == own[i]
                 hits[c][1] += _consensus(votes_own, refs.d_f, affinity=affinity) == own[i]
@@ -466,11 +577,7 @@ class GraspSolver:
         for i, ex in enumerate(db.examples):
             if ex.source.object_class in classes:
                 rows.setdefault(ex.source.object_class, []).append(i)
-        chosen = []
-        for idx in rows.values():
-            if len(idx) > LEFT_OUT_PER_CLASS:  # evenly spread over the class's examples, the first and last in
-                idx = [idx[k] for k in np.unique(np.linspace(0, len(idx) - 1, LEFT_OUT_PER_CLASS).round().astype(int))]
-            chosen.extend(idx)
+        chosen = [i for idx in rows.values() for i in _evenly_spread(idx, LEFT_OUT_PER_CLASS)]
         out = []
         for i in sorted(chosen):
             if i not in done:
@@ -986,6 +1093,18 @@ def best_habit_rule(hits: dict[str, int]) -> str:
 #: 0.1): a cylinder's nearest are often capsules, whose thumb is on the other side, and a four-finger hand's
 #: cylinder learns as much from the ellipsoids, whose thumb is on the same side. Floor 0.1: 84 and 61.
 ASSIGNMENT_VOTE_WIDTH = 0.1
+
+
+def _evenly_spread(idx: list[int], count: int) -> list[int]:
+    """At most ``count`` of ``idx``, evenly spread over it (its first and last in)."""
+    if len(idx) <= count:
+        return list(idx)
+    return [idx[k] for k in np.unique(np.linspace(0, len(idx) - 1, count).round().astype(int))]
+
+
+def grasp_place(contacts: ContactSet) -> np.ndarray:
+    """Where a grasp is in the workspace: its contacts' centroid in the base frame (metres)."""
+    return np.asarray(contacts.points, dtype=float).mean(axis=0)
 
 
 def _consensus(postures: list, d_f: np.ndarray, width: float = 1.0, affinity: np.ndarray | None = None,

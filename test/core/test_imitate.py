@@ -90,15 +90,18 @@ def test_a_reference_votes_with_its_class_habit(solver):
     import dataclasses
 
     from grasp_ik_ros.core.database import ExampleDatabase
-    from grasp_ik_ros.core.solver import GraspSolver, _References
+    from grasp_ik_ros.core.solver import GraspSolver, _References, grasp_place
 
     habits = solver.posture_habits()
     assert habits and all(abs(sum(s.values()) - 1.0) < 1e-12 for s in habits.values())
     # the shipped examples: one circle in elbow_down among elbow_up circles (a forced posture)
     assert habits['circle']['elbow_up'] > habits['circle'].get('elbow_down', 0.0) > 0.0
     refs = _References.nearest(solver.database, QUERIES[0], solver.params.examples_count)
+    where = grasp_place(QUERIES[0])
     for nb, vote in zip(refs.neighbours, solver.posture_votes(refs)):
-        assert vote == habits[nb.example.source.object_class]
+        cls = nb.example.source.object_class
+        # a class of one posture votes it; a split class its habit at the query's place (its width from the examples)
+        assert vote == (habits[cls] if len(habits[cls]) == 1 else solver.place_shares(cls, where))
     # examples without a class: each votes with its own posture
     robot = solver.robot
     plain = [dataclasses.replace(ex, source=dataclasses.replace(ex.source, object_class=''))

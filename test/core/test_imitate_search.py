@@ -1,6 +1,7 @@
 """The imitate mode's descents and votes (what the 3-D imitation numbers rest on, bench.imitation3d)."""
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,8 @@ from grasp_ik_ros.core.solver import (
     HABIT_DECISIVE,
     HABIT_VOTE,
     IMITATE_SPREAD,
+    PLACE_PRIOR,
+    PLACE_WIDTHS,
     SIGN_FLOOR,
     SIGN_SCALE,
     GraspSolver,
@@ -27,6 +30,7 @@ from grasp_ik_ros.core.solver import (
     _References,
     _within_class_spread,
     best_habit_rule,
+    grasp_place,
     habit_rule_hits,
     habit_rule_weights,
     sign_habit_scores,
@@ -541,35 +545,99 @@ def test_a_deciding_habit_outvotes_unanimous_references_which_break_its_ties():
     assert _consensus(['x', 'x', 'g'], d_f, habit={'h': 0.6, 'g': 0.4}, habit_vote=HABIT_DECISIVE) == 'h'
 
 
-def test_references_of_a_class_with_a_split_habit_vote_their_own_postures(panda, monkeypatch):
-    """Where a class's examples, each left out, are predicted better by the nearest examples' own postures.
+def test_a_class_habit_at_a_place_weighs_its_examples_by_how_near_they_were_grasped(solver):
+    """place_shares from its formula: Gaussian weights of the grasp places' distances plus one example of the habit."""
+    db = solver.database
+    habits = solver.posture_habits()
+    cls = next(c for c, shares in habits.items() if len(shares) > 1)  # the circles: one elbow_down among elbow_up
+    rows = [i for i, ex in enumerate(db.examples) if ex.source.object_class == cls]
+    postures = solver.robot.postures_of(db.joints)
+    where = grasp_place(db.examples[rows[0]].contacts) + np.array([0.01, -0.02])
+    for width in (0.05, 0.3):
+        expect: dict = {}
+        for i in rows:
+            d2 = float(np.sum((grasp_place(db.examples[i].contacts) - where) ** 2))
+            weight = np.exp(-d2 / (2 * width ** 2)) + PLACE_PRIOR / len(rows)
+            expect[postures[i]] = expect.get(postures[i], 0.0) + weight
+        total = sum(expect.values())
+        got = solver.place_shares(cls, where, width=width)
+        assert got.keys() == expect.keys()
+        assert all(abs(got[p] - expect[p] / total) < 1e-12 for p in got)
+    # no width: the habit itself; an example left out is not counted
+    flat = solver.place_shares(cls, where, width=math.inf)
+    assert all(abs(flat[p] - habits[cls][p]) < 1e-12 for p in habits[cls])
+    odd = next(i for i in rows if habits[cls][postures[i]] < 0.5)
+    without = solver.place_shares(cls, grasp_place(db.examples[odd].contacts), exclude=odd, width=0.05)
+    assert postures[odd] not in without or sum(postures[i] == postures[odd] for i in rows) > 1
+    near = solver.place_shares(cls, grasp_place(db.examples[odd].contacts), width=0.05)
+    assert near[postures[odd]] > habits[cls][postures[odd]]  # at its own place the forced posture is likely
+    assert solver.place_shares('no such class', where) == {}
+    assert grasp_place(db.examples[0].contacts).tolist() == np.mean(db.examples[0].contacts.points, axis=0).tolist()
 
-    The four-finger hand's cylinders split 8 against 9 between two postures (the demonstrator's arm fell
-    back from its habit about half the time): their habit predicts nothing and their references vote their
-    own postures; every class of a unanimous habit, and each of the gripper's, keeps its habit.
-    """
+
+def _left_out_hits(solver, width):
+    db = solver.database
+    postures = solver.robot.postures_of(db.joints)
+    classes = [ex.source.object_class for ex in db.examples]
+    split = {c for c in set(classes) if c and len({p for p, k in zip(postures, classes) if k == c}) > 1}
+    hits = 0
+    for i, c in enumerate(classes):
+        if c in split:
+            shares = solver.place_shares(c, grasp_place(db.examples[i].contacts), exclude=i, width=width)
+            hits += max(shares, key=shares.get) == postures[i]
+    return hits
+
+
+def test_the_place_width_is_the_one_whose_habits_predict_most_left_out_examples(solver, panda):
+    from grasp_ik_ros.robots.urdf.examples import example_robot
+
+    hand, _report = load_solver(robot=example_robot('ur5_allegro'))
+    for s, expect in ((solver, 'some'), (panda[0], None), (hand, 'some')):
+        scores = {w: _left_out_hits(s, w) for w in (math.inf,) + PLACE_WIDTHS}
+        width = s.place_width()
+        if expect is None:  # the gripper's splits do not follow where its objects lay: the habit
+            assert width is None and max(scores.values()) == scores[math.inf]
+        else:
+            assert width in PLACE_WIDTHS and scores[width] == max(scores.values()) > scores[math.inf]
+            assert all(scores[w] < scores[width] for w in PLACE_WIDTHS if w > width)  # ties go to the wider
+        assert s.place_width() is width  # once per database
+    # the four-finger hand's cylinders: their habit split 8 against 9, predicted at their places
+    postures = hand.robot.postures_of(hand.database.joints)
+    rows = [i for i, ex in enumerate(hand.database.examples) if ex.source.object_class == 'cylinder']
+    assert max(hand.posture_habits()['cylinder'].values()) < 0.55
+    placed = sum(max(sh := hand.place_shares('cylinder', grasp_place(hand.database.examples[i].contacts), exclude=i),
+                     key=sh.get) == postures[i] for i in rows)
+    assert placed >= len(rows) // 2
+
+
+def test_references_vote_their_class_habit_at_the_query_place_or_their_own_postures(panda, monkeypatch):
+    """A split class votes its habit at the query's place; a class the own-posture test names, each its own."""
     from grasp_ik_ros.robots.urdf.examples import example_robot
 
     psolver, _examples = panda
     assert psolver.own_posture_classes() == frozenset()
     hand, _report = load_solver(robot=example_robot('ur5_allegro'))
-    mixed = hand.own_posture_classes()
     habits = hand.posture_habits()
-    assert mixed == {'cylinder'} and max(habits['cylinder'].values()) < 0.55
-    assert all(max(habits[c].values()) < 1.0 for c in mixed)
+    mixed = hand.own_posture_classes()
+    assert mixed == frozenset()  # the habits at their places predict the split classes better
     assert hand.own_posture_classes() is mixed  # once per database and T
     db = hand.database
     cylinder = next(i for i, ex in enumerate(db.examples) if ex.source.object_class == 'cylinder')
     refs = _References.nearest(db, db.examples[cylinder].contacts, 5)
+    where = grasp_place(db.examples[cylinder].contacts)
     votes = hand.posture_votes(refs)
-    for nb, vote, q in zip(refs.neighbours, votes, refs.joints):
-        if nb.example.source.object_class in mixed:
+    for nb, vote in zip(refs.neighbours, votes):
+        cls = nb.example.source.object_class
+        assert vote == (habits[cls] if len(habits[cls]) == 1 else hand.place_shares(cls, where))
+    assert any(len(habits[nb.example.source.object_class]) > 1 for nb in refs.neighbours)
+    monkeypatch.setattr(hand, 'own_posture_classes', lambda: frozenset({'cylinder'}))
+    for nb, vote, q in zip(refs.neighbours, hand.posture_votes(refs), refs.joints):
+        if nb.example.source.object_class == 'cylinder':
             assert vote == hand.robot.posture(q)
-        else:
+    monkeypatch.setattr(hand, 'place_width', lambda: None)  # no width: every class votes its habit
+    for nb, vote in zip(refs.neighbours, hand.posture_votes(refs)):
+        if nb.example.source.object_class != 'cylinder':
             assert vote == habits[nb.example.source.object_class]
-    assert any(nb.example.source.object_class in mixed for nb in refs.neighbours)
-    monkeypatch.setattr(hand, 'own_posture_classes', lambda: frozenset())
-    assert hand.posture_votes(refs) == [habits[nb.example.source.object_class] for nb in refs.neighbours]
 
 
 def test_prepare_learns_the_votes_tables_and_a_copy_with_other_params_shares_them(panda, monkeypatch):
@@ -577,7 +645,7 @@ def test_prepare_learns_the_votes_tables_and_a_copy_with_other_params_shares_the
     psolver = GraspSolver(solver_.robot, solver_.database, solver_.params)
     psolver.prepare()
     decides, mixed, rules = psolver._decides, psolver._own_postures, psolver._sign_habits
-    assert decides is not None and mixed is not None and rules is not None
+    assert decides is not None and mixed is not None and rules is not None and psolver._place_width is not None
     calls = []
     monkeypatch.setattr(GraspSolver, '_left_out', lambda self, classes: calls.append(self) or [])
     other = psolver.with_params(alpha=0.4)
