@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from pathlib import Path
 
 from grasp_ik_ros.errors import InvalidContactsError, InvalidShapeError
 
@@ -189,3 +190,23 @@ def _short(value) -> str:
     except (RecursionError, ValueError):
         text = f'a nested {_kind(value)}'
     return text if len(text) <= 60 else f'{text[:57]}...'
+
+
+#: Example robots ``--robot`` may name (example-robot-data's URDFs with the shipped hand descriptions).
+EXAMPLE_NAMES = ('panda', 'ur5_allegro')
+#: The ``--robot`` help of every command.
+ROBOT_HELP = ('robot description: a URDF, or "panda" / "ur5_allegro" for the example robots (example-robot-data\'s '
+              'URDFs with config/hands/; the UR5 and the Allegro hand joined at tool0); default: the shipped SCARA '
+              'URDF')
+
+
+def load_cli_robot(robot: str | None, hand: str | None, hierarchy=None):
+    """The robot of ``--robot`` / ``--hand``: an example robot's name, a URDF, or the shipped SCARA (None)."""
+    from grasp_ik_ros.robots.loading import load_robot
+
+    if robot in EXAMPLE_NAMES and not Path(robot).exists():
+        from grasp_ik_ros.robots.urdf.examples import example_files
+
+        urdf, default_hand = example_files(robot)
+        return load_robot(urdf, hand or default_hand, hierarchy)
+    return load_robot(robot, hand, hierarchy)

@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+from grasp_ik_ros.cli import inputs
 from grasp_ik_ros.core.config import DEFAULT_FRICTION
 
 
@@ -35,9 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='object classes to draw (default all; planar: circle, ellipse, square, rectangle, '
                              'triangle, regular_polygon, irregular_polygon, l_shape, t_shape, notched_disc; 3-D: box, '
                              'cylinder, sphere, ellipsoid, capsule, prism)')
-    parser.add_argument('--robot', metavar='URDF',
-                        help='robot description (default: the shipped URDF); "panda" or "ur5_allegro" for the '
-                             'example robots')
+    parser.add_argument('--robot', metavar='URDF', help=inputs.ROBOT_HELP)
     parser.add_argument('--hand', metavar='HAND.yaml', help='hand description of a URDF robot (3-D demonstrations)')
     parser.add_argument('--friction', type=float, default=DEFAULT_FRICTION,
                         help=f'friction coefficient (default {DEFAULT_FRICTION})')
@@ -52,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.objects < 1:
         raise InvalidParameterError(f'--objects must be >= 1, got {args.objects}')
-    robot = _robot(args)
+    robot = inputs.load_cli_robot(args.robot, args.hand)
     if robot.spatial:
         from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
         from grasp_ik_ros.sim.objects3d import OBJECT_CLASSES_3D as classes
@@ -101,19 +100,3 @@ def run(args: argparse.Namespace) -> int:
         print(f'self-consistency per class: posture {c["posture"]:.0%}, grasp type {c["grasp_type"]:.0%}, '
               f'assignment {c["assignment"]:.0%}; preferred posture {c["preferred_posture"]:.0%}')
     return 0
-
-
-#: Example robots ``--robot`` may name (example-robot-data's URDFs with the shipped hand descriptions).
-EXAMPLE_NAMES = ('panda', 'ur5_allegro')
-
-
-def _robot(args: argparse.Namespace):
-    """The robot of ``--robot`` / ``--hand`` (an example robot's name, a URDF, or the shipped SCARA)."""
-    from grasp_ik_ros.robots.loading import load_robot
-
-    if args.robot in EXAMPLE_NAMES and not Path(args.robot).exists():
-        from grasp_ik_ros.robots.urdf.examples import example_files
-
-        urdf, hand = example_files(args.robot)
-        return load_robot(urdf, args.hand or hand)
-    return load_robot(args.robot, args.hand)

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 
+from grasp_ik_ros.cli import inputs
+
 #: Most examples drawn in one picture.
 MAX_PICTURES = 100
 #: Resolution range (dots per inch).
@@ -39,9 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--columns', type=int, default=3, help='pictures per row (default 3)')
     parser.add_argument('--dpi', type=int, default=110,
                         help=f'resolution, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default 110)')
-    parser.add_argument('--robot', metavar='URDF',
-                        help='robot description (default: the shipped URDF); "panda" or "ur5_allegro" for the '
-                             'example robots (3-D pictures)')
+    parser.add_argument('--robot', metavar='URDF', help=inputs.ROBOT_HELP + ' (3-D pictures for a spatial robot)')
     parser.add_argument('--hand', metavar='HAND.yaml', help='hand description of a URDF robot (3-D pictures)')
 
 
@@ -52,7 +52,6 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from grasp_ik_ros.bags.reader import load_examples
-    from grasp_ik_ros.cli.record import _robot
     from grasp_ik_ros.errors import InvalidParameterError
     from grasp_ik_ros.sim.plotting import draw_examples
     from grasp_ik_ros.sim.plotting3d import draw_examples_3d
@@ -62,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     check_options(out, idx, args.columns, args.dpi)
     if (args.bag is None) == (args.answer is None) or (args.answer is None) != (args.contacts is None):
         raise InvalidParameterError('give a BAG, or --answer ANSWER.json with --contacts CONTACTS.json')
-    robot = _robot(args)
+    robot = inputs.load_cli_robot(args.robot, args.hand)
     if robot.spatial:
         draw_examples = draw_examples_3d  # noqa: F811 - a spatial robot's grasps are drawn in 3-D
     if args.answer is not None:

@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '"contour": [[x,y],...] (optional), "shape": {"vertices": [[x,y,z],...], "faces": '
                              '[[i,j,k],...]} or {"box": {"size": [x,y,z]}} ... (optional, 3-D robots)}; "-" reads '
                              'standard input; a .jsonl file (one set per line) answers one JSON line per set')
-    parser.add_argument('--robot', metavar='URDF', help='robot description (default: the shipped URDF)')
+    parser.add_argument('--robot', metavar='URDF', help=inputs.ROBOT_HELP)
     parser.add_argument('--hand', metavar='HAND.yaml',
                         help='hand description: which links touch the object (needed for any robot other than '
                              'the SCARA family; see the README, "Your robot")')
@@ -52,11 +52,9 @@ def _is_batch(path: str) -> bool:
 def run(args: argparse.Namespace) -> int:
     """Solve and print; exit status 0 when every set is solved, 3 when one has no solution."""
     from grasp_ik_ros.bags.solver import load_solver
-    from grasp_ik_ros.robots.loading import load_robot
-
     params = SolverParams.from_settings({setting.name: getattr(args, setting.name) for setting in SOLVER_SETTINGS})
     hierarchy = [j.strip() for j in args.hierarchy.split(',')] if args.hierarchy else None
-    robot = load_robot(args.robot, args.hand, hierarchy)
+    robot = inputs.load_cli_robot(args.robot, args.hand, hierarchy)
     if not _is_batch(args.contacts):
         contacts = inputs.read_contacts(args.contacts, robot)
         if contacts.meta.get('shape', '').startswith('ignored'):

@@ -55,6 +55,21 @@ def test_one_panda_contact_set_imitates_the_shipped_panda_examples(tmp_path):
     assert 'cold start' not in out.stderr
 
 
+def test_solve_takes_an_example_robots_name_as_record_and_show_do(tmp_path):
+    """``--robot panda`` is example-robot-data's Panda with config/hands/panda.yaml: the same answer as the files."""
+    doc = contact_documents(1, seed=13)[0]
+    path = tmp_path / 'q.json'
+    path.write_text(json.dumps(doc))
+    by_name = solve('--robot', 'panda', '--contacts', path, '--json')
+    by_files = solve('--robot', URDF, '--hand', HAND, '--contacts', path, '--json')
+    assert by_name.returncode == 0 == by_files.returncode, by_name.stderr + by_files.stderr
+    named, filed = json.loads(by_name.stdout), json.loads(by_files.stdout)
+    check_answer(named, doc)
+    assert named['joints'] == filed['joints'] and named['assignment'] == filed['assignment']
+    unknown = solve('--robot', 'no_such_robot', '--contacts', path)
+    assert unknown.returncode != 0 and 'no_such_robot' in unknown.stderr
+
+
 def test_a_jsonl_batch_answers_one_line_per_set(tmp_path):
     docs = contact_documents(3, seed=12)
     path = tmp_path / 'sets.jsonl'
