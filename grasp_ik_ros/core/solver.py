@@ -166,8 +166,10 @@ class SolveResult:
 #: The left-out tests of the examples (:meth:`GraspSolver.reference_hits`, :meth:`GraspSolver.own_posture_classes`,
 #: :meth:`GraspSolver.place_width`)
 #: leave out at most this many examples of each class: their cost is bounded by the classes, not the examples (a
-#: node that records examples makes them again at each record: 150 examples of one class cost 14 ms, not 50).
-LEFT_OUT_PER_CLASS = 40
+#: node that records examples makes them again at each record: from 70 to 150 examples, 100 of one class, they cost
+#: 6.6 -> 11.4 ms; 40 a class had cost 6 -> 20 ms once the place habits' test joined them). The shipped bags hold
+#: at most 17 examples of a class: their verdicts are those of every example left out.
+LEFT_OUT_PER_CLASS = 20
 #: The GraspSolver attributes that hold what it learnt from its examples (each checks the database it is of).
 _LEARNT = ('_habits', '_postures', '_form_index', '_side_habits', '_sign_habits', '_decides', '_own_postures',
            '_left_outs', '_places', '_place_width')
