@@ -203,7 +203,7 @@ class GraspSolver:
         self._sign_habits: tuple | None = None  # side_sign_habits' database, weights and rule hits
         self._decides: tuple | None = None  # habit_decides' database, T and verdicts
         self._own_postures: tuple | None = None  # own_posture_classes' database, T and classes
-        self._places: tuple | None = None  # the examples' grasp places, classes and postures (place_shares)
+        self._places: tuple | None = None  # _place_table's database, places, postures and classes' rows
         self._place_width: tuple | None = None  # place_width's database and width
         self._left_outs: tuple | None = None  # _left_out's database, T and left-out references
         if database is not None:
@@ -368,7 +368,7 @@ class GraspSolver:
         if db is not None and len(db) > 1:
             _db, places, codes, _names, per = self._place_table()
             for c, (rows, order) in per.items():
-                if not c or len(order) < 2 or len(rows) < 2:
+                if not c or len(order) < 2:  # (two postures: two examples at least)
                     continue
                 left = np.array(_evenly_spread(list(rows), LEFT_OUT_PER_CLASS))
                 mine = codes[rows]
@@ -408,15 +408,12 @@ class GraspSolver:
             return self._own_postures[2]
         out: frozenset[str] = frozenset()
         if db is not None and len(db) > 1:
-            own = self.robot.postures_of(db.joints)
+            _db, _places, codes, names, per = self._place_table()
+            own = [names[k] for k in codes]
             classes = [ex.source.object_class for ex in db.examples]
-            kinds: dict[str, set] = {}
-            for c, p in zip(classes, own):
-                if c:
-                    kinds.setdefault(c, set()).add(p)
-            hits: dict[str, list[int]] = {c: [0, 0] for c in kinds}
             # a class whose examples all hold one posture votes it either way: only the others are tested
-            split = {c for c, ps in kinds.items() if len(ps) > 1}
+            split = {c for c, (_rows, order) in per.items() if c and len(order) > 1}
+            hits: dict[str, list[int]] = {c: [0, 0] for c in split}
             for i, c, refs, shares in self._left_out(split):
                 affinity = self.class_affinity(refs, shares)
                 where = grasp_place(db.examples[i].contacts)
@@ -424,12 +421,12 @@ class GraspSolver:
                 for nb in refs.neighbours:
                     k = classes[nb.index]
                     vote = None
-                    if k and len(kinds[k]) > 1:  # its class's habit at the left-out example's place, it left out
+                    if k in split:  # its class's habit at the left-out example's place, it left out
                         if k not in placed:
                             placed[k] = self.place_shares(k, where, exclude=i)
                         vote = placed[k]
                     elif k:
-                        vote = next(iter(kinds[k]))
+                        vote = names[per[k][1][0]]  # the one posture of its class
                     votes_habit.append(vote or own[nb.index])
                 votes_own = [own[nb.index] for nb in refs.neighbours]
                 hits[c][0] += _consensus(votes_habit, refs.d_f, affinity=affinity) == own[i]
