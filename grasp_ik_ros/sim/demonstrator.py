@@ -109,6 +109,13 @@ from grasp_ik_ros.core.geometry import ContourGeometry, convex_hull, rotation
 from grasp_ik_ros.errors import InvalidParameterError
 from grasp_ik_ros.robots.scara.model import RobotModel, wrap_angle
 from grasp_ik_ros.sim.objects import OBJECT_CLASSES, GraspObject, make_object, object_database
+from grasp_ik_ros.sim.profiles import (
+    PLANAR_SIDES,
+    HabitProfile,
+    habit_example,
+    observe,
+    planar_side,
+)
 
 __all__ = [
     'CLASS_STYLES',
@@ -285,17 +292,25 @@ class Demonstrator:
         grid_step: spacing of the placement grid (m); refined four times around the choice.
         reach_margin: how far inside the arm's reach the wrist point must be (m).
         replacements: objects of the same class drawn for one that cannot be grasped.
+        profile: a SCARA :class:`~grasp_ik_ros.sim.profiles.HabitProfile`: it decides per
+            object the elbow posture and the thumb's side before the grasp search (the styles'
+            grasp types stay); None: today's demonstrator (the styles decide), bit for bit.
 
     Raises:
-        InvalidParameterError: for a bad parameter or a style naming an unknown grasp type.
+        InvalidParameterError: for a bad parameter, a style naming an unknown grasp type, a 3-D
+            profile.
     """
 
     def __init__(self, robot: RobotModel, seed: int = 0, friction: float = DEFAULT_FRICTION,
                  styles: dict[str, ClassStyle] | None = None, attempts: int = 6, approach_noise: float = 0.05,
                  offset_noise: float = 0.002, friction_margin: float = 0.02, slide_margin: float = 0.003,
                  clearance: float = 0.002, grid_step: float = 0.003, reach_margin: float = 0.005,
-                 replacements: int = 3):
+                 replacements: int = 3, profile: HabitProfile | None = None):
         """Check the parameters."""
+        if profile is not None and getattr(profile, 'kind', '') != 'planar':
+            raise InvalidParameterError('the planar demonstrator needs a SCARA habit profile, '
+                                        f'got {profile!r}')
+        self.profile = profile
         if isinstance(friction, bool) or not isinstance(friction, (int, float)) or not math.isfinite(friction) \
                 or friction < 0:
             raise InvalidParameterError(f'friction must be a finite number >= 0, got {friction!r}')
@@ -373,11 +388,16 @@ class Demonstrator:
         rng = self._rng if rng is None else rng
         style = self.style(obj.object_class)
         book = Attempt()
-        grasp = self._grasp(obj, style, rng, book)
+        habit = None
+        if self.profile is None:
+            grasp = self._grasp(obj, style, rng, book)
+        else:
+            grasp, style, habit = self._habit_grasp(obj, style, rng, book)
         self.last_rejections = dict(book.rejections)
         if grasp is None:
             return None
-        return self._example(obj, grasp, style, book, example_id or f'demo:{obj.name}', stamp)
+        example_id = example_id or f'demo:{obj.name}'
+        return self._example(obj, grasp, style, book, example_id, stamp, habit)
 
     def record(self, count: int, seed: int = 0, classes: Sequence[str] | None = None,
                progress: Callable[[int, int, Example], None] | None = None, id_prefix: str | None = None
@@ -483,9 +503,34 @@ class Demonstrator:
         return out
 
     # ------------------------------------------------------------------ one demonstration
-    def _grasp(self, obj: GraspObject, style: ClassStyle, rng: np.random.Generator, book: Attempt) -> _Grasp | None:
+    def _habit_grasp(self, obj: GraspObject, style: ClassStyle, rng: np.random.Generator,
+                     book: Attempt):
+        """The profile's grasp: (grasp or None, the style of the preferred elbow, the habit)."""
+        choice = self.profile.choose(observe(obj), rng, style.elbow, 'right')
+        intended = ClassStyle(style.grasp_types, choice.postures[0])
+        strict = self.profile.side is not None  # faces on the side's half only, then any face
+        grasp, side, only = None, choice.sides[0], strict
+        for side, only in [(s, strict) for s in choice.sides] + [(choice.side, False)] * strict:
+            grasp = self._grasp(obj, intended, rng, book, PLANAR_SIDES[side], only)
+            if grasp is not None:
+                break
+        preferred = ClassStyle(style.grasp_types, choice.posture)
+        if grasp is None:
+            return None, preferred, None
+        taken = grasp.posture.removeprefix('elbow_')
+        habit = {'profile': self.profile.name, 'posture': choice.posture, 'side': choice.side,
+                 'intended_posture': choice.postures[0], 'intended_side': side,
+                 'posture_taken': taken, 'side_taken': planar_side(grasp.approach_deviation),
+                 'preferred_posture': taken == choice.posture,
+                 'preferred_side': side == choice.side and only == strict,
+                 'side_fallback': only != strict}
+        return grasp, preferred, habit
+
+    def _grasp(self, obj: GraspObject, style: ClassStyle, rng: np.random.Generator, book: Attempt,
+               turn: float = 0.0, strict: bool = False) -> _Grasp | None:
         centre = obj.com
         radial = math.atan2(centre[1], centre[0])
+        ref = radial + turn if turn else radial  # the reference approach (a profile's side)
         local = obj.contour - centre
         faces = {}
         for type_name in style.grasp_types:
@@ -497,9 +542,11 @@ class Demonstrator:
                 a = gtype.sample_abduction(rng)
                 face, who = None, ''
                 if gtype.orientation == 'radial':
-                    phi = radial + _RADIAL_SCHEDULE[k % len(_RADIAL_SCHEDULE)]
+                    phi = ref + _RADIAL_SCHEDULE[k % len(_RADIAL_SCHEDULE)]
                 else:
-                    cands = _ordered_faces(faces[gtype.faces], gtype.orientation, radial)
+                    cands = _ordered_faces(faces[gtype.faces], gtype.orientation, ref)
+                    if strict:  # a profile's side: only faces within 60 degrees of its approach
+                        cands = [f for f in cands if abs(wrap_angle(f[2] - ref)) <= math.pi / 3]
                     if not cands:
                         book.reject('no suitable face')
                         break
@@ -648,7 +695,7 @@ class Demonstrator:
 
     # ------------------------------------------------------------------ the example
     def _example(self, obj: GraspObject, grasp: _Grasp, style: ClassStyle, book: Attempt, example_id: str,
-                 stamp: float | None) -> Example:
+                 stamp: float | None, habit: dict | None = None) -> Example:
         k = self.robot.fk(grasp.q)
         tips = k.tips
         normals = obj.geometry.normal_at(tips)
@@ -671,6 +718,8 @@ class Demonstrator:
             'object_params': {key: v for key, v in obj.params.items() if isinstance(v, (int, float))},
         }
         source = ExampleSource(example_id, obj.name, obj.object_class, '', float(stamp or 0.0))
+        if habit is not None:
+            cs, source, extra = habit_example(cs, source, extra, habit, self.profile)
         return Example(cs, assignment, self.robot.as_dict(grasp.q), source, extra)
 
 

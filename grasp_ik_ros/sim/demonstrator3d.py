@@ -60,7 +60,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -78,6 +78,13 @@ from grasp_ik_ros.sim.objects3d import (
     make_object_3d,
     object_database_3d,
     ray_cast,
+)
+from grasp_ik_ros.sim.profiles import (
+    SPATIAL_POSTURES,
+    HabitProfile,
+    habit_example,
+    observe,
+    spatial_closing,
 )
 
 _STREAM_DEMO = 11
@@ -158,6 +165,7 @@ class _Grasp:
     grasp_type: str
     approach: str
     normals: np.ndarray
+    habit: tuple = ()  # a profile's (posture, side) intended for this grasp's approach
 
 
 class Demonstrator3D:
@@ -172,15 +180,23 @@ class Demonstrator3D:
         offset_noise: standard deviation of the grasp centre (m, per axis).
         friction_margin: how far inside the friction cone the contact normals must be (rad).
         replacements: objects of the same class drawn for one that cannot be grasped.
+        profile: a 3-D :class:`~grasp_ik_ros.sim.profiles.HabitProfile`: it decides per object
+            (and approach) the arm posture and the thumb's side (the styles' grasp types and
+            approaches stay); None: today's demonstrator (the styles decide), bit for bit.
 
     Raises:
-        InvalidParameterError: a planar robot, a style naming an unknown grasp type or approach.
+        InvalidParameterError: a planar robot, a style naming an unknown grasp type or approach,
+            a SCARA profile.
     """
 
     def __init__(self, robot, seed: int = 0, styles: dict[str, ClassStyle3D] | None = None, attempts: int = 3,
                  angle_noise: float = 0.06, offset_noise: float = 0.003, friction_margin: float = 0.05,
-                 replacements: int = 6):
+                 replacements: int = 6, profile: HabitProfile | None = None):
         """Check the parameters and read the robot's hand."""
+        if profile is not None and getattr(profile, 'kind', '') != 'spatial':
+            raise InvalidParameterError('the 3-D demonstrator needs a 3-D habit profile, '
+                                        f'got {profile!r}')
+        self.profile = profile
         if not getattr(robot, 'spatial', False) or not hasattr(robot, 'kinematics'):
             raise InvalidParameterError('the 3-D demonstrator needs a spatial URDF robot (load_robot(urdf, hand)); '
                                         'for the planar SCARA use grasp_ik_ros.sim.demonstrator')
@@ -271,11 +287,16 @@ class Demonstrator3D:
         rng = self._rng if rng is None else rng
         style = self.style(obj.object_class)
         book = Attempt()
-        grasp = self._grasp(obj, style, rng, book)
+        habit = None
+        if self.profile is None:
+            grasp = self._grasp(obj, style, rng, book)
+        else:
+            grasp, style, habit = self._habit_grasp(obj, style, rng, book)
         self.last_rejections = dict(book.rejections)
         if grasp is None:
             return None
-        return self._example(obj, grasp, style, book, example_id or f'demo3d:{obj.name}', stamp)
+        example_id = example_id or f'demo3d:{obj.name}'
+        return self._example(obj, grasp, style, book, example_id, stamp, habit)
 
     def record(self, count: int, seed: int = 0, classes: Sequence[str] | None = None,
                progress: Callable[[int, int, Example], None] | None = None, id_prefix: str | None = None
@@ -336,16 +357,57 @@ class Demonstrator3D:
         return out
 
     # ------------------------------------------------------------------ one demonstration
-    def _grasp(self, obj: GraspObject3D, style: ClassStyle3D, rng: np.random.Generator, book: Attempt):
+    def _habit_style(self, style: ClassStyle3D, posture: str) -> ClassStyle3D:
+        """The style with a profile's posture (``'style'``: its own; ``'!'``: the other seed)."""
+        name = posture.lstrip('!')
+        own = (style.flip, style.redundancy)
+        flip, redundancy = own if name == 'style' else SPATIAL_POSTURES[name]
+        if posture.startswith('!'):
+            flip, redundancy = not flip, -redundancy
+        return replace(style, flip=flip, redundancy=redundancy)
+
+    def _habit_grasp(self, obj: GraspObject3D, style: ClassStyle3D, rng: np.random.Generator,
+                     book: Attempt):
+        """The profile's grasp: (grasp or None, the style of the preferred posture, the habit)."""
+        obs = observe(obj)
+        geometric = {'left': 'right', 'right': 'left'}[style.thumb_side]  # the thumb is on -c
+        deviates = self.profile.draw(rng)  # one draw per object, for every approach
+        choices = {a: self.profile.choose(replace(obs, approach=a), rng, 'style', geometric,
+                                          deviates) for a in style.approaches}
+        grasp = None
+        for k in range(2 if deviates[1] else 1):  # the intended side, then the preferred one
+            def habit(a, k=k):
+                ch = choices[a]
+                return self._habit_style(style, ch.postures[0]), (ch.postures[0], ch.sides[k])
+            grasp = self._grasp(obj, style, rng, book, habit)
+            if grasp is not None:
+                break
+        ch = choices[grasp.approach if grasp is not None else style.approaches[0]]
+        preferred = self._habit_style(style, ch.posture)
+        if grasp is None:
+            return None, preferred, None
+        want, taken = self.arm_posture(self._seed(preferred)), self.arm_posture(grasp.q)
+        habit = {'profile': self.profile.name, 'posture': ch.posture, 'side': ch.side,
+                 'posture_label': want, 'intended_posture': grasp.habit[0],
+                 'intended_side': grasp.habit[1], 'posture_taken': taken,
+                 'side_taken': grasp.habit[1], 'preferred_posture': taken == want,
+                 'preferred_side': grasp.habit[1] == ch.side}
+        return grasp, preferred, habit
+
+    def _grasp(self, obj: GraspObject3D, style: ClassStyle3D, rng: np.random.Generator,
+               book: Attempt, habit: Callable | None = None):
         want = self.arm_posture(self._seed(style))
         fallback = None
         for type_name in style.grasp_types:
             for approach in style.approaches:
+                st, choice = (style, ()) if habit is None else habit(approach)
+                here = want if habit is None else self.arm_posture(self._seed(st))
                 for _ in range(self.attempts):
-                    grasp = self._try(obj, style, GRASP_TYPES_3D[type_name], approach, rng, book)
+                    grasp = self._try(obj, st, GRASP_TYPES_3D[type_name], approach, rng, book,
+                                      choice)
                     if grasp is None:
                         continue
-                    if self.arm_posture(grasp.q) == want:
+                    if self.arm_posture(grasp.q) == here:
                         return grasp
                     book.reject('preferred posture not reached')
                     fallback = fallback or grasp
@@ -353,8 +415,13 @@ class Demonstrator3D:
                 return fallback
         return fallback
 
-    def _axes(self, obj: GraspObject3D, style: ClassStyle3D, approach: str, rng: np.random.Generator):
-        """World approach a and closing c (unit, perpendicular), by the style's rules plus noise."""
+    def _axes(self, obj: GraspObject3D, style: ClassStyle3D, approach: str,
+              rng: np.random.Generator, side: str = ''):
+        """World approach a and closing c (unit, perpendicular), by the style's rules plus noise.
+
+        ``side``: a profile's side instead of the style's
+        (:func:`~grasp_ik_ros.sim.profiles.spatial_closing`).
+        """
         centre = obj.com
         radial = np.array([centre[0], centre[1], 0.0])
         radial = radial / max(np.linalg.norm(radial), 1e-9)
@@ -374,7 +441,9 @@ class Demonstrator3D:
         best = cand[np.argmin(np.minimum(angles[cand], math.pi - angles[cand]))]
         phi = angles[best] + rng.normal(0.0, self.angle_noise)
         c = math.cos(phi) * e1 + math.sin(phi) * e2
-        if (np.dot(c, left) < 0) != (style.thumb_side == 'right'):
+        if side:
+            c = spatial_closing(c, side, radial, left)
+        elif (np.dot(c, left) < 0) != (style.thumb_side == 'right'):
             c = -c  # the thumb (on -c) takes the style's side
         return a, c, float(obj.width(c))
 
@@ -398,9 +467,9 @@ class Demonstrator3D:
         self._preshape_cache[key] = best[hand]
         return best[hand]
 
-    def _try(self, obj, style, gtype: GraspType3D, approach: str, rng, book):
+    def _try(self, obj, style, gtype: GraspType3D, approach: str, rng, book, habit: tuple = ()):
         r, hm = self.robot, self.hand
-        a, c, width = self._axes(obj, style, approach, rng)
+        a, c, width = self._axes(obj, style, approach, rng, habit[1] if habit else '')
         seed = self._seed(style)
         seed[hm.hand] = self._preshape(width)
         c_loc, a_loc, row_loc, tips_loc = hm.grasp_axes(seed)
@@ -477,7 +546,7 @@ class Demonstrator3D:
         if problem:
             book.reject(problem)
             return None
-        return _Grasp(q, gtype.name, approach, normals)
+        return _Grasp(q, gtype.name, approach, normals, habit)
 
     def _finger_reach(self, q: np.ndarray) -> float:
         """How far (m) the fingers reach beyond their bases along the approach: the least over the fingers."""
@@ -511,7 +580,7 @@ class Demonstrator3D:
 
     # ------------------------------------------------------------------ the example
     def _example(self, obj, grasp: _Grasp, style: ClassStyle3D, book: Attempt, example_id: str,
-                 stamp: float | None) -> Example:
+                 stamp: float | None, habit: dict | None = None) -> Example:
         r = self.robot
         tips = r.fingertips(grasp.q).points
         com = obj.com
@@ -533,6 +602,8 @@ class Demonstrator3D:
             'object_params': {k: v for k, v in obj.params.items() if isinstance(v, (int, float, str))},
         }
         source = ExampleSource(example_id, obj.name, obj.object_class, '', float(stamp or 0.0))
+        if habit is not None:
+            cs, source, extra = habit_example(cs, source, extra, habit, self.profile)
         return Example(cs, assignment, r.as_dict(grasp.q), source, extra)
 
 
