@@ -32,7 +32,7 @@ grasp_ik_node:
     decay: 0.5                   # weight ratio of successive joints of the hierarchy, (0, 1]
     friction: 0.5                # friction coefficient mu, 0..10
     k_best: 1                    # solutions computed, best first (the node publishes the best), 1..100
-    posture_weight: 1.0          # imitate: cost of a posture other than the examples' consensus, 0..1000
+    posture_weight: 1.0          # imitate: weight of the learnt posture and assignment preferences, 0..1000
     # --- tolerances
     fingertip_tolerance: 1.0e-06  # m, largest fingertip-to-contact error of an answer (FK check), (0, 0.01]
     z_tolerance: 0.001           # m, largest |z| of a contact, normal or contour vertex, 0..0.1

@@ -128,9 +128,9 @@ SOLVER_SETTINGS: tuple[Setting, ...] = (
             0.0, 0.01, lower_open=True),
     Setting('k_best', 'k_best', int, 'How many distinct solutions to return, the best first.', 1, 100),
     Setting('posture_weight', 'posture_weight', float,
-            "imitate mode: cost added to a leaf whose posture (the robot's posture classes) differs from the "
-            "one the T examples agree on, and (with 3-D features that see the contacts' sides) to a leaf of "
-            "another assignment than the one they vote for.", 0.0, 1000.0),
+            'imitate mode: weight of the discrete-choice term: a leaf pays posture_weight * (1 - P / max P) for '
+            'its posture class and for its finger assignment, P the probabilities the preference model learnt '
+            'from the examples.', 0.0, 1000.0),
 )
 
 #: Settings by user-facing name.
@@ -151,8 +151,8 @@ class SolverParams:
         friction: friction coefficient of the contacts (>= 0).
         tolerance: largest fingertip-to-contact error (m) accepted when an answer is verified.
         k_best: how many distinct solutions to return (the best first), >= 1.
-        posture_weight: imitate mode: the cost of a posture other than the examples' consensus (and, with
-            features that see the contacts' sides, of an assignment other than the one they vote for).
+        posture_weight: imitate mode: the weight of the discrete-choice term, ``posture_weight (1 - P / max P)``
+            for the leaf's posture and for its assignment (:mod:`grasp_ik_ros.core.preferences`).
     """
 
     mode: SearchMode = SearchMode.IMITATE

@@ -453,7 +453,7 @@ class ExampleDatabase:
         """Example ``index`` as a query: its stored features, its contacts in finger order (assignment: identity).
 
         The same features as ``prepare(example.contacts_in_finger_order())`` without evaluating them again (a
-        leave-one-out test of the examples, :meth:`~grasp_ik_ros.core.solver.GraspSolver.reference_hits`).
+        leave-one-out test of the examples).
         """
         i = int(self._check_indices([index])[0])
         local_mask = self.local_mask[i] & self._local_used
@@ -501,6 +501,14 @@ class ExampleDatabase:
         """``(N,)`` squared set distance (expanded form): the minimum over the orderings."""
         rows, blocks = self._query_rows(q)
         return np.matmul(rows, blocks).min(axis=1).reshape(-1)[:self.size]
+
+    def squared_set_distances(self, contacts: ContactSet | QueryFeatures) -> np.ndarray:
+        """``(N,)`` the squared set distance d_F (eq. 8, the minimum over the orderings) to every example.
+
+        The expanded form (absolute error about 1e-7 near 0), clipped at 0: what the preference model
+        compares a query with every example by.
+        """
+        return np.maximum(self._best_squared(self.prepare(contacts)), 0.0)
 
     def _squared_exact(self, q: QueryFeatures, index: np.ndarray) -> np.ndarray:
         """``(n!, len(index))`` squared d_F computed from differences (exact) for some examples."""

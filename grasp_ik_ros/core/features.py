@@ -414,14 +414,10 @@ class SurfaceFeatures(ContourFeatures):
     See the module docstring ("Spatial grasps"). A planar contact set gets the added features missing.
     """
 
-    #: The features tell which side of the grasp each contact is on, seen from the robot, so the best ordering of
-    #: d_F (eq. 8) is evidence of which finger holds which contact (the imitate mode's assignment vote).
-    sees_sides = True
-    #: The global features that describe the object's form (its class), not the grasp: the imitate mode's
-    #: class affinity (:meth:`~grasp_ik_ros.core.solver.GraspSolver.form_classes`).
+    #: The global features that describe the object's form, not the grasp: the preference model's ``form``
+    #: descriptors (:mod:`~grasp_ik_ros.core.preferences.descriptors`).
     form_names = SHAPE_NAMES
-    #: The local features that say which side of the grasp a contact is on, seen from the robot: the imitate mode's
-    #: classes' side habits (:meth:`~grasp_ik_ros.core.solver.GraspSolver.side_habits`).
+    #: The local features that say which side of the grasp a contact is on, seen from the robot.
     side_names = SIDE_NAMES
 
     @property

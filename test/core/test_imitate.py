@@ -9,7 +9,6 @@ import pytest
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
-from grasp_ik_ros.core.solver import _consensus
 
 GOLDEN = json.loads((Path(__file__).parent / 'data' / 'golden_answers.json').read_text())
 QUERIES = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out'][:12]]
@@ -23,12 +22,6 @@ def solver():
 def test_imitate_is_the_default_and_the_papers_modes_stay():
     assert SolverParams().mode is SearchMode.IMITATE
     assert {m.value for m in SearchMode} == {'imitate', 'heuristic', 'hybrid', 'full'}
-
-
-def test_the_consensus_is_the_closest_references_vote():
-    assert _consensus(['up', 'down', 'down'], np.array([0.1, 0.5, 0.6])) == 'up'  # far ones weigh little
-    assert _consensus(['up', 'down', 'down'], np.array([0.1, 0.11, 0.12])) == 'down'  # close ones add up
-    assert _consensus(['a', 'b'], np.array([0.2, 0.2])) == 'a'  # a tie goes to the nearer (first)
 
 
 def test_branch_and_bound_never_loses_the_best_leaf(solver):
@@ -55,68 +48,33 @@ def test_both_values_of_a_finite_level_are_followed(solver):
     assert both >= len(QUERIES) // 2
 
 
-def test_the_posture_term_picks_the_consensus_posture_when_it_is_feasible(solver):
+def test_the_posture_term_decides_some_answers_and_never_raises_the_cost_it_is_charged_with(solver):
     changed = 0
     for contacts in QUERIES:
         res = solver.solve(contacts, k_best=4)
         plain = solver.solve(contacts, posture_weight=0.0)
-        feasible = {solver.robot.posture(res.positions)} | {
-            a['posture'] for a in res.alternatives if tuple(a['assignment']) == tuple(res.assignment)}
-        if res.cost_terms.get('posture', 0.0) > 0.0:  # the answer breaks the consensus: only if it must
-            assert len(feasible) == 1
         changed += plain.positions != res.positions
         assert plain.cost <= res.cost + 1e-12 or plain.positions != res.positions
     assert changed >= 1  # the term decides some answers (7 of the bench's 30)
 
 
 def test_imitate_is_the_full_searchs_optimum_with_the_posture_term(solver):
-    """Every leaf the full search scores is scored the same way (all T examples), plus the posture term.
+    """Every leaf the full search scores is scored the same way (all T examples), plus the discrete-choice terms.
 
-    So the answer costs no more than the full search's answer charged with the posture term
-    (0 when the full answer has the consensus posture, posture_weight otherwise).
+    So the answer costs no more than the full search's answer charged with its posture's and assignment's terms.
     """
     w = solver.params.posture_weight
     for contacts in QUERIES:
         res = solver.solve(contacts)
         full = solver.solve(contacts, mode='full')
-        posture_term = res.cost_terms['posture']
-        same = solver.robot.posture(full.positions) == solver.robot.posture(res.positions)
-        full_term = posture_term if same else w - posture_term  # two postures: the other one
-        assert res.cost <= full.cost + full_term + 1e-12
+        prefs = solver.preferences(contacts)
+        full_terms = w * (prefs.posture_costs([solver.robot.posture(full.positions)])[0]
+                          + prefs.assignment_costs([full.assignment])[0])
+        assert res.cost <= full.cost + full_terms + 1e-12
 
 
-def test_a_reference_votes_with_its_class_habit(solver):
-    """A demonstration whose posture was forced (not its class's habit) votes with its class's shares."""
-    import dataclasses
-
-    from grasp_ik_ros.core.database import ExampleDatabase
-    from grasp_ik_ros.core.solver import GraspSolver, _References, grasp_place
-
-    habits = solver.posture_habits()
-    assert habits and all(abs(sum(s.values()) - 1.0) < 1e-12 for s in habits.values())
-    # the shipped examples: one circle in elbow_down among elbow_up circles (a forced posture)
-    assert habits['circle']['elbow_up'] > habits['circle'].get('elbow_down', 0.0) > 0.0
-    refs = _References.nearest(solver.database, QUERIES[0], solver.params.examples_count)
-    where = grasp_place(QUERIES[0])
-    for nb, vote in zip(refs.neighbours, solver.posture_votes(refs)):
-        cls = nb.example.source.object_class
-        # a class of one posture votes it; a split class its habit at the query's place (its width from the examples)
-        assert vote == (habits[cls] if len(habits[cls]) == 1 else solver.place_shares(cls, where))
-    # examples without a class: each votes with its own posture
-    robot = solver.robot
-    plain = [dataclasses.replace(ex, source=dataclasses.replace(ex.source, object_class=''))
-             for ex in solver.database.examples]
-    bare = GraspSolver(robot, ExampleDatabase(plain, joint_names=robot.joint_names), solver.params)
-    assert bare.posture_habits() == {}
-    refs = _References.nearest(bare.database, QUERIES[0], solver.params.examples_count)
-    assert bare.posture_votes(refs) == [robot.posture(q) for q in refs.joints]
-    # shares add up: a half-and-half class leaves the decision to the others
-    assert _consensus([{'up': 0.5, 'down': 0.5}, 'down'], np.array([0.1, 0.3])) == 'down'
-    assert _consensus([{'up': 0.8, 'down': 0.2}, 'down'], np.array([0.1, 0.3])) == 'up'
-
-
-def test_the_class_vote_keeps_a_forced_posture_when_it_is_the_only_one(solver):
-    """Leave out the one elbow_down circle: the vote says elbow_up, but only elbow_down is feasible there."""
+def test_a_forced_posture_is_kept_when_it_is_the_only_one(solver):
+    """Leave out the one elbow_down circle: the model prefers elbow_up, but only elbow_down is feasible there."""
     from grasp_ik_ros.core.database import ExampleDatabase
     from grasp_ik_ros.core.solver import GraspSolver
 
@@ -129,18 +87,20 @@ def test_the_class_vote_keeps_a_forced_posture_when_it_is_the_only_one(solver):
     rest = ExampleDatabase(examples[:i] + examples[i + 1:], joint_names=robot.joint_names)
     res = GraspSolver(robot, rest, solver.params).solve(examples[i].contacts, k_best=4)
     assert res.success and robot.posture(res.positions) == 'elbow_down'
-    assert res.cost_terms['posture'] > 0.0  # against the consensus, because nothing else is feasible
+    assert res.cost_terms['posture'] > 0.0  # against the preferred posture: nothing else is feasible
 
 
 def test_the_bounds_of_every_assignment_at_once_equal_one_by_one(solver):
     """The branch-and-bound order rests on every assignment's fixed terms, gathered in one go: the same numbers."""
     from grasp_ik_ros.core.robot import all_assignments
-    from grasp_ik_ros.core.solver import _Context, _References
+    from grasp_ik_ros.core.search import SearchContext
+    from grasp_ik_ros.core.solver import _References
     from grasp_ik_ros.core.tree import IKTree
 
     for contacts in QUERIES[:4]:
         refs = _References.nearest(solver.database, contacts, solver.params.examples_count)
-        ctx = _Context(solver, refs, solver.params, IKTree(solver.ik, contacts, solver.params.resolution))
+        ctx = SearchContext(solver, refs, solver.params, IKTree(solver.ik, contacts, solver.params.resolution),
+                            solver.preferences(contacts))
         perms = all_assignments(solver.robot.n_fingers)
         every = ctx.every_fixed_terms(perms)
         assert every.shape == (len(perms), len(refs.joints))
@@ -149,8 +109,14 @@ def test_the_bounds_of_every_assignment_at_once_equal_one_by_one(solver):
 
 
 def test_the_first_levels_bound_is_below_every_leaf_and_prunes_without_changing_answers(solver, monkeypatch):
-    """An assignment is skipped when its first level's values bound its leaves' costs above the best: a true bound."""
-    from grasp_ik_ros.core.solver import _Context, _References
+    """An assignment is skipped when its first level's values bound its leaves' costs above the best: a true bound.
+
+    Without the discrete-choice terms (posture_weight 0), which otherwise bound most other assignments out before
+    their first level is asked for.
+    """
+    solver = solver.with_params(posture_weight=0.0)
+    from grasp_ik_ros.core.search import SearchContext
+    from grasp_ik_ros.core.solver import _References
     from grasp_ik_ros.core.tree import IKTree
 
     queries = QUERIES + [ContactSet.from_dict(e['contacts']) for e in GOLDEN['leave_one_out']]
@@ -158,7 +124,7 @@ def test_the_first_levels_bound_is_below_every_leaf_and_prunes_without_changing_
     for contacts in queries:
         refs = _References.nearest(solver.database, contacts, solver.params.examples_count)
         tree = IKTree(solver.ik, contacts, solver.params.resolution)
-        ctx = _Context(solver, refs, solver.params, tree)
+        ctx = SearchContext(solver, refs, solver.params, tree, solver.preferences(contacts))
         ctx.search()  # the fixed terms of every assignment
         for assignment in tree.feasible_assignments:
             leaf = tree.assignment_leaf(assignment)
@@ -169,16 +135,16 @@ def test_the_first_levels_bound_is_below_every_leaf_and_prunes_without_changing_
             checked += 1
     assert checked > len(queries)  # some queries have several feasible assignments
     pruned = []
-    leaves = _Context._first_level_leaves
+    leaves = SearchContext._first_level_leaves
 
     def counted(self, leaf, best=np.inf):
         out = leaves(self, leaf, best)
         pruned.append(out is not None and not len(out))
         return out
 
-    monkeypatch.setattr(_Context, '_first_level_leaves', counted)
+    monkeypatch.setattr(SearchContext, '_first_level_leaves', counted)
     answers = [solver.solve(c) for c in queries]
-    monkeypatch.setattr(_Context, '_first_level_bound', lambda self, leaf, values: -np.inf)  # never prunes
+    monkeypatch.setattr(SearchContext, '_first_level_bound', lambda self, leaf, values: -np.inf)  # never prunes
     unpruned = [solver.solve(c) for c in queries]
     assert sum(pruned) > 0  # the bound pruned some assignment (counted in the first pass; none in the second)
     for a, b in zip(answers, unpruned):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from grasp_ik_ros.bench.spatial import assignment_nodes, fk_examples, greedy_leaf, random_contact_sets
-from grasp_ik_ros.core import solver as solver_module
+from grasp_ik_ros.core import search as solver_module
 from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.lockstep import branch_level, descend_together

@@ -1,0 +1,169 @@
+"""What a demonstrator's choice may depend on: general descriptors of a grasp, seen from the robot.
+
+Every descriptor is order-free (it does not change when the contacts are listed in another order)
+and computed the same way for an example and for a query, so a model learnt on the examples
+applies to a query. The descriptors are grouped by what they describe (:data:`GROUPS`); the
+preference model (:mod:`~grasp_ik_ros.core.preferences.model`) chooses, on the examples, which
+groups a demonstrator's choices follow and how much.
+
+==============  =======================================================================================
+group           columns
+==============  =======================================================================================
+``features``    the paper's features (Sec. IV-A), order-free: the global ones, and each local one's
+                values sorted over the contacts
+``place``       where the grasp is in the robot's base frame: the contacts' centroid (x, y, z), metres
+``bearing``     the direction of the grasp from the base: cos and sin of its azimuth, its elevation
+``size``        log of the contacts' largest pairwise distance; log of the object's extents along its
+                principal axes (a 3-D shape) or of the square root of its area (a contour)
+``form``        the feature set's form descriptors (3-D shapes: elongation, flatness, fill, ...)
+``normals``     the contacts' outward normals seen from the robot (radial, left, up), sorted per axis
+==============  =======================================================================================
+
+The object class, when the examples carry one, is a separate input of the model: a query carries
+none, so the model predicts it from the query's other descriptors.
+
+The *side pattern* of a finger assignment (:func:`side_patterns`) is what an assignment looks like
+seen from the robot: each finger's contact direction from the contacts' centroid in the robot's
+egocentric frame (towards the grasp from the base, left of that, up), scaled to unit RMS length.
+A habit such as "the thumb on the left" is a constant side pattern whatever the object's size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasp_ik_ros.core.contacts import ContactSet, polygon_signed_area
+
+__all__ = ['GROUPS', 'Descriptors', 'describe', 'egocentric', 'side_directions', 'side_patterns']
+
+#: The descriptor groups, in the order of the module docstring's table.
+GROUPS = ('features', 'place', 'bearing', 'size', 'form', 'normals')
+
+#: A centroid nearer than this (m) to the base's vertical axis has no azimuth: the frame's x axis is taken.
+MIN_RADIAL = 1e-9
+
+
+@dataclass(frozen=True)
+class Descriptors:
+    """One contact set's descriptor groups.
+
+    Attributes:
+        values: group -> ``(d_g,)`` raw values (0 where missing).
+        masks: group -> ``(d_g,)`` which values are known.
+    """
+
+    values: dict[str, np.ndarray]
+    masks: dict[str, np.ndarray]
+
+
+def _points3(points) -> np.ndarray:
+    p = np.asarray(points, dtype=float)
+    if p.shape[1] == 2:
+        p = np.hstack([p, np.zeros((p.shape[0], 1))])
+    return p
+
+
+def egocentric(centre) -> np.ndarray:
+    """``(3, 3)`` rows: radial (from the base's z axis towards ``centre``, horizontal), left, up."""
+    c = np.asarray(centre, dtype=float)
+    radial = np.array([c[0], c[1], 0.0])
+    length = float(np.linalg.norm(radial))
+    radial = radial / length if length > MIN_RADIAL else np.array([1.0, 0.0, 0.0])
+    return np.array([radial, [-radial[1], radial[0], 0.0], [0.0, 0.0, 1.0]])
+
+
+def _size(contacts: ContactSet, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    diff = points[:, None, :] - points[None, :, :]
+    spread = float(np.sqrt((diff ** 2).sum(axis=2).max()))
+    values = np.zeros(4)
+    mask = np.zeros(4, dtype=bool)
+    values[0], mask[0] = np.log(max(spread, 1e-6)), True
+    if contacts.shape is not None:
+        v = np.asarray(contacts.shape.vertices, dtype=float)
+        centred = v - v.mean(axis=0)
+        _, _, axes = np.linalg.svd(centred, full_matrices=False)
+        extents = np.sort(np.ptp(centred @ axes.T, axis=0))[::-1]
+        values[1:4] = np.log(np.maximum(extents, 1e-6))
+        mask[1:4] = True
+    elif contacts.contour is not None:
+        values[1] = 0.5 * np.log(max(abs(polygon_signed_area(contacts.contour)), 1e-12))
+        mask[1] = True
+    return values, mask
+
+
+def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups=GROUPS) -> Descriptors:
+    """The descriptor groups of one contact set (module docstring); only ``groups`` are computed.
+
+    Args:
+        contacts: the contact set (any order), in the robot's base frame.
+        feature_values: its paper features as ``(local (n, f_L), global (f_G,), local_mask, global_mask)``,
+            or None (the ``features`` and ``form`` groups are then missing).
+        feature_set: the feature set the values come from (its ``form_names`` pick the ``form`` group).
+        groups: the groups to compute (names of :data:`GROUPS`; others are ignored).
+    """
+    points = _points3(contacts.points)
+    normals = _points3(contacts.normals)
+    centre = points.mean(axis=0)
+    frame = egocentric(centre)
+    values: dict[str, np.ndarray] = {}
+    masks: dict[str, np.ndarray] = {}
+    if 'place' in groups:
+        values['place'] = centre
+        masks['place'] = np.ones(3, dtype=bool)
+    if 'bearing' in groups:
+        radial = math.hypot(centre[0], centre[1])
+        az = math.atan2(centre[1], centre[0])
+        values['bearing'] = np.array([math.cos(az), math.sin(az), math.atan2(centre[2], max(radial, 1e-9))])
+        masks['bearing'] = np.ones(3, dtype=bool)
+    if 'size' in groups:
+        values['size'], masks['size'] = _size(contacts, points)
+    if 'normals' in groups:
+        values['normals'] = np.sort(normals @ frame.T, axis=0).T.reshape(-1)
+        masks['normals'] = np.ones(values['normals'].shape, dtype=bool)
+    if {'features', 'form'} & set(groups):
+        _paper_features(values, masks, feature_values, feature_set)
+    return Descriptors(values, masks)
+
+
+def _paper_features(values: dict, masks: dict, feature_values, feature_set) -> None:
+    """The ``features`` and ``form`` groups from the paper's features (empty without them)."""
+    if feature_values is not None:
+        local, glob, local_mask, global_mask = feature_values
+        names = tuple(getattr(feature_set, 'global_names', ()))
+        form_names = tuple(getattr(feature_set, 'form_names', ()))
+        form_cols = [names.index(f) for f in form_names if f in names]
+        other = [c for c in range(len(glob)) if c not in form_cols]
+        sorted_local = np.sort(np.asarray(local, dtype=float), axis=0).T.reshape(-1)
+        local_known = np.repeat(np.asarray(local_mask, dtype=bool), local.shape[0])
+        values['features'] = np.concatenate([np.asarray(glob, dtype=float)[other], sorted_local])
+        masks['features'] = np.concatenate([np.asarray(global_mask, dtype=bool)[other], local_known])
+        values['form'] = np.asarray(glob, dtype=float)[form_cols]
+        masks['form'] = np.asarray(global_mask, dtype=bool)[form_cols]
+    else:
+        values['features'] = np.zeros(0)
+        masks['features'] = np.zeros(0, dtype=bool)
+        values['form'] = np.zeros(0)
+        masks['form'] = np.zeros(0, dtype=bool)
+
+
+def side_directions(points, orderings: np.ndarray) -> np.ndarray:
+    """``(P, n, 3)`` each ordering's side directions: finger i's contact ``ordering[i]`` seen from the centroid.
+
+    In :func:`egocentric` axes, the whole pattern scaled to unit RMS length (module docstring); zeros when
+    the contacts coincide.
+    """
+    p = _points3(points)
+    centre = p.mean(axis=0)
+    d = (p - centre) @ egocentric(centre).T
+    rms = math.sqrt(float((d * d).sum()) / len(d))
+    d = d / rms if rms > 1e-12 else np.zeros_like(d)
+    return d[np.asarray(orderings, dtype=int)]
+
+
+def side_patterns(points, orderings: np.ndarray) -> np.ndarray:
+    """``(P, n * 3)`` the side pattern of each ordering of the contacts (:func:`side_directions`, flattened)."""
+    d = side_directions(points, orderings)
+    return d.reshape(len(d), -1)

@@ -1,0 +1,151 @@
+"""A kernel vote over descriptor groups, its groups and width chosen by leave-one-out on the examples.
+
+Example j votes for a query with weight ``w_j = exp(-(D_j - min_k D_k) / (2 h^2))``, where
+``D_j = sum_{g in S} D_g(query, j)`` sums the squared distances of the selected descriptor groups
+S (each scaled so that its mean over pairs of examples is 1) and h is the width. The nearest
+example always counts 1; a small h is the nearest example's vote, h = inf every example's alike
+(the examples' overall shares). What a vote is for is the caller's: a posture, a class, or how
+well an assignment's side pattern matches the example's (:mod:`~grasp_ik_ros.core.preferences.model`).
+
+:func:`select` chooses S and h on the left-out rows: from no group (every example alike), the
+best subset of one group, of two, ... (up to :data:`MAX_GROUPS`, a beam search, at every width,
+scored with the prior weight the vote chooses best), each kept only when it beats the best smaller
+one by more than one standard error (the one-standard-error rule of cross-validation: a size tries
+dozens of candidates, and the best of them gains a little by chance). Each left-out example is a query against all the
+others (its own weight 0). The left-out rows are at most :data:`LEFT_OUT_ROWS` examples, evenly
+spread, so a selection costs O(rows x examples x candidates) whatever the database's size.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ['LEFT_OUT_ROWS', 'MAX_GROUPS', 'WIDTHS', 'Selection', 'left_out_rows', 'select', 'weights']
+
+#: The widths h a selection tries (in units of the root of the summed, mean-1 group distances), and inf.
+WIDTHS = (0.05, 0.1, 0.2, 0.4, 0.8)
+#: A selection combines at most this many descriptor groups.
+MAX_GROUPS = 3
+#: Each size extends the best this many subsets of the size before (a beam search).
+BEAM = 3
+#: At most this many examples are left out in a selection (evenly spread): the cost bound of a refit.
+LEFT_OUT_ROWS = 100
+#: A selection step must improve the left-out score by at least this much a row (and by one standard error).
+MIN_GAIN = 1e-3
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The chosen groups and width, and their left-out score.
+
+    Attributes:
+        groups: the selected groups, in the order they were added.
+        width: h (inf: every example alike).
+        hits: left-out examples predicted right (strictly the most probable).
+        scores: ``(R,)`` each left-out example's proper score (higher is better; the caller's, e.g. minus
+            the Brier score).
+        prior: the weight of the overall shares the caller's vote chose with it.
+        pooling: how much each example votes its class's shares (the caller's, 0 for none).
+    """
+
+    groups: tuple[str, ...] = ()
+    width: float = math.inf
+    hits: int = 0
+    scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    prior: float = 1.0
+    pooling: float = 0.0
+
+    @property
+    def rows(self) -> int:
+        """How many examples were left out."""
+        return len(self.scores)
+
+    @property
+    def score(self) -> float:
+        """The summed score."""
+        return float(np.sum(self.scores))
+
+    def significantly_better_than(self, other: Selection) -> bool:
+        """The one-standard-error rule: the mean gain a row exceeds its standard error (paired over the rows).
+
+        A larger model is taken only when its left-out gain is more than chance among the many candidates
+        a step tries; otherwise the simpler one stays (what cross-validation can tell apart, it tells).
+        """
+        gain = self.scores - other.scores
+        if len(gain) < 2:
+            return False
+        spread = float(np.std(gain, ddof=1)) / math.sqrt(len(gain))
+        return float(np.mean(gain)) > max(spread, MIN_GAIN)
+
+
+def left_out_rows(count: int) -> np.ndarray:
+    """The examples left out in a selection: all, or :data:`LEFT_OUT_ROWS` evenly spread."""
+    if count <= LEFT_OUT_ROWS:
+        return np.arange(count)
+    return np.unique(np.linspace(0, count - 1, LEFT_OUT_ROWS).round().astype(int))
+
+
+def _shifted(distance: np.ndarray, own: np.ndarray | None) -> np.ndarray:
+    """Each row's distances less its smallest (its own example's set to inf first)."""
+    d = np.array(distance, dtype=float, copy=True)
+    if own is not None:
+        d[np.arange(d.shape[0]), own] = np.inf
+    low = d.min(axis=1, keepdims=True)
+    d -= np.where(np.isfinite(low), low, 0.0)
+    return d
+
+
+def weights(distance: np.ndarray, width: float, own: np.ndarray | None = None) -> np.ndarray:
+    """``(R, N)`` the kernel weights of each row's examples (module docstring); ``own[r]``: row r's own example.
+
+    ``distance``: ``(R, N)`` the summed squared group distances. An own example weighs 0.
+    """
+    if width == math.inf:
+        w = np.ones(np.shape(distance))
+        if own is not None:
+            w[np.arange(w.shape[0]), own] = 0.0
+        return w
+    return np.exp(_shifted(distance, own) * (-0.5 / (width * width)))
+
+
+def select(distances: dict[str, np.ndarray], own: np.ndarray,
+           score: Callable[[np.ndarray], tuple], max_groups: int = MAX_GROUPS) -> Selection:
+    """Choose the groups and the width on left-out rows (module docstring).
+
+    Subsets of up to ``max_groups`` groups, each at every width, by a beam search (each size extends the
+    :data:`BEAM` best subsets of the size before by one group); the best subset of each size is kept when
+    it beats the best smaller one by more than one standard error.
+
+    Args:
+        distances: group -> ``(R, N)`` squared distances of the left-out rows to every example.
+        own: ``(R,)`` each row's own example (its weight is 0).
+        score: ``weights (R, N) -> (hits, scores (R,), prior[, pooling])`` of the caller's vote (its best
+            prior weight and pooling).
+        max_groups: the largest subset tried.
+    """
+    if not distances:
+        return Selection(scores=np.zeros(len(own)))
+    zero = np.zeros((len(own), next(iter(distances.values())).shape[1]))
+    best = Selection((), math.inf, *score(weights(zero, math.inf, own)))
+    names = list(distances)
+    beam: list[tuple[str, ...]] = [()]
+    for _size in range(min(max_groups, len(names))):
+        tried: dict[tuple[str, ...], Selection] = {}
+        for base in beam:
+            for g in names:
+                groups = tuple(sorted(base + (g,)))
+                if g in base or groups in tried:
+                    continue
+                shifted = _shifted(sum((distances[k] for k in groups), zero), own)
+                tried[groups] = max((Selection(groups, h, *score(np.exp(shifted * (-0.5 / (h * h)))))
+                                     for h in WIDTHS), key=lambda c: c.score)
+        ranked = sorted(tried.values(), key=lambda c: -c.score)
+        if not ranked or not ranked[0].significantly_better_than(best):
+            break
+        best = ranked[0]
+        beam = [c.groups for c in ranked[:BEAM]]
+    return best

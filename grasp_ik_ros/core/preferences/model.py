@@ -1,0 +1,506 @@
+"""The preference model: how likely the demonstrator is to make each discrete choice of the IK tree.
+
+The tree's discrete choices are the finger assignment and the robot's posture class
+(:meth:`~grasp_ik_ros.core.robot.Robot.posture`). Given a query, :meth:`PreferenceModel.predict`
+returns a probability for every posture class the examples hold and for every finger assignment
+of the query's contacts. Both are kernel votes of the examples
+(:mod:`~grasp_ik_ros.core.preferences.kernel`) over the descriptors of
+:mod:`~grasp_ik_ros.core.preferences.descriptors`, plus the object class when the examples carry
+one (a query carries none: the model predicts its class shares by a kernel vote of its own and
+compares them with each example's class). Everything the votes use is chosen on the examples by
+leave-one-out when the model is fitted:
+
+* **class**: which groups and width predict the examples' classes best (when at least two classes).
+* **posture**: which groups (the class among them) and width predict the examples' postures best.
+  An example votes for its own posture; a few examples' worth of the examples' overall shares is
+  added (how many: chosen too, :data:`PRIORS`), so with few examples (or none near) the shares decide.
+* **assignment**: an example votes for each assignment of the query's contacts by how alike its side
+  pattern is to the example's own (:mod:`~grasp_ik_ros.core.preferences.assignment`: which axes, how
+  sharp, how wide: chosen), then the groups and width; the side comparison is chosen again with them.
+  When the paper's own evidence (the nearest example by d_F and its best ordering of the contacts,
+  eq. 8) predicts at least as many left-out examples, the model says nothing about assignments
+  (``assignments`` None) and the search's costs decide, as in the paper.
+
+With no examples the home posture is the preferred one (:meth:`PreferenceModel.home`).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from grasp_ik_ros.core.preferences.assignment import SideMatch
+from grasp_ik_ros.core.preferences.descriptors import GROUPS, describe, side_directions
+from grasp_ik_ros.core.preferences.kernel import Selection, left_out_rows, select, weights
+
+__all__ = ['POOLING', 'PRIORS', 'PreferenceModel', 'Preferences']
+
+#: The weights the examples' overall shares may have in a vote, in examples (the smoothing, chosen with the rest).
+PRIORS = (0.1, 0.5, 2.0)
+#: A model extended by recorded examples makes its choices again once they have grown by this fraction.
+REFIT_GROWTH = 0.25
+#: How much an example's vote is its class's shares rather than its own choice (chosen with the rest).
+POOLING = (0.0, 1.0)
+#: A hit is a truth more probable than every other choice by this much (ties are misses).
+TIE = 1e-12
+
+
+@dataclass(frozen=True)
+class Preferences:
+    """One query's probabilities of the discrete choices.
+
+    Attributes:
+        postures: posture class -> probability (the examples' classes; others have 0).
+        assignments: assignment (finger i on contact ``a[i]``) -> probability; None when the model
+            leaves the assignment to the search's costs.
+        classes: the query's predicted object class shares (None when the examples carry no classes).
+    """
+
+    postures: dict[str, float]
+    assignments: dict[tuple[int, ...], float] | None = None
+    classes: dict[str, float] | None = None
+
+    @property
+    def posture(self) -> str | None:
+        """The most probable posture class (ties: the first listed); None without postures (the paper's modes)."""
+        if not self.postures:
+            return None
+        return max(self.postures, key=self.postures.get)
+
+    @property
+    def assignment(self) -> tuple[int, ...] | None:
+        """The most probable assignment, or None."""
+        if not self.assignments:
+            return None
+        return max(self.assignments, key=self.assignments.get)
+
+    def posture_costs(self, postures) -> np.ndarray:
+        """``(N,)`` ``1 - P(p) / max P`` of each posture (1 for a posture no example holds; 0 without postures)."""
+        if not self.postures:
+            return np.zeros(len(postures))
+        top = max(self.postures.values())
+        return np.array([1.0 - self.postures.get(p, 0.0) / top for p in postures])
+
+    def assignment_costs(self, assignments) -> np.ndarray:
+        """``(N,)`` ``1 - P(a) / max P`` of each assignment (0 for all when the model says nothing)."""
+        if not self.assignments:
+            return np.zeros(len(assignments))
+        top = max(self.assignments.values())
+        return np.array([1.0 - self.assignments.get(tuple(a), 0.0) / top for a in assignments])
+
+
+@dataclass
+class _Groups:
+    """The examples' standardized descriptor groups."""
+
+    z: dict[str, np.ndarray]  # group -> (N, d) standardized values, 0 where missing
+    known: dict[str, np.ndarray]  # group -> (N, d)
+    mean: dict[str, np.ndarray]
+    scale: dict[str, np.ndarray]
+    keep: dict[str, np.ndarray]  # group -> which raw columns are used
+    norm: dict[str, float] = field(default_factory=dict)  # group -> mean pairwise distance (the unit)
+
+    def extended(self, db, start: int) -> _Groups:
+        """The groups with the examples of ``db`` from index ``start`` on added (the same scalers and units)."""
+        z, known = dict(self.z), dict(self.known)
+        rows = {g: [] for g in self.z}
+        for i in range(start, len(db)):
+            d = describe(db.examples[i].contacts, (db.local[i], db.global_[i], db.local_mask[i], db.global_mask[i]),
+                         db.features, tuple(self.z))
+            for g in self.z:
+                k = np.asarray(d.masks[g], dtype=bool)[self.keep[g]]
+                v = np.asarray(d.values[g], dtype=float)[self.keep[g]]
+                rows[g].append((np.where(k, (v - self.mean[g]) / self.scale[g], 0.0), k))
+        for g in self.z:
+            z[g] = np.vstack([self.z[g]] + [r[0][None] for r in rows[g]])
+            known[g] = np.vstack([self.known[g]] + [r[1][None] for r in rows[g]])
+        return _Groups(z, known, self.mean, self.scale, self.keep, dict(self.norm))
+
+    def query_distance(self, g: str, values: np.ndarray, known: np.ndarray) -> np.ndarray:
+        """``(1, N)`` :meth:`distances` of one query's raw group values (``known``: which it has)."""
+        if not known.all():
+            if not known.any():
+                return np.zeros((1, len(self.z[g])))
+            z = (values[known] - self.mean[g][known]) / self.scale[g][known]
+            diff = self.z[g][:, known] - z
+        else:
+            diff = self.z[g] - (values - self.mean[g]) / self.scale[g]
+        return (np.einsum('ij,ij->i', diff, diff) / (diff.shape[1] * self.norm.get(g, 1.0)))[None, :]
+
+    def distances(self, z_rows: np.ndarray, known_rows: np.ndarray, g: str) -> np.ndarray:
+        """``(R, N)`` mean squared standardized difference over the columns each row knows, in the group's unit."""
+        zs = self.z[g]
+        used = known_rows.astype(float)
+        d2 = (((z_rows * used)[:, None, :] - zs[None, :, :] * used[:, None, :]) ** 2).sum(axis=2)
+        count = np.maximum(used.sum(axis=1, keepdims=True), 1.0)
+        d2 = d2 / count
+        return d2 / self.norm.get(g, 1.0)
+
+
+def _standardize(rows: list, masks: list) -> tuple[np.ndarray, ...]:
+    """z-scores of the known values, 0 where missing; columns that do not vary are dropped (``keep``)."""
+    x = np.array(rows, dtype=float)
+    k = np.array(masks, dtype=bool)
+    cnt = np.maximum(k.sum(axis=0), 1)
+    mean = np.where(k, x, 0.0).sum(axis=0) / cnt
+    var = (np.where(k, x - mean, 0.0) ** 2).sum(axis=0) / cnt
+    keep = (var > 1e-18) & (k.sum(axis=0) >= 2)
+    scale = np.sqrt(np.where(keep, var, 1.0))
+    z = np.where(k[:, keep], (x[:, keep] - mean[keep]) / scale[keep], 0.0)
+    return z, k[:, keep], mean[keep], scale[keep], keep
+
+
+def _label_score(codes: np.ndarray, n_labels: int, rows: np.ndarray, classes: np.ndarray | None = None):
+    """The left-out score of a vote for the examples' labels (``codes`` (N,), rows' truth = their codes).
+
+    With ``classes`` (each example's class code, every example classed) the vote may also pool: an example
+    then votes its class's shares of the labels (its class's other examples', for the left-out row's own
+    class), as a demonstrator's habit for a class of objects; :data:`POOLING` says how much, chosen too.
+    """
+    onehot = np.eye(n_labels)[codes]
+    counts = onehot.sum(axis=0)
+    prior = (counts[None, :] - onehot[rows]) / max(len(codes) - 1, 1)
+    truth = codes[rows]
+    if classes is None:
+        poolings = (0.0,)
+    else:
+        poolings = POOLING
+        member = np.eye(int(classes.max()) + 1)[classes]  # (N, K)
+        per_class = member.T @ onehot  # (K, C) label counts per class
+        size = per_class.sum(axis=1, keepdims=True)
+        shares = per_class / np.maximum(size, 1.0)
+        own = classes[rows]
+        left = per_class[own] - onehot[rows]  # the row's class without the row
+        left_n = left.sum(axis=1, keepdims=True)
+        own_shares = np.where(left_n > 0, left / np.maximum(left_n, 1.0), prior)
+
+    priors = np.asarray(PRIORS)[:, None, None] * prior[None]  # (A, R, C)
+
+    def score(w: np.ndarray) -> tuple[int, np.ndarray, float, float]:
+        own_votes = w @ onehot
+        stack = [own_votes]
+        if len(poolings) > 1:
+            by_class = w @ member  # (R, K)
+            same = by_class[np.arange(len(rows)), own][:, None]
+            pooled = by_class @ shares - same * shares[own] + same * own_shares
+            stack += [(1.0 - beta) * own_votes + beta * pooled for beta in poolings[1:]]
+        votes = np.stack(stack)[:, None] + priors[None]  # (B, A, R, C)
+        hits, scores = _hits(votes.reshape(-1, votes.shape[-2], votes.shape[-1]), truth)
+        k = int(np.argmax(scores.sum(axis=1)))
+        return int(hits[k]), scores[k], float(PRIORS[k % len(PRIORS)]), float(poolings[k // len(PRIORS)])
+
+    return score
+
+
+def _normalized(s: np.ndarray) -> np.ndarray:
+    return s / s.sum(axis=-1, keepdims=True)
+
+
+def _hits(votes: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per candidate ``votes`` (K, R, C): hits and minus each row's Brier score of the normalized votes.
+
+    ``(K,)`` rows whose truth is the most probable by more than :data:`TIE`; ``(K, R)`` the scores.
+
+    The Brier score ``sum_k (p_k - [k = truth])^2`` is a proper score (calibrated probabilities score best)
+    that one unforeseeable example (a posture no other example holds) cannot dominate, as it does the
+    log-likelihood.
+    """
+    p = _normalized(votes)
+    idx = np.arange(len(truth))
+    t = p[:, idx, truth]  # (K, R)
+    brier = np.einsum('krc,krc->kr', p, p) - 2.0 * t + 1.0
+    p[:, idx, truth] = -np.inf  # (p is scratch)
+    best_other = p.max(axis=2) if p.shape[2] > 1 else np.full(t.shape, -np.inf)
+    return (t > best_other + TIE).sum(axis=1), -brier
+
+
+class PreferenceModel:
+    """Probabilities of the tree's discrete choices, learnt from an example database (module docstring).
+
+    Build with :meth:`fit`; :meth:`predict` answers a query. ``report`` holds what was chosen and its
+    left-out hits (for the docs and the benchmarks).
+    """
+
+    def __init__(self) -> None:
+        self.database = None
+        self.report: dict = {}
+        self._labels: list[str] = []
+        self._codes = np.zeros(0, dtype=int)
+        self._groups: _Groups | None = None
+        self._classes: list[str] = []
+        self._class_codes = np.zeros(0, dtype=int)
+        self._class_sel = Selection()
+        self._posture_sel = Selection()
+        self._assign_sel: Selection | None = None
+        self._sides: SideMatch | None = None
+        self._home: str | None = None
+        self._keep: dict[str, np.ndarray] = {}
+        self._paper_hits = 0
+        self._needed: tuple[str, ...] = ()
+        self._paper_norm = 1.0
+        self._selected_on = 0
+
+    # ------------------------------------------------------------------ fitting
+    @classmethod
+    def home(cls, robot) -> Preferences:
+        """The preferences with no examples: the home posture."""
+        return Preferences({robot.posture(robot.home()): 1.0})
+
+    @classmethod
+    def fit(cls, robot, database, previous: PreferenceModel | None = None) -> PreferenceModel:
+        """Learn the model from ``database`` (an :class:`~grasp_ik_ros.core.database.ExampleDatabase` or None).
+
+        With ``previous`` (the model of a database this one extends by a few examples, as a node that records
+        examples makes them) the choices made on the previous examples are kept and only the new examples'
+        data added (:meth:`_extended`); they are made again once the examples have grown by
+        :data:`REFIT_GROWTH` since they were made, or when a new object class appears.
+        """
+        if previous is not None and previous._extends_to(database):
+            return previous._extended(robot, database)
+        model = cls()
+        model.database = database
+        model._home = robot.posture(robot.home())
+        if database is None or len(database) == 0:
+            return model
+        labels = robot.postures_of(database.joints)
+        model._labels = list(dict.fromkeys(labels))
+        model._codes = np.array([model._labels.index(p) for p in labels], dtype=int)
+        model._fit_groups(database)
+        count = len(database)
+        rows = left_out_rows(count)
+        dist = {g: model._groups.distances(model._groups.z[g][rows], model._groups.known[g][rows], g)
+                for g in model._groups.z}
+        paper = np.array([_paper_distance(database, database.example_query(int(r))) for r in rows])
+        model._paper_norm = float(np.mean(paper[np.arange(len(database))[None, :] != rows[:, None]]))
+        model._paper_norm = model._paper_norm if model._paper_norm > 0 else 1.0
+        dist['paper'] = paper / model._paper_norm
+        model._fit_classes(database, rows, dist)
+        if len(model._labels) > 1 and count > 1:
+            pooled = model._class_codes if model._classes and '' not in model._classes else None
+            model._posture_sel = select(dist, rows, _label_score(model._codes, len(model._labels), rows, pooled))
+        model._fit_assignments(database, rows, dist)
+        sels = [model._posture_sel] + ([model._assign_sel] if model._assign_sel is not None else [])
+        used = {g for sel in sels for g in sel.groups}
+        if 'class' in used:
+            used |= set(model._class_sel.groups)
+        model._needed = tuple(g for g in GROUPS + ('paper', 'class') if g in used)
+        model._selected_on = count
+        model.report = {
+            'examples': count, 'selected_on': count, 'left_out': len(rows),
+            'classes': model._classes, 'class': _describe_selection(model._class_sel),
+            'postures': model._labels, 'posture': _describe_selection(model._posture_sel),
+            'assignment': (None if model._assign_sel is None
+                           else dict(_describe_selection(model._assign_sel), **model._sides.option.describe())),
+            'assignment_paper_hits': model._paper_hits,
+        }
+        model._finish()
+        return model
+
+    def _finish(self) -> None:
+        """The votes' targets and priors from the examples' labels (after a fit or an extension)."""
+        onehot = np.eye(len(self._labels))[self._codes]
+        self._posture_prior = self._posture_sel.prior * onehot.mean(axis=0)
+        beta = self._posture_sel.pooling
+        if beta:
+            member = np.eye(len(self._classes))[self._class_codes]
+            per_class = member.T @ onehot
+            shares = per_class / np.maximum(per_class.sum(axis=1, keepdims=True), 1.0)
+            onehot = (1.0 - beta) * onehot + beta * shares[self._class_codes]
+        self._posture_targets = onehot
+        if self._classes:
+            self._class_onehot = np.eye(len(self._classes))[self._class_codes]
+            self._class_prior = self._class_sel.prior * self._class_onehot.mean(axis=0)
+
+    def _extends_to(self, database) -> bool:
+        old = self.database
+        if old is None or database is None or len(old) == 0 or len(database) <= len(old):
+            return False
+        if len(database) > self._selected_on * (1.0 + REFIT_GROWTH) or database.features is not old.features:
+            return False
+        if not all(a is b for a, b in zip(old.examples, database.examples)):
+            return False
+        new = {ex.source.object_class or '' for ex in database.examples[len(old):]}
+        return not self._classes or new <= set(self._classes)
+
+    def _extended(self, robot, database) -> PreferenceModel:
+        """This model with the examples ``database`` adds (:meth:`fit`'s ``previous``): the choices kept."""
+        model = copy.copy(self)
+        start = len(self.database)
+        model.database = database
+        added = robot.postures_of(database.joints[start:])
+        model._labels = self._labels + [p for p in dict.fromkeys(added) if p not in self._labels]
+        model._codes = np.concatenate([self._codes, [model._labels.index(p) for p in added]]).astype(int)
+        model._groups = self._groups.extended(database, start)
+        if self._classes:
+            model._class_codes = np.concatenate([self._class_codes, [
+                self._classes.index(ex.source.object_class or '') for ex in database.examples[start:]]]).astype(int)
+        if self._sides is not None:
+            model._sides = self._sides.extended([_finger_sides(ex, database.orderings)
+                                                 for ex in database.examples[start:]])
+        model.report = dict(self.report, examples=len(database), postures=model._labels)
+        model._finish()
+        return model
+
+    def _fit_groups(self, db) -> None:
+        values: dict[str, list] = {g: [] for g in GROUPS}
+        masks: dict[str, list] = {g: [] for g in GROUPS}
+        for i, ex in enumerate(db.examples):
+            d = describe(ex.contacts, (db.local[i], db.global_[i], db.local_mask[i], db.global_mask[i]), db.features)
+            for g in GROUPS:
+                values[g].append(d.values[g])
+                masks[g].append(d.masks[g])
+        z, known, mean, scale, keep = {}, {}, {}, {}, {}
+        for g in GROUPS:
+            if not len(values[g][0]):
+                continue
+            zg, kg, mg, sg, keep_g = _standardize(values[g], masks[g])
+            if zg.shape[1]:
+                z[g], known[g], mean[g], scale[g], keep[g] = zg, kg, mg, sg, keep_g
+        self._keep = keep
+        groups = _Groups(z, known, mean, scale, keep)
+        for g in z:
+            d = groups.distances(z[g], known[g], g)
+            off = d[~np.eye(len(d), dtype=bool)] if len(d) > 1 else np.ones(1)
+            groups.norm[g] = float(off.mean()) if off.size and off.mean() > 0 else 1.0
+        self._groups = groups
+
+    def _fit_classes(self, db, rows: np.ndarray, dist: dict) -> None:
+        names = [ex.source.object_class or '' for ex in db.examples]
+        known = sorted({c for c in names if c})
+        if len(known) < 2:
+            return
+        self._classes = [''] + known if '' in names else known
+        self._class_codes = np.array([self._classes.index(c) for c in names], dtype=int)
+        self._class_sel = select(dist, rows, _label_score(self._class_codes, len(self._classes), rows), max_groups=2)
+        p = self._class_shares(self._class_weights(dist, rows), rows)  # (R, C) each row's, itself left out
+        dist['class'] = self._class_distance(p)
+
+    def _class_weights(self, dist: dict, own: np.ndarray | None) -> np.ndarray:
+        sel = self._class_sel
+        total = sum((dist[g] for g in sel.groups), np.zeros_like(next(iter(dist.values()))))
+        return weights(total, sel.width, own)
+
+    def _class_shares(self, w: np.ndarray, own: np.ndarray | None) -> np.ndarray:
+        onehot = np.eye(len(self._classes))[self._class_codes]
+        counts = onehot.sum(axis=0)[None, :]
+        prior = counts - (onehot[own] if own is not None else 0.0)
+        prior = prior / np.maximum(prior.sum(axis=1, keepdims=True), 1.0)
+        s = w @ onehot + self._class_sel.prior * prior
+        return s / s.sum(axis=1, keepdims=True)
+
+    def _class_distance(self, shares: np.ndarray) -> np.ndarray:
+        """``(R, N)`` 1 - the row's predicted share of example j's class, in the group's unit."""
+        d = 1.0 - shares[:, self._class_codes]
+        if 'class' not in self._groups.norm:
+            self._groups.norm['class'] = float(d.mean()) if d.mean() > 0 else 1.0
+        return d / self._groups.norm['class']
+
+    def _fit_assignments(self, db, rows: np.ndarray, dist: dict) -> None:
+        n = db.n_fingers
+        orders = db.orderings
+        if n < 2 or len(db) < 2:
+            return
+        identity = int(np.nonzero((orders == np.arange(n)).all(axis=1))[0][0])
+        self._order_keys = [tuple(int(c) for c in o) for o in orders]
+        self._sides = SideMatch(np.array([_finger_sides(ex, orders) for ex in db.examples]))
+        queries = np.array([side_directions(db.examples[r].contacts.points[list(db.examples[r].assignment)], orders)
+                            for r in rows])  # (R, P, n, 3)
+        truth = np.full(len(rows), identity)
+        count = len(orders)
+
+        def vote_score(votes: np.ndarray) -> tuple[int, np.ndarray, float]:
+            hits, scores = _hits(votes[None] + np.asarray(PRIORS)[:, None, None] / count, truth)
+            k = int(np.argmax(scores.sum(axis=1)))
+            return int(hits[k]), scores[k], float(PRIORS[k])
+
+        flat = weights(np.zeros((len(rows), len(db))), math.inf, rows)
+        self._sides.choose(queries, flat, vote_score)
+        match = self._sides.matches(queries)
+        sel = select(dist, rows, lambda w: vote_score(np.einsum('rj,rjk->rk', w, match)), max_groups=2)
+        total = sum((dist[g] for g in sel.groups), np.zeros((len(rows), len(db))))
+        w = weights(total, sel.width, rows)
+        _option, result = self._sides.choose(queries, w, vote_score, widths_only=True)
+        sel = Selection(sel.groups, sel.width, *result)
+        self._paper_hits = _paper_hits(db, rows, identity)
+        self._assign_sel = sel if sel.hits > self._paper_hits else None
+
+    # ------------------------------------------------------------------ predicting
+    def predict(self, query) -> Preferences:
+        """The preferences of one query (a :class:`~grasp_ik_ros.core.database.QueryFeatures` of this database).
+
+        Without examples: the home posture; with one posture among the examples: that posture.
+        """
+        db = self.database
+        if db is None or len(db) == 0:
+            return Preferences({self._home: 1.0})
+        needed = self._needed
+        d = describe(query.contacts, (query.local, query.global_, query.local_mask, query.global_mask), db.features,
+                     needed)
+        dist = {g: self._groups.query_distance(g, d.values[g][self._keep[g]], d.masks[g][self._keep[g]])
+                for g in needed if g in self._groups.z}
+        if 'paper' in needed:
+            dist['paper'] = (_paper_distance(db, query) / self._paper_norm)[None, :]
+        classes = None
+        if self._classes and 'class' in self._needed:
+            onehot = self._class_onehot
+            s = self._vote(self._class_sel, dist) @ onehot + self._class_prior
+            shares = s / s.sum()
+            dist['class'] = ((1.0 - shares[self._class_codes]) / self._groups.norm['class'])[None, :]
+            classes = {c: float(p) for c, p in zip(self._classes, shares.tolist()) if c}
+        postures = self._posture(dist)
+        assignments = self._assignments(query.contacts.points, dist)
+        return Preferences(postures, assignments, classes)
+
+    def _vote(self, sel: Selection, dist: dict) -> np.ndarray:
+        """``(N,)`` one query's kernel weights (:func:`~grasp_ik_ros.core.preferences.kernel.weights`, one row)."""
+        if sel.width == math.inf or not sel.groups:
+            return np.ones(len(self.database))
+        total = dist[sel.groups[0]][0]
+        for g in sel.groups[1:]:
+            total = total + dist[g][0]
+        return np.exp((total.min() - total) * (0.5 / (sel.width * sel.width)))
+
+    def _posture(self, dist: dict) -> dict[str, float]:
+        labels = self._labels
+        if len(labels) == 1:
+            return {labels[0]: 1.0}
+        s = self._vote(self._posture_sel, dist) @ self._posture_targets + self._posture_prior
+        p = (s / s.sum()).tolist()
+        return dict(zip(labels, p))
+
+    def _assignments(self, points, dist: dict) -> dict[tuple[int, ...], float] | None:
+        if self._assign_sel is None:
+            return None
+        orders = self.database.orderings
+        match = self._sides.match(side_directions(points, orders))  # (N, P)
+        t = self._vote(self._assign_sel, dist) @ match + self._assign_sel.prior / len(orders)
+        return dict(zip(self._order_keys, (t / t.sum()).tolist()))
+
+
+def _describe_selection(sel: Selection) -> dict:
+    return {'groups': list(sel.groups), 'width': None if sel.width == math.inf else sel.width,
+            'prior': sel.prior, 'pooling': sel.pooling, 'hits': sel.hits, 'rows': sel.rows}
+
+
+def _finger_sides(example, orders: np.ndarray) -> np.ndarray:
+    """``(n, 3)`` an example's side directions in finger order."""
+    n = orders.shape[1]
+    return side_directions(example.contacts.points[list(example.assignment)], np.arange(n)[None])[0]
+
+
+def _paper_distance(db, query) -> np.ndarray:
+    """``(N,)`` the squared set distance d_F (eq. 8, the minimum over the orderings) of a query to every example."""
+    return db.squared_set_distances(query)
+
+
+def _paper_hits(db, rows: np.ndarray, identity: int) -> int:
+    """Left-out examples whose assignment the nearest other example's best ordering (d_F, eq. 8) predicts."""
+    order = tuple(int(c) for c in db.orderings[identity])
+    hits = 0
+    for r in rows:
+        nbs = [nb for nb in db.nearest(db.example_query(int(r)), 2) if nb.index != int(r)]
+        hits += bool(nbs) and tuple(nbs[0].ordering) == order
+    return hits

@@ -1,0 +1,448 @@
+"""The search of the IK tree (Sec. IV-B2): the paper's three modes and ``imitate``.
+
+See :mod:`grasp_ik_ros.core.solver` for the rules and the cost; :class:`SearchContext` is one search
+(the references, the tree, the preferences) and is made by :meth:`GraspSolver.solve
+<grasp_ik_ros.core.solver.GraspSolver.solve>`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from grasp_ik_ros.core.config import SearchMode, SolverParams
+from grasp_ik_ros.core.domain import DomainKind
+from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
+from grasp_ik_ros.core.preferences import Preferences
+from grasp_ik_ros.core.result import Candidate
+from grasp_ik_ros.core.robot import all_assignments
+from grasp_ik_ros.core.tree import IKTree, Node
+
+__all__ = ['FINITE_BRANCHING', 'IMITATE_BEAM', 'IMITATE_FIRST_ROUND', 'IMITATE_ROUND', 'IMITATE_SPREAD',
+           'RETRY_SPREAD', 'SearchContext']
+
+#: A finite domain with at most this many values is searched exhaustively by the imitate mode.
+FINITE_BRANCHING = 8
+#: The imitate mode's descents keep at most this many nodes per level below one assignment (the
+#: nearest to the example, by the cost's weighted joint distance): a four-finger hand on a numeric IK
+#: otherwise follows every combination of its fingers' small finite domains (hundreds of arm completions).
+IMITATE_BEAM = 16
+#: The imitate mode's descents start from at most this many values of the first ranges of all the hand's
+#: assignments together: each assignment gets ``IMITATE_SPREAD // n!`` of its first range's values (at least one,
+#: its ends included, evenly spaced). The first range's choice shapes the whole arm (a redundant arm's hand roll
+#: decides its swivel): a gripper's two assignments get 4 values each (held-out seeds 3, 7, 11 of a gripper on a
+#: redundant arm: the same matches as with 8 each, in 60 ms against 100 ms), a three-finger hand's 6 one, a four-finger
+#: hand's 24 one (a four-finger hand on a 6-joint arm, 24 queries: 8 each measured assignment match 92 % against
+#: 88 %, 6.9 s against 0.8 s a solve).
+IMITATE_SPREAD = 8
+#: The imitate mode descends up to this many feasible assignments (in bound order) together, each level of all of
+#: them in one batch of the numeric IK (a four-finger hand's 24 in one round: 1.6-1.7 s against 1.9-2.0 s one by one).
+IMITATE_ROUND = 24
+#: The first round holds this many: the feasible assignment of the lowest bound alone (usually the most probable
+#: one), whose best leaf then bounds out the others before any of them is descended (the same answers as a first
+#: round of IMITATE_ROUND, in a third to a half of the time: docs/benchmarks.md).
+IMITATE_FIRST_ROUND = 1
+#: Values of the first range the imitate mode starts from when it searches the best leaf's assignment again because
+#: that leaf is not in the most probable posture (:meth:`SearchContext._posture_retry`): a posture held on one side
+#: of a range's value (a redundant arm's swivel) may lie between the values the first descents tried.
+RETRY_SPREAD = 8
+
+
+
+class SearchContext:
+    """One search: the references (the T examples or the home posture), the tree and the query's preferences.
+
+    ``preferences`` (:class:`~grasp_ik_ros.core.preferences.Preferences`) are what the imitate mode's
+    discrete-choice term uses; the paper's modes ignore them.
+    """
+
+    def __init__(self, solver, refs, params: SolverParams, tree: IKTree, preferences: Preferences):
+        self.solver = solver
+        self.refs = refs
+        self.params = params
+        self.tree = tree
+        self.d_f = refs.d_f
+        self.dc = refs.dc  # [contact, t, finger]
+        robot = solver.robot
+        self.n = robot.n_fingers
+        f_l, f_g = refs.f_local, refs.f_global
+        self.w_f = params.alpha / (self.n * f_l + f_g) if (f_l or f_g) else 0.0
+        self.w_c = (1.0 - params.alpha) / max(f_l, 1)
+        self.ex_q = refs.joints
+        self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
+        self.preferences = preferences
+        #: The most probable posture: the descents also go towards a reference in it (:meth:`_descent_targets`).
+        self.posture = preferences.posture
+        self._ref_postures = robot.postures_of(refs.joints)
+        self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
+
+    # -- costs
+    def d_t(self, contact: int) -> np.ndarray:
+        """Eq. 11 for finger 1 on ``contact`` against each of the T examples."""
+        return self.w_f * self.d_f + self.w_c * self.dc[contact, :, 0]
+
+    def a_term(self, assignment, t: int) -> float:
+        """The assignment term of the total cost: contact distances of fingers 1..n-1 to example t (eq. 10)."""
+        return self.w_c * float(sum(self.dc[assignment[k], t, k] for k in range(self.n - 1)))
+
+    def fixed_terms(self, assignment) -> np.ndarray:
+        """(T,) the feature and assignment terms of the total cost against each of the T examples."""
+        k = self.n - 1
+        a_terms = self.dc[list(assignment[:k]), :, list(range(k))].sum(axis=0) if k else np.zeros(len(self.d_f))
+        return self.w_f * self.d_f + self.w_c * a_terms
+
+    def every_fixed_terms(self, assignments: list) -> np.ndarray:
+        """(P, T) :meth:`fixed_terms` of several assignments in one gather (the same numbers, row by row)."""
+        k = self.n - 1
+        if not k:
+            return np.broadcast_to(self.w_f * self.d_f, (len(assignments), len(self.d_f)))
+        idx = np.array([a[:k] for a in assignments], dtype=int).reshape(len(assignments), k)
+        a_terms = self.dc[idx, :, np.arange(k)].sum(axis=1)  # (P, k, T) summed over k, as fixed_terms does
+        return self.w_f * self.d_f + self.w_c * a_terms
+
+    def total(self, assignment, q, t: int) -> tuple[float, dict]:
+        """The total cost of a leaf against example t, and its terms (the paper's; no discrete-choice term)."""
+        a_term = self.a_term(assignment, t)
+        j_term = float(np.sum(self.w_j * np.abs(q - self.ex_q[t])))
+        f_term = self.w_f * float(self.d_f[t])
+        terms = {'features': f_term, 'assignment': a_term, 'joints': j_term,
+                 'd_T': float(self.d_t(assignment[0])[t])}
+        return f_term + a_term + j_term, terms
+
+    # -- search
+    def search(self) -> list[Candidate]:
+        """The candidate leaves of the parameters' mode, cheapest first."""
+        search = {SearchMode.HEURISTIC: self._heuristic, SearchMode.HYBRID: self._hybrid,
+                  SearchMode.FULL: self._full, SearchMode.IMITATE: self._imitate}[self.params.mode]
+        cands = search()
+        cands.sort(key=lambda c: (c.cost, c.assignment))
+        return cands
+
+    def _descend_joints(self, node: Node, t: int, alternatives: bool) -> list[Candidate]:
+        """Greedy descent of the joint levels towards example t; optional runner-up branches."""
+        tree = self.tree
+        robot = self.solver.robot
+        target = self.ex_q[t]
+        out = []
+        stack = [(node, alternatives)]
+        while stack:
+            cur, alt = stack.pop()
+            while not tree.is_leaf(cur):
+                kids = tree.children(cur)
+                assert kids, f'dead end at level {cur.level}: every node must have a completion'
+                j = robot.index(tree.level_joint(cur.level + 1))
+                d = np.array([abs(k.value - target[j]) for k in kids])
+                order = np.argsort(d, kind='stable')
+                if alt and len(kids) > 1 and len(kids) <= 4:
+                    stack.append((kids[order[1]], False))
+                cur = kids[order[0]]
+            q = tree.solution(cur)
+            cost, terms = self.total(cur.assignment, q, t)
+            out.append(Candidate(cur.assignment, q, t, cost, terms, cur))
+        return out
+
+    def _assignment_descent(self, t: int, first: Node) -> Node:
+        """Greedy descent of the assignment levels below ``first`` with d_C to example t."""
+        tree = self.tree
+        cur = first
+        while cur.level < self.n - 1:
+            kids = tree.children(cur)
+            assert kids, 'dead end in the assignment levels'
+            k = cur.level  # finger index (0-based) of the children
+            d = [self.dc[c.value, t, k] for c in kids]
+            cur = kids[int(np.argmin(d))]
+        return cur
+
+    def _heuristic(self) -> list[Candidate]:
+        tree = self.tree
+        level1 = tree.children(tree.root)
+        assert level1, 'no feasible first-level node'
+        best = None
+        for node in level1:
+            dt = self.d_t(node.value)
+            t = int(np.argmin(dt))
+            if best is None or dt[t] < best[0]:
+                best = (dt[t], node, t)
+        _, node, t = best
+        leaf_parent = self._assignment_descent(t, node)
+        return self._descend_joints(leaf_parent, t, self.params.k_best > 1)
+
+    def _assignment_leaves(self) -> list[Node]:
+        tree = self.tree
+        out = []
+        stack = [tree.root]
+        while stack:
+            cur = stack.pop()
+            if cur.level == self.n - 1:
+                out.append(cur)
+                continue
+            stack.extend(reversed(tree.children(cur)))
+        return out
+
+    def _hybrid(self) -> list[Candidate]:
+        leaves = self._assignment_leaves()
+        ts = [int(np.argmin(self.d_t(leaf.assignment[0]))) for leaf in leaves]
+        # the greedy paths first, every assignment's levels together (a numeric IK batches them)
+        descend_together(self.tree, leaves, [self.ex_q[t] for t in ts])
+        cands = []
+        for leaf, t in zip(leaves, ts):
+            cands.extend(self._descend_joints(leaf, t, self.params.k_best > 1))
+        return cands
+
+    def _descend_branching(self, node: Node, t: int) -> np.ndarray:
+        """The leaves below ``node`` by :func:`~grasp_ik_ros.core.lockstep.branch_level`'s rule, towards example t.
+
+        Every value of a finite domain of at most :data:`FINITE_BRANCHING` values, the value nearest
+        example t in a range; at most :data:`IMITATE_BEAM` children kept per level, those nearest
+        example t (the weighted joint distance of the cost).
+
+        Returns:
+            (N, m) the leaves' joint vectors.
+        """
+        tree = self.tree
+        out = []
+        frontier = [] if tree.is_leaf(node) else [(node, 0, 0.0)]
+        if tree.is_leaf(node):
+            out.append(tree.solution(node))
+        while frontier:
+            frontier, leaves = branch_level(tree, frontier, [self.ex_q[t]], FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
+            out.extend(tree.solution(leaf) for leaf, _i, _c in leaves)
+        return np.array(out).reshape(-1, len(self.solver.robot.joints))
+
+    def _first_level_leaves(self, leaf: Node, best: float = math.inf) -> np.ndarray | None:
+        """Every leaf below the first joint level's discretized values, from the partial IK in one batch.
+
+        None when the assignment's partial IK has no ``first_level_leaves`` (the tree is then descended).
+        With one answer asked for (k_best = 1), no leaf (an empty array) when the first level's values
+        already bound every leaf's cost at ``best`` or more (:meth:`_first_level_bound`): the batch is not made.
+        """
+        aik = self.tree.assignment_ik(leaf.assignment)
+        complete = getattr(aik, 'first_level_leaves', None)
+        if complete is None:
+            return None
+        values = [k.value for k in self.tree.children(leaf)]
+        if self.params.k_best == 1 and values and self._first_level_bound(leaf, values) >= best:
+            return np.zeros((0, len(self.solver.robot.joints)))
+        sols = complete(values, self.params.resolution)
+        if sols is None:
+            return None
+        qs = np.concatenate(sols) if sols else np.zeros((0, len(self.solver.robot.joints)))
+        self.tree.count_batch_leaves(len(qs))
+        return qs if len(qs) else None
+
+    def _first_level_bound(self, leaf: Node, values: list) -> float:
+        """A lower bound of the cost of every leaf below ``leaf`` whose first joint takes one of ``values``.
+
+        A leaf's cost against example t is at least the fixed terms (features, assignment, vote) plus
+        the first joint's share of the joint term, ``w_j |v - q_t|`` for its value v; the posture term
+        and the other joints' shares are >= 0.
+        """
+        joint = self.solver.robot.index(self.tree.level_joint(leaf.level + 1))
+        gap = np.abs(np.asarray(values, dtype=float)[:, None] - self.ex_q[None, :, joint]).min(axis=0)  # (T,)
+        fixed = self._fixed.get(leaf.assignment) if self._fixed else None
+        return float(np.min((self.fixed_terms(leaf.assignment) if fixed is None else fixed) + self.w_j[joint] * gap))
+
+    def _ranked(self, assignment, qs: np.ndarray) -> list[Candidate]:
+        """Leaves of one assignment scored against every one of the T examples, the best kept as candidates.
+
+        A leaf's cost is the total cost against the example it is closest to (as the full
+        search scores it) plus the discrete-choice term: ``posture_weight (1 - P(posture) / max P)`` of its
+        posture and the same of its assignment (:meth:`_assignment_votes`, in its fixed terms). Kept:
+        the cheapest few and the cheapest of each posture (the answer, alternatives, and spares
+        should the check of the answer fail).
+        """
+        robot = self.solver.robot
+        joints = np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j
+        fixed = self._fixed.get(assignment) if self._fixed else None
+        total = (self.fixed_terms(assignment) if fixed is None else fixed)[None, :] + joints  # (N, T)
+        ts = np.argmin(total, axis=1)
+        postures = robot.postures_of(qs)
+        off = self.preferences.posture_costs(postures)
+        cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * off
+        order = np.argsort(cost, kind='stable').tolist()
+        keep = order[: 2 * self.params.k_best + 2]
+        for p in set(postures):
+            first = next(i for i in order if postures[i] == p)
+            if first not in keep:
+                keep.append(first)
+        # the kept leaves' terms as :meth:`total` gives them (the same operations), the per-example ones once
+        vote = float(self._assignment_votes([assignment])[0])
+        d_t = self.d_t(assignment[0])
+        kept_ts = ts[keep].tolist()
+        a_terms = {t: self.a_term(assignment, t) for t in set(kept_ts)}
+        j_terms = np.sum(self.w_j * np.abs(qs[keep] - self.ex_q[kept_ts]), axis=1).tolist()
+        out = []
+        for i, t, j_term in zip(keep, kept_ts, j_terms):
+            f_term = self.w_f * float(self.d_f[t])
+            posture = self.params.posture_weight * float(off[i])
+            terms = {'features': f_term, 'assignment': a_terms[t], 'joints': j_term, 'd_T': float(d_t[t]),
+                     'posture': posture, 'assignment_vote': vote}
+            out.append(Candidate(assignment, qs[i].copy(), t, f_term + a_terms[t] + j_term + posture + vote, terms,
+                                 None))
+        return out
+
+    def _imitate(self) -> list[Candidate]:
+        """Assignments in the order of their cost bound, until the bound exceeds the best leaf found.
+
+        Per assignment, every leaf below the first joint level's values (the partial IK's
+        batched first_level_leaves, or the tree descended: every value of a finite domain, ranges
+        greedily towards the nearest example, at most :data:`IMITATE_BEAM` nodes per level) is scored
+        against every one of the T examples. The descended assignments go in rounds of
+        :data:`IMITATE_ROUND` feasible ones, each round's levels made together (a numeric IK batches
+        them), the first round the lowest bound's alone (:data:`IMITATE_FIRST_ROUND`); the bound is checked
+        before each assignment joins a round. With one distinct answer
+        asked for (k_best = 1), an assignment whose feature and assignment terms alone (at the best
+        example) cost more than the best leaf so far cannot win, so its feasibility is never decided
+        (branch and bound); with k_best > 1 every assignment is searched. The descents' references and
+        starts: :meth:`_descent_targets`, :meth:`_spread_starts`.
+        """
+        tree = self.tree
+        assignments = all_assignments(self.n)
+        fixed = self.every_fixed_terms(assignments) + self._assignment_votes(assignments)[:, None]
+        self._fixed = dict(zip(assignments, fixed))
+        bounds = fixed.min(axis=1).tolist()
+        bounded = sorted(zip(bounds, assignments))
+        cands: list[Candidate] = []
+        best = math.inf
+        tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
+        spread = max(1, IMITATE_SPREAD // len(assignments))
+        pending = list(bounded)
+        first_round = True
+        while pending:
+            # the next IMITATE_ROUND feasible assignments (bound order) are descended together: a
+            # numeric IK makes one level of all of them at once
+            batch = []
+            size = IMITATE_FIRST_ROUND if first_round else IMITATE_ROUND
+            first_round = False
+            while pending and len(batch) < size:
+                bound, assignment = pending.pop(0)
+                if self.params.k_best == 1 and bound >= best:
+                    pending = []
+                    break
+                leaf = tree.assignment_leaf(assignment)
+                if leaf is None:
+                    continue
+                qs = self._first_level_leaves(leaf, best)
+                if qs is not None:
+                    if len(qs):  # (none: bounded out)
+                        found = self._ranked(assignment, qs)
+                        cands.extend(found)
+                        best = min([best] + [c.cost for c in found])
+                else:
+                    batch.append((assignment, leaf, self._descent_targets(assignment)))
+            for found in self._descend_batch(batch, spread):
+                cands.extend(found)
+                best = min([best] + [c.cost for c in found])
+        cands.extend(self._posture_retry(cands))
+        return cands
+
+    def _descend_batch(self, batch: list, spread: int) -> list[list[Candidate]]:
+        """Per ``(assignment, leaf, targets)`` of ``batch``, the ranked leaves of its descents.
+
+        The descents start below the first range of each assignment (``spread`` values of it,
+        :meth:`_spread_starts`) and go towards each of its targets (reference indices); the nodes they
+        visit are made each level together for the whole batch.
+        """
+        if not batch:
+            return []
+        starts = self._spread_starts([leaf for _a, leaf, _ts in batch], spread)
+        pairs = [(node, t) for (_a, _leaf, ts), nodes in zip(batch, starts) for node in nodes for t in ts]
+        expand_together(self.tree, [node for node, _t in pairs], [self.ex_q[t] for _n, t in pairs],
+                        FINITE_BRANCHING, IMITATE_BEAM, self.w_j)
+        return [self._ranked(assignment, np.concatenate([self._descend_branching(node, t) for node in nodes
+                                                         for t in ts]))
+                for (assignment, _leaf, ts), nodes in zip(batch, starts)]
+
+    def _posture_retry(self, cands: list[Candidate]) -> list[Candidate]:
+        """The best leaf's assignment searched again when that leaf is not in the most probable posture.
+
+        From :data:`RETRY_SPREAD` values of the assignment's first range, towards every reference in the
+        most probable posture (every reference when none is): the descents below one value of a range keep the
+        value nearest their reference's, and a posture held on one side of a range (a redundant arm's swivel)
+        may lie between the values tried. Only where the tree is descended (a numeric partial IK): a closed
+        form's first level leaves are every leaf already.
+        """
+        if not cands:
+            return []
+        best = min(cands, key=lambda c: (c.cost, c.assignment))
+        robot = self.solver.robot
+        if robot.posture(best.q) == self.posture:
+            return []
+        leaf = self.tree.assignment_leaf(best.assignment)
+        if leaf is None or getattr(self.tree.assignment_ik(best.assignment), 'first_level_leaves', None) is not None:
+            return []
+        targets = [t for t, p in enumerate(self._ref_postures) if p == self.posture] or list(range(len(self.ex_q)))
+        return self._descend_batch([(best.assignment, leaf, targets)], RETRY_SPREAD)[0]
+
+    def _assignment_votes(self, assignments: list) -> np.ndarray:
+        """(P,) the imitate mode's assignment term: ``posture_weight (1 - P(a) / max P)`` of each assignment.
+
+        P is the preference model's (0 for every assignment when it leaves them to the costs). The term is
+        in the assignments' fixed terms, so it also orders the assignments' search (their bounds).
+        """
+        return self.params.posture_weight * self.preferences.assignment_costs(assignments)
+
+    def _spread_starts(self, leaves: list[Node], spread: int) -> list[list[Node]]:
+        """Per assignment leaf, the nodes its descents start from: ``spread`` values of its first range.
+
+        The levels of a single value below the assignment are walked down (each level for every
+        leaf together, :meth:`~grasp_ik_ros.core.robot.ContactIK.prefetch` when the partial IK has it);
+        at the first range the descents start from ``spread`` of its discretized values (evenly spaced, its
+        ends included), as below the first joint level of ``first_level_leaves``: a greedy choice in
+        the first range that shapes the whole arm (a redundant arm's hand roll decides its swivel
+        below) would otherwise follow the reference's raw joint value, which depends on where its
+        object lay. With a spread of one, or at a finite domain of several values (a hand's finger
+        joints) or a leaf, the descents start where the walk stopped (the range greedy, as before).
+        """
+        tree = self.tree
+        prefetch = getattr(tree.ctx, 'prefetch', None)
+        out: list[list[Node] | None] = [None] * len(leaves)
+        current = dict(enumerate(leaves))
+        while current:
+            if prefetch is not None:
+                asked = [(n.assignment, n.prefix) for n in current.values()
+                         if n.children_ is None and not tree.is_leaf(n)]
+                if asked:
+                    prefetch(asked, tree.resolution)
+            for i, node in list(current.items()):
+                kids = [] if tree.is_leaf(node) else tree.children(node)
+                if kids and node.children_domain is DomainKind.RANGE and spread > 1:
+                    picks = np.unique(np.linspace(0, len(kids) - 1, min(len(kids), spread)).round().astype(int))
+                    out[i] = [kids[k] for k in picks]
+                elif len(kids) == 1:
+                    current[i] = kids[0]
+                    continue
+                else:
+                    out[i] = [node]
+                current.pop(i)
+        return out
+
+    def _descent_targets(self, assignment) -> list[int]:
+        """The references the imitate mode descends towards below one assignment: one, or two.
+
+        The reference of the least d_T for the assignment's first finger (the paper's choice of
+        example at level 1); and when its posture is not the most probable one (:attr:`posture`), also the
+        reference in that posture with the least d_T. A descent keeps one value per range,
+        the nearest to its reference's: a posture that a range holds on one side of a value (a
+        redundant arm's swivel) is found only by a descent towards a reference in that posture.
+        """
+        d_t = self.d_t(assignment[0])
+        first = int(np.argmin(d_t))
+        if self._ref_postures[first] == self.posture:
+            return [first]
+        same = [t for t in np.argsort(d_t, kind='stable') if self._ref_postures[t] == self.posture]
+        return [first, int(same[0])] if same else [first]
+
+    def _full(self) -> list[Candidate]:
+        tree = self.tree
+        cands = []
+        for leaf in tree.leaves():
+            q = tree.solution(leaf)
+            best = None
+            for t in range(len(self.ex_q)):
+                cost, terms = self.total(leaf.assignment, q, t)
+                if best is None or cost < best.cost:
+                    best = Candidate(leaf.assignment, q, t, cost, terms, leaf)
+            cands.append(best)
+        return cands

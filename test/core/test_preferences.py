@@ -1,0 +1,163 @@
+"""The preference model: learnt from the examples, chosen on them by leave-one-out, order-free, with fallbacks."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from grasp_ik_ros.bags.solver import load_solver
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.example import Example, ExampleSource
+from grasp_ik_ros.core.preferences import PreferenceModel, Preferences, describe, side_patterns
+from grasp_ik_ros.core.preferences.kernel import LEFT_OUT_ROWS, left_out_rows, weights
+from grasp_ik_ros.core.solver import GraspSolver
+from grasp_ik_ros.sim.random_grasps import random_grasp
+
+
+@pytest.fixture(scope='module')
+def scara():
+    return load_solver()[0]
+
+
+def place_demonstrator(robot, count: int, seed: int, left_posture: str = 'elbow_up') -> list[Example]:
+    """Grasps whose posture is ``left_posture`` exactly when the grasp lies left of the base (y > 0)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < count:
+        q, contacts = random_grasp(robot, rng)
+        left = contacts.points[:, 1].mean() > 0.0
+        if (robot.posture(q) == left_posture) != left:
+            continue
+        out.append(Example(contacts, tuple(range(robot.n_fingers)), robot.as_dict(q),
+                           ExampleSource(f'place:{len(out)}')))
+    return out
+
+
+def test_a_posture_that_follows_the_place_is_learnt_from_the_place(scara):
+    robot = scara.robot
+    db = ExampleDatabase(place_demonstrator(robot, 60, seed=1), joint_names=robot.joint_names)
+    model = PreferenceModel.fit(robot, db)
+    assert set(model.report['posture']['groups']) & {'place', 'bearing'}
+    held_out = place_demonstrator(robot, 40, seed=2)
+    hits = sum(model.predict(db.prepare(ex.contacts)).posture == robot.posture(ex.joint_vector(robot.joint_names))
+               for ex in held_out)
+    assert hits >= 36  # 90 %: the rule is exact, the boundary is where the examples are sparse
+    mirrored = ExampleDatabase(place_demonstrator(robot, 60, seed=1, left_posture='elbow_down'),
+                               joint_names=robot.joint_names)
+    flipped = PreferenceModel.fit(robot, mirrored)
+    agree = sum(flipped.predict(mirrored.prepare(ex.contacts)).posture
+                == model.predict(db.prepare(ex.contacts)).posture for ex in held_out)
+    assert agree <= 4  # the other demonstrator's habit: the opposite answers
+
+
+def test_a_posture_that_follows_nothing_is_the_examples_shares(scara):
+    """Postures drawn at random: no descriptor predicts them, and the left-out selection adds none."""
+    robot = scara.robot
+    rng = np.random.default_rng(3)
+    examples = []
+    for i in range(40):
+        q, contacts = random_grasp(robot, rng)
+        examples.append(Example(contacts, (0, 1, 2), robot.as_dict(q), ExampleSource(f'random:{i}')))
+    db = ExampleDatabase(examples, joint_names=robot.joint_names)
+    model = PreferenceModel.fit(robot, db)
+    shares = model.predict(db.prepare(examples[0].contacts)).postures
+    if not model.report['posture']['groups']:
+        counts = {p: robot.postures_of(db.joints).count(p) / len(db) for p in shares}
+        assert shares == pytest.approx(counts)
+    assert max(shares.values()) < 0.9  # never a confident guess
+
+
+def test_the_shipped_demonstrators_classes_and_habits_are_found_on_the_examples(scara):
+    model = scara.preference_model()
+    report = model.report
+    assert report['classes'] and report['class']['hits'] > 0.6 * report['examples']
+    assert report['posture']['hits'] >= 0.8 * report['examples']
+    assert report['assignment'] is not None
+    assert report['assignment']['hits'] > report['assignment_paper_hits']
+
+
+def test_preferences_do_not_depend_on_the_order_the_contacts_are_given_in(scara):
+    db = scara.database
+    for ex in db.examples[:8]:
+        base = scara.preferences(ex.contacts)
+        order = [2, 0, 1]
+        moved = scara.preferences(ex.contacts.permuted(order))
+        assert moved.postures == pytest.approx(base.postures)
+        # contact k of the permuted set is contact order[k] of the original
+        where = {old: new for new, old in enumerate(order)}
+        for a, p in base.assignments.items():
+            assert moved.assignments[tuple(where[c] for c in a)] == pytest.approx(p)
+
+
+def test_an_example_as_a_query_is_predicted_its_own_posture_and_assignment_mostly(scara):
+    db = scara.database
+    robot = scara.robot
+    posture = assignment = 0
+    for i, ex in enumerate(db.examples):
+        prefs = scara.preferences(ex.contacts)
+        posture += prefs.posture == robot.posture(db.joints[i])
+        assignment += prefs.assignment == tuple(ex.assignment)
+    assert posture >= 0.9 * len(db) and assignment >= 0.9 * len(db)
+
+
+def test_the_fallbacks_no_examples_one_posture_few_examples(scara):
+    robot = scara.robot
+    home = PreferenceModel.home(robot)
+    assert home.postures == {robot.posture(robot.home()): 1.0} and home.assignment is None
+    cold = GraspSolver(robot, None)
+    assert cold.preferences(scara.database.examples[0].contacts).postures == home.postures
+    examples = list(scara.database.examples)
+    up = [ex for ex in examples if robot.posture(ex.joint_vector(robot.joint_names)) == 'elbow_up']
+    one = ExampleDatabase(up[:5], joint_names=robot.joint_names)
+    assert PreferenceModel.fit(robot, one).predict(one.prepare(examples[0].contacts)).postures == {'elbow_up': 1.0}
+    down = [ex for ex in examples if robot.posture(ex.joint_vector(robot.joint_names)) == 'elbow_down']
+    two = ExampleDatabase([up[0], down[0]], joint_names=robot.joint_names)
+    shares = PreferenceModel.fit(robot, two).predict(two.prepare(examples[5].contacts)).postures
+    assert set(shares) == {'elbow_up', 'elbow_down'} and all(0.2 < p < 0.8 for p in shares.values())
+
+
+def test_examples_without_classes_fit_without_a_class_vote(scara):
+    robot = scara.robot
+    bare = [dataclasses.replace(ex, source=dataclasses.replace(ex.source, object_class=''))
+            for ex in scara.database.examples]
+    db = ExampleDatabase(bare, joint_names=robot.joint_names)
+    model = PreferenceModel.fit(robot, db)
+    assert not model.report['classes'] and 'class' not in model.report['posture']['groups']
+    prefs = model.predict(db.prepare(bare[0].contacts))
+    assert prefs.classes is None and math.isclose(sum(prefs.postures.values()), 1.0)
+
+
+def test_the_kernel_weights_count_the_nearest_one_and_leave_the_own_example_out():
+    d = np.array([[0.0, 0.2, 0.8], [0.5, 0.1, 0.3]])
+    w = weights(d, 0.2, own=np.array([0, 1]))
+    assert w[0, 0] == 0.0 and w[1, 1] == 0.0
+    assert w[0, 1] == 1.0 and w[1, 2] == 1.0  # the nearest other example counts 1
+    assert w[0, 2] == pytest.approx(math.exp(-(0.8 - 0.2) / (2 * 0.04)))
+    assert weights(d, math.inf, own=np.array([0, 1])).tolist() == [[0.0, 1.0, 1.0], [1.0, 0.0, 1.0]]
+    assert len(left_out_rows(10)) == 10 and len(left_out_rows(10 * LEFT_OUT_ROWS)) == LEFT_OUT_ROWS
+
+
+def test_side_patterns_are_unit_rms_and_seen_from_the_robot():
+    points = np.array([[1.0, 0.1, 0.0], [1.0, -0.1, 0.0]])
+    p = side_patterns(points, np.array([[0, 1], [1, 0]]))
+    assert np.allclose(p[0], [0, 1, 0, 0, -1, 0]) and np.allclose(p[1], [0, -1, 0, 0, 1, 0])
+    turned = points @ np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # the grasp moved round the base
+    assert np.allclose(side_patterns(turned, np.array([[0, 1]])), p[:1])
+    assert np.allclose(side_patterns(points * 3.0, np.array([[0, 1]])), p[:1])  # and larger
+
+
+def test_describe_is_order_free(scara):
+    ex = scara.database.examples[3]
+    a = describe(ex.contacts)
+    b = describe(ex.contacts.permuted([1, 2, 0]))
+    for g in a.values:
+        np.testing.assert_allclose(a.values[g], b.values[g], rtol=1e-12, atol=1e-12)
+
+
+def test_preference_costs_are_one_minus_the_relative_probability():
+    prefs = Preferences({'a': 0.6, 'b': 0.3}, {(0, 1): 0.25, (1, 0): 0.75})
+    assert prefs.posture == 'a' and prefs.assignment == (1, 0)
+    assert prefs.posture_costs(['a', 'b', 'c']).tolist() == [0.0, 0.5, 1.0]
+    assert prefs.assignment_costs([(0, 1), (1, 0)]).tolist() == [pytest.approx(2 / 3), 0.0]
+    assert not Preferences({'a': 1.0}).assignment_costs([(0, 1)]).any()
