@@ -54,6 +54,7 @@ bench: $(STAMP)
 	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.bench.report $(BENCH_ARGS)
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.spatial | tee bench_results/spatial.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.imitation3d | tee bench_results/imitation3d.txt
+	$(VENV_PYTHON) -m grasp_ik_ros.bench.preferences | tee bench_results/preferences.txt
 
 clean:
 	rm -rf build install log *.egg-info .pytest_cache .ruff_cache

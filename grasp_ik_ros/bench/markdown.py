@@ -335,6 +335,9 @@ def docs_folder() -> Path:
 def write_docs(results: dict, out: Path, docs: Path | None = None) -> dict:
     """Copy the key plots to docs/images/ and write docs/benchmarks.md.
 
+    The section of the habit profiles (:mod:`grasp_ik_ros.bench.preferences`, a run of its own) is
+    appended from ``out/preferences.json`` when that run has saved one.
+
     Args:
         results: the run's results.
         out: the results folder holding the plots.
@@ -354,5 +357,9 @@ def write_docs(results: dict, out: Path, docs: Path | None = None) -> dict:
         if src.is_file():
             shutil.copyfile(src, images / name)
             copied.append(f'docs/images/{name}')
-    (docs / 'benchmarks.md').write_text(render_markdown(results))
+    text = render_markdown(results)
+    from grasp_ik_ros.bench.preferences_report import saved_section
+
+    section = saved_section(out)  # the habit profiles' section, from preferences.json when saved
+    (docs / 'benchmarks.md').write_text(text + '\n' + section if section else text)
     return {'markdown': 'docs/benchmarks.md', 'images': copied}
