@@ -62,17 +62,18 @@ class Descriptors:
 def _points3(points) -> np.ndarray:
     p = np.asarray(points, dtype=float)
     if p.shape[1] == 2:
-        p = np.hstack([p, np.zeros((p.shape[0], 1))])
+        out = np.zeros((p.shape[0], 3))
+        out[:, :2] = p
+        return out
     return p
 
 
 def egocentric(centre) -> np.ndarray:
     """``(3, 3)`` rows: radial (from the base's z axis towards ``centre``, horizontal), left, up."""
-    c = np.asarray(centre, dtype=float)
-    radial = np.array([c[0], c[1], 0.0])
-    length = float(np.linalg.norm(radial))
-    radial = radial / length if length > MIN_RADIAL else np.array([1.0, 0.0, 0.0])
-    return np.array([radial, [-radial[1], radial[0], 0.0], [0.0, 0.0, 1.0]])
+    x, y = float(centre[0]), float(centre[1])
+    length = math.hypot(x, y)
+    x, y = (x / length, y / length) if length > MIN_RADIAL else (1.0, 0.0)
+    return np.array([[x, y, 0.0], [-y, x, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _size(contacts: ContactSet, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

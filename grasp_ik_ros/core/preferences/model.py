@@ -437,10 +437,12 @@ class PreferenceModel:
         if db is None or len(db) == 0:
             return Preferences({self._home: 1.0})
         needed = self._needed
-        d = describe(query.contacts, (query.local, query.global_, query.local_mask, query.global_mask), db.features,
-                     needed)
-        dist = {g: self._groups.query_distance(g, d.values[g][self._keep[g]], d.masks[g][self._keep[g]])
-                for g in needed if g in self._groups.z}
+        dist = {}
+        if any(g in self._groups.z for g in needed):
+            d = describe(query.contacts, (query.local, query.global_, query.local_mask, query.global_mask),
+                         db.features, needed)
+            dist = {g: self._groups.query_distance(g, d.values[g][self._keep[g]], d.masks[g][self._keep[g]])
+                    for g in needed if g in self._groups.z}
         if 'paper' in needed:
             dist['paper'] = (_paper_distance(db, query) / self._paper_norm)[None, :]
         classes = None
