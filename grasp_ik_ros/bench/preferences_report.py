@@ -114,7 +114,7 @@ def markdown_section(result: dict) -> str:
         '## Imitating other demonstrators (habit profiles)',
         '',
         'Reproduce with `python -m grasp_ik_ros.bench.preferences` (part of `make bench`; '
-        f'total {result["seconds"]:.0f} s in this run; recordings cached). Each habit profile '
+        f'{_timing(result)}). Each habit profile '
         '(`grasp_ik_ros/sim/profiles.py`) is a simulated demonstrator whose preferred posture and '
         "thumb side are a plain function of the object's class, size, form, place or approach "
         '(or constant), followed with the given consistency; its examples are written to an MCAP '
@@ -122,7 +122,10 @@ def markdown_section(result: dict) -> str:
         '(assignments) proven by verified IK on their contacts; cells are matches/queries. '
         "*majority*: the examples' most common posture / side pattern, no IK; "
         "*model*: the preference model's own prediction without IK; *ceiling*: how often the "
-        'demonstrator itself took its preferred choice on these queries. Held-out profiles were '
+        'demonstrator itself took its preferred choice on these queries (no strict bound: where '
+        "it fell back from its preference, the fallback can be predictable too; the SCARA's "
+        'assignment column holds few queries, most contact sets allowing one assignment only). '
+        'Held-out profiles were '
         'committed before any solver ran on them and are used for nothing but this report '
         '(see the module docstring of `grasp_ik_ros/bench/preferences.py`).',
     ]
@@ -160,6 +163,18 @@ def markdown_section(result: dict) -> str:
     for rows in result['robots'].values():
         lines += [f'- `{r["profile"]}` ({_set(r)}): {r["rule"]}' for r in rows]
     return '\n'.join([*lines, '', END]) + '\n'
+
+
+def _timing(result: dict) -> str:
+    recorded = sum(
+        r.get('record_seconds', 0.0) for rows in result['robots'].values() for r in rows
+    )
+    how = (
+        f'of which {recorded:.0f} s recording examples and queries'
+        if recorded
+        else 'every recording from the cache'
+    )
+    return f'{result["seconds"]:.0f} s in this run, {how}'
 
 
 def saved_section(out: Path) -> str:
