@@ -2,9 +2,11 @@
 
 Both compute the same formulas in the same order; on the held-out and the shipped examples' contact
 sets (contours included, so the collision test runs), at the scan grid and random abductions, for
-every assignment, they must agree: the same feasibility, margins, palm angles and joint vectors (to
-1e-12: bit for bit where numba's and numpy's elementary functions agree, as on this project's
-machines), and the same answers of a solve.
+every assignment, they must agree: the same feasibility, margins, palm angles and joint vectors, and
+the same answers of a solve. The values agree bit for bit where numba's and numpy's elementary
+functions do (as on this project's machines); on other CPUs they may differ in the last bits (a
+difference of 1.8e-12 was seen on a finger slide of ~3e4, near a singular branch), so the values are
+compared relative to their size (:func:`_same`).
 """
 
 from __future__ import annotations
@@ -33,12 +35,28 @@ ROBOT = RobotModel.from_urdf()
 CONTACTS = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out'][:6] + GOLDEN['leave_one_out'][24:30]]
 
 
+#: The compiled and the numpy values agree to this relative to each value, or to this times the typical
+#: (median) size of its branch's or joint's values (a value near 0 got by cancellation keeps the absolute
+#: error of its terms). The two paths differ by a few ulps where numba's and numpy's elementary functions
+#: differ (6e-17 relative seen); a wrong formula, order or branch by far more (1e-6 and up).
+RTOL = 1e-12
+
+
 def _same(x, y, label):
+    """The same NaN and inf entries (infinities of the same sign), the same finite values to RTOL (see there)."""
     assert x.shape == y.shape, label
     assert np.array_equal(np.isnan(x), np.isnan(y)), label
     assert np.array_equal(np.isinf(x), np.isinf(y)), label
-    fin = np.isfinite(x)
-    assert np.max(np.abs(x[fin] - y[fin]), initial=0.0) <= 1e-12, label
+    assert np.array_equal(x[np.isinf(x)], y[np.isinf(y)]), label
+    # one scale per branch (margins, palm angles) or per joint (joint vectors): the last axis
+    for j in range(x.shape[-1]):
+        xj, yj = x[..., j], y[..., j]
+        fin = np.isfinite(xj)
+        if not fin.any():
+            continue
+        scale = float(np.median(np.abs(yj[fin])))
+        np.testing.assert_allclose(xj[fin], yj[fin], rtol=RTOL, atol=RTOL * scale,
+                                   err_msg=f'{label}, column {j} (median |value| {scale:.3g})')
 
 
 def test_compiled_and_numpy_evaluations_agree(monkeypatch):
@@ -68,6 +86,29 @@ def test_compiled_and_numpy_evaluations_agree(monkeypatch):
         collided += int(((fast.margin >= -1e-12) & ~fast.ok).sum())
     assert feasible > 100, 'the contact sets should have feasible branches'
     assert collided >= 10, 'some branches should be ruled out by the collision test alone'
+
+
+def test_the_comparison_allows_last_bits_and_catches_a_disagreement():
+    ik = PlanarHandIK(ROBOT)
+    ctx = ik.for_contacts(CONTACTS[0])
+    ctx.assignments(list(permutations(range(3))))
+    lam = ik.scan_grid
+    q = ctx._spread_eval(np.tile(lam, 6), np.repeat(np.arange(6), len(lam)), want_q=True).q
+    fin = np.isfinite(q)
+    assert np.abs(q[fin]).max() > 1e4  # huge slides near singular branches, next to slides of some cm
+    ulps = q.copy()
+    ulps[fin] = np.nextafter(np.nextafter(q[fin], np.inf), np.inf)  # two ulps up, everywhere
+    _same(ulps, q, 'two ulps')
+    typical = tuple(np.argwhere(fin & (np.abs(q) > 0.01) & (np.abs(q) < 1.0))[0])
+    for relative in (1e-9, -1e-10):
+        wrong = q.copy()
+        wrong[typical] *= 1 + relative
+        with pytest.raises(AssertionError):
+            _same(wrong, q, f'{relative:g} at {typical}')
+    wrong = q.copy()
+    wrong[fin & (np.abs(q) > 1e4)] *= 1 + 1e-10
+    with pytest.raises(AssertionError):
+        _same(wrong, q, 'the huge slides 1e-10 off')
 
 
 def test_solves_agree_on_both_paths(monkeypatch):
