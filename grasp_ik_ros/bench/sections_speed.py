@@ -82,6 +82,9 @@ def section_dbsize(bench: BenchContext) -> dict:
             kind = f'{len(pool)} recorded, tiled with jitter 1e-4'
         build = time.perf_counter() - t0
         solver = GraspSolver(bench.robot, db, bench.params)
+        t0 = time.perf_counter()
+        solver.prepare()  # the preference model, fitted when the examples are loaded (as the node does)
+        prepare = time.perf_counter() - t0
         near, solve = [], []
         for q in queries:
             t1 = time.perf_counter()
@@ -90,9 +93,9 @@ def section_dbsize(bench: BenchContext) -> dict:
             t1 = time.perf_counter()
             solver.solve(q.contacts)
             solve.append((time.perf_counter() - t1) * 1e3)
-        rows.append({'examples': size, 'kind': kind, 'build_s': build, 'nearest_ms_median': percentile(near, 50),
-                     'nearest_ms_p95': percentile(near, 95), 'solve_ms_median': percentile(solve, 50),
-                     'solve_ms_p95': percentile(solve, 95)})
+        rows.append({'examples': size, 'kind': kind, 'build_s': build, 'prepare_s': prepare,
+                     'nearest_ms_median': percentile(near, 50), 'nearest_ms_p95': percentile(near, 95),
+                     'solve_ms_median': percentile(solve, 50), 'solve_ms_p95': percentile(solve, 95)})
         bench.log(f'  N={size}: nearest {rows[-1]["nearest_ms_median"]:.2f} ms, '
                   f'solve {rows[-1]["solve_ms_median"]:.1f} ms')
     return {'queries': len(queries), 'T': 5, 'mode': bench.params.mode.value, 'rows': rows}

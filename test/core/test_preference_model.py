@@ -161,3 +161,17 @@ def test_preference_costs_are_one_minus_the_relative_probability():
     assert prefs.posture_costs(['a', 'b', 'c']).tolist() == [0.0, 0.5, 1.0]
     assert prefs.assignment_costs([(0, 1), (1, 0)]).tolist() == [pytest.approx(2 / 3), 0.0]
     assert not Preferences({'a': 1.0}).assignment_costs([(0, 1)]).any()
+
+
+def test_a_large_database_makes_its_choices_on_an_evenly_spread_subset_and_votes_with_every_example(scara):
+    from grasp_ik_ros.bench.scaling import tiled_database
+    from grasp_ik_ros.core.preferences.model import SELECTION_EXAMPLES
+
+    robot = scara.robot
+    db = tiled_database(scara.database, SELECTION_EXAMPLES + 300, np.random.default_rng(3))
+    model = PreferenceModel.fit(robot, db)
+    assert model.report['left_out'] <= SELECTION_EXAMPLES and model.database is db
+    assert len(model._codes) == len(db) == len(model._sides.examples)
+    assert all(len(z) == len(db) for z in model._groups.z.values())
+    prefs = model.predict(db.prepare(scara.database.examples[4].contacts))
+    assert prefs.posture == robot.posture(scara.database.joints[4])

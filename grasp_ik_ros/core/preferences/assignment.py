@@ -64,6 +64,13 @@ class SideMatch:
         out._cache()
         return out
 
+    def replaced(self, examples) -> SideMatch:
+        """A match of other examples' side directions, the same option."""
+        out = SideMatch(np.asarray(examples, dtype=float).reshape(-1, *self.examples.shape[1:]))
+        out.option = self.option
+        out._cache()
+        return out
+
     def _cache(self) -> None:
         self._ex = self.option.transform(self.examples)  # (N, D)
         self._ex_sq = np.einsum('nd,nd->n', self._ex, self._ex)[:, None]

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.preferences.assignment import SideMatch
 from grasp_ik_ros.core.preferences.descriptors import GROUPS, describe, side_directions
 from grasp_ik_ros.core.preferences.kernel import Selection, left_out_rows, select, weights
@@ -42,6 +43,9 @@ __all__ = ['POOLING', 'PRIORS', 'PreferenceModel', 'Preferences']
 PRIORS = (0.1, 0.5, 2.0)
 #: A model extended by recorded examples makes its choices again once they have grown by this fraction.
 REFIT_GROWTH = 0.25
+#: A database of more examples makes its choices on this many of them, evenly spread (the cost of a fit is
+#: bounded; the votes then use every example).
+SELECTION_EXAMPLES = 500
 #: How much an example's vote is its class's shares rather than its own choice (chosen with the rest).
 POOLING = (0.0, 1.0)
 #: A hit is a truth more probable than every other choice by this much (ties are misses).
@@ -104,8 +108,15 @@ class _Groups:
     norm: dict[str, float] = field(default_factory=dict)  # group -> mean pairwise distance (the unit)
 
     def extended(self, db, start: int) -> _Groups:
-        """The groups with the examples of ``db`` from index ``start`` on added (the same scalers and units)."""
-        z, known = dict(self.z), dict(self.known)
+        """The groups with the examples of ``db`` from index ``start`` on added (the same scalers and units).
+
+        ``start`` 0: the groups of ``db``'s examples alone (those of this one dropped).
+        """
+        if start == 0:
+            z = {g: np.zeros((0, v.shape[1])) for g, v in self.z.items()}
+            known = {g: np.zeros((0, v.shape[1]), dtype=bool) for g, v in self.known.items()}
+        else:
+            z, known = dict(self.z), dict(self.known)
         rows = {g: [] for g in self.z}
         for i in range(start, len(db)):
             d = describe(db.examples[i].contacts, (db.local[i], db.global_[i], db.local_mask[i], db.global_mask[i]),
@@ -115,8 +126,8 @@ class _Groups:
                 v = np.asarray(d.values[g], dtype=float)[self.keep[g]]
                 rows[g].append((np.where(k, (v - self.mean[g]) / self.scale[g], 0.0), k))
         for g in self.z:
-            z[g] = np.vstack([self.z[g]] + [r[0][None] for r in rows[g]])
-            known[g] = np.vstack([self.known[g]] + [r[1][None] for r in rows[g]])
+            z[g] = np.vstack([z[g]] + [r[0][None] for r in rows[g]])
+            known[g] = np.vstack([known[g]] + [r[1][None] for r in rows[g]])
         return _Groups(z, known, self.mean, self.scale, self.keep, dict(self.norm))
 
     def query_distance(self, g: str, values: np.ndarray, known: np.ndarray) -> np.ndarray:
@@ -260,6 +271,13 @@ class PreferenceModel:
         """
         if previous is not None and previous._extends_to(database):
             return previous._extended(robot, database)
+        if database is not None and len(database) > SELECTION_EXAMPLES:
+            pick = np.unique(np.linspace(0, len(database) - 1, SELECTION_EXAMPLES).round().astype(int))
+            sub = ExampleDatabase.from_features(
+                [database.examples[i] for i in pick], database.local[pick], database.global_[pick],
+                database.local_mask[pick], database.global_mask[pick], features=database.features,
+                joint_names=database.joint_names)
+            return cls.fit(robot, sub)._extended(robot, database, start=0)
         model = cls()
         model.database = database
         model._home = robot.posture(robot.home())
@@ -325,22 +343,30 @@ class PreferenceModel:
         new = {ex.source.object_class or '' for ex in database.examples[len(old):]}
         return not self._classes or new <= set(self._classes)
 
-    def _extended(self, robot, database) -> PreferenceModel:
-        """This model with the examples ``database`` adds (:meth:`fit`'s ``previous``): the choices kept."""
+    def _extended(self, robot, database, start: int | None = None) -> PreferenceModel:
+        """This model with the examples ``database`` adds (:meth:`fit`'s ``previous``): the choices kept.
+
+        ``start`` 0: the model of ``database``'s examples alone with this one's choices (made on a subset).
+        """
         model = copy.copy(self)
-        start = len(self.database)
+        start = len(self.database) if start is None else start
+        old = self._codes[:start]
         model.database = database
         added = robot.postures_of(database.joints[start:])
         model._labels = self._labels + [p for p in dict.fromkeys(added) if p not in self._labels]
-        model._codes = np.concatenate([self._codes, [model._labels.index(p) for p in added]]).astype(int)
+        model._codes = np.concatenate([old, [model._labels.index(p) for p in added]]).astype(int)
         model._groups = self._groups.extended(database, start)
         if self._classes:
-            model._class_codes = np.concatenate([self._class_codes, [
-                self._classes.index(ex.source.object_class or '') for ex in database.examples[start:]]]).astype(int)
+            names = [ex.source.object_class or '' for ex in database.examples[start:]]
+            model._classes = self._classes + [c for c in dict.fromkeys(names) if c not in self._classes]
+            model._class_codes = np.concatenate([self._class_codes[:start],
+                                                 [model._classes.index(c) for c in names]]).astype(int)
         if self._sides is not None:
-            model._sides = self._sides.extended([_finger_sides(ex, database.orderings)
-                                                 for ex in database.examples[start:]])
+            sides = [_finger_sides(ex, database.orderings) for ex in database.examples[start:]]
+            model._sides = self._sides.extended(sides) if start else self._sides.replaced(sides)
         model.report = dict(self.report, examples=len(database), postures=model._labels)
+        if not start:
+            model._selected_on = len(database)
         model._finish()
         return model
 
