@@ -100,16 +100,17 @@ def _mechanism(name: str, column: Column, data: dict, speed: str) -> str:
         return 'it does less work per query'
     if name == 'full':
         if column.key == 'posture_match':
-            return (f"there the leaf of least total cost had the demonstrator's posture while the T examples' "
-                    f"consensus, which {DEFAULT_MODE}'s posture term follows, had the other one")
+            return (f"there the leaf of least total cost had the demonstrator's posture while the preference model, "
+                    f"which {DEFAULT_MODE}'s posture term follows, found the other one more probable")
         return ('both score the same leaves against every one of the T examples; where their answers differ, '
-                f"{DEFAULT_MODE}'s posture term moved its answer to the posture the references agree on, and "
+                f"{DEFAULT_MODE}'s posture term moved its answer to the posture the preference model found most "
+                "probable, and "
                 f"there the full search's leaf of least total cost had its {top_joint(data)} nearer the "
                 f"demonstrator's{speed}")
     if name in PAPER_MODES:
         if column.key == 'posture_match':
-            return ("there the value nearest the kept example at the posture-deciding level was right and the T "
-                    "examples' consensus was not")
+            return ("there the value nearest the kept example at the posture-deciding level was right and the "
+                    "preference model's most probable posture was not")
         if column.key == 'assignment_match':
             return f'its single greedy descent kept an assignment that {DEFAULT_MODE} ranked below another'
         return (f'{DEFAULT_MODE} ranks its leaves by total cost plus the posture term, and the leaf it ranked '
@@ -231,9 +232,8 @@ def hybrid_analysis(results: dict) -> list[str]:
                      '(Joint hierarchy, below). ')
     text += (f"{DEFAULT_MODE} keeps the robot's hierarchy and instead scores every leaf below the first joint "
              "level's values (both postures) against every one of the T examples, as the full search does, adds a "
-             'posture term against the posture the references agree on (a reference of a known object class '
-             "votes with its class's posture shares among the examples), and verifies the answers lazily in cost "
-             'order.')
+             "posture term from the preference model learnt from the examples (posture_weight (1 - P / max P)), "
+             'and verifies the answers lazily in cost order.')
     plain = secs.get('modes', {}).get('without_posture_term')
     if plain and plain.get('summary'):
         text += (f' Without its posture term (posture_weight 0) it matches the posture on '
