@@ -138,7 +138,7 @@ class TeachingSession:
             k = len(self._examples)
             stamp, note = self._free_stamp(contacts.stamp)
         bag = self.folder / self.name if self.folder is not None else ''
-        source = ExampleSource(f'{self.name}:{k}', '', 'taught', str(bag), stamp)
+        source = ExampleSource(f'{self.name}:{k}', '', '', str(bag), stamp)  # the object's class is not known
         return Example(replace(contacts, stamp=stamp), tuple(int(a) for a in assignment), dict(joints), source), \
             error, note
 

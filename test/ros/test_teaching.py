@@ -75,3 +75,12 @@ def test_a_record_after_the_merge_is_merged_too_and_open_sessions_are_left_alone
     TeachingSession(tmp_path).recover(ROBOT)
     assert len(load_examples(tmp_path / dead.name, ROBOT).examples) == 3
     assert alive.records.is_dir()  # its process (this one's parent) runs: not touched
+
+
+def test_a_taught_example_carries_no_object_class_and_keeps_none_in_its_bag(tmp_path):
+    """The node does not know what the object is: its examples are class-less, as the preference model expects."""
+    session = TeachingSession(tmp_path)
+    _taught(session, demo.synthetic_examples(ROBOT, 2, seed=83))
+    session.close()
+    loaded = load_examples(tmp_path, ROBOT).examples
+    assert len(loaded) == 2 and all(e.source.object_class == '' for e in loaded)
