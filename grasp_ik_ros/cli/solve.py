@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         if contacts.meta.get('shape', '').startswith('ignored'):
             print(f'warning: the shape is {contacts.meta["shape"]}', file=sys.stderr)
     solver, report = load_solver(args.examples, robot, params)
+    solver.prepare()  # the model fitted and the solve path warmed up before the first contact set
     for warning in report.warnings:
         print(f'warning: {warning}', file=sys.stderr)
     for note in report.notes:

@@ -72,6 +72,8 @@ class GraspSolver:
         self.ik = robot.partial_ik(self.params.friction)
         self.database = None
         self._model: PreferenceModel | None = None  # of self.database, fitted when first needed
+        #: True once :meth:`prepare` has solved once (the warm-up).
+        self.warm = False
         if database is not None:
             self.set_database(database)
         self._spans = np.maximum(robot.upper - robot.lower, 1e-12)
@@ -92,8 +94,16 @@ class GraspSolver:
         self.database = database
 
     def prepare(self) -> None:
-        """Fit the preference model now, not in the first imitate solve (the node calls this when it loads examples)."""
+        """Fit the preference model now, and warm the solve path up once, so the first request costs what others do.
+
+        The node calls this when it loads examples, the CLI when it has loaded them. The warm-up solves the first
+        example's own contacts once per solver (imports, caches and compiled code loaded; SCARA: the first solve
+        had cost 1.8x the warm median). Answers do not change.
+        """
         self.preference_model()
+        if not self.warm and self.database is not None and len(self.database):
+            self.warm = True
+            self.solve(self.database.examples[0].contacts)
 
     def preference_model(self) -> PreferenceModel:
         """The preference model of the current examples (:mod:`grasp_ik_ros.core.preferences`), fitted once."""

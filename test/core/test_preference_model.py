@@ -175,3 +175,19 @@ def test_a_large_database_makes_its_choices_on_an_evenly_spread_subset_and_votes
     assert all(len(z) == len(db) for z in model._groups.z.values())
     prefs = model.predict(db.prepare(scara.database.examples[4].contacts))
     assert prefs.posture == robot.posture(scara.database.joints[4])
+
+
+def test_prepare_fits_the_model_and_warms_the_solve_path_up_once(scara, monkeypatch):
+    solver = GraspSolver(scara.robot, scara.database, scara.params)
+    calls = []
+    solve = GraspSolver.solve
+    monkeypatch.setattr(GraspSolver, 'solve', lambda self, c, **k: calls.append(c) or solve(self, c, **k))
+    solver.prepare()
+    solver.prepare()
+    assert solver.warm and len(calls) == 1 and solver._model is not None
+    cold = GraspSolver(scara.robot, None)
+    cold.prepare()
+    assert not cold.warm  # nothing to warm up on without examples
+    query = scara.database.examples[7].contacts
+    fresh = GraspSolver(scara.robot, scara.database, scara.params)
+    assert solver.solve(query).positions == fresh.solve(query).positions
