@@ -97,8 +97,8 @@ class GraspSolver:
         """Fit the preference model now, and warm the solve path up once, so the first request costs what others do.
 
         The node calls this when it loads examples, the CLI when it has loaded them. The warm-up solves the first
-        example's own contacts once per solver (imports, caches and compiled code loaded; SCARA: the first solve
-        had cost 1.8x the warm median). Answers do not change.
+        example's own contacts once per solver (imports, caches and compiled code loaded: a first solve had cost up
+        to 1.8x the warm median). Answers do not change.
         """
         self.preference_model()
         if not self.warm and self.database is not None and len(self.database):
