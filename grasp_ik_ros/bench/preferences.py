@@ -72,7 +72,7 @@ from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.evaluation.baselines import NearestCopyBaseline
-from grasp_ik_ros.evaluation.imitation import make_query
+from grasp_ik_ros.evaluation.imitation import make_query, save_pickle
 from grasp_ik_ros.sim import demonstrator as planar_demo
 from grasp_ik_ros.sim import demonstrator3d as spatial_demo
 from grasp_ik_ros.sim import profiles as profiles_module
@@ -149,11 +149,7 @@ def recorded(robot, profile: HabitProfile, counts: tuple[int, int], cache: Path 
     held = demo.held_out_queries(counts[1], seed=QUERY_SEED)
     data = {'examples': examples, 'held': held}
     if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix('.tmp')
-        with tmp.open('wb') as fh:
-            pickle.dump(data, fh)
-        tmp.replace(path)
+        save_pickle(path, data)
     return {**data, 'seconds': time.perf_counter() - t0, 'cached': False}
 
 

@@ -59,6 +59,7 @@ __all__ = [
     'data_source',
     'evaluate',
     'make_query',
+    'save_pickle',
     'score',
     'summarize',
     'sweep_examples',
@@ -226,11 +227,7 @@ class DemonstratorSource:
         value = make()
         self.record_seconds[key] = time.perf_counter() - t0
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix('.tmp')
-            with tmp.open('wb') as fh:
-                pickle.dump(value, fh)
-            tmp.replace(path)
+            save_pickle(path, value)
         return value
 
     def examples(self, count: int, seed: int = 0) -> list[Example]:
@@ -241,6 +238,15 @@ class DemonstratorSource:
         """``count`` held-out queries with the demonstrator's answers (cached)."""
         raw = self._cached('queries', count, seed, lambda: list(self.demonstrator.held_out_queries(count, seed)))
         return [make_query(self.robot, cs, ex, obj) for obj, cs, ex in raw]
+
+
+def save_pickle(path: Path, value) -> None:
+    """Write ``value`` to ``path`` as a pickle, atomically (a temporary file renamed): no torn file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix('.tmp')
+    with tmp.open('wb') as fh:
+        pickle.dump(value, fh)
+    tmp.replace(path)
 
 
 def data_source(robot: Robot, cache_dir: str | Path | None = None, source: str | None = None):
