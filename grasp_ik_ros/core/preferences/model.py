@@ -117,17 +117,12 @@ class _Groups:
             known = {g: np.zeros((0, v.shape[1]), dtype=bool) for g, v in self.known.items()}
         else:
             z, known = dict(self.z), dict(self.known)
-        rows = {g: [] for g in self.z}
-        for i in range(start, len(db)):
-            d = describe(db.examples[i].contacts, (db.local[i], db.global_[i], db.local_mask[i], db.global_mask[i]),
-                         db.features, tuple(self.z))
-            for g in self.z:
-                k = np.asarray(d.masks[g], dtype=bool)[self.keep[g]]
-                v = np.asarray(d.values[g], dtype=float)[self.keep[g]]
-                rows[g].append((np.where(k, (v - self.mean[g]) / self.scale[g], 0.0), k))
+        values, masks = _raw_descriptors(db, start, tuple(self.z))
         for g in self.z:
-            z[g] = np.vstack([z[g]] + [r[0][None] for r in rows[g]])
-            known[g] = np.vstack([known[g]] + [r[1][None] for r in rows[g]])
+            k = masks[g][:, self.keep[g]]
+            v = values[g][:, self.keep[g]]
+            z[g] = np.vstack([z[g], np.where(k, (v - self.mean[g]) / self.scale[g], 0.0)])
+            known[g] = np.vstack([known[g], k])
         return _Groups(z, known, self.mean, self.scale, self.keep, dict(self.norm))
 
     def query_distance(self, g: str, values: np.ndarray, known: np.ndarray) -> np.ndarray:
@@ -149,6 +144,21 @@ class _Groups:
         count = np.maximum(used.sum(axis=1, keepdims=True), 1.0)
         d2 = d2 / count
         return d2 / self.norm.get(g, 1.0)
+
+
+def _raw_descriptors(db, start: int, groups) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """``(values, masks)``: group -> ``(k, d_g)`` the raw descriptors of ``db``'s examples from ``start`` on."""
+    values: dict[str, list] = {g: [] for g in groups}
+    masks: dict[str, list] = {g: [] for g in groups}
+    for i in range(start, len(db)):
+        d = describe(db.examples[i].contacts, (db.local[i], db.global_[i], db.local_mask[i], db.global_mask[i]),
+                     db.features, groups)
+        for g in groups:
+            values[g].append(d.values[g])
+            masks[g].append(d.masks[g])
+    width = {g: len(values[g][0]) if values[g] else 0 for g in groups}
+    return ({g: np.array(v, dtype=float).reshape(len(v), width[g]) for g, v in values.items()},
+            {g: np.array(m, dtype=bool).reshape(len(m), width[g]) for g, m in masks.items()})
 
 
 def _standardize(rows: list, masks: list) -> tuple[np.ndarray, ...]:
@@ -248,7 +258,6 @@ class PreferenceModel:
         self._assign_sel: Selection | None = None
         self._sides: SideMatch | None = None
         self._home: str | None = None
-        self._keep: dict[str, np.ndarray] = {}
         self._paper_hits = 0
         self._needed: tuple[str, ...] = ()
         self._paper_norm = 1.0
@@ -371,21 +380,14 @@ class PreferenceModel:
         return model
 
     def _fit_groups(self, db) -> None:
-        values: dict[str, list] = {g: [] for g in GROUPS}
-        masks: dict[str, list] = {g: [] for g in GROUPS}
-        for i, ex in enumerate(db.examples):
-            d = describe(ex.contacts, (db.local[i], db.global_[i], db.local_mask[i], db.global_mask[i]), db.features)
-            for g in GROUPS:
-                values[g].append(d.values[g])
-                masks[g].append(d.masks[g])
+        values, masks = _raw_descriptors(db, 0, GROUPS)
         z, known, mean, scale, keep = {}, {}, {}, {}, {}
         for g in GROUPS:
-            if not len(values[g][0]):
+            if not values[g].shape[1]:
                 continue
             zg, kg, mg, sg, keep_g = _standardize(values[g], masks[g])
             if zg.shape[1]:
                 z[g], known[g], mean[g], scale[g], keep[g] = zg, kg, mg, sg, keep_g
-        self._keep = keep
         groups = _Groups(z, known, mean, scale, keep)
         for g in z:
             d = groups.distances(z[g], known[g], g)
@@ -467,7 +469,8 @@ class PreferenceModel:
         if any(g in self._groups.z for g in needed):
             d = describe(query.contacts, (query.local, query.global_, query.local_mask, query.global_mask),
                          db.features, needed)
-            dist = {g: self._groups.query_distance(g, d.values[g][self._keep[g]], d.masks[g][self._keep[g]])
+            keep = self._groups.keep
+            dist = {g: self._groups.query_distance(g, d.values[g][keep[g]], d.masks[g][keep[g]])
                     for g in needed if g in self._groups.z}
         if 'paper' in needed:
             dist['paper'] = (_paper_distance(db, query) / self._paper_norm)[None, :]
