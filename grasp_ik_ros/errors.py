@@ -4,6 +4,10 @@ Every error says what was wrong and what would be valid. All derive from
 :class:`GraspIKError`, itself a :class:`ValueError`, so callers can catch one type.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
+
 
 class GraspIKError(ValueError):
     """Base class of every error raised on bad input by grasp_ik_ros."""
@@ -31,3 +35,20 @@ class ExampleError(GraspIKError):
 
 class BagError(ExampleError):
     """A rosbag2 bag cannot be read or written (missing, corrupt, wrong topics or types)."""
+
+
+class MissingJointsError(GraspIKError):
+    """A ``sensor_msgs/JointState`` lacks some of the robot's actuated joints.
+
+    Attributes:
+        names: the names the message has.
+        missing: the robot joints it lacks.
+        joint_names: the robot's actuated joints.
+    """
+
+    def __init__(self, names: Sequence[str], missing: Sequence[str], joint_names: Sequence[str]):
+        self.names = list(names)
+        self.missing = list(missing)
+        self.joint_names = list(joint_names)
+        super().__init__(f'the joint state lacks the robot joints {self.missing} (it has {self.names}; '
+                         f'the actuated joints are {self.joint_names})')

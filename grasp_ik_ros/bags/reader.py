@@ -2,7 +2,7 @@
 
 Only standard ROS 2 message types are used, so ``ros2 bag info/play`` and Foxglove open the
 bags. The bag code imports no rclpy: it works where ROS is not installed. The message fields are
-read and written by :mod:`grasp_ik_ros.ros.messages`, the same functions as the node's.
+read and written by :mod:`grasp_ik_ros.messages`, the same functions as the node's.
 
 Bag convention
 --------------
@@ -28,7 +28,7 @@ every message of an example at that time, in nanoseconds). Topic names are the d
     ``data[i]`` is the index of the contact held by finger ``i`` (fingers in the robot's
     finger order); layout ``dim[0] = (label 'finger', size n, stride n)``, ``data_offset`` 0.
 ``/grasp_examples/shape`` -- ``visualization_msgs/msg/Marker`` (optional; spatial robots)
-    The object's closed triangle mesh as a TRIANGLE_LIST (:func:`grasp_ik_ros.ros.messages.shape_from_marker`) in
+    The object's closed triangle mesh as a TRIANGLE_LIST (:func:`grasp_ik_ros.messages.shape_from_marker`) in
     the contact set's frame; paired like the contour. For a spatial robot (:attr:`Robot.spatial`)
     the contacts are read in 3-D (``pose.position`` with z; the pose's x axis any 3-D outward
     normal) with the shape attached (its volume centroid the centre of mass); a shape farther than
@@ -88,16 +88,15 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import Reader
 
+from grasp_ik_ros import messages
 from grasp_ik_ros.bags.files import find_bags
 from grasp_ik_ros.bags.info import apply_exact, decode_info
 from grasp_ik_ros.bags.topics import BASE_FRAME, TYPESTORE, BagTopics, format_time, ns_to_stamp, stamp_to_ns
 from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.robot import Robot
-from grasp_ik_ros.errors import BagError, GraspIKError, InvalidParameterError
-from grasp_ik_ros.ros import messages
-from grasp_ik_ros.ros.errors import MissingJointsError
-from grasp_ik_ros.ros.messages import INT32_MULTI_ARRAY, JOINT_STATE, MARKER, NS, POLYGON_STAMPED, POSE_ARRAY, STRING
+from grasp_ik_ros.errors import BagError, GraspIKError, InvalidParameterError, MissingJointsError
+from grasp_ik_ros.messages import INT32_MULTI_ARRAY, JOINT_STATE, MARKER, NS, POLYGON_STAMPED, POSE_ARRAY, STRING
 
 #: Default pairing tolerance (s) between a contact set and a streamed joint state / contour.
 DEFAULT_TOLERANCE = 0.05

@@ -31,7 +31,7 @@ def bag_robot(path: str) -> BagRobot | None:
     from rosbags.rosbag2 import Reader
 
     from grasp_ik_ros.bags.topics import TYPESTORE, BagTopics
-    from grasp_ik_ros.ros.messages import JOINT_STATE
+    from grasp_ik_ros.messages import JOINT_STATE
 
     topics = BagTopics()
     try:

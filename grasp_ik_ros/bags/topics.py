@@ -9,7 +9,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 
 from grasp_ik_ros.errors import InvalidParameterError
-from grasp_ik_ros.ros.messages import (
+from grasp_ik_ros.messages import (
     INT32_MULTI_ARRAY,
     JOINT_STATE,
     MARKER,
@@ -30,7 +30,7 @@ STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 STORAGE_SUFFIXES = ('.mcap', '.db3')
 #: The message definitions of ROS 2 Jazzy.
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-#: rosbags' message classes for :mod:`grasp_ik_ros.ros.messages`; sequences as numpy arrays.
+#: rosbags' message classes for :mod:`grasp_ik_ros.messages`; sequences as numpy arrays.
 ROSBAGS = MessageTypes(TYPESTORE.types.__getitem__, lambda array: array)
 
 
@@ -45,7 +45,7 @@ class BagTopics:
         assignment: ``std_msgs/msg/Int32MultiArray`` finger-to-contact assignment ('' = not used).
         info: ``std_msgs/msg/String`` JSON provenance ('' = not used).
         shape: ``visualization_msgs/msg/Marker`` TRIANGLE_LIST object shapes of spatial examples
-            ('' = not used; :func:`grasp_ik_ros.ros.messages.marker_from_shape`).
+            ('' = not used; :func:`grasp_ik_ros.messages.marker_from_shape`).
         joint_states_fallbacks: topics tried, in order, when the bag has no ``joint_states`` topic
             (reading only).
     """

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from rosbags.rosbag2 import Writer
 
+from grasp_ik_ros import messages
 from grasp_ik_ros.bags.files import check_target, fsync_directory, fsync_tree
 from grasp_ik_ros.bags.info import encode_info
 from grasp_ik_ros.bags.topics import (
@@ -39,8 +40,7 @@ from grasp_ik_ros.bags.topics import (
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.errors import BagError, ExampleError
-from grasp_ik_ros.ros import messages
-from grasp_ik_ros.ros.messages import (
+from grasp_ik_ros.messages import (
     INT32_MULTI_ARRAY,
     JOINT_STATE,
     MARKER,

@@ -36,9 +36,9 @@ from pathlib import Path
 
 import psutil
 
+from grasp_ik_ros import messages
 from grasp_ik_ros.bench.node_roundtrip import close_all, percentile
 from grasp_ik_ros.robots.scara.model import RobotModel
-from grasp_ik_ros.ros import messages
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess
 from grasp_ik_ros.ros.demo import examples_bag, held_out_queries, synthetic_queries
 

@@ -31,10 +31,10 @@ from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
+from grasp_ik_ros import messages
 from grasp_ik_ros.core.config import DEFAULT_FRICTION, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.robot import Robot
-from grasp_ik_ros.ros import messages
 from grasp_ik_ros.ros.command import NODE_NAME
 from grasp_ik_ros.ros.inputs import with_contour
 

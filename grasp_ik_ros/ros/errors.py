@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
 
 from grasp_ik_ros.errors import GraspIKError
 
@@ -21,20 +20,3 @@ def one_line(exc: BaseException) -> str:
     text = _RCL_LOCATION.sub('', str(exc)).strip().splitlines()
     first = text[0].strip() if text else ''
     return first or type(exc).__name__
-
-
-class MissingJointsError(GraspIKError):
-    """A ``sensor_msgs/JointState`` lacks some of the robot's actuated joints.
-
-    Attributes:
-        names: the names the message has.
-        missing: the robot joints it lacks.
-        joint_names: the robot's actuated joints.
-    """
-
-    def __init__(self, names: Sequence[str], missing: Sequence[str], joint_names: Sequence[str]):
-        self.names = list(names)
-        self.missing = list(missing)
-        self.joint_names = list(joint_names)
-        super().__init__(f'the joint state lacks the robot joints {self.missing} (it has {self.names}; '
-                         f'the actuated joints are {self.joint_names})')

@@ -21,7 +21,7 @@ import numpy as np
 from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
 from grasp_ik_ros.core.shapes import Shape
 from grasp_ik_ros.errors import GraspIKError
-from grasp_ik_ros.ros.messages import format_stamp, stamp_key
+from grasp_ik_ros.messages import format_stamp, stamp_key
 
 #: How many recent contours are kept for pairing by stamp.
 CONTOUR_BUFFER = 32

@@ -19,7 +19,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import SolveResult
-from grasp_ik_ros.ros.messages import copy_stamp
+from grasp_ik_ros.messages import copy_stamp
 
 #: RGBA colours of the fingers (finger 1 = thumb first); further fingers cycle.
 FINGER_COLOURS = ((0.90, 0.20, 0.20, 1.0), (0.20, 0.70, 0.25, 1.0), (0.20, 0.40, 0.90, 1.0))

@@ -28,7 +28,7 @@ groups of their own on a multi-threaded executor. Outputs, status events and the
 through the :class:`~grasp_ik_ros.ros.outbox.Outbox` after the service has answered.
 
 The parameters are in :mod:`grasp_ik_ros.ros.parameters`, the message fields in
-:mod:`grasp_ik_ros.ros.messages`, the markers in :mod:`grasp_ik_ros.ros.markers`, the executors,
+:mod:`grasp_ik_ros.messages`, the markers in :mod:`grasp_ik_ros.ros.markers`, the executors,
 the signals and ``main`` in :mod:`grasp_ik_ros.ros.running`; the executable
 (:mod:`grasp_ik_ros.ros.command`) answers ``--help`` before it imports them.
 """
@@ -58,13 +58,14 @@ from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
+from grasp_ik_ros import messages
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
 from grasp_ik_ros.core.contacts import MAX_CONTACTS, ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import GraspSolver, SolveResult
 from grasp_ik_ros.errors import GraspIKError
-from grasp_ik_ros.ros import loading, messages
+from grasp_ik_ros.ros import loading
 from grasp_ik_ros.ros.command import NODE_NAME
 from grasp_ik_ros.ros.errors import StartupError, one_line
 from grasp_ik_ros.ros.inputs import ContourBuffer, JointStateSlot, LatestSlot, Query, ShapeBuffer

@@ -38,8 +38,8 @@ from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.features import evaluate
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.errors import BagError, GraspIKError
+from grasp_ik_ros.messages import NS
 from grasp_ik_ros.ros.errors import StartupError
-from grasp_ik_ros.ros.messages import NS
 
 #: Suffix of a session's folder of one-example bags.
 RECORDS_SUFFIX = '.records'

@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from grasp_ik_ros import messages as ros_messages
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.bags.writer import write_examples
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.ros import demo
-from grasp_ik_ros.ros import messages as ros_messages
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, as_received, joint_state_vector
 
 ROBOT = RobotModel.from_urdf()

@@ -1,4 +1,4 @@
-"""Property-based fuzzing of every message converter (grasp_ik_ros.ros.messages); finding 10's cases.
+"""Property-based fuzzing of every message converter (grasp_ik_ros.messages); finding 10's cases.
 
 Whatever a message holds, a converter returns a value or raises a GraspIKError, nothing else.
 """
@@ -19,8 +19,9 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int32MultiArray, String
 
+from grasp_ik_ros import messages
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
-from grasp_ik_ros.ros import demo, messages
+from grasp_ik_ros.ros import demo
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 #: Any float64, the hostile ones included.

@@ -1,4 +1,4 @@
-"""Message conversions of the node (grasp_ik_ros.ros.messages): bag convention, refusals, outputs."""
+"""Message conversions of the node (grasp_ik_ros.messages): bag convention, refusals, outputs."""
 
 import math
 
@@ -10,11 +10,11 @@ from node_helpers import ROBOT
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
+from grasp_ik_ros import messages as ros_convert
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
 from grasp_ik_ros.ros import demo
-from grasp_ik_ros.ros import messages as ros_convert
 from grasp_ik_ros.ros.markers import result_to_markers
 
 STAMP = Time(sec=12, nanosec=345678901)

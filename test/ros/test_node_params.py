@@ -16,10 +16,10 @@ from node_helpers import ROBOT, corrupt_bag, in_process_solver, send_contacts, t
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 
+from grasp_ik_ros import messages as ros_convert
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.resources import default_params_file
-from grasp_ik_ros.ros import messages as ros_convert
 from grasp_ik_ros.ros.errors import StartupError
 from grasp_ik_ros.ros.parameters import parameter_table
 

@@ -30,11 +30,11 @@ from node_helpers import (
 )
 from sensor_msgs.msg import JointState
 
+from grasp_ik_ros import messages as ros_convert
 from grasp_ik_ros.bags.files import find_bags
 from grasp_ik_ros.bags.reader import load_examples
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.ros import demo
-from grasp_ik_ros.ros import messages as ros_convert
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, answered_stamp, check_answer
 
 pytestmark = pytest.mark.ros

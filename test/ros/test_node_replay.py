@@ -31,7 +31,7 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from grasp_ik_ros.ros import messages as ros_convert
+from grasp_ik_ros import messages as ros_convert
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, answered_stamp
 
 pytestmark = pytest.mark.ros

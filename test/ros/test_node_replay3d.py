@@ -21,11 +21,11 @@ from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_typestore
 from visualization_msgs.msg import Marker
 
+from grasp_ik_ros import messages as ros_convert
 from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.bags.topics import ROSBAGS
 from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE
 from grasp_ik_ros.robots.urdf.examples import example_files, example_robot
-from grasp_ik_ros.ros import messages as ros_convert
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess
 from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
 

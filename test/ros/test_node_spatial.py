@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from node_helpers import running_node
 
+from grasp_ik_ros import messages
 from grasp_ik_ros.core.shapes import Shape, pose_matrix
 from grasp_ik_ros.robots.loading import load_robot
 from grasp_ik_ros.robots.urdf.examples import example_files
-from grasp_ik_ros.ros import messages
 from grasp_ik_ros.sim.random_grasps import random_grasp
 
 pytestmark = pytest.mark.ros

@@ -9,11 +9,11 @@ from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker
 
+from grasp_ik_ros import messages
 from grasp_ik_ros.bags.topics import ROSBAGS, TYPESTORE
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.shapes import Shape, pose_matrix, shape_from_dict
 from grasp_ik_ros.errors import GraspIKError, InvalidShapeError
-from grasp_ik_ros.ros import messages
 from grasp_ik_ros.ros.inputs import Query, ShapeBuffer
 
 STAMP = Time(sec=12, nanosec=345678901)

@@ -42,8 +42,7 @@ import numpy as np
 
 from grasp_ik_ros.core.contacts import Z_TOLERANCE, ContactSet
 from grasp_ik_ros.core.shapes import Shape
-from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidShapeError
-from grasp_ik_ros.ros.errors import MissingJointsError
+from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidShapeError, MissingJointsError
 
 POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
 POLYGON_STAMPED = 'geometry_msgs/msg/PolygonStamped'
