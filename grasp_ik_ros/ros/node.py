@@ -30,7 +30,8 @@ through the :class:`~grasp_ik_ros.ros.outbox.Outbox` after the service has answe
 The parameters are in :mod:`grasp_ik_ros.ros.parameters`, the message fields in
 :mod:`grasp_ik_ros.messages`, the markers in :mod:`grasp_ik_ros.ros.markers`, the executors,
 the signals and ``main`` in :mod:`grasp_ik_ros.ros.running`; the executable
-(:mod:`grasp_ik_ros.ros.command`) answers ``--help`` before it imports them.
+(:mod:`grasp_ik_ros.ros.command`) answers ``--help`` before it imports them; the input callbacks
+(``_receive_*``, ``handle_*``) are the mixin :class:`~grasp_ik_ros.ros.receivers.InputReceivers`.
 """
 
 from __future__ import annotations
@@ -43,7 +44,6 @@ from collections import Counter
 from dataclasses import asdict, dataclass
 from functools import partial
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PolygonStamped, PoseArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -52,7 +52,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int32MultiArray, String
 from std_srvs.srv import Trigger
@@ -60,7 +59,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from grasp_ik_ros import messages
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
-from grasp_ik_ros.core.contacts import MAX_CONTACTS, ContactSet
+from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import GraspSolver, SolveResult
@@ -72,15 +71,12 @@ from grasp_ik_ros.ros.inputs import ContourBuffer, JointStateSlot, LatestSlot, Q
 from grasp_ik_ros.ros.markers import result_to_markers
 from grasp_ik_ros.ros.outbox import LatchedOutput, Outbox
 from grasp_ik_ros.ros.parameters import descriptor, parameter_problem, parameter_table, solver_params
+from grasp_ik_ros.ros.receivers import MAX_CONTOUR_MESSAGE_VERTICES, MAX_SHAPE_MESSAGE_BYTES, InputReceivers
 from grasp_ik_ros.ros.teaching import TeachingSession, check_teach_folder, extended
 
 #: How long (s) a shutdown waits for the running callbacks and the outbox; SIGTERM exits within about this.
 SHUTDOWN_GRACE = 0.4
-#: Most vertices a contour message may have (larger ones are refused before they are decoded; the
-#: solver resamples a contour to :data:`~grasp_ik_ros.core.contacts.MAX_CONTOUR_VERTICES`).
-MAX_CONTOUR_MESSAGE_VERTICES = 100_000
-#: Largest shape message (bytes) the node decodes: 200 000 triangles of 3 points of 24 bytes, and the rest.
-MAX_SHAPE_MESSAGE_BYTES = 200_000 * 3 * 24 + 65_536
+__all__ = ['GraspIKNode', 'MAX_CONTOUR_MESSAGE_VERTICES', 'MAX_SHAPE_MESSAGE_BYTES', 'SHUTDOWN_GRACE']
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -127,7 +123,7 @@ class Outcome:
     contour_rule: str = 'contour: none'
 
 
-class GraspIKNode(Node):
+class GraspIKNode(InputReceivers, Node):
     """The grasp IK node (see the module docstring and docs/node.md).
 
     Args:
@@ -384,106 +380,6 @@ class GraspIKNode(Node):
             self._solver.prepare()  # the votes' left-out tests of the examples now, not in the first request
             self._database = database
             self._load_error = ''
-
-    # -------------------------------------------------------------------------- inputs
-    def _receive_contour(self, raw: bytes) -> None:
-        peek = messages.peek_stamped_sequence(raw)
-        if peek is not None and peek[2] > MAX_CONTOUR_MESSAGE_VERTICES:
-            self._refuse_contour(Time(sec=peek[0], nanosec=peek[1]), (
-                f'it has {peek[2]} vertices, more than the {MAX_CONTOUR_MESSAGE_VERTICES} the node reads: simplify '
-                'it (contours are resampled to 512 vertices anyway)'))
-            return
-        self.handle_contour(deserialize_message(raw, PolygonStamped))
-
-    def handle_contour(self, msg) -> None:
-        """Keep a contour for pairing (a refused one is remembered as refused, logged and reported in ``~/status``)."""
-        stamp = messages.copy_stamp(msg.header.stamp)
-        try:
-            contour, note = messages.read_contour(msg, self._robot.base_frame, float(self._value('z_tolerance')))
-        except GraspIKError as exc:
-            self._refuse_contour(stamp, str(exc))
-            return
-        self._contours.add(stamp, contour, note)
-
-    def _refuse_contour(self, stamp, reason: str, what: str = 'contour') -> None:
-        stamp = messages.copy_stamp(stamp)
-        (self._shapes if what == 'shape' else self._contours).refuse(stamp, reason)
-        text = f'refused the {what} at stamp {messages.format_stamp(stamp)}: {reason}'
-        self._publish_status('refused', False, text, stamp=stamp, log=text)
-
-    def _receive_shape(self, raw: bytes) -> None:
-        peek = messages.peek_stamped_sequence(raw)
-        if len(raw) > MAX_SHAPE_MESSAGE_BYTES and peek is not None:
-            self._refuse_contour(Time(sec=peek[0], nanosec=peek[1]), f'it has {len(raw)} bytes, more than the '
-                                 f'{MAX_SHAPE_MESSAGE_BYTES} the node reads: simplify the mesh', 'shape')
-            return
-        self.handle_shape(deserialize_message(raw, Marker))
-
-    def handle_shape(self, msg) -> None:
-        """Keep a shape (Marker TRIANGLE_LIST) for pairing; a refused one is remembered as refused and reported."""
-        stamp = messages.copy_stamp(msg.header.stamp)
-        try:
-            self._shapes.add(stamp, messages.shape_from_marker(msg))
-        except GraspIKError as exc:
-            self._refuse_contour(stamp, str(exc), 'shape')
-
-    def _receive_contacts(self, raw: bytes) -> None:
-        peek = messages.peek_stamped_sequence(raw)
-        if peek is not None and peek[2] > MAX_CONTACTS:
-            try:
-                messages.check_pose_count(peek[2], self._robot.n_fingers)
-            except GraspIKError as exc:
-                self._keep_contacts(Time(sec=peek[0], nanosec=peek[1]), None, str(exc))
-                return
-        self.handle_contacts(deserialize_message(raw, PoseArray))
-
-    def handle_contacts(self, msg) -> None:
-        """Convert and keep a contact set; queue it for the worker in auto_solve mode."""
-        try:
-            contacts = messages.pose_array_to_contacts(
-                msg, self._robot.base_frame, self._robot.n_fingers,
-                z_tolerance=float(self._value('z_tolerance')), spatial=self._robot.spatial)
-            error = ''
-        except GraspIKError as exc:
-            contacts, error = None, str(exc)
-        except Exception as exc:  # anything unexpected in the conversion: refuse, keep serving
-            contacts, error = None, f'cannot read the contact set: {type(exc).__name__}: {exc}'
-        self._keep_contacts(msg.header.stamp, contacts, error)
-
-    def _keep_contacts(self, stamp, contacts: ContactSet | None, error: str) -> None:
-        stamp = messages.copy_stamp(stamp)
-        with self._lock:
-            self._counters.received += 1
-            query = Query(contacts, stamp, error, time.monotonic(), self._counters.received)
-            self._latest = query
-            if error:
-                self._counters.refused += 1
-        if error:
-            text = f'refused the contact set at stamp {messages.format_stamp(stamp)}: {error}'
-            self._publish_status('refused', False, text, stamp=stamp, log=text)
-            return
-        if self._value('auto_solve'):
-            replaced = self._slot.put(query)
-            if replaced is not None:
-                with self._lock:
-                    self._counters.dropped += 1
-                    dropped = self._counters.dropped
-                self._outbox.put(partial(self._log_dropped, replaced.stamp, stamp, dropped))
-
-    def _log_dropped(self, replaced, stamp, dropped: int) -> None:
-        self.get_logger().info(
-            f'auto_solve: dropped the contact set at stamp {messages.format_stamp(replaced)} '
-            f'(superseded by {messages.format_stamp(stamp)} while solving; {dropped} dropped so far)',
-            throttle_duration_sec=1.0)
-
-    def handle_joint_state(self, msg) -> None:
-        """Keep the robot's current joint values (for teaching); a refused joint state clears them."""
-        try:
-            joints = messages.joint_state_to_dict(msg, self._robot.joint_names)
-        except GraspIKError as exc:
-            self._joint_states.refuse(str(exc))
-            return
-        self._joint_states.update(joints)
 
     # -------------------------------------------------------------------------- solving
     def solve_query(self, query: Query, source: str) -> tuple[bool, str]:
