@@ -12,9 +12,12 @@ What it does (bounded to about a minute; exit status 0 only when every step succ
 3. prints each answer: assignment, joints, solve time and round trip, and checks it by forward
    kinematics against the contacts it sent (and that the JointState echoes the stamp);
 4. draws the grasps into a PNG (:func:`grasp_ik_ros.sim.plotting.draw_examples`) and shuts the
-   node down with SIGINT, checking it exits 0.
+   node down with SIGINT, checking it exits 0;
+5. then the same with a real robot (:mod:`grasp_ik_ros.ros.demo3d`; the Franka Panda by default):
+   the node started on its URDF and hand description, 3-D contact sets and the objects' shapes in,
+   answers FK-checked, a picture of the whole robot and its hand written.
 
-Run: ``make demo`` or ``python -m grasp_ik_ros.ros.demo [--count 6] [--output bench_results/node_demo.png]``.
+Run: ``make demo`` or ``python -m grasp_ik_ros.ros.demo [--count 6] [--robot3d panda|ur5_allegro|none]``.
 """
 
 from __future__ import annotations
@@ -40,12 +43,15 @@ from grasp_ik_ros.resources import ResourceNotFoundError, default_examples_bag
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, check_answer, joint_state_vector
 from grasp_ik_ros.ros.command import NODE_NAME
+from grasp_ik_ros.ros.demo3d import DEMO_ROBOTS, run_spatial_demo
 from grasp_ik_ros.sim.demonstrator import Demonstrator
 from grasp_ik_ros.sim.plotting import draw_examples
 from grasp_ik_ros.sim.random_grasps import random_grasp
 
 #: Default picture of ``make demo``.
 DEFAULT_OUTPUT = Path('bench_results') / 'node_demo.png'
+#: Default picture of the 3-D robot's answers (``<robot>`` replaced by its name).
+DEFAULT_OUTPUT_3D = Path('bench_results') / 'node_demo_<robot>.png'
 
 
 # ------------------------------------------------------------------------------ data
@@ -109,7 +115,22 @@ def build_parser() -> argparse.ArgumentParser:
                         'shutdown adds at most 10)')
     parser.add_argument('--mode', default=SolverParams().mode.value, choices=[m.value for m in SearchMode],
                         help='search mode')
+    parser.add_argument('--robot3d', default='panda', choices=(*DEMO_ROBOTS, 'none'),
+                        help='the real robot shown after the SCARA (default panda; none: the SCARA only)')
+    parser.add_argument('--count3d', type=int, default=3, help="the real robot's held-out objects (default 3)")
+    parser.add_argument('--output3d', type=Path, default=DEFAULT_OUTPUT_3D,
+                        help=f"the real robot's picture (default {DEFAULT_OUTPUT_3D})")
     return parser
+
+
+def _stop(node: NodeProcess) -> list[str]:
+    """Stop the SCARA's node with SIGINT; the failure when it does not exit 0."""
+    code = node.stop(signal.SIGINT, timeout=8.0)
+    print(f'{NODE_NAME} stopped with SIGINT: exit status {code}')
+    if code == 0:
+        return []
+    print(node.log()[-3000:], file=sys.stderr)
+    return [f'the node exited with status {code}']
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -184,17 +205,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'\npicture of {len(grasps)} grasps: {args.output}')
         else:
             failures.append('no grasp to draw')
+        if args.robot3d != 'none':
+            client.close()
+            failures += _stop(node)  # one robot at a time on 2 cores
+            client = node = None
+            output3d = Path(str(args.output3d).replace('<robot>', args.robot3d))
+            spatial = run_spatial_demo(args.robot3d, args.count3d, args.seed, output3d, workdir,
+                                       time.monotonic() + args.timeout, args.mode)
+            failures += spatial.failures
     except Exception as exc:  # report, then clean up
         failures.append(f'{type(exc).__name__}: {exc}')
     finally:
         if client is not None:
             client.close()
         if node is not None:
-            code = node.stop(signal.SIGINT, timeout=8.0)
-            print(f'{NODE_NAME} stopped with SIGINT: exit status {code}')
-            if code != 0:
-                failures.append(f'the node exited with status {code}')
-                print(node.log()[-3000:], file=sys.stderr)
+            failures += _stop(node)
         shutil.rmtree(workdir, ignore_errors=True)
     elapsed = time.monotonic() - t_start
     if failures:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+import struct
 import subprocess
 import sys
 
@@ -80,14 +81,20 @@ def test_remapped_solution_topic(tmp_path, ros_env):
 
 @pytest.mark.slow
 def test_make_demo_main_job(tmp_path, ros_env, repo_root):
-    output = tmp_path / 'demo.png'
-    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.ros.demo', '--count', '3', '--output', str(output)],
-                         env=ros_env, capture_output=True, text=True, timeout=90, cwd=repo_root)
+    output, output3d = tmp_path / 'demo.png', tmp_path / 'demo_<robot>.png'
+    out = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.ros.demo', '--count', '3', '--output', str(output),
+                          '--count3d', '2', '--output3d', str(output3d)],
+                         env=ros_env, capture_output=True, text=True, timeout=180, cwd=repo_root)
     assert out.returncode == 0, out.stdout + out.stderr
     assert 'every contact set solved over ROS and verified by FK' in out.stdout
     assert 'grasp_ik_node stopped with SIGINT: exit status 0' in out.stdout
+    assert 'panda node stopped with SIGINT: exit status 0' in out.stdout
     assert output.is_file() and output.stat().st_size > 10_000
-    assert out.stdout.count('FK check: ok') == 3
+    assert out.stdout.count('FK check: ok') == 3 + 2  # the SCARA's 3, then the Panda's 2 (contacts + shape)
+    assert out.stdout.count('shape: same stamp') == 2
+    panda = tmp_path / 'demo_panda.png'
+    width, height = struct.unpack('>II', panda.read_bytes()[16:24])  # the PNG's IHDR
+    assert width >= 1000 and height >= 500
 
 
 @pytest.mark.slow
