@@ -55,6 +55,7 @@ bench: $(STAMP)
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.spatial | tee bench_results/spatial.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.imitation3d | tee bench_results/imitation3d.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.preferences | tee bench_results/preferences.txt
+	$(VENV_PYTHON) -m grasp_ik_ros.bench.throughput | tee bench_results/throughput.txt
 
 clean:
 	rm -rf build install log *.egg-info .pytest_cache .ruff_cache

@@ -39,7 +39,8 @@ setup(
         (f'share/{PACKAGE_NAME}/urdf', _files('urdf/*.urdf')),
         *_example_bags(),
     ],
-    install_requires=['numpy', 'rosbags', 'numba'],
+    install_requires=['numpy', 'rosbags', 'numba', 'tqdm'],
+    extras_require={'ray': ['ray>=2.40']},  # grasp-ik solve --ray (cli/workers.py)
     python_requires='>=3.10',
     zip_safe=False,  # py.typed (PEP 561)
     maintainer='grasp_ik_ros maintainers',

@@ -1,9 +1,9 @@
 """``grasp-ik solve``: answer contact sets from a JSON file (or one per line of a JSONL file) with a bag's examples.
 
 The robot is the shipped SCARA, a URDF of the SCARA family (``--robot``), or any URDF with a hand
-description (``--robot URDF --hand HAND.yaml``). ``--contacts SETS.jsonl`` (or any file with one
-JSON document per line) answers every set from one process, the robot and the examples loaded
-once: one JSON line per set on standard output.
+description (``--robot URDF --hand HAND.yaml``). ``--contacts SETS.jsonl`` answers every line's set,
+one JSON line each, streamed and in input order, from this process or ``--workers N`` / ``--ray``
+(:mod:`grasp_ik_ros.cli.batch`).
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import argparse
 import json
 import sys
 
-from grasp_ik_ros.cli import inputs
+from grasp_ik_ros.cli import batch, inputs
 from grasp_ik_ros.core.config import SOLVER_SETTINGS, SolverParams
-from grasp_ik_ros.errors import GraspIKError, InvalidContactsError
+from grasp_ik_ros.errors import GraspIKError
 
 #: Further spellings of some solver options (each setting's own is ``--<name with dashes>``).
 OPTION_ALIASES = {'search_mode': ('--search',), 'resolution': ('-R',), 'examples_count': ('-T',)}
@@ -43,31 +43,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="joint hierarchy, most relevant first (default: the robot's; for the shipped URDF "
                              "the paper's)")
     parser.add_argument('--json', action='store_true', help='print the whole result as JSON')
-
-
-def _is_batch(path: str) -> bool:
-    return path.endswith('.jsonl')
+    batch.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Solve and print; exit status 0 when every set is solved, 3 when one has no solution."""
-    from grasp_ik_ros.bags.solver import load_solver
+    batch.check_options(args)
     params = SolverParams.from_settings({setting.name: getattr(args, setting.name) for setting in SOLVER_SETTINGS})
     hierarchy = [j.strip() for j in args.hierarchy.split(',')] if args.hierarchy else None
-    robot = inputs.load_cli_robot(args.robot, args.hand, hierarchy)
-    if not _is_batch(args.contacts):
+    spec = batch.SolverSpec.of(args.robot, args.hand, args.examples, hierarchy, params)
+    robot = spec.load_robot()
+    if not batch.is_batch(args.contacts):
         contacts = inputs.read_contacts(args.contacts, robot)
         if contacts.meta.get('shape', '').startswith('ignored'):
             print(f'warning: the shape is {contacts.meta["shape"]}', file=sys.stderr)
-    solver, report = load_solver(args.examples, robot, params)
-    solver.prepare()  # the model fitted and the solve path warmed up before the first contact set
+    solver, report = spec.load_solver(robot)
     for warning in report.warnings:
         print(f'warning: {warning}', file=sys.stderr)
     for note in report.notes:
         if note.startswith('cold start'):
             print(f'note: {note}', file=sys.stderr)
-    if _is_batch(args.contacts):
-        return _run_batch(args.contacts, robot, solver)
+    if batch.is_batch(args.contacts):
+        return batch.run(args, spec, robot, solver)
     try:
         result = solver.solve(contacts)
     except GraspIKError as exc:
@@ -76,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
             return 3
         raise
     if args.json:
-        print(json.dumps(_answer(result.to_dict(), contacts), indent=2))
+        print(json.dumps(batch.answer_of(result, contacts), indent=2))
     else:
         print(result.summary())
         if result.success:
@@ -84,33 +81,3 @@ def run(args: argparse.Namespace) -> int:
                 print(f'  {name:16s} {value: .6f}')
     return 0 if result.success else 3
 
-
-def _run_batch(path: str, robot, solver) -> int:
-    """One JSON line per non-empty input line: the answer, or ``success: false`` with the reason."""
-    try:
-        handle = sys.stdin if path == '-' else open(path, encoding='utf-8', errors='replace')  # noqa: SIM115
-    except OSError as exc:
-        raise InvalidContactsError(f'cannot read contacts file {path}: {exc.strerror}') from None
-    status = 0
-    with handle:
-        for number, line in enumerate(handle, 1):
-            if not line.strip():
-                continue
-            where = f'{path}:{number}'
-            try:
-                contacts = inputs.contacts_from_text(line, where, robot)
-                answer = _answer(solver.solve(contacts).to_dict(), contacts)
-            except GraspIKError as exc:
-                answer = {'success': False, 'reason': str(exc)}
-            answer['line'] = number
-            if not answer['success']:
-                status = 3
-            print(json.dumps(answer), flush=True)
-    return status
-
-
-def _answer(answer: dict, contacts) -> dict:
-    """The result's JSON with ``"shape"``: whether the document's shape was used, or why it was ignored."""
-    if 'shape' in contacts.meta:
-        answer['shape'] = contacts.meta['shape']
-    return answer

@@ -1,0 +1,293 @@
+"""``grasp-ik solve --contacts SETS.jsonl``: one answer line per contact set line, in input order, streamed.
+
+Each non-empty input line is one contacts document (:mod:`grasp_ik_ros.cli.inputs`); its answer is
+one JSON line, the solver's result with ``"line"`` (the input line number), or ``success: false``
+and the reason when the line is not a valid set or has no solution: a bad line never ends the run.
+
+The lines are read, solved and written as they go, in chunks of :data:`CHUNK_LINES`: in this
+process (the default), by ``--workers N`` local processes (:mod:`grasp_ik_ros.cli.workers`) or by
+the actors of a Ray cluster (``--ray``). At most a few chunks per worker are in flight, so the memory
+does not grow with the file; the answers are written in input order whoever solved them, and are
+those of the serial run (a solve depends on its contact set alone, not on what was solved before).
+``--output FILE --resume`` continues an interrupted run: the answers already in FILE are kept
+(a line cut short by the interruption is dropped) and the input is solved from the next line on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future
+from dataclasses import dataclass
+from pathlib import Path
+
+from grasp_ik_ros.cli import inputs
+from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
+
+#: Contact set lines sent to a worker at a time (a SCARA solve is ~2 ms, a Panda's ~20: tens of ms a chunk).
+CHUNK_LINES = 8
+#: Chunks in flight per worker: each worker has the next chunk queued while it solves one.
+WINDOW_PER_WORKER = 3
+#: How an answer line of a failed set starts (``json.dumps`` of the answer dict, ``success`` first).
+_FAILED = '{"success": false'
+
+
+def is_batch(path: str) -> bool:
+    """True when ``--contacts`` names a JSONL file of contact sets (one per line)."""
+    return path.endswith('.jsonl')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The batch options of ``grasp-ik solve`` (for a ``.jsonl`` contacts file)."""
+    group = parser.add_argument_group('JSONL batches (--contacts SETS.jsonl)')
+    group.add_argument('--workers', metavar='N', type=_workers,
+                       help='solve in N local worker processes (each loads the robot and the examples once); with '
+                            '--ray, the number of Ray actors (default: one per CPU of the cluster)')
+    group.add_argument('--ray', metavar='ADDRESS', nargs='?', const='local',
+                       help='solve on a Ray cluster: "auto" (the cluster this machine belongs to), an address '
+                            '(HOST:PORT or ray://HOST:PORT), or nothing for a local cluster of this machine; needs '
+                            'the extra: pip install "grasp_ik_ros[ray]"')
+    group.add_argument('--output', '-o', metavar='ANSWERS.jsonl',
+                       help='write the answer lines to this file (default: standard output)')
+    group.add_argument('--resume', action='store_true',
+                       help='keep the answers already in --output and solve the input from the line after the last')
+    group.add_argument('--quiet', '-q', action='store_true',
+                       help='no progress bar (shown only when standard error is a terminal) and no summary line '
+                            'on standard error')
+
+
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be a whole number of worker processes >= 1, got {text!r}')
+    return value
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Refuse batch options that do not fit the contacts given (one line, saying what is valid)."""
+    batch = is_batch(args.contacts)
+    used = [name for name, on in (('--workers', args.workers is not None), ('--ray', args.ray is not None),
+                                  ('--output', args.output is not None), ('--resume', args.resume)) if on]
+    if used and not batch:
+        raise InvalidParameterError(f'{", ".join(used)} answer(s) a JSONL file of contact sets (--contacts '
+                                    f'SETS.jsonl, one set per line); {args.contacts} is one document')
+    if args.resume and args.output is None:
+        raise InvalidParameterError('--resume needs --output ANSWERS.jsonl: the file of the interrupted run, whose '
+                                    'answers are kept')
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    """What a worker needs to load the robot and the solver (picklable; paths absolute for other processes)."""
+
+    robot: str | None
+    hand: str | None
+    examples: str | None
+    hierarchy: tuple[str, ...] | None
+    params: object  # SolverParams
+
+    @classmethod
+    def of(cls, robot, hand, examples, hierarchy, params) -> SolverSpec:
+        """The spec of the CLI's options, file names made absolute (a worker may run in another directory)."""
+        def absolute(path):
+            return str(Path(path).resolve()) if path is not None and Path(path).exists() else path
+        return cls(absolute(robot), absolute(hand), absolute(examples), tuple(hierarchy) if hierarchy else None,
+                   params)
+
+    def load_robot(self):
+        """The robot of ``--robot`` / ``--hand`` / ``--hierarchy``."""
+        return inputs.load_cli_robot(self.robot, self.hand, list(self.hierarchy) if self.hierarchy else None)
+
+    def load_solver(self, robot):
+        """(solver, load report) of the examples for ``robot``, the model fitted and warmed (``prepare``)."""
+        from grasp_ik_ros.bags.solver import load_solver
+
+        solver, report = load_solver(self.examples, robot, self.params)
+        solver.prepare()  # the model fitted and the solve path warmed up before the first contact set
+        return solver, report
+
+    def load(self):
+        """(robot, solver): what a worker process loads once."""
+        robot = self.load_robot()
+        return robot, self.load_solver(robot)[0]
+
+
+# ---------------------------------------------------------------------------------------------- answering
+@dataclass(frozen=True)
+class Chunk:
+    """Consecutive input lines: (line number, text) of the non-empty ones, and the last line number read."""
+
+    lines: tuple[tuple[int, str], ...]
+    last: int
+
+
+@dataclass(frozen=True)
+class Answers:
+    """A chunk's answer lines (each ending with a newline), how many failed, and its last input line number."""
+
+    text: str
+    failed: int
+    last: int
+
+
+def answer_of(result, contacts) -> dict:
+    """A result's JSON with ``"shape"``: whether the document's shape was used, or why it was ignored."""
+    answer = result.to_dict()
+    if 'shape' in contacts.meta:
+        answer['shape'] = contacts.meta['shape']
+    return answer
+
+
+def answer_line(robot, solver, source: str, number: int, text: str) -> str:
+    """The JSON answer line of one input line (no newline): the result with ``"line"``, or why it failed."""
+    where = f'{source}:{number}'
+    try:
+        contacts = inputs.contacts_from_text(text, where, robot)
+        answer = answer_of(solver.solve(contacts), contacts)
+    except GraspIKError as exc:
+        answer = {'success': False, 'reason': str(exc)}
+    except Exception as exc:  # noqa: BLE001 - one set must not end a run of a million: said in its answer
+        answer = {'success': False, 'reason': f'internal error (please report it with this line): {where}: '
+                                              f'{type(exc).__name__}: {exc}'}
+    answer['line'] = number
+    return json.dumps(answer)
+
+
+def answer_chunk(robot, solver, source: str, chunk: Chunk) -> Answers:
+    """The answers of a chunk's lines, in order."""
+    lines = [answer_line(robot, solver, source, number, text) for number, text in chunk.lines]
+    return Answers(''.join(f'{line}\n' for line in lines), sum(line.startswith(_FAILED) for line in lines),
+                   chunk.last)
+
+
+def read_chunks(handle: Iterable[str], after: int = 0, size: int = CHUNK_LINES) -> Iterator[Chunk]:
+    """Chunks of the non-empty lines of ``handle`` numbered above ``after``, read as they are needed."""
+    lines: list[tuple[int, str]] = []
+    number = 0
+    for number, line in enumerate(handle, 1):
+        if number <= after or not line.strip():
+            continue
+        lines.append((number, line))
+        if len(lines) == size:
+            yield Chunk(tuple(lines), number)
+            lines = []
+    if lines or number > after:
+        yield Chunk(tuple(lines), number)
+
+
+def in_order(chunks: Iterable[Chunk], submit: Callable[[Chunk], Future], window: int) -> Iterator[Answers]:
+    """Each chunk's answers in input order, at most ``window`` chunks submitted and not yet yielded."""
+    pending: deque[Future] = deque()
+    for chunk in chunks:
+        pending.append(submit(chunk))
+        if len(pending) >= window:
+            yield pending.popleft().result()
+    while pending:
+        yield pending.popleft().result()
+
+
+class Serial:
+    """The chunks solved in this process, one after the other (the reference every engine must match)."""
+
+    window = 1
+    description = 'in this process'
+
+    def __init__(self, robot, solver, source: str):
+        self.robot, self.solver, self.source = robot, solver, source
+
+    def submit(self, chunk: Chunk) -> Future:
+        """Solve the chunk now; its answers in a done future."""
+        future: Future = Future()
+        future.set_result(answer_chunk(self.robot, self.solver, self.source, chunk))
+        return future
+
+    def close(self) -> None:
+        """Nothing to stop."""
+
+
+# ---------------------------------------------------------------------------------------------- resuming
+def resume_point(path: str) -> tuple[int, int]:
+    """(last input line answered, answers that failed) of an interrupted run's output; a cut last line dropped.
+
+    Raises:
+        InvalidParameterError: the file is not an answer file of ``grasp-ik solve`` (naming the line).
+    """
+    if not os.path.exists(path):
+        return 0, 0
+    failed = 0
+    last_line = b''
+    keep = 0  # bytes of whole answer lines
+    try:
+        with open(path, 'rb') as handle:
+            for row in handle:
+                if not row.endswith(b'\n'):
+                    break  # cut short by the interruption: solved again
+                keep += len(row)
+                last_line = row
+                failed += row.startswith(_FAILED.encode())
+    except OSError as exc:
+        raise InvalidParameterError(f'cannot read the answers to resume, {path}: {exc.strerror or exc}') from None
+    if not last_line:
+        _truncate(path, 0)
+        return 0, 0
+    try:
+        number = json.loads(last_line)['line']
+    except (ValueError, KeyError, TypeError):
+        number = None
+    if not isinstance(number, int) or isinstance(number, bool) or number < 1:
+        raise InvalidParameterError(f'{path}: its last line is not an answer of grasp-ik solve (a JSON object with '
+                                    '"line"); --resume continues a file written by grasp-ik solve --output')
+    _truncate(path, keep)
+    return number, failed
+
+
+def _truncate(path: str, size: int) -> None:
+    if os.path.getsize(path) != size:
+        os.truncate(path, size)
+
+
+# ---------------------------------------------------------------------------------------------- the run
+def run(args: argparse.Namespace, spec: SolverSpec, robot, solver) -> int:
+    """Answer every line of ``args.contacts``; exit status 0 when every set is solved, 3 when one is not."""
+    from grasp_ik_ros.cli import progress, workers
+
+    source = args.contacts
+    after, failed = resume_point(args.output) if args.resume else (0, 0)
+    try:
+        handle = sys.stdin if source == '-' else open(source, encoding='utf-8', errors='replace')  # noqa: SIM115
+    except OSError as exc:
+        raise InvalidContactsError(f'cannot read contacts file {source}: {exc.strerror}') from None
+    out = sys.stdout if args.output is None else open(args.output, 'a' if args.resume else 'w',  # noqa: SIM115
+                                                      encoding='utf-8')
+    engine = workers.engine(args.workers, args.ray, spec, robot, solver, source, quiet=args.quiet)
+    show = progress.shown(args.quiet)
+    bar = progress.Bar(progress.count_lines(source) if show else None, after, show)
+    started, solved, count = time.perf_counter(), 0, 0
+    try:
+        with handle:
+            for answers in in_order(read_chunks(handle, after), engine.submit, engine.window):
+                out.write(answers.text)
+                out.flush()
+                failed += answers.failed
+                count += answers.text.count('\n')
+                solved += answers.text.count('\n') - answers.failed
+                bar.advance_to(answers.last)
+    finally:
+        bar.close()
+        engine.close()
+        if out is not sys.stdout:
+            out.close()
+    if not args.quiet:
+        seconds = time.perf_counter() - started
+        rate = f', {count / seconds:.1f} sets/s' if seconds > 0 and count else ''
+        print(f'{count} sets answered ({count - solved} unsolved) in {seconds:.1f} s{rate}, {engine.description}'
+              + (f'; {after} input lines answered before, kept' if after else ''), file=sys.stderr)
+    return 3 if failed else 0
