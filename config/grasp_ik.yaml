@@ -33,6 +33,12 @@ grasp_ik_node:
     friction: 0.5                # friction coefficient mu, 0..10
     k_best: 1                    # solutions computed, best first (the node publishes the best), 1..100
     posture_weight: 1.0          # imitate: weight of the learnt posture and assignment preferences, 0..1000
+    refine: 0                    # imitate: 1 refines the cheapest leaves continuously on the cost, 0 grid leaves
+    # --- coherence (a stream of contact sets): a set within coherence_tolerance (m, every point; normals
+    # within 5 degrees) of the last one solved keeps the last assignment and posture unless another is
+    # cheaper by coherence_margin (cost); 0 = off, every solve fresh
+    coherence_tolerance: 0.005   # m, 0..1
+    coherence_margin: 0.05       # cost, 0..1000
     # --- tolerances
     fingertip_tolerance: 1.0e-06  # m, largest fingertip-to-contact error of an answer (FK check), (0, 0.01]
     z_tolerance: 0.001           # m, largest |z| of a contact, normal or contour vertex, 0..0.1

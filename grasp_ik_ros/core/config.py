@@ -131,6 +131,16 @@ SOLVER_SETTINGS: tuple[Setting, ...] = (
             'imitate mode: weight of the discrete-choice term: a leaf pays posture_weight * (1 - P / max P) for '
             'its posture class and for its finger assignment, P the probabilities the preference model learnt '
             'from the examples.', 0.0, 1000.0),
+    Setting('refine', 'refine', int,
+            "imitate mode: 1 refines the cheapest leaves continuously on the cost (a range's value is not left on "
+            'its grid: small changes of the contacts move the answer a little); 0 returns grid leaves.', 0, 1),
+    Setting('coherence_tolerance', 'coherence_tolerance', float,
+            'Coherence for a stream of contact sets (m): when every point of a set is within this distance of the '
+            "last one solved (same frame and count, normals within a few degrees), the last answer's assignment "
+            'and posture are kept unless another is cheaper by coherence_margin; 0 turns it off.', 0.0, 1.0),
+    Setting('coherence_margin', 'coherence_margin', float,
+            'Coherence: how much cheaper (in cost) another assignment or posture must be to replace the last '
+            "answer's (hysteresis).", 0.0, 1000.0),
 )
 
 #: Settings by user-facing name.
@@ -153,6 +163,11 @@ class SolverParams:
         k_best: how many distinct solutions to return (the best first), >= 1.
         posture_weight: imitate mode: the weight of the discrete-choice term, ``posture_weight (1 - P / max P)``
             for the leaf's posture and for its assignment (:mod:`grasp_ik_ros.core.preferences`).
+        refine: imitate mode: 1 refines the cheapest leaves continuously on the cost (:mod:`grasp_ik_ros.core.refine`),
+            0 keeps the grid leaves.
+        coherence_tolerance: a contact set within this distance (m) of the last one solved keeps the last answer's
+            choices (:mod:`grasp_ik_ros.core.coherence`); 0 turns coherence off.
+        coherence_margin: how much cheaper another choice must be to replace the last answer's.
     """
 
     mode: SearchMode = SearchMode.IMITATE
@@ -165,6 +180,9 @@ class SolverParams:
     tolerance: float = 1e-6
     k_best: int = 1
     posture_weight: float = 1.0
+    refine: int = 0
+    coherence_tolerance: float = 0.005
+    coherence_margin: float = 0.05
 
     def __post_init__(self) -> None:
         """Convert the mode and check every field against :data:`SOLVER_SETTINGS`."""

@@ -43,6 +43,8 @@ class SolveResult:
         missing_features: features the query lacked (e.g. no contour).
         mode: the search mode used (its name).
         finger_names: the robot's fingers, in assignment order.
+        coherence: ``'kept'`` when a coherent solve kept the last answer's assignment and posture, ``'switched'``
+            when another was cheaper by the margin, ``''`` for a fresh solve (:mod:`grasp_ik_ros.core.coherence`).
     """
 
     success: bool
@@ -60,6 +62,7 @@ class SolveResult:
     missing_features: tuple[str, ...] = ()
     mode: str = ''
     finger_names: tuple[str, ...] = ()
+    coherence: str = ''
 
     @property
     def joints(self) -> dict[str, float]:
@@ -74,8 +77,10 @@ class SolveResult:
         t = self.stats.get('time_ms', float('nan'))
         names = self.finger_names or tuple(f'finger {i + 1}' for i in range(len(self.assignment)))
         asg = ', '.join(f'{name}->contact {c}' for name, c in zip(names, self.assignment))
+        kept = {'kept': '; kept the previous choice', 'switched': '; switched from the previous choice'}
         return (f'solved: {asg}; like example {ex.get("id", "?")} ({ex.get("object_class") or "?"}); '
-                f'cost {self.cost:.4f}; max error {self.max_error:.1e} m; {t:.1f} ms ({self.mode})')
+                f'cost {self.cost:.4f}; max error {self.max_error:.1e} m; {t:.1f} ms ({self.mode})'
+                f'{kept.get(self.coherence, "")}')
 
     def to_dict(self) -> dict:
         """JSON-friendly form (the CLI's ``--json`` answer)."""
@@ -100,5 +105,6 @@ class SolveResult:
             'stats': self.stats,
             'alternatives': self.alternatives,
             'missing_features': list(self.missing_features),
+            'coherence': self.coherence,
         }
 

@@ -15,12 +15,13 @@ from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.domain import DomainKind
 from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
 from grasp_ik_ros.core.preferences import Preferences
+from grasp_ik_ros.core.refine import REFINE_ITERATIONS, refine_leaves
 from grasp_ik_ros.core.result import Candidate
 from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 
 __all__ = ['FINITE_BRANCHING', 'IMITATE_BEAM', 'IMITATE_FIRST_ROUND', 'IMITATE_ROUND', 'IMITATE_SPREAD',
-           'RETRY_SPREAD', 'SearchContext']
+           'REFINE_COUNT', 'RETRY_SPREAD', 'SearchContext']
 
 #: A finite domain with at most this many values is searched exhaustively by the imitate mode.
 FINITE_BRANCHING = 8
@@ -47,6 +48,8 @@ IMITATE_FIRST_ROUND = 1
 #: that leaf is not in the most probable posture (:meth:`SearchContext._posture_retry`): a posture held on one side
 #: of a range's value (a redundant arm's swivel) may lie between the values the first descents tried.
 RETRY_SPREAD = 8
+#: The imitate mode refines this many of its cheapest leaves continuously (:meth:`SearchContext._refined`).
+REFINE_COUNT = 4
 
 
 
@@ -57,8 +60,10 @@ class SearchContext:
     discrete-choice term uses; the paper's modes ignore them.
     """
 
-    def __init__(self, solver, refs, params: SolverParams, tree: IKTree, preferences: Preferences):
+    def __init__(self, solver, refs, params: SolverParams, tree: IKTree, preferences: Preferences, previous=None):
         self.solver = solver
+        #: The last answer of a coherent stream (:class:`~grasp_ik_ros.core.coherence.Previous`), or None.
+        self.previous = previous
         self.refs = refs
         self.params = params
         self.tree = tree
@@ -303,8 +308,9 @@ class SearchContext:
         self._fixed = dict(zip(assignments, fixed))
         bounds = fixed.min(axis=1).tolist()
         bounded = sorted(zip(bounds, assignments))
-        cands: list[Candidate] = []
-        best = math.inf
+        cands: list[Candidate] = self._warm_start()
+        # another choice replaces the last answer's only when cheaper by the margin: the bound starts at that bar
+        best = min([math.inf] + [c.cost - self.params.coherence_margin for c in cands])
         tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
         spread = max(1, IMITATE_SPREAD // len(assignments))
         pending = list(bounded)
@@ -335,7 +341,47 @@ class SearchContext:
                 cands.extend(found)
                 best = min([best] + [c.cost for c in found])
         cands.extend(self._posture_retry(cands))
+        cands.extend(self._refined(cands))
         return cands
+
+    def _warm_start(self) -> list[Candidate]:
+        """A coherent solve's first leaves: the last answer's joints put onto the new contacts and refined, scored.
+
+        Empty without a last answer, or when its assignment is not feasible here. The leaf keeps the last
+        assignment; its posture is whatever the joints moved to (the hysteresis compares postures after).
+        """
+        prev = self.previous
+        if prev is None or not self.tree.assignment_feasible(prev.assignment):
+            return []
+        robot = self.solver.robot
+        pts = self.tree.contacts.points[list(prev.assignment)][None]
+        q0 = np.asarray(prev.q, dtype=float)[None, :]
+        t = int(np.argmin(self.fixed_terms(prev.assignment) + np.abs(q0 - self.ex_q) @ self.w_j))
+        q = refine_leaves(robot, q0, self.ex_q[[t]], pts, self.w_j,
+                          iterations=REFINE_ITERATIONS if self.params.refine else 0)
+        tips = robot.fingertips(q).points
+        if float(np.max(np.linalg.norm(tips - pts, axis=-1))) > self.params.tolerance:
+            return []  # the joints did not reach the new contacts: a fresh search decides
+        return self._ranked(prev.assignment, q)
+
+    def _refined(self, cands: list[Candidate]) -> list[Candidate]:
+        """The :data:`REFINE_COUNT` cheapest leaves refined continuously (:mod:`grasp_ik_ros.core.refine`), scored.
+
+        Each is moved along its contact manifold down the joint term towards its own reference, then scored
+        against every one of the T examples as any leaf (:meth:`_ranked`): a grid value of a range is replaced
+        by the cost's optimum near it, so small changes of the contacts move the answer a little.
+        """
+        if not cands or not self.params.refine or not np.any(self.w_j > 0):
+            return []
+        top = sorted(cands, key=lambda c: (c.cost, c.assignment))[:REFINE_COUNT]
+        pts = self.tree.contacts.points
+        qs = refine_leaves(self.solver.robot, np.array([c.q for c in top]), self.ex_q[[c.example_index for c in top]],
+                           np.array([pts[list(c.assignment)] for c in top]), self.w_j)
+        out = []
+        for assignment in dict.fromkeys(c.assignment for c in top):
+            rows = [i for i, c in enumerate(top) if c.assignment == assignment]
+            out.extend(self._ranked(assignment, qs[rows]))
+        return out
 
     def _descend_batch(self, batch: list, spread: int) -> list[list[Candidate]]:
         """Per ``(assignment, leaf, targets)`` of ``batch``, the ranked leaves of its descents.

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from grasp_ik_ros.core.coherence import Previous
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour, QueryFeatures
@@ -131,11 +132,15 @@ class GraspSolver:
         return other
 
     # ------------------------------------------------------------------ solving
-    def solve(self, contacts: ContactSet, **overrides) -> SolveResult:
+    def solve(self, contacts: ContactSet, previous: Previous | None = None, **overrides) -> SolveResult:
         """Solve one contact set.
 
         Args:
             contacts: the contacts (any order), in the robot's base frame.
+            previous: the last answer of a stream (:class:`~grasp_ik_ros.core.coherence.Previous`), given when
+                this set is close to the one it answered (:class:`~grasp_ik_ros.core.coherence.Coherence` decides):
+                its assignment and posture are kept unless another choice is cheaper by ``coherence_margin``,
+                its joints warm-start the search. Ignored when ``coherence_tolerance`` is 0.
             **overrides: SolverParams fields to change for this call only.
 
         Returns:
@@ -170,14 +175,17 @@ class GraspSolver:
             refs = _References.nearest(db, contacts, min(params.examples_count, len(db)))
         feat_ms = (time.perf_counter() - tf) * 1e3
         ts = time.perf_counter()
-        tree = IKTree(ik, contacts, params.resolution, seeds=refs.joints)
+        if params.coherence_tolerance <= 0:
+            previous = None
+        seeds = refs.joints if previous is None else np.vstack([refs.joints, previous.q[None, :]])
+        tree = IKTree(ik, contacts, params.resolution, seeds=seeds)
         if params.mode is not SearchMode.IMITATE:
             prefs = Preferences({})
         elif refs.cold:
             prefs = PreferenceModel.home(self.robot)
         else:
             prefs = self.preference_model().predict(refs.query)
-        ctx = SearchContext(self, refs, params, tree, prefs)
+        ctx = SearchContext(self, refs, params, tree, prefs, previous)
         cands = ctx.search() if params.mode is SearchMode.IMITATE or tree.feasible_assignments else []
         if not cands:  # every assignment was decided infeasible
             res = self._fail(tree.ctx.infeasible_reason(), params, t0, tree)
@@ -202,6 +210,11 @@ class GraspSolver:
         stats.update(features_ms=feat_ms, search_ms=search_ms, examples=ctx.refs.database_size,
                      T=len(ctx.refs.joints), resolution=params.resolution, alpha=params.alpha,
                      cold_start=ctx.refs.cold)
+        kept = None
+        if ctx.previous is not None:  # hysteresis: the last answer's choice wins unless another is cheaper by margin
+            last = (ctx.previous.assignment, ctx.previous.posture)
+            margin = params.coherence_margin
+            cands = sorted(cands, key=lambda c: c.cost - (margin if (c.assignment, r.posture(c.q)) == last else 0.0))
         # verify in cost order, only as far as the answer and its distinct alternatives need
         best = None
         alts = []
@@ -213,6 +226,8 @@ class GraspSolver:
             if best is None:
                 best = c
                 seen.add(key)
+                if ctx.previous is not None:
+                    kept = key == last
             elif key not in seen:
                 seen.add(key)
                 alts.append({'assignment': list(c.assignment), 'joints': r.as_dict(c.q), 'cost': float(c.cost),
@@ -231,7 +246,7 @@ class GraspSolver:
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3  # the whole solve, the check of the answer included
         return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), tips, err,
                            example, float(best.cost), best.terms, stats, alts, ctx.refs.missing, params.mode.value,
-                           r.finger_names)
+                           r.finger_names, '' if kept is None else ('kept' if kept else 'switched'))
 
 
 @dataclass

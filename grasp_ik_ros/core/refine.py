@@ -1,0 +1,98 @@
+"""Continuous refinement of the search's leaves: the grid value of a range replaced by the cost's optimum.
+
+The tree discretizes each range at resolution R, so the leaf the search picks sits on a grid value;
+when the contacts move a little, the best grid value can jump to its neighbour (a joint moving by a
+grid step, 0.1-0.2 rad on a planar arm). :func:`refine_leaves` moves each leaf along the set of
+configurations that keep every fingertip on its contact, down the joint term of the cost
+``sum_j w_j |q_j - e_j|`` towards its reference e. The optimum of that term on the contact
+manifold moves continuously with the contacts, so the answer does too; and leaves that differ only
+by their grid value end at the same optimum.
+
+Each step is an iteratively reweighted least-squares (IRLS) step of the L1 term with the contact
+constraints linearized (a weighted minimum-norm step, one small linear solve per leaf), the joints
+on a limit held there; the steps of every leaf are made together (one batched Jacobian per step).
+The refined leaves are only proposals: the search scores them as it scores any leaf, and the solver
+verifies every answer by forward kinematics (limits, friction cones, contacts) before returning it.
+Plain numpy; the robot is seen only through ``fingertip_jacobian`` and its limits.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ['REFINE_ITERATIONS', 'refine_leaves']
+
+#: Most IRLS steps a refinement makes (it stops earlier when no joint moves more than 1e-9).
+REFINE_ITERATIONS = 40
+#: The largest move of a joint in one step (rad or m): the linearization's trust region.
+MAX_STEP = 0.15
+#: IRLS floor of |q_j - e_j|, as a fraction of the joint's span (a joint at its reference stays there).
+FLOOR = 1e-5
+
+
+def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray, weights: np.ndarray,
+                  iterations: int = REFINE_ITERATIONS) -> np.ndarray:
+    """Leaves moved along their contact manifolds down the weighted L1 distance to their references.
+
+    Args:
+        robot: the robot (``fingertip_jacobian``, ``lower``, ``upper``).
+        qs: (K, m) the leaves (each puts its fingertips on its contacts).
+        targets: (K, m) each leaf's reference joint vector.
+        points: (K, n, d) each leaf's contacts in finger order (its assignment applied).
+        weights: (m,) the joint term's weights ``w_j`` (>= 0).
+        iterations: most steps.
+
+    Returns:
+        (K, m) the refined leaves (the fingertips put back on the contacts to about 1e-12 m; a leaf
+        whose steps did not converge is returned as far as it went: the caller scores and checks it).
+    """
+    q = np.array(qs, dtype=float, copy=True)
+    targets = np.asarray(targets, dtype=float)
+    k, m = q.shape
+    lower, upper = np.asarray(robot.lower, dtype=float), np.asarray(robot.upper, dtype=float)
+    spans = np.maximum(upper - lower, 1e-12)
+    w = np.asarray(weights, dtype=float)
+    floor = FLOOR * spans
+    eps = 1e-9 * max(float(w.max()), 1e-12) / spans  # joints of no weight move freely, but not without bound
+    active = np.ones(k, dtype=bool)
+    for _ in range(iterations):
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        qa = q[idx]
+        tips, jac = robot.fingertip_jacobian(qa)
+        r = (tips - points[idx]).reshape(len(idx), -1)
+        d = qa - targets[idx]
+        h = w / np.maximum(np.abs(d), floor) + eps  # (K, m) the IRLS weights of the L1 term
+        hinv = 1.0 / h
+        # joints on a limit whose unconstrained pull goes past it are held there
+        held = ((qa <= lower + 1e-12) & (d > 0)) | ((qa >= upper - 1e-12) & (d < 0))
+        hinv = np.where(held, 0.0, hinv)
+        dfree = np.where(held, 0.0, d)
+        # x = -d + Hinv J^T mu with J x = -r: (J Hinv J^T) mu = J d - r
+        jh = jac * hinv[:, None, :]
+        a = jh @ np.swapaxes(jac, 1, 2)
+        a += 1e-12 * np.eye(a.shape[-1]) * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
+        rhs = np.einsum('kij,kj->ki', jac, dfree) - r
+        mu = np.linalg.solve(a, rhs[..., None])[..., 0]
+        x = np.einsum('kij,ki->kj', jh, mu) - dfree
+        big = np.max(np.abs(x), axis=1)
+        x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
+        q[idx] = np.clip(qa + x, lower, upper)
+        active[idx[big < 1e-9]] = False
+    return _onto_contacts(robot, q, points, lower, upper)
+
+
+def _onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                   iterations: int = 6) -> np.ndarray:
+    """Gauss-Newton steps (minimum norm) putting the fingertips back on their contacts after the last step."""
+    for _ in range(iterations):
+        tips, jac = robot.fingertip_jacobian(q)
+        r = (tips - points).reshape(len(q), -1)
+        if float(np.max(np.abs(r))) < 1e-12:
+            break
+        a = jac @ np.swapaxes(jac, 1, 2)
+        a += 1e-12 * np.eye(a.shape[-1]) * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
+        x = -np.einsum('kji,kj->ki', jac, np.linalg.solve(a, r[..., None])[..., 0])  # J^T (J J^T)^-1 r
+        q = np.clip(q + x, lower, upper)
+    return q
