@@ -35,11 +35,11 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE_NAME}']),
         (f'share/{PACKAGE_NAME}', ['package.xml']),
         (f'share/{PACKAGE_NAME}/config', _files('config/*.yaml')),
-        (f'share/{PACKAGE_NAME}/config/hands', _files('config/hands/*.yaml')),
+        (f'share/{PACKAGE_NAME}/config/hands', _files('config/hands/*.yaml') + _files('config/hands/*.srdf')),
         (f'share/{PACKAGE_NAME}/urdf', _files('urdf/*.urdf')),
         *_example_bags(),
     ],
-    install_requires=['numpy', 'rosbags', 'numba', 'tqdm'],
+    install_requires=['numpy', 'rosbags', 'numba', 'python-fcl', 'trimesh', 'tqdm'],
     extras_require={'ray': ['ray>=2.40']},  # grasp-ik solve --ray (cli/workers.py)
     python_requires='>=3.10',
     zip_safe=False,  # py.typed (PEP 561)

@@ -249,6 +249,13 @@ class Robot(ABC):
         """Robot-specific reasons why a grasp is invalid (e.g. collisions); none by default."""
         return []
 
+    def check_report(self, q: np.ndarray, contacts: ContactSet, assignment: tuple[int, ...]) -> dict:
+        """What the check of an answer found besides violations, merged into its ``stats``; none by default.
+
+        URDF robots with collision geometry: the smallest clearance and its pair.
+        """
+        return {}
+
     # ------------------------------------------------------------------ derived accessors
     @property
     def joint_names(self) -> tuple[str, ...]:

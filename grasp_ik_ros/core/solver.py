@@ -219,8 +219,11 @@ class GraspSolver:
         best = None
         alts = []
         seen = set()
+        first_violations: list[str] = []
         for c in cands:
-            if r.violations(c.q, tree.contacts, c.assignment, params.friction, params.tolerance):
+            found = r.violations(c.q, tree.contacts, c.assignment, params.friction, params.tolerance)
+            if found:
+                first_violations = first_violations or found
                 continue
             key = (c.assignment, r.posture(c.q))
             if best is None:
@@ -236,12 +239,14 @@ class GraspSolver:
                 break
         if best is None:
             stats['time_ms'] = (time.perf_counter() - t0) * 1e3
-            return SolveResult(False, 'internal error: no candidate passed the forward-kinematics check',
+            why = ('; '.join(first_violations[:3]) if first_violations else 'no candidate')
+            return SolveResult(False, f'every candidate failed the check (the best: {why})',
                                joint_names=r.joint_names, stats=stats, mode=params.mode.value,
                                missing_features=ctx.refs.missing, finger_names=r.finger_names)
         tips = r.fingertips(best.q).points
         pts = tree.contacts.points[list(best.assignment)]
         err = float(np.max(np.linalg.norm(tips - pts, axis=1)))
+        stats.update(r.check_report(best.q, tree.contacts, best.assignment))
         example = ctx.refs.describe(best.example_index, float(best.terms.get('d_T', float('nan'))))
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3  # the whole solve, the check of the answer included
         return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), tips, err,

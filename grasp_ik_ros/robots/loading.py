@@ -22,13 +22,16 @@ def _is_xml(description) -> bool:
 
 
 def load_robot(description: str | Path | None = None, hand: str | Path | None = None,
-               hierarchy: Sequence[str] | None = None) -> Robot:
+               hierarchy: Sequence[str] | None = None, package_dirs: Sequence[str | Path] = (),
+               srdf: str | Path | None = None) -> Robot:
     """The robot of a URDF (a path or the XML itself; None or '' for the shipped SCARA) and a hand description.
 
     Args:
         description: the URDF file, or its XML text (``robot_description``).
         hand: the hand description (YAML file); None or '' for none.
         hierarchy: joint names, most relevant first, replacing the robot's default order.
+        package_dirs: folders of the packages the meshes' ``package://`` URIs name (URDF robots).
+        srdf: an SRDF (path or XML) whose ``<disable_collisions>`` pairs are not checked (URDF robots).
 
     Raises:
         RobotDescriptionError: naming the file and the element or field that is wrong, and what
@@ -60,7 +63,7 @@ def load_robot(description: str | Path | None = None, hand: str | Path | None = 
                 from grasp_ik_ros.resources import default_robot_description
 
                 description = default_robot_description()
-            robot = UrdfRobot.from_files(description, spec)
+            robot = UrdfRobot.from_files(description, spec, package_dirs, srdf or None)
     return robot.with_hierarchy(tuple(hierarchy)) if hierarchy else robot
 
 

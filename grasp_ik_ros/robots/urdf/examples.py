@@ -9,7 +9,10 @@
   partial IK, ``config/hands/scara_gripper.yaml``.
 
 ``example-robot-data`` is a test and benchmark dependency (pinned in ``requirements.txt``); its
-URDFs are found through the installed distribution's file list, wherever pip put it.
+URDFs are found through the installed distribution's file list, wherever pip put it. Their meshes'
+``package://example-robot-data/...`` URIs resolve in the distribution's ``share/`` folder
+(:func:`example_collision`); the Panda's SRDF is example-robot-data's, the UR5 + Allegro's
+``config/hands/ur5_allegro.srdf`` (the UR5's pairs and the Allegro thumb's overlapping boxes).
 """
 
 from __future__ import annotations
@@ -79,6 +82,17 @@ def example_files(name: str) -> tuple[str | Path, Path]:
     raise RobotDescriptionError(f'unknown example robot {name!r}; valid: {", ".join(EXAMPLE_ROBOTS)}')
 
 
+def example_collision(name: str) -> dict:
+    """``{'package_dirs': [...], 'srdf': path or None}`` of an example robot's collision geometry."""
+    if name == 'panda':
+        srdf = example_urdf('panda_description/srdf/panda.srdf')
+    elif name == 'ur5_allegro':
+        srdf = share_file('config/hands/ur5_allegro.srdf')
+    else:
+        return {'package_dirs': [], 'srdf': None}
+    return {'package_dirs': [example_robot_data_dir().parents[1]], 'srdf': srdf}
+
+
 def example_robot(name: str):
     """The :class:`~grasp_ik_ros.robots.urdf.robot.UrdfRobot` of an example robot (made once per name)."""
     return _example_robot(name)
@@ -89,4 +103,4 @@ def _example_robot(name: str):
     from grasp_ik_ros.robots.urdf.robot import UrdfRobot
 
     urdf, hand = example_files(name)
-    return UrdfRobot.from_files(urdf, hand)
+    return UrdfRobot.from_files(urdf, hand, **example_collision(name))

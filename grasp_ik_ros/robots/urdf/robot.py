@@ -31,6 +31,7 @@ from dataclasses import dataclass, field, replace
 from functools import cached_property
 from itertools import product
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,6 +41,9 @@ from grasp_ik_ros.errors import RobotDescriptionError
 from grasp_ik_ros.robots.urdf.description import UrdfDescription, UrdfJointType, read_description
 from grasp_ik_ros.robots.urdf.hand import HandDescription, load_hand
 from grasp_ik_ros.robots.urdf.kinematics import ContactPoint, KinematicModel
+
+if TYPE_CHECKING:
+    from grasp_ik_ros.robots.urdf.collision import CollisionModel
 
 _KINDS = {UrdfJointType.REVOLUTE: JointKind.REVOLUTE, UrdfJointType.CONTINUOUS: JointKind.CONTINUOUS,
           UrdfJointType.PRISMATIC: JointKind.PRISMATIC}
@@ -86,19 +90,38 @@ class UrdfRobot(Robot):
     posture_joints: tuple[str, ...] = ()
     postures: tuple[str, ...] = (DEFAULT_POSTURE,)
     _iks: dict = field(default_factory=dict, compare=False, repr=False)
+    #: the links' collision geometry (:mod:`~grasp_ik_ros.robots.urdf.collision`), None: no collision check
+    collision: CollisionModel | None = field(default=None, compare=False, repr=False)
 
     spatial = True
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_files(cls, urdf: str | Path, hand: str | Path | HandDescription) -> UrdfRobot:
+    def from_files(cls, urdf: str | Path, hand: str | Path | HandDescription, package_dirs: Sequence[str | Path] = (),
+                   srdf: str | Path | None = None, collision: bool = True) -> UrdfRobot:
         """A robot from a URDF (a path or the XML text) and a hand description (a YAML path or a loaded one).
 
+        Args:
+            urdf: the URDF file or its XML.
+            hand: the hand description.
+            package_dirs: folders holding the packages of the meshes' ``package://`` URIs (searched
+                before ``AMENT_PREFIX_PATH`` and ``ROS_PACKAGE_PATH``).
+            srdf: an SRDF (path or XML) whose ``<disable_collisions>`` pairs are not checked.
+            collision: False: no collision geometry is read (no collision check).
+
         Raises:
-            RobotDescriptionError: for an invalid URDF, hand description, or a mismatch between them.
+            RobotDescriptionError: for an invalid URDF, hand description, SRDF, or a mismatch between them.
         """
         description = read_description(urdf)
-        return cls.from_description(description, hand if isinstance(hand, HandDescription) else load_hand(hand))
+        robot = cls.from_description(description, hand if isinstance(hand, HandDescription) else load_hand(hand))
+        if not collision:
+            return robot
+        from grasp_ik_ros.robots.urdf.collision import CollisionModel, read_urdf_text
+
+        text, folder = read_urdf_text(urdf)
+        model = CollisionModel.from_urdf(text, description, robot.kinematics, [f.tip_link for f in robot.fingers],
+                                         folder, package_dirs, srdf)
+        return replace(robot, collision=model, _iks={})
 
     @classmethod
     def from_description(cls, description: UrdfDescription, hand: HandDescription) -> UrdfRobot:
@@ -165,6 +188,10 @@ class UrdfRobot(Robot):
                 f'the joints are {list(self.joint_names)}')
         return replace(self, hierarchy=tuple(given), _iks={})
 
+    def without_collision(self) -> UrdfRobot:
+        """The same robot without its collision geometry (the check of fingertips, limits and cones only)."""
+        return replace(self, collision=None, _iks={})
+
     # ------------------------------------------------------------------ the robot interface
     @property
     def home_vector(self) -> np.ndarray:
@@ -218,6 +245,33 @@ class UrdfRobot(Robot):
             self.warm_up()  # as the SCARA's partial IK: the compiled code is loaded with it, not in the first solve
             ik = self._iks[key] = NumericPartialIK(self, friction)
         return ik
+
+    def extra_violations(self, q, contacts, assignment) -> list[str]:
+        """Collisions with the object (``contacts.shape``), obstacles (``contacts.meta['obstacles']``), itself."""
+        if self.collision is None:
+            return []
+        return self.collision.violations(q, contacts.shape, contacts.meta.get('obstacles', ()),
+                                         self._pads(q, contacts, assignment))
+
+    def check_report(self, q, contacts, assignment) -> dict:
+        """``{'collision': ...}``: the answer's smallest clearance and its pair, what is not checked."""
+        if self.collision is None:
+            return {}
+        report = self.collision.check(q, contacts.shape, contacts.meta.get('obstacles', ()),
+                                      pads=self._pads(q, contacts, assignment))
+        return {'collision': report.to_dict()}
+
+    def _pads(self, q, contacts, assignment) -> dict:
+        """``{tip link: (its contact, sine of the pad's tilt from the inward normal)}`` (the pads' allowance)."""
+        if contacts.shape is None:
+            return {}
+        pressing = self.fingertips(q).pressing
+        out = {}
+        for i, f in enumerate(self.fingers):
+            c = int(assignment[i])
+            cos = float(-pressing[i] @ contacts.normals[c]) if np.any(pressing[i]) else 1.0
+            out[f.tip_link] = (contacts.points[c], math.sqrt(max(0.0, 1.0 - min(1.0, cos) ** 2)))
+        return out
 
     def posture(self, q) -> str:
         """The sign pattern of the posture joints (see the module docstring)."""

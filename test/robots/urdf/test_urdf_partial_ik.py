@@ -16,6 +16,8 @@ MU = 0.5
 @pytest.mark.parametrize('name, count', [('panda', 4), ('scara', 4), ('ur5_allegro', 1)])
 def test_every_answer_of_a_hybrid_search_is_verified_by_fk(name, count):
     robot = example_robot(name)
+    if hasattr(robot, 'without_collision'):  # the partial IK knows no collision geometry: the solver checks that
+        robot = robot.without_collision()
     for contacts, q_true in random_contact_sets(robot, count, seed=11, friction=MU):
         assert robot.violations(q_true, contacts, tuple(range(robot.n_fingers)), MU) == []
         answers, dead_ends, feasible = hybrid_search(robot, contacts, MU, 20, robot.home_vector)

@@ -1,0 +1,482 @@
+"""Collision geometry of a URDF robot and the check of a grasp against the object, obstacles and itself.
+
+The geometry is each link's ``<collision>`` elements: ``box``, ``cylinder`` and ``sphere`` as
+python-fcl's primitives, ``mesh`` (STL, DAE, OBJ, ... read by trimesh, ``scale`` applied) as the
+convex hull of its vertices (conservative: a hull contains its mesh). URIs are resolved by
+:mod:`~grasp_ik_ros.robots.urdf.packages`. A mesh that cannot be found or read leaves its link
+unchecked, said in :attr:`CollisionModel.notes` (and in every answer), so one bad file does not
+stop the robot.
+
+What a grasp ``q`` must keep clear (signed distances by python-fcl's GJK/EPA; negative inside):
+
+* **the object** (``contacts.shape``): every link; the tip links (the fingers' pads) may be up to
+  :data:`PAD_TOLERANCE` inside it (they touch it at their contacts), and the tip link's geometry
+  that holds its contact point also what its tilt in the friction cone presses in: its bounding
+  radius times the sine of the angle between the pad's direction and the inward normal (a flat pad
+  tilted by 15 degrees on a face has its edge 0.26 half-widths inside it);
+* **obstacles** (``contacts.meta['obstacles']``: :class:`~grasp_ik_ros.core.shapes.Shape` s in the
+  base frame, e.g. a table): every link;
+* **itself**: every pair of links on different rigid bodies, except adjacent bodies (one moving
+  joint apart, links without geometry skipped as MoveIt does) and the pairs an SRDF disables.
+
+Only pairs whose bounding spheres come closer than needed are given to fcl (the broad phase); the
+link placements are one batched product of the kinematics' frame poses.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.robots.urdf.description import UrdfDescription, transform
+from grasp_ik_ros.robots.urdf.packages import resolve_uri
+from grasp_ik_ros.robots.urdf.srdf import disabled_pairs
+
+#: How far (m) a finger's tip link may be inside the object (it touches the object at its contact).
+PAD_TOLERANCE = 1e-3
+#: How far (m) anything else may be inside: the numerical noise of GJK/EPA.
+TOLERANCE = 1e-6
+#: The object's name in the messages.
+OBJECT = 'the object'
+
+
+@dataclass(frozen=True)
+class CollisionHit:
+    """One checked pair: its signed distance (m, negative inside) and how much depth it is allowed."""
+
+    distance: float
+    allowed: float
+    first: str
+    second: str
+
+    @property
+    def pair(self) -> str:
+        """``'a / b'``."""
+        return f'{self.first} / {self.second}'
+
+    @property
+    def colliding(self) -> bool:
+        """True when the pair is deeper inside each other than allowed."""
+        return self.distance < -self.allowed
+
+    def sentence(self) -> str:
+        """What is wrong, for a violation list."""
+        depth = -self.distance * 1e3
+        if self.second == OBJECT or self.second.startswith('obstacle'):
+            allowed = f' (a pad may touch it {self.allowed * 1e3:.1f} mm deep)' if self.allowed >= PAD_TOLERANCE else ''
+            return f'{self.first} is {depth:.1f} mm inside {self.second}{allowed}'
+        return f'{self.first} and {self.second} collide ({depth:.1f} mm deep)'
+
+
+@dataclass
+class CollisionReport:
+    """The check of one grasp.
+
+    Attributes:
+        collisions: the pairs deeper inside each other than allowed.
+        clearance: the smallest signed distance (m) of a pair other than a pad at the object, or None
+            when there is no such pair within reach of the broad phase.
+        pair: that pair (``'a / b'``).
+        notes: what was not checked (links without geometry, meshes that could not be read).
+    """
+
+    collisions: list[CollisionHit]
+    clearance: float | None
+    pair: str
+    notes: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        """The answer's ``stats['collision']``."""
+        out = {'collisions': [h.sentence() for h in self.collisions],
+               'clearance_m': None if self.clearance is None else float(self.clearance), 'pair': self.pair}
+        if self.notes:
+            out['notes'] = list(self.notes)
+        return out
+
+
+def _fcl():
+    import fcl  # python-fcl: imported when a robot with collision geometry is made
+
+    return fcl
+
+
+def _convex(vertices: np.ndarray, faces: np.ndarray):
+    fcl = _fcl()
+    flat = np.hstack([np.full((len(faces), 1), 3), faces]).ravel().astype(np.int64)
+    return fcl.Convex(np.ascontiguousarray(vertices, dtype=float), len(faces), flat)
+
+
+def _hull(vertices: np.ndarray, where: str):
+    import trimesh
+
+    try:
+        hull = trimesh.Trimesh(vertices=vertices, process=False).convex_hull
+    except Exception as exc:  # qhull refuses flat or degenerate point sets
+        raise RobotDescriptionError(f'{where}: no convex hull ({str(exc).splitlines()[0][:80]})') from None
+    if len(hull.faces) < 4 or not hull.volume > 0.0:
+        raise RobotDescriptionError(f'{where}: the mesh is flat (no volume)')
+    return hull
+
+
+@dataclass
+class _Geometry:
+    link: str
+    fcl: object  # an fcl.CollisionObject
+    local: np.ndarray  # (4, 4) in the link's rigid body frame (the kinematics' slot)
+    center: np.ndarray  # (3,) bounding sphere centre, geometry frame
+    radius: float
+
+
+def _sphere_of(vertices: np.ndarray) -> tuple[np.ndarray, float]:
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    center = 0.5 * (lo + hi)
+    return center, float(np.max(np.linalg.norm(vertices - center, axis=1)))
+
+
+def _geometry(element: ET.Element, where: str, base_dir: Path | None,
+              package_dirs) -> tuple[object, np.ndarray, float]:
+    """(fcl geometry, bounding centre, radius) of a ``<geometry>`` element."""
+    fcl = _fcl()
+
+    def numbers(text, count, name):
+        try:
+            values = [float(v) for v in (text or '').split()]
+        except ValueError:
+            values = []
+        if len(values) != count or not all(math.isfinite(v) and v > 0 for v in values):
+            raise RobotDescriptionError(f'{where}: {name}="{text}" must be {count} positive numbers')
+        return values
+
+    box, cylinder, sphere, mesh = (element.find(t) for t in ('box', 'cylinder', 'sphere', 'mesh'))
+    if box is not None:
+        size = numbers(box.get('size'), 3, 'box size')
+        return fcl.Box(*size), np.zeros(3), 0.5 * math.hypot(*size)
+    if cylinder is not None:
+        (radius,) = numbers(cylinder.get('radius'), 1, 'radius')
+        (length,) = numbers(cylinder.get('length'), 1, 'length')
+        return fcl.Cylinder(radius, length), np.zeros(3), math.hypot(radius, 0.5 * length)
+    if sphere is not None:
+        (radius,) = numbers(sphere.get('radius'), 1, 'radius')
+        return fcl.Sphere(radius), np.zeros(3), radius
+    if mesh is not None:
+        uri = mesh.get('filename') or ''
+        path = resolve_uri(uri, base_dir, package_dirs)
+        scale = numbers(mesh.get('scale'), 3, 'scale') if mesh.get('scale') else [1.0, 1.0, 1.0]
+        import trimesh
+
+        try:
+            loaded = trimesh.load(str(path), force='mesh')
+            vertices = np.asarray(loaded.vertices, dtype=float) * np.asarray(scale)
+        except Exception as exc:  # trimesh raises many kinds on a bad file
+            why = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
+            raise RobotDescriptionError(f'{where}: {uri} cannot be read as a mesh: {why}') from None
+        if len(vertices) < 4 or not np.all(np.isfinite(vertices)):
+            raise RobotDescriptionError(f'{where}: {uri} has no usable vertices')
+        hull = _hull(vertices, f'{where}: {uri}')
+        verts = np.asarray(hull.vertices, dtype=float)
+        center, radius = _sphere_of(verts)
+        return _convex(verts, np.asarray(hull.faces)), center, radius
+    raise RobotDescriptionError(f'{where}: <geometry> holds none of box, cylinder, sphere, mesh')
+
+
+def _origin(element: ET.Element | None, where: str) -> np.ndarray:
+    if element is None:
+        return np.eye(4)
+    try:
+        xyz = [float(v) for v in (element.get('xyz') or '0 0 0').split()]
+        rpy = [float(v) for v in (element.get('rpy') or '0 0 0').split()]
+    except ValueError:
+        xyz = rpy = []
+    if len(xyz) != 3 or len(rpy) != 3 or not all(math.isfinite(v) for v in xyz + rpy):
+        raise RobotDescriptionError(f'{where}: <origin xyz rpy> must be 3 + 3 finite numbers')
+    return transform(xyz, rpy)
+
+
+def _joint_motion(joint, value: float) -> np.ndarray:
+    out = np.eye(4)
+    axis = np.asarray(joint.axis, dtype=float)
+    if joint.type.value == 'prismatic':
+        out[:3, 3] = axis * value
+    else:
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        out[:3, :3] = np.eye(3) + math.sin(value) * k + (1 - math.cos(value)) * k @ k
+    return out
+
+
+class CollisionModel:
+    """The collision geometry of a robot, placed by its kinematics (see the module docstring).
+
+    Build it with :meth:`from_urdf`. Attributes: ``links`` (the links with geometry), ``notes``
+    (what is not checked and why), ``disabled`` (SRDF pairs).
+    """
+
+    def __init__(self, geometries: list[_Geometry], slots: np.ndarray, kinematics, tip_links: Sequence[str],
+                 self_pairs: np.ndarray, notes: Sequence[str]):
+        self.geometries = geometries
+        self.links = tuple(dict.fromkeys(g.link for g in geometries))
+        self.slots = slots
+        self.kinematics = kinematics
+        self.tip_links = frozenset(tip_links)
+        self.local = np.array([g.local for g in geometries]).reshape(-1, 4, 4)
+        self.centers = np.array([g.center for g in geometries]).reshape(-1, 3)
+        self.radii = np.array([g.radius for g in geometries], dtype=float)
+        self.pad = np.array([g.link in self.tip_links for g in geometries], dtype=bool)
+        self.self_pairs = self_pairs.reshape(-1, 2)
+        self.notes = tuple(notes)
+        self._scene: dict[int, tuple[object, object, np.ndarray, float]] = {}
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(cls, text: str, description: UrdfDescription, kinematics, tip_links: Sequence[str],
+                  base_dir: Path | None = None, package_dirs: Sequence[str | Path] = (),
+                  srdf: str | Path | None = None) -> CollisionModel:
+        """The collision model of a URDF's text for a robot's kinematics.
+
+        Raises:
+            RobotDescriptionError: a broken SRDF (a bad mesh or URI only leaves its link unchecked).
+        """
+        fcl = _fcl()
+        disabled = disabled_pairs(srdf) if srdf not in (None, '') else frozenset()
+        try:
+            root = ET.fromstring(text)
+        except ET.ParseError as exc:
+            raise RobotDescriptionError(f'{description.source}: not valid XML: {exc}') from None
+        nf = len(kinematics.frame_names)
+        frame_of = {name: i for i, name in enumerate(kinematics.frame_names)}
+        notes: list[str] = []
+        geometries: list[_Geometry] = []
+        slots: list[int] = []
+        bare: list[str] = []
+        fixed_joints: dict[str, float] = {}
+        for link in root.findall('link'):
+            name = link.get('name') or ''
+            elements = link.findall('collision')
+            if not elements:
+                bare.append(name)
+                continue
+            try:
+                path = description.path(kinematics.base_frame, name)
+            except RobotDescriptionError:
+                notes.append(f'link {name!r} is not below the base frame {kinematics.base_frame!r}: not checked')
+                continue
+            slot, body = nf, np.eye(4)
+            for joint in path:
+                if joint.type.moving and joint.name in frame_of:
+                    slot, body = frame_of[joint.name], np.eye(4)
+                    continue
+                body = body @ joint.origin
+                if joint.type.moving:  # a joint that moves no contact: its links are placed at a fixed value
+                    value = min(max(0.0, joint.lower), joint.upper)
+                    fixed_joints[joint.name] = value
+                    body = body @ _joint_motion(joint, value)
+            for k, element in enumerate(elements):
+                where = f'{description.source}: <link name="{name}"> <collision> {k + 1}'
+                try:
+                    geometry = element.find('geometry')
+                    if geometry is None:
+                        raise RobotDescriptionError(f'{where} has no <geometry>')
+                    shape, center, radius = _geometry(geometry, where, base_dir, package_dirs)
+                    local = body @ _origin(element.find('origin'), where)
+                except RobotDescriptionError as exc:
+                    notes.append(f'{exc}: that geometry is not checked')
+                    continue
+                geometries.append(_Geometry(name, fcl.CollisionObject(shape, fcl.Transform()), local, center, radius))
+                slots.append(slot)
+        if not geometries:
+            notes.insert(0, f'{description.source} has no usable <collision> elements: no collision check')
+        for joint, value in fixed_joints.items():
+            notes.append(f'joint {joint!r} moves no contact: its links are checked at {joint} = {value:g}')
+        unknown = sorted({n for pair in disabled for n in pair if n not in description.links})
+        if unknown:
+            notes.append(f'the SRDF disables pairs of links the URDF does not have: {", ".join(unknown[:5])}')
+        slot_arr = np.array(slots, dtype=int)
+        pairs = cls._self_pairs(geometries, slot_arr, kinematics, disabled)
+        tips_placed = [t for t in tip_links if t not in {g.link for g in geometries}]
+        if geometries and tips_placed:
+            notes.append(f'tip link(s) {", ".join(tips_placed)} have no collision geometry')
+        return cls(geometries, slot_arr, kinematics, tip_links, pairs, notes)
+
+    @staticmethod
+    def _self_pairs(geometries, slots: np.ndarray, kinematics, disabled) -> np.ndarray:
+        """Geometry index pairs on different, non-adjacent bodies, not disabled by the SRDF."""
+        nf = len(kinematics.frame_names)
+        occupied = set(int(s) for s in slots)
+
+        def geometric_parent(slot: int) -> int:
+            cur = int(kinematics.frame_parent[slot]) if slot < nf else -2
+            while cur >= 0 and cur not in occupied:
+                cur = int(kinematics.frame_parent[cur])
+            return nf if cur == -1 else cur
+
+        parent = {s: geometric_parent(s) for s in occupied}
+        out = []
+        for i in range(len(geometries)):
+            for j in range(i + 1, len(geometries)):
+                a, b = int(slots[i]), int(slots[j])
+                if a == b or parent[a] == b or parent[b] == a:
+                    continue
+                if frozenset((geometries[i].link, geometries[j].link)) in disabled:
+                    continue
+                out.append((i, j))
+        return np.array(out, dtype=int).reshape(-1, 2)
+
+    # ------------------------------------------------------------------ placement
+    def placements(self, q) -> np.ndarray:
+        """(G, 4, 4) poses of the geometries in the base frame for one joint vector."""
+        poses = self.kinematics.poses(np.asarray(q, dtype=float).reshape(1, -1))[0]
+        return poses[self.slots] @ self.local
+
+    def link_poses(self, q) -> dict[str, np.ndarray]:
+        """Each link with geometry: the pose of its first geometry (markers)."""
+        placed = self.placements(q)
+        out: dict[str, np.ndarray] = {}
+        for g, pose in zip(self.geometries, placed):
+            out.setdefault(g.link, pose)
+        return out
+
+    def _shape_entry(self, shape):
+        """(fcl object, convex?, bounding centre, radius) of a Shape, cached by identity."""
+        hit = self._scene.get(id(shape))
+        if hit is not None and hit[0] is shape:
+            return hit[1:]
+        fcl = _fcl()
+        verts = np.asarray(shape.vertices, dtype=float)
+        faces = np.asarray(shape.faces, dtype=np.int64)
+        try:
+            hull = _hull(verts, 'shape')
+            convex = abs(float(hull.volume) - float(shape.volume)) <= 1e-6 * float(hull.volume)
+        except RobotDescriptionError:
+            hull, convex = None, False
+        if convex:
+            geom = _convex(np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces))
+        else:
+            geom = fcl.BVHModel()
+            geom.beginModel(len(verts), len(faces))
+            geom.addSubModel(verts, faces)
+            geom.endModel()
+        center, radius = _sphere_of(verts)
+        entry = (fcl.CollisionObject(geom, fcl.Transform()), convex, center, radius)
+        if len(self._scene) > 32:
+            self._scene.clear()
+        self._scene[id(shape)] = (shape,) + entry
+        return entry
+
+    # ------------------------------------------------------------------ the check
+    def check(self, q, shape=None, obstacles: Sequence = (), clearance: bool = True,
+              pads: dict | None = None) -> CollisionReport:
+        """Every pair the grasp ``q`` must keep clear (module docstring); the smallest clearance when asked.
+
+        Args:
+            q: the joint vector.
+            shape: the object (a :class:`~grasp_ik_ros.core.shapes.Shape`) or None.
+            obstacles: further shapes in the base frame.
+            clearance: False: only the collisions (the search's check), not the smallest clearance.
+            pads: ``{tip link: (contact point (3,), sine of its pad's tilt)}`` of the fingers, for the
+                pads' allowance at their contacts.
+        """
+        fcl = _fcl()
+        if not self.geometries:
+            return CollisionReport([], None, '', self.notes)
+        placed = self.placements(q)
+        centers = np.einsum('gij,gj->gi', placed[:, :3, :3], self.centers) + placed[:, :3, 3]
+        pad_allowed = np.where(self.pad, PAD_TOLERANCE, TOLERANCE)
+        for g, geometry in enumerate(self.geometries):
+            hold = (pads or {}).get(geometry.link) if self.pad[g] else None
+            if hold is not None and np.linalg.norm(centers[g] - hold[0]) <= self.radii[g] + PAD_TOLERANCE:
+                pad_allowed[g] = PAD_TOLERANCE + self.radii[g] * max(0.0, float(hold[1]))
+        # candidate pairs: (lower bound, allowed depth, geometry i, other j (>= 0) or scene entry (< 0))
+        bounds, allowed, first, second = [], [], [], []
+        if len(self.self_pairs):
+            i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
+            gap = np.linalg.norm(centers[i] - centers[j], axis=1) - self.radii[i] - self.radii[j]
+            bounds.append(gap)
+            allowed.append(np.full(len(gap), TOLERANCE))
+            first.append(i)
+            second.append(j)
+        scene = []
+        if shape is not None:
+            scene.append((OBJECT, shape, True))
+        scene += [(f'obstacle {k}', ob, False) for k, ob in enumerate(obstacles)]
+        entries = []
+        for s, (name, sh, is_object) in enumerate(scene):
+            obj, convex, c, r = self._shape_entry(sh)
+            entries.append((name, obj, convex, sh))
+            gap = np.linalg.norm(centers - c, axis=1) - self.radii - r
+            bounds.append(gap)
+            allowed.append(pad_allowed if is_object else np.full(len(gap), TOLERANCE))
+            first.append(np.arange(len(gap)))
+            second.append(np.full(len(gap), -1 - s))
+        if not bounds:
+            return CollisionReport([], None, '', self.notes)
+        bound, allow = np.concatenate(bounds), np.concatenate(allowed)
+        fi, se = np.concatenate(first), np.concatenate(second)
+        order = np.argsort(bound)
+        placed_ids: set[int] = set()
+        request = fcl.DistanceRequest(enable_signed_distance=True)
+
+        def place(g: int):
+            if g not in placed_ids:
+                placed_ids.add(g)
+                pose = placed[g]
+                self.geometries[g].fcl.setTransform(fcl.Transform(pose[:3, :3], pose[:3, 3]))
+            return self.geometries[g].fcl
+
+        hits: list[CollisionHit] = []
+        best: CollisionHit | None = None
+        for k in order.tolist():
+            lb = float(bound[k])
+            if lb > 0.0 and (not clearance or (best is not None and lb >= best.distance)):
+                break
+            g, o = int(fi[k]), int(se[k])
+            if o >= 0:
+                d = fcl.distance(place(g), place(o), request, fcl.DistanceResult())
+                hit = CollisionHit(float(d), float(allow[k]), self.geometries[g].link, self.geometries[o].link)
+            else:
+                name, obj, convex, sh = entries[-1 - o]
+                d = self._shape_distance(place(g), obj, convex, sh, placed[g])
+                hit = CollisionHit(d, float(allow[k]), self.geometries[g].link, name)
+            if hit.colliding:
+                hits.append(hit)
+            pad_touch = allow[k] >= PAD_TOLERANCE
+            if not pad_touch and (best is None or hit.distance < best.distance):
+                best = hit
+        merged: dict[tuple[str, str], CollisionHit] = {}
+        for h in hits:  # one line per link pair: its deepest geometry
+            key = (h.first, h.second)
+            if key not in merged or h.distance < merged[key].distance:
+                merged[key] = h
+        return CollisionReport(sorted(merged.values(), key=lambda h: h.distance),
+                               None if best is None else best.distance, '' if best is None else best.pair, self.notes)
+
+    def _shape_distance(self, link_obj, obj, convex: bool, shape, pose: np.ndarray) -> float:
+        """Signed distance of a placed link geometry to a scene shape (a non-convex one: through its triangles)."""
+        fcl = _fcl()
+        if convex:
+            return float(fcl.distance(link_obj, obj, fcl.DistanceRequest(enable_signed_distance=True),
+                                      fcl.DistanceResult()))
+        result = fcl.CollisionResult()
+        if fcl.collide(link_obj, obj, fcl.CollisionRequest(num_max_contacts=64, enable_contact=True), result):
+            depth = max((c.penetration_depth for c in result.contacts), default=0.0)
+            return -max(float(depth), TOLERANCE * 2)
+        d = float(fcl.distance(link_obj, obj, fcl.DistanceRequest(), fcl.DistanceResult()))
+        if bool(shape.contains(pose[:3, 3][None])[0]):  # wholly inside: no triangle crosses it
+            return -max(d, TOLERANCE * 2)
+        return d
+
+    def violations(self, q, shape=None, obstacles: Sequence = (), pads: dict | None = None) -> list[str]:
+        """The collisions of a grasp as sentences (empty: collision-free)."""
+        return [h.sentence() for h in self.check(q, shape, obstacles, clearance=False, pads=pads).collisions]
+
+
+def read_urdf_text(urdf: str | Path) -> tuple[str, Path | None]:
+    """``(XML, folder for relative mesh paths)`` of a URDF path or text."""
+    if isinstance(urdf, str) and urdf.lstrip().startswith('<'):
+        return urdf, None
+    path = Path(urdf).expanduser()
+    return path.read_text(), path.resolve().parent

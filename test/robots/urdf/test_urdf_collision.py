@@ -1,0 +1,274 @@
+"""Collision geometry of URDF robots: the check against an independent reference on the real meshes, URIs, SRDF."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from collision_reference import Reference, box_depth, shape_depth
+from urdf_helpers import example_robot, write
+
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.shapes import Shape, pose_matrix
+from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.robots.urdf.collision import PAD_TOLERANCE
+from grasp_ik_ros.robots.urdf.examples import example_files, example_robot_data_dir
+from grasp_ik_ros.robots.urdf.packages import UnresolvedUri, resolve_uri
+from grasp_ik_ros.robots.urdf.robot import UrdfRobot
+
+SHARE = example_robot_data_dir().parents[1]
+
+
+def reference(name: str) -> Reference:
+    urdf, _hand = example_files(name)
+    text = urdf if isinstance(urdf, str) else urdf.read_text()
+    robot = example_robot(name)
+    return Reference(text, SHARE, robot.base_frame)
+
+
+@pytest.mark.parametrize('name, count, spread', [('panda', 60, 0.12), ('ur5_allegro', 30, 0.3)])
+def test_obstacle_check_agrees_with_the_meshes(name, count, spread):
+    """A box near the hand, random postures: every link the real meshes put > 0.5 mm inside is caught.
+
+    The check's meshes are convex hulls (they contain the meshes), so it may also flag a link the
+    mesh keeps clear, never the other way round; primitives (boxes, spheres) agree both ways.
+    """
+    robot = example_robot(name)
+    ref = reference(name)
+    rng = np.random.default_rng(3)
+    caught = clear = 0
+    for _ in range(count):
+        q = rng.uniform(robot.lower, robot.upper)
+        hand = robot.fingertips(q).points.mean(axis=0)
+        size = rng.uniform(0.05, 0.3, 3)
+        pose = pose_matrix(hand + rng.uniform(-spread, spread, 3))
+        box = Shape.box(size, pose, frame_id=robot.base_frame)
+        found = {h.first: h for h in robot.collision.check(q, obstacles=(box,), clearance=False).collisions
+                 if h.second == 'obstacle 0'}
+        depths: dict[str, float] = {}
+        for link, pts in ref.points(robot.as_dict(q)):
+            depths[link] = max(depths.get(link, -1.0), box_depth(pts, size, pose))
+        for link, depth in depths.items():
+            if depth > 5e-4:
+                assert link in found, f'{link} is {depth * 1e3:.1f} mm inside the box by the meshes, not caught'
+        caught += bool(found)
+        clear += not found
+        for link, hit in found.items():
+            assert depths[link] <= -hit.distance + 1e-4, f'{link}: the mesh is deeper than its hull'
+    assert caught >= count // 5 and clear >= count // 5, (caught, clear)  # both kinds of posture were met
+
+
+def test_self_collisions_skip_adjacent_and_srdf_pairs():
+    robot = example_robot('panda')
+    model = robot.collision
+    links = [(model.geometries[i].link, model.geometries[j].link) for i, j in model.self_pairs]
+    assert ('panda_link6', 'panda_link7') not in links and ('panda_hand', 'panda_leftfinger') not in links
+    assert ('panda_link0', 'panda_hand') in links and ('panda_link2', 'panda_leftfinger') in links
+    assert model.check(robot.home()).collisions == []
+    for name in ('panda', 'ur5_allegro'):
+        r = example_robot(name)
+        assert r.collision.check(r.home()).collisions == [], name
+    found = False
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        q = rng.uniform(robot.lower, robot.upper)
+        hits = model.check(q, clearance=False).collisions
+        if hits:
+            found = True
+            assert all(frozenset((h.first, h.second)) not in _srdf_pairs() for h in hits)
+            assert robot.extra_violations(q, _far_contacts(robot), (0, 1))
+    assert found
+
+
+def _srdf_pairs():
+    from grasp_ik_ros.robots.urdf.srdf import disabled_pairs
+
+    return disabled_pairs(example_robot_data_dir() / 'panda_description/srdf/panda.srdf')
+
+
+def _far_contacts(robot):
+    return ContactSet.create(np.array([[5.0, 0, 0], [5.0, 0.1, 0]]), np.array([[0, 1.0, 0], [0, -1.0, 0]]),
+                             frame_id=robot.base_frame, spatial=True)
+
+
+def test_an_answer_keeps_clear_of_the_object_and_the_table():
+    """Held-out objects of the 3-D demonstrator on a table: answers clear by the meshes, else a reason."""
+    from grasp_ik_ros.bags.solver import load_solver
+    from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
+
+    robot = example_robot('panda')
+    ref = reference('panda')
+    solver, _report = load_solver(robot=robot)
+    held = Demonstrator3D(robot, seed=0).held_out_queries(4, seed=1)
+    solved = 0
+    for h in held:
+        contacts = h.contacts
+        lo, hi = contacts.shape.bounds
+        size = [hi[0] - lo[0] + 0.2, hi[1] - lo[1] + 0.2, 0.02]
+        pose = pose_matrix([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2] - 0.01])
+        contacts.meta['obstacles'] = (Shape.box(size, pose, frame_id=robot.base_frame),)
+        result = solver.solve(contacts)
+        if not result.success:
+            assert 'inside' in result.reason or 'collide' in result.reason, result.reason
+            continue
+        solved += 1
+        report = result.stats['collision']
+        assert report['collisions'] == [] and report['clearance_m'] is not None and ' / ' in report['pair']
+        q = np.array(result.positions)
+        pads = {robot.fingers[i].tip_link: contacts.points[result.assignment[i]] for i in range(robot.n_fingers)}
+        for link, pts in ref.points(robot.as_dict(q)):
+            assert box_depth(pts, size, pose) <= 1e-3, f'{link} inside the table'
+            depth = shape_depth(pts, contacts.shape)
+            near_contact = link in pads and np.min(np.linalg.norm(pts - pads[link], axis=1)) < 0.02
+            if not near_contact:
+                assert depth <= 1e-3, f'{link} is {depth * 1e3:.1f} mm inside the object'
+    assert solved >= 1
+
+
+def test_every_candidate_colliding_names_the_pair():
+    from grasp_ik_ros.bags.solver import load_solver
+    from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
+
+    robot = example_robot('panda')
+    solver, _report = load_solver(robot=robot)
+    h = Demonstrator3D(robot, seed=0).held_out_queries(1, seed=2)[0]
+    centre = h.contacts.points.mean(axis=0)
+    # a wall through the grasp, every contact kept outside it: the hand cannot reach round it
+    h.contacts.meta['obstacles'] = (Shape.box([0.6, 0.6, 0.6], pose_matrix(centre + [0, 0, 0.33]),
+                                              frame_id=robot.base_frame),
+                                    Shape.box([0.6, 0.6, 0.6], pose_matrix(centre - [0, 0, 0.33]),
+                                              frame_id=robot.base_frame))
+    result = solver.solve(h.contacts)
+    assert not result.success
+    assert 'inside obstacle' in result.reason and 'panda_' in result.reason, result.reason
+
+
+PANDA_LINK = ('<link name="{name}"><collision><origin xyz="0 0 0.1"/><geometry>{geometry}</geometry></collision>'
+              '</link>')
+
+
+def _two_links(tmp_path, geometry: str) -> str:
+    body = (PANDA_LINK.format(name='base', geometry='<box size="0.1 0.1 0.1"/>')
+            + PANDA_LINK.format(name='tip', geometry=geometry)
+            + '<joint name="j" type="revolute"><parent link="base"/><child link="tip"/><origin xyz="0 0 0.3"/>'
+              '<axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+    hand = tmp_path / 'hand.yaml'
+    hand.write_text('base_frame: base\nfingers:\n  - {name: f, tip_link: tip, contact_offset: [0, 0, 0.2]}\n')
+    return str(write(tmp_path, body)), str(hand)
+
+
+def _mesh(path):
+    import trimesh
+
+    trimesh.creation.box([0.02, 0.02, 0.02]).export(str(path))
+
+
+def test_uris_resolve_the_ros_way(tmp_path, monkeypatch):
+    pkg = tmp_path / 'pkgs' / 'my_robot' / 'meshes'
+    pkg.mkdir(parents=True)
+    for ext in ('stl', 'obj', 'dae'):
+        _mesh(pkg / f'tip.{ext}')
+    with pytest.raises(UnresolvedUri, match="package 'my_robot' not found.*--package-dir"):
+        resolve_uri('package://my_robot/meshes/tip.stl')
+    assert resolve_uri('package://my_robot/meshes/tip.stl', package_dirs=[tmp_path / 'pkgs']).is_file()
+    monkeypatch.setenv('ROS_PACKAGE_PATH', str(tmp_path / 'pkgs'))
+    assert resolve_uri('package://my_robot/meshes/tip.stl').is_file()
+    monkeypatch.delenv('ROS_PACKAGE_PATH')
+    prefix = tmp_path / 'install'
+    (prefix / 'share').mkdir(parents=True)
+    (prefix / 'share' / 'my_robot').symlink_to(tmp_path / 'pkgs' / 'my_robot')
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(prefix))
+    assert resolve_uri('package://my_robot/meshes/tip.obj').is_file()
+    assert resolve_uri(f'file://{pkg}/tip.dae').is_file()
+    assert resolve_uri('meshes/tip.stl', base_dir=tmp_path / 'pkgs' / 'my_robot').is_file()
+    with pytest.raises(UnresolvedUri, match='unsupported URI scheme'):
+        resolve_uri('http://example.com/tip.stl')
+    for ext in ('stl', 'obj', 'dae'):
+        urdf, hand = _two_links(tmp_path, f'<mesh filename="package://my_robot/meshes/tip.{ext}"/>')
+        robot = UrdfRobot.from_files(urdf, hand)
+        assert robot.collision.notes == () and robot.collision.links == ('base', 'tip'), ext
+        g = robot.collision.geometries[1]
+        assert g.radius == pytest.approx(np.sqrt(3) * 0.01, rel=1e-6), ext
+
+
+def test_bad_geometry_leaves_its_link_unchecked_and_says_so(tmp_path):
+    bad = tmp_path / 'bad.stl'
+    bad.write_bytes(b'solid nothing\nfacet normal 0 0 1\nendsolid\n')
+    for geometry, said in [('<mesh filename="package://nowhere/tip.stl"/>', "package 'nowhere' not found"),
+                           (f'<mesh filename="file://{bad}"/>', 'bad.stl'),
+                           ('<box size="0.1 -1 0.1"/>', 'box size'),
+                           ('<capsule radius="1" length="2"/>', 'none of box, cylinder, sphere, mesh')]:
+        urdf, hand = _two_links(tmp_path, geometry)
+        robot = UrdfRobot.from_files(urdf, hand)
+        assert robot.collision.links == ('base',)
+        assert len(robot.collision.notes) >= 1 and said in robot.collision.notes[0], robot.collision.notes
+        assert '\n' not in robot.collision.notes[0] and 'not checked' in robot.collision.notes[0]
+
+
+def test_a_urdf_without_collision_elements_loads_and_says_so(tmp_path):
+    body = ('<link name="base"/><link name="tip"/><joint name="j" type="revolute"><parent link="base"/>'
+            '<child link="tip"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+    hand = tmp_path / 'hand.yaml'
+    hand.write_text('base_frame: base\nfingers:\n  - {name: f, tip_link: tip, contact_offset: [0, 0, 0.2]}\n')
+    robot = UrdfRobot.from_files(write(tmp_path, body), hand)
+    assert 'no usable <collision> elements: no collision check' in robot.collision.notes[0]
+    contacts = ContactSet.create(np.array([[0, 0, 0.2]]), np.array([[0, 0, 1.0]]), frame_id='base', spatial=True)
+    assert robot.check_report(np.zeros(1), contacts, (0,))['collision']['notes'] == list(robot.collision.notes)
+
+
+def test_a_broken_srdf_is_one_clear_line(tmp_path):
+    urdf, hand = _two_links(tmp_path, '<box size="0.02 0.02 0.02"/>')
+    for text, said in [('<robot><disable_collisions link1="a"/></robot>', 'lacks link1 or link2'),
+                       ('<robot><unclosed></robot>', 'not valid XML'),
+                       ('<srdf/>', 'the root element is <srdf>')]:
+        with pytest.raises(RobotDescriptionError, match=said) as info:
+            UrdfRobot.from_files(urdf, hand, srdf=text)
+        assert '\n' not in str(info.value)
+    with pytest.raises(RobotDescriptionError, match='does not exist'):
+        UrdfRobot.from_files(urdf, hand, srdf=tmp_path / 'missing.srdf')
+
+
+def test_srdf_disables_a_pair(tmp_path):
+    body = (PANDA_LINK.format(name='base', geometry='<box size="0.1 0.1 0.1"/>')
+            + PANDA_LINK.format(name='mid', geometry='<box size="0.02 0.02 0.02"/>')
+            + PANDA_LINK.format(name='tip', geometry='<sphere radius="0.05"/>')
+            + '<joint name="j1" type="revolute"><parent link="base"/><child link="mid"/><origin xyz="0 0 0.3"/>'
+              '<axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+            + '<joint name="j2" type="revolute"><parent link="mid"/><child link="tip"/><origin xyz="0 0 0.3"/>'
+              '<axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>')
+    hand = tmp_path / 'hand.yaml'
+    hand.write_text('base_frame: base\nfingers:\n  - {name: f, tip_link: tip, contact_offset: [0, 0, 0.2]}\n')
+    urdf = write(tmp_path, body)
+    robot = UrdfRobot.from_files(urdf, hand)
+    assert [(robot.collision.geometries[i].link, robot.collision.geometries[j].link)
+            for i, j in robot.collision.self_pairs] == [('base', 'tip')]
+    q = np.array([2.6, 2.6])  # the tip folded back onto the base
+    assert robot.collision.violations(q) == [] or 'base and tip collide' in robot.collision.violations(q)[0]
+    quiet = UrdfRobot.from_files(urdf, hand, srdf='<robot><disable_collisions link1="tip" link2="base"/></robot>')
+    assert len(quiet.collision.self_pairs) == 0
+
+
+def test_the_pads_may_touch_the_object_at_their_contacts_only():
+    robot = example_robot('panda')
+    q = robot.home().copy()
+    tips = robot.fingertips(q)
+    mid = tips.points.mean(axis=0)
+    gap = float(np.linalg.norm(tips.points[0] - tips.points[1]))
+    axis = (tips.points[0] - tips.points[1]) / gap
+    # a cube between the pads, touching both at their contacts
+    rot = np.linalg.qr(np.column_stack([axis, [0, 0, 1], [1, 0, 0]]))[0]
+    cube = Shape.box([gap, gap, gap], np.block([[rot, mid[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]),
+                     frame_id=robot.base_frame)
+    contacts = ContactSet.create(tips.points, -tips.pressing, frame_id=robot.base_frame, spatial=True)
+    contacts = contacts.with_shape(cube.to_dict(), 1e-3)
+    assert robot.extra_violations(q, contacts, (0, 1)) == []
+    # the same cube 3 mm wider: the pads are inside it by 1.5 mm, more than the pads' tolerance
+    wide = Shape.box([gap + 3e-3, gap, gap], cube_pose(rot, mid), frame_id=robot.base_frame)
+    pressed = ContactSet.create(tips.points, -tips.pressing, frame_id=robot.base_frame, spatial=True)
+    pressed = pressed.with_shape(wide.to_dict(), 5e-3)
+    found = robot.extra_violations(q, pressed, (0, 1))
+    assert any('panda_leftfinger is 1.5 mm inside the object' in v for v in found), found
+    assert PAD_TOLERANCE == pytest.approx(1e-3)
+
+
+def cube_pose(rot, mid):
+    return np.block([[rot, mid[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
