@@ -1,0 +1,231 @@
+"""``grasp-ik solve --contacts SETS.jsonl`` at scale: workers answer as the serial run, resume, bad lines, the bar.
+
+Every run is the real command in its own process on real contact sets of the shipped SCARA (and the
+Panda's numeric IK once); answers are compared without their timing fields (``stats.*_ms``), bit for
+bit otherwise (the JSON text of every float).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import pty
+import re
+import struct
+import subprocess
+import sys
+import termios
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from grasp_ik_ros.bench.throughput import comparable, write_sets
+from grasp_ik_ros.cli.main import main
+
+PACKAGE = Path(__file__).resolve().parents[2] / 'grasp_ik_ros'
+SETS = 400
+#: Lines replaced by bad input in the middle of the file (1-based): not JSON, blank, two contacts for three fingers.
+NOT_JSON, BLANK, TWO_CONTACTS = 57, 150, 251
+
+
+def solve(*args, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', *map(str, args)],
+                          capture_output=True, text=True, timeout=300, **kwargs)
+
+
+def set_lines(tmp: Path, robot: str | None = None, count: int = SETS) -> list[str]:
+    path = tmp / 'made.jsonl'
+    write_sets(robot, count, path, seed=7)
+    lines = path.read_text().splitlines(keepends=True)
+    if robot is None:
+        lines[NOT_JSON - 1] = '{"points": [[0.3, 0.2]], oops\n'
+        lines[BLANK - 1] = '   \n'
+        lines[TWO_CONTACTS - 1] = '{"points": [[0.3, 0.2], [0.32, 0.2]], "normals": [[1, 0], [-1, 0]]}\n'
+    return lines
+
+
+def answers_of(text: str) -> list[str]:
+    return [comparable(line) for line in text.splitlines()]
+
+
+@pytest.fixture(scope='module')
+def scara(tmp_path_factory):
+    """The SCARA sets with bad lines in the middle, and the serial run's answers (the reference)."""
+    tmp = tmp_path_factory.mktemp('scara')
+    lines = set_lines(tmp)
+    path = tmp / 'sets.jsonl'
+    path.write_text(''.join(lines))
+    serial = solve('--contacts', path.name, cwd=tmp)  # relative: the reasons name the file as the other runs do
+    assert serial.returncode == 3, serial.stderr  # some lines are not solved
+    return lines, path, answers_of(serial.stdout)
+
+
+def test_the_serial_run_answers_every_line_and_bad_lines_say_why(scara):
+    lines, _path, reference = scara
+    numbers = [json.loads(a)['line'] for a in reference]
+    assert numbers == [n for n in range(1, SETS + 1) if n != BLANK]
+    by_line = {json.loads(a)['line']: json.loads(a) for a in reference}
+    assert 'not valid JSON' in by_line[NOT_JSON]['reason'] and f'sets.jsonl:{NOT_JSON}' in by_line[NOT_JSON]['reason']
+    assert not by_line[TWO_CONTACTS]['success'] and '3 fingers' in by_line[TWO_CONTACTS]['reason']
+    solved = [a for a in by_line.values() if a['success']]
+    assert len(solved) >= 0.8 * SETS and all(a['max_error'] < 1e-6 for a in solved)
+
+
+def test_two_local_workers_answer_as_the_serial_run(scara, tmp_path):
+    _lines, path, reference = scara
+    out = tmp_path / 'answers.jsonl'
+    run = solve('--contacts', path.name, '--workers', 2, '--output', out, cwd=path.parent)
+    assert run.returncode == 3, run.stderr
+    assert run.stdout == ''  # the answers went to --output
+    assert answers_of(out.read_text()) == reference
+    assert re.search(rf'^{SETS - 1} sets answered \(\d+ unsolved\) in .*2 local worker processes$', run.stderr, re.M)
+
+
+def test_a_run_killed_half_way_and_resumed_writes_the_file_of_an_uninterrupted_run(scara, tmp_path):
+    """The input comes through a FIFO: the run cannot finish before it is killed, whatever the machine's speed."""
+    lines, _path, reference = scara
+    fifo, out = tmp_path / 'sets.jsonl', tmp_path / 'answers.jsonl'
+    os.mkfifo(fifo)
+    proc = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--contacts', fifo.name,
+                             '--workers', '2', '--output', str(out), '--quiet'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        writer = _open_writer(fifo, proc)
+        with os.fdopen(writer, 'w') as handle:
+            handle.write(''.join(lines[:SETS // 2]))  # half the input; the FIFO stays open
+            handle.flush()
+            deadline = time.monotonic() + 120
+            while _count(out) < SETS // 4 and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.05)  # answers are written while the input is still being read
+            assert proc.poll() is None and _count(out) >= SETS // 4, proc.stderr.read() if proc.poll() else ''
+            workers = psutil.Process(proc.pid).children()
+            assert len(workers) == 2
+            proc.kill()
+            proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    _, alive = psutil.wait_procs(workers, timeout=30)
+    assert not alive  # the workers die with a killed parent
+    answered = out.read_text().splitlines()
+    assert SETS // 4 <= len(answered) < SETS // 2
+    with open(out, 'a') as handle:
+        handle.write('{"success": true, "rea')  # a line cut short by the kill
+    fifo.unlink()
+    fifo.write_text(''.join(lines))
+    resumed = solve('--contacts', fifo.name, '--workers', 2, '--output', out, '--resume', cwd=tmp_path)
+    assert resumed.returncode == 3, resumed.stderr
+    assert answers_of(out.read_text()) == reference
+    kept = json.loads(answered[-1])['line']
+    assert f'{SETS - 1 - len(answered)} sets answered' in resumed.stderr
+    assert f'{kept} input lines answered before, kept' in resumed.stderr
+    again = solve('--contacts', fifo.name, '--output', out, '--resume', '--quiet', cwd=tmp_path)  # nothing left
+    assert again.returncode == 3 and again.stderr == '' and answers_of(out.read_text()) == reference
+
+
+def _open_writer(fifo: Path, proc: subprocess.Popen) -> int:
+    """The FIFO's write end, once the command has opened it for reading (ENXIO until then)."""
+    deadline = time.monotonic() + 120
+    while True:
+        try:
+            fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+        except OSError:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() else 'slow'
+            time.sleep(0.05)
+            continue
+        os.set_blocking(fd, True)
+        return fd
+
+
+def _count(path: Path) -> int:
+    try:
+        return path.read_bytes().count(b'\n')
+    except OSError:
+        return 0
+
+
+def test_panda_workers_answer_as_the_serial_run(tmp_path):
+    """The numeric partial IK draws random starts: per contact set, so a worker's order of sets does not matter."""
+    path = tmp_path / 'panda.jsonl'
+    path.write_text(''.join(set_lines(tmp_path, 'panda', 16)))
+    serial = solve('--robot', 'panda', '--contacts', path)
+    workers = solve('--robot', 'panda', '--contacts', path, '--workers', 2, '--quiet')
+    assert serial.returncode in (0, 3) and workers.returncode == serial.returncode, serial.stderr + workers.stderr
+    reference = answers_of(serial.stdout)
+    assert len(reference) == 16 and sum(json.loads(a)['success'] for a in reference) >= 12
+    assert answers_of(workers.stdout) == reference
+
+
+def test_the_progress_bar_is_drawn_on_a_terminal_and_not_with_quiet(scara, tmp_path):
+    lines, _path, _reference = scara
+    path = tmp_path / 'few.jsonl'
+    path.write_text(''.join(lines[:40]))
+    for quiet in (False, True):
+        master, slave = pty.openpty()
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack('HHHH', 24, 100, 0, 0))  # a terminal 100 columns wide
+        try:
+            run = subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--contacts', str(path),
+                                  '--output', str(tmp_path / 'a.jsonl'), *(['--quiet'] if quiet else [])],
+                                 stderr=slave, stdout=subprocess.DEVNULL, timeout=300)
+            os.close(slave)
+            seen = _read_all(master)
+        finally:
+            os.close(master)
+        assert run.returncode == 0
+        bar = re.search(r'grasp-ik solve: 100%.*40/40', seen)
+        assert (bar is None) == quiet, seen
+    piped = solve('--contacts', path, '--output', os.devnull)  # standard error not a terminal: the summary alone
+    assert piped.returncode == 0 and piped.stderr.startswith('40 sets answered') and '\r' not in piped.stderr
+
+
+def _read_all(fd: int) -> str:
+    chunks = []
+    while True:
+        try:
+            data = os.read(fd, 65536)
+        except OSError:  # EIO: the other end is closed
+            break
+        if not data:
+            break
+        chunks.append(data)
+    return b''.join(chunks).decode(errors='replace')
+
+
+@pytest.mark.parametrize(('options', 'message'), [
+    (['--contacts', 'one.json', '--workers', '2'], '--workers answer(s) a JSONL file of contact sets'),
+    (['--contacts', 'sets.jsonl', '--resume'], '--resume needs --output'),
+])
+def test_options_that_do_not_fit_are_refused_in_one_line(options, message, capsys):
+    assert main(['solve', *options]) == 1
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_worker_count_below_one_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(['solve', '--contacts', 'sets.jsonl', '--workers', '0'])
+    assert exit_.value.code == 2 and 'worker processes >= 1' in capsys.readouterr().err
+
+
+def test_resume_refuses_a_file_that_is_not_an_answer_file(scara, tmp_path):
+    _lines, path, _reference = scara
+    out = tmp_path / 'notes.jsonl'
+    out.write_text('my notes\n')
+    run = solve('--contacts', path, '--output', out, '--resume')
+    assert run.returncode == 1 and 'is not an answer of grasp-ik solve' in run.stderr
+    assert out.read_text() == 'my notes\n'
+
+
+def test_ray_is_imported_by_the_ray_engine_alone_and_its_absence_is_said(monkeypatch):
+    importers = sorted(str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob('*.py')
+                       if re.search(r'^\s*(import ray\b|from ray\b)', p.read_text(), re.M))
+    assert importers == ['cli/workers.py']
+    from grasp_ik_ros.cli import workers
+    from grasp_ik_ros.errors import InvalidParameterError
+
+    monkeypatch.setitem(sys.modules, 'ray', None)  # as if the extra were not installed
+    with pytest.raises(InvalidParameterError, match=r'pip install "grasp_ik_ros\[ray\]"'):
+        workers.RayWorkers('local', 2, None, 'sets.jsonl')
