@@ -327,6 +327,24 @@ def render_markdown(results: dict) -> str:
     return text.strip('\n') + '\n'
 
 
+#: The spatial robots' benchmark outputs ``make bench`` saves (file, heading, the command that writes it).
+SPATIAL_OUTPUTS = (
+    ('spatial.txt', 'Spatial robots: speed and success', 'python -m grasp_ik_ros.bench.spatial'),
+    ('imitation3d.txt', 'Imitation on the 3-D robots', 'python -m grasp_ik_ros.bench.imitation3d'),
+)
+
+
+def spatial_section(out: Path) -> str:
+    """The spatial robots' saved outputs (``out/spatial.txt``, ``out/imitation3d.txt``) as sections, verbatim."""
+    lines = []
+    for name, heading, command in SPATIAL_OUTPUTS:
+        path = Path(out) / name
+        if path.is_file():
+            lines += ['', f'## {heading}', '', f'`{command}` (part of `make bench`; saved in `bench_results/{name}`):',
+                      '', '```text', path.read_text().rstrip('\n'), '```']
+    return '\n'.join(lines) + '\n' if lines else ''
+
+
 def docs_folder() -> Path:
     """The repository's docs/ (next to the ``grasp_ik_ros`` package; absent in an installed package)."""
     return repository_root() / 'docs'
@@ -361,5 +379,6 @@ def write_docs(results: dict, out: Path, docs: Path | None = None) -> dict:
     from grasp_ik_ros.bench.preferences_report import saved_section
 
     section = saved_section(out)  # the habit profiles' section, from preferences.json when saved
-    (docs / 'benchmarks.md').write_text(text + '\n' + section if section else text)
+    text = text + '\n' + section if section else text
+    (docs / 'benchmarks.md').write_text(text + spatial_section(out))
     return {'markdown': 'docs/benchmarks.md', 'images': copied}
