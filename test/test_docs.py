@@ -183,6 +183,30 @@ def test_every_link_and_image_resolves():
     assert not broken, '\n'.join(broken)
 
 
+#: Longest paragraph or list item (lines) of the docs a newcomer reads first (issue 25: about 8).
+MAX_PARAGRAPH_LINES = 8
+
+
+def _long_paragraphs(text: str) -> list[str]:
+    """Paragraphs and list items longer than :data:`MAX_PARAGRAPH_LINES` (code blocks and tables aside)."""
+    long = []
+    for paragraph in FENCE.sub('', text).split('\n\n'):
+        lines = [line for line in paragraph.splitlines() if line.strip() and not line.lstrip().startswith('|')]
+        items: list[list[str]] = []
+        for line in lines:
+            if not items or re.match(r'\s*([-*]|\d+\.) ', line):
+                items.append([])
+            items[-1].append(line)
+        long += [item[0][:70] for item in items if len(item) > MAX_PARAGRAPH_LINES]
+    return long
+
+
+@pytest.mark.parametrize('name', ['README.md', 'docs/DESIGN.md'])
+def test_no_paragraph_is_longer_than_eight_lines(name):
+    assert not _long_paragraphs((REPO / name).read_text())
+    assert _long_paragraphs('\n'.join(['a line'] * 9)) and not _long_paragraphs('- a\n' * 9)
+
+
 def test_the_link_check_finds_a_broken_link(tmp_path):
     assert _slug("The node's interface") == 'the-nodes-interface'
     assert _slug('Calling the node') in _anchors(REPO / 'docs' / 'node.md')
