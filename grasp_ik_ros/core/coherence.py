@@ -7,10 +7,11 @@ point within ``coherence_tolerance`` of its counterpart, same index, every norma
 :data:`COHERENCE_ANGLE_DEG`), :meth:`GraspSolver.solve <grasp_ik_ros.core.solver.GraspSolver.solve>`
 gets it as ``previous``:
 
-* the last joints are put onto the new contacts and refined (a warm start in the last assignment
-  and posture, :mod:`grasp_ik_ros.core.refine`), and seed the partial IK;
-* the last assignment and posture win unless another choice is cheaper by ``coherence_margin``
-  (hysteresis); the search's branch and bound starts from that bar;
+* the last joints are put onto the new contacts (minimum-norm Gauss-Newton steps; refined too with
+  ``refine: 1``, :mod:`grasp_ik_ros.core.refine`): the search's first leaf, in the last assignment;
+* that leaf stays the answer unless another (of any assignment or posture) is cheaper by
+  ``coherence_margin`` (hysteresis), so the joints follow the contacts continuously; the search's
+  branch and bound starts from that bar, which prunes more than a fresh search does;
 * the answer says what happened: ``SolveResult.coherence`` is ``'kept'`` or ``'switched'``
   (``''`` for a fresh solve: coherence off, no last answer, or a set not close to it).
 

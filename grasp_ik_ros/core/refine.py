@@ -20,18 +20,20 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ['REFINE_ITERATIONS', 'refine_leaves']
+__all__ = ['REFINE_ITERATIONS', 'onto_contacts', 'refine_leaves']
 
 #: Most IRLS steps a refinement makes (it stops earlier when no joint moves more than 1e-9).
 REFINE_ITERATIONS = 40
 #: The largest move of a joint in one step (rad or m): the linearization's trust region.
 MAX_STEP = 0.15
+#: The Gauss-Newton steps onto the contacts stop when every fingertip is this close to its contact (m).
+ONTO_ERROR = 1e-10
 #: IRLS floor of |q_j - e_j|, as a fraction of the joint's span (a joint at its reference stays there).
 FLOOR = 1e-5
 
 
 def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray, weights: np.ndarray,
-                  iterations: int = REFINE_ITERATIONS) -> np.ndarray:
+                  iterations: int = REFINE_ITERATIONS, with_error: bool = False, error: float = ONTO_ERROR):
     """Leaves moved along their contact manifolds down the weighted L1 distance to their references.
 
     Args:
@@ -40,11 +42,14 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         targets: (K, m) each leaf's reference joint vector.
         points: (K, n, d) each leaf's contacts in finger order (its assignment applied).
         weights: (m,) the joint term's weights ``w_j`` (>= 0).
-        iterations: most steps.
+        iterations: most steps (0: the leaves only put onto their contacts, as a coherent solve's warm start).
+        with_error: also return each leaf's largest fingertip-to-contact distance.
+        error: the last Gauss-Newton steps stop when every fingertip is this close to its contact (m).
 
     Returns:
         (K, m) the refined leaves (the fingertips put back on the contacts to about 1e-12 m; a leaf
-        whose steps did not converge is returned as far as it went: the caller scores and checks it).
+        whose steps did not converge is returned as far as it went: the caller scores and checks it);
+        with ``with_error``, ``(leaves, (K,) errors)``.
     """
     q = np.array(qs, dtype=float, copy=True)
     targets = np.asarray(targets, dtype=float)
@@ -80,19 +85,21 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         q[idx] = np.clip(qa + x, lower, upper)
         active[idx[big < 1e-9]] = False
-    return _onto_contacts(robot, q, points, lower, upper)
+    q, errors = onto_contacts(robot, q, points, lower, upper, error=error)
+    return (q, errors) if with_error else q
 
 
-def _onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                   iterations: int = 6) -> np.ndarray:
-    """Gauss-Newton steps (minimum norm) putting the fingertips back on their contacts after the last step."""
-    for _ in range(iterations):
+def onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                   iterations: int = 6, error: float = ONTO_ERROR) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton steps (minimum norm) putting the fingertips on their contacts; the leaves and their errors."""
+    for step in range(iterations + 1):
         tips, jac = robot.fingertip_jacobian(q)
-        r = (tips - points).reshape(len(q), -1)
-        if float(np.max(np.abs(r))) < 1e-12:
+        errors = np.max(np.linalg.norm(tips - points, axis=-1), axis=-1)
+        if float(np.max(errors)) <= error or step == iterations:
             break
+        r = (tips - points).reshape(len(q), -1)
         a = jac @ np.swapaxes(jac, 1, 2)
         a += 1e-12 * np.eye(a.shape[-1]) * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
         x = -np.einsum('kji,kj->ki', jac, np.linalg.solve(a, r[..., None])[..., 0])  # J^T (J J^T)^-1 r
         q = np.clip(q + x, lower, upper)
-    return q
+    return q, errors

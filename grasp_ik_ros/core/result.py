@@ -14,7 +14,7 @@ __all__ = ['Candidate', 'SolveResult']
 
 @dataclass
 class Candidate:
-    """A leaf reached by the search, with its cost."""
+    """A leaf reached by the search, with its cost (``warm``: a coherent solve's leaf from the last answer)."""
 
     assignment: tuple[int, ...]
     q: np.ndarray
@@ -22,6 +22,7 @@ class Candidate:
     cost: float
     terms: dict
     leaf: Node | None = None
+    warm: bool = False
 
 
 @dataclass

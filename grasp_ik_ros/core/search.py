@@ -308,10 +308,10 @@ class SearchContext:
         self._fixed = dict(zip(assignments, fixed))
         bounds = fixed.min(axis=1).tolist()
         bounded = sorted(zip(bounds, assignments))
-        cands: list[Candidate] = self._warm_start()
-        # another choice replaces the last answer's only when cheaper by the margin: the bound starts at that bar
-        best = min([math.inf] + [c.cost - self.params.coherence_margin for c in cands])
         tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
+        cands: list[Candidate] = self._warm_start()
+        # another leaf replaces a coherent solve's warm one only when cheaper by the margin: the bound starts there
+        best = min([math.inf] + [c.cost - self.params.coherence_margin for c in cands])
         spread = max(1, IMITATE_SPREAD // len(assignments))
         pending = list(bounded)
         first_round = True
@@ -347,22 +347,27 @@ class SearchContext:
     def _warm_start(self) -> list[Candidate]:
         """A coherent solve's first leaves: the last answer's joints put onto the new contacts and refined, scored.
 
-        Empty without a last answer, or when its assignment is not feasible here. The leaf keeps the last
-        assignment; its posture is whatever the joints moved to (the hysteresis compares postures after).
+        Empty without a last answer, or when the joints do not reach the new contacts. The leaf keeps the last
+        assignment; its posture is whatever the joints moved to. It is marked ``warm``: another leaf (of any
+        choice) replaces it only when cheaper by ``coherence_margin``, so the joints follow the contacts
+        continuously while no leaf is clearly better (the solver's hysteresis, ``GraspSolver._result``).
         """
         prev = self.previous
-        if prev is None or not self.tree.assignment_feasible(prev.assignment):
+        if prev is None:
             return []
         robot = self.solver.robot
         pts = self.tree.contacts.points[list(prev.assignment)][None]
         q0 = np.asarray(prev.q, dtype=float)[None, :]
         t = int(np.argmin(self.fixed_terms(prev.assignment) + np.abs(q0 - self.ex_q) @ self.w_j))
-        q = refine_leaves(robot, q0, self.ex_q[[t]], pts, self.w_j,
-                          iterations=REFINE_ITERATIONS if self.params.refine else 0)
-        tips = robot.fingertips(q).points
-        if float(np.max(np.linalg.norm(tips - pts, axis=-1))) > self.params.tolerance:
+        q, error = refine_leaves(robot, q0, self.ex_q[[t]], pts, self.w_j, with_error=True,
+                                 iterations=REFINE_ITERATIONS if self.params.refine else 0,
+                                 error=0.01 * self.params.tolerance)
+        if error[0] > self.params.tolerance:
             return []  # the joints did not reach the new contacts: a fresh search decides
-        return self._ranked(prev.assignment, q)
+        warm = self._ranked(prev.assignment, q)[:1]
+        for c in warm:
+            c.warm = True
+        return warm
 
     def _refined(self, cands: list[Candidate]) -> list[Candidate]:
         """The :data:`REFINE_COUNT` cheapest leaves refined continuously (:mod:`grasp_ik_ros.core.refine`), scored.

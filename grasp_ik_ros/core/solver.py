@@ -140,7 +140,8 @@ class GraspSolver:
             previous: the last answer of a stream (:class:`~grasp_ik_ros.core.coherence.Previous`), given when
                 this set is close to the one it answered (:class:`~grasp_ik_ros.core.coherence.Coherence` decides):
                 its assignment and posture are kept unless another choice is cheaper by ``coherence_margin``,
-                its joints warm-start the search. Ignored when ``coherence_tolerance`` is 0.
+                its joints, put onto the new contacts, are the search's first leaf (not a seed of the partial IK:
+                an extra seed made a Panda solve 1.2-1.5x slower). Ignored when ``coherence_tolerance`` is 0.
             **overrides: SolverParams fields to change for this call only.
 
         Returns:
@@ -177,8 +178,7 @@ class GraspSolver:
         ts = time.perf_counter()
         if params.coherence_tolerance <= 0:
             previous = None
-        seeds = refs.joints if previous is None else np.vstack([refs.joints, previous.q[None, :]])
-        tree = IKTree(ik, contacts, params.resolution, seeds=seeds)
+        tree = IKTree(ik, contacts, params.resolution, seeds=refs.joints)
         if params.mode is not SearchMode.IMITATE:
             prefs = Preferences({})
         elif refs.cold:
@@ -214,7 +214,7 @@ class GraspSolver:
         if ctx.previous is not None:  # hysteresis: the last answer's choice wins unless another is cheaper by margin
             last = (ctx.previous.assignment, ctx.previous.posture)
             margin = params.coherence_margin
-            cands = sorted(cands, key=lambda c: c.cost - (margin if (c.assignment, r.posture(c.q)) == last else 0.0))
+            cands = sorted(cands, key=lambda c: c.cost - (margin if c.warm else 0.0))
         # verify in cost order, only as far as the answer and its distinct alternatives need
         best = None
         alts = []

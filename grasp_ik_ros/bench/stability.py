@@ -1,0 +1,219 @@
+"""Stability of the answers under sensor noise (issue 24 item 1): one-shot and with coherence.
+
+``python -m grasp_ik_ros.bench.stability`` prints, per robot (the shipped examples of each):
+
+* **one-shot**: over random reachable contact sets (``sim/random_grasps.py``), the share whose
+  answer keeps its assignment and posture, and its joints within 0.05 rad / 5 mm, when every point
+  moves 0.5 mm and every normal turns 1 degree (:func:`noisy_copy`); for each ``refine`` setting
+  asked (0, the default: grid leaves; 1: leaves refined continuously, ``core/refine.py``); and of
+  the sets whose joints moved, those where the contacts force it (:func:`forced`);
+* **stream**: 300 noisy copies of one set (a pipeline at 30 Hz for 10 s), solved one after the
+  other with coherence off (``coherence_tolerance: 0``) and on (the default): how often the choice
+  (assignment, posture) changes from one answer to the next, how many distinct choices, how far the
+  joints move from the first answer, and the median solve time of each (one run, one machine: the
+  ratio is what to read); and the plain ``solver.solve`` median, which coherence off must match.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from grasp_ik_ros.core.coherence import Coherence
+from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.refine import onto_contacts
+from grasp_ik_ros.core.robot import JointKind
+from grasp_ik_ros.sim.random_grasps import random_grasp
+
+#: The noise of one copy: every point moved this far (m), every normal turned this much (degrees).
+NOISE_M = 0.0005
+NOISE_DEG = 1.0
+#: Stable: the same assignment and posture, every revolute joint within this (rad), every prismatic within 5 mm.
+JOINT_RAD = 0.05
+JOINT_M = 0.005
+
+
+def noisy_copy(contacts: ContactSet, rng: np.random.Generator, move: float = NOISE_M,
+               degrees: float = NOISE_DEG) -> ContactSet:
+    """The set with every point moved by ``move`` (m) in a random direction and every normal turned by ``degrees``.
+
+    A planar normal turns in the plane (either way); a spatial one about a random axis perpendicular to it.
+    The centre of mass is the new points' mean, as :func:`~grasp_ik_ros.sim.random_grasps.random_grasp` sets it.
+    """
+    pts = np.array(contacts.points, dtype=float)
+    v = rng.normal(size=pts.shape)
+    pts = pts + move * v / np.linalg.norm(v, axis=1, keepdims=True)
+    n = contacts.normals / np.linalg.norm(contacts.normals, axis=1, keepdims=True)
+    a = np.radians(degrees)
+    if pts.shape[1] == 2:
+        s = a * rng.choice([-1.0, 1.0], size=len(pts))
+        turned = np.stack([np.cos(s) * n[:, 0] - np.sin(s) * n[:, 1], np.sin(s) * n[:, 0] + np.cos(s) * n[:, 1]], 1)
+    else:
+        p = rng.normal(size=n.shape)
+        p -= np.sum(p * n, axis=1, keepdims=True) * n
+        p /= np.linalg.norm(p, axis=1, keepdims=True)
+        turned = np.cos(a) * n + np.sin(a) * p
+    return ContactSet.create(pts, turned, com=pts.mean(axis=0), frame_id=contacts.frame_id, spatial=contacts.spatial)
+
+
+def _tolerances(robot) -> np.ndarray:
+    return np.array([JOINT_M if j.kind is JointKind.PRISMATIC else JOINT_RAD for j in robot.joints])
+
+
+def choice(robot, result) -> tuple | None:
+    """(assignment, posture) of a successful answer, None for a failed one."""
+    return (tuple(result.assignment), robot.posture(result.positions)) if result.success else None
+
+
+def one_shot(solver, count: int, seed: int) -> dict:
+    """The one-shot stability of ``count`` random sets (see the module docstring), and where the rest went."""
+    robot = solver.robot
+    tol = _tolerances(robot)
+    rng = np.random.default_rng(seed)
+    out = {'sets': 0, 'stable': 0, 'same_choice': 0, 'assignment_changed': 0, 'posture_changed': 0,
+           'joints_moved': 0, 'forced': 0, 'failed': 0}
+    while out['sets'] < count:
+        _q, contacts = random_grasp(robot, rng)
+        first = solver.solve(contacts)
+        if not first.success:
+            continue
+        out['sets'] += 1
+        noisy = noisy_copy(contacts, rng)
+        second = solver.solve(noisy)
+        if not second.success:
+            out['failed'] += 1
+            continue
+        if first.assignment != second.assignment:
+            out['assignment_changed'] += 1
+            continue
+        if choice(robot, first) != choice(robot, second):
+            out['posture_changed'] += 1
+            continue
+        out['same_choice'] += 1
+        if np.all(np.abs(np.array(first.positions) - np.array(second.positions)) <= tol):
+            out['stable'] += 1
+        else:
+            out['joints_moved'] += 1
+            out['forced'] += int(forced(solver, first, noisy))
+    return out
+
+
+def forced(solver, first, contacts: ContactSet) -> bool:
+    """True when the contacts themselves move the joints beyond the tolerance.
+
+    The first answer's joints put onto the noisy contacts (minimum-norm Gauss-Newton steps,
+    :func:`~grasp_ik_ros.core.refine.onto_contacts`) move by more than the tolerance or fail the check (near a
+    singular arm, 0.5 mm of the contacts can turn an elbow by 0.1 rad).
+    """
+    robot = solver.robot
+    q0 = np.array(first.positions)[None, :]
+    q, error = onto_contacts(robot, q0, contacts.points[list(first.assignment)][None], robot.lower, robot.upper, 20)
+    if error[0] > solver.params.tolerance or robot.violations(q[0], contacts, first.assignment, solver.params.friction,
+                                                               solver.params.tolerance):
+        return True
+    return bool(np.any(np.abs(q[0] - q0[0]) > _tolerances(robot)))
+
+
+def stream(solver, copies: int, seed: int) -> dict:
+    """``copies`` noisy copies of one random set, solved with coherence off, on, and by plain solves."""
+    robot = solver.robot
+    rng = np.random.default_rng(seed)
+    while True:
+        _q, base = random_grasp(robot, rng)
+        if solver.solve(base).success:
+            break
+    sets = [noisy_copy(base, rng) for _ in range(copies)]
+    rows = {}
+    for label, tolerance in (('off', 0.0), ('on', solver.params.coherence_tolerance or 0.005)):
+        tracker = Coherence(solver.with_params(coherence_tolerance=tolerance))
+        times, results = [], []
+        for c in sets:
+            t0 = time.perf_counter()
+            results.append(tracker.solve(c))
+            times.append(time.perf_counter() - t0)
+        choices = [choice(robot, r) for r in results]
+        q0 = np.array(results[0].positions) if results[0].success else None
+        moved = max((float(np.max(np.abs(np.array(r.positions) - q0)))
+                     for r in results if r.success and q0 is not None), default=float('nan'))
+        rows[label] = {'changes': sum(a != b for a, b in zip(choices, choices[1:])), 'distinct': len(set(choices)),
+                       'failed': sum(not r.success for r in results),
+                       'kept': sum(r.coherence == 'kept' for r in results),
+                       'max_move': moved, 'median_ms': float(np.median(times)) * 1e3}
+    times = []
+    for c in sets[: max(1, copies // 3)]:
+        t0 = time.perf_counter()
+        solver.solve(c)
+        times.append(time.perf_counter() - t0)
+    rows['plain_median_ms'] = float(np.median(times)) * 1e3
+    return rows
+
+
+def load(name: str):
+    """The solver of an example robot with its shipped examples, warmed up."""
+    from grasp_ik_ros.bags.solver import load_solver
+
+    robot = None
+    if name != 'scara':
+        from grasp_ik_ros.robots.urdf.examples import example_robot
+
+        robot = example_robot(name)
+    solver, _report = load_solver(robot=robot)
+    solver.prepare()
+    return solver
+
+
+def main(argv=None) -> int:
+    """Print the tables."""
+    ap = argparse.ArgumentParser(prog='python -m grasp_ik_ros.bench.stability', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--robots', nargs='+', default=['scara', 'panda', 'ur5_allegro'],
+                    choices=['scara', 'panda', 'ur5_allegro'])
+    ap.add_argument('--sets', type=int, default=100, help='one-shot random sets per robot (SCARA; 3-D robots a half)')
+    ap.add_argument('--one-shot-robots', nargs='*', default=['scara', 'panda'],
+                    choices=['scara', 'panda', 'ur5_allegro'], help='robots of the one-shot table')
+    ap.add_argument('--refine', nargs='+', type=int, default=[0, 1], choices=[0, 1], help='refine settings compared')
+    ap.add_argument('--copies', type=int, default=300, help='noisy copies of the stream')
+    ap.add_argument('--seed', type=int, default=0)
+    args = ap.parse_args(argv)
+    print(f'noise: {NOISE_M * 1e3:g} mm on every point, {NOISE_DEG:g} degree on every normal; stable: same '
+          f'assignment and posture, joints within {JOINT_RAD:g} rad / {JOINT_M * 1e3:g} mm')
+    solvers = {}
+    for name in args.robots:
+        solvers[name] = load(name)
+    print('\none-shot (fresh solves of a set and of one noisy copy)')
+    print(f'{"robot":12s} {"refine":>6s} {"sets":>5s} {"stable":>7s} {"same choice":>12s} {"assignment":>11s} '
+          f'{"posture":>8s} {"joints moved":>13s} {"forced":>7s} {"failed":>7s} {"ms a solve":>10s}')
+    for name in args.one_shot_robots:
+        if name not in solvers:
+            continue
+        count = args.sets if name == 'scara' else max(1, args.sets // 2)
+        for refine in args.refine:
+            s = solvers[name].with_params(refine=refine)
+            t0 = time.perf_counter()
+            row = one_shot(s, count, args.seed)
+            ms = (time.perf_counter() - t0) / (2 * row['sets']) * 1e3
+            print(f'{name:12s} {refine:6d} {row["sets"]:5d} {100 * row["stable"] / row["sets"]:6.1f}% '
+                  f'{100 * row["same_choice"] / row["sets"]:11.1f}% {row["assignment_changed"]:11d} '
+                  f'{row["posture_changed"]:8d} {row["joints_moved"]:13d} {row["forced"]:7d} {row["failed"]:7d} '
+                  f'{ms:10.2f}', flush=True)
+    print('same choice: assignment and posture kept; joints moved: kept, but a joint beyond the tolerance; forced: of '
+          'those, where the first answer put onto the noisy contacts moves that far too (the contacts force it)')
+    print(f'\nstream: {args.copies} noisy copies of one set, solved in turn (coherence off / on)')
+    print(f'{"robot":12s} {"coherence":>9s} {"changes":>8s} {"distinct":>9s} {"kept":>5s} {"failed":>7s} '
+          f'{"max joint move":>15s} {"ms a solve":>10s}')
+    for name, solver in solvers.items():
+        rows = stream(solver, args.copies, args.seed + 1)
+        for label in ('off', 'on'):
+            r = rows[label]
+            print(f'{name:12s} {label:>9s} {r["changes"]:8d} {r["distinct"]:9d} {r["kept"]:5d} {r["failed"]:7d} '
+                  f'{r["max_move"]:15.4f} {r["median_ms"]:10.2f}', flush=True)
+        print(f'{name:12s} {"plain":>9s} {"":8s} {"":9s} {"":5s} {"":7s} {"":15s} {rows["plain_median_ms"]:10.2f}'
+              f'   (solver.solve; coherence on / off = {rows["on"]["median_ms"] / rows["off"]["median_ms"]:.2f})')
+    print('\nchanges: answers whose (assignment, posture) differs from the one before; kept: answers that kept the '
+          'last choice (SolveResult.coherence); max joint move: the largest joint difference from the first answer')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
