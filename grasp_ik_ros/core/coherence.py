@@ -43,12 +43,14 @@ class Previous:
         assignment: its finger assignment.
         posture: its posture class.
         q: its joint vector.
+        joint_names: the robot's joints it is of (another robot's answer is never close).
     """
 
     contacts: ContactSet
     assignment: tuple[int, ...]
     posture: str
     q: np.ndarray
+    joint_names: tuple[str, ...] = ()
 
     @classmethod
     def of(cls, robot, contacts: ContactSet, result) -> Previous | None:
@@ -56,16 +58,19 @@ class Previous:
         if not result.success:
             return None
         q = np.asarray(result.positions, dtype=float)
-        return cls(contacts, tuple(result.assignment), robot.posture(q), q)
+        return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names))
 
 
 def close_to(previous: Previous | None, contacts: ContactSet, tolerance: float,
-             angle_deg: float = COHERENCE_ANGLE_DEG) -> bool:
+             angle_deg: float = COHERENCE_ANGLE_DEG, joint_names: tuple[str, ...] | None = None) -> bool:
     """True when ``contacts`` is close to the set ``previous`` answered (see the module docstring).
 
-    Always False when ``tolerance`` is 0 (coherence off) or there is no previous answer.
+    Always False when ``tolerance`` is 0 (coherence off), there is no previous answer, or (``joint_names``
+    given) the previous answer is of a robot with other joints.
     """
     if previous is None or not tolerance > 0:
+        return False
+    if joint_names is not None and previous.joint_names and tuple(joint_names) != previous.joint_names:
         return False
     last = previous.contacts
     if (last.frame_id or '') != (contacts.frame_id or '') or last.points.shape != contacts.points.shape:
@@ -81,10 +86,11 @@ class Coherence:
     """The last answer of a stream, and coherent solves with it (see the module docstring).
 
     Args:
-        solver: the :class:`~grasp_ik_ros.core.solver.GraspSolver`.
+        solver: the :class:`~grasp_ik_ros.core.solver.GraspSolver` (a call may give another: the node's
+            solver is replaced when its parameters or robot change).
     """
 
-    def __init__(self, solver):
+    def __init__(self, solver=None):
         """No last answer yet."""
         self.solver = solver
         self.last: Previous | None = None
@@ -93,13 +99,15 @@ class Coherence:
         """Forget the last answer (the next solve is fresh)."""
         self.last = None
 
-    def solve(self, contacts: ContactSet, **overrides):
-        """Solve ``contacts``, preferring the last answer's choices when the set is close to the last one.
+    def solve(self, contacts: ContactSet, solver=None, **overrides):
+        """Solve ``contacts`` (with ``solver``, default this tracker's), preferring the last answer's choices.
 
-        A failed solve forgets the last answer. With ``coherence_tolerance`` 0 this is a plain solve.
+        The last answer is used when the set is close to the one it answered (:func:`close_to`). A failed
+        solve forgets it. With ``coherence_tolerance`` 0 this is a plain solve, and nothing is kept.
         """
-        params = self.solver.params.replaced(**overrides) if overrides else self.solver.params
-        previous = self.last if close_to(self.last, contacts, params.coherence_tolerance) else None
-        result = self.solver.solve(contacts, previous=previous, **overrides)
-        self.last = Previous.of(self.solver.robot, contacts, result) if params.coherence_tolerance > 0 else None
+        solver = solver or self.solver
+        params = solver.params.replaced(**overrides) if overrides else solver.params
+        near = close_to(self.last, contacts, params.coherence_tolerance, joint_names=solver.robot.joint_names)
+        result = solver.solve(contacts, previous=self.last if near else None, **overrides)
+        self.last = Previous.of(solver.robot, contacts, result) if params.coherence_tolerance > 0 else None
         return result

@@ -95,3 +95,12 @@ def test_refined_answers_cost_no_more_and_are_verified(solver):
         assert grid.success and refined.success
         assert refined.cost <= grid.cost * (1 + 1e-12)
         assert refined.max_error <= solver.params.tolerance
+
+
+def test_an_answer_of_another_robot_is_never_close(solver):
+    c = grasp(solver, 2)
+    prev = Previous(c, (0, 1, 2), 'elbow_up', np.zeros(7), ('a', 'b'))
+    assert close_to(prev, c, 0.005) and not close_to(prev, c, 0.005, joint_names=solver.robot.joint_names)
+    tracker = Coherence()
+    tracker.last = prev
+    assert tracker.solve(c, solver=solver).coherence == ''
