@@ -8,6 +8,12 @@ Conventions (URDF): ``<origin xyz rpy>`` is the joint frame in its parent link's
 ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``; ``<axis>`` is in the joint frame (default ``1 0 0``,
 normalized here); a ``<mimic joint multiplier offset>`` joint moves as
 ``multiplier * leader + offset``.
+
+**Limits** (:data:`MAX_URDF_BYTES`, :data:`MAX_URDF_JOINTS`, :data:`MAX_URDF_LINKS`): a larger
+description is refused in one line naming the limit, its size checked before the text is read or
+parsed, its element counts before any joint is built. They stand far above real robots (the largest of
+example-robot-data's URDFs, TIAGo dual: 211 kB, 129 joints, 130 links) and keep every later step in
+bounded memory.
 """
 
 from __future__ import annotations
@@ -21,6 +27,15 @@ from pathlib import Path
 import numpy as np
 
 from grasp_ik_ros.errors import RobotDescriptionError
+
+#: Largest URDF read (bytes): 40 times TIAGo dual's 211 kB, the largest of example-robot-data's URDFs
+#: (meshes are separate files); ElementTree holds about 8 times the text while parsing.
+MAX_URDF_BYTES = 8 * 2**20
+#: Most ``<joint>`` elements: 8 times TIAGo dual's 129 (a humanoid with two hands has about 100).
+#: The kinematics and the partial IK grow linearly with the joints on the contact paths.
+MAX_URDF_JOINTS = 1000
+#: Most ``<link>`` elements (a tree of :data:`MAX_URDF_JOINTS` joints has one link more).
+MAX_URDF_LINKS = MAX_URDF_JOINTS + 1
 
 
 class UrdfJointType(str, Enum):
@@ -121,8 +136,9 @@ class UrdfDescription:
         """
         for what, link in (('base frame', base), ('tip link', tip)):
             if link not in self.links:
-                raise RobotDescriptionError(
-                    f'{self.source}: {what} {link!r} is not a <link> of this URDF (links: {", ".join(self.links)})')
+                more = f', ... ({len(self.links)} links)' if len(self.links) > 20 else ''
+                raise RobotDescriptionError(f'{self.source}: {what} {link!r} is not a <link> of this URDF '
+                                            f'(links: {", ".join(self.links[:20])}{more})')
         by_child = self.joint_by_child
         out: list[UrdfJoint] = []
         link = tip
@@ -228,20 +244,24 @@ def parse_urdf(text: str, source: str = '<urdf text>') -> UrdfDescription:
             or duplicate links or joints, a joint whose links are missing, a link with two parents,
             bad numbers, missing limits, or a ``<mimic>`` of an unknown joint or in a cycle.
     """
+    check_urdf_bytes(len(text), source)  # before ElementTree parses it
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
         raise RobotDescriptionError(f'{source}: not valid XML: {exc}') from None
     if root.tag != 'robot':
         raise RobotDescriptionError(f'{source}: the root element is <{root.tag}>; a URDF has <robot>')
+    check_urdf_counts(root, source)
     links: list[str] = []
+    link_set: set[str] = set()
     for element in root.findall('link'):
         name = element.get('name')
         if not name:
             raise RobotDescriptionError(f'{source}: a <link> has no name attribute')
-        if name in links:
+        if name in link_set:
             raise RobotDescriptionError(f'{source}: two <link name="{name}"> elements; link names must be unique')
         links.append(name)
+        link_set.add(name)
     joints: list[UrdfJoint] = []
     names: set[str] = set()
     parents: dict[str, str] = {}
@@ -251,7 +271,7 @@ def parse_urdf(text: str, source: str = '<urdf text>') -> UrdfDescription:
         if joint.name in names:
             raise RobotDescriptionError(f'{where} appears twice; joint names must be unique')
         for role, link in (('parent', joint.parent), ('child', joint.child)):
-            if link not in links:
+            if link not in link_set:
                 raise RobotDescriptionError(f'{where} names {role} link {link!r}, which is not a <link> of the URDF')
         if joint.child in parents:
             raise RobotDescriptionError(
@@ -266,11 +286,14 @@ def parse_urdf(text: str, source: str = '<urdf text>') -> UrdfDescription:
 
 
 def _check_mimics(description: UrdfDescription) -> None:
+    """Every mimic chain ends at an independent moving joint (each joint walked once: linear in the joints)."""
     by_name = description.joint_by_name
+    done: set[str] = set()  # joints whose chain is known to end well
     for joint in description.joints:
         seen = [joint.name]
+        on_path = {joint.name}
         cur = joint
-        while cur.mimic is not None:
+        while cur.mimic is not None and cur.name not in done:
             where = f'{description.source}: <joint name="{cur.name}"> <mimic joint="{cur.mimic.joint}">'
             leader = by_name.get(cur.mimic.joint)
             if leader is None:
@@ -278,12 +301,56 @@ def _check_mimics(description: UrdfDescription) -> None:
             if not leader.type.moving:
                 raise RobotDescriptionError(f'{where} follows a {leader.type.value} joint; '
                                             'a mimic must follow a revolute, continuous or prismatic joint')
-            if leader.name in seen:
+            if leader.name in on_path:
                 cycle = ' -> '.join(seen + [leader.name])
                 raise RobotDescriptionError(f'{description.source}: mimic cycle {cycle}; '
                                             'a chain of <mimic> joints must end at an independent joint')
             seen.append(leader.name)
+            on_path.add(leader.name)
             cur = leader
+        done.update(seen)
+
+
+def check_urdf_bytes(size: int, source: str) -> None:
+    """Refuse a URDF of more than :data:`MAX_URDF_BYTES` (``size``: its bytes, or characters of a text).
+
+    Raises:
+        RobotDescriptionError: one line naming the size and the limit.
+    """
+    if size > MAX_URDF_BYTES:
+        raise RobotDescriptionError(
+            f'{source}: the URDF has {size} bytes, more than the {MAX_URDF_BYTES} read (MAX_URDF_BYTES, '
+            f"{MAX_URDF_BYTES // 2**20} MiB: 40 times the largest real robot's); meshes belong in separate files")
+
+
+def check_urdf_counts(root: ET.Element, source: str) -> None:
+    """Refuse a ``<robot>`` of more than :data:`MAX_URDF_JOINTS` joints or :data:`MAX_URDF_LINKS` links.
+
+    Raises:
+        RobotDescriptionError: one line naming the count and the limit.
+    """
+    for tag, most, name in (('joint', MAX_URDF_JOINTS, 'MAX_URDF_JOINTS'), ('link', MAX_URDF_LINKS, 'MAX_URDF_LINKS')):
+        count = sum(1 for _ in root.iterfind(tag))
+        if count > most:
+            raise RobotDescriptionError(
+                f'{source}: the URDF has {count} <{tag}> elements, more than the {most} accepted ({name}; a '
+                'humanoid with two hands has about 100 joints)')
+
+
+def check_urdf_limits(text: str, source: str = '<urdf text>') -> None:
+    """Refuse a URDF text over the limits (bytes, joints, links); XML that does not parse passes (its parser says why).
+
+    For the readers that do not go through :func:`parse_urdf` (the SCARA family's).
+
+    Raises:
+        RobotDescriptionError: one line naming the limit exceeded.
+    """
+    check_urdf_bytes(len(text), source)
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError:
+        return
+    check_urdf_counts(root, source)
 
 
 def load_urdf(path: str | Path) -> UrdfDescription:
@@ -297,6 +364,7 @@ def load_urdf(path: str | Path) -> UrdfDescription:
         what = 'is not a file' if p.exists() else 'does not exist'
         raise RobotDescriptionError(f'robot description {p} {what} (give a URDF file)')
     try:
+        check_urdf_bytes(p.stat().st_size, str(p))  # before anything is read
         text = p.read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise RobotDescriptionError(f'robot description {p} cannot be read: {exc}') from None

@@ -17,6 +17,10 @@ the paths from the base frame to the tip links (fixed joints folded into constan
 
 Jacobians are analytic: a revolute joint with world axis z through o moves contact c at
 ``z x (c - o)`` and turns a pad direction d at ``z x d``; a prismatic joint moves c at ``z``.
+
+**Memory** is linear in the joints: a column per (contact, moving ancestor) pair, summed into its
+(contact, actuated joint) slot by index (:class:`PairScatter`), never a dense matrix of the joints
+squared; forward kinematics of many configurations runs in chunks of at most :data:`POSE_CHUNK_BYTES`.
 """
 
 from __future__ import annotations
@@ -61,6 +65,53 @@ class ActuatedJoint:
     upper: float
 
 
+#: Bytes of joint poses (configurations x moving joints x 4 x 4) that :meth:`KinematicModel.evaluate`
+#: computes at once without a Jacobian: the pruning's 4 098 samples of a 1 000-joint chain would hold 0.5 GB.
+POSE_CHUNK_BYTES = 32 * 2**20
+
+
+class PairScatter:
+    """Sums pair columns into (contact, joint) slots: ``out[..., slot[p]] += gain[p] * col[..., p]``.
+
+    The pairs are (contact, moving ancestor); each belongs to one slot (its contact, the actuated
+    joint its moving joint follows), several only through mimic joints. The pairs are split into
+    layers without a repeated slot, so each layer is one indexed assignment (one layer when the
+    robot has no mimic joint on a contact path): memory and work linear in the pairs.
+
+    Args:
+        slots: (P,) the slot of each pair (-1: left out, a joint not differentiated by).
+        gains: (P,) each pair's gain (its mimic multiplier; 1 for an independent joint).
+        width: number of slots.
+    """
+
+    def __init__(self, slots: np.ndarray, gains: np.ndarray, width: int):
+        self.width = int(width)
+        self.layers: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        slots = np.asarray(slots, dtype=np.int64)
+        gains = np.asarray(gains, dtype=float)
+        kept = np.nonzero(slots >= 0)[0]
+        seen: dict[int, int] = {}
+        layer_of = np.empty(len(kept), dtype=np.int64)
+        for i, slot in enumerate(slots[kept].tolist()):
+            layer_of[i] = seen.get(slot, 0)
+            seen[slot] = layer_of[i] + 1
+        for layer in range(int(layer_of.max()) + 1 if len(kept) else 0):
+            pairs = kept[layer_of == layer]
+            gain = gains[pairs]
+            self.layers.append((pairs, slots[pairs], None if np.all(gain == 1.0) else gain))
+
+    def __call__(self, col: np.ndarray) -> np.ndarray:
+        """``(..., width)`` from ``col (..., P)``."""
+        out = np.zeros(col.shape[:-1] + (self.width,))
+        for i, (pairs, slots, gains) in enumerate(self.layers):
+            part = col[..., pairs] if gains is None else col[..., pairs] * gains
+            if i == 0:
+                out[..., slots] = part
+            else:
+                out[..., slots] += part
+        return out
+
+
 class ContactKinematics:
     """Contact points, pad directions and their Jacobians for B configurations.
 
@@ -76,7 +127,7 @@ class ContactKinematics:
 
     def __init__(self, points: np.ndarray, directions: np.ndarray, jacobian_cm: np.ndarray | None = None,
                  axes: np.ndarray | None = None, model: KinematicModel | None = None,
-                 scatter: np.ndarray | None = None):
+                 scatter: PairScatter | None = None):
         self.points = points
         self.directions = directions
         self.jacobian_cm = jacobian_cm
@@ -94,7 +145,7 @@ class ContactKinematics:
             m = self._model
             col = _cross(self._axes, self.directions[:, m._pair_tip]) * m._pair_revolute
             b, n = self.points.shape[:2]
-            self._djac = (np.swapaxes(col, 1, 2) @ self._scatter).reshape(b, 3, n, -1)
+            self._djac = self._scatter(np.swapaxes(col, 1, 2)).reshape(b, 3, n, -1)
         return self._djac
 
     def alignment_gradient(self, inward: np.ndarray) -> np.ndarray:
@@ -108,7 +159,7 @@ class ContactKinematics:
         pair_d = self.directions[:, m._pair_tip]
         col = np.sum(self._axes * _cross(pair_d, inward[:, m._pair_tip]), axis=-1) * m._pair_revolute[..., 0]
         b, n = self.points.shape[:2]
-        return (col @ self._scatter).reshape(b, n, -1)
+        return self._scatter(col).reshape(b, n, -1)
 
     @property
     def direction_jacobian(self) -> np.ndarray:
@@ -161,10 +212,9 @@ class KinematicModel:
         frame_names: the F moving joints on the contact paths (mimic joints included), parents first.
         frame_parent: (F,) index of each moving joint's nearest moving ancestor (-1: the base).
         frame_leader: (F,) the actuated joint each moving joint follows; ``frame_gain`` and
-            ``frame_offset`` (F,) give its value ``gain * q[leader] + offset``.
+            ``frame_offset`` (F,) give its value ``gain * q[leader] + offset`` (its derivative: the gain).
         frame_revolute: (F,) True for revolute and continuous moving joints.
         frame_translations: (F, 3) each moving joint's origin in its moving parent's frame.
-        mimic_matrix: (F, m) d(moving joint values) / d q.
         ancestors: (n, F) True where a moving joint moves a contact.
         tip_offsets: (n, 3) each contact point in the frame of its last moving joint.
         padded: (n,) True for the contacts with a pad normal.
@@ -241,8 +291,6 @@ class KinematicModel:
         self.frame_leader = np.array([index[s[0].name] for s in sources], dtype=int)
         self.frame_gain = np.array([s[1] for s in sources], dtype=float)
         self.frame_offset = np.array([s[2] for s in sources], dtype=float)
-        self.mimic_matrix = np.zeros((nf, m))
-        self.mimic_matrix[np.arange(nf), self.frame_leader] = self.frame_gain
         revolute = np.array([j.type is not UrdfJointType.PRISMATIC for j in frames], dtype=bool)
         self.frame_revolute = revolute
         a_rot = np.array([f[:3, :3] for f in fixed]).reshape(nf, 3, 3)
@@ -264,8 +312,9 @@ class KinematicModel:
         self._local_terms = terms.reshape(nf, 4, 16)
         self._axis_joint = axes
         self._levels: list[tuple[slice, slice | np.ndarray]] = []
-        for d in sorted(set(depth)):
-            members = [i for i in range(nf) if depth[i] == d]
+        starts = [i for i in range(nf) if i == 0 or depth[i] != depth[i - 1]] + [nf]  # depth-sorted: runs
+        for first, end in zip(starts, starts[1:]):
+            members = range(first, end)
             parents = sorted({nf if parent[i] < 0 else parent[i] for i in members})
             level = slice(members[0], members[-1] + 1)
             if len(parents) == 1:
@@ -292,15 +341,14 @@ class KinematicModel:
                 f = parent[f]
         self.ancestors = ancestors
         # Jacobian columns are computed for (contact, moving ancestor) pairs only, then summed into
-        # (contact, actuated joint) slots with one matmul: J (B, 3, n m) = columns (B, 3, P) @ scatter (P, n m)
+        # (contact, actuated joint) slots by index: J (B, 3, n m) from columns (B, 3, P)
         pair_tip, pair_frame = np.nonzero(ancestors)
         self._pair_tip, self._pair_frame = pair_tip, pair_frame
         self._pair_revolute = revolute[pair_frame][None, :, None].astype(float)
         self._pair_prismatic = 1.0 - self._pair_revolute
-        scatter = np.zeros((len(pair_tip), n, m))
-        scatter[np.arange(len(pair_tip)), pair_tip, :] = self.mimic_matrix[pair_frame]
-        self._scatter = scatter.reshape(len(pair_tip), n * m)
-        self._scatters: dict[bytes, np.ndarray] = {}
+        self._pair_leader = self.frame_leader[pair_frame]
+        self._scatter = PairScatter(pair_tip * m + self._pair_leader, self.frame_gain[pair_frame], n * m)
+        self._scatters: dict[bytes, PairScatter] = {}
 
     # ------------------------------------------------------------------ accessors
     @property
@@ -366,17 +414,18 @@ class KinematicModel:
         """(B, F, 3) world axes of the moving joints, from the rotations of :meth:`frames`."""
         return (rot[:, :len(self.frame_names)] @ self._axis_joint[:, :, None])[..., 0]
 
-    def _free_scatter(self, free: np.ndarray | None) -> np.ndarray:
-        """The (P, n f) scatter matrix restricted to the free joints (cached per mask)."""
+    def _free_scatter(self, free: np.ndarray | None) -> PairScatter:
+        """The pairs' scatter into (contact, free joint) slots (cached per mask)."""
         if free is None:
             return self._scatter
-        key = np.asarray(free, dtype=bool).tobytes()
+        free = np.asarray(free, dtype=bool)
+        key = free.tobytes()
         hit = self._scatters.get(key)
         if hit is None:
-            n, m = len(self.contacts), len(self.joints)
-            hit = np.ascontiguousarray(self._scatter.reshape(-1, n, m)[:, :, np.asarray(free, dtype=bool)]
-                                       ).reshape(len(self._pair_tip), -1)
-            self._scatters[key] = hit
+            column = np.cumsum(free) - 1  # each free joint's column
+            f = int(free.sum())
+            slots = np.where(free[self._pair_leader], self._pair_tip * f + column[self._pair_leader], -1)
+            hit = self._scatters[key] = PairScatter(slots, self.frame_gain[self._pair_frame], len(self.contacts) * f)
         return hit
 
     def evaluate(self, q, jacobian: bool = True, free: np.ndarray | None = None) -> ContactKinematics:
@@ -387,6 +436,13 @@ class KinematicModel:
             jacobian: compute the Jacobian of the points (the directions' on demand).
             free: (m,) bool, the joints to differentiate by (default all).
         """
+        if not jacobian:
+            q = np.asarray(q, dtype=float)
+            rows = max(1, POSE_CHUNK_BYTES // (128 * (len(self.frame_names) + 1)))
+            if q.shape[0] > rows:  # many configurations of a large robot: bounded memory
+                parts = [self.evaluate(q[i:i + rows], jacobian=False) for i in range(0, q.shape[0], rows)]
+                return ContactKinematics(np.concatenate([p.points for p in parts]),
+                                         np.concatenate([p.directions for p in parts]))
         poses = self.poses(q)
         rot, pos = poses[..., :3, :3], poses[..., :3, 3]
         tips = poses[:, self._tip_slot] @ self._tip_homogeneous  # (B, n, 4, 2): the point, the pad direction
@@ -399,7 +455,7 @@ class KinematicModel:
         lever = points[:, self._pair_tip] - pos[:, frames]
         col = _cross(z, lever) * self._pair_revolute + z * self._pair_prismatic
         scatter = self._free_scatter(free)
-        jac = (np.swapaxes(col, 1, 2) @ scatter).reshape(b, 3, n, -1)
+        jac = scatter(np.swapaxes(col, 1, 2)).reshape(b, 3, n, -1)
         return ContactKinematics(points, dirs, jac, z, self, scatter)
 
     def points(self, q) -> np.ndarray:

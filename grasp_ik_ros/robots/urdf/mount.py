@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from grasp_ik_ros.errors import RobotDescriptionError
-from grasp_ik_ros.robots.urdf.description import parse_urdf
+from grasp_ik_ros.robots.urdf.description import check_urdf_bytes, parse_urdf
 
 
 def _read(source: str | Path) -> tuple[ET.Element, str]:
@@ -31,6 +31,7 @@ def _read(source: str | Path) -> tuple[ET.Element, str]:
         path = Path(source)
         if not path.is_file():
             raise RobotDescriptionError(f'robot description {path} does not exist (give a URDF file)')
+        check_urdf_bytes(path.stat().st_size, str(path))  # before it is read
         text, where = path.read_text(), str(path)
     parse_urdf(text, where)  # every check of a single URDF, with its messages
     return ET.fromstring(text), where
