@@ -93,6 +93,8 @@ class SolverSpec:
     examples: str | None
     hierarchy: tuple[str, ...] | None
     params: object  # SolverParams
+    package_dirs: tuple[str, ...] = ()  # --package-dir: the meshes' packages
+    srdf: str | None = None  # --srdf: link pairs not checked for collision
 
     @classmethod
     def of(cls, robot, hand, examples, hierarchy, params) -> SolverSpec:
@@ -104,7 +106,8 @@ class SolverSpec:
 
     def load_robot(self):
         """The robot of ``--robot`` / ``--hand`` / ``--hierarchy``."""
-        return inputs.load_cli_robot(self.robot, self.hand, list(self.hierarchy) if self.hierarchy else None)
+        return inputs.load_cli_robot(self.robot, self.hand, list(self.hierarchy) if self.hierarchy else None,
+                                     self.package_dirs, self.srdf)
 
     def load_solver(self, robot):
         """(solver, load report) of the examples for ``robot``, the model fitted and warmed (``prepare``)."""
@@ -143,6 +146,8 @@ def answer_of(result, contacts) -> dict:
     answer = result.to_dict()
     if 'shape' in contacts.meta:
         answer['shape'] = contacts.meta['shape']
+    if 'obstacles_note' in contacts.meta:
+        answer['obstacles'] = contacts.meta['obstacles_note']
     return answer
 
 
@@ -199,6 +204,7 @@ class Serial:
 
     window = 1
     description = 'in this process'
+    lost = ()
 
     def __init__(self, robot, solver, source: str):
         self.robot, self.solver, self.source = robot, solver, source
@@ -280,6 +286,9 @@ def run(args: argparse.Namespace, spec: SolverSpec, robot, solver) -> int:
                 count += answers.text.count('\n')
                 solved += answers.text.count('\n') - answers.failed
                 bar.advance_to(answers.last)
+    except engine.lost as exc:
+        raise GraspIKError(f'a worker was lost ({type(exc).__name__}: {exc}) after input line {bar.done}; the answers '
+                           'written are kept: run the same command with --output and --resume to go on') from None
     finally:
         bar.close()
         engine.close()

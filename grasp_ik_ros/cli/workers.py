@@ -21,6 +21,7 @@ import signal
 import sys
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 from grasp_ik_ros.cli.batch import WINDOW_PER_WORKER, Chunk, Serial, SolverSpec, answer_chunk
 from grasp_ik_ros.errors import InvalidParameterError
@@ -77,8 +78,12 @@ class LocalWorkers:
             _STATE = (robot, solver, source)  # inherited by the forked workers
         self.window = WINDOW_PER_WORKER * count
         self.description = f'{count} local worker processes'
+        self.lost = (BrokenProcessPool,)  # a worker died (killed, out of memory)
+        sys.stdout.flush()  # a forked worker flushes its copy of the buffers when it exits
+        sys.stderr.flush()
         self._pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker,
                                          initargs=(None if fork else spec, source))
+        self._pool.submit(int).result()  # every worker started now, before this process starts any thread
 
     def submit(self, chunk: Chunk) -> Future:
         """Queue the chunk for the next free worker."""
@@ -131,6 +136,7 @@ class RayWorkers:
             raise InvalidParameterError(f'a Ray worker could not load the solver: {_cause(exc)}') from None
         self.startup_s = time.perf_counter() - started
         self.window = WINDOW_PER_WORKER * count
+        self.lost = (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError)
         where = 'a local Ray cluster' if address == 'local' and self._owns else f'the Ray cluster {address}'
         self.description = f'{count} Ray actors on {where}'
         self._inflight: list[tuple[int, Future]] = []

@@ -7,6 +7,7 @@ bit otherwise (the JSON text of every float).
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import os
@@ -124,6 +125,36 @@ def test_a_run_killed_half_way_and_resumed_writes_the_file_of_an_uninterrupted_r
     assert f'{kept} input lines answered before, kept' in resumed.stderr
     again = solve('--contacts', fifo.name, '--output', out, '--resume', '--quiet', cwd=tmp_path)  # nothing left
     assert again.returncode == 3 and again.stderr == '' and answers_of(out.read_text()) == reference
+
+
+def test_a_lost_worker_ends_the_run_in_one_line_and_resume_goes_on(scara, tmp_path):
+    lines, _path, reference = scara
+    fifo, out = tmp_path / 'sets.jsonl', tmp_path / 'answers.jsonl'
+    os.mkfifo(fifo)
+    proc = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--contacts', fifo.name,
+                             '--workers', '2', '--output', str(out), '--quiet'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        with os.fdopen(_open_writer(fifo, proc), 'w') as handle:
+            handle.write(''.join(lines[:SETS // 2]))
+            handle.flush()
+            deadline = time.monotonic() + 120
+            while _count(out) < SETS // 4 and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.05)
+            psutil.Process(proc.pid).children()[0].kill()  # a worker killed (out of memory, say)
+            with contextlib.suppress(BrokenPipeError):  # more input, unless the run has already ended
+                handle.write(''.join(lines[SETS // 2:]))
+                handle.flush()
+            err = proc.communicate(timeout=120)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    assert 'error: a worker was lost' in err and '--resume' in err and len(err.strip().splitlines()) == 1, err
+    fifo.unlink()
+    fifo.write_text(''.join(lines))
+    resumed = solve('--contacts', fifo.name, '--output', out, '--resume', '--quiet', cwd=tmp_path)
+    assert resumed.returncode == 3 and answers_of(out.read_text()) == reference
 
 
 def _open_writer(fifo: Path, proc: subprocess.Popen) -> int:
