@@ -10,8 +10,9 @@
 * **stream**: 300 noisy copies of one set (a pipeline at 30 Hz for 10 s), solved one after the
   other with coherence off (``coherence_tolerance: 0``) and on (the default): how often the choice
   (assignment, posture) changes from one answer to the next, how many distinct choices, how far the
-  joints move from the first answer, and the median solve time of each (one run, one machine: the
-  ratio is what to read); and the plain ``solver.solve`` median, which coherence off must match.
+  joints move from the first answer and from one answer to the next, and the median solve time of
+  each (one run, one machine: the ratio is what to read); and the plain ``solver.solve`` median,
+  which coherence off must match.
 """
 
 from __future__ import annotations
@@ -137,10 +138,12 @@ def stream(solver, copies: int, seed: int) -> dict:
         q0 = np.array(results[0].positions) if results[0].success else None
         moved = max((float(np.max(np.abs(np.array(r.positions) - q0)))
                      for r in results if r.success and q0 is not None), default=float('nan'))
+        qs = [np.array(r.positions) for r in results if r.success]
+        step = max((float(np.max(np.abs(a - b))) for a, b in zip(qs, qs[1:])), default=float('nan'))
         rows[label] = {'changes': sum(a != b for a, b in zip(choices, choices[1:])), 'distinct': len(set(choices)),
                        'failed': sum(not r.success for r in results),
                        'kept': sum(r.coherence == 'kept' for r in results),
-                       'max_move': moved, 'median_ms': float(np.median(times)) * 1e3}
+                       'max_move': moved, 'max_step': step, 'median_ms': float(np.median(times)) * 1e3}
     times = []
     for c in sets[: max(1, copies // 3)]:
         t0 = time.perf_counter()
@@ -201,17 +204,19 @@ def main(argv=None) -> int:
           'those, where the first answer put onto the noisy contacts moves that far too (the contacts force it)')
     print(f'\nstream: {args.copies} noisy copies of one set, solved in turn (coherence off / on)')
     print(f'{"robot":12s} {"coherence":>9s} {"changes":>8s} {"distinct":>9s} {"kept":>5s} {"failed":>7s} '
-          f'{"max joint move":>15s} {"ms a solve":>10s}')
+          f'{"max joint move":>15s} {"max step":>9s} {"ms a solve":>10s}')
     for name, solver in solvers.items():
         rows = stream(solver, args.copies, args.seed + 1)
         for label in ('off', 'on'):
             r = rows[label]
             print(f'{name:12s} {label:>9s} {r["changes"]:8d} {r["distinct"]:9d} {r["kept"]:5d} {r["failed"]:7d} '
-                  f'{r["max_move"]:15.4f} {r["median_ms"]:10.2f}', flush=True)
-        print(f'{name:12s} {"plain":>9s} {"":8s} {"":9s} {"":5s} {"":7s} {"":15s} {rows["plain_median_ms"]:10.2f}'
+                  f'{r["max_move"]:15.4f} {r["max_step"]:9.4f} {r["median_ms"]:10.2f}', flush=True)
+        print(f'{name:12s} {"plain":>9s} {"":8s} {"":9s} {"":5s} {"":7s} {"":15s} {"":9s} '
+              f'{rows["plain_median_ms"]:10.2f}'
               f'   (solver.solve; coherence on / off = {rows["on"]["median_ms"] / rows["off"]["median_ms"]:.2f})')
     print('\nchanges: answers whose (assignment, posture) differs from the one before; kept: answers that kept the '
-          'last choice (SolveResult.coherence); max joint move: the largest joint difference from the first answer')
+          'last choice (SolveResult.coherence); max joint move: the largest joint difference from the first answer '
+          '(rad or m); max step: the largest between consecutive answers; ms: medians of one run')
     return 0
 
 

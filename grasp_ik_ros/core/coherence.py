@@ -7,8 +7,9 @@ point within ``coherence_tolerance`` of its counterpart, same index, every norma
 :data:`COHERENCE_ANGLE_DEG`), :meth:`GraspSolver.solve <grasp_ik_ros.core.solver.GraspSolver.solve>`
 gets it as ``previous``:
 
-* the last joints are put onto the new contacts (minimum-norm Gauss-Newton steps; refined too with
-  ``refine: 1``, :mod:`grasp_ik_ros.core.refine`): the search's first leaf, in the last assignment;
+* the joints of the answer where the stream took its choice (else the last joints) are put onto the
+  new contacts (minimum-norm Gauss-Newton steps; refined too with ``refine: 1``,
+  :mod:`grasp_ik_ros.core.refine`): the search's first leaf, in the last assignment;
 * that leaf stays the answer unless another (of any assignment or posture) is cheaper by
   ``coherence_margin`` (hysteresis), so the joints follow the contacts continuously; the search's
   branch and bound starts from that bar, which prunes more than a fresh search does;
@@ -44,6 +45,9 @@ class Previous:
         posture: its posture class.
         q: its joint vector.
         joint_names: the robot's joints it is of (another robot's answer is never close).
+        anchor: the joints of the answer where the stream took this choice (a kept answer keeps the anchor of
+            the one before it): the warm start projects from it first, so the joints are a function of the
+            contacts, not a walk along the robot's redundancy. None: ``q`` itself.
     """
 
     contacts: ContactSet
@@ -51,14 +55,17 @@ class Previous:
     posture: str
     q: np.ndarray
     joint_names: tuple[str, ...] = ()
+    anchor: np.ndarray | None = None
 
     @classmethod
-    def of(cls, robot, contacts: ContactSet, result) -> Previous | None:
-        """The previous answer of a successful result (None for a failed one)."""
+    def of(cls, robot, contacts: ContactSet, result, before: Previous | None = None) -> Previous | None:
+        """The previous answer of a successful result (None for a failed one); ``before``: the one it kept."""
         if not result.success:
             return None
         q = np.asarray(result.positions, dtype=float)
-        return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names))
+        kept = before is not None and result.coherence == 'kept' and before.assignment == tuple(result.assignment)
+        anchor = (before.q if before.anchor is None else before.anchor) if kept else q
+        return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names), anchor)
 
 
 def close_to(previous: Previous | None, contacts: ContactSet, tolerance: float,
@@ -108,6 +115,7 @@ class Coherence:
         solver = solver or self.solver
         params = solver.params.replaced(**overrides) if overrides else solver.params
         near = close_to(self.last, contacts, params.coherence_tolerance, joint_names=solver.robot.joint_names)
-        result = solver.solve(contacts, previous=self.last if near else None, **overrides)
-        self.last = Previous.of(solver.robot, contacts, result) if params.coherence_tolerance > 0 else None
+        previous = self.last if near else None
+        result = solver.solve(contacts, previous=previous, **overrides)
+        self.last = Previous.of(solver.robot, contacts, result, previous) if params.coherence_tolerance > 0 else None
         return result

@@ -356,15 +356,18 @@ class SearchContext:
         if prev is None:
             return []
         robot = self.solver.robot
-        pts = self.tree.contacts.points[list(prev.assignment)][None]
-        q0 = np.asarray(prev.q, dtype=float)[None, :]
-        t = int(np.argmin(self.fixed_terms(prev.assignment) + np.abs(q0 - self.ex_q) @ self.w_j))
-        q, error = refine_leaves(robot, q0, self.ex_q[[t]], pts, self.w_j, with_error=True,
-                                 iterations=REFINE_ITERATIONS if self.params.refine else 0,
-                                 error=0.01 * self.params.tolerance)
-        if error[0] > self.params.tolerance:
+        # from the anchor (the answer where this choice was first taken: its projection is a function of the
+        # contacts alone, so the joints do not random-walk along the redundancy), else from the last joints
+        q0 = np.array([prev.q if prev.anchor is None else prev.anchor, prev.q], dtype=float)
+        pts = np.repeat(self.tree.contacts.points[list(prev.assignment)][None], 2, axis=0)
+        t = int(np.argmin(self.fixed_terms(prev.assignment) + np.abs(q0[:1] - self.ex_q) @ self.w_j))
+        qs, error = refine_leaves(robot, q0, self.ex_q[[t, t]], pts, self.w_j, with_error=True,
+                                  iterations=REFINE_ITERATIONS if self.params.refine else 0,
+                                  error=0.01 * self.params.tolerance)
+        ok = np.flatnonzero(error <= self.params.tolerance)
+        if not len(ok):
             return []  # the joints did not reach the new contacts: a fresh search decides
-        warm = self._ranked(prev.assignment, q)[:1]
+        warm = self._ranked(prev.assignment, qs[ok[:1]])[:1]
         for c in warm:
             c.warm = True
         return warm
