@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_ik_ros.core.contacts import Z_TOLERANCE, ContactSet
-from grasp_ik_ros.core.shapes import Shape
+from grasp_ik_ros.core.shapes import MAX_TRIANGLES, Shape
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidShapeError, MissingJointsError
 
 POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
@@ -388,6 +388,9 @@ def shape_from_marker(msg) -> Shape:
     rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    if len(msg.points) > 3 * MAX_TRIANGLES:  # before any array is made of them
+        raise InvalidShapeError(f'the shape marker has {len(msg.points)} points, {len(msg.points) // 3} triangles; at '
+                                f'most {MAX_TRIANGLES} are accepted (MAX_TRIANGLES): simplify the mesh')
     points = np.array([[pt.x, pt.y, pt.z] for pt in msg.points], dtype=float).reshape(-1, 3)
     with np.errstate(over='ignore', invalid='ignore'):  # an overflow is refused as a non-finite vertex
         placed = (points * scale) @ rotation.T + t

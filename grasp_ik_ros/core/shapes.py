@@ -18,7 +18,12 @@ The JSON form (CLI contacts files, :func:`shape_from_dict`): ``{"vertices": [[x,
 ``{"cylinder": {"radius": r, "length": l}}``, ``{"sphere": {"radius": r}}``,
 ``{"ellipsoid": {"radii": [a, b, c]}}``, ``{"capsule": {"radius": r, "length": l}}``, each
 with an optional ``"pose": {"position": [x, y, z], "orientation": [x, y, z, w]}`` and
-``"segments"``; an optional ``"frame_id"`` beside them.
+``"segments"`` inside the primitive; an optional ``"frame_id"`` beside them. Every level refuses a
+key it does not take, naming its path and the valid keys, and a known key at the wrong level says
+where it belongs (``shape.pose: "pose" belongs inside "box"``).
+
+**Limits**: at most :data:`MAX_TRIANGLES` triangles and :data:`MAX_VERTICES` vertices, counted
+before any array is made (a larger mesh is refused in one line naming the limit).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from functools import cached_property
 
 import numpy as np
 
+from grasp_ik_ros.core.keys import key_problem
 from grasp_ik_ros.errors import InvalidShapeError
 
 __all__ = ['Shape', 'closest_on_triangles', 'pose_matrix', 'shape_from_dict']
@@ -38,13 +44,28 @@ DEGENERATE_AREA_RTOL = 1e-12
 FLAT_VOLUME_RTOL = 1e-9
 #: Default resolution of the curved primitives (vertices around the axis).
 SEGMENTS = 32
-#: Most triangles a shape may have (larger meshes are refused before any work).
+#: Most triangles a shape may have (larger meshes are refused before any array is made): a scanned
+#: object is a few thousand; each triangle costs about 1 kB in the surface features' geodesic graph.
 MAX_TRIANGLES = 200_000
+#: Most vertices a mesh may list: every vertex of a closed mesh of MAX_TRIANGLES triangles, three times over.
+MAX_VERTICES = 3 * MAX_TRIANGLES
 #: Query points x triangles handled at once by :meth:`Shape.closest` / :meth:`Shape.contains`.
 _CHUNK = 200_000
 
 
+def _count(value, most: int, what: str, name: str) -> None:
+    """Refuse a sequence of more than ``most`` entries before any array is made of it."""
+    try:
+        count = len(value)
+    except TypeError:
+        return  # not a sequence: the conversion says what is wrong
+    if count > most:
+        raise InvalidShapeError(f'the shape has {count} {what}; at most {most} are accepted ({name}): simplify the '
+                                'mesh')
+
+
 def _vertices(value) -> np.ndarray:
+    _count(value, MAX_VERTICES, 'vertices', 'MAX_VERTICES')
     try:
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError) as exc:
@@ -59,6 +80,7 @@ def _vertices(value) -> np.ndarray:
 
 
 def _faces(value, m: int) -> np.ndarray:
+    _count(value, MAX_TRIANGLES, 'triangles', 'MAX_TRIANGLES')
     try:
         raw = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError) as exc:
@@ -68,7 +90,8 @@ def _faces(value, m: int) -> np.ndarray:
     if raw.ndim != 2 or raw.shape[1] != 3:
         raise InvalidShapeError(f'shape faces must have shape (k, 3), got {raw.shape}')
     if raw.shape[0] > MAX_TRIANGLES:
-        raise InvalidShapeError(f'the shape has {raw.shape[0]} triangles; at most {MAX_TRIANGLES} are accepted')
+        raise InvalidShapeError(f'the shape has {raw.shape[0]} triangles; at most {MAX_TRIANGLES} are accepted '
+                                '(MAX_TRIANGLES): simplify the mesh')
     if not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw)):
         bad = int(np.argwhere(~np.isfinite(raw) | (raw != np.round(raw)))[0][0])
         raise InvalidShapeError(f'triangle {bad} has a non-integer vertex index: {raw[bad].tolist()}')
@@ -267,6 +290,7 @@ class Shape:
         Raises:
             InvalidShapeError: when the count is not a multiple of 3 or the welded mesh is invalid.
         """
+        _count(points, 3 * MAX_TRIANGLES, 'triangle-list points', f'3 per triangle, MAX_TRIANGLES {MAX_TRIANGLES}')
         p = _vertices(points) if np.size(points) else np.zeros((0, 3))
         if p.shape[0] == 0:
             raise InvalidShapeError('the shape has no triangles: a closed mesh needs at least 4')
@@ -479,40 +503,81 @@ _PRIMITIVES = {
     'ellipsoid': (Shape.ellipsoid, ('radii',)),
     'capsule': (Shape.capsule, ('radius', 'length')),
 }
+#: The keys of a shape object, of a primitive (beside its own sizes) and of a pose.
+SHAPE_KEYS = ('frame_id', 'vertices', 'faces', *_PRIMITIVES)
+PRIMITIVE_OPTIONS = ('pose', 'segments')
+POSE_KEYS = ('position', 'orientation')
+_SIZES = tuple(dict.fromkeys(k for _build, keys in _PRIMITIVES.values() for k in keys))
 
 
-def shape_from_dict(data, default_frame: str = 'base_link') -> Shape:
+def _forms() -> str:
+    return ('{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]} or one of '
+            + ', '.join('{"%s": {%s}}' % (name, ', '.join(f'"{k}": ...' for k in keys))  # noqa: UP031
+                        for name, (_, keys) in _PRIMITIVES.items()))
+
+
+def _check_keys(data: dict, valid, path: str, elsewhere: dict[str, str]) -> None:
+    problem = key_problem(data, valid, path, elsewhere)
+    if problem is not None:
+        raise InvalidShapeError(problem)
+
+
+def shape_from_dict(data, default_frame: str = 'base_link', path: str = 'shape') -> Shape:
     """A shape from its JSON form (module docstring): a mesh or one primitive at an optional pose.
 
+    Args:
+        data: the parsed JSON object.
+        default_frame: its frame when it names none.
+        path: where it is in the document, for the messages (``shape``, ``obstacles[2]``).
+
     Raises:
-        InvalidShapeError: on a malformed document, with the valid forms.
+        InvalidShapeError: on a malformed document, an unknown or misplaced key (naming its path, where it
+            belongs and the valid keys), or a mesh over the limits.
     """
-    forms = ('{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]} or one of '
-             + ', '.join(f'{{"{name}": {{{", ".join(repr(k) for k in keys)}}}}}' for name, (_, keys)
-                         in _PRIMITIVES.items()))
     if not isinstance(data, dict):
-        raise InvalidShapeError(f'a shape must be a JSON object: {forms}')
-    frame = str(data.get('frame_id', default_frame))
-    if 'vertices' in data or 'faces' in data:
-        if 'vertices' not in data or 'faces' not in data:
-            raise InvalidShapeError(f'a mesh needs both "vertices" and "faces": {forms}')
-        return Shape.mesh(data['vertices'], data['faces'], frame)
+        raise InvalidShapeError(f'{path}: a shape must be a JSON object: {_forms()}')
     kinds = [k for k in _PRIMITIVES if k in data]
+    inside = f'inside "{kinds[0]}"' if len(kinds) == 1 else 'inside the primitive ("box": {..., "pose": ...})'
+    if 'vertices' in data or 'faces' in data:
+        inside = 'inside a primitive only: a mesh takes none (give its vertices in its frame)'
+    _check_keys(data, SHAPE_KEYS, path, {
+        **{k: inside for k in (*PRIMITIVE_OPTIONS, *_SIZES)},
+        **{k: f'inside "pose" (inside "{kinds[0]}")' if len(kinds) == 1 else 'inside "pose"' for k in POSE_KEYS}})
+    frame = data.get('frame_id', default_frame)
+    if not isinstance(frame, str):
+        raise InvalidShapeError(f'{path}.frame_id must be a string (a frame name), got {frame!r}')
+    if 'vertices' in data or 'faces' in data:
+        if kinds:
+            raise InvalidShapeError(f'{path}: a shape is a mesh or one primitive, not both ("vertices"/"faces" and '
+                                    f'"{kinds[0]}")')
+        if 'vertices' not in data or 'faces' not in data:
+            raise InvalidShapeError(f'{path}: a mesh needs both "vertices" and "faces": {_forms()}')
+        return Shape.mesh(data['vertices'], data['faces'], frame)
     if len(kinds) != 1 or not isinstance(data[kinds[0]], dict):
-        raise InvalidShapeError(f'a shape is a mesh or exactly one primitive: {forms}')
-    build, keys = _PRIMITIVES[kinds[0]]
-    spec = data[kinds[0]]
-    unknown = set(spec) - set(keys) - {'pose', 'segments'}
+        given = f'{len(kinds)} primitives ({", ".join(kinds)})' if len(kinds) > 1 else \
+            f'"{kinds[0]}" is not a JSON object' if kinds else 'neither a mesh nor a primitive'
+        raise InvalidShapeError(f'{path}: a shape is a mesh or exactly one primitive, got {given}: {_forms()}')
+    kind = kinds[0]
+    build, keys = _PRIMITIVES[kind]
+    spec = data[kind]
+    at = f'{path}.{kind}'
+    options = ('pose',) if kind == 'box' else PRIMITIVE_OPTIONS
+    elsewhere = {'frame_id': f'in "{path}", beside "{kind}"',
+                 **{k: f'inside "{at}.pose"' for k in POSE_KEYS}}
+    if kind == 'box' and 'segments' in spec:
+        raise InvalidShapeError(f'{at}.segments: a box is exact: it takes no "segments" (valid in "{at}": '
+                                f'{", ".join(keys + options)})')
+    _check_keys(spec, keys + options, at, elsewhere)
     missing = [k for k in keys if k not in spec]
-    if unknown or missing:
-        raise InvalidShapeError(f'a {kinds[0]} takes {", ".join(keys)} and optional pose, segments; '
-                                f'missing {missing}, unknown {sorted(unknown)}')
+    if missing:
+        raise InvalidShapeError(f'{at} lacks {", ".join(missing)}: a {kind} takes {", ".join(keys)} and optional '
+                                f'{", ".join(options)}')
     pose = spec.get('pose')
     if pose is not None:
-        if not isinstance(pose, dict) or set(pose) - {'position', 'orientation'}:
-            raise InvalidShapeError('a pose is {"position": [x, y, z], "orientation": [x, y, z, w]}')
+        if not isinstance(pose, dict):
+            raise InvalidShapeError(f'{at}.pose must be {{"position": [x, y, z], "orientation": [x, y, z, w]}}, '
+                                    f'got {type(pose).__name__}')
+        _check_keys(pose, POSE_KEYS, f'{at}.pose', {k: f'inside "{at}", beside "pose"' for k in keys + options})
         pose = pose_matrix(pose.get('position', (0.0, 0.0, 0.0)), pose.get('orientation', (0.0, 0.0, 0.0, 1.0)))
-    extra = {} if kinds[0] == 'box' or 'segments' not in spec else {'segments': spec['segments']}
-    if kinds[0] == 'box' and 'segments' in spec:
-        raise InvalidShapeError('a box is exact: it takes no segments')
+    extra = {'segments': spec['segments']} if 'segments' in spec else {}
     return build(*(spec[k] for k in keys), pose=pose, frame_id=frame, **extra)

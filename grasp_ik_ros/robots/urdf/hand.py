@@ -15,23 +15,37 @@
     posture_joints: [elbow_joint]  # optional: joints whose signs name the posture classes
     partial_ik: numeric            # optional: numeric (default) or closed_form (the planar SCARA's)
 
-Those keys and no others: a typo is an error, not a silently ignored setting. Every error is a
-:class:`HandDescriptionError` naming the file and the field (``fingers[1].pad_normal``) and what
-would be valid. The links and joints named here are checked against the URDF when the robot is
-built (:meth:`grasp_ik_ros.robots.urdf.robot.UrdfRobot.from_files`), with the same kind of message.
+Those keys and no others: a typo is an error, not a silently ignored setting (a key of the other
+level says where it belongs: ``fingers[0].friction: "friction" belongs at the top level``). Every
+error is a :class:`HandDescriptionError` naming the file and the field (``fingers[1].pad_normal``)
+and what would be valid. The links and joints named here are checked against the URDF when the
+robot is built (:meth:`grasp_ik_ros.robots.urdf.robot.UrdfRobot.from_files`), with the same kind of
+message. Limits, refused in one line: :data:`MAX_HAND_BYTES`, :data:`MAX_FINGERS`,
+:data:`MAX_POSTURE_JOINTS`.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 
 from grasp_ik_ros.core.config import DEFAULT_FRICTION
+from grasp_ik_ros.core.keys import key_problem
 from grasp_ik_ros.errors import RobotDescriptionError
+
+#: Largest hand description file (bytes): one is a few dozen lines (the shipped ones are under 2 kB).
+MAX_HAND_BYTES = 2**20
+#: Most fingers: a human hand has 5. The tree's first levels are the n! finger assignments, which
+#: every search enumerates: 8! = 40 320 (9! = 362 880, 10! = 3.6 million).
+MAX_FINGERS = 8
+#: Most posture joints: the posture classes are their 2^k sign patterns (8: 256 classes; real arms
+#: have 1 to 3 elbow-like joints).
+MAX_POSTURE_JOINTS = 8
 
 
 class HandDescriptionError(RobotDescriptionError):
@@ -125,21 +139,30 @@ def _vector(value, source: str, where: str, unit: bool) -> tuple[float, float, f
 
 def _names(value, source: str, where: str) -> tuple[str, ...]:
     if not isinstance(value, (list, tuple)):
-        raise _fail(source, where, f'must be a list of joint names, got {value!r}')
+        raise _fail(source, where, f'must be a list of joint names, got {_short(value)}')
     out = tuple(_text(v, source, f'{where}[{i}]') for i, v in enumerate(value))
-    repeated = sorted({v for v in out if out.count(v) > 1})
+    repeated = sorted(v for v, count in Counter(out).items() if count > 1)
     if repeated:
         raise _fail(source, where, f'names {repeated} more than once; list each joint once')
     return out
 
 
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else f'{text[:57]}...'
+
+
+def _keys(data: Mapping, valid, source: str, path: str, elsewhere: dict[str, str]) -> None:
+    problem = key_problem(data, valid, path, elsewhere)
+    if problem is not None:
+        raise HandDescriptionError(f'{source}: {problem}')
+
+
 def _finger(value, source: str, i: int) -> FingerDescription:
     where = f'fingers[{i}]'
     if not isinstance(value, Mapping):
-        raise _fail(source, where, f'must be a mapping with name and tip_link, got {value!r}')
-    unknown = sorted(str(k) for k in value if k not in _FINGER_KEYS)
-    if unknown:
-        raise _fail(source, where, f'unknown key(s) {unknown}; valid: {list(_FINGER_KEYS)}')
+        raise _fail(source, where, f'must be a mapping with name and tip_link, got {_short(value)}')
+    _keys(value, _FINGER_KEYS, source, where, {k: 'at the top level' for k in _KEYS})
     for key in ('name', 'tip_link'):
         if key not in value:
             raise _fail(source, f'{where}.{key}', 'is missing (every finger needs a name and a tip_link)')
@@ -162,16 +185,18 @@ def hand_from_mapping(data, source: str = '<hand description>') -> HandDescripti
     if not isinstance(data, Mapping):
         raise HandDescriptionError(f'{source}: a hand description is a mapping with base_frame and fingers, '
                                    f'got {type(data).__name__}')
-    unknown = sorted(str(k) for k in data if k not in _KEYS)
-    if unknown:
-        raise _fail(source, 'top level', f'unknown key(s) {unknown}; valid: {list(_KEYS)}')
+    _keys(data, _KEYS, source, '', {k: 'inside an entry of "fingers"' for k in _FINGER_KEYS})
     for key in ('base_frame', 'fingers'):
         if key not in data:
             raise _fail(source, key, 'is missing (a hand description needs base_frame and fingers)')
     base = _text(data['base_frame'], source, 'base_frame')
     fingers_value = data['fingers']
     if not isinstance(fingers_value, (list, tuple)) or not fingers_value:
-        raise _fail(source, 'fingers', f'must be a non-empty list of fingers, got {fingers_value!r}')
+        raise _fail(source, 'fingers', f'must be a non-empty list of fingers, got {_short(fingers_value)}')
+    if len(fingers_value) > MAX_FINGERS:
+        raise _fail(source, 'fingers', f'has {len(fingers_value)} fingers, more than the {MAX_FINGERS} accepted '
+                    f'(MAX_FINGERS: the search enumerates the n! finger assignments, {MAX_FINGERS}! = '
+                    f'{math.factorial(MAX_FINGERS)})')
     fingers = tuple(_finger(v, source, i) for i, v in enumerate(fingers_value))
     seen: dict[str, int] = {}
     for i, f in enumerate(fingers):
@@ -196,6 +221,9 @@ def hand_from_mapping(data, source: str = '<hand description>') -> HandDescripti
         raise _fail(source, 'home', f'must be a mapping of joint name to value, got {home_value!r}')
     home = {_text(k, source, 'home'): _real(v, source, f'home.{k}') for k, v in home_value.items()}
     posture = _names(data.get('posture_joints') or [], source, 'posture_joints')
+    if len(posture) > MAX_POSTURE_JOINTS:
+        raise _fail(source, 'posture_joints', f'lists {len(posture)} joints, more than the {MAX_POSTURE_JOINTS} '
+                    f'accepted (MAX_POSTURE_JOINTS: the postures are their 2^k sign patterns)')
     kind_value = data.get('partial_ik', PartialIKKind.NUMERIC.value)
     try:
         kind = PartialIKKind(kind_value)
@@ -217,6 +245,10 @@ def load_hand(path: str | Path) -> HandDescription:
     if not p.is_file():
         raise HandDescriptionError(f'hand description {p} does not exist (give a YAML file)')
     try:
+        size = p.stat().st_size
+        if size > MAX_HAND_BYTES:
+            raise HandDescriptionError(f'hand description {p} has {size} bytes, more than the {MAX_HAND_BYTES} read '
+                                       '(MAX_HAND_BYTES, 1 MiB: a hand description is a few dozen lines)')
         data = yaml.safe_load(p.read_text())
     except (OSError, UnicodeDecodeError) as exc:
         raise HandDescriptionError(f'hand description {p} cannot be read: {exc}') from None

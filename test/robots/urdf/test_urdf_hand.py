@@ -61,8 +61,8 @@ def changed(path: str, value):
 
 
 @pytest.mark.parametrize('path, value, words', [
-    ('colour', 'red', ['top level', "unknown key(s) ['colour']"]),
-    ('fingers.0.nail', 1, ['fingers[0]', "unknown key(s) ['nail']"]),
+    ('colour', 'red', ['colour: unknown key "colour"', 'valid in the top level: base_frame, fingers']),
+    ('fingers.0.nail', 1, ['fingers[0].nail: unknown key "nail"', 'valid in "fingers[0]": name, tip_link']),
     ('base_frame', KeyError, ['base_frame', 'is missing']),
     ('fingers', KeyError, ['fingers', 'is missing']),
     ('fingers', [], ['fingers', 'non-empty list']),
