@@ -26,6 +26,7 @@ import math
 import sys
 from pathlib import Path
 
+from grasp_ik_ros.core.keys import key_problem
 from grasp_ik_ros.errors import InvalidContactsError, InvalidShapeError
 
 #: Largest contacts document read (bytes).
@@ -111,10 +112,9 @@ def contacts_from_document(data, path: str = 'the document', robot=None):
     if not isinstance(data, dict):
         raise InvalidContactsError(f'{path}: a contacts document is a JSON object with "points" and "normals", '
                                    f'not a {_kind(data)}')
-    unknown = [str(k) for k in data if k not in KEYS]
-    if unknown:
-        raise InvalidContactsError(f'{path}: unknown key(s) {", ".join(map(repr, unknown[:5]))}; a contacts '
-                                   f'document has {", ".join(KEYS)}')
+    problem = key_problem(data, KEYS, '', _misplaced(), 'a contacts document')
+    if problem is not None:
+        raise InvalidContactsError(f'{path}: {problem}')
     missing = [k for k in ('points', 'normals') if data.get(k) is None]
     if missing:
         raise InvalidContactsError(f'{path} lacks {", ".join(missing)}: give "points" [[x, y, z], ...] and '
@@ -151,6 +151,17 @@ def contacts_from_document(data, path: str = 'the document', robot=None):
         return contacts
     contacts.meta['shape'] = f'used ({len(contacts.shape.faces)} triangles)'
     return contacts
+
+
+def _misplaced() -> dict[str, str]:
+    """The keys of a shape that belong inside ``"shape"`` (or its primitive), not at the document's top level."""
+    from grasp_ik_ros.core import shapes
+
+    primitive = 'inside the shape\'s primitive ("shape": {"box": {"size": ..., "pose": ...}})'
+    out = {k: 'inside "shape"' for k in shapes.SHAPE_KEYS if k not in KEYS}
+    out.update({k: primitive for k in (*shapes.PRIMITIVE_OPTIONS, *shapes.PRIMITIVE_SIZES)})
+    out.update({k: 'inside "pose" inside the shape\'s primitive' for k in shapes.POSE_KEYS})
+    return out
 
 
 def _coordinates(value, key: str, path: str, most: int, widths: tuple[int, ...], why: str) -> None:

@@ -79,5 +79,16 @@ def run(args: argparse.Namespace) -> int:
         if result.success:
             for name, value in result.joints.items():
                 print(f'  {name:16s} {value: .6f}')
+        for note in plain_notes(result, contacts):
+            print(f'note: {note}')
     return 0 if result.success else 3
 
+
+def plain_notes(result, contacts) -> list[str]:
+    """The answer's notes for the plain output: the solver's (a cold start, a clamped T, ...), the inputs ignored."""
+    notes = [str(note) for note in result.stats.get('notes', ())]
+    for key in ('contour', 'com', 'shape', 'obstacles_note'):
+        value = contacts.meta.get(key)
+        if isinstance(value, str) and value.startswith('ignored'):
+            notes.append(f'{key.removesuffix("_note")} {value}')
+    return notes

@@ -507,7 +507,7 @@ _PRIMITIVES = {
 SHAPE_KEYS = ('frame_id', 'vertices', 'faces', *_PRIMITIVES)
 PRIMITIVE_OPTIONS = ('pose', 'segments')
 POSE_KEYS = ('position', 'orientation')
-_SIZES = tuple(dict.fromkeys(k for _build, keys in _PRIMITIVES.values() for k in keys))
+PRIMITIVE_SIZES = tuple(dict.fromkeys(k for _build, keys in _PRIMITIVES.values() for k in keys))
 
 
 def _forms() -> str:
@@ -541,7 +541,7 @@ def shape_from_dict(data, default_frame: str = 'base_link', path: str = 'shape')
     if 'vertices' in data or 'faces' in data:
         inside = 'inside a primitive only: a mesh takes none (give its vertices in its frame)'
     _check_keys(data, SHAPE_KEYS, path, {
-        **{k: inside for k in (*PRIMITIVE_OPTIONS, *_SIZES)},
+        **{k: inside for k in (*PRIMITIVE_OPTIONS, *PRIMITIVE_SIZES)},
         **{k: f'inside "pose" (inside "{kinds[0]}")' if len(kinds) == 1 else 'inside "pose"' for k in POSE_KEYS}})
     frame = data.get('frame_id', default_frame)
     if not isinstance(frame, str):
