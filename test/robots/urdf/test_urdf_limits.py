@@ -10,32 +10,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from description_limits import chain_urdf, hand_yaml
 
 from grasp_ik_ros.errors import RobotDescriptionError
 from grasp_ik_ros.resources import default_robot_description
 from grasp_ik_ros.robots.loading import load_robot
 from grasp_ik_ros.robots.urdf.description import MAX_URDF_BYTES, MAX_URDF_JOINTS, MAX_URDF_LINKS, parse_urdf
 from grasp_ik_ros.robots.urdf.hand import MAX_FINGERS, MAX_HAND_BYTES, MAX_POSTURE_JOINTS, load_hand
-
-AXES = ('1 0 0', '0 1 0', '0 0 1')  # no two neighbours parallel: no elbow-like posture joints
-
-
-def chain_urdf(joints: int, links: int | None = None, padding: int = 0) -> str:
-    """A chain of ``joints`` revolute joints (``links``: unjoined links too; ``padding``: a comment)."""
-    out = ['<?xml version="1.0"?>', '<robot name="chain">', '<link name="l0"/>']
-    for i in range(1, joints + 1):
-        out.append(f'<link name="l{i}"/><joint name="j{i}" type="revolute"><parent link="l{i - 1}"/>'
-                   f'<child link="l{i}"/><origin xyz="0 0 0.01"/><axis xyz="{AXES[i % 3]}"/>'
-                   '<limit lower="-1" upper="1"/></joint>')
-    out += [f'<link name="extra{i}"/>' for i in range((links or 0) - joints - 1)]
-    if padding:
-        out.append(f'<!-- {"x" * padding} -->')
-    return '\n'.join(out + ['</robot>'])
-
-
-def hand_yaml(tips, base='l0', extra=''):
-    fingers = ''.join(f'  - name: f{i}\n    tip_link: {tip}\n' for i, tip in enumerate(tips))
-    return f'base_frame: {base}\nfingers:\n{fingers}{extra}'
 
 
 def write(folder: Path, name: str, text: str) -> Path:
@@ -163,7 +144,7 @@ MEMORY_SCRIPT = """
 import json, resource, sys
 from pathlib import Path
 sys.path.insert(0, {here!r})
-from test_urdf_limits import chain_urdf, hand_yaml
+from description_limits import chain_urdf, hand_yaml
 import grasp_ik_ros.robots.urdf.compiled  # numba loaded before the baseline
 from grasp_ik_ros.robots.loading import load_robot
 folder, joints = Path(sys.argv[1]), int(sys.argv[2])
@@ -180,7 +161,7 @@ print(json.dumps({{'joints': len(robot.joints), 'before_kb': before,
 def _peak(tmp_path, joints: int) -> dict:
     folder = tmp_path / str(joints)
     folder.mkdir()
-    code = MEMORY_SCRIPT.format(here=str(Path(__file__).resolve().parent))
+    code = MEMORY_SCRIPT.format(here=str(Path(__file__).resolve().parents[2]))  # test/: the helpers
     out = subprocess.run([sys.executable, '-c', code, str(folder), str(joints)], capture_output=True, text=True,
                          timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
