@@ -425,6 +425,70 @@ def marker_from_shape(shape: Shape, stamp=None, types: MessageTypes = RCLPY, ns:
         mesh_use_embedded_materials=False)
 
 
+#: ``visualization_msgs/Marker`` types an obstacle may be, and the other actions a MarkerArray may hold.
+CUBE, SPHERE, CYLINDER = 1, 2, 3
+MARKER_DELETE, MARKER_DELETEALL = 2, 3
+
+
+def obstacle_from_marker(msg, base_frame: str) -> Shape:
+    """An obstacle from a Marker in ``base_frame``: a CUBE, CYLINDER, SPHERE or TRIANGLE_LIST.
+
+    A CUBE is a box of ``scale``, a CYLINDER of diameter ``scale.x`` = ``scale.y`` and length
+    ``scale.z`` along its z, a SPHERE an ellipsoid of diameters ``scale``, at ``pose``; a
+    TRIANGLE_LIST as :func:`shape_from_marker` reads it.
+
+    Raises:
+        InvalidShapeError: another type, another frame, a scale not > 0, a NaN or zero-quaternion pose.
+    """
+    kind = int(msg.type)
+    frame = str(msg.header.frame_id).removeprefix('/')
+    if frame != base_frame:
+        raise InvalidShapeError(f'it is in frame {frame!r}: give obstacles in the base frame {base_frame!r}')
+    if kind == TRIANGLE_LIST:
+        return shape_from_marker(msg)
+    if kind not in (CUBE, SPHERE, CYLINDER):
+        raise InvalidShapeError(f'type {kind} is not an obstacle: give a CUBE ({CUBE}), SPHERE ({SPHERE}), '
+                                f'CYLINDER ({CYLINDER}) or TRIANGLE_LIST ({TRIANGLE_LIST})')
+    scale = np.array([msg.scale.x, msg.scale.y, msg.scale.z], dtype=float)
+    if not np.all(np.isfinite(scale)) or np.any(scale <= 0.0):
+        raise InvalidShapeError(f'scale {scale.tolist()}: each must be > 0 (the size in metres)')
+    o, p = msg.pose.orientation, msg.pose.position
+    q = np.array([o.x, o.y, o.z, o.w], dtype=float)
+    t = np.array([p.x, p.y, p.z], dtype=float)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(t))) or not 1e-9 < float(np.linalg.norm(q)) < 1e150:
+        raise InvalidShapeError('a NaN pose or a zero quaternion: give a finite position and a unit quaternion')
+    from grasp_ik_ros.core.shapes import pose_matrix
+
+    pose = pose_matrix(t, q / np.linalg.norm(q))
+    if kind == CUBE:
+        return Shape.box(scale, pose, frame_id=frame)
+    if kind == CYLINDER:
+        if abs(scale[0] - scale[1]) > 1e-9 * scale[0]:
+            raise InvalidShapeError(f'a CYLINDER obstacle needs scale.x = scale.y (its diameter), got {scale.tolist()}')
+        return Shape.cylinder(0.5 * scale[0], scale[2], pose, frame_id=frame)
+    return Shape.ellipsoid(0.5 * scale, pose, frame_id=frame)
+
+
+def obstacles_from_marker_array(msg, base_frame: str) -> tuple[tuple, tuple[str, ...], list[str]]:
+    """``(shapes, names 'ns/id', refusals)`` of a MarkerArray: the whole set of obstacles.
+
+    Markers with action DELETE or DELETEALL are dropped; a bad marker is refused with its reason
+    (``'ns/id: ...'``), the others kept.
+    """
+    shapes, names, refused = [], [], []
+    for marker in msg.markers:
+        name = f'{marker.ns}/{int(marker.id)}'
+        if int(marker.action) in (MARKER_DELETE, MARKER_DELETEALL):
+            continue
+        try:
+            shapes.append(obstacle_from_marker(marker, base_frame))
+        except InvalidShapeError as exc:
+            refused.append(f'obstacle {name} refused: {exc}')
+            continue
+        names.append(name)
+    return tuple(shapes), tuple(names), refused
+
+
 # ------------------------------------------------------------------------------------------ joints
 def joint_state_to_dict(msg, joint_names: Sequence[str]) -> dict[str, float]:
     """The robot's joint values from a ``JointState`` (other names are ignored).

@@ -11,6 +11,10 @@ each); the others are optional (``null`` means absent); any other key is refused
 is not ignored in silence. Every problem raises
 :class:`~grasp_ik_ros.errors.InvalidContactsError` naming the file, the field and what would be valid.
 
+``obstacles`` (3-D robots) is a list of shapes in the same format (a table: a ``box``), checked
+against every link of a URDF robot with collision geometry; a bad one is left out with its reason
+(``meta['obstacles_note']``, a warning of ``grasp-ik solve``), the others kept.
+
 ``shape`` (3-D robots) is the object's closed triangle mesh or one primitive, e.g.
 ``{"box": {"size": [0.06, 0.04, 0.1], "pose": {"position": [0.5, 0, 0.2], "orientation": [0, 0, 0, 1]}}}``
 (all forms: :mod:`grasp_ik_ros.core.shapes`), in the contacts' frame. An unusable shape (malformed,
@@ -34,7 +38,7 @@ MAX_DOCUMENT_BYTES = 64 * 2**20
 #: Most contour vertices a document may give (the solver resamples a contour to 512 vertices).
 MAX_CONTOUR_VERTICES = 100_000
 #: The keys of a contacts document.
-KEYS = ('frame_id', 'points', 'normals', 'contour', 'com', 'stamp', 'shape')
+KEYS = ('frame_id', 'points', 'normals', 'contour', 'com', 'stamp', 'shape', 'obstacles')
 
 
 def read_contacts(path: str, robot=None):
@@ -139,9 +143,11 @@ def contacts_from_document(data, path: str = 'the document', robot=None):
         kwargs.update(default_frame=robot.base_frame, spatial=robot.spatial)
     shape = data.get('shape')
     try:
-        contacts = ContactSet.from_dict({k: v for k, v in data.items() if k != 'shape'}, **kwargs)
+        contacts = ContactSet.from_dict({k: v for k, v in data.items() if k not in ('shape', 'obstacles')}, **kwargs)
     except InvalidContactsError as exc:
         raise InvalidContactsError(f'{path}: {exc}') from None
+    if data.get('obstacles') is not None:
+        _obstacles(contacts, data['obstacles'], path, robot)
     if shape is None:
         return contacts
     try:
@@ -162,6 +168,20 @@ def _misplaced() -> dict[str, str]:
     out.update({k: primitive for k in (*shapes.PRIMITIVE_OPTIONS, *shapes.PRIMITIVE_SIZES)})
     out.update({k: 'inside "pose" inside the shape\'s primitive' for k in shapes.POSE_KEYS})
     return out
+
+
+def _obstacles(contacts, value, path: str, robot) -> None:
+    """``"obstacles"``: shapes in the contacts' frame (3-D robots); a bad one is left out with its reason."""
+    from grasp_ik_ros.robots.urdf import obstacles
+
+    if robot is not None and not robot.spatial:
+        contacts.meta['obstacles_note'] = 'ignored: a planar robot has no collision check'
+        return
+    try:
+        shapes, names, refused = obstacles.obstacles_from_dicts(value, contacts.frame_id)
+    except InvalidShapeError as exc:
+        raise InvalidContactsError(f'{path}: {exc}') from None
+    obstacles.attach(contacts, shapes, names, refused)
 
 
 def _coordinates(value, key: str, path: str, most: int, widths: tuple[int, ...], why: str) -> None:
@@ -211,13 +231,19 @@ ROBOT_HELP = ('robot description: a URDF, or "panda" / "ur5_allegro" for the exa
               'URDF')
 
 
-def load_cli_robot(robot: str | None, hand: str | None, hierarchy=None):
-    """The robot of ``--robot`` / ``--hand``: an example robot's name, a URDF, or the shipped SCARA (None)."""
+def load_cli_robot(robot: str | None, hand: str | None, hierarchy=None, package_dirs=(), srdf=None):
+    """The robot of ``--robot`` / ``--hand``: an example robot's name, a URDF, or the shipped SCARA (None).
+
+    ``package_dirs`` (``--package-dir``) and ``srdf`` (``--srdf``) serve the collision geometry; an
+    example robot has its own (example-robot-data's share folder, its SRDF) unless they are given.
+    """
     from grasp_ik_ros.robots.loading import load_robot
 
     if robot in EXAMPLE_NAMES and not Path(robot).exists():
-        from grasp_ik_ros.robots.urdf.examples import example_files
+        from grasp_ik_ros.robots.urdf.examples import example_collision, example_files
 
         urdf, default_hand = example_files(robot)
-        return load_robot(urdf, hand or default_hand, hierarchy)
-    return load_robot(robot, hand, hierarchy)
+        own = example_collision(robot)
+        return load_robot(urdf, hand or default_hand, hierarchy, list(package_dirs) + own['package_dirs'],
+                          srdf or own['srdf'])
+    return load_robot(robot, hand, hierarchy, package_dirs, srdf)

@@ -9,8 +9,10 @@ one JSON line each, streamed and in input order, from this process or ``--worker
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
+from pathlib import Path
 
 from grasp_ik_ros.cli import batch, inputs
 from grasp_ik_ros.core.config import SOLVER_SETTINGS, SolverParams
@@ -42,6 +44,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--hierarchy', metavar='J1,J2,...',
                         help="joint hierarchy, most relevant first (default: the robot's; for the shipped URDF "
                              "the paper's)")
+    parser.add_argument('--package-dir', metavar='DIR', action='append', default=[], dest='package_dirs',
+                        help="a folder holding the packages of the URDF's package:// mesh URIs (searched before "
+                             'AMENT_PREFIX_PATH and ROS_PACKAGE_PATH; repeatable)')
+    parser.add_argument('--srdf', metavar='ROBOT.srdf',
+                        help='semantic description whose <disable_collisions> link pairs are not checked for '
+                             "self-collision (MoveIt's convention)")
     parser.add_argument('--json', action='store_true', help='print the whole result as JSON')
     batch.add_arguments(parser)
 
@@ -52,11 +60,18 @@ def run(args: argparse.Namespace) -> int:
     params = SolverParams.from_settings({setting.name: getattr(args, setting.name) for setting in SOLVER_SETTINGS})
     hierarchy = [j.strip() for j in args.hierarchy.split(',')] if args.hierarchy else None
     spec = batch.SolverSpec.of(args.robot, args.hand, args.examples, hierarchy, params)
+    spec = dataclasses.replace(spec, package_dirs=tuple(str(Path(d).resolve()) for d in args.package_dirs),
+                               srdf=str(Path(args.srdf).resolve()) if args.srdf and Path(args.srdf).exists()
+                               else args.srdf)
     robot = spec.load_robot()
+    for note in getattr(getattr(robot, 'collision', None), 'notes', ()):
+        print(f'warning: collision check: {note}', file=sys.stderr)
     if not batch.is_batch(args.contacts):
         contacts = inputs.read_contacts(args.contacts, robot)
         if contacts.meta.get('shape', '').startswith('ignored'):
             print(f'warning: the shape is {contacts.meta["shape"]}', file=sys.stderr)
+        if 'obstacles_note' in contacts.meta:
+            print(f'warning: {contacts.meta["obstacles_note"]}', file=sys.stderr)
     solver, report = spec.load_solver(robot)
     for warning in report.warnings:
         print(f'warning: {warning}', file=sys.stderr)

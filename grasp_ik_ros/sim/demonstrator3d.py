@@ -67,6 +67,7 @@ import numpy as np
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.errors import GraspIKError, InvalidParameterError
+from grasp_ik_ros.robots.urdf import obstacles
 from grasp_ik_ros.robots.urdf.completion import CompletionSettings, CompletionTargets, complete, friction_cosine
 from grasp_ik_ros.sim.demonstrator import Attempt, HeldOutQuery
 from grasp_ik_ros.sim.hand_pose import HandModel
@@ -101,6 +102,10 @@ _PAD_THICKNESS = 0.004
 _APPROACH_TOLERANCE = math.radians(45.0)
 #: How much of their row spread the fingers' rays keep at the grasp centre (1 = parallel rays).
 _SPREAD_KEPT = 0.5
+#: The others' row spacing on an object shorter than 1.5 times their spread, as a fraction.
+_SHORT_ROW = 0.5
+#: The share of their preshape's gap neighbouring fingers keep between their contacts (not closer).
+_FINGER_GAP_KEPT = 1.0
 #: Restarts of the arm IK from a jittered seed.
 _POSE_RESTARTS = 2
 
@@ -482,7 +487,8 @@ class Demonstrator3D:
         row = np.cross(a, c)
         offsets = (tips_loc - tips_loc[hm.others].mean(axis=0)) @ row_loc * gtype.row_scale
         if r.n_fingers > 2 and obj.width(row) < 1.5 * np.ptp(offsets[hm.others]):  # a short object: fingers closer
-            offsets = offsets * 0.5
+            offsets = offsets * _SHORT_ROW
+        offsets = self._spread_out(offsets, tips_loc)
         closing = np.array([c if k == hm.thumb else -c for k in range(r.n_fingers)])
         preferred = min(gtype.depth * reach, 0.5 * extent)
         found, reason = None, ''
@@ -548,6 +554,22 @@ class Demonstrator3D:
             return None
         return _Grasp(q, gtype.name, approach, normals, habit)
 
+    def _spread_out(self, offsets: np.ndarray, tips_loc: np.ndarray) -> np.ndarray:
+        """The row offsets widened so that neighbouring fingers keep :data:`_FINGER_GAP_KEPT` of their preshape gap.
+
+        Closer, the fingers' own links touch (the Allegro's are 27.5 mm wide, 45 mm apart).
+        """
+        others = np.flatnonzero(self.hand.others)
+        if len(others) < 2:
+            return offsets
+        order = others[np.argsort(offsets[others])]
+        gaps = np.diff(offsets[order])
+        natural = np.linalg.norm(np.diff(tips_loc[order], axis=0), axis=1)
+        if not np.all(gaps > 0):
+            return offsets
+        scale = float(np.max(_FINGER_GAP_KEPT * natural / gaps))
+        return offsets * scale if scale > 1.0 else offsets
+
     def _finger_reach(self, q: np.ndarray) -> float:
         """How far (m) the fingers reach beyond their bases along the approach: the least over the fingers."""
         _c, a_loc, _row, _tips = self.hand.grasp_axes(q)
@@ -561,11 +583,16 @@ class Demonstrator3D:
         if float(np.max(np.linalg.norm(tips - points, axis=1))) > 1e-9:
             return 'fingertip off the surface'
         try:
-            cs = ContactSet.create(tips, normals, frame_id=r.base_frame, spatial=True)
+            cs = ContactSet.create(tips, normals, frame_id=r.base_frame, spatial=True, shape=obj.shape)
         except GraspIKError:
             return 'contacts coincide'
-        if r.violations(q, cs, tuple(range(r.n_fingers)), self.friction, tol=1e-9):
-            return 'forward kinematics check failed'
+        obstacles.attach(cs, (obj.table,), ('the table',))
+        found = r.violations(q, cs, tuple(range(r.n_fingers)), self.friction, tol=1e-9)
+        if found:
+            return next((f'collision: {v}' for v in found if 'inside' in v or 'collide' in v),
+                        'forward kinematics check failed')
+        if getattr(r, 'collision', None) is not None and r.collision.geometries:
+            return ''  # the links' own geometry was checked: the skeleton's samples below are its stand-in
         t = np.linspace(0.0, 1.0, _SEGMENT_SAMPLES)[:, None]
         samples = []
         for k, (_name, chain) in enumerate(r.skeleton(q)):
@@ -589,6 +616,7 @@ class Demonstrator3D:
         assignment = tuple(int(inv[i]) for i in range(r.n_fingers))
         cs = ContactSet.create(tips[order], grasp.normals[order], frame_id=r.base_frame, stamp=stamp, spatial=True,
                                shape=obj.shape, meta={'object_name': obj.name, 'object_class': obj.object_class})
+        obstacles.attach(cs, (obj.table,), ('the table',))
         posture = self.arm_posture(grasp.q)
         extra = {
             'grasp_type': grasp.grasp_type,

@@ -26,7 +26,9 @@ height of 0.05-0.6 R and a distance from the base's z axis of 0.3-0.75 R, R the 
 the centroids' distance from the base origin (the hand's reach); an object's centre is one of them
 (jittered by 2 cm), shifted up so the object's lowest point clears the base plane by
 :data:`TABLE_CLEARANCE`. Orientations: ``upright`` (object z up, a random yaw) or ``lying`` (object
-z horizontal, a random yaw); the class says which (:data:`ORIENTATIONS`); spheres any.
+z horizontal, a random yaw); the class says which (:data:`ORIENTATIONS`); spheres any. Each object
+stands on a table (:attr:`GraspObject3D.table`): a box under its lowest point, its footprint plus
+:data:`TABLE_MARGIN`, the obstacle of the demonstrator's collision check.
 
 Rays (:func:`ray_cast`) find where a line first enters a mesh (Moller-Trumbore, vectorized):
 the demonstrator puts fingertips there.
@@ -53,6 +55,9 @@ ORIENTATIONS = {'box': ('upright',), 'cylinder': ('upright', 'lying'), 'sphere':
 GRASP_WIDTH = (0.35, 0.75)
 #: Gap (m) between an object's lowest point and the base plane z = 0.
 TABLE_CLEARANCE = 0.01
+#: How far (m) the table under an object reaches beyond the object's footprint, and how thick it is.
+TABLE_MARGIN = 0.08
+TABLE_THICKNESS = 0.02
 #: Mesh resolution of the round primitives (a bag stores every triangle: 12 keeps an example near 20 KB).
 SEGMENTS = 12
 #: Random configurations in the workspace pool.
@@ -81,6 +86,15 @@ class GraspObject3D:
     def com(self) -> np.ndarray:
         """(3,) the centre of mass (the mesh's volume centroid)."""
         return np.asarray(self.shape.centroid, dtype=float)
+
+    @cached_property
+    def table(self) -> Shape:
+        """The table the object stands on: a box under its lowest point, :data:`TABLE_MARGIN` beyond its footprint."""
+        lo, hi = self.shape.bounds
+        size = [hi[0] - lo[0] + 2 * TABLE_MARGIN, hi[1] - lo[1] + 2 * TABLE_MARGIN, TABLE_THICKNESS]
+        pose = np.eye(4)
+        pose[:3, 3] = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), lo[2] - 0.5 * TABLE_THICKNESS]
+        return Shape.box(size, pose, frame_id=self.shape.frame_id)
 
     @property
     def axis(self) -> np.ndarray:

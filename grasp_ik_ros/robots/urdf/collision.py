@@ -9,8 +9,8 @@ stop the robot.
 
 What a grasp ``q`` must keep clear (signed distances by python-fcl's GJK/EPA; negative inside):
 
-* **the object** (``contacts.shape``): every link; the tip links (the fingers' pads) may be up to
-  :data:`PAD_TOLERANCE` inside it (they touch it at their contacts), and the tip link's geometry
+* **the object** (``contacts.shape``): every link; the tip links (the fingers' pads, with the links
+  fixed to them) may be up to :data:`PAD_TOLERANCE` inside it (they touch it at their contacts), and the geometry
   that holds its contact point also what its tilt in the friction cone presses in: its bounding
   radius times the sine of the angle between the pad's direction and the inward normal (a flat pad
   tilted by 15 degrees on a face has its edge 0.26 half-widths inside it);
@@ -60,6 +60,9 @@ class CollisionHit:
         """``'a / b'``."""
         return f'{self.first} / {self.second}'
 
+    #: True when ``second`` is the object or an obstacle (not a link)
+    obstacle: bool = False
+
     @property
     def colliding(self) -> bool:
         """True when the pair is deeper inside each other than allowed."""
@@ -68,7 +71,7 @@ class CollisionHit:
     def sentence(self) -> str:
         """What is wrong, for a violation list."""
         depth = -self.distance * 1e3
-        if self.second == OBJECT or self.second.startswith('obstacle'):
+        if self.obstacle:
             allowed = f' (a pad may touch it {self.allowed * 1e3:.1f} mm deep)' if self.allowed >= PAD_TOLERANCE else ''
             return f'{self.first} is {depth:.1f} mm inside {self.second}{allowed}'
         return f'{self.first} and {self.second} collide ({depth:.1f} mm deep)'
@@ -226,7 +229,11 @@ class CollisionModel:
         self.local = np.array([g.local for g in geometries]).reshape(-1, 4, 4)
         self.centers = np.array([g.center for g in geometries]).reshape(-1, 3)
         self.radii = np.array([g.radius for g in geometries], dtype=float)
-        self.pad = np.array([g.link in self.tip_links for g in geometries], dtype=bool)
+        # a finger's pad: the geometry of its tip link and of the links fixed to it (the Allegro's distal
+        # phalanx carries the tip sphere)
+        tip_slot = {int(s): g.link for g, s in zip(geometries, slots) if g.link in self.tip_links}
+        self.pad_tip = [tip_slot.get(int(s)) for s in slots]
+        self.pad = np.array([t is not None for t in self.pad_tip], dtype=bool)
         self.self_pairs = self_pairs.reshape(-1, 2)
         self.notes = tuple(notes)
         self._scene: dict[int, tuple[object, object, np.ndarray, float]] = {}
@@ -326,6 +333,10 @@ class CollisionModel:
                 out.append((i, j))
         return np.array(out, dtype=int).reshape(-1, 2)
 
+    def pad_bodies(self) -> dict[str, str]:
+        """``{link: tip link}`` for the links of the fingers' pads (a tip link and the links fixed to it)."""
+        return {g.link: tip for g, tip in zip(self.geometries, self.pad_tip) if tip is not None}
+
     # ------------------------------------------------------------------ placement
     def placements(self, q) -> np.ndarray:
         """(G, 4, 4) poses of the geometries in the base frame for one joint vector."""
@@ -369,7 +380,7 @@ class CollisionModel:
 
     # ------------------------------------------------------------------ the check
     def check(self, q, shape=None, obstacles: Sequence = (), clearance: bool = True,
-              pads: dict | None = None) -> CollisionReport:
+              pads: dict | None = None, names: Sequence[str] = ()) -> CollisionReport:
         """Every pair the grasp ``q`` must keep clear (module docstring); the smallest clearance when asked.
 
         Args:
@@ -379,6 +390,7 @@ class CollisionModel:
             clearance: False: only the collisions (the search's check), not the smallest clearance.
             pads: ``{tip link: (contact point (3,), sine of its pad's tilt)}`` of the fingers, for the
                 pads' allowance at their contacts.
+            names: the obstacles' names in the messages (default ``'obstacle k'``).
         """
         fcl = _fcl()
         if not self.geometries:
@@ -386,8 +398,8 @@ class CollisionModel:
         placed = self.placements(q)
         centers = np.einsum('gij,gj->gi', placed[:, :3, :3], self.centers) + placed[:, :3, 3]
         pad_allowed = np.where(self.pad, PAD_TOLERANCE, TOLERANCE)
-        for g, geometry in enumerate(self.geometries):
-            hold = (pads or {}).get(geometry.link) if self.pad[g] else None
+        for g in np.flatnonzero(self.pad) if pads else ():
+            hold = pads.get(self.pad_tip[g])
             if hold is not None and np.linalg.norm(centers[g] - hold[0]) <= self.radii[g] + PAD_TOLERANCE:
                 pad_allowed[g] = PAD_TOLERANCE + self.radii[g] * max(0.0, float(hold[1]))
         # candidate pairs: (lower bound, allowed depth, geometry i, other j (>= 0) or scene entry (< 0))
@@ -402,7 +414,8 @@ class CollisionModel:
         scene = []
         if shape is not None:
             scene.append((OBJECT, shape, True))
-        scene += [(f'obstacle {k}', ob, False) for k, ob in enumerate(obstacles)]
+        names = tuple(names) if len(names) == len(obstacles) else tuple(f'obstacle {k}' for k in range(len(obstacles)))
+        scene += [(name, ob, False) for name, ob in zip(names, obstacles)]
         entries = []
         for s, (name, sh, is_object) in enumerate(scene):
             obj, convex, c, r = self._shape_entry(sh)
@@ -440,7 +453,7 @@ class CollisionModel:
             else:
                 name, obj, convex, sh = entries[-1 - o]
                 d = self._shape_distance(place(g), obj, convex, sh, placed[g])
-                hit = CollisionHit(d, float(allow[k]), self.geometries[g].link, name)
+                hit = CollisionHit(d, float(allow[k]), self.geometries[g].link, name, True)
             if hit.colliding:
                 hits.append(hit)
             pad_touch = allow[k] >= PAD_TOLERANCE
@@ -469,9 +482,10 @@ class CollisionModel:
             return -max(d, TOLERANCE * 2)
         return d
 
-    def violations(self, q, shape=None, obstacles: Sequence = (), pads: dict | None = None) -> list[str]:
+    def violations(self, q, shape=None, obstacles: Sequence = (), pads: dict | None = None,
+                   names: Sequence[str] = ()) -> list[str]:
         """The collisions of a grasp as sentences (empty: collision-free)."""
-        return [h.sentence() for h in self.check(q, shape, obstacles, clearance=False, pads=pads).collisions]
+        return [h.sentence() for h in self.check(q, shape, obstacles, False, pads, names).collisions]
 
 
 def read_urdf_text(urdf: str | Path) -> tuple[str, Path | None]:

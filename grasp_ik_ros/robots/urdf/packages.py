@@ -5,7 +5,8 @@
 1. the package folders given (``--package-dir DIR`` of the CLI, the node's ``package_dirs``
    parameter): ``DIR/PKG``, or ``DIR`` itself when its name is ``PKG``;
 2. the ament index: ``PREFIX/share/PKG`` for each ``PREFIX`` of ``AMENT_PREFIX_PATH``;
-3. ``ROS_PACKAGE_PATH`` (ROS 1's): ``DIR/PKG`` or ``DIR`` named ``PKG``.
+3. ``ROS_PACKAGE_PATH`` (ROS 1's): ``DIR/PKG`` or ``DIR`` named ``PKG``;
+4. the folders above the URDF file: the first one named ``PKG`` (a URDF inside its own package).
 
 ``file:///abs/path`` is that path; a URI without a scheme is relative to the URDF's folder (the
 working directory for a URDF given as XML text). Every miss is an :class:`UnresolvedUri` naming
@@ -59,6 +60,8 @@ def resolve_uri(uri: str, base_dir: Path | None = None, package_dirs: Sequence[s
     if parsed.scheme == 'package':
         package = parsed.netloc
         folder = find_package(package, package_dirs)
+        if folder is None and base_dir is not None:
+            folder = next((p for p in (base_dir, *base_dir.parents) if p.name == package), None)
         if folder is None:
             searched = [str(d) for d in package_dirs] or ['no --package-dir']
             raise UnresolvedUri(

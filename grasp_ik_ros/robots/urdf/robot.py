@@ -250,15 +250,19 @@ class UrdfRobot(Robot):
         """Collisions with the object (``contacts.shape``), obstacles (``contacts.meta['obstacles']``), itself."""
         if self.collision is None:
             return []
-        return self.collision.violations(q, contacts.shape, contacts.meta.get('obstacles', ()),
-                                         self._pads(q, contacts, assignment))
+        from grasp_ik_ros.robots.urdf import obstacles
+
+        shapes, names = obstacles.of(contacts)
+        return self.collision.violations(q, contacts.shape, shapes, self._pads(q, contacts, assignment), names)
 
     def check_report(self, q, contacts, assignment) -> dict:
         """``{'collision': ...}``: the answer's smallest clearance and its pair, what is not checked."""
         if self.collision is None:
             return {}
-        report = self.collision.check(q, contacts.shape, contacts.meta.get('obstacles', ()),
-                                      pads=self._pads(q, contacts, assignment))
+        from grasp_ik_ros.robots.urdf import obstacles
+
+        shapes, names = obstacles.of(contacts)
+        report = self.collision.check(q, contacts.shape, shapes, pads=self._pads(q, contacts, assignment), names=names)
         return {'collision': report.to_dict()}
 
     def _pads(self, q, contacts, assignment) -> dict:

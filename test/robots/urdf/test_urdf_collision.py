@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from collision_reference import Reference, box_depth, shape_depth
 from urdf_helpers import example_robot, write
 
+from grasp_ik_ros.bench.collisions import MeshReference, box_depth, shape_depth
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.shapes import Shape, pose_matrix
 from grasp_ik_ros.errors import RobotDescriptionError
@@ -18,11 +18,11 @@ from grasp_ik_ros.robots.urdf.robot import UrdfRobot
 SHARE = example_robot_data_dir().parents[1]
 
 
-def reference(name: str) -> Reference:
+def reference(name: str) -> MeshReference:
     urdf, _hand = example_files(name)
     text = urdf if isinstance(urdf, str) else urdf.read_text()
     robot = example_robot(name)
-    return Reference(text, SHARE, robot.base_frame)
+    return MeshReference(text, SHARE, robot.base_frame)
 
 
 @pytest.mark.parametrize('name, count, spread', [('panda', 60, 0.12), ('ur5_allegro', 30, 0.3)])
@@ -45,7 +45,7 @@ def test_obstacle_check_agrees_with_the_meshes(name, count, spread):
         found = {h.first: h for h in robot.collision.check(q, obstacles=(box,), clearance=False).collisions
                  if h.second == 'obstacle 0'}
         depths: dict[str, float] = {}
-        for link, pts in ref.points(robot.as_dict(q)):
+        for link, _pose, pts, _mesh in ref.placed(robot.as_dict(q)):
             depths[link] = max(depths.get(link, -1.0), box_depth(pts, size, pose))
         for link, depth in depths.items():
             if depth > 5e-4:
@@ -115,7 +115,7 @@ def test_an_answer_keeps_clear_of_the_object_and_the_table():
         assert report['collisions'] == [] and report['clearance_m'] is not None and ' / ' in report['pair']
         q = np.array(result.positions)
         pads = {robot.fingers[i].tip_link: contacts.points[result.assignment[i]] for i in range(robot.n_fingers)}
-        for link, pts in ref.points(robot.as_dict(q)):
+        for link, _pose, pts, _mesh in ref.placed(robot.as_dict(q)):
             assert box_depth(pts, size, pose) <= 1e-3, f'{link} inside the table'
             depth = shape_depth(pts, contacts.shape)
             near_contact = link in pads and np.min(np.linalg.norm(pts - pads[link], axis=1)) < 0.02
