@@ -6,6 +6,9 @@ namespaces ``<ns>/contacts`` (spheres, coloured by the finger that holds them), 
 the last one ending at the fingertip; a finger the skeleton does not draw is a stub along its
 pressing direction ending at its tip, :meth:`Robot.fingertips`), one namespace per other part of
 the skeleton (the SCARA's ``<ns>/arm`` and ``<ns>/palm``) and ``<ns>/contour`` when it is known.
+A robot with collision geometry (a URDF robot's ``collision``) adds ``<ns>/links``: each link's
+geometry at the answer (boxes, cylinders, spheres, mesh hulls as triangle lists), grey, and red
+for the links the check found in collision (``result.stats['collision']['links_in_collision']``).
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ NORMAL_ARROW_LENGTH = 0.03
 #: Line width (m) and RGBA colour of skeleton parts by name; other parts get ``DEFAULT_PART_STYLE``.
 PART_STYLES = {'arm': (0.02, (0.55, 0.55, 0.6, 1.0)), 'palm': (0.01, (0.35, 0.35, 0.35, 1.0))}
 DEFAULT_PART_STYLE = (0.01, (0.5, 0.5, 0.5, 1.0))
+#: RGBA of the links' collision geometry, and of a link in collision.
+LINK_COLOUR = (0.7, 0.7, 0.75, 0.35)
+COLLISION_COLOUR = (0.95, 0.1, 0.1, 0.8)
 
 
 def _colour(rgba) -> ColorRGBA:
@@ -42,6 +48,50 @@ def _point(p) -> Point:
 def _segments(polyline: np.ndarray) -> list[np.ndarray]:
     """A polyline (k, d) as LINE_LIST point pairs: p0 p1, p1 p2, ..."""
     return [p for a, b in zip(polyline[:-1], polyline[1:]) for p in (a, b)]
+
+
+def _link_markers(robot: Robot, q: np.ndarray, result: SolveResult, new) -> None:
+    """``links``: the collision geometry at ``q``, red where the check found a collision (module docstring)."""
+    model = getattr(robot, 'collision', None)
+    if model is None or not getattr(model, 'geometries', None):
+        return
+    red = set((result.stats.get('collision') or {}).get('links_in_collision', ()))
+    kinds = {'box': Marker.CUBE, 'cylinder': Marker.CYLINDER, 'sphere': Marker.SPHERE, 'mesh': Marker.TRIANGLE_LIST}
+    for k, (geometry, pose) in enumerate(zip(model.geometries, model.placements(q))):
+        kind, size = geometry.drawing
+        if kind == 'box':
+            scale = size
+        elif kind == 'cylinder':
+            scale = (2 * size[0], 2 * size[0], size[1])
+        elif kind == 'sphere':
+            scale = (2 * size, 2 * size, 2 * size)
+        else:
+            scale = (1.0, 1.0, 1.0)
+        m = new('links', k, kinds[kind], scale, COLLISION_COLOUR if geometry.link in red else LINK_COLOUR)
+        m.text = geometry.link
+        m.pose.position = _point(pose[:3, 3])
+        w, x, y, z = _quaternion(pose[:3, :3])
+        m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = x, y, z, w
+        if kind == 'mesh':
+            vertices, faces = size
+            m.points = [_point(vertices[i]) for face in faces for i in face]
+
+
+def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    t = float(np.trace(r))
+    if t > 0:
+        s = 2.0 * np.sqrt(t + 1.0)
+        return 0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s
+    i = int(np.argmax(np.diag(r)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
+    out = [0.0, 0.0, 0.0, 0.0]
+    out[0] = (r[k, j] - r[j, k]) / s
+    out[1 + i] = 0.25 * s
+    out[1 + j] = (r[j, i] + r[i, j]) / s
+    out[1 + k] = (r[k, i] + r[i, k]) / s
+    return tuple(float(v) for v in out)
 
 
 def result_to_markers(result: SolveResult, robot: Robot, contacts: ContactSet, stamp, frame_id: str | None = None,
@@ -98,6 +148,7 @@ def result_to_markers(result: SolveResult, robot: Robot, contacts: ContactSet, s
         width, rgba = PART_STYLES.get(name, DEFAULT_PART_STYLE)
         part = new(name, 0, Marker.LINE_STRIP, (width, 0.0, 0.0), rgba)
         part.points = [_point(p) for p in np.asarray(line, dtype=float)]
+    _link_markers(robot, q, result, new)
     if contacts.contour is not None:
         outline = new('contour', 0, Marker.LINE_STRIP, (0.003, 0.0, 0.0), (0.1, 0.1, 0.1, 1.0))
         outline.points = [_point(v) for v in contacts.contour] + [_point(contacts.contour[0])]

@@ -94,9 +94,11 @@ class CollisionReport:
     pair: str
     notes: tuple[str, ...]
 
-    def to_dict(self) -> dict:
-        """The answer's ``stats['collision']``."""
+    def to_dict(self, links=()) -> dict:
+        """The answer's ``stats['collision']`` (``links``: the robot's, to name those in collision)."""
+        links = set(links) or {h.first for h in self.collisions}
         out = {'collisions': [h.sentence() for h in self.collisions],
+               'links_in_collision': sorted({n for h in self.collisions for n in (h.first, h.second) if n in links}),
                'clearance_m': None if self.clearance is None else float(self.clearance), 'pair': self.pair}
         if self.notes:
             out['notes'] = list(self.notes)
@@ -134,6 +136,7 @@ class _Geometry:
     local: np.ndarray  # (4, 4) in the link's rigid body frame (the kinematics' slot)
     center: np.ndarray  # (3,) bounding sphere centre, geometry frame
     radius: float
+    drawing: tuple = ()  # ('box', size) / ('cylinder', (radius, length)) / ('sphere', radius) / ('mesh', (v, f))
 
 
 def _sphere_of(vertices: np.ndarray) -> tuple[np.ndarray, float]:
@@ -143,8 +146,8 @@ def _sphere_of(vertices: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _geometry(element: ET.Element, where: str, base_dir: Path | None,
-              package_dirs) -> tuple[object, np.ndarray, float]:
-    """(fcl geometry, bounding centre, radius) of a ``<geometry>`` element."""
+              package_dirs) -> tuple[object, np.ndarray, float, tuple]:
+    """(fcl geometry, bounding centre, radius, drawing) of a ``<geometry>`` element."""
     fcl = _fcl()
 
     def numbers(text, count, name):
@@ -159,14 +162,15 @@ def _geometry(element: ET.Element, where: str, base_dir: Path | None,
     box, cylinder, sphere, mesh = (element.find(t) for t in ('box', 'cylinder', 'sphere', 'mesh'))
     if box is not None:
         size = numbers(box.get('size'), 3, 'box size')
-        return fcl.Box(*size), np.zeros(3), 0.5 * math.hypot(*size)
+        return fcl.Box(*size), np.zeros(3), 0.5 * math.hypot(*size), ('box', tuple(size))
     if cylinder is not None:
         (radius,) = numbers(cylinder.get('radius'), 1, 'radius')
         (length,) = numbers(cylinder.get('length'), 1, 'length')
-        return fcl.Cylinder(radius, length), np.zeros(3), math.hypot(radius, 0.5 * length)
+        bound = math.hypot(radius, 0.5 * length)
+        return fcl.Cylinder(radius, length), np.zeros(3), bound, ('cylinder', (radius, length))
     if sphere is not None:
         (radius,) = numbers(sphere.get('radius'), 1, 'radius')
-        return fcl.Sphere(radius), np.zeros(3), radius
+        return fcl.Sphere(radius), np.zeros(3), radius, ('sphere', radius)
     if mesh is not None:
         uri = mesh.get('filename') or ''
         path = resolve_uri(uri, base_dir, package_dirs)
@@ -184,7 +188,8 @@ def _geometry(element: ET.Element, where: str, base_dir: Path | None,
         hull = _hull(vertices, f'{where}: {uri}')
         verts = np.asarray(hull.vertices, dtype=float)
         center, radius = _sphere_of(verts)
-        return _convex(verts, np.asarray(hull.faces)), center, radius
+        faces = np.asarray(hull.faces)
+        return _convex(verts, faces), center, radius, ('mesh', (verts, faces))
     raise RobotDescriptionError(f'{where}: <geometry> holds none of box, cylinder, sphere, mesh')
 
 
@@ -288,12 +293,13 @@ class CollisionModel:
                     geometry = element.find('geometry')
                     if geometry is None:
                         raise RobotDescriptionError(f'{where} has no <geometry>')
-                    shape, center, radius = _geometry(geometry, where, base_dir, package_dirs)
+                    shape, center, radius, drawing = _geometry(geometry, where, base_dir, package_dirs)
                     local = body @ _origin(element.find('origin'), where)
                 except RobotDescriptionError as exc:
                     notes.append(f'{exc}: that geometry is not checked')
                     continue
-                geometries.append(_Geometry(name, fcl.CollisionObject(shape, fcl.Transform()), local, center, radius))
+                geometries.append(_Geometry(name, fcl.CollisionObject(shape, fcl.Transform()), local, center, radius,
+                                            drawing))
                 slots.append(slot)
         if not geometries:
             notes.insert(0, f'{description.source} has no usable <collision> elements: no collision check')

@@ -263,7 +263,7 @@ class UrdfRobot(Robot):
 
         shapes, names = obstacles.of(contacts)
         report = self.collision.check(q, contacts.shape, shapes, pads=self._pads(q, contacts, assignment), names=names)
-        return {'collision': report.to_dict()}
+        return {'collision': report.to_dict(self.collision.links)}
 
     def _pads(self, q, contacts, assignment) -> dict:
         """``{tip link: (its contact, sine of the pad's tilt from the inward normal)}`` (the pads' allowance)."""
