@@ -29,8 +29,11 @@ from pathlib import Path
 from grasp_ik_ros.cli import inputs
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
 
-#: Contact set lines sent to a worker at a time (a SCARA solve is ~2 ms, a Panda's ~20: tens of ms a chunk).
+#: Contact set lines sent to a local worker at a time (a SCARA solve is ~2 ms, a Panda's ~20: tens of ms a chunk).
 CHUNK_LINES = 8
+#: Lines sent to a Ray actor at a time: a Ray call costs more (2000 SCARA sets on 2 loaded cores, chunks of 8 -> 32
+#: lines: 86 -> 106 sets/s; the local workers 100 -> 106, within the noise).
+RAY_CHUNK_LINES = 32
 #: Chunks in flight per worker: each worker has the next chunk queued while it solves one.
 WINDOW_PER_WORKER = 3
 #: How an answer line of a failed set starts (``json.dumps`` of the answer dict, ``success`` first).
@@ -142,10 +145,11 @@ class Answers:
 
 
 def answer_of(result, contacts) -> dict:
-    """A result's JSON with ``"shape"``: whether the document's shape was used, or why it was ignored."""
+    """A result's JSON with ``"contour"``, ``"com"``, ``"shape"``: each optional input used, or why it was ignored."""
     answer = result.to_dict()
-    if 'shape' in contacts.meta:
-        answer['shape'] = contacts.meta['shape']
+    for name in ('contour', 'com', 'shape'):
+        if name in contacts.meta:
+            answer[name] = contacts.meta[name]
     if 'obstacles_note' in contacts.meta:
         answer['obstacles'] = contacts.meta['obstacles_note']
     return answer
@@ -203,6 +207,7 @@ class Serial:
     """The chunks solved in this process, one after the other (the reference every engine must match)."""
 
     window = 1
+    chunk = CHUNK_LINES
     description = 'in this process'
     lost = ()
 
@@ -279,7 +284,7 @@ def run(args: argparse.Namespace, spec: SolverSpec, robot, solver) -> int:
     started, solved, count = time.perf_counter(), 0, 0
     try:
         with handle:
-            for answers in in_order(read_chunks(handle, after), engine.submit, engine.window):
+            for answers in in_order(read_chunks(handle, after, engine.chunk), engine.submit, engine.window):
                 out.write(answers.text)
                 out.flush()
                 failed += answers.failed

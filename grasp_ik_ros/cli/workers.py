@@ -1,7 +1,8 @@
 """Who solves a batch's chunks: this process, N local worker processes, or the actors of a Ray cluster.
 
 Each engine has ``submit(chunk) -> Future`` of the chunk's :class:`~grasp_ik_ros.cli.batch.Answers`,
-``window`` (chunks in flight), ``description`` and ``close()``. Every worker holds one solver, loaded
+``chunk`` (lines a chunk), ``window`` (chunks in flight), ``lost`` (the errors of a worker lost),
+``description`` and ``close()``. Every worker holds one solver, loaded
 once, the model fitted and warmed as the serial run's (``GraspSolver.prepare``); a solve depends on
 its contact set alone, so the answers are the serial run's, bit for bit.
 
@@ -23,24 +24,25 @@ import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
-from grasp_ik_ros.cli.batch import WINDOW_PER_WORKER, Chunk, Serial, SolverSpec, answer_chunk
+from grasp_ik_ros.cli import batch
 from grasp_ik_ros.errors import InvalidParameterError
 
 #: The solver of this worker process: (robot, solver, source name), set before the fork or by the initializer.
 _STATE: tuple | None = None
 
 
-def engine(workers: int | None, ray: str | None, spec: SolverSpec, robot, solver, source: str, quiet: bool = False):
+def engine(workers: int | None, ray: str | None, spec: batch.SolverSpec, robot, solver, source: str,
+           quiet: bool = False):
     """The engine of ``--workers`` / ``--ray``: :class:`~grasp_ik_ros.cli.batch.Serial` when neither is given."""
     if ray is not None:
         return RayWorkers(ray, workers, spec, source, quiet)
     if workers is None or workers == 1:
-        return Serial(robot, solver, source)
+        return batch.Serial(robot, solver, source)
     return LocalWorkers(workers, spec, robot, solver, source)
 
 
 # ---------------------------------------------------------------------------------------------- local processes
-def _init_worker(spec: SolverSpec | None, source: str) -> None:
+def _init_worker(spec: batch.SolverSpec | None, source: str) -> None:
     """A worker process's start: Ctrl-C is the parent's to handle; load the solver unless it was forked with it."""
     global _STATE
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -62,21 +64,22 @@ def _die_with_parent() -> None:
         pass
 
 
-def _solve_chunk(chunk: Chunk):
+def _solve_chunk(chunk: batch.Chunk):
     robot, solver, source = _STATE
-    return answer_chunk(robot, solver, source, chunk)
+    return batch.answer_chunk(robot, solver, source, chunk)
 
 
 class LocalWorkers:
     """``--workers N``: N processes of this machine (a process pool fed chunks in order)."""
 
-    def __init__(self, count: int, spec: SolverSpec, robot, solver, source: str):
+    def __init__(self, count: int, spec: batch.SolverSpec, robot, solver, source: str):
         global _STATE
         fork = sys.platform.startswith('linux')
         context = multiprocessing.get_context('fork' if fork else 'spawn')
         if fork:
             _STATE = (robot, solver, source)  # inherited by the forked workers
-        self.window = WINDOW_PER_WORKER * count
+        self.window = batch.WINDOW_PER_WORKER * count
+        self.chunk = batch.CHUNK_LINES
         self.description = f'{count} local worker processes'
         self.lost = (BrokenProcessPool,)  # a worker died (killed, out of memory)
         sys.stdout.flush()  # a forked worker flushes its copy of the buffers when it exits
@@ -85,7 +88,7 @@ class LocalWorkers:
                                          initargs=(None if fork else spec, source))
         self._pool.submit(int).result()  # every worker started now, before this process starts any thread
 
-    def submit(self, chunk: Chunk) -> Future:
+    def submit(self, chunk: batch.Chunk) -> Future:
         """Queue the chunk for the next free worker."""
         return self._pool.submit(_solve_chunk, chunk)
 
@@ -103,7 +106,7 @@ class RayWorkers:
     already called ``ray.init`` (a test, a notebook), that cluster is used and left running.
     """
 
-    def __init__(self, address: str, count: int | None, spec: SolverSpec, source: str, quiet: bool = False):
+    def __init__(self, address: str, count: int | None, spec: batch.SolverSpec, source: str, quiet: bool = False):
         try:
             import ray
         except ImportError:
@@ -135,7 +138,8 @@ class RayWorkers:
             self.close()
             raise InvalidParameterError(f'a Ray worker could not load the solver: {_cause(exc)}') from None
         self.startup_s = time.perf_counter() - started
-        self.window = WINDOW_PER_WORKER * count
+        self.window = batch.WINDOW_PER_WORKER * count
+        self.chunk = batch.RAY_CHUNK_LINES
         self.lost = (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError)
         where = 'a local Ray cluster' if address == 'local' and self._owns else f'the Ray cluster {address}'
         self.description = f'{count} Ray actors on {where}'
@@ -144,7 +148,7 @@ class RayWorkers:
             print(f'ray: {count} actors on {where} ready in {self.startup_s:.1f} s (cluster {cluster_s:.1f} s, '
                   f'actors loading the solver {self.startup_s - cluster_s:.1f} s)', file=sys.stderr)
 
-    def submit(self, chunk: Chunk) -> Future:
+    def submit(self, chunk: batch.Chunk) -> Future:
         """Send the chunk to the actor with the fewest chunks in flight."""
         self._inflight = [(i, f) for i, f in self._inflight if not f.done()]
         loads = [0] * len(self._actors)
@@ -168,15 +172,15 @@ class RayWorkers:
 class _SolverActor:
     """A Ray actor holding one solver (made a Ray actor class by :class:`RayWorkers`)."""
 
-    def __init__(self, spec: SolverSpec, source: str):
+    def __init__(self, spec: batch.SolverSpec, source: str):
         self.robot, self.solver = spec.load()
         self.source = source
 
     def ready(self) -> bool:
         return True
 
-    def solve(self, chunk: Chunk):
-        return answer_chunk(self.robot, self.solver, self.source, chunk)
+    def solve(self, chunk: batch.Chunk):
+        return batch.answer_chunk(self.robot, self.solver, self.source, chunk)
 
 
 def _cause(exc: BaseException) -> str:
