@@ -2,10 +2,10 @@
 
 Pairing is safe by default: a contact set gets the contour (shape) of its own stamp only; the latest
 one of another stamp only within ``contour_max_age`` seconds (a positive value). A refused contour or
-shape is remembered as refused: it is never replaced by an older one. A contour sent with a contact
-set that cannot be used fails the solve; a shape that cannot be used is ignored with the reason and
-the contacts are solved alone (the issue's rule for shapes: the contact set is the question, the shape
-only refines the features).
+shape is remembered as refused: it is never replaced by an older one. One rule for both (issue 24,
+:func:`~grasp_ik_ros.core.contacts.with_optional_inputs`): a contour or shape that cannot be used
+(refused, or not fitting the contacts) is ignored with the reason and the contacts are solved alone;
+the contact set is the question, the object only refines the features.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ class Query:
         error: why the message was refused ('' when valid).
         received: monotonic receive time (s).
         seq: receive counter (1 for the first contact message).
+        arrival: when the message was published, received and taken
+            (:class:`~grasp_ik_ros.ros.intake.Arrival`; None for a set handed over in-process).
     """
 
     contacts: ContactSet | None
@@ -46,6 +48,7 @@ class Query:
     error: str = ''
     received: float = 0.0
     seq: int = 0
+    arrival: object = None
 
 
 @dataclass(frozen=True)
@@ -69,25 +72,27 @@ class Pairing:
     """A contact set with the contour chosen for it.
 
     Attributes:
-        contacts: the contact set, with its contour when one is used.
-        rule: how the contour was chosen (``'contour: ...'``, for the answer's message).
-        error: why the contact set cannot be solved ('' when it can): the contour sent with its own
-            stamp was refused or does not outline these contacts.
+        contacts: the contact set, with its contour (shape) when one is used.
+        rule: how it was chosen, or why it is ignored (``'contour: ...'``, for the answer's message).
     """
 
     contacts: ContactSet
     rule: str
-    error: str = ''
+
+    @property
+    def ignored(self) -> bool:
+        """A contour (shape) was there but is not used: the contacts are solved alone."""
+        return ', ignored (' in self.rule
 
 
 class ContourBuffer:
     """The latest contours by stamp, for pairing with the contact sets (thread-safe).
 
     A contact set gets the contour of its own stamp; else, when ``max_age`` > 0, the latest contour
-    received if their stamps differ by at most ``max_age`` seconds; else none. The contour of its own
-    stamp that was refused, or that does not outline the contacts (a contact farther than
-    :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from it), makes the solve fail with
-    the reason; a latest contour of another stamp that was refused or does not fit is not used.
+    received if their stamps differ by at most ``max_age`` seconds; else none. A contour that was
+    refused, or that does not outline the contacts (a contact farther than
+    :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from it), is ignored: the
+    pairing's rule says why, and the contacts are solved alone.
     """
 
     def __init__(self, size: int = CONTOUR_BUFFER):
@@ -136,53 +141,50 @@ class ContourBuffer:
                 self._pairings.popitem(last=False)
         return pairing
 
-    _none = 'contour: none'
+    kind = 'contour'
+
+    @property
+    def _none(self) -> str:
+        return f'{self.kind}: none'
+
+    def _paired(self, contacts: ContactSet, item: Contour, own: bool) -> Pairing:
+        """The set with the item, or alone with the reason the item is ignored (the rule of every optional input)."""
+        where = 'same stamp' if own else f'latest (stamp {format_stamp(item.stamp)})'
+        if item.vertices is None:
+            return Pairing(contacts, f'{self.kind}: {where}, ignored (it was refused: {item.error})')
+        try:
+            paired = self._attach(contacts, item.vertices)
+        except GraspIKError as exc:
+            return Pairing(contacts, f'{self.kind}: {where}, ignored (it does not fit the contacts: {exc})')
+        return Pairing(paired, f'{self.kind}: {where}' + self._used(item))
 
     @staticmethod
-    def _paired(contacts: ContactSet, contour: Contour, own: bool) -> Pairing:
-        return _paired(contacts, contour, own)
+    def _attach(contacts: ContactSet, value) -> ContactSet:
+        return with_contour(contacts, value)
+
+    @staticmethod
+    def _used(item: Contour) -> str:
+        return f', {item.note}' if item.note else ''
 
 
 class ShapeBuffer(ContourBuffer):
     """The latest object shapes by stamp, paired with the contact sets as the contours are (thread-safe).
 
-    The same stamp and ``max_age`` rule as :class:`ContourBuffer`; a shape that was refused or that does
-    not fit the contacts (another frame, a contact farther than
-    :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from its surface, a planar set) is
-    ignored: the pairing's rule says why, and the contacts are solved alone.
+    The same stamp and ``max_age`` rule as :class:`ContourBuffer`, and the same rule for an unusable
+    one: a shape that was refused or that does not fit the contacts (another frame, a contact farther
+    than :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from its surface, a planar set)
+    is ignored: the pairing's rule says why, and the contacts are solved alone.
     """
 
-    _none = 'shape: none'
+    kind = 'shape'
 
     @staticmethod
-    def _paired(contacts: ContactSet, shape: Contour, own: bool) -> Pairing:
-        where = 'same stamp' if own else f'latest (stamp {format_stamp(shape.stamp)})'
-        if shape.vertices is None:
-            return Pairing(contacts, f'shape: {where}, ignored (it was refused: {shape.error})')
-        try:
-            paired = contacts.with_shape(shape.vertices, CONTOUR_CONTACT_TOLERANCE)
-        except GraspIKError as exc:
-            return Pairing(contacts, f'shape: {where}, ignored (it does not fit the contacts: {exc})')
-        return Pairing(paired, f'shape: {where}, {len(shape.vertices.faces)} triangles')
+    def _attach(contacts: ContactSet, value) -> ContactSet:
+        return contacts.with_shape(value, CONTOUR_CONTACT_TOLERANCE)
 
-
-def _paired(contacts: ContactSet, contour: Contour, own: bool) -> Pairing:
-    where = 'same stamp' if own else f'latest (stamp {format_stamp(contour.stamp)})'
-    if contour.vertices is None:
-        if own:
-            return Pairing(contacts, 'contour: same stamp, refused',
-                           f'the contour sent with this contact set was refused: {contour.error}')
-        return Pairing(contacts, f'contour: none (the latest, stamp {format_stamp(contour.stamp)}, was refused)')
-    try:
-        paired = with_contour(contacts, contour.vertices)
-    except GraspIKError as exc:
-        if own:
-            return Pairing(contacts, 'contour: same stamp, not used', f'the contour sent with this contact set '
-                           f'cannot be used: {exc}')
-        return Pairing(contacts, f'contour: none (the latest, stamp {format_stamp(contour.stamp)}, does not fit: '
-                       f'{exc})')
-    rule = f'contour: {where}' + (f', {contour.note}' if contour.note else '')
-    return Pairing(paired, rule)
+    @staticmethod
+    def _used(item: Contour) -> str:
+        return f', {len(item.vertices.faces)} triangles'
 
 
 def with_contour(contacts: ContactSet, contour) -> ContactSet:
@@ -192,9 +194,7 @@ def with_contour(contacts: ContactSet, contour) -> ContactSet:
         InvalidContactsError: the contour is not a simple polygon, or a contact is farther than
             :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from it.
     """
-    return ContactSet.create(contacts.points, contacts.normals, contour=contour, frame_id=contacts.frame_id,
-                             stamp=contacts.stamp, spatial=contacts.spatial,
-                             contour_tolerance=CONTOUR_CONTACT_TOLERANCE)
+    return contacts.with_contour(contour, CONTOUR_CONTACT_TOLERANCE)
 
 
 class JointStateSlot:

@@ -68,6 +68,7 @@ from grasp_ik_ros.ros import loading
 from grasp_ik_ros.ros.command import NODE_NAME
 from grasp_ik_ros.ros.errors import StartupError, one_line
 from grasp_ik_ros.ros.inputs import ContourBuffer, JointStateSlot, LatestSlot, Query, ShapeBuffer
+from grasp_ik_ros.ros.intake import Intake, IntakeStats
 from grasp_ik_ros.ros.markers import result_to_markers
 from grasp_ik_ros.ros.outbox import LatchedOutput, Outbox
 from grasp_ik_ros.ros.parameters import descriptor, parameter_problem, parameter_table, solver_params
@@ -151,6 +152,8 @@ class GraspIKNode(InputReceivers, Node):
         self._closed = False
         self.close_error = ''
         self._slot = LatestSlot()
+        self._intakes: tuple[Intake, ...] = ()  # the input subscriptions' nodes and threads (ros/intake.py)
+        self._intake_stats = IntakeStats()
         self._worker: threading.Thread | None = None
         self._outbox = Outbox(self._outbox_failed)
         for row in parameter_table():
@@ -260,14 +263,15 @@ class GraspIKNode(InputReceivers, Node):
                 LatchedOutput(self, msgtype, topic(name), LATCHED, self._outbox) for msgtype, name in (
                     (JointState, 'solution_topic'), (Int32MultiArray, 'assignment_topic'),
                     (MarkerArray, 'markers_topic'), (String, 'status_topic')))
-            guard, inputs = self._guarded, MutuallyExclusiveCallbackGroup()
-            # contacts and contours arrive undecoded: their size is checked before they are decoded
-            for msgtype, name, callback, raw in ((PolygonStamped, 'contour_topic', self._receive_contour, True),
-                                                 (PoseArray, 'contacts_topic', self._receive_contacts, True),
-                                                 (Marker, 'shape_topic', self._receive_shape, True),
-                                                 (JointState, 'joint_states_topic', self.handle_joint_state, False)):
-                self.create_subscription(msgtype, topic(name), guard(callback), input_qos(), callback_group=inputs,
-                                         qos_overriding_options=INPUT_OVERRIDES, raw=raw)
+            guard, self._intakes = self._guarded, (Intake(self, 'inputs'), Intake(self, 'objects'))
+            # on nodes and threads of their own, taken at once whatever runs, the objects (slow to decode) apart;
+            # contacts, contours and shapes arrive undecoded: their size is checked before they are decoded
+            for msgtype, name, callback, raw, intake in (
+                    (PolygonStamped, 'contour_topic', self._receive_contour, True, self._intakes[1]),
+                    (PoseArray, 'contacts_topic', self._receive_contacts, True, self._intakes[0]),
+                    (Marker, 'shape_topic', self._receive_shape, True, self._intakes[1]),
+                    (JointState, 'joint_states_topic', self.handle_joint_state, False, self._intakes[0])):
+                intake.subscribe(msgtype, topic(name), guard(callback), input_qos(), INPUT_OVERRIDES, raw)
             for name, callback in (('~/reload_examples', self._srv_reload), ('~/record_example', self._srv_record)):
                 self.create_service(Trigger, name, guard(callback, service=True),
                                     callback_group=MutuallyExclusiveCallbackGroup())
@@ -408,22 +412,23 @@ class GraspIKNode(InputReceivers, Node):
                              assignment=list(result.assignment) if outcome.success else None,
                              time_ms=(result.stats.get('time_ms') if result is not None else None),
                              positions=list(result.positions) if outcome.success else None, posture=posture,
-                             log=f'{source}: {message}', answer=(outcome, query) if outcome.success else None)
+                             log=f'{source}: {message}', answer=(outcome, query) if outcome.success else None,
+                             taken=query.arrival.report() if query.arrival is not None else None)
         return outcome.success, message
 
     def _solve(self, query: Query) -> Outcome:
         rule = 'contour: none'
         try:
+            # one rule for the optional inputs: an unusable contour or shape is ignored with the reason (in the
+            # answer's message, ~/status and the log), the contacts solved alone
             pairing = self._contours.pair(query, float(self._value('contour_max_age')))
-            rule = pairing.rule
-            if pairing.error:
-                return Outcome(False, f'failed: {pairing.error}', contour_rule=rule)
             shaped = self._shapes.pair(query, float(self._value('contour_max_age')), pairing.contacts)
-            if shaped.rule != 'shape: none':
-                pairing, rule = shaped, f'{rule}; {shaped.rule}'
-            if shaped.contacts.shape is None and shaped.rule != 'shape: none':
-                self.get_logger().warning(f'solving the contacts at stamp {messages.format_stamp(query.stamp)} '
-                                          f'without their {shaped.rule.removeprefix("shape: ")}')
+            rule = pairing.rule if shaped.rule == 'shape: none' else f'{pairing.rule}; {shaped.rule}'
+            for kind, paired in (('contour', pairing), ('shape', shaped)):
+                if paired.ignored:
+                    self.get_logger().warning(f'solving the contacts at stamp {messages.format_stamp(query.stamp)} '
+                                              f'without their {paired.rule.removeprefix(f"{kind}: ")}')
+            pairing = shaped
             with self._solve_lock:
                 with self._lock:
                     params = self._params
@@ -466,6 +471,7 @@ class GraspIKNode(InputReceivers, Node):
         Returns:
             (success, one-line message).
         """
+        self.sync_inputs()
         with self._lock:
             query = self._latest
         if query is None:
@@ -480,9 +486,21 @@ class GraspIKNode(InputReceivers, Node):
             return False, text
         return self.solve_query(query, 'service')
 
+    @property
+    def intakes(self) -> tuple[Intake, ...]:
+        """The input subscriptions' nodes and executors (each spun on a thread of its own by the runner)."""
+        return self._intakes
+
+    def sync_inputs(self, intakes: tuple[Intake, ...] | None = None) -> bool:
+        """Take every input that has arrived before reading the latest (see :meth:`Intake.sync`)."""
+        intakes = self._intakes if intakes is None else intakes
+        tickets = [intake.ask() for intake in intakes]
+        return all([intake.wait(ticket) for intake, ticket in zip(intakes, tickets)])
+
     def _work(self) -> None:
         for query in iter(self._slot.take, None):
             try:
+                self.sync_inputs(self._intakes[1:])  # the contour or shape sent before the set is paired
                 self.solve_query(query, 'auto_solve')
             except Exception as exc:  # publishing after shutdown, ...
                 if not self._closed:
@@ -505,6 +523,7 @@ class GraspIKNode(InputReceivers, Node):
             (success, one-line message).
         """
         robot = self._robot
+        self.sync_inputs()
         with self._lock:
             query = self._latest
         if query is None:
@@ -521,8 +540,6 @@ class GraspIKNode(InputReceivers, Node):
                            f'{why or "none received yet"}; the robot must publish sensor_msgs/JointState with '
                            f'{list(robot.joint_names)}')
         pairing = self._contours.pair(query, float(self._value('contour_max_age')))
-        if pairing.error:
-            return False, f'failed: {pairing.error}'
         try:
             with self._examples_lock:
                 example, error, note = self._teaching.example(robot, joints, pairing.contacts,
@@ -622,7 +639,11 @@ class GraspIKNode(InputReceivers, Node):
             self.get_logger().debug(log)
         elif log:
             self.get_logger().warning(log)
-        self._out_status.publish(partial(messages.status_to_msg, body))
+        self._out_status.publish(partial(self._status_msg, body))
+
+    def _status_msg(self, body: dict):
+        """The status message (built only for a subscriber): the body and how soon the inputs were taken."""
+        return messages.status_to_msg({**body, 'intake': self._intake_stats.summary()})
 
     def _outbox_failed(self, exc: Exception) -> None:
         if not self._closed:
@@ -678,6 +699,8 @@ class GraspIKNode(InputReceivers, Node):
         self.close()
         if getattr(self, 'solve_node', None) is not None:
             self.solve_node.destroy_node()
+        for intake in self._intakes:
+            intake.destroy()
         super().destroy_node()
 
 

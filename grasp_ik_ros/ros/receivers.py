@@ -21,6 +21,7 @@ from grasp_ik_ros import messages
 from grasp_ik_ros.core.contacts import MAX_CONTACTS, ContactSet
 from grasp_ik_ros.errors import GraspIKError
 from grasp_ik_ros.ros.inputs import Query
+from grasp_ik_ros.ros.intake import Arrival
 
 #: Most vertices a contour message may have (larger ones are refused before they are decoded; the
 #: solver resamples a contour to :data:`~grasp_ik_ros.core.contacts.MAX_CONTOUR_VERTICES`).
@@ -32,7 +33,8 @@ MAX_SHAPE_MESSAGE_BYTES = 200_000 * 3 * 24 + 65_536
 class InputReceivers:
     """The input callbacks of the node (a mixin; see the module docstring)."""
 
-    def _receive_contour(self, raw: bytes) -> None:
+    def _receive_contour(self, raw: bytes, arrival: Arrival | None = None) -> None:
+        self._intake_stats.add('contour', arrival)
         peek = messages.peek_stamped_sequence(raw)
         if peek is not None and peek[2] > MAX_CONTOUR_MESSAGE_VERTICES:
             self._refuse_contour(Time(sec=peek[0], nanosec=peek[1]), (
@@ -57,7 +59,8 @@ class InputReceivers:
         text = f'refused the {what} at stamp {messages.format_stamp(stamp)}: {reason}'
         self._publish_status('refused', False, text, stamp=stamp, log=text)
 
-    def _receive_shape(self, raw: bytes) -> None:
+    def _receive_shape(self, raw: bytes, arrival: Arrival | None = None) -> None:
+        self._intake_stats.add('shape', arrival)
         peek = messages.peek_stamped_sequence(raw)
         if len(raw) > MAX_SHAPE_MESSAGE_BYTES and peek is not None:
             self._refuse_contour(Time(sec=peek[0], nanosec=peek[1]), f'it has {len(raw)} bytes, more than the '
@@ -73,18 +76,19 @@ class InputReceivers:
         except GraspIKError as exc:
             self._refuse_contour(stamp, str(exc), 'shape')
 
-    def _receive_contacts(self, raw: bytes) -> None:
+    def _receive_contacts(self, raw: bytes, arrival: Arrival | None = None) -> None:
+        self._intake_stats.add('contacts', arrival)
         peek = messages.peek_stamped_sequence(raw)
         if peek is not None and peek[2] > MAX_CONTACTS:
             try:
                 messages.check_pose_count(peek[2], self._robot.n_fingers)
             except GraspIKError as exc:
-                self._keep_contacts(Time(sec=peek[0], nanosec=peek[1]), None, str(exc))
+                self._keep_contacts(Time(sec=peek[0], nanosec=peek[1]), None, str(exc), arrival)
                 return
-        self.handle_contacts(deserialize_message(raw, PoseArray))
+        self.handle_contacts(deserialize_message(raw, PoseArray), arrival)
 
-    def handle_contacts(self, msg) -> None:
-        """Convert and keep a contact set; queue it for the worker in auto_solve mode."""
+    def handle_contacts(self, msg, arrival: Arrival | None = None) -> None:
+        """Convert and keep a contact set (``arrival``: when it was published and taken); queue it for auto_solve."""
         try:
             contacts = messages.pose_array_to_contacts(
                 msg, self._robot.base_frame, self._robot.n_fingers,
@@ -94,13 +98,13 @@ class InputReceivers:
             contacts, error = None, str(exc)
         except Exception as exc:  # anything unexpected in the conversion: refuse, keep serving
             contacts, error = None, f'cannot read the contact set: {type(exc).__name__}: {exc}'
-        self._keep_contacts(msg.header.stamp, contacts, error)
+        self._keep_contacts(msg.header.stamp, contacts, error, arrival)
 
-    def _keep_contacts(self, stamp, contacts: ContactSet | None, error: str) -> None:
+    def _keep_contacts(self, stamp, contacts: ContactSet | None, error: str, arrival: Arrival | None = None) -> None:
         stamp = messages.copy_stamp(stamp)
         with self._lock:
             self._counters.received += 1
-            query = Query(contacts, stamp, error, time.monotonic(), self._counters.received)
+            query = Query(contacts, stamp, error, time.monotonic(), self._counters.received, arrival)
             self._latest = query
             if error:
                 self._counters.refused += 1
@@ -122,8 +126,9 @@ class InputReceivers:
             f'(superseded by {messages.format_stamp(stamp)} while solving; {dropped} dropped so far)',
             throttle_duration_sec=1.0)
 
-    def handle_joint_state(self, msg) -> None:
+    def handle_joint_state(self, msg, arrival: Arrival | None = None) -> None:
         """Keep the robot's current joint values (for teaching); a refused joint state clears them."""
+        self._intake_stats.add('joint_states', arrival)
         try:
             joints = messages.joint_state_to_dict(msg, self._robot.joint_names)
         except GraspIKError as exc:

@@ -1,8 +1,9 @@
 """Running ``grasp_ik_node``: its executors and threads, the stop signals, ``main`` and its exit status.
 
 :class:`NodeRunner` spins the node's solve node (``~/solve``) on a single-threaded executor and
-thread of its own and the node (its other services, inputs and parameters, in callback groups) on a
-multi-threaded executor. :func:`main` handles SIGINT and SIGTERM itself: they ask the node to stop
+thread of its own, its intake (the input subscriptions, :mod:`grasp_ik_ros.ros.intake`) on another,
+and the node (its other services and parameters, in callback groups) on a multi-threaded executor.
+:func:`main` handles SIGINT and SIGTERM itself: they ask the node to stop
 while it is still up, so the teaching bag is saved and the last events published before rclpy is
 shut down, and a long solve is abandoned after :data:`~grasp_ik_ros.ros.node.SHUTDOWN_GRACE`.
 """
@@ -10,6 +11,7 @@ shut down, and a long solve is abandoned after :data:`~grasp_ik_ros.ros.node.SHU
 from __future__ import annotations
 
 import faulthandler
+import gc
 import os
 import signal
 import sys
@@ -28,12 +30,12 @@ from grasp_ik_ros.ros.node import SHUTDOWN_GRACE, GraspIKNode
 
 #: Longest wait (s) of one executor turn (bounds the reaction to a stop signal).
 SPIN_PERIOD = 0.1
-#: Threads of the multi-threaded executor: one per callback group (record, reload, inputs, parameters), one spare.
-EXECUTOR_THREADS = 5
+#: Threads of the multi-threaded executor: one per callback group (record, reload, parameters), one spare.
+EXECUTOR_THREADS = 4
 
 
 class NodeRunner:
-    """Spins a :class:`GraspIKNode`: its solve node on a thread of its own, the rest on a multi-threaded executor.
+    """Spins a :class:`GraspIKNode`: solve node and intake on threads of their own, the rest multi-threaded.
 
     Args:
         node: the node.
@@ -48,10 +50,15 @@ class NodeRunner:
         self._others = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=node.context)
         self._others.add_node(node)
         self._thread = threading.Thread(target=self._spin, args=(self._solving,), name='grasp_ik_solve', daemon=True)
+        self._intakes = node.intakes
+        self._intake_threads = [threading.Thread(target=self._take, args=(intake,), name=f'grasp_ik_{intake.role}',
+                                                 daemon=True) for intake in self._intakes]
 
     def spin(self) -> None:
         """Spin until the node's context is shut down (SIGINT, SIGTERM, ``rclpy.shutdown``) or :meth:`stop`."""
         self._thread.start()
+        for thread in self._intake_threads:
+            thread.start()
         self._spin(self._others)
 
     def stop(self, timeout: float = 5.0) -> None:
@@ -60,19 +67,28 @@ class NodeRunner:
         self.finish(timeout)
 
     def finish(self, timeout: float) -> bool:
-        """After :meth:`spin` returned: wait for the solve thread to leave its executor, then shut both down.
+        """After :meth:`spin` returned: wait for the solve and intake threads, then shut the executors down.
 
         Returns:
-            Whether the solve thread ended within ``timeout`` (else it is still in a callback).
+            Whether the threads ended within ``timeout`` (else one is still in a callback).
         """
         self._stopping.set()
-        if self._thread.ident is not None:
-            self._thread.join(timeout)
-        if self._thread.is_alive():
+        deadline = time.monotonic() + timeout
+        threads = [self._thread, *self._intake_threads]
+        for thread in threads:
+            if thread.ident is not None:
+                thread.join(max(0.0, deadline - time.monotonic()))
+        if any(thread.is_alive() for thread in threads):
             return False
-        for executor in (self._solving, self._others):
+        for executor in (self._solving, *(intake.executor for intake in self._intakes), self._others):
             executor.shutdown(timeout_sec=0)
         return True
+
+    def _take(self, intake) -> None:
+        try:
+            self._spin(intake)
+        finally:
+            intake.stopped()
 
     def _spin(self, executor) -> None:
         # spin with a timeout: the loop sees a stop or a shut-down context within SPIN_PERIOD (and, very
@@ -142,6 +158,10 @@ def main(args: Sequence[str] | None = None) -> int:
     status = 0
     try:
         node = GraspIKNode()
+        # what the start made (robot, examples, compiled kernels) is kept out of the collector's sweeps: a full
+        # collection stops every thread, the intake's too (seen on a Panda node: 4 of 130-320 ms in 75 s)
+        gc.collect()
+        gc.freeze()
         started.set()
         runner = NodeRunner(node, stop)
         runner.spin()

@@ -142,7 +142,9 @@ def test_input_qos_follows_the_qos_overrides_parameters(make_node, data):
     reliable = make_node(examples=str(data['bag']))
     best_effort = make_node(examples=str(data['bag']), **{
         'qos_overrides./inprocess_tests/contact_points.subscription.reliability': 'best_effort'})
-    by_topic = {n: {s.topic_name: s.qos_profile.reliability for s in n.subscriptions} for n in (reliable, best_effort)}
+    by_topic = {n: {s.topic_name: s.qos_profile.reliability  # the inputs are on the node's intake nodes (issue 24)
+                    for s in [*n.subscriptions, *(s for i in n.intakes for s in i.node.subscriptions)]}
+                for n in (reliable, best_effort)}
     assert by_topic[reliable]['/inprocess_tests/contact_points'] == ReliabilityPolicy.RELIABLE
     assert by_topic[best_effort]['/inprocess_tests/contact_points'] == ReliabilityPolicy.BEST_EFFORT
     assert by_topic[best_effort]['/inprocess_tests/object_contour'] == ReliabilityPolicy.RELIABLE
