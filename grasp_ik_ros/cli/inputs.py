@@ -17,10 +17,15 @@ against every link of a URDF robot with collision geometry; a bad one is left ou
 
 ``shape`` (3-D robots) is the object's closed triangle mesh or one primitive, e.g.
 ``{"box": {"size": [0.06, 0.04, 0.1], "pose": {"position": [0.5, 0, 0.2], "orientation": [0, 0, 0, 1]}}}``
-(all forms: :mod:`grasp_ik_ros.core.shapes`), in the contacts' frame. An unusable shape (malformed,
-open, degenerate, another frame, farther than 5 mm from a contact, or given to a planar robot) does
-not refuse the document: the contacts are solved alone and the set's ``meta['shape']`` says why
-(``grasp-ik solve`` prints it as a warning and in its JSON answer).
+(all forms: :mod:`grasp_ik_ros.core.shapes`), in the contacts' frame.
+
+One rule for the optional inputs (``contour``, ``com``, ``shape``;
+:func:`~grasp_ik_ros.core.contacts.with_optional_inputs`): an unusable one never refuses the
+document; it is ignored, the contacts are solved alone and the set's ``meta['contour']`` /
+``meta['com']`` / ``meta['shape']`` says why (``grasp-ik solve`` prints it as a warning on standard
+error and in its JSON answer). Unusable: malformed, a NaN, too many vertices, off the plane, crossing
+edges, no area, open or degenerate (a shape), another frame, farther than 5 mm from a contact, a
+contour given to a 3-D robot or a shape to a planar one.
 """
 
 from __future__ import annotations
@@ -108,10 +113,10 @@ def contacts_from_document(data, path: str = 'the document', robot=None):
             takes a spatial set), or None (planar, ``base_link``).
 
     Raises:
-        InvalidContactsError: what is wrong, naming ``path`` and the field; a contour farther than
-            :data:`~grasp_ik_ros.core.contacts.CONTOUR_CONTACT_TOLERANCE` from a contact.
+        InvalidContactsError: what is wrong with the document or its contacts, naming ``path`` and the
+            field (an unusable contour, centre of mass or shape is ignored, not refused: module docstring).
     """
-    from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, MAX_CONTACTS, ContactSet  # numpy: when used
+    from grasp_ik_ros.core import contacts as sets  # numpy: when used
 
     if not isinstance(data, dict):
         raise InvalidContactsError(f'{path}: a contacts document is a JSON object with "points" and "normals", '
@@ -128,46 +133,33 @@ def contacts_from_document(data, path: str = 'the document', robot=None):
         raise InvalidContactsError(f'{path}: "frame_id" must be a string (the robot base frame), not a '
                                    f'{_kind(frame_id)}')
     for key in ('points', 'normals'):
-        _coordinates(data[key], key, path, MAX_CONTACTS, (2, 3), 'one contact per finger')
-    if data.get('contour') is not None:
-        _coordinates(data['contour'], 'contour', path, MAX_CONTOUR_VERTICES, (2, 3), 'simplify it')
-    com = data.get('com')
+        _coordinates(data[key], key, path, sets.MAX_CONTACTS, (2, 3), 'one contact per finger')
+    # the optional inputs: an unusable one is ignored with the reason (meta), never refuses the document
+    ignored, contour, com = {}, data.get('contour'), data.get('com')
+    if contour is not None:
+        try:
+            _coordinates(contour, 'contour', path, MAX_CONTOUR_VERTICES, (2, 3), 'simplify it')
+        except InvalidContactsError as exc:
+            ignored['contour'], contour = str(exc).removeprefix(f'{path}: '), None
     if com is not None and not (isinstance(com, list) and len(com) in (2, 3) and all(_number(v) for v in com)
                                 and all(math.isfinite(v) for v in com)):
-        raise InvalidContactsError(f'{path}: "com" must be a finite point [x, y] or [x, y, z], got {_short(com)}')
+        ignored['com'], com = f'"com" must be a finite point [x, y] or [x, y, z], got {_short(com)}', None
     stamp = data.get('stamp')
     if stamp is not None and not (_number(stamp) and math.isfinite(stamp) and stamp >= 0):
         raise InvalidContactsError(f'{path}: "stamp" must be a number of seconds >= 0, got {_short(stamp)}')
-    kwargs = {'contour_tolerance': CONTOUR_CONTACT_TOLERANCE}
+    kwargs = {}
     if robot is not None:
         kwargs.update(default_frame=robot.base_frame, spatial=robot.spatial)
-    shape = data.get('shape')
+    own = {k: v for k, v in data.items() if k not in ('shape', 'obstacles', 'contour', 'com')}
     try:
-        contacts = ContactSet.from_dict({k: v for k, v in data.items() if k not in ('shape', 'obstacles')}, **kwargs)
+        contacts = sets.ContactSet.from_dict(own, **kwargs)
     except InvalidContactsError as exc:
         raise InvalidContactsError(f'{path}: {exc}') from None
+    contacts = sets.with_optional_inputs(contacts, contour, com, data.get('shape'), sets.CONTOUR_CONTACT_TOLERANCE,
+                                         ignored=ignored)
     if data.get('obstacles') is not None:
         _obstacles(contacts, data['obstacles'], path, robot)
-    if shape is None:
-        return contacts
-    try:
-        contacts = contacts.with_shape(shape, CONTOUR_CONTACT_TOLERANCE)
-    except InvalidShapeError as exc:
-        contacts.meta['shape'] = f'ignored, the contacts are solved alone: {exc}'
-        return contacts
-    contacts.meta['shape'] = f'used ({len(contacts.shape.faces)} triangles)'
     return contacts
-
-
-def _misplaced() -> dict[str, str]:
-    """The keys of a shape that belong inside ``"shape"`` (or its primitive), not at the document's top level."""
-    from grasp_ik_ros.core import shapes
-
-    primitive = 'inside the shape\'s primitive ("shape": {"box": {"size": ..., "pose": ...}})'
-    out = {k: 'inside "shape"' for k in shapes.SHAPE_KEYS if k not in KEYS}
-    out.update({k: primitive for k in (*shapes.PRIMITIVE_OPTIONS, *shapes.PRIMITIVE_SIZES)})
-    out.update({k: 'inside "pose" inside the shape\'s primitive' for k in shapes.POSE_KEYS})
-    return out
 
 
 def _obstacles(contacts, value, path: str, robot) -> None:
@@ -182,6 +174,17 @@ def _obstacles(contacts, value, path: str, robot) -> None:
     except InvalidShapeError as exc:
         raise InvalidContactsError(f'{path}: {exc}') from None
     obstacles.attach(contacts, shapes, names, refused)
+
+
+def _misplaced() -> dict[str, str]:
+    """The keys of a shape that belong inside ``"shape"`` (or its primitive), not at the document's top level."""
+    from grasp_ik_ros.core import shapes
+
+    primitive = 'inside the shape\'s primitive ("shape": {"box": {"size": ..., "pose": ...}})'
+    out = {k: 'inside "shape"' for k in shapes.SHAPE_KEYS if k not in KEYS}
+    out.update({k: primitive for k in (*shapes.PRIMITIVE_OPTIONS, *shapes.PRIMITIVE_SIZES)})
+    out.update({k: 'inside "pose" inside the shape\'s primitive' for k in shapes.POSE_KEYS})
+    return out
 
 
 def _coordinates(value, key: str, path: str, most: int, widths: tuple[int, ...], why: str) -> None:

@@ -68,8 +68,10 @@ def run(args: argparse.Namespace) -> int:
         print(f'warning: collision check: {note}', file=sys.stderr)
     if not batch.is_batch(args.contacts):
         contacts = inputs.read_contacts(args.contacts, robot)
-        if contacts.meta.get('shape', '').startswith('ignored'):
-            print(f'warning: the shape is {contacts.meta["shape"]}', file=sys.stderr)
+        from grasp_ik_ros.core.contacts import ignored_inputs
+
+        for line in ignored_inputs(contacts):  # an unusable contour, centre of mass or shape: solved without it
+            print(f'warning: {line}', file=sys.stderr)
         if 'obstacles_note' in contacts.meta:
             print(f'warning: {contacts.meta["obstacles_note"]}', file=sys.stderr)
     solver, report = spec.load_solver(robot)

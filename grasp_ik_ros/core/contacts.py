@@ -10,6 +10,12 @@ everything and raises
 :class:`~grasp_ik_ros.errors.InvalidContactsError` with a reason a person can act on
 (:class:`~grasp_ik_ros.errors.InvalidShapeError` when only the shape is unusable: a caller may then
 solve the contacts alone).
+
+**One rule for the optional inputs** (the contour, the centre of mass, the shape):
+:func:`with_optional_inputs` attaches each to a contact set when it is usable and otherwise ignores
+it, the reason in ``meta[name]`` (``'ignored, the contacts are solved alone: ...'``); the contact
+set itself is refused only for its own faults. The CLI's documents and the node's pairing
+(``grasp_ik_ros.ros.inputs``) both follow it.
 """
 
 from __future__ import annotations
@@ -33,6 +39,8 @@ MAX_CONTACTS = 64
 MAX_CONTOUR_VERTICES = 512
 #: Largest distance (m) of a contact from the contour given with it.
 CONTOUR_CONTACT_TOLERANCE = 5e-3
+#: How an unusable optional input is reported (``meta[name]``, the answers): the contacts are solved without it.
+IGNORED = 'ignored, the contacts are solved alone: '
 
 
 def _as_array(name: str, value, width: tuple[int, ...], max_rows: int | None = None) -> np.ndarray:
@@ -149,6 +157,78 @@ def contour_mismatch(poly: np.ndarray, points: np.ndarray, tolerance: float = CO
         return (f'contact {i} is {dist[i]:.3g} m from the contour (at most {tolerance:g} m): the contour must '
                 'outline the object the contacts are on, in the same frame')
     return ''
+
+
+def _com_point(com, spatial: bool) -> np.ndarray:
+    """A centre of mass as a (2,) planar or (3,) spatial point.
+
+    Raises:
+        InvalidContactsError: not a finite point of 2 or 3 numbers.
+    """
+    try:
+        c = np.asarray(com, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        c = None
+    if c is None or c.shape[0] not in (2, 3) or not np.all(np.isfinite(c)):
+        shown = c.tolist() if c is not None else repr(com)[:60]
+        raise InvalidContactsError(f'com must be a finite point (x, y{", z" if spatial else "[, z]"}), got {shown}')
+    return np.pad(c, (0, 3 - c.shape[0])) if spatial else c[:2].copy()
+
+
+def with_optional_inputs(contacts: ContactSet, contour=None, com=None, shape=None,
+                         tolerance: float | None = CONTOUR_CONTACT_TOLERANCE, z_tolerance: float = Z_TOLERANCE,
+                         ignored: dict[str, str] | None = None) -> ContactSet:
+    """The contact set with its optional inputs, by one rule: each is used if usable, else ignored with the reason.
+
+    The centre of mass first (a usable one is kept), then the contour (planar sets) or the shape
+    (spatial sets), whose centroid is the centre of mass when none was given. ``meta['com']``,
+    ``meta['contour']``, ``meta['shape']`` say ``'used ...'`` or :data:`IGNORED` and the reason, for each
+    input given (or named in ``ignored``: inputs a caller found unusable before, name to reason).
+
+    Args:
+        contacts: the validated contact set (without these inputs).
+        contour: the object's contour (planar sets; None: not given).
+        com: the object's centre of mass (None: not given).
+        shape: the object's shape (spatial sets; None: not given).
+        tolerance: the largest distance (m) of a contact from the contour or the shape's surface.
+        z_tolerance: largest |z| of a planar contour's vertex.
+        ignored: inputs already found unusable (name to reason).
+
+    Returns:
+        A new contact set; it never raises for an optional input.
+    """
+    meta = dict(contacts.meta)
+    meta.update({name: IGNORED + reason for name, reason in (ignored or {}).items()})
+    out = ContactSet(contacts.points, contacts.normals, contacts.contour, contacts.com, contacts.frame_id,
+                     contacts.stamp, meta, contacts.shape)
+    given_com = False
+    if com is not None:
+        try:
+            out = out.with_com(com)
+            given_com = True
+            out.meta['com'] = 'used (given)'
+        except InvalidContactsError as exc:
+            out.meta['com'] = IGNORED + str(exc)
+    if contour is not None:
+        try:
+            out = out.with_contour(contour, tolerance, z_tolerance, com_from_contour=not given_com)
+            out.meta['contour'] = f'used ({len(out.contour)} vertices)'
+        except (InvalidContactsError, InvalidShapeError) as exc:
+            out.meta['contour'] = IGNORED + str(exc)
+    if shape is not None:
+        try:
+            out = out.with_shape(shape, tolerance, com_from_shape=not given_com)
+            out.meta['shape'] = f'used ({len(out.shape.faces)} triangles)'
+        except (InvalidContactsError, InvalidShapeError) as exc:
+            out.meta['shape'] = IGNORED + str(exc)
+    return out
+
+
+def ignored_inputs(contacts: ContactSet) -> list[str]:
+    """One line per optional input the contact set ignored: ``'the contour is ignored, ...: reason'``."""
+    names = {'com': 'centre of mass', 'contour': 'contour', 'shape': 'shape'}
+    return [f'the {label} is {contacts.meta[name]}' for name, label in names.items()
+            if str(contacts.meta.get(name, '')).startswith(IGNORED)]
 
 
 def _check_separation(pts: np.ndarray) -> None:
@@ -283,10 +363,7 @@ class ContactSet:
                     raise InvalidContactsError(reason)
         centre = None
         if com is not None:
-            c = np.asarray(com, dtype=float).reshape(-1)
-            if c.shape[0] not in (2, 3) or not np.all(np.isfinite(c)):
-                raise InvalidContactsError(f'com must be a finite (x, y[, z]) point, got {c.tolist()}')
-            centre = c[:2].copy()
+            centre = _com_point(com, spatial=False)
         elif poly is not None:
             centre = polygon_centroid(poly)
         if stamp is not None and not np.isfinite(stamp):
@@ -306,12 +383,7 @@ class ContactSet:
             raise InvalidContactsError(f'normals[{i}] has zero length: give a non-zero outward normal')
         nrm = np.ascontiguousarray(nrm / lengths[:, None])
         _check_separation(pts)
-        centre = None
-        if com is not None:
-            c = np.asarray(com, dtype=float).reshape(-1)
-            if c.shape[0] not in (2, 3) or not np.all(np.isfinite(c)):
-                raise InvalidContactsError(f'com must be a finite (x, y, z) point, got {c.tolist()}')
-            centre = np.pad(c, (0, 3 - c.shape[0]))
+        centre = _com_point(com, spatial=True) if com is not None else None
         if stamp is not None and not np.isfinite(stamp):
             raise InvalidContactsError(f'stamp must be finite, got {stamp}')
         return cls(pts, nrm, None, centre, str(frame_id), stamp, dict(meta or {}))
@@ -347,6 +419,43 @@ class ContactSet:
                                         'in the same frame')
         com = shape.centroid if com_from_shape or self.com is None else self.com
         return ContactSet(self.points, self.normals, None, com, self.frame_id, self.stamp, self.meta, shape)
+
+    def with_contour(self, contour, tolerance: float | None = None, z_tolerance: float = Z_TOLERANCE,
+                     com_from_contour: bool = True) -> ContactSet:
+        """This planar set with the object's contour (and, by default, its area centroid as the COM).
+
+        Args:
+            contour: (k, 2) or (k, 3) closed polygon, checked as :meth:`create` checks one.
+            tolerance: when given (m), refuse a contour that passes farther than this from a contact.
+            z_tolerance: largest accepted |z| of a vertex.
+            com_from_contour: replace the centre of mass by the contour's area centroid.
+
+        Raises:
+            InvalidContactsError: the contour is unusable (fewer than 3 vertices, a NaN, off the plane,
+                crossing edges, no area, away from the contacts) or this set is spatial.
+        """
+        if self.spatial:
+            raise InvalidContactsError('a contour is a planar object outline: a spatial contact set takes none '
+                                       '(give its shape)')
+        poly, note = _contour(contour, z_tolerance)
+        if tolerance is not None:
+            reason = contour_mismatch(poly, self.points, tolerance)
+            if reason:
+                raise InvalidContactsError(reason)
+        meta = dict(self.meta)
+        if note:
+            meta['contour_note'] = note
+        com = polygon_centroid(poly) if com_from_contour or self.com is None else self.com
+        return ContactSet(self.points, self.normals, poly, com, self.frame_id, self.stamp, meta, self.shape)
+
+    def with_com(self, com) -> ContactSet:
+        """This set with the object's centre of mass ((2,) or (3,); a planar set keeps x and y).
+
+        Raises:
+            InvalidContactsError: not a finite point of 2 or 3 coordinates.
+        """
+        return ContactSet(self.points, self.normals, self.contour, _com_point(com, self.spatial), self.frame_id,
+                          self.stamp, dict(self.meta), self.shape)
 
     @property
     def spatial(self) -> bool:

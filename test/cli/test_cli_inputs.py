@@ -51,12 +51,10 @@ def test_many_points_are_refused_before_any_work(tmp_path, capsys, count):
     (b'{"points": [1, 2', 'is not valid JSON'),
     (dict(GOOD, stamp='abc'), '"stamp" must be a number of seconds >= 0, got "abc"'),
     (dict(GOOD, stamp=-1), '"stamp" must be a number'),
-    (dict(GOOD, com='abc'), '"com" must be a finite point'),
     (dict(GOOD, frame_id=5), '"frame_id" must be a string'),
     (dict(GOOD, contours=[[0, 0]]), 'contours: unknown key "contours" (did you mean "contour"?)'),
     (dict(GOOD, points=[[0, 0, 0], [1, 'a', 0], [2, 0, 0]]), '"points"[1] must be a point'),
     (dict(GOOD, points=[[0, 0, 0], [1, 10 ** 400, 0], [2, 0, 0]]), '"points"[1] must be a point'),
-    (dict(GOOD, contour=[[0, 0], [1, 1], [1, 0], [0, 1]]), 'cross'),
     ([1, 2, 3], 'a contacts document is a JSON object'),
 ])
 def test_bad_documents_are_refused_in_one_line(tmp_path, capsys, content, needle):

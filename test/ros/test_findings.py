@@ -6,6 +6,7 @@ The node's handlers are called directly; the faults of real processes are in tes
 from __future__ import annotations
 
 import math
+import re
 import struct
 import threading
 import time
@@ -80,8 +81,8 @@ def test_a_contour_message_beyond_the_bound_is_refused_before_it_is_decoded(make
     node._receive_contour(raw)
     assert time.perf_counter() - t0 < 0.05
     send_contacts(node, bare(_with_contour(data)), sec=12)
-    ok, message = node.solve_latest()
-    assert not ok and 'the contour sent with this contact set was refused' in message
+    ok, message = node.solve_latest()  # the contour is ignored with the reason, the contacts solved alone (issue 24)
+    assert 'contour: same stamp, ignored (it was refused: it has' in message, message
     assert f'{MAX_CONTOUR_MESSAGE_VERTICES + 1} vertices, more than the {MAX_CONTOUR_MESSAGE_VERTICES}' in message
 
 
@@ -126,17 +127,27 @@ def test_parameters_and_other_services_answer_during_a_long_solve(make_node, dat
 
 # ------------------------------------------------------------------------------ 3, 4: contours
 def test_a_contour_away_from_the_contacts_or_crossing_itself_is_not_used(make_node, data):
+    # issue 24: ignored with the reason, the contacts solved alone (as an unusable shape is)
     node = make_node(examples=str(data['bag']))
-    contacts = data['queries'][0][1]
+    contacts = bare(data['queries'][0][1])
+    send_contacts(node, contacts, sec=19)
+    alone = _untimed(node.solve_latest()[1])
     far = contacts.points.mean(axis=0) + np.array([1.5, 0.0]) + 0.05 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
     send_contacts(node, contacts, sec=20, contour=far)
     ok, message = node.solve_latest()
-    assert not ok and 'the contour sent with this contact set cannot be used' in message
+    assert 'contour: same stamp, ignored (it does not fit the contacts: contact' in message, message
     assert 'from the contour (at most 0.005 m)' in message
     bow_tie = contacts.points.mean(axis=0) + 0.1 * np.array([[-1, -1], [1, 1], [1, -1], [-1, 1]])
     send_contacts(node, contacts, sec=21, contour=bow_tie)
-    ok, message = node.solve_latest()
-    assert not ok and 'was refused' in message and 'cross' in message
+    ok, crossing = node.solve_latest()
+    assert 'contour: same stamp, ignored (it was refused:' in crossing and 'cross' in crossing, crossing
+    for answer in (message, crossing):  # the same answer as the contacts without a contour
+        assert _untimed(answer) == alone, (answer, alone)
+
+
+def _untimed(message: str) -> str:
+    """A solve message without its times and its stamp part (the answer itself)."""
+    return re.sub(r'[0-9.]+ ms', '', message.split(' [stamp ')[0])
 
 
 def test_a_refused_contour_is_never_replaced_by_an_older_one(make_node, data):
@@ -147,10 +158,10 @@ def test_a_refused_contour_is_never_replaced_by_an_older_one(make_node, data):
     bad = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])  # no area
     send_contacts(node, bare(query), sec=31, contour=bad)
     ok, message = node.solve_latest()
-    assert not ok and 'was refused' in message and 'latest (stamp 30' not in message
+    assert 'contour: same stamp, ignored (it was refused' in message and 'latest (stamp 30' not in message
     send_contacts(node, bare(query), sec=32)  # no contour of its own: the latest was refused
     ok, message = node.solve_latest()
-    assert 'contour: none (the latest, stamp 31.000000000, was refused)' in message, message
+    assert 'contour: latest (stamp 31.000000000), ignored (it was refused' in message, message
     node.set_parameters([_parameter('contour_max_age', 0.0)])  # the default: equal stamps only
     send_contacts(node, bare(query), sec=33)
     assert node.solve_latest()[1].endswith('contour: none]')

@@ -116,7 +116,7 @@ def test_shape_pairing_follows_the_contour_rule_and_ignores_an_unusable_shape():
     assert later.contacts.shape is sphere and 'latest (stamp 10.000000000)' in later.rule
     buffer.refuse(Time(sec=12), 'edge (1, 2) belongs to 1 triangle(s)')
     refused = buffer.pair(_query(5, 12, contacts), 2.0)
-    assert refused.contacts.shape is None and refused.error == ''
+    assert refused.contacts.shape is None and refused.ignored
     assert refused.rule == 'shape: same stamp, ignored (it was refused: edge (1, 2) belongs to 1 triangle(s))'
     buffer.add(Time(sec=13), sphere.transformed(pose_matrix([0.2, 0.0, 0.0])))
     far = buffer.pair(_query(6, 13, contacts), 0.0)
