@@ -6,7 +6,7 @@ Interface (names relative to the node; every name, type, QoS and rule is documen
   outward normal), ``object_contour`` (``geometry_msgs/PolygonStamped``, optional; paired with a
   contact set by equal stamp, or the latest one within a positive ``contour_max_age``), ``~/shape``
   (``visualization_msgs/Marker`` TRIANGLE_LIST, optional, 3-D robots; paired by the same rule; an
-  unusable shape is ignored with the reason and the contacts solved alone),
+  unusable contour or shape is ignored with the reason and the contacts solved alone),
   ``joint_states`` (``sensor_msgs/JointState``, for teaching); their QoS can be set with rclpy's
   ``qos_overrides`` parameters;
 * services ``~/solve``, ``~/reload_examples``, ``~/record_example`` (all ``std_srvs/Trigger``);
@@ -23,9 +23,11 @@ while it was busy are counted as dropped (``~/status``, log).
 Threads (:class:`~grasp_ik_ros.ros.running.NodeRunner`): ``~/solve`` is served by a hidden helper node
 (``_<name>_solve``, the same process and name space) on a single-threaded executor and thread of
 its own, so the solve path pays no hand-off between threads and a long solve blocks nothing else;
-the node's other services, its input subscriptions and its parameter services are in callback
-groups of their own on a multi-threaded executor. Outputs, status events and their log lines go
-through the :class:`~grasp_ik_ros.ros.outbox.Outbox` after the service has answered.
+the input subscriptions are on two more hidden nodes, each on a thread of its own
+(:mod:`grasp_ik_ros.ros.intake`), which ``~/solve`` syncs with before it reads the latest set; the
+node's other services and its parameter services are in callback groups of their own on a
+multi-threaded executor. Outputs, status events and their log lines go through the
+:class:`~grasp_ik_ros.ros.outbox.Outbox` after the service has answered.
 
 The parameters are in :mod:`grasp_ik_ros.ros.parameters`, the message fields in
 :mod:`grasp_ik_ros.messages`, the markers in :mod:`grasp_ik_ros.ros.markers`, the executors,
