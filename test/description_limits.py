@@ -19,3 +19,12 @@ def chain_urdf(joints: int, links: int | None = None, padding: int = 0) -> str:
 def hand_yaml(tips, base='l0', extra=''):
     fingers = ''.join(f'  - name: f{i}\n    tip_link: {tip}\n' for i, tip in enumerate(tips))
     return f'base_frame: {base}\nfingers:\n{fingers}{extra}'
+
+
+def over_limit_urdf(what: str) -> str:
+    """A URDF one over the ``'joints'``, ``'links'`` or ``'bytes'`` limit (its last link of a chain: l3 or l1001)."""
+    from grasp_ik_ros.robots.urdf.description import MAX_URDF_BYTES, MAX_URDF_JOINTS, MAX_URDF_LINKS
+
+    if what == 'joints':
+        return chain_urdf(MAX_URDF_JOINTS + 1)
+    return chain_urdf(3, links=MAX_URDF_LINKS + 1) if what == 'links' else chain_urdf(3, padding=MAX_URDF_BYTES)

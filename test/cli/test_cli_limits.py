@@ -13,11 +13,11 @@ import sys
 
 import numpy as np
 import pytest
-from description_limits import chain_urdf, hand_yaml
+from description_limits import chain_urdf, hand_yaml, over_limit_urdf
 
 from grasp_ik_ros.core.shapes import MAX_TRIANGLES, Shape
 from grasp_ik_ros.robots.loading import load_robot
-from grasp_ik_ros.robots.urdf.description import MAX_URDF_JOINTS
+from grasp_ik_ros.robots.urdf.description import MAX_URDF_BYTES, MAX_URDF_JOINTS, MAX_URDF_LINKS
 from grasp_ik_ros.robots.urdf.examples import example_files
 from grasp_ik_ros.robots.urdf.hand import MAX_FINGERS
 from grasp_ik_ros.sim.random_grasps import random_grasp
@@ -62,6 +62,18 @@ def test_a_20000_joint_urdf_is_refused_in_one_line_in_bounded_memory(tmp_path):
     assert f'{joints} <joint> elements, more than the {MAX_URDF_JOINTS} accepted (MAX_URDF_JOINTS' in err
     # the code before allocated a 3.2 GB mimic matrix, then failed on an 11.9 GiB one; refused now at the parse
     assert peak_kb < 1_000_000, peak_kb
+
+
+@pytest.mark.parametrize('what', ['links', 'bytes'])
+def test_a_urdf_over_the_link_or_byte_limit_is_refused_in_one_line(tmp_path, what):
+    urdf = tmp_path / 'over.urdf'
+    urdf.write_text(over_limit_urdf(what))
+    hand = tmp_path / 'hand.yaml'
+    hand.write_text(hand_yaml(['l3']))
+    code, _out, err, _ = solve(tmp_path, '--robot', urdf, '--hand', hand, '--contacts', document(tmp_path, SCARA_SET))
+    assert code == 1 and err.count('\n') == 1, err
+    assert (f'more than the {MAX_URDF_LINKS} accepted (MAX_URDF_LINKS' if what == 'links' else
+            f'more than the {MAX_URDF_BYTES} read (MAX_URDF_BYTES') in err, err
 
 
 def test_a_hand_over_the_finger_limit_is_refused_in_one_line(tmp_path):

@@ -6,7 +6,7 @@ of more than MAX_TRIANGLES triangles is refused before any array is made of its 
 """
 
 import pytest
-from description_limits import chain_urdf, hand_yaml
+from description_limits import chain_urdf, hand_yaml, over_limit_urdf
 from geometry_msgs.msg import Point
 from node_helpers import examples_and_queries, running_node, wait_exit
 from rclpy.serialization import deserialize_message, serialize_message
@@ -15,7 +15,7 @@ from visualization_msgs.msg import Marker
 from grasp_ik_ros import messages
 from grasp_ik_ros.core.shapes import MAX_TRIANGLES
 from grasp_ik_ros.errors import InvalidShapeError
-from grasp_ik_ros.robots.urdf.description import MAX_URDF_JOINTS
+from grasp_ik_ros.robots.urdf.description import MAX_URDF_BYTES, MAX_URDF_JOINTS, MAX_URDF_LINKS
 from grasp_ik_ros.robots.urdf.hand import MAX_FINGERS
 from grasp_ik_ros.ros.client import NodeProcess
 
@@ -25,16 +25,23 @@ OVER = chain_urdf(MAX_URDF_JOINTS + 1)
 LIMIT = f'{MAX_URDF_JOINTS + 1} <joint> elements, more than the {MAX_URDF_JOINTS} accepted (MAX_URDF_JOINTS'
 
 
-def test_a_robot_description_over_the_joint_limit_stops_the_start_with_the_reason(tmp_path, ros_env):
+@pytest.mark.parametrize('what', ['joints', 'links', 'bytes'])
+def test_a_robot_description_over_a_limit_stops_the_start_with_the_reason(tmp_path, ros_env, what):
+    """The XML text itself (joints), or a path to a URDF file (links, bytes: checked before it is read)."""
     hand = tmp_path / 'hand.yaml'
-    hand.write_text(hand_yaml([f'l{MAX_URDF_JOINTS + 1}']))
-    proc = NodeProcess({'robot_description': OVER, 'hand_description': str(hand), 'examples': str(tmp_path)},
-                       tmp_path, env=ros_env, name='over_limit').start()
+    hand.write_text(hand_yaml([f'l{MAX_URDF_JOINTS + 1}' if what == 'joints' else 'l3']))
+    urdf = tmp_path / 'over.urdf'
+    urdf.write_text(over_limit_urdf(what))
+    description = OVER if what == 'joints' else str(urdf)
+    proc = NodeProcess({'robot_description': description, 'hand_description': str(hand), 'examples': str(tmp_path)},
+                       tmp_path, env=ros_env, name=f'over_{what}').start()
     code = wait_exit(proc, 60.0)
     proc.stop()
     assert code == 2, proc.log()[-3000:]
     lines = [line for line in proc.log().splitlines() if 'cannot start' in line]
-    assert len(lines) == 1 and LIMIT in lines[0], proc.log()[-3000:]
+    needle = {'joints': LIMIT, 'links': f'more than the {MAX_URDF_LINKS} accepted (MAX_URDF_LINKS',
+              'bytes': f'more than the {MAX_URDF_BYTES} read (MAX_URDF_BYTES'}[what]
+    assert len(lines) == 1 and needle in lines[0], proc.log()[-3000:]
 
 
 def test_descriptions_over_the_limits_at_run_time_are_refused_and_the_robot_kept(tmp_path, ros_env):
