@@ -23,6 +23,10 @@ grasp_ik_node:
     # Read-only: take the URDF from this topic (std_msgs/String, transient local), e.g.
     # /robot_description from robot_state_publisher; the node waits up to 10 s for it at start.
     robot_description_topic: ''
+    # The semantic description (SRDF path or XML): its <disable_collisions> link pairs are not checked.
+    semantic_description: ''
+    # Folders holding the packages of the URDF's package:// meshes, separated by ':' (before AMENT_PREFIX_PATH).
+    package_dirs: ''
     # --- search (the solver's parameters)
     search_mode: imitate         # imitate (default) | heuristic | hybrid (the paper's) | full
     resolution: 20               # R, values per discretized joint range, 2..1000
@@ -53,6 +57,7 @@ grasp_ik_node:
     contacts_topic: contact_points
     contour_topic: object_contour
     shape_topic: '~/shape'
+    obstacles_topic: '~/obstacles'  # Read-only: obstacles (MarkerArray, latched) in the base frame
     joint_states_topic: joint_states
     solution_topic: '~/joint_solution'
     assignment_topic: '~/assignment'

@@ -121,9 +121,11 @@ def inside(robot, ref: MeshReference, q, contacts, assignment, obj, skip: set) -
         if d > DEPTH:
             out.append(f'{link} {d * 1e3:.1f} mm inside the object')
     for i, (a, _ta, pa, _ma) in enumerate(placed):
-        for b, tb, _pb, mb in placed[i + 1:]:
+        for b, tb, pb, mb in placed[i + 1:]:
             if a == b or frozenset((a, b)) in skip:
                 continue
+            if np.any(pa.min(axis=0) > pb.max(axis=0) + DEPTH) or np.any(pb.min(axis=0) > pa.max(axis=0) + DEPTH):
+                continue  # their boxes do not even overlap
             local = (pa - tb[:3, 3]) @ tb[:3, :3]
             hit = trimesh.proximity.signed_distance(mb, local) if mb.is_watertight else None
             if hit is not None and np.max(hit) > DEPTH:

@@ -85,6 +85,8 @@ def _tilt(direction: np.ndarray, angle: float, rng: np.random.Generator) -> np.n
 def random_contact_sets(robot, count: int, seed: int, friction: float, tilt: float = 0.9):
     """Reachable contact sets: FK of random in-limit configurations, normals inside the cones.
 
+    A robot with collision geometry keeps only configurations its check accepts (no self-collision).
+
     A finger with a pad normal gets the contact normal opposite to its pressing direction, tilted
     by up to ``tilt`` times the cone half-angle; a finger without one a random normal.
 
@@ -96,6 +98,8 @@ def random_contact_sets(robot, count: int, seed: int, friction: float, tilt: flo
     cone = math.atan(friction)
     while len(out) < count:
         q = robot.lower + rng.random(len(robot.joints)) * (robot.upper - robot.lower)
+        if getattr(robot, 'collision', None) is not None and robot.collision.violations(q):
+            continue  # a self-colliding configuration is no grasp
         tips = robot.fingertips(q)
         normals = []
         for i in range(robot.n_fingers):
@@ -174,7 +178,9 @@ def run(name: str, count: int, seed: int, resolution: int) -> Row:
         row.cpu_ms.append(1e3 * (time.process_time() - c0))
         row.dead_ends += dead
         row.assignments.append(feasible)
-        bad = [a for a in answers if robot.violations(a[1], contacts, a[0], friction, 1e-6)]
+        # the tree alone knows no collision geometry (the solver checks it): FK, limits, cones here
+        plain = robot.without_collision() if hasattr(robot, 'without_collision') else robot
+        bad = [a for a in answers if plain.violations(a[1], contacts, a[0], friction, 1e-6)]
         row.invalid += len(bad)
         row.solved += bool(answers) and len(bad) < len(answers)
     return row

@@ -17,11 +17,12 @@ from grasp_ik_ros.robots import loading as robots_loading
 from grasp_ik_ros.ros.errors import StartupError
 
 
-def load_robot(description: str, hand: str = '') -> Robot:
-    """The robot of the ``robot_description`` and ``hand_description`` parameters.
+def load_robot(description: str, hand: str = '', semantic: str = '', package_dirs: str = '') -> Robot:
+    """The robot of the ``robot_description``, ``hand_description``, ``semantic_description`` and ``package_dirs``.
 
     ``description``: a URDF path, the URDF XML, or '' for the shipped one; ``hand``: a YAML path,
-    or '' for none (the SCARA family).
+    or '' for none (the SCARA family); ``semantic``: an SRDF path or XML, or ''; ``package_dirs``:
+    folders separated by ``:``.
 
     Raises:
         StartupError: the description cannot be read or does not describe a robot (the reason says why).
@@ -31,7 +32,12 @@ def load_robot(description: str, hand: str = '') -> Robot:
         hand_path = str(hand or '').strip()
         if text and not text.startswith('<'):
             text = os.path.expanduser(text)
-        return robots_loading.load_robot(text or None, os.path.expanduser(hand_path) if hand_path else None)
+        srdf = str(semantic or '').strip()
+        if srdf and not srdf.startswith('<'):
+            srdf = os.path.expanduser(srdf)
+        dirs = [os.path.expanduser(d) for d in str(package_dirs or '').split(os.pathsep) if d.strip()]
+        return robots_loading.load_robot(text or None, os.path.expanduser(hand_path) if hand_path else None,
+                                         package_dirs=dirs, srdf=srdf or None)
     except (GraspIKError, OSError) as exc:
         raise StartupError(f'cannot read the robot description: {exc}') from None
 

@@ -67,6 +67,12 @@ _DATA_ROWS = (
     ParameterRow('robot_description_topic', '', 'Take the URDF from this topic (std_msgs/String, transient local, '
                  'as robot_state_publisher publishes /robot_description) instead of robot_description; at start '
                  'the node waits up to 10 s for it. Empty: not subscribed.', 'a topic name, or empty', True),
+    ParameterRow('semantic_description', '', "The semantic description (SRDF, MoveIt's): a file path or the XML. Its "
+                 '<disable_collisions> link pairs are not checked for self-collision. A change reloads the robot; an '
+                 'invalid one is refused and the robot kept.', 'an SRDF path or XML, or empty', False),
+    ParameterRow('package_dirs', '', "Folders holding the packages of the URDF's package:// collision meshes, "
+                 "separated by ':' (searched before AMENT_PREFIX_PATH and ROS_PACKAGE_PATH). A change reloads the "
+                 'robot.', 'folder paths, or empty', False),
 )
 
 _NODE_ROWS = (
@@ -88,6 +94,9 @@ _NODE_ROWS = (
                  '(geometry_msgs/PolygonStamped).', None, True),
     ParameterRow('shape_topic', '~/shape', 'Input topic of the object shapes (visualization_msgs/Marker '
                  'TRIANGLE_LIST; 3-D robots).', None, True),
+    ParameterRow('obstacles_topic', '~/obstacles', 'Input topic of the obstacles (visualization_msgs/MarkerArray of '
+                 'CUBE, CYLINDER, SPHERE, TRIANGLE_LIST in the base frame, latched: each array replaces the set; a '
+                 'bad marker is refused with its reason, the others kept).', None, True),
     ParameterRow('joint_states_topic', 'joint_states', "Input topic of the robot's joint states "
                  '(sensor_msgs/JointState), used by ~/record_example.', None, True),
     ParameterRow('solution_topic', '~/joint_solution', 'Output topic of the solution (sensor_msgs/JointState, '
