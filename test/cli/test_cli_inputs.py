@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import time
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -36,13 +35,17 @@ def _document(tmp_path, content, name='contacts.json'):
 
 
 @pytest.mark.parametrize('count', [20_000, 1_000_000])
-def test_many_points_are_refused_before_any_work(tmp_path, capsys, count):
+def test_many_points_are_refused_before_any_work(tmp_path, capsys, monkeypatch, count):
     many = ', '.join(['[0.5, 0.25, 0.0]'] * count)
     doc = _document(tmp_path, f'{{"points": [{many}], "normals": [{many}]}}'.encode())
-    t0 = time.perf_counter()
+    checked = []  # before any work: no coordinate is checked, no contact set is made (no wall-clock bound)
+    number = inputs._number
+    monkeypatch.setattr(inputs, '_number', lambda v: checked.append(v) or number(v))
+    monkeypatch.setattr('grasp_ik_ros.core.contacts.ContactSet.create',
+                        classmethod(lambda *a, **k: pytest.fail('a contact set was made')))
     code, err = _run(capsys, 'solve', '--contacts', doc)
     assert code == 1 and f'"points" has {count} entries; at most 64 are read' in err
-    assert time.perf_counter() - t0 < 10 and err.count('\n') == 1
+    assert err.count('\n') == 1 and not checked
 
 
 @pytest.mark.parametrize('content, needle', [
@@ -77,10 +80,9 @@ def test_a_good_document_still_solves(tmp_path, capsys):
 ])
 def test_show_refuses_before_reading_the_bag(tmp_path, capsys, args, needle):
     args = [a.replace('{tmp}', str(tmp_path)) for a in args]
-    t0 = time.perf_counter()
     code, err = _run(capsys, 'show', tmp_path / 'no_such_bag', *args)
     assert code == 1 and needle in err and err.count('\n') == 1, err
-    assert time.perf_counter() - t0 < 5 and not list(tmp_path.iterdir())
+    assert not list(tmp_path.iterdir())  # the bag is never read: it does not exist, and the error is not about it
 
 
 def test_show_into_a_read_only_folder_fails_in_one_line_and_leaves_nothing(tmp_path, capsys):
