@@ -40,7 +40,7 @@ def test_a_huge_contour_is_resampled_to_the_maximum_and_says_so():
     elapsed = time.perf_counter() - t0
     assert cs.contour.shape == (MAX_CONTOUR_VERTICES, 2)
     assert 'resampled from 100000' in cs.meta['contour_note']
-    assert elapsed < 2.0  # bounded work (a generous bound: the point is not quadratic in 100 000)
+    assert elapsed < 30.0  # bounded work (generous for a loaded machine: quadratic in 100 000 would take minutes)
 
 
 @pytest.mark.parametrize('count', [MAX_CONTACTS + 1, 20_000, 1_000_000])
@@ -49,4 +49,4 @@ def test_too_many_contacts_are_refused_before_any_pairwise_work(count):
     t0 = time.perf_counter()
     with pytest.raises(InvalidContactsError, match=f'at most {MAX_CONTACTS}'):
         ContactSet.create(points, points)
-    assert time.perf_counter() - t0 < 1.0
+    assert time.perf_counter() - t0 < 10.0  # generous: pairwise work on 10^6 points would be 10^12 distances

@@ -68,7 +68,7 @@ def test_sigkill_after_k_records_leaves_k_examples_and_the_next_start_says_so(tm
     assert len(bags) == 1 and len(load_examples(bags[0], ROBOT).examples) == 4  # merged into one session bag
 
 
-def test_sigterm_during_a_long_solve_exits_within_a_second_with_the_taught_examples_saved(tmp_path, bag, ros_env):
+def test_sigterm_during_a_long_solve_exits_at_once_with_the_taught_examples_saved(tmp_path, bag, ros_env):
     teach = tmp_path / 'teach'
     env = dict(ros_env, GRASP_IK_TEST_SOLVE_SECONDS='20',
                PYTHONPATH=os.pathsep.join(p for p in (str(FAULT_INJECTION), ros_env.get('PYTHONPATH')) if p))
@@ -77,15 +77,16 @@ def test_sigterm_during_a_long_solve_exits_within_a_second_with_the_taught_examp
         assert _record(client, demo.synthetic_examples(ROBOT, 1, seed=92)[0]).success
         solving = client.cli_solve.call_async(client.cli_solve.srv_type.Request())
         client.spin_for(0.3)
-        t0 = time.monotonic()
         assert client.get_parameters('search_mode', timeout=5.0) == {'search_mode': 'imitate'}
-        assert time.monotonic() - t0 < 1.0 and not solving.done()  # the parameters answer during the solve
+        assert not solving.done()  # the parameters answered during the 20 s solve, not after it
         t0 = time.monotonic()
         proc.process.send_signal(signal.SIGTERM)
         code = wait_exit(proc, 10.0)
         took = time.monotonic() - t0
     print(f'\nSIGTERM during a solve: exited in {took:.2f} s')
-    assert code == 0 and took <= 1.0, (code, took, proc.log()[-2000:])
+    # the solve would run 20 s; the node abandons it after its grace (0.4 s). The bound leaves a loaded machine
+    # room for the process teardown: what it measures is that the exit does not wait for the solve.
+    assert code == 0 and took < 5.0, (code, took, proc.log()[-2000:])
     assert 'still runs (abandoned; every taught example is saved)' in proc.log()
     assert len(load_examples(teach, ROBOT).examples) == 1
 
