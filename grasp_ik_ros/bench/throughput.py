@@ -40,7 +40,6 @@ TARGET_MEMORY_MB = 500.0
 SETS = {'scara': 2000, 'panda': 300}
 #: The engines compared, as options of grasp-ik solve.
 ENGINES = {'1 worker': ['--workers', '1'], '2 workers': ['--workers', '2'], 'ray 2 CPUs': ['--ray', '--workers', '2']}
-TIMING_KEYS = ('time_ms', 'features_ms', 'search_ms')
 
 
 def write_sets(robot_name: str | None, count: int, path: Path, seed: int = 26, distinct: int | None = None) -> None:
@@ -62,10 +61,11 @@ def write_sets(robot_name: str | None, count: int, path: Path, seed: int = 26, d
 
 
 def comparable(line: str) -> str:
-    """An answer line without its timing fields (what must be the same whoever solved it)."""
+    """An answer line without its timing fields (``stats.*_ms``: what must be the same whoever solved it)."""
     answer = json.loads(line)
-    for key in TIMING_KEYS:
-        answer.get('stats', {}).pop(key, None)
+    stats = answer.get('stats', {})
+    for key in [k for k in stats if k.endswith('_ms')]:
+        del stats[key]
     return json.dumps(answer, sort_keys=True)
 
 
