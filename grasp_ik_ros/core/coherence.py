@@ -23,7 +23,7 @@ gets it as ``previous``:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -45,9 +45,17 @@ class Previous:
         posture: its posture class.
         q: its joint vector.
         joint_names: the robot's joints it is of (another robot's answer is never close).
-        anchor: the joints of the answer where the stream took this choice (a kept answer keeps the anchor of
-            the one before it): the warm start projects from it first, so the joints are a function of the
-            contacts, not a walk along the robot's redundancy. None: ``q`` itself.
+        anchor: the joints of the *anchor* answer, where the stream took this choice (a kept answer keeps
+            the anchor of the one before it while its set is close to the anchor's): the warm start projects
+            from it first, so the joints are a function of the contacts, not a walk along the redundancy.
+        anchor_contacts: the anchor answer's contact set.
+        references: the anchor answer's T examples (database indices): while the set stays close to the
+            anchor's, the search imitates the same examples, so the costs of keeping and of switching are
+            measured alike (a noisy copy can change the T nearest, and with them every cost, by more than
+            the margin).
+        database: the example database those indices are of.
+        preferences: the anchor answer's posture and assignment probabilities (the preference model's vote
+            can flip between noisy copies of a set that lies between its examples), kept with the references.
     """
 
     contacts: ContactSet
@@ -56,16 +64,31 @@ class Previous:
     q: np.ndarray
     joint_names: tuple[str, ...] = ()
     anchor: np.ndarray | None = None
+    anchor_contacts: ContactSet | None = None
+    references: tuple[int, ...] = ()
+    database: object = None
+    preferences: object = None
 
     @classmethod
-    def of(cls, robot, contacts: ContactSet, result, before: Previous | None = None) -> Previous | None:
-        """The previous answer of a successful result (None for a failed one); ``before``: the one it kept."""
+    def of(cls, robot, contacts: ContactSet, result, before: Previous | None = None,
+           database=None) -> Previous | None:
+        """The previous answer of a successful result (None for a failed one).
+
+        ``before``: the previous answer the solve was given (a kept answer keeps its anchor); ``database``: the
+        solver's examples (the references' indices are of it).
+        """
         if not result.success:
             return None
         q = np.asarray(result.positions, dtype=float)
-        kept = before is not None and result.coherence == 'kept' and before.assignment == tuple(result.assignment)
-        anchor = (before.q if before.anchor is None else before.anchor) if kept else q
-        return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names), anchor)
+        kept = (before is not None and before.anchor is not None and result.coherence == 'kept'
+                and before.assignment == tuple(result.assignment))
+        refs = tuple(result.stats.get('references', ()))
+        if kept:
+            return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names),
+                       before.anchor, before.anchor_contacts, before.references or refs, before.database,
+                       before.preferences if before.preferences is not None else result.preferences)
+        return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names), q, contacts,
+                   refs, database, result.preferences)
 
 
 def close_to(previous: Previous | None, contacts: ContactSet, tolerance: float,
@@ -79,7 +102,10 @@ def close_to(previous: Previous | None, contacts: ContactSet, tolerance: float,
         return False
     if joint_names is not None and previous.joint_names and tuple(joint_names) != previous.joint_names:
         return False
-    last = previous.contacts
+    return _close_sets(previous.contacts, contacts, tolerance, angle_deg)
+
+
+def _close_sets(last: ContactSet, contacts: ContactSet, tolerance: float, angle_deg: float = COHERENCE_ANGLE_DEG):
     if (last.frame_id or '') != (contacts.frame_id or '') or last.points.shape != contacts.points.shape:
         return False
     if float(np.max(np.linalg.norm(last.points - contacts.points, axis=1))) > tolerance:
@@ -116,6 +142,11 @@ class Coherence:
         params = solver.params.replaced(**overrides) if overrides else solver.params
         near = close_to(self.last, contacts, params.coherence_tolerance, joint_names=solver.robot.joint_names)
         previous = self.last if near else None
+        if previous is not None and not (previous.anchor_contacts is not None and previous.database is solver.database
+                                         and _close_sets(previous.anchor_contacts, contacts,
+                                                         params.coherence_tolerance)):
+            previous = replace(previous, anchor=None, anchor_contacts=None, references=(), preferences=None)
         result = solver.solve(contacts, previous=previous, **overrides)
-        self.last = Previous.of(solver.robot, contacts, result, previous) if params.coherence_tolerance > 0 else None
+        self.last = (Previous.of(solver.robot, contacts, result, previous, solver.database)
+                     if params.coherence_tolerance > 0 else None)
         return result

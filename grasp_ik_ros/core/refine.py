@@ -99,7 +99,9 @@ def onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, u
             break
         r = (tips - points).reshape(len(q), -1)
         a = jac @ np.swapaxes(jac, 1, 2)
-        a += 1e-12 * np.eye(a.shape[-1]) * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
+        a += 1e-9 * np.eye(a.shape[-1]) * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
         x = -np.einsum('kji,kj->ki', jac, np.linalg.solve(a, r[..., None])[..., 0])  # J^T (J J^T)^-1 r
+        big = np.max(np.abs(x), axis=1)  # near a singular arm a full step would leave for another branch
+        x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         q = np.clip(q + x, lower, upper)
     return q, errors

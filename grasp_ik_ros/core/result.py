@@ -64,6 +64,8 @@ class SolveResult:
     mode: str = ''
     finger_names: tuple[str, ...] = ()
     coherence: str = ''
+    #: The preference model's probabilities the search used (not in :meth:`to_dict`; a coherent stream keeps them).
+    preferences: object = field(default=None, repr=False, compare=False)
 
     @property
     def joints(self) -> dict[str, float]:

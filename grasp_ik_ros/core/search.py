@@ -367,7 +367,7 @@ class SearchContext:
         ok = np.flatnonzero(error <= self.params.tolerance)
         if not len(ok):
             return []  # the joints did not reach the new contacts: a fresh search decides
-        warm = self._ranked(prev.assignment, qs[ok[:1]])[:1]
+        warm = self._ranked(prev.assignment, qs[ok])[:1]  # the cheaper of the two
         for c in warm:
             c.warm = True
         return warm

@@ -165,6 +165,8 @@ class GraspSolver:
         db = self.database
         notes = []
         tf = time.perf_counter()
+        if params.coherence_tolerance <= 0:
+            previous = None
         if db is None or len(db) == 0:
             refs = _References.cold_start(self.robot)
             notes.append("cold start: no examples loaded, so the search imitates the robot's home posture; "
@@ -173,14 +175,16 @@ class GraspSolver:
             if params.examples_count > len(db):
                 notes.append(f'T (examples_count) = {params.examples_count} is larger than the {len(db)} examples '
                              f'loaded: used T = {len(db)}')
-            refs = _References.nearest(db, contacts, min(params.examples_count, len(db)))
+            kept = previous is not None and previous.database is db and previous.references
+            refs = (_References.of(db, contacts, previous.references) if kept else
+                    _References.nearest(db, contacts, min(params.examples_count, len(db))))
         feat_ms = (time.perf_counter() - tf) * 1e3
         ts = time.perf_counter()
-        if params.coherence_tolerance <= 0:
-            previous = None
         tree = IKTree(ik, contacts, params.resolution, seeds=refs.joints)
         if params.mode is not SearchMode.IMITATE:
             prefs = Preferences({})
+        elif previous is not None and previous.preferences is not None and previous.database is db:
+            prefs = previous.preferences  # a coherent stream keeps its anchor's (see core/coherence.py)
         elif refs.cold:
             prefs = PreferenceModel.home(self.robot)
         else:
@@ -207,6 +211,7 @@ class GraspSolver:
         tree = ctx.tree
         r = self.robot
         stats = tree.stats.to_dict()
+        stats.update(references=[int(nb.index) for nb in ctx.refs.neighbours])
         stats.update(features_ms=feat_ms, search_ms=search_ms, examples=ctx.refs.database_size,
                      T=len(ctx.refs.joints), resolution=params.resolution, alpha=params.alpha,
                      cold_start=ctx.refs.cold)
@@ -251,7 +256,7 @@ class GraspSolver:
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3  # the whole solve, the check of the answer included
         return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), tips, err,
                            example, float(best.cost), best.terms, stats, alts, ctx.refs.missing, params.mode.value,
-                           r.finger_names, '' if kept is None else ('kept' if kept else 'switched'))
+                           r.finger_names, '' if kept is None else ('kept' if kept else 'switched'), ctx.preferences)
 
 
 @dataclass
@@ -293,6 +298,21 @@ class _References:
         idx = np.array([nb.index for nb in neighbours])
         return cls(db.joints[idx], np.array([nb.distance for nb in neighbours]), db.contact_distances(query, idx),
                    db.f_local, db.f_global, neighbours, tuple(query.missing), len(db), query=query)
+
+    @classmethod
+    def of(cls, db: ExampleDatabase, contacts: ContactSet | QueryFeatures, indices) -> _References:
+        """These examples (database indices) as the references, nearest first (a coherent stream keeps its own)."""
+        query = db.prepare(contacts)
+        idx = np.asarray(indices, dtype=int)
+        orderings, dist = db.feature_distances(query, idx)
+        which = dist.argmin(axis=0)
+        d = dist[which, np.arange(len(idx))]
+        order = np.lexsort((idx, d))
+        idx, d, which = idx[order], d[order], which[order]
+        neighbours = [Neighbour(int(i), db.examples[int(i)], float(v), tuple(int(x) for x in orderings[w]))
+                      for i, v, w in zip(idx, d, which)]
+        return cls(db.joints[idx], d, db.contact_distances(query, idx), db.f_local, db.f_global, neighbours,
+                   tuple(query.missing), len(db), query=query)
 
     @classmethod
     def cold_start(cls, robot: Robot) -> _References:
