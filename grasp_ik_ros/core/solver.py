@@ -199,6 +199,16 @@ class GraspSolver:
         res = self._result(ctx, cands, params, t0, feat_ms, search_ms)
         if notes:
             res.stats['notes'] = notes
+        if (not res.success and res.reason.startswith(CHECK_FAILED) and db is not None
+                and len(db) > params.examples_count and 'examples_count' not in overrides):
+            # every leaf near the T nearest examples failed the check (collisions): search from more of them
+            wider = min(len(db), CHECK_RETRY_FACTOR * params.examples_count)
+            retry = self.solve(contacts, previous, **{**overrides, 'examples_count': wider})
+            if retry.success:
+                retry.stats.setdefault('notes', []).append(
+                    f'every candidate from the {params.examples_count} nearest examples failed the check; '
+                    f'searched again from {wider}')
+                return retry
         return res
 
     def _fail(self, reason, params, t0, tree: IKTree | None = None) -> SolveResult:
@@ -245,7 +255,7 @@ class GraspSolver:
         if best is None:
             stats['time_ms'] = (time.perf_counter() - t0) * 1e3
             why = ('; '.join(first_violations[:3]) if first_violations else 'no candidate')
-            return SolveResult(False, f'every candidate failed the check (the best: {why})',
+            return SolveResult(False, f'{CHECK_FAILED} (the best: {why})',
                                joint_names=r.joint_names, stats=stats, mode=params.mode.value,
                                missing_features=ctx.refs.missing, finger_names=r.finger_names)
         tips = r.fingertips(best.q).points
@@ -257,6 +267,12 @@ class GraspSolver:
         return SolveResult(True, '', best.assignment, r.joint_names, tuple(float(v) for v in best.q), tips, err,
                            example, float(best.cost), best.terms, stats, alts, ctx.refs.missing, params.mode.value,
                            r.finger_names, '' if kept is None else ('kept' if kept else 'switched'), ctx.preferences)
+
+
+#: The start of the reason when every candidate failed the answer's check (collisions, say).
+CHECK_FAILED = 'every candidate failed the check'
+#: When they did, the search is made once more from this many times T nearest examples.
+CHECK_RETRY_FACTOR = 5
 
 
 @dataclass

@@ -11,4 +11,8 @@
 * :mod:`~grasp_ik_ros.robots.urdf.partial_ik` -- the levels of the IK tree, numerically.
 * :mod:`~grasp_ik_ros.robots.urdf.scan` -- the scan of a level whose joint varies.
 * :mod:`~grasp_ik_ros.robots.urdf.examples` -- the test robots (Panda, UR5 + Allegro, the SCARA).
+* :mod:`~grasp_ik_ros.robots.urdf.collision` -- the links' collision geometry and the check (python-fcl).
+* :mod:`~grasp_ik_ros.robots.urdf.packages` -- ``package://`` and ``file://`` URIs resolved the ROS way.
+* :mod:`~grasp_ik_ros.robots.urdf.srdf` -- an SRDF's ``<disable_collisions>`` pairs.
+* :mod:`~grasp_ik_ros.robots.urdf.obstacles` -- obstacles carried by a contact set.
 """
