@@ -147,6 +147,8 @@ class Coherence:
                                                          params.coherence_tolerance)):
             previous = replace(previous, anchor=None, anchor_contacts=None, references=(), preferences=None)
         result = solver.solve(contacts, previous=previous, **overrides)
+        if previous is not None and not result.success:
+            result = solver.solve(contacts, **overrides)  # fresh: the stream's choice no longer fits
         self.last = (Previous.of(solver.robot, contacts, result, previous, solver.database)
                      if params.coherence_tolerance > 0 else None)
         return result

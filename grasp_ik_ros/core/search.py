@@ -368,6 +368,9 @@ class SearchContext:
         if not len(ok):
             return []  # the joints did not reach the new contacts: a fresh search decides
         warm = self._ranked(prev.assignment, qs[ok])[:1]  # the cheaper of the two
+        contacts, params = self.tree.contacts, self.params
+        if warm and robot.violations(warm[0].q, contacts, warm[0].assignment, params.friction, params.tolerance):
+            return []  # a warm leaf that fails the check must not set the bar (it would prune the answer away)
         for c in warm:
             c.warm = True
         return warm
