@@ -9,8 +9,9 @@ For each robot (the SCARA, the Panda, the UR5 + Allegro), a node process is star
 process (a client subscribing to ``~/status`` only) measures:
 
 * **publish then ~/solve**: publish a contact set (the SCARA's with its contour, a 3-D robot's with
-  its shape, and a joint state), wait ``--gap`` (20 ms), call ``~/solve``; counted right when the
-  answer names the stamp just published. The node is not solving when these sets arrive ("idle").
+  its shape, and a joint state; ``--contacts-only``: the set alone), wait ``--gap`` (20 ms), call
+  ``~/solve``; counted right when the answer names the stamp just published. The node is not
+  solving when these sets arrive ("idle").
 * **during solves**: a second process calls ``~/solve`` back to back while this one publishes sets
   at random times (1.5 solve times apart on average): most arrive while a solve runs.
 
@@ -55,6 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--busy-sets', type=int, default=None,
                         help='sets published during back-to-back solves (default SCARA 300, Panda 150, UR5 80)')
     parser.add_argument('--gap', type=float, default=0.02, help='seconds between publish and ~/solve (0.02)')
+    parser.add_argument('--contacts-only', action='store_true',
+                        help='publish the contact sets alone (no contour, shape or joint state before each)')
     parser.add_argument('--json', type=Path, default=None, help='also write the numbers to this JSON file')
     parser.add_argument('--load', default=None, help=argparse.SUPPRESS)  # the loader's process: the server name
     return parser
@@ -109,13 +112,14 @@ def load(server: str) -> int:
 class Bench:
     """A node process of one robot and this process's client (status only)."""
 
-    def __init__(self, name: str, workdir: Path):
+    def __init__(self, name: str, workdir: Path, contacts_only: bool = False):
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
 
         from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess
 
         self.name = name
+        self.contacts_only = contacts_only
         self.robot, params, self.sets = robot_setup(name, workdir)
         self.node = NodeProcess(params, workdir, name=f'input_latency_{name}').start()
         self.client = GraspIKClient(client_name=f'grasp_ik_bench_input_{os.getpid()}', subscribe_outputs=False)
@@ -139,6 +143,9 @@ class Bench:
         """Publish set ``index`` (its contour or shape, a joint state, then the contacts); its stamp."""
         contacts = self.sets[index % len(self.sets)]
         stamp = self.client.next_stamp()
+        if self.contacts_only:
+            self.client.pub_contacts.publish(messages.contacts_to_pose_array(contacts, stamp))
+            return stamp
         from sensor_msgs.msg import JointState
 
         msg = JointState(name=list(self.robot.joint_names), position=[float(v) for v in self.robot.home()])
@@ -210,7 +217,7 @@ class Bench:
 
 def run_robot(name: str, args, workdir: Path) -> dict:
     """The three measurements of one robot."""
-    bench = Bench(name, workdir)
+    bench = Bench(name, workdir, args.contacts_only)
     try:
         if not bench.ready():
             return {'error': f'the node did not become ready: {bench.node.log()[-2000:]}'}
