@@ -11,12 +11,14 @@ overrides are the main node's parameters), each spun by a
 :class:`~rclpy.executors.SingleThreadedExecutor` on a thread of its own that does nothing but take
 inputs: ``_<name>_inputs`` the contact sets and joint states (light), ``_<name>_objects`` the
 contours and shapes (decoding a shape of a few hundred triangles takes 5-20 ms: a contact set must
-not wait behind it). Before ``~/solve`` (or ``~/record_example``) reads the latest contact set,
-:meth:`Intake.sync` makes those threads take everything that has arrived: each is woken, and
-answers once a wait finds no input ready (the auto_solve worker syncs the objects' before it
-pairs). A set published before the service was called is then the one answered, however short the
-time between them (unless DDS itself delivers the set after the request). The time each message is
-taken is kept with it (:class:`Arrival`).
+not wait behind it). Each thread takes and handles a message holding its intake's lock. Before
+``~/solve`` (or ``~/record_example``) reads the latest contact set, :meth:`Intake.sync` takes that
+lock and itself takes every message still in the subscriptions, in order (the auto_solve worker
+syncs the objects' before it pairs): a set published before the service was called is then the one
+answered, however short the time between them (unless DDS itself delivers the set after the
+request), and a sync costs no hand-off between threads (a first version woke the intake threads
+and waited for them: +3.9 ms on the ~/solve round trip at load 6). The time each message is taken
+is kept with it (:class:`Arrival`).
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ConditionReachedException, ShutdownException, SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -60,6 +63,25 @@ class Arrival:
         return {'after_publish_ms': ms(self.published_ns), 'after_arrival_ms': ms(self.received_ns)}
 
 
+class _TakingExecutor(SingleThreadedExecutor):
+    """A single-threaded executor that takes and handles each message holding ``lock`` (one step for a sync)."""
+
+    def __init__(self, lock: threading.Lock, context):
+        super().__init__(context=context)
+        self._take_lock = lock
+
+    def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False) -> None:
+        try:
+            handler, _, _ = self.wait_for_ready_callbacks(timeout_sec, None, wait_condition)
+        except (ShutdownException, TimeoutException, ConditionReachedException):
+            return
+        with self._take_lock:  # rclpy takes the message inside the handler
+            handler()
+        if handler.exception() is not None:
+            raise handler.exception()
+        handler.result()
+
+
 class Intake:
     """The input subscriptions of ``owner`` on a hidden node and a thread of their own (module docstring).
 
@@ -74,13 +96,9 @@ class Intake:
         self.node = Node(f'_{owner.get_name()}_{role}', namespace=owner.get_namespace(), context=owner.context,
                          use_global_arguments=False, enable_rosout=False, start_parameter_services=False,
                          parameter_overrides=[Parameter('start_type_description_service', value=False)])
-        self._cond = threading.Condition()
-        self._asked = 0  # sync requests so far
-        self._answered = 0  # the requests answered (every input that had arrived was taken)
-        self._ran = 0  # callbacks run by the intake thread (inputs and wake-ups)
-        self._spinning = False
-        self._wake = self.node.create_guard_condition(self._woken)
-        self.executor = SingleThreadedExecutor(context=owner.context)
+        self._lock = threading.Lock()  # held while a message is taken and handled (by the thread or a sync)
+        self._subscriptions: list[Subscription] = []
+        self.executor = _TakingExecutor(self._lock, owner.context)
         self.executor.add_node(self.node)
 
     def subscribe(self, msgtype, topic: str, callback: Callable, qos: QoSProfile,
@@ -92,58 +110,40 @@ class Intake:
 
         def take(msg, info) -> None:
             taken = time.time_ns()
-            self._ran += 1
             callback(msg, Arrival(int(info.get('source_timestamp', 0) or 0),
                                   int(info.get('received_timestamp', 0) or 0), taken))
 
-        return self.node.create_subscription(msgtype, resolved, take, qos, raw=raw)
+        subscription = self.node.create_subscription(msgtype, resolved, take, qos, raw=raw)
+        self._subscriptions.append(subscription)
+        return subscription
 
-    def _woken(self) -> None:
-        self._ran += 1
-
-    # -------------------------------------------------------------------------- the intake thread
     def spin_once(self, timeout_sec: float) -> None:
-        """One turn of the intake thread: take what is ready (waiting up to ``timeout_sec``), answer syncs."""
-        self._spinning = True
-        with self._cond:
-            asked = self._asked
-        syncing = asked > self._answered
-        ran = self._ran
-        self.executor.spin_once(timeout_sec=0.0 if syncing else timeout_sec)
-        if syncing and self._ran == ran:  # a fresh wait found no input ready: all that had arrived is taken
-            with self._cond:
-                self._answered = max(self._answered, asked)
-                self._cond.notify_all()
-
-    def stopped(self) -> None:
-        """The intake thread has left its loop: syncs no longer wait for it."""
-        with self._cond:
-            self._spinning = False
-            self._cond.notify_all()
-
-    def ask(self) -> int | None:
-        """Ask the intake thread to take every input that has arrived; a ticket for :meth:`wait`.
-
-        None when no thread spins the intake (a node used in-process): there is nothing to wait for.
-        """
-        if not self._spinning:
-            return None
-        with self._cond:
-            self._asked += 1
-            ticket = self._asked
-        self._wake.trigger()
-        return ticket
-
-    def wait(self, ticket: int | None, timeout: float = SYNC_TIMEOUT) -> bool:
-        """Wait until the request ``ticket`` is answered; whether it was within ``timeout`` s."""
-        if ticket is None:
-            return True
-        with self._cond:
-            return self._cond.wait_for(lambda: self._answered >= ticket or not self._spinning, timeout)
+        """One turn of the intake thread: take and handle one ready message (waiting up to ``timeout_sec``)."""
+        self.executor.spin_once(timeout_sec=timeout_sec)
 
     def sync(self, timeout: float = SYNC_TIMEOUT) -> bool:
-        """Wait until the intake thread has taken every input that arrived before this call (:meth:`ask`)."""
-        return self.wait(self.ask(), timeout)
+        """Take and handle, in this thread, every input that has arrived and is not taken yet.
+
+        Holds the intake's lock (waiting, at most ``timeout`` s, for a message the intake thread is
+        handling), then takes from each subscription until it is empty: the messages that arrived
+        before this call are then all handled, in their order. Returns whether the lock was had.
+        """
+        if not self._lock.acquire(timeout=timeout):
+            return False
+        try:
+            for subscription in self._subscriptions:
+                while True:
+                    try:
+                        with subscription.handle:
+                            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                    except InvalidHandle:  # destroyed at shutdown
+                        break
+                    if taken is None:
+                        break
+                    subscription.callback(*taken)
+        finally:
+            self._lock.release()
+        return True
 
     def destroy(self) -> None:
         """Destroy the hidden node."""

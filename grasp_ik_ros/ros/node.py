@@ -496,8 +496,7 @@ class GraspIKNode(InputReceivers, Node):
     def sync_inputs(self, intakes: tuple[Intake, ...] | None = None) -> bool:
         """Take every input that has arrived before reading the latest (see :meth:`Intake.sync`)."""
         intakes = self._intakes if intakes is None else intakes
-        tickets = [intake.ask() for intake in intakes]
-        return all([intake.wait(ticket) for intake, ticket in zip(intakes, tickets)])
+        return all([intake.sync() for intake in intakes])
 
     def _work(self) -> None:
         for query in iter(self._slot.take, None):

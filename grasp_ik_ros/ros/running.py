@@ -85,10 +85,7 @@ class NodeRunner:
         return True
 
     def _take(self, intake) -> None:
-        try:
-            self._spin(intake)
-        finally:
-            intake.stopped()
+        self._spin(intake)
 
     def _spin(self, executor) -> None:
         # spin with a timeout: the loop sees a stop or a shut-down context within SPIN_PERIOD (and, very

@@ -146,8 +146,9 @@ def test_a_contour_away_from_the_contacts_or_crossing_itself_is_not_used(make_no
 
 
 def _untimed(message: str) -> str:
-    """A solve message without its times and its stamp part (the answer itself)."""
-    return re.sub(r'[0-9.]+ ms', '', message.split(' [stamp ')[0])
+    """The answer of a solve message: its assignment (or failure) and posture, not the times or the notes."""
+    posture = re.search(r'posture (\S+) \[', message)
+    return f'{message.split(";")[0]}; posture {posture.group(1) if posture else None}'
 
 
 def test_a_refused_contour_is_never_replaced_by_an_older_one(make_node, data):

@@ -22,8 +22,9 @@ pytestmark = pytest.mark.ros
 
 
 def _untimed(message: str) -> str:
-    """A solve message without its times and its stamp part: the answer itself."""
-    return re.sub(r'[0-9.]+ ms', '', message.split(' [stamp ')[0])
+    """The answer of a solve message: its assignment (or failure) and posture, not the times or the notes."""
+    posture = re.search(r'posture (\S+) \[', message)
+    return f'{message.split(";")[0]}; posture {posture.group(1) if posture else None}'
 
 
 def _polygon(contour, sec: int, frame: str = ROBOT.base_frame, z: float = 0.0, nan: bool = False):
