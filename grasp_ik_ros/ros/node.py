@@ -60,12 +60,14 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from grasp_ik_ros import messages
+from grasp_ik_ros.core.coherence import Coherence
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import GraspSolver, SolveResult
 from grasp_ik_ros.errors import GraspIKError
+from grasp_ik_ros.robots.urdf import obstacles
 from grasp_ik_ros.ros import loading
 from grasp_ik_ros.ros.command import NODE_NAME
 from grasp_ik_ros.ros.errors import StartupError, one_line
@@ -148,6 +150,7 @@ class GraspIKNode(InputReceivers, Node):
         self._counters = Counters()
         self._latest: Query | None = None
         self._contours, self._shapes = ContourBuffer(), ShapeBuffer()
+        self._obstacles: tuple[tuple, tuple[str, ...]] = ((), ())  # ~/obstacles: (shapes, names), base frame
         self._joint_states = JointStateSlot()
         self._database: ExampleDatabase | None = None
         self._load_error = 'the examples were not loaded yet'
@@ -170,6 +173,8 @@ class GraspIKNode(InputReceivers, Node):
         except GraspIKError as exc:
             raise StartupError(f'invalid parameter: {exc}') from None
         self._solver = GraspSolver(self._robot, None, self._params)
+        #: The last answer: a close contact set keeps its choice (coherence_tolerance, core/coherence.py).
+        self._coherence = Coherence()
         folder = loading.teach_folder(self._value('teach_folder'))
         check_teach_folder(folder)
         self._teaching = TeachingSession(folder)
@@ -187,7 +192,8 @@ class GraspIKNode(InputReceivers, Node):
             f'{self._robot.base_frame!r}); contacts on {self._resolved("contacts_topic")}; '
             f'auto_solve={self._value("auto_solve")}')
 
-    def load_robot(self, description: str | None = None, hand: str | None = None) -> Robot:
+    def load_robot(self, description: str | None = None, hand: str | None = None, semantic: str | None = None,
+                   package_dirs: str | None = None) -> Robot:
         """The robot of the ``robot_description`` and ``hand_description`` parameters (or of the values given).
 
         With ``robot_description_topic`` set and no description given, the node waits (up to
@@ -205,7 +211,9 @@ class GraspIKNode(InputReceivers, Node):
                 description = self._topic_description
         if hand is None:
             hand = self.get_parameter('hand_description').value
-        return loading.load_robot(description, hand)
+        semantic = self._value('semantic_description') if semantic is None else semantic
+        package_dirs = self._value('package_dirs') if package_dirs is None else package_dirs
+        return loading.load_robot(description, hand, semantic, package_dirs)
 
     def _wait_for_description(self, topic: str) -> str:
         received: list[str] = []
@@ -274,6 +282,8 @@ class GraspIKNode(InputReceivers, Node):
                     (Marker, 'shape_topic', self._receive_shape, True, self._intakes[1]),
                     (JointState, 'joint_states_topic', self.handle_joint_state, False, self._intakes[0])):
                 intake.subscribe(msgtype, topic(name), guard(callback), input_qos(), INPUT_OVERRIDES, raw)
+            self.create_subscription(MarkerArray, topic('obstacles_topic'), guard(self._receive_obstacles), LATCHED,
+                                     callback_group=MutuallyExclusiveCallbackGroup())
             for name, callback in (('~/reload_examples', self._srv_reload), ('~/record_example', self._srv_record)):
                 self.create_service(Trigger, name, guard(callback, service=True),
                                     callback_group=MutuallyExclusiveCallbackGroup())
@@ -286,6 +296,19 @@ class GraspIKNode(InputReceivers, Node):
             raise
         except Exception as exc:  # an invalid QoS override, ...
             raise StartupError(one_line(exc)) from None
+
+    def _receive_obstacles(self, msg) -> None:
+        """``~/obstacles``: the whole set, in the base frame; a bad marker refused with its reason, the others kept."""
+        shapes, names, refused = messages.obstacles_from_marker_array(msg, self._robot.base_frame)
+        with self._lock:
+            self._obstacles = (shapes, names)
+        text = f'{len(shapes)} obstacles kept ({", ".join(names) or "none"})'
+        if refused:
+            text += '; ' + '; '.join(refused)
+            self.get_logger().warning(text)
+        if getattr(self._robot, 'collision', None) is None:
+            text += '; this robot has no collision geometry: they are not checked'
+        self._publish_status('obstacles', not refused, text)
 
     # -------------------------------------------------------------------------- parameters
     def _value(self, name: str):
@@ -308,10 +331,11 @@ class GraspIKNode(InputReceivers, Node):
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
-        if 'robot_description' in changes or 'hand_description' in changes:
+        if {'robot_description', 'hand_description', 'semantic_description', 'package_dirs'} & set(changes):
             try:
                 robot = self.load_robot(changes.get('robot_description'),
-                                        changes.get('hand_description', self._value('hand_description')))
+                                        changes.get('hand_description', self._value('hand_description')),
+                                        changes.get('semantic_description'), changes.get('package_dirs'))
             except GraspIKError as exc:
                 self.get_logger().warning(f'rejected the robot ({exc}); keeping robot {self._robot.name!r}')
                 return SetParametersResult(successful=False, reason=f'{exc} (the robot is kept)')
@@ -413,6 +437,7 @@ class GraspIKNode(InputReceivers, Node):
         self._publish_status('solve', outcome.success, message, stamp=query.stamp, source=source,
                              assignment=list(result.assignment) if outcome.success else None,
                              time_ms=(result.stats.get('time_ms') if result is not None else None),
+                             coherence=result.coherence if result is not None else '',
                              positions=list(result.positions) if outcome.success else None, posture=posture,
                              log=f'{source}: {message}', answer=(outcome, query) if outcome.success else None,
                              taken=query.arrival.report() if query.arrival is not None else None)
@@ -441,8 +466,12 @@ class GraspIKNode(InputReceivers, Node):
                                    'parameter and call ~/reload_examples', contour_rule=rule)
                 if self._solver.params != params:
                     self._solver = self._solver.with_params(**asdict(params))
+                with self._lock:
+                    shapes, names = self._obstacles
+                if shapes:
+                    obstacles.attach(pairing.contacts, shapes, names)
                 started = time.perf_counter()
-                result = self._solver.solve(pairing.contacts)
+                result = self._coherence.solve(pairing.contacts, solver=self._solver)
                 # the solve time reported is the whole call, as a caller of GraspSolver.solve pays it (the
                 # solver's own time_ms leaves out the check of its answer)
                 result.stats['time_ms'] = (time.perf_counter() - started) * 1e3
