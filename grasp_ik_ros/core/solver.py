@@ -165,8 +165,8 @@ class GraspSolver:
         db = self.database
         notes = []
         tf = time.perf_counter()
-        if params.coherence_tolerance <= 0:
-            previous = None
+        if params.coherence_tolerance <= 0 or params.mode is not SearchMode.IMITATE:
+            previous = None  # coherence is the imitate mode's; the paper's modes answer each set alone
         if db is None or len(db) == 0:
             refs = _References.cold_start(self.robot)
             notes.append("cold start: no examples loaded, so the search imitates the robot's home posture; "

@@ -46,7 +46,8 @@ def env(tmp_path_factory):
     bag, queries, description = examples_and_queries(workdir, queries=8)
     teach = workdir / 'teach'
     # contour_max_age 0 (the default): equal stamps only, so a contour of one test never follows the next
-    params = {'examples': str(bag), 'teach_folder': str(teach)}
+    # coherence off: the answers are compared with fresh in-process solves, and the tests send the same sets again
+    params = {'examples': str(bag), 'teach_folder': str(teach), 'coherence_tolerance': 0.0}
     proc = NodeProcess(params, workdir, name='node').start()
     client = GraspIKClient(client_name='test_node_process_client')
     try:

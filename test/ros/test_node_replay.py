@@ -109,7 +109,7 @@ def env(tmp_path_factory):
     # the in-process solver first: on a fresh machine this process compiles the numeric code to the disk cache
     # before the node starts, instead of the node compiling it while the test waits for it to be ready
     solver = in_process_solver(bag)
-    params = {'examples': str(bag), 'auto_solve': True}
+    params = {'examples': str(bag), 'auto_solve': True, 'coherence_tolerance': 0.0}  # compared with fresh solves
     proc = NodeProcess(params, workdir, name='node_auto').start()
     client = GraspIKClient(client_name='test_node_replay_client')
     try:

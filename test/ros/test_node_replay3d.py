@@ -63,7 +63,8 @@ def test_a_3d_bag_replayed_into_a_panda_node_is_answered_like_the_in_process_sol
     stamps = write_replay_bag(bag, queries)
     solver, report = load_solver(robot=ROBOT)
     assert len(report.examples) == 50
-    params = {'robot_description': str(urdf), 'hand_description': str(hand), 'auto_solve': True}
+    params = {'robot_description': str(urdf), 'hand_description': str(hand), 'auto_solve': True,
+              'coherence_tolerance': 0.0}  # the answers are compared with fresh in-process solves
     proc = NodeProcess(params, tmp_path, name='panda_replay').start()
     client = GraspIKClient(client_name='test_node_replay3d_client')
     try:
