@@ -9,7 +9,9 @@ are written and prints per engine: the time from the command's start to its firs
 steady rate (answers after the first over the time from the first to the last, in sets/s), the
 ratio of that rate to the serial one in the same round, and that every run's answers are the
 serial run's (timing fields aside). Medians over the rounds and the spread (min-max) are printed;
-the machine's load average is printed before and after (timings on a shared machine are noisy).
+the machine's load average is printed before and after (timings on a shared machine are noisy), and
+the cores each run got (CPU time over wall time): Linux's autogroup scheduler shares the CPUs between
+sessions, not processes, so on a machine busy with other sessions two workers get no more CPU than one.
 
 ``--memory N`` instead answers N SCARA sets (the random sets repeated) in one streaming run with
 ``--workers 2`` and prints the resident memory of the command and of its workers (RSS and PSS,
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -76,7 +79,12 @@ def command(robot_name: str | None, sets: Path, *options: str) -> list[str]:
 
 
 def timed_run(cmd: list[str]) -> dict:
-    """Run a command, timestamp each answer line; start to first answer, steady rate, the answers, stderr."""
+    """Run a command, timestamp each answer line; start to first answer, steady rate, the answers, stderr.
+
+    ``cores``: the CPU time of the command and its reaped children (the local workers; not a Ray cluster's
+    processes) over its wall time: how much of the machine the run got.
+    """
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     errors: list[str] = []
@@ -90,8 +98,11 @@ def timed_run(cmd: list[str]) -> dict:
     reader.join()
     if proc.returncode not in (0, 3) or not lines:
         raise RuntimeError(f'{" ".join(cmd)} failed ({proc.returncode}): {errors[0][-2000:]}')
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     steady = (len(lines) - 1) / (stamps[-1] - stamps[0]) if len(lines) > 1 and stamps[-1] > stamps[0] else float('nan')
-    return {'first_s': stamps[0] - started, 'total_s': time.perf_counter() - started, 'rate': steady,
+    total = time.perf_counter() - started
+    return {'first_s': stamps[0] - started, 'total_s': total, 'rate': steady, 'cores': cpu / total,
             'lines': lines, 'stderr': errors[0]}
 
 
@@ -125,15 +136,17 @@ def throughput(robots: list[str], rounds: int, scale: float) -> int:
                     results[engine].append(run)
             serial_rates = [r['rate'] for r in results['1 worker']]
             print(f'\n## {name}: {count} contact sets, {rounds} rounds (median, min-max)')
-            print(f'{"engine":12s} {"first answer s":>18s} {"sets/s":>18s} {"x 1 worker":>16s}  same answers')
+            print(f'{"engine":12s} {"first answer s":>18s} {"sets/s":>18s} {"x 1 worker":>16s} {"cores used":>16s}  '
+                  'same answers')
             for engine, runs in results.items():
                 ratios = [r['rate'] / s for r, s in zip(runs, serial_rates)]
                 first = [r['first_s'] for r in runs]
                 rates = [r['rate'] for r in runs]
                 same = all(r['same'] for r in runs)
                 ok &= same
-                print(f'{engine:12s} {_spread(first, 2):>18s} {_spread(rates, 1):>18s} {_spread(ratios, 2):>16s}  '
-                      f'{"yes" if same else "NO"}')
+                cores = [r['cores'] for r in runs]
+                print(f'{engine:12s} {_spread(first, 2):>18s} {_spread(rates, 1):>18s} {_spread(ratios, 2):>16s} '
+                      f'{_spread(cores, 2):>16s}  {"yes" if same else "NO"}')
                 if engine.startswith('ray'):
                     startup = [line for line in runs[-1]['stderr'].splitlines() if line.startswith('ray:')]
                     print(f'{"":12s} (start-up, last round) {startup[0] if startup else "not reported"}')
