@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import os
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -157,11 +158,12 @@ def run(name: str, count: int, seed: int, check: bool) -> dict:
     for label, r in (('with the check', robot), ('without', robot.without_collision())):
         solver, _report = load_solver(robot=r)
         solver.prepare()
-        times, solved, bad, reasons = [], 0, [], []
+        times, cpu, solved, bad, reasons = [], [], 0, [], []
         for h in held:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = solver.solve(h.contacts)
             times.append(1e3 * (time.perf_counter() - t0))
+            cpu.append(1e3 * (time.process_time() - c0))
             if not res.success:
                 reasons.append(res.reason)
                 continue
@@ -171,7 +173,8 @@ def run(name: str, count: int, seed: int, check: bool) -> dict:
                 if found:
                     bad.append(found)
         out[label] = {'solved': solved, 'inside': len(bad), 'examples_inside': bad[:3], 'reasons': reasons[:3],
-                      'median_ms': float(np.median(times)), 'p95_ms': float(np.percentile(times, 95))}
+                      'median_ms': float(np.median(times)), 'p95_ms': float(np.percentile(times, 95)),
+                      'cpu_ms': float(np.median(cpu))}
     return out
 
 
@@ -180,12 +183,13 @@ def print_table(rows: list[dict]) -> None:
     print('held-out objects of the 3-D demonstrator on their tables, the shipped examples, imitate; "inside": answers '
           f'with a link > {DEPTH * 1e3:g} mm inside the object (a pad at its contact aside), the table or another '
           'link, by the independent mesh check')
-    print(f'{"robot":<12}{"check":<16}{"sets":>6}{"solved":>9}{"inside":>8}{"median ms":>11}{"p95 ms":>9}')
+    print(f'{"robot":<12}{"check":<16}{"sets":>6}{"solved":>9}{"inside":>8}{"median ms":>11}{"p95 ms":>9}'
+          f'{"cpu ms":>8}')
     for row in rows:
         for label in ('with the check', 'without'):
             r = row[label]
             print(f'{row["robot"]:<12}{label:<16}{row["queries"]:>6}{r["solved"] / max(row["queries"], 1):>9.1%}'
-                  f'{r["inside"]:>8}{r["median_ms"]:>11.1f}{r["p95_ms"]:>9.1f}')
+                  f'{r["inside"]:>8}{r["median_ms"]:>11.1f}{r["p95_ms"]:>9.1f}{r["cpu_ms"]:>8.1f}')
     for row in rows:
         for label in ('with the check', 'without'):
             for found in row[label]['examples_inside']:
@@ -204,6 +208,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     rows = [run(name, args.queries, args.seed, not args.no_check) for name in args.robots]
     print_table(rows)
+    print(f'load average (1 min, {os.cpu_count()} cores): {os.getloadavg()[0]:.2f} at the end; cpu ms: this '
+          "process's CPU time of a solve (what a loaded machine inflates less)")
     return 0
 
 

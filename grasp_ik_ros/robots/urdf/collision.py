@@ -11,7 +11,7 @@ What a grasp ``q`` must keep clear (signed distances by python-fcl's GJK/EPA; ne
 
 * **the object** (``contacts.shape``): every link; the tip links (the fingers' pads, with the links
   fixed to them) may be up to :data:`PAD_TOLERANCE` inside it (they touch it at their contacts), and the geometry
-  that holds its contact point also what its tilt in the friction cone presses in: its bounding
+  whose bounding sphere holds its contact point also what its tilt in the friction cone presses in: its bounding
   radius times the sine of the angle between the pad's direction and the inward normal (a flat pad
   tilted by 15 degrees on a face has its edge 0.26 half-widths inside it);
 * **obstacles** (``contacts.meta['obstacles']``: :class:`~grasp_ik_ros.core.shapes.Shape` s in the
