@@ -55,6 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help='solve on a Ray cluster: "auto" (the cluster this machine belongs to), an address '
                             '(HOST:PORT or ray://HOST:PORT), or nothing for a local cluster of this machine; needs '
                             'the extra: pip install "grasp_ik_ros[ray]"')
+    group.add_argument('--coherent', action='store_true',
+                       help='consecutive lines are a stream (a tracked object): a set close to the line before it '
+                            '(coherence_tolerance) keeps the assignment and posture of its answer unless another is '
+                            'cheaper by coherence_margin; each answer says so ("coherence": "kept"). In this process '
+                            'only (not with --workers or --ray)')
     group.add_argument('--output', '-o', metavar='ANSWERS.jsonl',
                        help='write the answer lines to this file (default: standard output)')
     group.add_argument('--resume', action='store_true',
@@ -78,10 +83,14 @@ def check_options(args: argparse.Namespace) -> None:
     """Refuse batch options that do not fit the contacts given (one line, saying what is valid)."""
     batch = is_batch(args.contacts)
     used = [name for name, on in (('--workers', args.workers is not None), ('--ray', args.ray is not None),
-                                  ('--output', args.output is not None), ('--resume', args.resume)) if on]
+                                  ('--output', args.output is not None), ('--resume', args.resume),
+                                  ('--coherent', args.coherent)) if on]
     if used and not batch:
         raise InvalidParameterError(f'{", ".join(used)} answer(s) a JSONL file of contact sets (--contacts '
                                     f'SETS.jsonl, one set per line); {args.contacts} is one document')
+    if args.coherent and (args.workers is not None or args.ray is not None):
+        raise InvalidParameterError(f'--coherent solves consecutive lines as one stream, in this process: drop '
+                                    f'{"--workers" if args.workers is not None else "--ray"} (or --coherent)')
     if args.resume and args.output is None:
         raise InvalidParameterError('--resume needs --output ANSWERS.jsonl: the file of the interrupted run, whose '
                                     'answers are kept')
@@ -278,6 +287,10 @@ def run(args: argparse.Namespace, spec: SolverSpec, robot, solver) -> int:
         raise InvalidContactsError(f'cannot read contacts file {source}: {exc.strerror}') from None
     out = sys.stdout if args.output is None else open(args.output, 'a' if args.resume else 'w',  # noqa: SIM115
                                                       encoding='utf-8')
+    if args.coherent:  # one stream, in this process (check_options refused workers): the tracker solves each line
+        from grasp_ik_ros.core.coherence import Coherence
+
+        solver = Coherence(solver)
     engine = workers.engine(args.workers, args.ray, spec, robot, solver, source, quiet=args.quiet)
     show = progress.shown(args.quiet)
     bar = progress.Bar(progress.count_lines(source) if show else None, after, show)
