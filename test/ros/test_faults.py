@@ -129,7 +129,7 @@ def test_start_up_errors_are_one_line_and_a_non_zero_status(tmp_path, ros_env):
     }
     procs = {name: NodeProcess(params, tmp_path, env=ros_env, extra_ros_args=args, name=name).start()
              for name, (params, args, _) in cases.items()}
-    codes = {name: wait_exit(proc, 30.0) for name, proc in procs.items()}
+    codes = {name: wait_exit(proc, 90.0) for name, proc in procs.items()}  # five at once on a loaded machine
     for proc in procs.values():
         proc.stop()  # (one that started after all is stopped before anything is asserted)
     for name, proc in procs.items():

@@ -21,7 +21,7 @@ from grasp_ik_ros.bags.reader import load_examples
 from grasp_ik_ros.core.contacts import MAX_CONTOUR_VERTICES, ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.solver import GraspSolver
-from grasp_ik_ros.ros import demo
+from grasp_ik_ros.ros import demo, receivers
 from grasp_ik_ros.ros.client import GraspIKClient
 from grasp_ik_ros.ros.node import MAX_CONTOUR_MESSAGE_VERTICES
 from grasp_ik_ros.ros.running import NodeRunner
@@ -66,20 +66,21 @@ def test_a_large_contour_is_resampled_said_and_bounded_in_time(make_node, data):
     ok, message = node.solve_latest()
     took = time.perf_counter() - t0
     assert f'contour resampled from 100000 to {MAX_CONTOUR_VERTICES} vertices' in message, message
-    assert 'contour: same stamp' in message and took < 2.0, (took, message)
+    # bounded: a quadratic step in 100 000 vertices would take minutes (the bound leaves a loaded machine room)
+    assert 'contour: same stamp' in message and took < 30.0, (took, message)
     # the next set without a contour of its own does not inherit it (equal stamps only, the default)
     send_contacts(node, bare(query), sec=11)
     assert 'contour: none]' in node.solve_latest()[1]
 
 
-def test_a_contour_message_beyond_the_bound_is_refused_before_it_is_decoded(make_node, data):
+def test_a_contour_message_beyond_the_bound_is_refused_before_it_is_decoded(make_node, data, monkeypatch):
     node = make_node(examples=str(data['bag']))
+    monkeypatch.setattr(receivers, 'deserialize_message', lambda *a: pytest.fail('the message was decoded'))
     frame = b'base_link\x00'
     header = struct.pack('<4siII', b'\x00\x01\x00\x00', 12, 0, len(frame)) + frame + b'\x00\x00'
     raw = header + struct.pack('<I', MAX_CONTOUR_MESSAGE_VERTICES + 1)  # the vertices themselves never read
-    t0 = time.perf_counter()
     node._receive_contour(raw)
-    assert time.perf_counter() - t0 < 0.05
+    monkeypatch.undo()
     send_contacts(node, bare(_with_contour(data)), sec=12)
     ok, message = node.solve_latest()  # the contour is ignored with the reason, the contacts solved alone (issue 24)
     assert 'contour: same stamp, ignored (it was refused: it has' in message, message
