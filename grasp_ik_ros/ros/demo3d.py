@@ -3,8 +3,9 @@
 It starts ``grasp_ik_node`` on the robot's URDF (example-robot-data's) and hand description
 (``config/hands/``), with the robot's shipped 3-D examples bag, then for each held-out object of the
 3-D demonstrator (:class:`grasp_ik_ros.sim.demonstrator3d.Demonstrator3D`) publishes the contact set
-(a 3-D ``PoseArray``) and the object's shape (a ``Marker`` TRIANGLE_LIST) with one stamp and calls
-``~/solve``, as a ROS client does. Each answer is checked by forward kinematics against the contacts
+(a 3-D ``PoseArray``) and the object's shape (a ``Marker`` TRIANGLE_LIST) with one stamp, the table
+the object stands on as an obstacle (``~/obstacles``, a latched ``MarkerArray``), and calls ``~/solve``,
+as a ROS client does. Each answer is checked by forward kinematics against the contacts
 sent; the grasps are drawn (:func:`grasp_ik_ros.sim.plotting3d.draw_examples_3d`: the whole robot and
 its hand enlarged).
 """
@@ -17,8 +18,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
+
 from grasp_ik_ros.bags.solver import shipped_bag_for
 from grasp_ik_ros.core.example import Example, ExampleSource
+from grasp_ik_ros.messages import marker_from_shape
 from grasp_ik_ros.robots.urdf.examples import example_files, example_robot
 from grasp_ik_ros.ros.client import GraspIKClient, NodeProcess, check_answer, joint_state_vector
 from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
@@ -59,7 +64,8 @@ def run_spatial_demo(name: str, count: int, seed: int, output: Path, workdir: Pa
     bag = shipped_bag_for(robot)
     queries = Demonstrator3D(robot, seed=0).held_out_queries(count, seed=seed)
     print(f'\n--- {name}: {len(robot.joint_names)} joints, {robot.n_fingers} fingers; examples: {bag}')
-    print(f'queries:  {len(queries)} held-out objects of grasp_ik_ros.sim.demonstrator3d (contacts + shape)')
+    print(f'queries:  {len(queries)} held-out objects of grasp_ik_ros.sim.demonstrator3d (contacts + shape; '
+          'the table under each on ~/obstacles)')
     params = {'robot_description': str(urdf), 'hand_description': str(hand), 'examples': str(bag or ''),
               'search_mode': mode, 'teach_folder': ''}
     t_start = time.monotonic()
@@ -72,12 +78,18 @@ def run_spatial_demo(name: str, count: int, seed: int, output: Path, workdir: Pa
             print(node.log()[-3000:], file=sys.stderr)
             return outcome
         print(f'node ready after {time.monotonic() - t_start:.1f} s')
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        obstacles = client.node.create_publisher(MarkerArray, f'{client.server}/obstacles', latched)
         for i, query in enumerate(queries):
             remaining = deadline - time.monotonic() - 3.0
             if remaining <= 0:
                 outcome.failures.append(f'{name}: out of time before query {i}')
                 break
             label = query.object.name
+            if not _publish_table(client, obstacles, query.object.table, i + 1, remaining):
+                outcome.failures.append(f'{label}: the node did not take the table on ~/obstacles')
+                continue
             answer = client.solve_contacts(query.contacts, timeout=min(30.0, remaining))
             response = answer['response']
             if response is None or not response.success:
@@ -109,3 +121,14 @@ def run_spatial_demo(name: str, count: int, seed: int, output: Path, workdir: Pa
                                            titles=[g.source.id for g in grasps])
         print(f'picture of {len(grasps)} {name} grasps: {output}')
     return outcome
+
+
+def _publish_table(client: GraspIKClient, publisher, table, count: int, timeout: float) -> bool:
+    """Publish the table as the node's obstacles and wait for its ``obstacles`` status event (the ``count``-th)."""
+    publisher.publish(MarkerArray(markers=[marker_from_shape(table, ns='table')]))
+
+    def taken() -> bool:
+        return sum(1 for s in client.statuses if s.get('event') == 'obstacles') >= count
+
+    return client.spin_until(taken, min(20.0, timeout))
+
