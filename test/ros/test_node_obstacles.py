@@ -6,7 +6,6 @@ them and the same set is solved, its markers drawing the links. A broken semanti
 and the robot kept.
 """
 
-import numpy as np
 import pytest
 from node_helpers import running_node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
