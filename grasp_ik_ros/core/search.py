@@ -363,7 +363,7 @@ class SearchContext:
         t = int(np.argmin(self.fixed_terms(prev.assignment) + np.abs(q0[:1] - self.ex_q) @ self.w_j))
         qs, error = refine_leaves(robot, q0, self.ex_q[[t, t]], pts, self.w_j, with_error=True,
                                   iterations=REFINE_ITERATIONS if self.params.refine else 0,
-                                  error=0.01 * self.params.tolerance)
+                                  error=0.1 * self.params.tolerance)
         ok = np.flatnonzero(error <= self.params.tolerance)
         if not len(ok):
             return []  # the joints did not reach the new contacts: a fresh search decides
