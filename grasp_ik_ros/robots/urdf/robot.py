@@ -39,7 +39,7 @@ from grasp_ik_ros.core.config import DEFAULT_FRICTION
 from grasp_ik_ros.core.robot import LIMIT_TOL, FingerSpec, Fingertips, JointKind, JointSpec, PartialIK, Robot
 from grasp_ik_ros.errors import RobotDescriptionError
 from grasp_ik_ros.robots.urdf.description import UrdfDescription, UrdfJointType, read_description
-from grasp_ik_ros.robots.urdf.hand import HandDescription, load_hand
+from grasp_ik_ros.robots.urdf.hand import MAX_POSTURE_JOINTS, HandDescription, load_hand
 from grasp_ik_ros.robots.urdf.kinematics import ContactPoint, KinematicModel
 
 if TYPE_CHECKING:
@@ -172,7 +172,9 @@ class UrdfRobot(Robot):
             home.append(float(value))
         default = default_hierarchy(kinematics)
         hierarchy = tuple(hand.hierarchy) + tuple(n for n in default if n not in hand.hierarchy)
-        posture_joints = tuple(hand.posture_joints) or elbow_like_joints(kinematics)
+        # the default: the arm's elbow-like joints, at most MAX_POSTURE_JOINTS of them (2^k classes; a long
+        # chain of parallel joints would otherwise give millions)
+        posture_joints = tuple(hand.posture_joints) or elbow_like_joints(kinematics)[:MAX_POSTURE_JOINTS]
         postures = posture_names(posture_joints)
         fingers = tuple(UrdfFinger(f.name, f.tip_link, f.contact_offset, f.pad_normal) for f in hand.fingers)
         return cls(description.name, joints, fingers, hierarchy, hand.base_frame,

@@ -178,3 +178,24 @@ def test_a_big_but_legal_urdf_loads_in_bounded_memory(tmp_path):
     assert big['joints'] == MAX_URDF_JOINTS
     grown = (big['peak_kb'] - big['before_kb']) / max(small['peak_kb'] - small['before_kb'], 1)
     assert big['peak_kb'] < 3 * small['peak_kb'], (small, big, grown)
+
+
+def _parallel_chain(joints: int) -> str:
+    """A planar arm of ``joints`` parallel revolute joints (every one elbow-like) with a two-finger gripper."""
+    out = ['<?xml version="1.0"?>', '<robot name="parallel">', '<link name="l0"/>']
+    for i in range(1, joints + 1):
+        out.append(f'<link name="l{i}"/><joint name="j{i}" type="revolute"><parent link="l{i - 1}"/>'
+                   f'<child link="l{i}"/><origin xyz="0.05 0 0"/><axis xyz="0 0 1"/>'
+                   '<limit lower="-1" upper="1"/></joint>')
+    for side, y in (('a', 1), ('b', -1)):
+        out.append(f'<link name="tip_{side}"/><joint name="slide_{side}" type="prismatic"><parent link="l{joints}"/>'
+                   f'<child link="tip_{side}"/><origin xyz="0.03 0 0"/><axis xyz="0 {y} 0"/>'
+                   '<limit lower="0" upper="0.05"/></joint>')
+    return '\n'.join(out + ['</robot>'])
+
+
+def test_a_long_chain_of_parallel_joints_gets_at_most_2_to_the_max_posture_classes(tmp_path):
+    # every joint of the chain is elbow-like: the default posture joints are capped, or 2^30 classes
+    robot = load_robot(_parallel_chain(30), write(tmp_path, 'hand.yaml', hand_yaml(['tip_a', 'tip_b'])))
+    assert len(robot.posture_joints) == MAX_POSTURE_JOINTS
+    assert len(robot.postures) == 2 ** MAX_POSTURE_JOINTS
