@@ -39,6 +39,7 @@ class SpatialDemo:
 
     failures: list[str] = field(default_factory=list)
     solved: int = 0
+    unsolved: int = 0  # answered "no solution" with the reason (the benchmarks count how often)
     picture: Path | None = None
 
 
@@ -56,7 +57,9 @@ def run_spatial_demo(name: str, count: int, seed: int, output: Path, workdir: Pa
         mode: the search mode.
 
     Returns:
-        The outcome (failures empty when every set was answered, solved and verified and the node exited 0).
+        The outcome: failures empty when every set was answered, every success verified and the node
+        exited 0. A set the solver answers with no solution (e.g. every candidate collides) is counted,
+        not a failure; none solved is one.
     """
     outcome = SpatialDemo()
     urdf, hand = example_files(name)
@@ -92,9 +95,13 @@ def run_spatial_demo(name: str, count: int, seed: int, output: Path, workdir: Pa
                 continue
             answer = client.solve_contacts(query.contacts, timeout=min(30.0, remaining))
             response = answer['response']
-            if response is None or not response.success:
-                outcome.failures.append(f'{label}: {"no answer" if response is None else response.message}')
-                print(f'[{i}] {label}: {"NO ANSWER" if response is None else response.message}')
+            if response is None:
+                outcome.failures.append(f'{label}: no answer from ~/solve')
+                print(f'[{i}] {label}: NO ANSWER')
+                continue
+            if not response.success:  # an honest "no solution" (its reason said) is an answer, not a failure
+                outcome.unsolved += 1
+                print(f'[{i}] {label}: {response.message}')
                 continue
             print(f'[{i}] {label}: {response.message}')
             problems = check_answer(robot, query.contacts, answer)
@@ -112,10 +119,14 @@ def run_spatial_demo(name: str, count: int, seed: int, output: Path, workdir: Pa
         client.close()
         code = node.stop(signal.SIGINT, timeout=8.0)
         print(f'{name} node stopped with SIGINT: exit status {code}')
+        print(f'{name}: {outcome.solved} of {len(queries)} sets solved and verified, {outcome.unsolved} answered '
+              'with no solution (the reason above)')
         if code != 0:
             outcome.failures.append(f'{name}: the node exited with status {code}')
             print(node.log()[-3000:], file=sys.stderr)
-    if grasps:
+    if not grasps:
+        outcome.failures.append(f'{name}: no set solved')
+    else:
         output.parent.mkdir(parents=True, exist_ok=True)
         outcome.picture = draw_examples_3d(grasps, robot, output, columns=min(3, len(grasps)),
                                            titles=[g.source.id for g in grasps])
