@@ -75,7 +75,13 @@ from grasp_ik_ros.ros.inputs import ContourBuffer, JointStateSlot, LatestSlot, Q
 from grasp_ik_ros.ros.intake import Intake, IntakeStats
 from grasp_ik_ros.ros.markers import result_to_markers
 from grasp_ik_ros.ros.outbox import LatchedOutput, Outbox
-from grasp_ik_ros.ros.parameters import descriptor, parameter_problem, parameter_table, solver_params
+from grasp_ik_ros.ros.parameters import (
+    descriptor,
+    parameter_problem,
+    parameter_table,
+    solver_params,
+    unknown_parameters,
+)
 from grasp_ik_ros.ros.receivers import MAX_CONTOUR_MESSAGE_VERTICES, MAX_SHAPE_MESSAGE_BYTES, InputReceivers
 from grasp_ik_ros.ros.teaching import TeachingSession, check_teach_folder, extended
 
@@ -181,7 +187,10 @@ class GraspIKNode(InputReceivers, Node):
         recovered = self._teaching.recover(self._robot)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         ok, message = self.reload_examples()
-        message = '; '.join([*recovered, message])
+        unknown = unknown_parameters(self._parameter_overrides)  # a misspelt one is never ignored in silence
+        for line in unknown:
+            self.get_logger().warning(line)
+        message = '; '.join([*recovered, message, *unknown])
         self._create_entities()
         self._worker = threading.Thread(target=self._work, name='grasp_ik_auto_solve', daemon=True)
         self._worker.start()

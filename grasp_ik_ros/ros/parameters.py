@@ -8,6 +8,7 @@ row with its default (a test holds it to this table).
 
 from __future__ import annotations
 
+import difflib
 import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -180,3 +181,26 @@ def parameter_problem(name: str, value, examples_loaded: int | None) -> str:
         except InvalidParameterError as exc:
             return str(exc)
     return ''
+
+
+#: Parameters rclpy itself reads (and the standard QoS overrides' prefix): not the node's, never unknown.
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+QOS_OVERRIDES_PREFIX = 'qos_overrides.'
+
+
+def unknown_parameters(names, declared=None) -> list[str]:
+    """One sentence per given parameter the node does not have (a misspelt one is otherwise dropped in silence).
+
+    Args:
+        names: the parameters given (from a ``--params-file`` or ``-p``).
+        declared: the node's parameter names (default: :func:`parameter_table`'s).
+    """
+    declared = tuple(row.name for row in parameter_table()) if declared is None else tuple(declared)
+    unknown = [n for n in names if n not in declared and n not in RCLPY_PARAMETERS
+               and not n.startswith(QOS_OVERRIDES_PREFIX)]
+    out = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, declared, n=1, cutoff=0.75)
+        hint = f' (did you mean {close[0]!r}?)' if close else ''
+        out.append(f'unknown parameter {name!r} ignored{hint}; the node has: {", ".join(declared)}')
+    return out

@@ -231,3 +231,18 @@ def test_auto_solve_worker_solves_or_counts_every_set(make_node, data):
     assert counters['received'] == len(sets)
     assert counters['solved'] + counters['failed'] + counters['dropped'] == len(sets)
     assert counters['dropped'] > 0  # handed over faster than the solver
+
+
+def test_a_misspelt_parameter_is_not_ignored_in_silence(make_node, data, capfd):
+    node = make_node(examples=str(data['bag']), serch_mode='full', alpha=0.3)
+    log = capfd.readouterr().err  # a warning in the log (and the same sentence in the start event of ~/status)
+    assert "unknown parameter 'serch_mode' ignored (did you mean 'search_mode'?)" in log, log
+    assert node.get_parameter('search_mode').value == 'imitate' and node.get_parameter('alpha').value == 0.3
+
+
+def test_rclpy_and_qos_override_parameters_are_not_unknown():
+    from grasp_ik_ros.ros.parameters import unknown_parameters
+
+    given = ['use_sim_time', 'qos_overrides./contact_points.subscription.depth', 'examples', 'resolutoin']
+    assert unknown_parameters(given) == [unknown_parameters(['resolutoin'])[0]]
+    assert "(did you mean 'resolution'?)" in unknown_parameters(['resolutoin'])[0]
