@@ -81,6 +81,11 @@ class SearchContext:
         self.posture = preferences.posture
         self._ref_postures = robot.postures_of(refs.joints)
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
+        #: Branch and bound on (k_best 1): assignments whose bound reaches the best leaf are not searched.
+        self.bounded = True
+        #: Whether the bound left an assignment or a first level's leaves unsearched (the solver searches them
+        #: when every candidate failed the answer's check: the bound came from leaves that were no answer).
+        self.pruned = False
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -323,14 +328,16 @@ class SearchContext:
             first_round = False
             while pending and len(batch) < size:
                 bound, assignment = pending.pop(0)
-                if self.params.k_best == 1 and bound >= best:
+                if self.params.k_best == 1 and self.bounded and bound >= best:
+                    self.pruned = True
                     pending = []
                     break
                 leaf = tree.assignment_leaf(assignment)
                 if leaf is None:
                     continue
-                qs = self._first_level_leaves(leaf, best)
+                qs = self._first_level_leaves(leaf, best if self.bounded else math.inf)
                 if qs is not None:
+                    self.pruned |= not len(qs) and best < math.inf
                     if len(qs):  # (none: bounded out)
                         found = self._ranked(assignment, qs)
                         cands.extend(found)

@@ -197,6 +197,14 @@ class GraspSolver:
             return res
         search_ms = (time.perf_counter() - ts) * 1e3
         res = self._result(ctx, cands, params, t0, feat_ms, search_ms)
+        if not res.success and res.reason.startswith(CHECK_FAILED) and ctx.pruned:
+            # the bound that left assignments unsearched came from leaves that failed the check: search them all
+            ctx = SearchContext(self, refs, params, tree, prefs, previous)
+            ctx.bounded = False
+            res = self._result(ctx, ctx.search(), params, t0, feat_ms, (time.perf_counter() - ts) * 1e3)
+            if res.success:
+                notes.append('every candidate within the bound failed the check; the assignments it had left '
+                             'out were searched')
         if notes:
             res.stats['notes'] = notes
         if (not res.success and res.reason.startswith(CHECK_FAILED) and db is not None
