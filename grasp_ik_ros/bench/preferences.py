@@ -307,7 +307,11 @@ def run_profile(
             tm = time.perf_counter()
             pref = solvers['imitate'].preferences(q.contacts)
             times['model'].append((time.perf_counter() - tm) * 1e3)
-            picks['model'] = (tuple(int(c) for c in pref.assignment), str(pref.posture))
+            if pref.assignment is not None:
+                model_assignment = tuple(int(c) for c in pref.assignment)
+            else:  # the model is silent on assignments (the paper's d_F ordering predicts them as well): that one
+                model_assignment = tuple(int(c) for c in db.nearest(q.contacts, 1)[0].ordering)
+            picks['model'] = (model_assignment, str(pref.posture))
         habit = q.truth.extra.get('habit', {})
         for col, ok, index, truth, key in (
             ('posture', len(postures) >= 2, 1, truth_posture, 'preferred_posture'),
