@@ -245,12 +245,7 @@ def parse_urdf(text: str, source: str = '<urdf text>') -> UrdfDescription:
             bad numbers, missing limits, or a ``<mimic>`` of an unknown joint or in a cycle.
     """
     check_urdf_bytes(len(text), source)  # before ElementTree parses it
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise RobotDescriptionError(f'{source}: not valid XML: {exc}') from None
-    if root.tag != 'robot':
-        raise RobotDescriptionError(f'{source}: the root element is <{root.tag}>; a URDF has <robot>')
+    root = robot_root(text, source, 'a URDF')
     check_urdf_counts(root, source)
     links: list[str] = []
     link_set: set[str] = set()
@@ -309,6 +304,21 @@ def _check_mimics(description: UrdfDescription) -> None:
             on_path.add(leader.name)
             cur = leader
         done.update(seen)
+
+
+def robot_root(text: str, source: str, kind: str) -> ET.Element:
+    """The ``<robot>`` root element of a URDF or SRDF text (``kind``: 'a URDF', 'an SRDF', in the error).
+
+    Raises:
+        RobotDescriptionError: not valid XML, or a root other than ``<robot>`` (naming ``source``).
+    """
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise RobotDescriptionError(f'{source}: not valid XML: {exc}') from None
+    if root.tag != 'robot':
+        raise RobotDescriptionError(f'{source}: the root element is <{root.tag}>; {kind} has <robot>')
+    return root
 
 
 def check_urdf_bytes(size: int, source: str) -> None:

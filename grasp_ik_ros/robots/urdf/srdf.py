@@ -6,10 +6,10 @@ against each other (MoveIt's convention). Everything else of the SRDF is ignored
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.robots.urdf.description import robot_root
 
 #: Largest SRDF read (bytes).
 MAX_SRDF_BYTES = 16 * 2**20
@@ -46,12 +46,7 @@ def disabled_pairs(source: str | Path) -> frozenset[frozenset[str]]:
             without both link names.
     """
     text, where = read_srdf_text(source)
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise RobotDescriptionError(f'{where}: not valid XML: {exc}') from None
-    if root.tag != 'robot':
-        raise RobotDescriptionError(f'{where}: the root element is <{root.tag}>; an SRDF has <robot>')
+    root = robot_root(text, where, 'an SRDF')
     pairs = set()
     for i, element in enumerate(root.iter('disable_collisions')):
         a, b = element.get('link1'), element.get('link2')
