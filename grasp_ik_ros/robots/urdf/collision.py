@@ -19,8 +19,12 @@ What a grasp ``q`` must keep clear (signed distances by python-fcl's GJK/EPA; ne
 * **itself**: every pair of links on different rigid bodies, except adjacent bodies (one moving
   joint apart, links without geometry skipped as MoveIt does) and the pairs an SRDF disables.
 
-Only pairs whose bounding spheres come closer than needed are given to fcl (the broad phase); the
-link placements are one batched product of the kinematics' frame poses.
+Only pairs that may come closer than needed are given to fcl (the broad phase): the geometries'
+bounding spheres, and against a convex shape (a box table, a primitive object) each geometry's
+bounding box against the shape's face planes, both lower bounds of the signed distance; a check
+without the clearance asked skips every pair whose bound is above its allowed depth. A shape's fcl
+geometry is made once per content (the same table under every object is one). The link placements
+are one batched product of the kinematics' frame poses.
 """
 
 from __future__ import annotations
@@ -139,6 +143,45 @@ class _Geometry:
     drawing: tuple = ()  # ('box', size) / ('cylinder', (radius, length)) / ('sphere', radius) / ('mesh', (v, f))
 
 
+def _box_of(drawing: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """(centre (3,), half extents (3,)) of a geometry's bounding box in its own frame (from its drawing)."""
+    kind, value = drawing
+    if kind == 'box':
+        return np.zeros(3), 0.5 * np.asarray(value, dtype=float)
+    if kind == 'cylinder':
+        return np.zeros(3), np.array([value[0], value[0], 0.5 * value[1]])
+    if kind == 'sphere':
+        return np.zeros(3), np.full(3, float(value))
+    lo, hi = value[0].min(axis=0), value[0].max(axis=0)
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def _planes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F, 4) unit outward normals and offsets of a closed mesh's faces (``n . x - d``: > 0 outside a face)."""
+    a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    return np.column_stack([n, np.einsum('ij,ij->i', n, a)])
+
+
+#: A mesh is taken as convex without a hull when no vertex is farther outside a face's plane than this
+#: fraction of its size (the rounding of a primitive's vertices); above :data:`CONVEX_TEST_SIZE` vertex-face
+#: products the hull decides.
+CONVEX_RTOL = 1e-9
+CONVEX_TEST_SIZE = 2_000_000
+
+
+def _is_convex(vertices: np.ndarray, faces: np.ndarray, planes: np.ndarray) -> bool | None:
+    """True/False when every vertex is behind every face plane (a closed, outward mesh: convex); None: too big.
+
+    ``vertices``: those the faces use.
+    """
+    if len(vertices) * len(faces) > CONVEX_TEST_SIZE:
+        return None
+    size = float(np.max(np.ptp(vertices, axis=0)))
+    return bool(np.max(vertices @ planes[:, :3].T - planes[:, 3]) <= CONVEX_RTOL * size)
+
+
 def _sphere_of(vertices: np.ndarray) -> tuple[np.ndarray, float]:
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     center = 0.5 * (lo + hi)
@@ -234,6 +277,10 @@ class CollisionModel:
         self.local = np.array([g.local for g in geometries]).reshape(-1, 4, 4)
         self.centers = np.array([g.center for g in geometries]).reshape(-1, 3)
         self.radii = np.array([g.radius for g in geometries], dtype=float)
+        # each geometry's bounding box in its own frame: the broad phase against a scene shape's planes
+        boxes = [_box_of(g.drawing) for g in geometries]
+        self.box_centers = np.array([b[0] for b in boxes]).reshape(-1, 3)
+        self.box_half = np.array([b[1] for b in boxes]).reshape(-1, 3)
         # a finger's pad: the geometry of its tip link and of the links fixed to it (the Allegro's distal
         # phalanx carries the tip sphere)
         tip_slot = {int(s): g.link for g, s in zip(geometries, slots) if g.link in self.tip_links}
@@ -241,7 +288,8 @@ class CollisionModel:
         self.pad = np.array([t is not None for t in self.pad_tip], dtype=bool)
         self.self_pairs = self_pairs.reshape(-1, 2)
         self.notes = tuple(notes)
-        self._scene: dict[int, tuple[object, object, np.ndarray, float]] = {}
+        self._scene: dict[int, tuple] = {}  # by the shape's identity: (shape, entry)
+        self._content: dict[tuple[bytes, bytes], tuple] = {}  # by its vertices and faces: entry
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -358,31 +406,68 @@ class CollisionModel:
         return out
 
     def _shape_entry(self, shape):
-        """(fcl object, convex?, bounding centre, radius) of a Shape, cached by identity."""
+        """(fcl object, convex?, bounding centre, radius, planes) of a Shape, cached by identity and by content.
+
+        ``planes`` (F, 4): a convex shape's faces, for the broad phase (None: a shape that is not convex).
+        A convex mesh is its own fcl ``Convex``; a mesh that is not, a ``BVHModel`` of its triangles.
+        """
         hit = self._scene.get(id(shape))
         if hit is not None and hit[0] is shape:
-            return hit[1:]
-        fcl = _fcl()
+            return hit[1]
         verts = np.asarray(shape.vertices, dtype=float)
         faces = np.asarray(shape.faces, dtype=np.int64)
-        try:
-            hull = _hull(verts, 'shape')
-            convex = abs(float(hull.volume) - float(shape.volume)) <= 1e-6 * float(hull.volume)
-        except RobotDescriptionError:
-            hull, convex = None, False
+        key = (verts.tobytes(), faces.tobytes())
+        entry = self._content.get(key)
+        if entry is None:
+            entry = self._content[key] = self._scene_geometry(shape, verts, faces)
+            if len(self._content) > 64:
+                self._content.pop(next(iter(self._content)))
+        if len(self._scene) > 64:
+            self._scene.clear()
+        self._scene[id(shape)] = (shape, entry)
+        return entry
+
+    @staticmethod
+    def _scene_geometry(shape, verts: np.ndarray, faces: np.ndarray) -> tuple:
+        """:meth:`_shape_entry`'s entry, made."""
+        fcl = _fcl()
+        used = np.unique(faces)
+        if len(used) < len(verts):  # vertices no face uses: left out (they are not the solid's)
+            verts, faces = verts[used], np.searchsorted(used, faces)
+        planes = _planes(verts, faces)
+        convex = _is_convex(verts, faces, planes)
+        if convex is None:  # too big for the plane test: the hull decides
+            try:
+                hull = _hull(verts, 'shape')
+                convex = abs(float(hull.volume) - float(shape.volume)) <= 1e-6 * float(hull.volume)
+            except RobotDescriptionError:
+                convex = False
+            if convex:
+                verts, faces = np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces)
+                planes = _planes(verts, faces)
         if convex:
-            geom = _convex(np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces))
-        else:
+            geom = _convex(verts, faces)
+        else:  # its triangles; the planes of its hull would not bound fcl's depths of a mesh from below
+            planes = None
             geom = fcl.BVHModel()
             geom.beginModel(len(verts), len(faces))
             geom.addSubModel(verts, faces)
             geom.endModel()
         center, radius = _sphere_of(verts)
-        entry = (fcl.CollisionObject(geom, fcl.Transform()), convex, center, radius)
-        if len(self._scene) > 32:
-            self._scene.clear()
-        self._scene[id(shape)] = (shape,) + entry
-        return entry
+        return fcl.CollisionObject(geom, fcl.Transform()), convex, center, radius, planes
+
+    def _plane_gaps(self, placed: np.ndarray, planes: np.ndarray) -> np.ndarray:
+        """(G,) lower bounds of each placed geometry's signed distance to a convex set (its face planes).
+
+        Every point of a geometry is in its placed bounding box, whose lowest value of ``n . x - d`` over a
+        face's plane is at most any of its points'; the largest over the faces bounds the signed distance
+        from below (outside: the distance; inside: a translation that far along that normal separates them).
+        """
+        rot = placed[:, :3, :3]
+        centers = (rot @ self.box_centers[:, :, None])[:, :, 0] + placed[:, :3, 3]
+        axes = rot * self.box_half[:, None, :]  # (G, 3, 3): column i = the box's half axis i
+        reach = np.abs(planes[:, :3] @ axes).sum(axis=2)  # (G, F): the box's half width along each normal
+        return np.max(centers @ planes[:, :3].T - planes[:, 3] - reach, axis=1)
 
     # ------------------------------------------------------------------ the check
     def check(self, q, shape=None, obstacles: Sequence = (), clearance: bool = True,
@@ -402,7 +487,7 @@ class CollisionModel:
         if not self.geometries:
             return CollisionReport([], None, '', self.notes)
         placed = self.placements(q)
-        centers = np.einsum('gij,gj->gi', placed[:, :3, :3], self.centers) + placed[:, :3, 3]
+        centers = (placed[:, :3, :3] @ self.centers[:, :, None])[:, :, 0] + placed[:, :3, 3]
         pad_allowed = np.where(self.pad, PAD_TOLERANCE, TOLERANCE)
         for g in np.flatnonzero(self.pad) if pads else ():
             hold = pads.get(self.pad_tip[g])
@@ -424,9 +509,11 @@ class CollisionModel:
         scene += [(name, ob, False) for name, ob in zip(names, obstacles)]
         entries = []
         for s, (name, sh, is_object) in enumerate(scene):
-            obj, convex, c, r = self._shape_entry(sh)
+            obj, convex, c, r, planes = self._shape_entry(sh)
             entries.append((name, obj, convex, sh))
             gap = np.linalg.norm(centers - c, axis=1) - self.radii - r
+            if planes is not None:
+                gap = np.maximum(gap, self._plane_gaps(placed, planes))
             bounds.append(gap)
             allowed.append(pad_allowed if is_object else np.full(len(gap), TOLERANCE))
             first.append(np.arange(len(gap)))
@@ -452,6 +539,8 @@ class CollisionModel:
             lb = float(bound[k])
             if lb > 0.0 and (not clearance or (best is not None and lb >= best.distance)):
                 break
+            if not clearance and lb >= -allow[k]:
+                continue  # the pair is at least this far apart: no collision (no clearance asked)
             g, o = int(fi[k]), int(se[k])
             if o >= 0:
                 d = fcl.distance(place(g), place(o), request, fcl.DistanceResult())

@@ -10,6 +10,7 @@ from grasp_ik_ros.bench.collisions import MeshReference, box_depth, shape_depth
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.shapes import Shape, pose_matrix
 from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.robots.urdf.collision import OBJECT as OBJECT_NAME
 from grasp_ik_ros.robots.urdf.collision import PAD_TOLERANCE
 from grasp_ik_ros.robots.urdf.examples import example_files, example_robot_data_dir
 from grasp_ik_ros.robots.urdf.packages import UnresolvedUri, resolve_uri
@@ -272,3 +273,66 @@ def test_the_pads_may_touch_the_object_at_their_contacts_only():
 
 def cube_pose(rot, mid):
     return np.block([[rot, mid[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+
+
+def _l_shape(robot, center) -> Shape:
+    """A non-convex L-shaped block (two boxes welded: 12 vertices) around ``center``."""
+    x = [0.0, 0.06, 0.12]
+    y = [0.0, 0.06, 0.12]
+    verts, faces = [], []
+    # an L in the xy plane extruded along z: the outline, then two caps (triangulated by hand)
+    outline = [(x[0], y[0]), (x[2], y[0]), (x[2], y[1]), (x[1], y[1]), (x[1], y[2]), (x[0], y[2])]
+    for z in (0.0, 0.08):
+        verts += [(px, py, z) for px, py in outline]
+    bottom = [(0, 2, 1), (0, 3, 2), (0, 4, 3), (0, 5, 4)]
+    faces += bottom + [(a + 6, c + 6, b + 6) for a, b, c in bottom]
+    for i in range(6):
+        j = (i + 1) % 6
+        faces += [(i, j, j + 6), (i, j + 6, i + 6)]
+    v = np.array(verts) - [0.06, 0.06, 0.04] + center
+    return Shape.mesh(v, np.array(faces), frame_id=robot.base_frame)
+
+
+@pytest.mark.parametrize('name', ['panda', 'ur5_allegro'])
+def test_the_broad_phase_skips_no_pair_the_distances_find(name):
+    """The check finds the collisions fcl finds on every pair (convex and L-shaped objects, a table near the hand).
+
+    A convex shape's bound (each geometry's bounding box against its face planes) is at most the signed
+    distance; the same table as another Shape object is one cached geometry.
+    """
+    import fcl
+
+    robot = example_robot(name)
+    model = robot.collision
+    rng = np.random.default_rng(11)
+    found = 0
+    for trial in range(30):
+        q = rng.uniform(robot.lower, robot.upper)
+        hand = robot.fingertips(q).points.mean(axis=0)
+        where = hand + rng.uniform(-0.08, 0.08, 3)
+        shape = (_l_shape(robot, where) if trial % 2 else
+                 Shape.cylinder(rng.uniform(0.02, 0.08), rng.uniform(0.05, 0.2), pose_matrix(where),
+                                frame_id=robot.base_frame))
+        table = Shape.box([1.5, 1.5, 0.02], pose_matrix([0.3, 0.0, hand[2] - rng.uniform(-0.05, 0.2)]),
+                          frame_id=robot.base_frame)
+        placed = model.placements(q)
+        brute = set()
+        for label, sh in ((OBJECT_NAME, shape), ('obstacle 0', table)):
+            obj, convex, _c, _r, planes = model._shape_entry(sh)
+            assert convex == (sh is table or trial % 2 == 0) and (planes is None) == (not convex)
+            bound = model._plane_gaps(placed, planes) if convex else None
+            for g, geometry in enumerate(model.geometries):
+                pose = placed[g]
+                geometry.fcl.setTransform(fcl.Transform(pose[:3, :3], pose[:3, 3]))
+                d = model._shape_distance(geometry.fcl, obj, convex, sh, pose)
+                assert bound is None or bound[g] <= d + 1e-9 * max(1.0, abs(d)), (geometry.link, label, bound[g], d)
+                allowed = PAD_TOLERANCE if label == OBJECT_NAME and model.pad[g] else 1e-6
+                if d < -allowed:
+                    brute.add((geometry.link, label))
+        hits = model.check(q, shape, (table,), clearance=False, pads={}).collisions
+        assert {(h.first, h.second) for h in hits if h.obstacle} == brute
+        found += bool(brute)
+    assert found >= 5, found
+    a = Shape.box([1.0, 1.0, 0.02], pose_matrix([0.4, 0, -0.01]), frame_id=robot.base_frame)
+    b = Shape.box([1.0, 1.0, 0.02], pose_matrix([0.4, 0, -0.01]), frame_id=robot.base_frame)
+    assert model._shape_entry(a)[0] is model._shape_entry(b)[0]
