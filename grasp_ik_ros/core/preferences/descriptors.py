@@ -13,9 +13,12 @@ group           columns
                 values sorted over the contacts
 ``place``       where the grasp is in the robot's base frame: the contacts' centroid (x, y, z), metres
 ``bearing``     the direction of the grasp from the base: cos and sin of its azimuth, its elevation
+``reach``       how far the grasp is from the base: the centroid's horizontal distance from the base's
+                z axis and its distance from the base's origin, metres
 ``size``        log of the contacts' largest pairwise distance; log of the object's extents along its
                 principal axes (a 3-D shape) or of the square root of its area (a contour)
-``form``        the feature set's form descriptors (3-D shapes: elongation, flatness, fill, ...)
+``form``        the feature set's form descriptors (3-D shapes: elongation, flatness, fill, ...); for a
+                planar contour (:func:`contour_form`): elongation, concavity, compactness, sharpness
 ``normals``     the contacts' outward normals seen from the robot (radial, left, up), sorted per axis
 ==============  =======================================================================================
 
@@ -37,10 +40,10 @@ import numpy as np
 
 from grasp_ik_ros.core.contacts import ContactSet, polygon_signed_area
 
-__all__ = ['GROUPS', 'Descriptors', 'describe', 'egocentric', 'side_directions', 'side_patterns']
+__all__ = ['GROUPS', 'Descriptors', 'contour_form', 'describe', 'egocentric', 'side_directions', 'side_patterns']
 
 #: The descriptor groups, in the order of the module docstring's table.
-GROUPS = ('features', 'place', 'bearing', 'size', 'form', 'normals')
+GROUPS = ('features', 'place', 'bearing', 'reach', 'size', 'form', 'normals')
 
 #: A centroid nearer than this (m) to the base's vertical axis has no azimuth: the frame's x axis is taken.
 MIN_RADIAL = 1e-9
@@ -119,6 +122,9 @@ def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups
         az = math.atan2(centre[1], centre[0])
         values['bearing'] = np.array([math.cos(az), math.sin(az), math.atan2(centre[2], max(radial, 1e-9))])
         masks['bearing'] = np.ones(3, dtype=bool)
+    if 'reach' in groups:
+        values['reach'] = np.array([math.hypot(centre[0], centre[1]), float(np.linalg.norm(centre))])
+        masks['reach'] = np.ones(2, dtype=bool)
     if 'size' in groups:
         values['size'], masks['size'] = _size(contacts, points)
     if 'normals' in groups:
@@ -126,6 +132,10 @@ def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups
         masks['normals'] = np.ones(values['normals'].shape, dtype=bool)
     if {'features', 'form'} & set(groups):
         _paper_features(values, masks, feature_values, feature_set)
+        if 'form' in groups and contacts.shape is None and contacts.contour is not None and not len(values['form']):
+            values['form'] = contour_form(np.asarray(contacts.contour, dtype=float)[:, :2])
+            masks['form'] = np.isfinite(values['form'])
+            values['form'] = np.where(masks['form'], values['form'], 0.0)
     return Descriptors(values, masks)
 
 
@@ -148,6 +158,54 @@ def _paper_features(values: dict, masks: dict, feature_values, feature_set) -> N
         masks['features'] = np.zeros(0, dtype=bool)
         values['form'] = np.zeros(0)
         masks['form'] = np.zeros(0, dtype=bool)
+
+
+#: A contour's turn sharper than this (rad) is a corner (:func:`contour_form`'s sharpness).
+CORNER_TURN = math.radians(20.0)
+
+
+def contour_form(contour: np.ndarray) -> np.ndarray:
+    """``(4,)`` a planar contour's form, independent of its size, place and sampling (NaN where undefined).
+
+    * elongation: ``sqrt(l2 / l1)`` of the second moments of its area (1: as round as a disc or a square);
+    * concavity: the share of its turning made the other way round (0: convex; an L shape 1/6);
+    * compactness: ``4 pi A / P^2`` (1: a disc; a square 0.79, a triangle 0.60);
+    * sharpness: the share of its turning made at corners (turns sharper than :data:`CORNER_TURN`):
+      1 for a polygon, 0 for a smooth outline, however finely either is sampled.
+    """
+    c = np.asarray(contour, dtype=float)
+    out = np.full(4, np.nan)
+    if len(c) < 3:
+        return out
+    signed = polygon_signed_area(c)
+    area = abs(signed)
+    edges = np.roll(c, -1, axis=0) - c
+    lengths = np.linalg.norm(edges, axis=1)
+    perimeter = float(lengths.sum())
+    if area <= 1e-12 or perimeter <= 0.0:
+        return out
+    # second moments of the area (a polygon's exact ones, by its triangles from the origin)
+    x, y = c[:, 0] - c[:, 0].mean(), c[:, 1] - c[:, 1].mean()
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    a = cross.sum() / 2.0
+    cx = ((x + xn) * cross).sum() / (6.0 * a)
+    cy = ((y + yn) * cross).sum() / (6.0 * a)
+    ixx = ((x * x + x * xn + xn * xn) * cross).sum() / (12.0 * a) - cx * cx
+    iyy = ((y * y + y * yn + yn * yn) * cross).sum() / (12.0 * a) - cy * cy
+    ixy = ((x * yn + 2 * x * y + 2 * xn * yn + xn * y) * cross).sum() / (24.0 * a) - cx * cy
+    low, high = np.linalg.eigvalsh(np.array([[ixx, ixy], [ixy, iyy]]))
+    out[0] = math.sqrt(max(low, 0.0) / high) if high > 0 else np.nan
+    out[2] = 4.0 * math.pi * area / (perimeter * perimeter)
+    keep = lengths > 1e-12
+    heading = np.arctan2(edges[keep, 1], edges[keep, 0])
+    turn = ((np.roll(heading, -1) - heading + math.pi) % (2.0 * math.pi) - math.pi) * math.copysign(1.0, signed)
+    size = np.abs(turn)
+    total = float(size.sum())
+    if total > 0:
+        out[1] = float(size[turn < 0].sum()) / total
+        out[3] = float(size[size > CORNER_TURN].sum()) / total
+    return out
 
 
 def side_directions(points, orderings: np.ndarray) -> np.ndarray:
