@@ -5,7 +5,8 @@ loads the shipped Panda bag (examples/panda_examples, picked by joint names). He
 of the 3-D demonstrator are written to a rosbag2 bag (3-D PoseArrays in ``panda_link0``, the
 outward normal as each pose's x axis, and each object's shape as a Marker TRIANGLE_LIST with the same
 stamp, logged 0.1 s before its contacts) and replayed in time order into the node in ``auto_solve``
-mode; every answer must be FK-valid and equal what GraspSolver gives in-process on the same input
+mode, each object once the node has answered the one before (so auto_solve has nothing to drop,
+however slow the machine); every answer must be FK-valid and equal what GraspSolver gives in-process on the same input
 (the contacts through the PoseArray, the shape paired).
 """
 
@@ -38,6 +39,13 @@ SHAPE = '/grasp_ik_node/shape'
 SPACING_NS = 500_000_000
 SHAPE_LEAD_NS = 100_000_000  # a shape is logged this long before its contact set (same header stamp)
 ROBOT = example_robot('panda')
+#: A generous bound (s) of the wait for each answer: a loaded machine takes longer, never a different path.
+ANSWER_TIMEOUT = 60.0
+
+
+def solved_stamps(client) -> set[str]:
+    """The stamps of the contact sets whose ``solve`` event the client has."""
+    return {s['stamp'] for s in client.statuses if s.get('event') == 'solve'}
 
 
 def write_replay_bag(path, queries, start_ns=100 * NS):
@@ -70,23 +78,29 @@ def test_a_3d_bag_replayed_into_a_panda_node_is_answered_like_the_in_process_sol
     try:
         assert client.wait_ready(60.0, process=proc), proc.log()[-4000:]
         with Reader(bag) as reader:
-            t0 = time.monotonic()
-            first = None
+            last_wall = last_log = None
+            pending = None  # the stamp of the contact set last sent, until the node has answered it
             for conn, log_ns, raw in reader.messages():
-                first = log_ns if first is None else first
-                delay = (log_ns - first) / NS - (time.monotonic() - t0)
-                if delay > 0:
-                    client.spin_for(delay)
+                if pending is not None:
+                    # the next object only once the node has answered this one: a solve longer than the recorded
+                    # gap (a loaded machine) would otherwise have auto_solve drop the set as superseded
+                    assert client.spin_until(lambda p=pending: p in solved_stamps(client), ANSWER_TIMEOUT), \
+                        proc.log()[-3000:]
+                    pending = None
+                if last_wall is not None:
+                    delay = (log_ns - last_log) / NS - (time.monotonic() - last_wall)
+                    if delay > 0:
+                        client.spin_for(delay)
                 if conn.topic == SHAPE:
                     client.pub_shape.publish(deserialize_message(bytes(raw), Marker))
                 else:
-                    client.pub_contacts.publish(deserialize_message(bytes(raw), PoseArray))
+                    msg = deserialize_message(bytes(raw), PoseArray)
+                    client.pub_contacts.publish(msg)
+                    pending = ros_convert.format_stamp(msg.header.stamp)
+                last_wall, last_log = time.monotonic(), log_ns
         keys = {f'{k // NS}.{k % NS:09d}' for k in stamps}
-
-        def answered():
-            return keys <= {s['stamp'] for s in client.statuses if s.get('event') == 'solve'}
-
-        assert client.spin_until(answered, 60.0), proc.log()[-3000:]
+        assert client.spin_until(lambda: keys <= solved_stamps(client), ANSWER_TIMEOUT), proc.log()[-3000:]
+        assert 'auto_solve: dropped' not in proc.log(), proc.log()[-3000:]  # one set at a time: none superseded
         client.spin_for(0.3)
         solutions = {ros_convert.stamp_key(m.header.stamp): m for m in client.solutions}
         events = {s['stamp']: s for s in client.statuses if s.get('event') == 'solve'}
