@@ -124,3 +124,28 @@ def compiled_completion_ready() -> None:
     from grasp_ik_ros.robots.urdf.examples import example_robot
 
     example_robot('scara').warm_up()
+
+
+@pytest.fixture(scope='session')
+def recordings_3d():
+    """``Demonstrator3D(robot, seed=0).record(6, seed=3)`` of an example robot, recorded once per session.
+
+    A UR5 + Allegro recording of 6 objects takes 15-30 s (ungraspable objects are replaced); the
+    demonstrator's tests and the 3-D bag tests read the same one (none may change it).
+
+    Returns:
+        A function of the robot's name giving ``(robot, demonstrator, examples)``.
+    """
+    from grasp_ik_ros.robots.urdf.examples import example_robot
+    from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
+
+    made: dict = {}
+
+    def recording(name: str):
+        if name not in made:
+            robot = example_robot(name)
+            demo = Demonstrator3D(robot, seed=0)
+            made[name] = (robot, demo, tuple(demo.record(6, seed=3)))
+        return made[name]
+
+    return recording

@@ -14,9 +14,10 @@ from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
 
 
 @pytest.fixture(scope='module', params=('panda', 'ur5_allegro'))
-def recorded(request):
-    robot = example_robot(request.param)
-    return robot, Demonstrator3D(robot, seed=1).record(3, seed=1)
+def recorded(request, recordings_3d):
+    """6 recorded examples of the robot: the session's recording (test/conftest.py), shared with test_demonstrator3d."""
+    robot, _demo, examples = recordings_3d(request.param)
+    return robot, examples
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])

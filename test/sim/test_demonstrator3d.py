@@ -15,10 +15,9 @@ ROBOTS = ('panda', 'ur5_allegro')
 
 
 @pytest.fixture(scope='module', params=ROBOTS)
-def recording(request):
-    robot = example_robot(request.param)
-    demo = Demonstrator3D(robot, seed=0)
-    return robot, demo, demo.record(6, seed=3)
+def recording(request, recordings_3d):
+    """``Demonstrator3D(robot, seed=0).record(6, seed=3)``, the session's (test/conftest.py; test_bags3d reads it)."""
+    return recordings_3d(request.param)
 
 
 def test_examples_lie_on_the_surface_and_pass_the_fk_check(recording):
