@@ -69,12 +69,20 @@ def choice(robot, result) -> tuple | None:
 
 
 def one_shot(solver, count: int, seed: int) -> dict:
-    """The one-shot stability of ``count`` random sets (see the module docstring), and where the rest went."""
+    """The one-shot stability of ``count`` random sets (see the module docstring), and where the rest went.
+
+    Besides the table's counts: ``posture_flips``, sets whose most probable posture (the preference model's) differs
+    from their noisy copy's, and ``p_jumps``, those whose posture probabilities differ by more than 0.1; ``refs``,
+    sets whose T nearest examples differ from the copy's; and of the unstable answers (any kind), ``missed``: one of
+    the two solves returned a dearer answer than the other's put onto its contacts (:func:`missed`: the search did
+    not find that answer), and ``moved_optimum``: neither (each is the cheaper of the two on its own contacts).
+    """
     robot = solver.robot
     tol = _tolerances(robot)
     rng = np.random.default_rng(seed)
     out = {'sets': 0, 'stable': 0, 'same_choice': 0, 'assignment_changed': 0, 'posture_changed': 0,
-           'joints_moved': 0, 'forced': 0, 'failed': 0}
+           'joints_moved': 0, 'forced': 0, 'failed': 0, 'posture_flips': 0, 'p_jumps': 0, 'refs': 0, 'missed': 0,
+           'moved_optimum': 0}
     while out['sets'] < count:
         _q, contacts = random_grasp(robot, rng)
         first = solver.solve(contacts)
@@ -83,38 +91,68 @@ def one_shot(solver, count: int, seed: int) -> dict:
         out['sets'] += 1
         noisy = noisy_copy(contacts, rng)
         second = solver.solve(noisy)
+        pa, pb = solver.preferences(contacts), solver.preferences(noisy)
+        out['posture_flips'] += pa.posture != pb.posture
+        out['p_jumps'] += max((abs(pa.postures.get(k, 0.0) - pb.postures.get(k, 0.0))
+                               for k in set(pa.postures) | set(pb.postures)), default=0.0) > 0.1
         if not second.success:
             out['failed'] += 1
             continue
+        out['refs'] += set(first.stats['references']) != set(second.stats['references'])
         if first.assignment != second.assignment:
             out['assignment_changed'] += 1
-            continue
-        if choice(robot, first) != choice(robot, second):
+        elif choice(robot, first) != choice(robot, second):
             out['posture_changed'] += 1
-            continue
-        out['same_choice'] += 1
-        if np.all(np.abs(np.array(first.positions) - np.array(second.positions)) <= tol):
-            out['stable'] += 1
         else:
+            out['same_choice'] += 1
+            if np.all(np.abs(np.array(first.positions) - np.array(second.positions)) <= tol):
+                out['stable'] += 1
+                continue
             out['joints_moved'] += 1
-            out['forced'] += int(forced(solver, first, noisy))
+            if forced(solver, first, noisy):
+                out['forced'] += 1
+                continue
+        out['missed' if missed(solver, (contacts, first), (noisy, second)) else 'moved_optimum'] += 1
     return out
 
 
 def forced(solver, first, contacts: ContactSet) -> bool:
     """True when the contacts themselves move the joints beyond the tolerance.
 
-    The first answer's joints put onto the noisy contacts (minimum-norm Gauss-Newton steps,
-    :func:`~grasp_ik_ros.core.refine.onto_contacts`) move by more than the tolerance or fail the check (near a
-    singular arm, 0.5 mm of the contacts can turn an elbow by 0.1 rad).
+    The first answer's joints put onto the noisy contacts (Gauss-Newton steps of minimum norm in joints scaled by
+    their tolerances, :func:`~grasp_ik_ros.core.refine.onto_contacts`) move by more than the tolerance or fail the
+    check (near a singular arm, 0.5 mm of the contacts can turn an elbow by 0.1 rad). An estimate: the smallest move
+    in the largest scaled joint can be a little smaller than the scaled minimum norm's.
     """
     robot = solver.robot
     q0 = np.array(first.positions)[None, :]
-    q, error = onto_contacts(robot, q0, contacts.points[list(first.assignment)][None], robot.lower, robot.upper, 20)
+    tol = _tolerances(robot)
+    q, error = onto_contacts(robot, q0, contacts.points[list(first.assignment)][None], robot.lower, robot.upper, 20,
+                             scale=tol)
     if error[0] > solver.params.tolerance or robot.violations(q[0], contacts, first.assignment, solver.params.friction,
                                                                solver.params.tolerance):
         return True
-    return bool(np.any(np.abs(q[0] - q0[0]) > _tolerances(robot)))
+    return bool(np.any(np.abs(q[0] - q0[0]) > tol))
+
+
+def missed(solver, one, other) -> bool:
+    """True when one of two answers ``(contacts, result)`` costs more than the other's put onto its contacts.
+
+    The other answer's joints are put onto this one's contacts (as :func:`forced` does) and scored as a fresh solve of
+    them would (:meth:`~grasp_ik_ros.core.solver.GraspSolver.leaf_cost`); a verified projection cheaper than this
+    answer by more than 1e-9 relative is one this solve's search did not find.
+    """
+    robot = solver.robot
+    for (contacts, mine), (_c, theirs) in ((one, other), (other, one)):
+        pts = contacts.points[list(theirs.assignment)][None]
+        q, error = onto_contacts(robot, np.array(theirs.positions)[None], pts, robot.lower, robot.upper, 20,
+                                 scale=_tolerances(robot))
+        if error[0] > solver.params.tolerance or robot.violations(q[0], contacts, theirs.assignment,
+                                                                   solver.params.friction, solver.params.tolerance):
+            continue
+        if solver.leaf_cost(contacts, theirs.assignment, q[0]) < mine.cost - 1e-9 * max(1.0, abs(mine.cost)):
+            return True
+    return False
 
 
 def stream(solver, copies: int, seed: int) -> dict:
@@ -187,6 +225,7 @@ def main(argv=None) -> int:
     print('\none-shot (fresh solves of a set and of one noisy copy)')
     print(f'{"robot":12s} {"refine":>6s} {"sets":>5s} {"stable":>7s} {"same choice":>12s} {"assignment":>11s} '
           f'{"posture":>8s} {"joints moved":>13s} {"forced":>7s} {"failed":>7s} {"ms a solve":>10s}')
+    whys = []
     for name in args.one_shot_robots:
         if name not in solvers:
             continue
@@ -200,8 +239,20 @@ def main(argv=None) -> int:
                   f'{100 * row["same_choice"] / row["sets"]:11.1f}% {row["assignment_changed"]:11d} '
                   f'{row["posture_changed"]:8d} {row["joints_moved"]:13d} {row["forced"]:7d} {row["failed"]:7d} '
                   f'{ms:10.2f}', flush=True)
+            whys.append((name, refine, row))
     print('same choice: assignment and posture kept; joints moved: kept, but a joint beyond the tolerance; forced: of '
           'those, where the first answer put onto the noisy contacts moves that far too (the contacts force it)')
+    if whys:
+        print(f'\nwhy (the unstable answers not forced; and over all sets, what changed in the inputs of the search)\n'
+              f'{"robot":12s} {"refine":>6s} {"unstable":>9s} {"missed":>7s} {"moved optimum":>14s} '
+              f'{"refs changed":>13s} {"P(posture) jump":>16s} {"posture flip":>13s}')
+        for name, refine, row in whys:
+            print(f'{name:12s} {refine:6d} {row["sets"] - row["stable"] - row["failed"]:9d} {row["missed"]:7d} '
+                  f'{row["moved_optimum"]:14d} {row["refs"]:13d} {row["p_jumps"]:16d} {row["posture_flips"]:13d}')
+        print("missed: one of the two solves returned a dearer answer than the other's put onto its contacts (its "
+              'search did not find it); moved optimum: each answer is the cheaper of the two on its own contacts; refs '
+              "changed: the T nearest examples differ; P(posture) jump: the preference model's posture probabilities "
+              'differ by more than 0.1; posture flip: its most probable posture differs')
     print(f'\nstream: {args.copies} noisy copies of one set, solved in turn (coherence off / on)')
     print(f'{"robot":12s} {"coherence":>9s} {"changes":>8s} {"distinct":>9s} {"kept":>5s} {"failed":>7s} '
           f'{"max joint move":>15s} {"max step":>9s} {"ms a solve":>10s}')

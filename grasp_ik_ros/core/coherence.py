@@ -8,11 +8,15 @@ point within ``coherence_tolerance`` of its counterpart, same index, every norma
 gets it as ``previous``:
 
 * the joints of the answer where the stream took its choice (else the last joints) are put onto the
-  new contacts (minimum-norm Gauss-Newton steps; refined too with ``refine: 1``,
-  :mod:`grasp_ik_ros.core.refine`): the search's first leaf, in the last assignment;
+  new contacts (below a closed form's first level, the exact leaf at that joint's value nearest them; else
+  minimum-norm Gauss-Newton steps, refined too with ``refine: 1``, :mod:`grasp_ik_ros.core.refine`): the
+  search's first leaf, in the last assignment;
 * that leaf stays the answer unless another (of any assignment or posture) is cheaper by
   ``coherence_margin`` (hysteresis), so the joints follow the contacts continuously; the search's
-  branch and bound starts from that bar, which prunes more than a fresh search does;
+  branch and bound starts from that bar, which prunes more than a fresh search does, and the last
+  assignment itself is not searched when none of its other postures can come under the bar (its leaves in
+  the kept posture are the same choice); a kept leaf is not refined further. So a coherent solve costs
+  less than a fresh one (measured by ``bench.stability``);
 * the answer says what happened: ``SolveResult.coherence`` is ``'kept'`` or ``'switched'``
   (``''`` for a fresh solve: coherence off, no last answer, or a set not close to it).
 

@@ -133,7 +133,7 @@ SOLVER_SETTINGS: tuple[Setting, ...] = (
             'from the examples.', 0.0, 1000.0),
     Setting('refine', 'refine', int,
             "imitate mode: 1 refines the cheapest leaves continuously on the cost (a range's value is not left on "
-            'its grid: small changes of the contacts move the answer a little); 0 returns grid leaves.', 0, 1),
+            'its grid: small changes of the contacts move the answer a little); 0 refines the cheapest alone.', 0, 1),
     Setting('coherence_tolerance', 'coherence_tolerance', float,
             'Coherence for a stream of contact sets (m): when every point of a set is within this distance of the '
             "last one solved (same frame and count, normals within a few degrees), the last answer's assignment "
@@ -164,7 +164,7 @@ class SolverParams:
         posture_weight: imitate mode: the weight of the discrete-choice term, ``posture_weight (1 - P / max P)``
             for the leaf's posture and for its assignment (:mod:`grasp_ik_ros.core.preferences`).
         refine: imitate mode: 1 refines the cheapest leaves continuously on the cost (:mod:`grasp_ik_ros.core.refine`),
-            0 keeps the grid leaves.
+            0 the cheapest alone (a closed form's first range searched around it, or the same refinement).
         coherence_tolerance: a contact set within this distance (m) of the last one solved keeps the last answer's
             choices (:mod:`grasp_ik_ros.core.coherence`); 0 turns coherence off.
         coherence_margin: how much cheaper another choice must be to replace the last answer's.

@@ -90,17 +90,23 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
 
 
 def onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                   iterations: int = 6, error: float = ONTO_ERROR) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Newton steps (minimum norm) putting the fingertips on their contacts; the leaves and their errors."""
+                   iterations: int = 6, error: float = ONTO_ERROR,
+                   scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton steps (minimum norm) putting the fingertips on their contacts; the leaves and their errors.
+
+    ``scale`` (m,): the steps are of minimum norm in ``q / scale`` (a joint of a larger scale moves more; default 1).
+    """
+    s = np.ones(q.shape[-1]) if scale is None else np.asarray(scale, dtype=float)
     for step in range(iterations + 1):
         tips, jac = robot.fingertip_jacobian(q)
         errors = np.max(np.linalg.norm(tips - points, axis=-1), axis=-1)
         if float(np.max(errors)) <= error or step == iterations:
             break
         r = (tips - points).reshape(len(q), -1)
-        a = jac @ np.swapaxes(jac, 1, 2)
+        js = jac * s
+        a = js @ np.swapaxes(js, 1, 2)
         a += 1e-9 * np.eye(a.shape[-1]) * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
-        x = -np.einsum('kji,kj->ki', jac, np.linalg.solve(a, r[..., None])[..., 0])  # J^T (J J^T)^-1 r
+        x = -s * np.einsum('kji,kj->ki', js, np.linalg.solve(a, r[..., None])[..., 0])  # S (JS)^T (JS (JS)^T)^-1 r
         big = np.max(np.abs(x), axis=1)  # near a singular arm a full step would leave for another branch
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         q = np.clip(q + x, lower, upper)

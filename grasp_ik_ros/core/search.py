@@ -21,7 +21,7 @@ from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 
 __all__ = ['FINITE_BRANCHING', 'IMITATE_BEAM', 'IMITATE_FIRST_ROUND', 'IMITATE_ROUND', 'IMITATE_SPREAD',
-           'REFINE_COUNT', 'RETRY_SPREAD', 'SearchContext']
+           'REFINE_COUNT', 'RETRY_SPREAD', 'SearchContext', 'WINNER_ITERATIONS', 'ZOOM_ROUNDS', 'ZOOM_VALUES']
 
 #: A finite domain with at most this many values is searched exhaustively by the imitate mode.
 FINITE_BRANCHING = 8
@@ -48,8 +48,16 @@ IMITATE_FIRST_ROUND = 1
 #: that leaf is not in the most probable posture (:meth:`SearchContext._posture_retry`): a posture held on one side
 #: of a range's value (a redundant arm's swivel) may lie between the values the first descents tried.
 RETRY_SPREAD = 8
-#: The imitate mode refines this many of its cheapest leaves continuously (:meth:`SearchContext._refined`).
+#: The imitate mode refines this many of its cheapest leaves continuously with ``refine: 1``
+#: (:meth:`SearchContext._refined`); with ``refine: 0`` (the default) the cheapest alone
+#: (:meth:`SearchContext._winner`).
 REFINE_COUNT = 4
+#: The winner's first range searched between its grid neighbours (a closed form's first level, ``refine: 0``): this
+#: many values a round, :data:`ZOOM_ROUNDS` rounds, each round's interval the two steps around the last round's best.
+ZOOM_VALUES = 33
+ZOOM_ROUNDS = 1
+#: IRLS steps refining the winner of a descended tree (``refine: 0``; ``refine: 1`` makes up to REFINE_ITERATIONS).
+WINNER_ITERATIONS = 12
 
 
 
@@ -86,6 +94,8 @@ class SearchContext:
         #: Whether the bound left an assignment or a first level's leaves unsearched (the solver searches them
         #: when every candidate failed the answer's check: the bound came from leaves that were no answer).
         self.pruned = False
+        #: A coherent solve's warm leaf (:meth:`_warm_start`), or None.
+        self._warm: Candidate | None = None
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -332,6 +342,9 @@ class SearchContext:
                     self.pruned = True
                     pending = []
                     break
+                if self.params.k_best == 1 and self.bounded and self._warm_kept(assignment, bound, best):
+                    self.pruned = True
+                    continue
                 leaf = tree.assignment_leaf(assignment)
                 if leaf is None:
                     continue
@@ -351,36 +364,83 @@ class SearchContext:
         cands.extend(self._refined(cands))
         return cands
 
-    def _warm_start(self) -> list[Candidate]:
-        """A coherent solve's first leaves: the last answer's joints put onto the new contacts and refined, scored.
+    def _warm_kept(self, assignment, bound: float, best: float) -> bool:
+        """Whether a coherent solve need not search the warm leaf's assignment: no leaf of it can replace the warm one.
 
-        Empty without a last answer, or when the joints do not reach the new contacts. The leaf keeps the last
-        assignment; its posture is whatever the joints moved to. It is marked ``warm``: another leaf (of any
-        choice) replaces it only when cheaper by ``coherence_margin``, so the joints follow the contacts
-        continuously while no leaf is clearly better (the solver's hysteresis, ``GraspSolver._result``).
+        Its leaves in the warm leaf's posture are the same choice (the warm leaf stays, the joints follow the
+        contacts); those of another posture cost at least the bound plus that posture's discrete-choice term, and
+        must come under the bar (the warm leaf's cost less the margin).
+        """
+        warm = self._warm
+        if warm is None or assignment != warm.assignment:
+            return False
+        robot = self.solver.robot
+        others = [p for p in robot.postures if p != robot.posture(warm.q)]
+        floor = float(np.min(self.preferences.posture_costs(others))) if others else math.inf
+        return bound + self.params.posture_weight * floor >= best
+
+    def _warm_start(self) -> list[Candidate]:
+        """A coherent solve's first leaf: the last answer's joints put onto the new contacts, scored.
+
+        From the anchor (the answer where the stream took this choice: its projection is a function of the contacts
+        alone, so the joints do not random-walk along the redundancy), else from the last joints when the anchor's do
+        not reach the new contacts or fail the check. Below a closed form's first level (``first_level_leaves``) the
+        projection is the exact leaf at the anchor's value of that joint nearest the anchor (one batched evaluation);
+        elsewhere, or when that value has no leaf near it, minimum-norm Gauss-Newton steps (refined too with
+        ``refine: 1``). Empty without a last answer, or when neither reaches the contacts and passes the check.
+        The leaf keeps the last assignment; its posture is whatever the joints moved to. It is marked ``warm``:
+        another leaf (of any choice) replaces it only when cheaper by ``coherence_margin``, so the joints follow the
+        contacts continuously while no leaf is clearly better (the solver's hysteresis, ``GraspSolver._result``).
         """
         prev = self.previous
         if prev is None:
             return []
         robot = self.solver.robot
-        # from the anchor (the answer where this choice was first taken: its projection is a function of the
-        # contacts alone, so the joints do not random-walk along the redundancy), else from the last joints
         q0 = np.array([prev.q if prev.anchor is None else prev.anchor, prev.q], dtype=float)
-        pts = np.repeat(self.tree.contacts.points[list(prev.assignment)][None], 2, axis=0)
-        t = int(np.argmin(self.fixed_terms(prev.assignment) + np.abs(q0[:1] - self.ex_q) @ self.w_j))
-        qs, error = refine_leaves(robot, q0, self.ex_q[[t, t]], pts, self.w_j, with_error=True,
-                                  iterations=REFINE_ITERATIONS if self.params.refine else 0,
-                                  error=0.1 * self.params.tolerance)
-        ok = np.flatnonzero(error <= self.params.tolerance)
-        if not len(ok):
-            return []  # the joints did not reach the new contacts: a fresh search decides
-        warm = self._ranked(prev.assignment, qs[ok])[:1]  # the cheaper of the two
+        qs = self._warm_leaves(prev.assignment, q0)
+        if qs is None:
+            pts = np.repeat(self.tree.contacts.points[list(prev.assignment)][None], 2, axis=0)
+            t = int(np.argmin(self.fixed_terms(prev.assignment) + np.abs(q0[:1] - self.ex_q) @ self.w_j))
+            qs, error = refine_leaves(robot, q0, self.ex_q[[t, t]], pts, self.w_j, with_error=True,
+                                      iterations=REFINE_ITERATIONS if self.params.refine else 0,
+                                      error=0.1 * self.params.tolerance)
+            qs = [q for q, e in zip(qs, error) if e <= self.params.tolerance]
         contacts, params = self.tree.contacts, self.params
-        if warm and robot.violations(warm[0].q, contacts, warm[0].assignment, params.friction, params.tolerance):
-            return []  # a warm leaf that fails the check must not set the bar (it would prune the answer away)
-        for c in warm:
-            c.warm = True
-        return warm
+        for q in qs:  # the anchor's first: a warm leaf that fails the check must not set the bar (it would prune)
+            if not robot.violations(q, contacts, prev.assignment, params.friction, params.tolerance):
+                warm = self._ranked(prev.assignment, q[None])[:1]
+                warm[0].warm = True
+                self._warm = warm[0]
+                return warm
+        return []  # the joints did not reach the new contacts: a fresh search decides
+
+    def _warm_leaves(self, assignment, q0: np.ndarray) -> list[np.ndarray] | None:
+        """The closed form's leaf nearest each row at its first-level value (None: no closed form, or no leaf).
+
+        A row's value, else (outside the new contacts' domain: an answer on a range's end) the nearest value of the
+        domain's grid (the ends are in it), both in one batched evaluation. A leaf farther than a tenth of a
+        joint's span from the row is of another branch: none for that row. None when no row has a leaf (the
+        Gauss-Newton projection is tried instead).
+        """
+        complete = getattr(self.tree.assignment_ik(assignment), 'first_level_leaves', None)
+        leaf = self.tree.assignment_leaf(assignment) if complete is not None else None
+        if leaf is None:
+            return None
+        joint = self.solver.robot.index(self.tree.level_joint(leaf.level + 1))
+        grid = np.array([k.value for k in self.tree.children(leaf)])
+        if not len(grid):
+            return None
+        values = [(float(q[joint]), float(grid[np.argmin(np.abs(grid - q[joint]))])) for q in q0]
+        sols = complete([v for pair in values for v in pair], self.params.resolution) or []
+        spans = self.solver._spans
+        out = []
+        for i, q in enumerate(q0):
+            for found in sols[2 * i: 2 * i + 2]:
+                gap = np.max(np.abs(found - q) / spans, axis=1) if len(found) else np.zeros(0)
+                if len(gap) and gap.min() <= 0.1:
+                    out.append(found[int(np.argmin(gap))])
+                    break
+        return out or None
 
     def _refined(self, cands: list[Candidate]) -> list[Candidate]:
         """The :data:`REFINE_COUNT` cheapest leaves refined continuously (:mod:`grasp_ik_ros.core.refine`), scored.
@@ -389,8 +449,13 @@ class SearchContext:
         against every one of the T examples as any leaf (:meth:`_ranked`): a grid value of a range is replaced
         by the cost's optimum near it, so small changes of the contacts move the answer a little.
         """
-        if not cands or not self.params.refine or not np.any(self.w_j > 0):
+        if not cands or not np.any(self.w_j > 0):
             return []
+        margin = self.params.coherence_margin
+        if min(cands, key=lambda c: (c.cost - (margin if c.warm else 0.0), c.assignment)).warm:
+            return []  # a coherent solve keeps its warm leaf: refining would move it off the stream's joints
+        if not self.params.refine:
+            return self._winner(cands)
         top = sorted(cands, key=lambda c: (c.cost, c.assignment))[:REFINE_COUNT]
         pts = self.tree.contacts.points
         qs = refine_leaves(self.solver.robot, np.array([c.q for c in top]), self.ex_q[[c.example_index for c in top]],
@@ -400,6 +465,57 @@ class SearchContext:
             rows = [i for i, c in enumerate(top) if c.assignment == assignment]
             out.extend(self._ranked(assignment, qs[rows]))
         return out
+
+    def _winner(self, cands: list[Candidate]) -> list[Candidate]:
+        """``refine: 0``: the cheapest leaf refined alone, so the answer is not left on a grid value of a range.
+
+        Below a closed form's first level (``first_level_leaves``): that range searched between the winner's two
+        grid neighbours, :data:`ZOOM_VALUES` exact leaves in one batched evaluation (a sixteenth of the grid's
+        step; :data:`ZOOM_ROUNDS` rounds, each around the last one's best). Elsewhere (a descended tree): the leaf
+        moved along its contact manifold down the joint term (:func:`~grasp_ik_ros.core.refine.refine_leaves`,
+        :data:`WINNER_ITERATIONS` steps). Scored as any leaf; the answer's check comes after. Measured by
+        ``bench.stability`` (one-shot stability, time a solve).
+        """
+        best = min(cands, key=lambda c: (c.cost, c.assignment))
+        leaf = self.tree.assignment_leaf(best.assignment)
+        complete = getattr(self.tree.assignment_ik(best.assignment), 'first_level_leaves', None)
+        if leaf is None or complete is None:
+            pts = self.tree.contacts.points[list(best.assignment)][None]
+            q = refine_leaves(self.solver.robot, best.q[None], self.ex_q[[best.example_index]], pts, self.w_j,
+                              iterations=WINNER_ITERATIONS)
+            return self._ranked(best.assignment, q)
+        kids = self.tree.children(leaf)
+        if leaf.children_domain is not DomainKind.RANGE:
+            return []
+        joint = self.solver.robot.index(self.tree.level_joint(leaf.level + 1))
+        grid = np.array(sorted(k.value for k in kids))
+        v = float(best.q[joint])
+        below, above = grid[grid < v], grid[grid > v]
+        lo, hi = float(below[-1]) if len(below) else v, float(above[0]) if len(above) else v
+        q, cost = best.q, best.cost
+        for _ in range(ZOOM_ROUNDS):
+            if not hi > lo:
+                break
+            sols = complete(np.linspace(lo, hi, ZOOM_VALUES), self.params.resolution)
+            qs = np.concatenate(sols) if sols else np.zeros((0, len(self.solver.robot.joints)))
+            if not len(qs):
+                break
+            self.tree.count_batch_leaves(len(qs))
+            costs = self._costs(best.assignment, qs)
+            i = int(np.argmin(costs))
+            if costs[i] < cost - 1e-12 * max(1.0, abs(cost)):
+                q, cost = qs[i], float(costs[i])
+            v, step = float(q[joint]), (hi - lo) / (ZOOM_VALUES - 1)
+            lo, hi = max(lo, v - step), min(hi, v + step)
+        return [] if q is best.q else self._ranked(best.assignment, q[None])
+
+    def _costs(self, assignment, qs: np.ndarray) -> np.ndarray:
+        """(N,) the leaves' costs as :meth:`_ranked` scores them, nothing kept (the assignment vote: in _fixed)."""
+        fixed = self._fixed.get(assignment) if self._fixed else None
+        total = (self.fixed_terms(assignment) if fixed is None else fixed)[None, :] + \
+            np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j
+        off = self.preferences.posture_costs(self.solver.robot.postures_of(qs))
+        return total.min(axis=1) + self.params.posture_weight * off
 
     def _descend_batch(self, batch: list, spread: int) -> list[list[Candidate]]:
         """Per ``(assignment, leaf, targets)`` of ``batch``, the ranked leaves of its descents.

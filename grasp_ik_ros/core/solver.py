@@ -122,6 +122,23 @@ class GraspSolver:
             return PreferenceModel.home(self.robot)
         return self.preference_model().predict(db.prepare(contacts))
 
+    def leaf_cost(self, contacts: ContactSet, assignment, q) -> float:
+        """The imitate mode's cost of joint vector ``q`` with ``assignment`` for ``contacts``, as a fresh solve scores.
+
+        The T nearest examples', the features', the assignment's and the discrete-choice terms of a leaf, nothing
+        searched or checked (``q`` need not reach the contacts); for diagnosis (``bench.stability``).
+        """
+        params = self.params
+        db = self.database
+        refs = (_References.cold_start(self.robot) if db is None or len(db) == 0 else
+                _References.nearest(db, contacts, min(params.examples_count, len(db))))
+        prefs = PreferenceModel.home(self.robot) if refs.cold else self.preference_model().predict(refs.query)
+        ctx = SearchContext(self, refs, params, IKTree(self.ik, contacts, params.resolution), prefs)
+        assignment = tuple(int(a) for a in assignment)
+        vote = float(ctx._assignment_votes([assignment])[0])
+        ctx._fixed = {assignment: ctx.fixed_terms(assignment) + vote}
+        return float(ctx._costs(assignment, np.asarray(q, dtype=float)[None])[0])
+
     def with_params(self, **changes) -> GraspSolver:
         """A solver sharing the robot and database with some parameters changed (validated).
 

@@ -18,6 +18,13 @@ def test_a_tiny_run_prints_both_tables(capsys):
     assert set(stream) == {'off', 'on', 'plain'}, out
     assert int(stream['on'][4]) == 5, 'every copy after the first keeps the last choice'
     assert int(stream['on'][2]) == 0, 'no choice changes with coherence on'
+    lines = out.splitlines()
+    why = lines[next(i for i, line in enumerate(lines) if line.startswith('why')) + 2].split()
+    assert why[:2] == ['scara', '0'], out
+    unstable, missed, moved, refs, jumps, flips = (int(v) for v in why[2:])
+    forced, failed = int(one_shot[0][8]), int(one_shot[0][9])
+    assert unstable == 3 - failed - round(3 * float(one_shot[0][3].rstrip('%')) / 100) == forced + missed + moved
+    assert 0 <= refs <= 3 and 0 <= flips <= jumps + flips <= 6
 
 
 def test_a_noisy_copy_moves_each_point_and_turns_each_normal_by_the_amounts_asked():
