@@ -336,3 +336,51 @@ def test_the_broad_phase_skips_no_pair_the_distances_find(name):
     a = Shape.box([1.0, 1.0, 0.02], pose_matrix([0.4, 0, -0.01]), frame_id=robot.base_frame)
     b = Shape.box([1.0, 1.0, 0.02], pose_matrix([0.4, 0, -0.01]), frame_id=robot.base_frame)
     assert model._shape_entry(a)[0] is model._shape_entry(b)[0]
+
+
+def test_a_pad_touches_at_its_contact_only_beyond_that_it_keeps_to_the_tolerance(monkeypatch):
+    """The Allegro's distal box (the ring finger's pad with its tip sphere) against a face tilted about the pad.
+
+    (The answer of bench.collisions's UR5 + Allegro with the ring finger's distal box 1.2 mm inside.)
+
+    Tilted by 8 degrees the box's far end is 1.5 mm inside the object, 27 mm from the contact: the pad's tilt
+    allowance (1 mm + its bounding radius times the tilt's sine, 4 mm) alone would pass it, the points beyond
+    PAD_REACH of the contact do not; the independent mesh check agrees. At 3 degrees nothing is inside.
+    """
+    from grasp_ik_ros.robots.urdf import collision
+
+    robot = example_robot('ur5_allegro')
+    ref = reference('ur5_allegro')
+    q = robot.home().copy()
+    q[robot.index('joint_11.0')] = robot.lower[robot.index('joint_11.0')]  # the middle phalanx away from the face
+    tips = robot.fingertips(q)
+    k = [f.tip_link for f in robot.fingers].index('link_11.0_tip')
+    model = robot.collision
+    box = next(i for i, g in enumerate(model.geometries) if g.link == 'link_11.0')
+    axes = model.placements(q)[box][:3, :3]  # the pad presses along the box's x
+    assert np.allclose(axes[:, 0], tips.pressing[k], atol=1e-9)
+    verdicts = {}
+    for degrees in (3.0, 8.0):
+        a = np.radians(degrees)
+        inward = np.cos(a) * axes[:, 0] - np.sin(a) * axes[:, 2]  # the box's far end (its -z) comes closer
+        rot = np.column_stack([inward, axes[:, 1], np.cross(inward, axes[:, 1])])
+        pose = cube_pose(rot, tips.points[k] + 0.05 * inward)  # the object's -x face through the contact
+        obj = Shape.box([0.1, 0.034, 0.1], pose, frame_id=robot.base_frame)  # no wider than the finger
+        normals = -tips.pressing
+        normals[k] = -inward
+        contacts = ContactSet.create(tips.points, normals, frame_id=robot.base_frame, spatial=True)
+        contacts = contacts.with_shape(obj.to_dict())  # (the other fingers' contacts are not on it)
+        found = [v for v in robot.extra_violations(q, contacts, tuple(range(robot.n_fingers)))
+                 if v.startswith('link_11.0 ')]
+        parts = [pts for link, _pose, pts, _mesh in ref.placed(robot.as_dict(q)) if link == 'link_11.0']
+        far = np.vstack([p[np.linalg.norm(p - tips.points[k], axis=1) > collision.PAD_REACH] for p in parts])
+        verdicts[degrees] = (found, shape_depth(far, obj))
+        with monkeypatch.context() as m:
+            m.setattr(collision, 'PAD_REACH', 1.0)  # the tilt allowance alone
+            verdicts[degrees] += ([v for v in robot.extra_violations(q, contacts, tuple(range(robot.n_fingers)))
+                                   if v.startswith('link_11.0 ')],)
+    (clear, clear_depth, clear_alone), (tilted, tilted_depth, tilted_alone) = verdicts[3.0], verdicts[8.0]
+    assert clear == [] and clear_alone == [] and clear_depth <= 1e-3, (clear, clear_alone, clear_depth)
+    assert tilted_depth > 1.3e-3 and tilted_alone == []
+    assert len(tilted) == 1 and tilted[0].startswith('link_11.0 is 1.5 mm inside the object 20 mm or more from '
+                                                     'its contact'), tilted
