@@ -12,6 +12,7 @@ tree's values inside the ranges from the record before the tree sees them.
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -227,7 +228,7 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
             else:
                 final.add((values_at[g], d))
         for value, completion in added:
-            i = int(np.searchsorted(values_at, value))
+            i = bisect_left(values_at, value)
             values_at.insert(i, value)
             completions.insert(i, completion)
     yield from _check_jumps(aik, k, values_at, completions, links, scan, tried)
@@ -332,7 +333,7 @@ def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], compl
                 added.append((value, q[w, reached[w] - 1][None]))
                 links.add(tuple(sorted((value, values_at[origin]))))
     for value, completion in added:
-        i = int(np.searchsorted(values_at, value))
+        i = bisect_left(values_at, value)
         values_at.insert(i, value)
         completions.insert(i, completion)
 
@@ -357,7 +358,7 @@ class ScanRecord:
 
     def add(self, value: float, completions: np.ndarray) -> None:
         """File completions under a value of the joint."""
-        i = int(np.searchsorted(self.values, value))
+        i = bisect_left(self.values, value)
         if i < len(self.values) and self.values[i] == value:
             self.completions[i] = distinct(np.vstack([self.completions[i], completions]))
             return
@@ -366,7 +367,7 @@ class ScanRecord:
 
     def completions_at(self, value: float) -> np.ndarray | None:
         """The completions filed at exactly ``value``, or None."""
-        i = int(np.searchsorted(self.values, value))
+        i = bisect_left(self.values, value)
         if i < len(self.values) and self.values[i] == value:
             return self.completions[i]
         return None
@@ -383,7 +384,7 @@ class ScanRecord:
             value: the joint value.
             per_side: how many of each neighbour's completions (all when None).
         """
-        i = int(np.searchsorted(self.values, value))
+        i = bisect_left(self.values, value)
         rows = []
         lo = self.completions[i - 1] if i > 0 else None
         hi = self.completions[i] if i < len(self.values) else None
