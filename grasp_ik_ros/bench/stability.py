@@ -5,8 +5,13 @@
 * **one-shot**: over random reachable contact sets (``sim/random_grasps.py``), the share whose
   answer keeps its assignment and posture, and its joints within 0.05 rad / 5 mm, when every point
   moves 0.5 mm and every normal turns 1 degree (:func:`noisy_copy`); for each ``refine`` setting
-  asked (0, the default: grid leaves; 1: leaves refined continuously, ``core/refine.py``); and of
-  the sets whose joints moved, those where the contacts force it (:func:`forced`);
+  asked (0, the default: the winner refined alone; 1: the cheapest leaves refined, ``core/refine.py``);
+  of the sets whose joints moved, those where the contacts force it (:func:`forced`); the median time of
+  the solves;
+* **why**: of the unstable answers not forced, those where one solve missed an answer cheaper than its
+  own (the other's put onto its contacts, :func:`missed`) and those where the cost's optimum itself
+  moved; and over all sets, how often the inputs of the search changed with the noise (the T nearest
+  examples, the preference model's posture probabilities by more than 0.1, its most probable posture);
 * **stream**: 300 noisy copies of one set (a pipeline at 30 Hz for 10 s), solved one after the
   other with coherence off (``coherence_tolerance: 0``) and on (the default): how often the choice
   (assignment, posture) changes from one answer to the next, how many distinct choices, how far the
@@ -83,14 +88,20 @@ def one_shot(solver, count: int, seed: int) -> dict:
     out = {'sets': 0, 'stable': 0, 'same_choice': 0, 'assignment_changed': 0, 'posture_changed': 0,
            'joints_moved': 0, 'forced': 0, 'failed': 0, 'posture_flips': 0, 'p_jumps': 0, 'refs': 0, 'missed': 0,
            'moved_optimum': 0}
+    times = []
     while out['sets'] < count:
         _q, contacts = random_grasp(robot, rng)
+        t0 = time.perf_counter()
         first = solver.solve(contacts)
+        times.append(time.perf_counter() - t0)
         if not first.success:
             continue
         out['sets'] += 1
         noisy = noisy_copy(contacts, rng)
+        t0 = time.perf_counter()
         second = solver.solve(noisy)
+        times.append(time.perf_counter() - t0)
+        out['median_ms'] = float(np.median(times)) * 1e3
         pa, pb = solver.preferences(contacts), solver.preferences(noisy)
         out['posture_flips'] += pa.posture != pb.posture
         out['p_jumps'] += max((abs(pa.postures.get(k, 0.0) - pb.postures.get(k, 0.0))
@@ -224,7 +235,7 @@ def main(argv=None) -> int:
         solvers[name] = load(name)
     print('\none-shot (fresh solves of a set and of one noisy copy)')
     print(f'{"robot":12s} {"refine":>6s} {"sets":>5s} {"stable":>7s} {"same choice":>12s} {"assignment":>11s} '
-          f'{"posture":>8s} {"joints moved":>13s} {"forced":>7s} {"failed":>7s} {"ms a solve":>10s}')
+          f'{"posture":>8s} {"joints moved":>13s} {"forced":>7s} {"failed":>7s} {"median ms":>10s}')
     whys = []
     for name in args.one_shot_robots:
         if name not in solvers:
@@ -232,9 +243,8 @@ def main(argv=None) -> int:
         count = args.sets if name == 'scara' else max(1, args.sets // 2)
         for refine in args.refine:
             s = solvers[name].with_params(refine=refine)
-            t0 = time.perf_counter()
             row = one_shot(s, count, args.seed)
-            ms = (time.perf_counter() - t0) / (2 * row['sets']) * 1e3
+            ms = row['median_ms']
             print(f'{name:12s} {refine:6d} {row["sets"]:5d} {100 * row["stable"] / row["sets"]:6.1f}% '
                   f'{100 * row["same_choice"] / row["sets"]:11.1f}% {row["assignment_changed"]:11d} '
                   f'{row["posture_changed"]:8d} {row["joints_moved"]:13d} {row["forced"]:7d} {row["failed"]:7d} '
