@@ -79,3 +79,22 @@ def test_a_posture_that_follows_the_reach_is_learnt():
     hits = sum(model.predict(db.prepare(ex.contacts)).posture == robot.posture(ex.joint_vector(robot.joint_names))
                for ex in held)
     assert hits >= 54, model.report['posture']
+
+
+def test_a_form_habit_is_learnt_and_a_query_without_contour_still_gets_preferences():
+    """Examples with contours whose posture follows the object's form; a query may come without its contour."""
+    from grasp_ik_ros.robots.scara.model import RobotModel
+    from grasp_ik_ros.sim.demonstrator import Demonstrator
+    from grasp_ik_ros.sim.profiles import profile
+
+    robot = RobotModel.from_urdf()
+    demo = Demonstrator(robot, 0, profile=profile('scara_form_noclass'))
+    examples = demo.record(40, seed=0)
+    db = ExampleDatabase(examples, joint_names=robot.joint_names)
+    model = PreferenceModel.fit(robot, db)
+    assert 'form' in model.report['posture']['groups']  # the precondition of what follows
+    bare = ContactSet(examples[0].contacts.points, examples[0].contacts.normals)
+    assert bare.contour is None
+    prefs = model.predict(db.prepare(bare))
+    assert sum(prefs.postures.values()) == pytest.approx(1.0)
+    assert set(prefs.postures) == set(robot.postures_of(db.joints))

@@ -132,10 +132,11 @@ def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups
         masks['normals'] = np.ones(values['normals'].shape, dtype=bool)
     if {'features', 'form'} & set(groups):
         _paper_features(values, masks, feature_values, feature_set)
-        if 'form' in groups and contacts.shape is None and contacts.contour is not None and not len(values['form']):
-            values['form'] = contour_form(np.asarray(contacts.contour, dtype=float)[:, :2])
-            masks['form'] = np.isfinite(values['form'])
-            values['form'] = np.where(masks['form'], values['form'], 0.0)
+        if not getattr(feature_set, 'form_names', ()):  # a planar feature set: the contour's form (4 columns always)
+            form = (contour_form(np.asarray(contacts.contour, dtype=float)[:, :2]) if contacts.contour is not None
+                    else np.full(4, np.nan))
+            masks['form'] = np.isfinite(form)
+            values['form'] = np.where(masks['form'], form, 0.0)
     return Descriptors(values, masks)
 
 
