@@ -52,20 +52,10 @@ def answers_of(text: str) -> list[str]:
     return [comparable(line) for line in text.splitlines()]
 
 
-@pytest.fixture(scope='module')
-def scara(tmp_path_factory):
-    """The SCARA sets with bad lines in the middle, and the serial run's answers (the reference)."""
-    tmp = tmp_path_factory.mktemp('scara')
-    lines = set_lines(tmp)
-    path = tmp / 'sets.jsonl'
-    path.write_text(''.join(lines))
-    serial = solve('--contacts', path.name, cwd=tmp)  # relative: the reasons name the file as the other runs do
-    assert serial.returncode == 3, serial.stderr  # some lines are not solved
-    return lines, path, answers_of(serial.stdout)
-
-
 def test_the_serial_run_answers_every_line_and_bad_lines_say_why(scara):
-    lines, _path, reference = scara
+    lines, _path, reference, err = scara
+    # standard error not a terminal: the summary alone, no progress bar
+    assert err.startswith(f'{SETS - 1} sets answered') and '\r' not in err, err
     numbers = [json.loads(a)['line'] for a in reference]
     assert numbers == [n for n in range(1, SETS + 1) if n != BLANK]
     by_line = {json.loads(a)['line']: json.loads(a) for a in reference}
@@ -76,7 +66,7 @@ def test_the_serial_run_answers_every_line_and_bad_lines_say_why(scara):
 
 
 def test_two_local_workers_answer_as_the_serial_run(scara, tmp_path):
-    _lines, path, reference = scara
+    _lines, path, reference, _err = scara
     out = tmp_path / 'answers.jsonl'
     run = solve('--contacts', path.name, '--workers', 2, '--output', out, cwd=path.parent)
     assert run.returncode == 3, run.stderr
@@ -87,7 +77,7 @@ def test_two_local_workers_answer_as_the_serial_run(scara, tmp_path):
 
 def test_a_run_killed_half_way_and_resumed_writes_the_file_of_an_uninterrupted_run(scara, tmp_path):
     """The input comes through a FIFO: the run cannot finish before it is killed, whatever the machine's speed."""
-    lines, _path, reference = scara
+    lines, _path, reference, _err = scara
     fifo, out = tmp_path / 'sets.jsonl', tmp_path / 'answers.jsonl'
     os.mkfifo(fifo)
     proc = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--contacts', fifo.name,
@@ -128,7 +118,7 @@ def test_a_run_killed_half_way_and_resumed_writes_the_file_of_an_uninterrupted_r
 
 
 def test_a_lost_worker_ends_the_run_in_one_line_and_resume_goes_on(scara, tmp_path):
-    lines, _path, reference = scara
+    lines, _path, reference, _err = scara
     fifo, out = tmp_path / 'sets.jsonl', tmp_path / 'answers.jsonl'
     os.mkfifo(fifo)
     proc = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--contacts', fifo.name,
@@ -191,7 +181,7 @@ def test_panda_workers_answer_as_the_serial_run(tmp_path):
 
 
 def test_the_progress_bar_is_drawn_on_a_terminal_and_not_with_quiet(scara, tmp_path):
-    lines, _path, _reference = scara
+    lines, _path, _reference, _err = scara
     path = tmp_path / 'few.jsonl'
     path.write_text(''.join(lines[:40]))
     for quiet in (False, True):
@@ -208,8 +198,7 @@ def test_the_progress_bar_is_drawn_on_a_terminal_and_not_with_quiet(scara, tmp_p
         assert run.returncode == 0
         bar = re.search(r'grasp-ik solve: 100%.*40/40', seen)
         assert (bar is None) == quiet, seen
-    piped = solve('--contacts', path, '--output', os.devnull)  # standard error not a terminal: the summary alone
-    assert piped.returncode == 0 and piped.stderr.startswith('40 sets answered') and '\r' not in piped.stderr
+    # standard error not a terminal: the summary alone (the serial run's, test_the_serial_run_answers_every_line...)
 
 
 def _read_all(fd: int) -> str:
@@ -242,7 +231,7 @@ def test_a_worker_count_below_one_is_a_usage_error(capsys):
 
 
 def test_resume_refuses_a_file_that_is_not_an_answer_file(scara, tmp_path):
-    _lines, path, _reference = scara
+    _lines, path, _reference, _err = scara
     out = tmp_path / 'notes.jsonl'
     out.write_text('my notes\n')
     run = solve('--contacts', path, '--output', out, '--resume')

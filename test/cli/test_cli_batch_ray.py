@@ -10,7 +10,7 @@ import json
 import logging
 
 import pytest
-from test_cli_batch import BLANK, NOT_JSON, SETS, TWO_CONTACTS, answers_of, set_lines, solve
+from test_cli_batch import BLANK, NOT_JSON, SETS, TWO_CONTACTS, answers_of, solve
 
 from grasp_ik_ros.core.config import SolverParams
 from grasp_ik_ros.errors import InvalidParameterError
@@ -28,13 +28,10 @@ def cluster():
         ray.shutdown()
 
 
-def test_ray_actors_answer_as_the_serial_run(cluster, tmp_path):
-    path = tmp_path / 'sets.jsonl'
-    path.write_text(''.join(set_lines(tmp_path)))
-    serial = solve('--contacts', path.name, cwd=tmp_path)
-    on_ray = solve('--contacts', path.name, '--ray', cluster, '--workers', 2, cwd=tmp_path)
-    assert serial.returncode == 3 == on_ray.returncode, on_ray.stderr
-    reference = answers_of(serial.stdout)
+def test_ray_actors_answer_as_the_serial_run(cluster, scara):
+    _lines, path, reference, _err = scara  # the serial run's answers (test/cli/conftest.py)
+    on_ray = solve('--contacts', path.name, '--ray', cluster, '--workers', 2, cwd=path.parent)
+    assert on_ray.returncode == 3, on_ray.stderr
     assert answers_of(on_ray.stdout) == reference
     numbers = [json.loads(a)['line'] for a in reference]
     assert numbers == [n for n in range(1, SETS + 1) if n != BLANK]
