@@ -23,8 +23,9 @@ What a grasp ``q`` must keep clear (signed distances by python-fcl's GJK/EPA; ne
   joint apart, links without geometry skipped as MoveIt does) and the pairs an SRDF disables.
 
 Only pairs that may come closer than needed are given to fcl (the broad phase): the geometries'
-bounding spheres, and against a convex shape (a box table, a primitive object) each geometry's
-bounding box against the shape's face planes, both lower bounds of the signed distance; a check
+bounding spheres, and for those near, their bounding boxes (against a convex shape's face planes,
+a box table or a primitive object; against each other by the separating axes), all lower bounds of
+the signed distance; a check
 without the clearance asked skips every pair whose bound is above its allowed depth. A shape's fcl
 geometry is made once per content (the same table under every object is one). The link placements
 are one batched product of the kinematics' frame poses.
@@ -191,6 +192,9 @@ def _is_convex(vertices: np.ndarray, faces: np.ndarray, planes: np.ndarray) -> b
     return bool(np.max(vertices @ planes[:, :3].T - planes[:, 3]) <= CONVEX_RTOL * size)
 
 
+#: Pairs whose bounding spheres are closer than this (m) are also bounded by their boxes: against a convex shape's
+#: planes, against each other by the separating axes.
+SAT_REACH = 0.01
 #: Most surface samples of one geometry (a coarser grid above).
 MAX_SAMPLES = 4000
 
@@ -520,16 +524,40 @@ class CollisionModel:
         center, radius = _sphere_of(verts)
         return fcl.CollisionObject(geom, fcl.Transform()), convex, center, radius, planes
 
-    def _plane_gaps(self, placed: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    def _box_gaps(self, placed: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(P,) lower bounds of the signed distances of geometry pairs ``(i, j)``: their bounding boxes' separation.
+
+        The separating-axis test (each box's 3 axes and their 9 cross products): along a unit axis the
+        projections' gap is at most the boxes' distance (outside), and a translation that far along it
+        separates them (inside); the largest over the axes bounds the geometries' signed distance from below.
+        """
+        rot = placed[:, :3, :3]
+        centers = (rot @ self.box_centers[:, :, None])[:, :, 0] + placed[:, :3, 3]
+        ra, rb = rot[i], rot[j]  # (P, 3, 3): columns the boxes' axes
+        cross = np.cross(ra[:, :, :, None], rb[:, :, None, :], axis=1).reshape(len(i), 3, 9)
+        axes = np.concatenate([ra, rb, cross], axis=2)  # (P, 3, 15): the candidate axes as columns
+        length = np.linalg.norm(axes, axis=1)  # (P, 15): 0 for parallel edges (no axis)
+        usable = length > 1e-9
+        axes = axes / np.where(usable, length, 1.0)[:, None, :]
+        t = axes.transpose(0, 2, 1)  # (P, 15, 3)
+        reach = (np.abs(t @ ra) * self.box_half[i][:, None, :]).sum(axis=2) \
+            + (np.abs(t @ rb) * self.box_half[j][:, None, :]).sum(axis=2)
+        apart = np.abs((t @ (centers[j] - centers[i])[:, :, None])[:, :, 0]) - reach
+        return np.max(np.where(usable, apart, -np.inf), axis=1)
+
+    def _plane_gaps(self, placed: np.ndarray, planes: np.ndarray, rows=None) -> np.ndarray:
         """(G,) lower bounds of each placed geometry's signed distance to a convex set (its face planes).
+
+        ``rows``: only these geometries (``placed`` then holds theirs alone).
 
         Every point of a geometry is in its placed bounding box, whose lowest value of ``n . x - d`` over a
         face's plane is at most any of its points'; the largest over the faces bounds the signed distance
         from below (outside: the distance; inside: a translation that far along that normal separates them).
         """
+        rows = slice(None) if rows is None else rows
         rot = placed[:, :3, :3]
-        centers = (rot @ self.box_centers[:, :, None])[:, :, 0] + placed[:, :3, 3]
-        axes = rot * self.box_half[:, None, :]  # (G, 3, 3): column i = the box's half axis i
+        centers = (rot @ self.box_centers[rows][:, :, None])[:, :, 0] + placed[:, :3, 3]
+        axes = rot * self.box_half[rows][:, None, :]  # (G, 3, 3): column i = the box's half axis i
         reach = np.abs(planes[:, :3] @ axes).sum(axis=2)  # (G, F): the box's half width along each normal
         return np.max(centers @ planes[:, :3].T - planes[:, 3] - reach, axis=1)
 
@@ -566,6 +594,9 @@ class CollisionModel:
         if len(self.self_pairs):
             i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
             gap = np.linalg.norm(centers[i] - centers[j], axis=1) - self.radii[i] - self.radii[j]
+            near = np.flatnonzero(gap < SAT_REACH)
+            if len(near):
+                gap[near] = np.maximum(gap[near], self._box_gaps(placed, i[near], j[near]))
             bounds.append(gap)
             allowed.append(np.full(len(gap), TOLERANCE))
             skips.append(allowed[-1])
@@ -581,8 +612,9 @@ class CollisionModel:
             obj, convex, c, r, planes = self._shape_entry(sh)
             entries.append((name, obj, convex, sh, is_object, planes))
             gap = np.linalg.norm(centers - c, axis=1) - self.radii - r
-            if planes is not None:
-                gap = np.maximum(gap, self._plane_gaps(placed, planes))
+            near = np.flatnonzero(gap < SAT_REACH) if planes is not None else ()
+            if len(near):
+                gap[near] = np.maximum(gap[near], self._plane_gaps(placed[near], planes, near))
             bounds.append(gap)
             allowed.append(pad_allowed if is_object else np.full(len(gap), TOLERANCE))
             skips.append(strict if is_object else allowed[-1])
@@ -642,7 +674,9 @@ class CollisionModel:
         """How deep (m) geometry ``g``'s surface points farther than PAD_REACH from ``contact`` are in ``shape``.
 
         The points: a grid of :data:`PAD_SAMPLE_SPACING` on the geometry's surface (made once per geometry);
-        a convex shape's depth from its face planes, another's through its triangles. 0 when none is inside.
+        a convex shape's depth from its face planes (the points no deeper than PAD_TOLERANCE dropped a few
+        planes at a time, those facing the geometry first), another's through its triangles. 0 when none is
+        deeper than PAD_TOLERANCE.
         """
         samples = self._samples.get(g)
         if samples is None:
@@ -652,7 +686,14 @@ class CollisionModel:
         if not len(pts):
             return 0.0
         if planes is not None:
-            return max(0.0, float(np.max(-np.max(pts @ planes[:, :3].T - planes[:, 3], axis=1))))
+            normals, offsets = planes[:, :3], planes[:, 3]
+            order = np.argsort(offsets - normals @ pose[:3, 3])  # the planes the geometry is farthest outside first
+            for start in range(0, len(order), 16):
+                f = order[start:start + 16]
+                pts = pts[np.max(pts @ normals[f].T - offsets[f], axis=1) < -PAD_TOLERANCE]
+                if not len(pts):
+                    return 0.0
+            return float(np.max(-np.max(pts @ normals.T - offsets, axis=1)))
         inside = shape.contains(pts)
         return float(np.max(shape.closest(pts[inside])[2])) if np.any(inside) else 0.0
 

@@ -297,8 +297,9 @@ def _l_shape(robot, center) -> Shape:
 def test_the_broad_phase_skips_no_pair_the_distances_find(name):
     """The check finds the collisions fcl finds on every pair (convex and L-shaped objects, a table near the hand).
 
-    A convex shape's bound (each geometry's bounding box against its face planes) is at most the signed
-    distance; the same table as another Shape object is one cached geometry.
+    The bounds are at most the signed distances: each geometry's bounding box against a convex shape's face
+    planes, two geometries' boxes by their separating axes. The same table as another Shape object is one cached
+    geometry.
     """
     import fcl
 
@@ -329,8 +330,16 @@ def test_the_broad_phase_skips_no_pair_the_distances_find(name):
                 allowed = PAD_TOLERANCE if label == OBJECT_NAME and model.pad[g] else 1e-6
                 if d < -allowed:
                     brute.add((geometry.link, label))
+        i, j = model.self_pairs[:, 0], model.self_pairs[:, 1]
+        boxes = model._box_gaps(placed, i, j)
+        for k, (a, b) in enumerate(zip(i.tolist(), j.tolist())):
+            d = fcl.distance(model.geometries[a].fcl, model.geometries[b].fcl,
+                             fcl.DistanceRequest(enable_signed_distance=True), fcl.DistanceResult())
+            assert boxes[k] <= d + 1e-9 * max(1.0, abs(d)), (model.geometries[a].link, model.geometries[b].link)
+            if d < -1e-6:
+                brute.add((model.geometries[a].link, model.geometries[b].link))
         hits = model.check(q, shape, (table,), clearance=False, pads={}).collisions
-        assert {(h.first, h.second) for h in hits if h.obstacle} == brute
+        assert {(h.first, h.second) for h in hits} == brute
         found += bool(brute)
     assert found >= 5, found
     a = Shape.box([1.0, 1.0, 0.02], pose_matrix([0.4, 0, -0.01]), frame_id=robot.base_frame)
