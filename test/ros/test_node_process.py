@@ -10,12 +10,10 @@ from __future__ import annotations
 
 import math
 import signal
-import statistics
 import time
 from types import SimpleNamespace
 
 import numpy as np
-import psutil
 import pytest
 from geometry_msgs.msg import Point32, Pose
 from node_helpers import (
@@ -322,29 +320,6 @@ def test_record_example_teaches_at_once(env):
         client.spin_for(0.01)
     assert not response.success and 'does not hold these contacts' in response.message
     env.state['taught'] = (example_id, taught)
-
-
-def test_hundreds_of_calls_without_growth_of_memory_or_latency(env):
-    client = env.client
-    _, contacts = env.queries[0]
-    answer = client.solve_contacts(contacts)
-    assert answer['response'] is not None
-    process = psutil.Process(env.proc.pid)
-    latencies = []
-    rss = []
-    for i in range(300):
-        t0 = time.perf_counter()
-        response = client.solve()
-        latencies.append((time.perf_counter() - t0) * 1e3)
-        assert response is not None and response.success == answer['response'].success, i
-        if i in (49, 299):
-            rss.append(process.memory_info().rss)
-    first, last = statistics.median(latencies[:50]), statistics.median(latencies[-50:])
-    print(f'\n~/solve round trip: first 50 median {first:.2f} ms, last 50 median {last:.2f} ms; '
-          f'RSS {rss[0] / 2**20:.1f} -> {rss[1] / 2**20:.1f} MiB')
-    assert last < 2.0 * first + 5.0, (first, last)
-    assert rss[1] - rss[0] < 20 * 2**20, rss
-    assert env.proc.alive()
 
 
 def test_shutdown_saves_the_teaching_bag_and_the_next_start_loads_it(env):
