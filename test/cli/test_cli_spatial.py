@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from grasp_ik_ros.robots.loading import load_robot
 from grasp_ik_ros.robots.urdf.examples import example_files
@@ -42,11 +43,17 @@ def check_answer(answer, doc):
     assert 'panda_finger_joint2' not in answer['joints']
 
 
-def test_one_panda_contact_set_imitates_the_shipped_panda_examples(tmp_path):
-    doc = contact_documents(1, seed=11)[0]
-    path = tmp_path / 'q.json'
+@pytest.fixture(scope='module')
+def by_files(tmp_path_factory):
+    """One Panda contact set solved by the real command from the URDF and hand files: (document, path, run)."""
+    doc = contact_documents(1, seed=13)[0]
+    path = tmp_path_factory.mktemp('panda_one') / 'q.json'
     path.write_text(json.dumps(doc))
-    out = solve('--robot', URDF, '--hand', HAND, '--contacts', path, '--json')
+    return doc, path, solve('--robot', URDF, '--hand', HAND, '--contacts', path, '--json')
+
+
+def test_one_panda_contact_set_imitates_the_shipped_panda_examples(by_files):
+    doc, _path, out = by_files
     assert out.returncode == 0, out.stderr
     answer = json.loads(out.stdout)
     check_answer(answer, doc)
@@ -55,15 +62,12 @@ def test_one_panda_contact_set_imitates_the_shipped_panda_examples(tmp_path):
     assert 'cold start' not in out.stderr
 
 
-def test_solve_takes_an_example_robots_name_as_record_and_show_do(tmp_path):
+def test_solve_takes_an_example_robots_name_as_record_and_show_do(by_files):
     """``--robot panda`` is example-robot-data's Panda with config/hands/panda.yaml: the same answer as the files."""
-    doc = contact_documents(1, seed=13)[0]
-    path = tmp_path / 'q.json'
-    path.write_text(json.dumps(doc))
+    doc, path, files_run = by_files
     by_name = solve('--robot', 'panda', '--contacts', path, '--json')
-    by_files = solve('--robot', URDF, '--hand', HAND, '--contacts', path, '--json')
-    assert by_name.returncode == 0 == by_files.returncode, by_name.stderr + by_files.stderr
-    named, filed = json.loads(by_name.stdout), json.loads(by_files.stdout)
+    assert by_name.returncode == 0 == files_run.returncode, by_name.stderr + files_run.stderr
+    named, filed = json.loads(by_name.stdout), json.loads(files_run.stdout)
     check_answer(named, doc)
     assert named['joints'] == filed['joints'] and named['assignment'] == filed['assignment']
     unknown = solve('--robot', 'no_such_robot', '--contacts', path)
