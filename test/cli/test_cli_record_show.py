@@ -10,6 +10,7 @@ import pytest
 
 from grasp_ik_ros.bags.reader import load_examples
 from grasp_ik_ros.bags.solver import load_solver
+from grasp_ik_ros.cli.main import main
 from grasp_ik_ros.resources import default_examples_bag
 from grasp_ik_ros.robots.scara.model import RobotModel
 from grasp_ik_ros.sim.demonstrator import Demonstrator
@@ -19,8 +20,17 @@ PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
 
 def cli(*args, env=None, timeout=120):
+    """The real command in its own process."""
     return subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli.main', *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, env=env)
+
+
+def in_process(capsys, *args):
+    """The command's main() in this process (no interpreter start-up): ``(status, stdout, stderr)``."""
+    capsys.readouterr()
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
 
 
 def digest(folder):
@@ -72,43 +82,44 @@ def test_solve_cli_answers_a_held_out_object_with_the_default_bag(tmp_path, held
     assert ROBOT.violations(q, contacts, answer['assignment'], friction=0.5, tol=1e-9) == []
 
 
-def test_record_shows_progress_refuses_to_overwrite_and_writes_both_storages(tmp_path, ros_env):
+def test_record_shows_progress_refuses_to_overwrite_and_writes_both_storages(tmp_path, ros_env, capsys):
     bag = tmp_path / 'bag'
     out = cli('record', '--objects', 3, '--seed', 2, '--out', bag, env=ros_env)
     assert out.returncode == 0, out.stderr
     assert 'recorded 1/3' in out.stderr and 'recorded 3/3' in out.stderr
     assert 'wrote 3 examples' in out.stdout
     before = digest(bag)
-    again = cli('record', '--objects', 2, '--seed', 5, '--out', bag, env=ros_env)
-    assert again.returncode == 1 and 'refusing to overwrite' in again.stderr and '--force' in again.stderr
+    # the other runs through main() in this process: the command's code without another interpreter's start-up
+    code, _, err = in_process(capsys, 'record', '--objects', 2, '--seed', 5, '--out', bag)
+    assert code == 1 and 'refusing to overwrite' in err and '--force' in err
     assert digest(bag) == before
-    forced = cli('record', '--objects', 2, '--seed', 5, '--out', bag, '--force', '--quiet', env=ros_env)
-    assert forced.returncode == 0, forced.stderr
-    assert 'recorded' not in forced.stderr
+    code, _, err = in_process(capsys, 'record', '--objects', 2, '--seed', 5, '--out', bag, '--force', '--quiet')
+    assert code == 0, err
+    assert 'recorded' not in err
     assert len(load_examples(bag, ROBOT).examples) == 2
     sq = tmp_path / 'sq'
-    out = cli('record', '--objects', 2, '--seed', 2, '--out', sq, '--storage', 'sqlite3', '--classes', 'ellipse',
-              '--quiet', env=ros_env)
-    assert out.returncode == 0, out.stderr
+    code, _, err = in_process(capsys, 'record', '--objects', 2, '--seed', 2, '--out', sq, '--storage', 'sqlite3',
+                              '--classes', 'ellipse', '--quiet')
+    assert code == 0, err
     assert list(sq.glob('*.db3'))
     loaded = load_examples(sq, ROBOT).examples
     assert [ex.source.object_class for ex in loaded] == ['ellipse', 'ellipse']
     assert not list(tmp_path.glob('.*'))  # no temporary bag left behind
 
 
-def test_show_draws_a_png(tmp_path, ros_env):
+def test_show_draws_a_png(tmp_path, ros_env, capsys):
     png = tmp_path / 'grid.png'
     out = cli('show', default_examples_bag(), '--index', 0, 1, '--index', 2, 3, '--out', png, env=ros_env)
     assert out.returncode == 0, out.stderr
     data = png.read_bytes()
     assert data[:8] == PNG_MAGIC and len(data) > 20_000
     one = tmp_path / 'one.png'
-    assert cli('show', default_examples_bag(), '--out', one, env=ros_env).returncode == 0
+    assert in_process(capsys, 'show', default_examples_bag(), '--out', one)[0] == 0
     assert one.read_bytes()[:8] == PNG_MAGIC
-    bad = cli('show', default_examples_bag(), '--index', 50, '--out', tmp_path / 'x.png', env=ros_env)
-    assert bad.returncode == 1 and 'out of range' in bad.stderr and not (tmp_path / 'x.png').exists()
-    missing = cli('show', tmp_path / 'nope', '--out', tmp_path / 'y.png', env=ros_env)
-    assert missing.returncode == 1 and 'nope' in missing.stderr
+    code, _, err = in_process(capsys, 'show', default_examples_bag(), '--index', 50, '--out', tmp_path / 'x.png')
+    assert code == 1 and 'out of range' in err and not (tmp_path / 'x.png').exists()
+    code, _, err = in_process(capsys, 'show', tmp_path / 'nope', '--out', tmp_path / 'y.png')
+    assert code == 1 and 'nope' in err
 
 
 def test_draw_grasp_draws_a_solved_grasp(tmp_path, solver, held_out):
