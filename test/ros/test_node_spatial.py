@@ -1,5 +1,8 @@
 """The node takes its robot (the Franka Panda) from a /robot_description publisher in another process.
 
+One node process serves the module (the tests do not depend on a fresh node: each sends contact sets
+of its own and checks their answers; the run-time refusal keeps the robot).
+
 It answers a 3-D contact set with the shipped Panda examples, FK-verified (issues 11, 13), keeps its robot when a
 bad hand description is set at run time, and pairs an object shape (Marker TRIANGLE_LIST) with the
 contact set, or ignores an unusable one with the reason and solves the contacts alone (issue 13).
@@ -27,7 +30,7 @@ URDF, HAND = example_files('panda')
 ROBOT = load_robot(URDF, HAND)
 
 
-@pytest.fixture
+@pytest.fixture(scope='module')
 def description_publisher():
     proc = subprocess.Popen([sys.executable, str(HERE / 'description_publisher.py'), str(URDF)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -39,33 +42,38 @@ def description_publisher():
         proc.wait(timeout=10)
 
 
-def test_the_node_takes_the_panda_from_robot_description_and_answers_a_3d_contact_set(tmp_path,
-                                                                                      description_publisher):
+@pytest.fixture(scope='module')
+def panda_node(tmp_path_factory, description_publisher):
+    """The node on the Panda from /robot_description and the Panda hand file, with a client: (process, client)."""
     params = {'robot_description_topic': '/robot_description', 'hand_description': str(HAND)}
-    with running_node(tmp_path, params, name='panda') as (proc, client):
-        _, contacts = random_grasp(ROBOT, np.random.default_rng(21))
-        answer = client.solve_contacts(contacts, timeout=60.0)
-        response = answer['response']
-        assert response is not None and response.success, (response, proc.log()[-3000:])
-        assert 'panda' in proc.log() and 'panda_examples' in proc.log()  # the shipped bag of this robot
-        js = answer['joint_state']
-        assert list(js.name) == list(ROBOT.joint_names)  # actuated joints only: the mimic finger left out
-        q = np.array(js.position)
-        assignment = tuple(answer['assignment'].data)
-        assert not ROBOT.violations(q, contacts, assignment, tol=1e-6)
+    with running_node(tmp_path_factory.mktemp('node_spatial'), params, name='panda') as (proc, client):
+        yield proc, client
 
 
-def test_a_bad_hand_description_at_run_time_is_refused_and_the_robot_kept(tmp_path, description_publisher):
-    params = {'robot_description_topic': '/robot_description', 'hand_description': str(HAND)}
+def test_the_node_takes_the_panda_from_robot_description_and_answers_a_3d_contact_set(panda_node):
+    proc, client = panda_node
+    _, contacts = random_grasp(ROBOT, np.random.default_rng(21))
+    answer = client.solve_contacts(contacts, timeout=60.0)
+    response = answer['response']
+    assert response is not None and response.success, (response, proc.log()[-3000:])
+    assert 'panda' in proc.log() and 'panda_examples' in proc.log()  # the shipped bag of this robot
+    js = answer['joint_state']
+    assert list(js.name) == list(ROBOT.joint_names)  # actuated joints only: the mimic finger left out
+    q = np.array(js.position)
+    assignment = tuple(answer['assignment'].data)
+    assert not ROBOT.violations(q, contacts, assignment, tol=1e-6)
+
+
+def test_a_bad_hand_description_at_run_time_is_refused_and_the_robot_kept(tmp_path, panda_node):
+    proc, client = panda_node
     bad = tmp_path / 'bad_hand.yaml'
     bad.write_text('base_frame: panda_link0\nfingers:\n  - {name: a, tip_link: no_such_link}\n')
-    with running_node(tmp_path, params, name='panda_bad') as (proc, client):
-        results = client.set_parameters(hand_description=str(bad))
-        assert not results[0].successful and 'no_such_link' in results[0].reason
-        assert 'the robot is kept' in results[0].reason
-        _, contacts = random_grasp(ROBOT, np.random.default_rng(22))
-        answer = client.solve_contacts(contacts, timeout=60.0)
-        assert answer['response'] is not None and answer['response'].success, proc.log()[-3000:]
+    results = client.set_parameters(hand_description=str(bad))
+    assert not results[0].successful and 'no_such_link' in results[0].reason
+    assert 'the robot is kept' in results[0].reason
+    _, contacts = random_grasp(ROBOT, np.random.default_rng(22))
+    answer = client.solve_contacts(contacts, timeout=60.0)
+    assert answer['response'] is not None and answer['response'].success, proc.log()[-3000:]
 
 
 def _sphere_through(contacts):
@@ -90,34 +98,32 @@ def _solve_with_shape(client, contacts, shape=None):
     return answer
 
 
-def test_the_node_pairs_a_shape_with_a_3d_contact_set_and_ignores_a_bad_one_with_the_reason(
-        tmp_path, description_publisher):
-    params = {'robot_description_topic': '/robot_description', 'hand_description': str(HAND)}
-    with running_node(tmp_path, params, name='panda_shape') as (proc, client):
-        _, contacts = random_grasp(ROBOT, np.random.default_rng(23))
-        sphere = _sphere_through(contacts)
-        with_shape = contacts.with_shape(sphere, 5e-3)
-        answer = _solve_with_shape(client, with_shape)
-        response = answer['response']
-        assert response is not None and response.success, (response, proc.log()[-3000:])
-        assert f'shape: same stamp, {len(sphere.faces)} triangles' in response.message
-        q = np.array(answer['joint_state'].position)
-        assert not ROBOT.violations(q, contacts, tuple(answer['assignment'].data), tol=1e-6)
+def test_the_node_pairs_a_shape_with_a_3d_contact_set_and_ignores_a_bad_one_with_the_reason(panda_node):
+    proc, client = panda_node
+    _, contacts = random_grasp(ROBOT, np.random.default_rng(23))
+    sphere = _sphere_through(contacts)
+    with_shape = contacts.with_shape(sphere, 5e-3)
+    answer = _solve_with_shape(client, with_shape)
+    response = answer['response']
+    assert response is not None and response.success, (response, proc.log()[-3000:])
+    assert f'shape: same stamp, {len(sphere.faces)} triangles' in response.message
+    q = np.array(answer['joint_state'].position)
+    assert not ROBOT.violations(q, contacts, tuple(answer['assignment'].data), tol=1e-6)
 
-        open_mesh = messages.marker_from_shape(sphere)
-        open_mesh.points = open_mesh.points[:-3]  # one triangle missing: the mesh is open
-        answer = _solve_with_shape(client, contacts, open_mesh)
-        response = answer['response']
-        assert response is not None and response.success, (response, proc.log()[-3000:])
-        assert 'shape: same stamp, ignored (it was refused: edge' in response.message
-        assert 'the mesh is open there' in response.message
-        refused = [s for s in client.statuses if s['event'] == 'refused']
-        assert refused and 'refused the shape at stamp' in refused[-1]['message']
+    open_mesh = messages.marker_from_shape(sphere)
+    open_mesh.points = open_mesh.points[:-3]  # one triangle missing: the mesh is open
+    answer = _solve_with_shape(client, contacts, open_mesh)
+    response = answer['response']
+    assert response is not None and response.success, (response, proc.log()[-3000:])
+    assert 'shape: same stamp, ignored (it was refused: edge' in response.message
+    assert 'the mesh is open there' in response.message
+    refused = [s for s in client.statuses if s['event'] == 'refused']
+    assert refused and 'refused the shape at stamp' in refused[-1]['message']
 
-        elsewhere = messages.marker_from_shape(sphere.transformed(np.eye(4), frame_id='world'))
-        answer = _solve_with_shape(client, contacts, elsewhere)
-        response = answer['response']
-        assert response is not None and response.success, (response, proc.log()[-3000:])
-        assert 'ignored (it does not fit the contacts: the shape is in frame "world"' in response.message
-        assert 'without their same stamp, ignored' in proc.log()
-        assert proc.alive()
+    elsewhere = messages.marker_from_shape(sphere.transformed(np.eye(4), frame_id='world'))
+    answer = _solve_with_shape(client, contacts, elsewhere)
+    response = answer['response']
+    assert response is not None and response.success, (response, proc.log()[-3000:])
+    assert 'ignored (it does not fit the contacts: the shape is in frame "world"' in response.message
+    assert 'without their same stamp, ignored' in proc.log()
+    assert proc.alive()
