@@ -169,10 +169,12 @@ def test_ament_index_knows_the_colcon_install(colcon_workspace, ros_env):
 def test_pip_install_into_a_fresh_venv(tmp_path, repo_root, foreign_python_env):
     source = _copy_source(repo_root, tmp_path / 'src')
     venv = tmp_path / 'venv'
-    _run([sys.executable, '-m', 'venv', str(venv)], env=foreign_python_env, cwd=tmp_path)
+    # no pip of its own (ensurepip costs seconds): this venv's pip installs into it (pip --python)
+    _run([sys.executable, '-m', 'venv', '--without-pip', str(venv)], env=foreign_python_env, cwd=tmp_path)
     python = str(venv / 'bin' / 'python')
     _run(
-        [python, '-m', 'pip', 'install', '--quiet', '--disable-pip-version-check', '--no-deps', str(source)],
+        [sys.executable, '-m', 'pip', '--python', python, 'install', '--quiet', '--disable-pip-version-check',
+         '--no-deps', str(source)],
         env=foreign_python_env,
         cwd=tmp_path,
         timeout=300,
