@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from description_limits import chain_urdf, hand_yaml, over_limit_urdf
 
+from grasp_ik_ros.cli.main import main
 from grasp_ik_ros.core.shapes import MAX_TRIANGLES, Shape
 from grasp_ik_ros.robots.loading import load_robot
 from grasp_ik_ros.robots.urdf.description import MAX_URDF_BYTES, MAX_URDF_JOINTS, MAX_URDF_LINKS
@@ -42,6 +43,14 @@ def solve(tmp_path, *args, peak: bool = False):
     out = subprocess.run([sys.executable, *head, 'solve', *map(str, args)], capture_output=True, text=True,
                          timeout=300)
     return out.returncode, out.stdout, out.stderr, int(out_file.read_text()) if peak else None
+
+
+def in_process(capsys, *args):
+    """``grasp-ik solve ARGS`` through main() in this process (no interpreter start-up): (status, stdout, stderr)."""
+    capsys.readouterr()
+    code = main(['solve', *map(str, args)])
+    out = capsys.readouterr()
+    return code, out.out, out.err
 
 
 def document(tmp_path, doc, name='contacts.json'):
@@ -119,10 +128,10 @@ def panda_set():
     return doc, centre, float(np.linalg.norm(contacts.points[0] - centre))
 
 
-def test_a_pose_beside_the_box_is_named_and_the_plain_output_notes_the_shape_ignored(tmp_path, panda_set):
+def test_a_pose_beside_the_box_is_named_and_the_plain_output_notes_the_shape_ignored(tmp_path, panda_set, capsys):
     doc, centre, radius = panda_set
     shape = {'sphere': {'radius': radius}, 'pose': {'position': centre.tolist()}}  # pose beside, not inside
-    code, out, err, _ = solve(tmp_path, '--robot', 'panda', '--contacts', document(tmp_path, dict(doc, shape=shape)))
+    code, out, err = in_process(capsys, '--robot', 'panda', '--contacts', document(tmp_path, dict(doc, shape=shape)))
     assert code == 0, err
     assert 'shape.pose: "pose" belongs inside "sphere", not in "shape"' in err
     assert 'from the surface' not in err  # the distance is not blamed
@@ -130,13 +139,13 @@ def test_a_pose_beside_the_box_is_named_and_the_plain_output_notes_the_shape_ign
     assert any(n.startswith('note: shape ignored') and 'belongs inside "sphere"' in n for n in notes), out
 
 
-def test_a_mesh_over_the_triangle_limit_is_ignored_naming_the_limit(tmp_path, panda_set):
+def test_a_mesh_over_the_triangle_limit_is_ignored_naming_the_limit(tmp_path, panda_set, capsys):
     doc, centre, radius = panda_set
     sphere = Shape.sphere(radius, frame_id=doc['frame_id'])
     faces = np.tile(sphere.faces, (MAX_TRIANGLES // len(sphere.faces) + 1, 1))  # one more than the limit, or so
     mesh = {'vertices': (sphere.vertices + centre).tolist(), 'faces': faces.tolist()}
-    code, _out, err, _ = solve(tmp_path, '--robot', 'panda', '--contacts', document(tmp_path, dict(doc, shape=mesh)),
-                               '--json')
+    code, _out, err = in_process(capsys, '--robot', 'panda', '--contacts', document(tmp_path, dict(doc, shape=mesh)),
+                                 '--json')
     assert code == 0, err
     message = f'the shape has {len(faces)} triangles; at most {MAX_TRIANGLES} are accepted (MAX_TRIANGLES)'
     assert message in err and err.count(message) == 1
