@@ -1,12 +1,18 @@
-"""``grasp-ik solve`` for any robot: a URDF and a hand description, one set or a JSONL batch, cold start."""
+"""``grasp-ik solve`` for any robot: a URDF and a hand description, one set or a JSONL batch, cold start.
+
+The Panda set from the files and a URDF without a hand run the real command in its own process; the other
+runs go through main() in the test process (the same code, no interpreter start-up and imports per run).
+"""
 
 import json
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from grasp_ik_ros.cli.main import main
 from grasp_ik_ros.robots.loading import load_robot
 from grasp_ik_ros.robots.urdf.examples import example_files
 from grasp_ik_ros.sim.random_grasps import random_grasp
@@ -18,6 +24,14 @@ ROBOT = load_robot(URDF, HAND)
 def solve(*args):
     return subprocess.run([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', *map(str, args)],
                           capture_output=True, text=True, timeout=120)
+
+
+def in_process(capsys, *args):
+    """``grasp-ik solve ARGS`` through main() in this process (no interpreter start-up): its status and output."""
+    capsys.readouterr()
+    code = main(['solve', *map(str, args)])
+    out = capsys.readouterr()
+    return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
 
 
 def contact_documents(count, seed):
@@ -62,24 +76,24 @@ def test_one_panda_contact_set_imitates_the_shipped_panda_examples(by_files):
     assert 'cold start' not in out.stderr
 
 
-def test_solve_takes_an_example_robots_name_as_record_and_show_do(by_files):
+def test_solve_takes_an_example_robots_name_as_record_and_show_do(by_files, capsys):
     """``--robot panda`` is example-robot-data's Panda with config/hands/panda.yaml: the same answer as the files."""
     doc, path, files_run = by_files
-    by_name = solve('--robot', 'panda', '--contacts', path, '--json')
+    by_name = in_process(capsys, '--robot', 'panda', '--contacts', path, '--json')
     assert by_name.returncode == 0 == files_run.returncode, by_name.stderr + files_run.stderr
     named, filed = json.loads(by_name.stdout), json.loads(files_run.stdout)
     check_answer(named, doc)
     assert named['joints'] == filed['joints'] and named['assignment'] == filed['assignment']
-    unknown = solve('--robot', 'no_such_robot', '--contacts', path)
+    unknown = in_process(capsys, '--robot', 'no_such_robot', '--contacts', path)
     assert unknown.returncode != 0 and 'no_such_robot' in unknown.stderr
 
 
-def test_a_jsonl_batch_answers_one_line_per_set(tmp_path):
+def test_a_jsonl_batch_answers_one_line_per_set(tmp_path, capsys):
     docs = contact_documents(3, seed=12)
     path = tmp_path / 'sets.jsonl'
     lines = [json.dumps(d) for d in docs] + ['', '{"points": [[0, 0, 0]], "normals": [[1, 0, 0]]}', 'not json']
     path.write_text('\n'.join(lines) + '\n')
-    out = solve('--robot', URDF, '--hand', HAND, '--contacts', path)
+    out = in_process(capsys, '--robot', URDF, '--hand', HAND, '--contacts', path)
     answers = [json.loads(line) for line in out.stdout.splitlines()]
     assert [a['line'] for a in answers] == [1, 2, 3, 5, 6]
     for answer, doc in zip(answers[:3], docs):
@@ -98,7 +112,7 @@ def test_a_urdf_without_a_hand_description_is_refused_with_what_to_do(tmp_path):
     assert 'not a planar SCARA' in out.stderr and 'hand description' in out.stderr and 'Traceback' not in out.stderr
 
 
-def test_a_shape_in_the_contacts_document_is_used_or_ignored_with_the_reason(tmp_path):
+def test_a_shape_in_the_contacts_document_is_used_or_ignored_with_the_reason(tmp_path, capsys):
     doc = contact_documents(1, seed=13)[0]
     centre = np.mean(doc['points'], axis=0)
     radius = float(np.linalg.norm(np.array(doc['points'][0]) - centre))
@@ -109,7 +123,7 @@ def test_a_shape_in_the_contacts_document_is_used_or_ignored_with_the_reason(tmp
              dict(doc, shape={'sphere': {'radius': radius, 'pose': {'position': (centre + 0.1).tolist()}}})]
     path = tmp_path / 'shapes.jsonl'
     path.write_text('\n'.join(json.dumps(d) for d in lines) + '\n')
-    out = solve('--robot', URDF, '--hand', HAND, '--contacts', path)
+    out = in_process(capsys, '--robot', URDF, '--hand', HAND, '--contacts', path)
     assert out.returncode == 0, out.stderr
     answers = [json.loads(line) for line in out.stdout.splitlines()]
     for answer in answers:
@@ -120,6 +134,6 @@ def test_a_shape_in_the_contacts_document_is_used_or_ignored_with_the_reason(tmp
     assert 'frame "world"' in answers[2]['shape'] and 'from the surface of the shape' in answers[3]['shape']
     single = tmp_path / 'bad.json'
     single.write_text(json.dumps(lines[2]))
-    out = solve('--robot', URDF, '--hand', HAND, '--contacts', single, '--json')
+    out = in_process(capsys, '--robot', URDF, '--hand', HAND, '--contacts', single, '--json')
     assert out.returncode == 0 and 'warning: the shape is ignored' in out.stderr
     assert 'frame "world"' in json.loads(out.stdout)['shape']
