@@ -175,8 +175,8 @@ def _planes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 #: A mesh is taken as convex without a hull when no vertex is farther outside a face's plane than this
-#: fraction of its size (the rounding of a primitive's vertices); above :data:`CONVEX_TEST_SIZE` vertex-face
-#: products the hull decides.
+#: fraction of its size (the rounding of a primitive's vertices); otherwise, and above :data:`CONVEX_TEST_SIZE`
+#: vertex-face products, its hull decides (convex when the hull's volume is the mesh's to 1e-6).
 CONVEX_RTOL = 1e-9
 CONVEX_TEST_SIZE = 2_000_000
 
@@ -504,7 +504,7 @@ class CollisionModel:
             verts, faces = verts[used], np.searchsorted(used, faces)
         planes = _planes(verts, faces)
         convex = _is_convex(verts, faces, planes)
-        if convex is None:  # too big for the plane test: the hull decides
+        if not convex:  # too big for the plane test, or not convex by it: the hull decides, as it did before
             try:
                 hull = _hull(verts, 'shape')
                 convex = abs(float(hull.volume) - float(shape.volume)) <= 1e-6 * float(hull.volume)
