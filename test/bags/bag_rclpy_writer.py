@@ -62,7 +62,15 @@ def reencode(data: bytes, msgtype: str) -> bytes:
     return bytes(TS.serialize_cdr(message, msgtype))
 
 
-def main(spec_path: str) -> int:
+def main(*spec_paths: str) -> int:
+    """Write the bag of each spec file (one process for several bags: rclpy's import is paid once)."""
+    for spec_path in spec_paths:
+        write(spec_path)
+    return 0
+
+
+def write(spec_path: str) -> None:
+    """Write the bag a spec file describes."""
     with open(spec_path, encoding='utf-8') as handle:
         spec = json.load(handle)
     entries = []
@@ -94,7 +102,6 @@ def main(spec_path: str) -> int:
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=TS)
             writer.write(conns[topic], log, data)
-    return 0
 
 
 def check(bag: str) -> int:
@@ -119,4 +126,4 @@ def check(bag: str) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(check(sys.argv[2]) if sys.argv[1] == '--check' else main(sys.argv[1]))
+    sys.exit(check(sys.argv[2]) if sys.argv[1] == '--check' else main(*sys.argv[1:]))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -214,10 +215,36 @@ def _run_rclpy_helper(env: dict[str, str], *args: str) -> str:
     return proc.stdout
 
 
-def _run_rclpy_writer(env: dict[str, str], tmp_path: Path, spec: dict) -> None:
-    spec_path = tmp_path / 'spec.json'
-    spec_path.write_text(json.dumps(spec), encoding='utf-8')
-    _run_rclpy_helper(env, str(spec_path))
+def _run_rclpy_writer(env: dict[str, str], tmp_path: Path, *specs: dict) -> None:
+    """Write the bags of the specs with rclpy's serializer, all in one process."""
+    paths = []
+    for k, spec in enumerate(specs):
+        paths.append(tmp_path / f'spec_{k}.json')
+        paths[-1].write_text(json.dumps(spec), encoding='utf-8')
+    _run_rclpy_helper(env, *map(str, paths))
+
+
+STREAMING_MODES, STREAMING_JOINT_TOPICS = ('reencode', 'raw'), ('/joint_states', '/arm/joint_states')
+
+
+@pytest.fixture(scope='module')
+def streaming_bags(tmp_path_factory, robot):
+    """The teleoperation bags of every storage, mode and joint-state topic, written by one rclpy process.
+
+    Returns:
+        ``{(storage, mode, joints topic): bag path}`` and the truth (the same five grasps in each).
+    """
+    tmp = tmp_path_factory.mktemp('teleop')
+    bags, specs, truth = {}, [], None
+    for storage in STORAGES:
+        for mode in STREAMING_MODES:
+            for joints_topic in STREAMING_JOINT_TOPICS:
+                out = tmp / f'{storage}_{mode}{joints_topic.replace("/", "_")}' / 'teleop'  # ids 'teleop:k'
+                spec, truth = _teleop_spec(robot, out, storage, mode, '/teleop/grasp_contacts', joints_topic)
+                specs.append(spec)
+                bags[storage, mode, joints_topic] = out
+    _run_rclpy_writer(dict(os.environ), tmp, *specs)  # conftest's ros_env (a function fixture): os.environ
+    return bags, truth
 
 
 def test_our_bags_decode_with_rclpy(tmp_path, robot, storage, ros_env):
@@ -234,17 +261,16 @@ def test_our_bags_decode_with_rclpy(tmp_path, robot, storage, ros_env):
     assert json.loads(out['info'])['id'] == 'demo:0'
 
 
-@pytest.mark.parametrize('mode', ['reencode', 'raw'])
-@pytest.mark.parametrize('joints_topic', ['/joint_states', '/arm/joint_states'])
-def test_bag_written_with_rclpy_streaming_joint_states(tmp_path, robot, storage, mode, joints_topic, ros_env):
+@pytest.mark.parametrize('mode', STREAMING_MODES)
+@pytest.mark.parametrize('joints_topic', STREAMING_JOINT_TOPICS)
+def test_bag_written_with_rclpy_streaming_joint_states(robot, storage, mode, joints_topic, streaming_bags):
     """A bag written with rclpy messages loads with the documented pairing.
 
     Joint states at 100 Hz off the contact stamps, no assignment/contour/info, extra topics, renamed
     topics: the nearest joint state is used and the assignment is derived by FK.
     """
-    out = tmp_path / 'teleop'
-    spec, truth = _teleop_spec(robot, out, storage, mode, '/teleop/grasp_contacts', joints_topic)
-    _run_rclpy_writer(ros_env, tmp_path, spec)
+    bags, truth = streaming_bags
+    out = bags[storage, mode, joints_topic]
     topics = BagTopics(contacts='/teleop/grasp_contacts')
     if joints_topic != '/joint_states':  # '/joint_states' is found by the fallback, others are mapped
         with pytest.raises(BagError, match='no joint_states topic'):
