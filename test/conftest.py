@@ -6,7 +6,8 @@ child it starts:
 - ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (always; no test talks beyond loopback);
 - ``ROS_DOMAIN_ID``: kept when given; otherwise a domain in 1..101 that no other test session on
   this machine holds (a lock file per domain, held until the session ends), tried from a value
-  derived from the process id.
+  derived from the process id;
+- ``GRASP_IK_CACHE_DIR``: kept when given; otherwise a fresh temporary folder (the features cache).
 """
 
 from __future__ import annotations
@@ -58,6 +59,10 @@ os.environ.pop('ROS_STATIC_PEERS', None)
 os.environ.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; the range above replaces it
 if not os.environ.get('ROS_DOMAIN_ID', '').strip():
     os.environ['ROS_DOMAIN_ID'] = str(_allocate_domain_id())
+# the examples' feature cache (grasp_ik_ros/bags/feature_cache.py) of this session alone: nothing written to the
+# user's cache, every child shares it (the shipped 3-D bags' features computed once a session)
+if 'GRASP_IK_CACHE_DIR' not in os.environ:
+    os.environ['GRASP_IK_CACHE_DIR'] = tempfile.mkdtemp(prefix='grasp_ik_test_cache_')
 
 
 def child_env(foreign_python: bool = False, **extra: str) -> dict[str, str]:

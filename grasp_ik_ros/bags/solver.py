@@ -6,9 +6,9 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
+from grasp_ik_ros.bags import feature_cache
 from grasp_ik_ros.bags.reader import LoadReport, load_examples
 from grasp_ik_ros.core.config import SolverParams
-from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.robot import Robot
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.errors import ExampleError
@@ -106,5 +106,5 @@ def load_solver(examples: str | Path | None = None, robot: Robot | None = None, 
     report = load_examples(path, robot, **load_kwargs)
     if not report.examples:
         raise ExampleError(f'no usable examples in {path}')
-    db = ExampleDatabase(report.examples, joint_names=robot.joint_names)
+    db = feature_cache.database(report.examples, robot.joint_names)  # the features cached on disk
     return GraspSolver(robot, db, params), report

@@ -60,6 +60,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from grasp_ik_ros import messages
+from grasp_ik_ros.bags import feature_cache
 from grasp_ik_ros.core.coherence import Coherence
 from grasp_ik_ros.core.config import SETTINGS_BY_NAME
 from grasp_ik_ros.core.contacts import ContactSet
@@ -393,7 +394,7 @@ class GraspIKNode(InputReceivers, Node):
                 examples, summary, warnings = loading.load_all(
                     self._robot, loading.examples_path(self._value('examples'), self._robot), self._teaching.folder,
                     self._teaching.examples)
-                database = ExampleDatabase(examples, joint_names=self._robot.joint_names) if examples else None
+                database = feature_cache.database(examples, self._robot.joint_names) if examples else None
                 self._use(database)
             except Exception as exc:
                 reason = str(exc) if isinstance(exc, (GraspIKError, OSError)) else f'{type(exc).__name__}: {exc}'

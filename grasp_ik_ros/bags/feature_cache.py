@@ -1,0 +1,128 @@
+"""The example database's features, cached on disk: a process that loads the same examples again skips them.
+
+Every process that loads an examples bag (the CLI, each ``--workers`` process or Ray actor, the
+node) computes the paper's features of every example (:class:`~grasp_ik_ros.core.database.ExampleDatabase`);
+for 3-D examples with shapes that is most of the start-up (measured: 0.65 s for the Panda's 50 shipped
+examples, 2.4 s for the UR5 + Allegro's 100). :func:`database` keeps them in one ``.npz`` file per
+distinct set of examples under :func:`cache_dir`, keyed by a SHA-1 of everything they are computed
+from -- each example's contacts (points, normals, contour, centre of mass, shape) and assignment, the
+feature set, and the source of the core package (a new version computes them again). A database
+built from the cache is the same, array for array, as one computed afresh.
+
+The cache is an optimisation only: an unreadable, corrupt or mismatched file is ignored (and
+replaced); a folder that cannot be written leaves the features computed. Files are written
+atomically (a temporary file renamed), so two processes starting together cannot corrupt them.
+``GRASP_IK_CACHE_DIR`` sets the folder; an empty value turns the cache off.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from grasp_ik_ros.core import features as features_module
+from grasp_ik_ros.core.database import ExampleDatabase
+from grasp_ik_ros.core.features import default_features
+
+__all__ = ['cache_dir', 'database', 'key']
+
+#: The environment variable naming the cache folder ('' turns the cache off).
+ENV = 'GRASP_IK_CACHE_DIR'
+#: Databases of fewer examples are not cached (their features cost less than the file).
+MIN_EXAMPLES = 2
+
+_CODE_VERSION: str | None = None
+
+
+def cache_dir() -> Path | None:
+    """The cache folder: ``$GRASP_IK_CACHE_DIR``, else ``$XDG_CACHE_HOME/grasp_ik_ros``, else ``~/.cache/grasp_ik_ros``.
+
+    None when ``GRASP_IK_CACHE_DIR`` is set empty (the cache off).
+    """
+    if ENV in os.environ:
+        value = os.environ[ENV].strip()
+        return Path(value) if value else None
+    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return Path(base) / 'grasp_ik_ros'
+
+
+def _code_version() -> str:
+    """A digest of the core package's source (the features' definition and everything it uses)."""
+    global _CODE_VERSION
+    if _CODE_VERSION is None:
+        h = hashlib.sha1()
+        core = Path(features_module.__file__).parent
+        for path in sorted(core.rglob('*.py')):
+            h.update(path.relative_to(core).as_posix().encode())
+            h.update(path.read_bytes())
+        _CODE_VERSION = h.hexdigest()
+    return _CODE_VERSION
+
+
+def _update(h, value) -> None:
+    if value is None:
+        h.update(b'-')
+        return
+    a = np.ascontiguousarray(np.asarray(value, dtype=float))
+    h.update(repr(a.shape).encode())
+    h.update(a.tobytes())
+
+
+def key(examples, feature_set) -> str:
+    """The cache key of a database of ``examples`` with ``feature_set`` (module docstring)."""
+    h = hashlib.sha1(_code_version().encode())
+    h.update(repr(feature_set).encode())
+    for ex in examples:
+        c = ex.contacts
+        for value in (c.points, c.normals, c.contour, c.com):
+            _update(h, value)
+        if c.shape is None:
+            h.update(b'no shape')
+        else:
+            _update(h, c.shape.vertices)
+            _update(h, c.shape.faces)
+        h.update(repr(tuple(int(i) for i in ex.assignment)).encode())
+    return h.hexdigest()
+
+
+def database(examples, joint_names=None, features=None) -> ExampleDatabase:
+    """:class:`ExampleDatabase` of ``examples``, its features from the cache when it holds them (else computed, stored).
+
+    Raises what the :class:`ExampleDatabase` constructor raises (the examples are checked as there).
+    """
+    folder = cache_dir()
+    examples = list(examples)
+    if folder is None or len(examples) < MIN_EXAMPLES:
+        return ExampleDatabase(examples, features, joint_names)
+    feature_set = features if features is not None else default_features(examples[0].contacts.spatial)
+    path = folder / f'features_{key(examples, feature_set)}.npz'
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return ExampleDatabase.from_features(examples, data['local'], data['global_'], data['local_mask'],
+                                                 data['global_mask'], features=feature_set, joint_names=joint_names)
+    except Exception:  # noqa: BLE001 - no file, unreadable or not matching: computed again (below)
+        pass
+    db = ExampleDatabase(examples, feature_set, joint_names)
+    _store(path, db)
+    return db
+
+
+def _store(path: Path, db: ExampleDatabase) -> None:
+    """Write the database's features atomically; a folder that cannot be written is left alone."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix='.features_', suffix='.npz', dir=path.parent)
+        try:
+            with os.fdopen(fd, 'wb') as fh:
+                np.savez(fh, local=db.local, global_=db.global_, local_mask=db.local_mask,
+                         global_mask=db.global_mask)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    except OSError:
+        pass
