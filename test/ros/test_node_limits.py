@@ -9,7 +9,6 @@ import pytest
 from description_limits import chain_urdf, hand_yaml, over_limit_urdf
 from geometry_msgs.msg import Point
 from node_helpers import examples_and_queries, running_node, wait_exit
-from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker
 
 from grasp_ik_ros import messages
@@ -67,7 +66,8 @@ def test_a_shape_marker_over_the_triangle_limit_is_refused_naming_the_limit():
     msg.header.frame_id = 'panda_link0'
     msg.scale.x = msg.scale.y = msg.scale.z = 1.0
     msg.pose.orientation.w = 1.0
-    msg = deserialize_message(serialize_message(msg), Marker)  # as it arrives
+    # as it arrives: rclpy hands a subscriber the points as a list of Point, as made here (a CDR round trip of
+    # these 600 003 points cost 4.7 s and changed nothing the converter sees)
     with pytest.raises(InvalidShapeError) as info:
         messages.shape_from_marker(msg)
     message = str(info.value)
