@@ -12,7 +12,8 @@ built from the cache is the same, array for array, as one computed afresh.
 The cache is an optimisation only: an unreadable, corrupt or mismatched file is ignored (and
 replaced); a folder that cannot be written leaves the features computed. Files are written
 atomically (a temporary file renamed), so two processes starting together cannot corrupt them.
-``GRASP_IK_CACHE_DIR`` sets the folder; an empty value turns the cache off.
+``GRASP_IK_CACHE_DIR`` sets the folder; an empty value turns the cache off. The folder keeps the
+:data:`MAX_FILES` most recently written files.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ __all__ = ['cache_dir', 'database', 'key']
 ENV = 'GRASP_IK_CACHE_DIR'
 #: Databases of fewer examples are not cached (their features cost less than the file).
 MIN_EXAMPLES = 2
+#: The folder keeps the files of this many example sets, the most recently written (a node that records examples
+#: writes one a reload).
+MAX_FILES = 32
 
 _CODE_VERSION: str | None = None
 
@@ -124,5 +128,8 @@ def _store(path: Path, db: ExampleDatabase) -> None:
         finally:
             if os.path.exists(tmp):
                 os.unlink(tmp)
+        files = sorted(path.parent.glob('features_*.npz'), key=lambda f: f.stat().st_mtime, reverse=True)
+        for old in files[MAX_FILES:]:
+            old.unlink(missing_ok=True)
     except OSError:
         pass

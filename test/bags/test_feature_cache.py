@@ -83,3 +83,11 @@ def test_an_unwritable_folder_or_an_empty_setting_leaves_the_features_computed(p
 def test_the_solver_loader_uses_it(cache):
     load_solver(None, example_robot('panda'))
     assert len(list(cache.glob('features_*.npz'))) == 1
+
+
+def test_the_folder_keeps_the_newest_files_only(panda_examples, cache, monkeypatch):
+    robot, examples = panda_examples
+    monkeypatch.setattr(feature_cache, 'MAX_FILES', 2)
+    for k in range(3):
+        feature_cache.database(examples[k:k + 3], robot.joint_names)
+    assert len(list(cache.glob('features_*.npz'))) == 2
