@@ -13,11 +13,11 @@
   moved; and over all sets, how often the inputs of the search changed with the noise (the T nearest
   examples, the preference model's posture probabilities by more than 0.1, its most probable posture);
 * **stream**: 300 noisy copies of one set (a pipeline at 30 Hz for 10 s), solved one after the
-  other with coherence off (``coherence_tolerance: 0``) and on (the default): how often the choice
-  (assignment, posture) changes from one answer to the next, how many distinct choices, how far the
-  joints move from the first answer and from one answer to the next, and the median solve time of
-  each (one run, one machine: the ratio is what to read); and the plain ``solver.solve`` median,
-  which coherence off must match.
+  other with coherence off (``coherence_tolerance: 0``) and on (the default), each copy by both in
+  turn (the same load for both): how often the choice (assignment, posture) changes from one answer
+  to the next, how many distinct choices, how far the joints move from the first answer and from one
+  answer to the next, and the median solve time of each (one run, one machine: the ratio is what to
+  read); and the plain ``solver.solve`` median, which coherence off must match.
 """
 
 from __future__ import annotations
@@ -176,13 +176,17 @@ def stream(solver, copies: int, seed: int) -> dict:
             break
     sets = [noisy_copy(base, rng) for _ in range(copies)]
     rows = {}
-    for label, tolerance in (('off', 0.0), ('on', solver.params.coherence_tolerance or 0.005)):
-        tracker = Coherence(solver.with_params(coherence_tolerance=tolerance))
-        times, results = [], []
-        for c in sets:
+    labels = (('off', 0.0), ('on', solver.params.coherence_tolerance or 0.005))
+    trackers = {label: Coherence(solver.with_params(coherence_tolerance=tol)) for label, tol in labels}
+    timed = {label: ([], []) for label, _tol in labels}
+    for c in sets:  # interleaved, so that both see the same load of a shared machine
+        for label, _tol in labels:
+            times, results = timed[label]
             t0 = time.perf_counter()
-            results.append(tracker.solve(c))
+            results.append(trackers[label].solve(c))
             times.append(time.perf_counter() - t0)
+    for label, _tol in labels:
+        times, results = timed[label]
         choices = [choice(robot, r) for r in results]
         q0 = np.array(results[0].positions) if results[0].success else None
         moved = max((float(np.max(np.abs(np.array(r.positions) - q0)))
@@ -194,7 +198,7 @@ def stream(solver, copies: int, seed: int) -> dict:
                        'kept': sum(r.coherence == 'kept' for r in results),
                        'max_move': moved, 'max_step': step, 'median_ms': float(np.median(times)) * 1e3}
     times = []
-    for c in sets[: max(1, copies // 3)]:
+    for c in sets[: max(1, copies // 3)]:  # after the stream: plain solves, for coherence off to match
         t0 = time.perf_counter()
         solver.solve(c)
         times.append(time.perf_counter() - t0)
