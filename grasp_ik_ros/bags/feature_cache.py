@@ -4,54 +4,40 @@ Every process that loads an examples bag (the CLI, each ``--workers`` process or
 node) computes the paper's features of every example (:class:`~grasp_ik_ros.core.database.ExampleDatabase`);
 for 3-D examples with shapes that is most of the start-up (measured: 0.65 s for the Panda's 50 shipped
 examples, 2.4 s for the UR5 + Allegro's 100). :func:`database` keeps them in one ``.npz`` file per
-distinct set of examples under :func:`cache_dir`, keyed by a SHA-1 of everything they are computed
-from -- each example's contacts (points, normals, contour, centre of mass, shape) and assignment, the
-feature set, and the source of the core package (a new version computes them again). A database
-built from the cache is the same, array for array, as one computed afresh.
+distinct set of examples in the package's cache (:mod:`grasp_ik_ros.cache`), keyed by a SHA-1 of
+everything they are computed from -- each example's contacts (points, normals, contour, centre of
+mass, shape) and assignment, the feature set, and the source of the core package (a new version
+computes them again). A database built from the cache is the same, array for array, as one
+computed afresh.
 
 The cache is an optimisation only: an unreadable, corrupt or mismatched file is ignored (and
-replaced); a folder that cannot be written leaves the features computed. Files are written
-atomically (a temporary file renamed), so two processes starting together cannot corrupt them.
-``GRASP_IK_CACHE_DIR`` sets the folder; an empty value turns the cache off. The folder keeps the
-:data:`MAX_FILES` most recently written files.
+replaced). ``GRASP_IK_CACHE_DIR`` sets the folder; an empty value turns the cache off. The
+:data:`MAX_FILES` most recently written example sets are kept.
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from grasp_ik_ros import cache
 from grasp_ik_ros.core import features as features_module
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.features import default_features
 
-__all__ = ['cache_dir', 'database', 'key']
+__all__ = ['database', 'key']
 
-#: The environment variable naming the cache folder ('' turns the cache off).
-ENV = 'GRASP_IK_CACHE_DIR'
 #: Databases of fewer examples are not cached (their features cost less than the file).
 MIN_EXAMPLES = 2
-#: The folder keeps the files of this many example sets, the most recently written (a node that records examples
+#: The cache keeps the files of this many example sets, the most recently written (a node that records examples
 #: writes one a reload).
 MAX_FILES = 32
+#: The cache's name for these entries.
+KIND = 'features'
 
 _CODE_VERSION: str | None = None
-
-
-def cache_dir() -> Path | None:
-    """The cache folder: ``$GRASP_IK_CACHE_DIR``, else ``$XDG_CACHE_HOME/grasp_ik_ros``, else ``~/.cache/grasp_ik_ros``.
-
-    None when ``GRASP_IK_CACHE_DIR`` is set empty (the cache off).
-    """
-    if ENV in os.environ:
-        value = os.environ[ENV].strip()
-        return Path(value) if value else None
-    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
-    return Path(base) / 'grasp_ik_ros'
 
 
 def _code_version() -> str:
@@ -98,38 +84,19 @@ def database(examples, joint_names=None, features=None) -> ExampleDatabase:
 
     Raises what the :class:`ExampleDatabase` constructor raises (the examples are checked as there).
     """
-    folder = cache_dir()
     examples = list(examples)
-    if folder is None or len(examples) < MIN_EXAMPLES:
+    if cache.cache_dir() is None or len(examples) < MIN_EXAMPLES:
         return ExampleDatabase(examples, features, joint_names)
     feature_set = features if features is not None else default_features(examples[0].contacts.spatial)
-    path = folder / f'features_{key(examples, feature_set)}.npz'
-    try:
-        with np.load(path, allow_pickle=False) as data:
+    name = key(examples, feature_set)
+    data = cache.load(KIND, name)
+    if data is not None:
+        try:
             return ExampleDatabase.from_features(examples, data['local'], data['global_'], data['local_mask'],
                                                  data['global_mask'], features=feature_set, joint_names=joint_names)
-    except Exception:  # noqa: BLE001 - no file, unreadable or not matching: computed again (below)
-        pass
+        except Exception:  # noqa: BLE001 - a file that does not fit these examples: computed again (below)
+            pass
     db = ExampleDatabase(examples, feature_set, joint_names)
-    _store(path, db)
+    cache.store(KIND, name, MAX_FILES, local=db.local, global_=db.global_, local_mask=db.local_mask,
+                global_mask=db.global_mask)
     return db
-
-
-def _store(path: Path, db: ExampleDatabase) -> None:
-    """Write the database's features atomically; a folder that cannot be written is left alone."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix='.features_', suffix='.npz', dir=path.parent)
-        try:
-            with os.fdopen(fd, 'wb') as fh:
-                np.savez(fh, local=db.local, global_=db.global_, local_mask=db.local_mask,
-                         global_mask=db.global_mask)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        files = sorted(path.parent.glob('features_*.npz'), key=lambda f: f.stat().st_mtime, reverse=True)
-        for old in files[MAX_FILES:]:
-            old.unlink(missing_ok=True)
-    except OSError:
-        pass

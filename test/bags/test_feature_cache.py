@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from grasp_ik_ros import cache as disk_cache
 from grasp_ik_ros.bags import feature_cache
 from grasp_ik_ros.bags.reader import load_examples
 from grasp_ik_ros.bags.solver import load_solver, shipped_bag_for
@@ -20,7 +21,7 @@ def panda_examples():
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv(feature_cache.ENV, str(tmp_path / 'cache'))
+    monkeypatch.setenv(disk_cache.ENV, str(tmp_path / 'cache'))
     return tmp_path / 'cache'
 
 
@@ -73,10 +74,10 @@ def test_an_unwritable_folder_or_an_empty_setting_leaves_the_features_computed(p
     robot, examples = panda_examples
     blocker = tmp_path / 'a file'
     blocker.write_text('')
-    monkeypatch.setenv(feature_cache.ENV, str(blocker / 'cache'))  # a folder inside a file cannot be made
+    monkeypatch.setenv(disk_cache.ENV, str(blocker / 'cache'))  # a folder inside a file cannot be made
     _same(ExampleDatabase(examples, joint_names=robot.joint_names), feature_cache.database(examples, robot.joint_names))
-    monkeypatch.setenv(feature_cache.ENV, '')
-    assert feature_cache.cache_dir() is None
+    monkeypatch.setenv(disk_cache.ENV, '')
+    assert disk_cache.cache_dir() is None
     _same(ExampleDatabase(examples, joint_names=robot.joint_names), feature_cache.database(examples, robot.joint_names))
 
 

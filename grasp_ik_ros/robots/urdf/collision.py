@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.robots.urdf import mesh_hulls
 from grasp_ik_ros.robots.urdf.description import UrdfDescription, transform
 from grasp_ik_ros.robots.urdf.packages import resolve_uri
 from grasp_ik_ros.robots.urdf.srdf import disabled_pairs
@@ -132,15 +133,7 @@ def _convex(vertices: np.ndarray, faces: np.ndarray):
 
 
 def _hull(vertices: np.ndarray, where: str):
-    import trimesh
-
-    try:
-        hull = trimesh.Trimesh(vertices=vertices, process=False).convex_hull
-    except Exception as exc:  # qhull refuses flat or degenerate point sets
-        raise RobotDescriptionError(f'{where}: no convex hull ({str(exc).splitlines()[0][:80]})') from None
-    if len(hull.faces) < 4 or not hull.volume > 0.0:
-        raise RobotDescriptionError(f'{where}: the mesh is flat (no volume)')
-    return hull
+    return mesh_hulls.hull(vertices, where)
 
 
 @dataclass
@@ -285,20 +278,8 @@ def _geometry(element: ET.Element, where: str, base_dir: Path | None,
         uri = mesh.get('filename') or ''
         path = resolve_uri(uri, base_dir, package_dirs)
         scale = numbers(mesh.get('scale'), 3, 'scale') if mesh.get('scale') else [1.0, 1.0, 1.0]
-        import trimesh
-
-        try:
-            loaded = trimesh.load(str(path), force='mesh')
-            vertices = np.asarray(loaded.vertices, dtype=float) * np.asarray(scale)
-        except Exception as exc:  # trimesh raises many kinds on a bad file
-            why = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
-            raise RobotDescriptionError(f'{where}: {uri} cannot be read as a mesh: {why}') from None
-        if len(vertices) < 4 or not np.all(np.isfinite(vertices)):
-            raise RobotDescriptionError(f'{where}: {uri} has no usable vertices')
-        hull = _hull(vertices, f'{where}: {uri}')
-        verts = np.asarray(hull.vertices, dtype=float)
+        verts, faces = mesh_hulls.mesh_hull(path, uri, scale, where)  # cached on disk
         center, radius = _sphere_of(verts)
-        faces = np.asarray(hull.faces)
         return _convex(verts, faces), center, radius, ('mesh', (verts, faces))
     raise RobotDescriptionError(f'{where}: <geometry> holds none of box, cylinder, sphere, mesh')
 
