@@ -131,15 +131,20 @@ def compiled_completion_ready() -> None:
     example_robot('scara').warm_up()
 
 
+#: The ``seed`` of each example robot's shared 3-D recording: seed 13 gives the UR5 + Allegro all six object
+#: classes and two grasps off the preferred posture for 10 s of CPU (seed 3 had five classes, one, 18 s).
+RECORDING_3D_SEEDS = {'panda': 3, 'ur5_allegro': 13}
+
+
 @pytest.fixture(scope='session')
 def recordings_3d():
-    """``Demonstrator3D(robot, seed=0).record(6, seed=3)`` of an example robot, recorded once per session.
+    """``Demonstrator3D(robot, seed=0).record(6, seed=RECORDING_3D_SEEDS[name])`` of an example robot, once a session.
 
-    A UR5 + Allegro recording of 6 objects takes 15-30 s (ungraspable objects are replaced); the
+    A UR5 + Allegro recording of 6 objects takes 10-30 s (ungraspable objects are replaced); the
     demonstrator's tests and the 3-D bag tests read the same one (none may change it).
 
     Returns:
-        A function of the robot's name giving ``(robot, demonstrator, examples)``.
+        A function of the robot's name giving ``(robot, demonstrator, examples, record seed)``.
     """
     from grasp_ik_ros.robots.urdf.examples import example_robot
     from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
@@ -150,7 +155,8 @@ def recordings_3d():
         if name not in made:
             robot = example_robot(name)
             demo = Demonstrator3D(robot, seed=0)
-            made[name] = (robot, demo, tuple(demo.record(6, seed=3)))
+            seed = RECORDING_3D_SEEDS[name]
+            made[name] = (robot, demo, tuple(demo.record(6, seed=seed)), seed)
         return made[name]
 
     return recording

@@ -16,7 +16,7 @@ from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
 @pytest.fixture(scope='module', params=('panda', 'ur5_allegro'))
 def recorded(request, recordings_3d):
     """6 recorded examples of the robot: the session's recording (test/conftest.py), shared with test_demonstrator3d."""
-    robot, _demo, examples = recordings_3d(request.param)
+    robot, _demo, examples, _seed = recordings_3d(request.param)
     return robot, examples
 
 

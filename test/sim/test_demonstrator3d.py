@@ -16,12 +16,12 @@ ROBOTS = ('panda', 'ur5_allegro')
 
 @pytest.fixture(scope='module', params=ROBOTS)
 def recording(request, recordings_3d):
-    """``Demonstrator3D(robot, seed=0).record(6, seed=3)``, the session's (test/conftest.py; test_bags3d reads it)."""
+    """``Demonstrator3D(robot, seed=0).record(6, seed=...)``: the session's (test/conftest.py; test_bags3d reads it)."""
     return recordings_3d(request.param)
 
 
 def test_examples_lie_on_the_surface_and_pass_the_fk_check(recording):
-    robot, demo, examples = recording
+    robot, demo, examples, _seed = recording
     assert len(examples) == 6
     for ex in examples:
         cs = ex.contacts
@@ -44,7 +44,7 @@ def test_examples_lie_on_the_surface_and_pass_the_fk_check(recording):
 
 
 def test_the_hand_comes_from_the_approach_the_example_names(recording):
-    robot, demo, examples = recording
+    robot, demo, examples, _seed = recording
     for ex in examples:
         q = ex.joint_vector(robot.joint_names)
         _c, a_loc, _row, _tips = demo.hand.grasp_axes(q)
@@ -55,8 +55,9 @@ def test_the_hand_comes_from_the_approach_the_example_names(recording):
 
 
 def test_recording_is_deterministic_and_consistency_is_measured(recording):
-    robot, _demo, examples = recording
-    again = Demonstrator3D(robot, seed=0).record(6, seed=3)
+    robot, _demo, examples, seed = recording
+    again = Demonstrator3D(robot, seed=0).record(6, seed=seed)
+    assert len(again) == len(examples)
     for a, b in zip(examples, again):
         assert np.array_equal(a.contacts.points, b.contacts.points) and a.joints == b.joints
     c = self_consistency(examples)
