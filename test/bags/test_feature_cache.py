@@ -16,7 +16,7 @@ from grasp_ik_ros.robots.urdf.examples import example_robot
 @pytest.fixture(scope='module')
 def panda_examples():
     robot = example_robot('panda')
-    return robot, load_examples(shipped_bag_for(robot), robot).examples
+    return robot, load_examples(shipped_bag_for(robot), robot).examples[:6]  # a few: their features cost 13 ms each
 
 
 @pytest.fixture
@@ -81,8 +81,12 @@ def test_an_unwritable_folder_or_an_empty_setting_leaves_the_features_computed(p
     _same(ExampleDatabase(examples, joint_names=robot.joint_names), feature_cache.database(examples, robot.joint_names))
 
 
-def test_the_solver_loader_uses_it(cache):
-    load_solver(None, example_robot('panda'))
+def test_the_solver_loader_uses_it(cache, monkeypatch):
+    used = []
+    real = feature_cache.database
+    monkeypatch.setattr(feature_cache, 'database', lambda *a, **k: used.append(1) or real(*a, **k))
+    solver, _report = load_solver(None, example_robot('panda'))
+    assert used == [1] and len(solver.database) == 50
     assert len(list(cache.glob('features_*.npz'))) == 1
 
 
