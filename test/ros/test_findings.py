@@ -226,21 +226,30 @@ def test_two_contact_sets_with_one_stamp_can_both_be_taught(make_node, data, tmp
 
 
 # ------------------------------------------------------------------------------ 10: records do not slow down
-def test_each_record_costs_the_same_and_extends_the_database(make_node, data, tmp_path):
+def test_each_record_costs_the_same_and_extends_the_database(make_node, data, tmp_path, monkeypatch):
+    """A record computes the new example's features only (the database is extended, never rebuilt).
+
+    Counted, not timed: the features evaluated per record stay one example's, whatever the database's size.
+    """
+    import grasp_ik_ros.core.database as database_module
+
     node = make_node(examples=str(data['bag']), teach_folder=str(tmp_path / 'teach'))
-    examples = demo.synthetic_examples(ROBOT, 100, seed=79)
-    times = []
+    loaded = len(node._database)
+    examples = demo.synthetic_examples(ROBOT, 40, seed=79)
+    evaluated = []
+    real = database_module.evaluate
+    monkeypatch.setattr(database_module, 'evaluate', lambda *a, **k: evaluated.append(1) or real(*a, **k))
+    per_record = []
     for i, example in enumerate(examples):
         node.handle_joint_state(_joint_state(example.joints))
         send_contacts(node, example.contacts, sec=100 + i)
-        t0 = time.perf_counter()
+        before = len(evaluated)
         ok, message = node.record_example()
-        times.append((time.perf_counter() - t0) * 1e3)
         assert ok, message
-    first, last = float(np.median(times[:20])), float(np.median(times[-20:]))
-    print(f'\nrecord_example: first 20 median {first:.1f} ms, last 20 median {last:.1f} ms')
-    assert last < 1.5 * first + 2.0, (first, last)
+        per_record.append(len(evaluated) - before)
+    assert min(per_record) >= 1 and max(per_record) <= 2, per_record  # one example's, not the database's
     grown = node._database
+    assert len(grown) == loaded + len(examples)
     rebuilt = ExampleDatabase(grown.examples, joint_names=ROBOT.joint_names)
     query = data['queries'][2][1]
     want, got = GraspSolver(ROBOT, rebuilt).solve(query), GraspSolver(ROBOT, grown).solve(query)
