@@ -232,13 +232,15 @@ def test_each_record_costs_the_same_and_extends_the_database(make_node, data, tm
     Counted, not timed: the features evaluated per record stay one example's, whatever the database's size.
     """
     import grasp_ik_ros.core.database as database_module
+    import grasp_ik_ros.ros.teaching as teaching_module
 
     node = make_node(examples=str(data['bag']), teach_folder=str(tmp_path / 'teach'))
     loaded = len(node._database)
     examples = demo.synthetic_examples(ROBOT, 40, seed=79)
     evaluated = []
     real = database_module.evaluate
-    monkeypatch.setattr(database_module, 'evaluate', lambda *a, **k: evaluated.append(1) or real(*a, **k))
+    for module in (database_module, teaching_module):  # every way to the features of a contact set
+        monkeypatch.setattr(module, 'evaluate', lambda *a, **k: evaluated.append(1) or real(*a, **k))
     per_record = []
     for i, example in enumerate(examples):
         node.handle_joint_state(_joint_state(example.joints))
