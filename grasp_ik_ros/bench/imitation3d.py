@@ -30,6 +30,7 @@ nothing else (:data:`CHECK_SEEDS`): imitate against the nearest copy, matches ov
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -188,6 +189,7 @@ def main(argv=None) -> int:
                              f'the counts summed (default {" ".join(map(str, CHECK_SEEDS))}; none to skip)')
     args = parser.parse_args(argv)
     print('imitation on the 3-D robots (held-out objects; shipped examples bags)')
+    load = os.getloadavg()[0]
     counts = {}
     for i, name in enumerate(args.robots):
         counts[name] = DEFAULT_QUERIES[name] if not args.queries else args.queries[min(i, len(args.queries) - 1)]
@@ -198,6 +200,8 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         print_check(name, check(name, counts[name], args.check_seeds), args.check_seeds)
         print(f'({time.perf_counter() - t0:.0f} s)', flush=True)
+    print(f'load average (1 min, {os.cpu_count()} cores): {load:.2f} at the start, {os.getloadavg()[0]:.2f} at the end '
+          '(the times are wall times: they grow with it)')
     return 0
 
 
