@@ -13,10 +13,7 @@ What a grasp ``q`` must keep clear (signed distances by python-fcl's GJK/EPA; ne
   fixed to them) may be up to :data:`PAD_TOLERANCE` inside it (they touch it at their contacts), and the geometry
   whose bounding sphere holds its contact point also what its tilt in the friction cone presses in: its bounding
   radius times the sine of the angle between the pad's direction and the inward normal (a flat pad
-  tilted by 15 degrees on a face has its edge 0.26 half-widths inside it); that geometry's points
-  farther than :data:`PAD_REACH` from the contact (a grid on its surface, tested when fcl finds it
-  deeper than PAD_TOLERANCE) keep to PAD_TOLERANCE: the touch is at the contact, not along the
-  finger (the Allegro's distal box is wider than its tip sphere: tilted, its far end went in);
+  tilted by 15 degrees on a face has its edge 0.26 half-widths inside it);
 * **obstacles** (``contacts.meta['obstacles']``: :class:`~grasp_ik_ros.core.shapes.Shape` s in the
   base frame, e.g. a table): every link;
 * **itself**: every pair of links on different rigid bodies, except adjacent bodies (one moving
@@ -51,10 +48,6 @@ from grasp_ik_ros.robots.urdf.srdf import disabled_pairs
 PAD_TOLERANCE = 1e-3
 #: How far (m) anything else may be inside: the numerical noise of GJK/EPA.
 TOLERANCE = 1e-6
-#: A pad's points farther than this (m) from its contact are no part of its touch: they keep to PAD_TOLERANCE.
-PAD_REACH = 0.02
-#: Spacing (m) of the surface samples of a pad's geometry that test its points beyond PAD_REACH.
-PAD_SAMPLE_SPACING = 2.5e-3
 #: The object's name in the messages.
 OBJECT = 'the object'
 
@@ -75,8 +68,6 @@ class CollisionHit:
 
     #: True when ``second`` is the object or an obstacle (not a link)
     obstacle: bool = False
-    #: where on the link, when not the whole of it (a pad's part away from its contact)
-    where: str = ''
 
     @property
     def colliding(self) -> bool:
@@ -88,7 +79,7 @@ class CollisionHit:
         depth = -self.distance * 1e3
         if self.obstacle:
             allowed = f' (a pad may touch it {self.allowed * 1e3:.1f} mm deep)' if self.allowed >= PAD_TOLERANCE else ''
-            return f'{self.first} is {depth:.1f} mm inside {self.second}{self.where}{allowed}'
+            return f'{self.first} is {depth:.1f} mm inside {self.second}{allowed}'
         return f'{self.first} and {self.second} collide ({depth:.1f} mm deep)'
 
 
@@ -188,58 +179,6 @@ def _is_convex(vertices: np.ndarray, faces: np.ndarray, planes: np.ndarray) -> b
 #: Pairs whose bounding spheres are closer than this (m) are also bounded by their boxes: against a convex shape's
 #: planes, against each other by the separating axes.
 SAT_REACH = 0.01
-#: Most surface samples of one geometry (a coarser grid above).
-MAX_SAMPLES = 4000
-
-
-def _grid(lo: float, hi: float, spacing: float) -> np.ndarray:
-    return np.linspace(lo, hi, int(np.ceil((hi - lo) / spacing)) + 1)
-
-
-def _surface_samples(drawing: tuple, spacing: float) -> np.ndarray:
-    """(P, 3) points on a geometry's surface, its frame, at most ``spacing`` apart (a grid; at most MAX_SAMPLES)."""
-    kind, value = drawing
-    if kind == 'box':
-        h = 0.5 * np.asarray(value, dtype=float)
-        out = []
-        for axis in range(3):
-            u, v = (a for a in range(3) if a != axis)
-            gu, gv = np.meshgrid(_grid(-h[u], h[u], spacing), _grid(-h[v], h[v], spacing), indexing='ij')
-            for sign in (-1.0, 1.0):
-                p = np.zeros((gu.size, 3))
-                p[:, axis], p[:, u], p[:, v] = sign * h[axis], gu.ravel(), gv.ravel()
-                out.append(p)
-        pts = np.vstack(out)
-    elif kind == 'cylinder':
-        r, length = value
-        theta = np.linspace(0.0, 2 * np.pi, max(8, int(np.ceil(2 * np.pi * r / spacing))), endpoint=False)
-        ring = np.column_stack([np.cos(theta), np.sin(theta)])
-        side = [np.column_stack([r * ring, np.full(len(ring), z)]) for z in _grid(-0.5 * length, 0.5 * length, spacing)]
-        caps = [np.column_stack([rho * ring, np.full(len(ring), z)]) for rho in _grid(0.0, r, spacing)
-                for z in (-0.5 * length, 0.5 * length)]
-        pts = np.vstack(side + caps)
-    elif kind == 'sphere':
-        r = float(value)
-        count = max(32, int(np.ceil(4 * np.pi * r * r / spacing ** 2)))
-        k = np.arange(count) + 0.5
-        z = 1.0 - 2.0 * k / count
-        phi = np.pi * (1.0 + 5 ** 0.5) * k
-        rho = np.sqrt(1.0 - z * z)
-        pts = r * np.column_stack([rho * np.cos(phi), rho * np.sin(phi), z])
-    else:  # a hull: its vertices and a barycentric grid on each triangle
-        verts, faces = value
-        out = [np.asarray(verts, dtype=float)]
-        for tri in np.asarray(verts, dtype=float)[np.asarray(faces)]:
-            n = int(np.ceil(max(np.linalg.norm(tri[1] - tri[0]), np.linalg.norm(tri[2] - tri[0])) / spacing))
-            if n > 1:
-                i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing='ij')
-                keep = i + j <= n
-                a, b = i[keep] / n, j[keep] / n
-                out.append(tri[0] + a[:, None] * (tri[1] - tri[0]) + b[:, None] * (tri[2] - tri[0]))
-        pts = np.vstack(out)
-    if len(pts) > MAX_SAMPLES and not (kind == 'mesh' and len(value[0]) >= MAX_SAMPLES):
-        return _surface_samples(drawing, 1.5 * spacing * math.sqrt(len(pts) / MAX_SAMPLES))
-    return pts
 
 
 def _sphere_of(vertices: np.ndarray) -> tuple[np.ndarray, float]:
@@ -338,7 +277,6 @@ class CollisionModel:
         self.notes = tuple(notes)
         self._scene: dict[int, tuple] = {}  # by the shape's identity: (shape, entry)
         self._content: dict[tuple[bytes, bytes], tuple] = {}  # by its vertices and faces: entry
-        self._samples: dict[int, np.ndarray] = {}  # a pad geometry's surface points (its frame)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -562,16 +500,12 @@ class CollisionModel:
         placed = self.placements(q)
         centers = (placed[:, :3, :3] @ self.centers[:, :, None])[:, :, 0] + placed[:, :3, 3]
         pad_allowed = np.where(self.pad, PAD_TOLERANCE, TOLERANCE)
-        strict = pad_allowed.copy()  # what the pads' points beyond PAD_REACH of their contacts are allowed
-        pad_at: dict[int, np.ndarray] = {}  # the geometries of a pad at its contact: the contact
         for g in np.flatnonzero(self.pad) if pads else ():
             hold = pads.get(self.pad_tip[g])
             if hold is not None and np.linalg.norm(centers[g] - hold[0]) <= self.radii[g] + PAD_TOLERANCE:
                 pad_allowed[g] = PAD_TOLERANCE + self.radii[g] * max(0.0, float(hold[1]))
-                if np.linalg.norm(centers[g] - hold[0]) + self.radii[g] > PAD_REACH:
-                    pad_at[g] = np.asarray(hold[0], dtype=float)
         # candidate pairs: (lower bound, allowed depth, geometry i, other j (>= 0) or scene entry (< 0))
-        bounds, allowed, skips, first, second = [], [], [], [], []
+        bounds, allowed, first, second = [], [], [], []
         if len(self.self_pairs):
             i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
             gap = np.linalg.norm(centers[i] - centers[j], axis=1) - self.radii[i] - self.radii[j]
@@ -580,7 +514,6 @@ class CollisionModel:
                 gap[near] = np.maximum(gap[near], self._box_gaps(placed, i[near], j[near]))
             bounds.append(gap)
             allowed.append(np.full(len(gap), TOLERANCE))
-            skips.append(allowed[-1])
             first.append(i)
             second.append(j)
         scene = []
@@ -591,19 +524,18 @@ class CollisionModel:
         entries = []
         for s, (name, sh, is_object) in enumerate(scene):
             obj, convex, c, r, planes = self._shape_entry(sh)
-            entries.append((name, obj, convex, sh, is_object, planes))
+            entries.append((name, obj, convex, sh))
             gap = np.linalg.norm(centers - c, axis=1) - self.radii - r
             near = np.flatnonzero(gap < SAT_REACH) if planes is not None else ()
             if len(near):
                 gap[near] = np.maximum(gap[near], self._plane_gaps(placed[near], planes, near))
             bounds.append(gap)
             allowed.append(pad_allowed if is_object else np.full(len(gap), TOLERANCE))
-            skips.append(strict if is_object else allowed[-1])
             first.append(np.arange(len(gap)))
             second.append(np.full(len(gap), -1 - s))
         if not bounds:
             return CollisionReport([], None, '', self.notes)
-        bound, allow, skip = np.concatenate(bounds), np.concatenate(allowed), np.concatenate(skips)
+        bound, allow = np.concatenate(bounds), np.concatenate(allowed)
         fi, se = np.concatenate(first), np.concatenate(second)
         order = np.argsort(bound)
         placed_ids: set[int] = set()
@@ -622,22 +554,16 @@ class CollisionModel:
             lb = float(bound[k])
             if lb > 0.0 and (not clearance or (best is not None and lb >= best.distance)):
                 break
-            if not clearance and lb >= -skip[k]:
+            if not clearance and lb >= -allow[k]:
                 continue  # the pair is at least this far apart: no collision (no clearance asked)
             g, o = int(fi[k]), int(se[k])
             if o >= 0:
                 d = fcl.distance(place(g), place(o), request, fcl.DistanceResult())
                 hit = CollisionHit(float(d), float(allow[k]), self.geometries[g].link, self.geometries[o].link)
             else:
-                name, obj, convex, sh, is_object, planes = entries[-1 - o]
+                name, obj, convex, sh = entries[-1 - o]
                 d = self._shape_distance(place(g), obj, convex, sh, placed[g])
                 hit = CollisionHit(d, float(allow[k]), self.geometries[g].link, name, True)
-                if is_object and g in pad_at and -d > PAD_TOLERANCE and not hit.colliding:
-                    # a pad at its contact, deeper than PAD_TOLERANCE within its allowance: only near the contact
-                    far = self._depth_beyond_reach(g, placed[g], pad_at[g], sh, planes)
-                    if far > PAD_TOLERANCE:
-                        hit = CollisionHit(-far, PAD_TOLERANCE, hit.first, name, True,
-                                           f' {PAD_REACH * 1e3:.0f} mm or more from its contact')
             if hit.colliding:
                 hits.append(hit)
             pad_touch = allow[k] >= PAD_TOLERANCE
@@ -650,33 +576,6 @@ class CollisionModel:
                 merged[key] = h
         return CollisionReport(sorted(merged.values(), key=lambda h: h.distance),
                                None if best is None else best.distance, '' if best is None else best.pair, self.notes)
-
-    def _depth_beyond_reach(self, g: int, pose: np.ndarray, contact: np.ndarray, shape, planes) -> float:
-        """How deep (m) geometry ``g``'s surface points farther than PAD_REACH from ``contact`` are in ``shape``.
-
-        The points: a grid of :data:`PAD_SAMPLE_SPACING` on the geometry's surface (made once per geometry);
-        a convex shape's depth from its face planes (the points no deeper than PAD_TOLERANCE dropped a few
-        planes at a time, those facing the geometry first), another's through its triangles. 0 when none is
-        deeper than PAD_TOLERANCE.
-        """
-        samples = self._samples.get(g)
-        if samples is None:
-            samples = self._samples[g] = _surface_samples(self.geometries[g].drawing, PAD_SAMPLE_SPACING)
-        pts = samples @ pose[:3, :3].T + pose[:3, 3]
-        pts = pts[np.linalg.norm(pts - contact, axis=1) > PAD_REACH]
-        if not len(pts):
-            return 0.0
-        if planes is not None:
-            normals, offsets = planes[:, :3], planes[:, 3]
-            order = np.argsort(offsets - normals @ pose[:3, 3])  # the planes the geometry is farthest outside first
-            for start in range(0, len(order), 16):
-                f = order[start:start + 16]
-                pts = pts[np.max(pts @ normals[f].T - offsets[f], axis=1) < -PAD_TOLERANCE]
-                if not len(pts):
-                    return 0.0
-            return float(np.max(-np.max(pts @ normals.T - offsets, axis=1)))
-        inside = shape.contains(pts)
-        return float(np.max(shape.closest(pts[inside])[2])) if np.any(inside) else 0.0
 
     def _shape_distance(self, link_obj, obj, convex: bool, shape, pose: np.ndarray) -> float:
         """Signed distance of a placed link geometry to a scene shape (a non-convex one: through its triangles)."""
