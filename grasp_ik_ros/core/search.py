@@ -273,9 +273,7 @@ class SearchContext:
         should the check of the answer fail).
         """
         robot = self.solver.robot
-        joints = np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j
-        fixed = self._fixed.get(assignment) if self._fixed else None
-        total = (self.fixed_terms(assignment) if fixed is None else fixed)[None, :] + joints  # (N, T)
+        total = self._totals(assignment, qs)
         ts = np.argmin(total, axis=1)
         postures = robot.postures_of(qs)
         off = self.preferences.posture_costs(postures)
@@ -509,11 +507,15 @@ class SearchContext:
             lo, hi = max(lo, v - step), min(hi, v + step)
         return [] if q is best.q else self._ranked(best.assignment, q[None])
 
+    def _totals(self, assignment, qs: np.ndarray) -> np.ndarray:
+        """(N, T) each leaf's cost against each of the T examples: the fixed terms plus the joint term."""
+        fixed = self._fixed.get(assignment) if self._fixed else None
+        joints = np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j
+        return (self.fixed_terms(assignment) if fixed is None else fixed)[None, :] + joints
+
     def _costs(self, assignment, qs: np.ndarray) -> np.ndarray:
         """(N,) the leaves' costs as :meth:`_ranked` scores them, nothing kept (the assignment vote: in _fixed)."""
-        fixed = self._fixed.get(assignment) if self._fixed else None
-        total = (self.fixed_terms(assignment) if fixed is None else fixed)[None, :] + \
-            np.abs(qs[:, None, :] - self.ex_q[None, :, :]) @ self.w_j
+        total = self._totals(assignment, qs)
         off = self.preferences.posture_costs(self.solver.robot.postures_of(qs))
         return total.min(axis=1) + self.params.posture_weight * off
 
