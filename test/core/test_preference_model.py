@@ -191,3 +191,23 @@ def test_prepare_fits_the_model_and_warms_the_solve_path_up_once(scara, monkeypa
     query = scara.database.examples[7].contacts
     fresh = GraspSolver(scara.robot, scara.database, scara.params)
     assert solver.solve(query).positions == fresh.solve(query).positions
+
+
+def test_the_stacked_query_distances_are_each_groups_own(scara):
+    """The prediction's one-pass distances (every needed group side by side) vs _Groups.query_distance per group."""
+    model = scara.preference_model()
+    db = model.database
+    groups = model._plan_groups
+    assert groups, model._needed
+    for ex in db.examples[:6]:
+        q = db.prepare(ex.contacts)
+        fast = model._query_distances(q)
+        d = describe(q.contacts, (q.local, q.global_, q.local_mask, q.global_mask), db.features, groups)
+        for g in groups:
+            keep = model._groups.keep[g]
+            own = model._groups.query_distance(g, d.values[g][keep], d.masks[g][keep])[0]
+            np.testing.assert_allclose(fast[g], own, rtol=1e-12, atol=1e-15 * float(np.abs(own).max()))
+    if 'form' in groups:  # a query without a contour lacks the form: each group alone, the form's zero
+        bare = dataclasses.replace(db.examples[0].contacts, contour=None)
+        dist = model._query_distances(db.prepare(bare))
+        assert not dist['form'].any() and set(dist) == set(groups)

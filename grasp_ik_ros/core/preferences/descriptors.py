@@ -109,9 +109,7 @@ def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups
         groups: the groups to compute (names of :data:`GROUPS`; others are ignored).
     """
     points = _points3(contacts.points)
-    normals = _points3(contacts.normals)
-    centre = points.mean(axis=0)
-    frame = egocentric(centre)
+    centre = points.sum(axis=0) / len(points)  # (the mean)
     values: dict[str, np.ndarray] = {}
     masks: dict[str, np.ndarray] = {}
     if 'place' in groups:
@@ -128,15 +126,16 @@ def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups
     if 'size' in groups:
         values['size'], masks['size'] = _size(contacts, points)
     if 'normals' in groups:
-        values['normals'] = np.sort(normals @ frame.T, axis=0).T.reshape(-1)
+        values['normals'] = np.sort(_points3(contacts.normals) @ egocentric(centre).T, axis=0).T.reshape(-1)
         masks['normals'] = np.ones(values['normals'].shape, dtype=bool)
-    if {'features', 'form'} & set(groups):
+    planar = not getattr(feature_set, 'form_names', ())  # a planar feature set: the contour's form (4 columns always)
+    if 'features' in groups or ('form' in groups and not planar):
         _paper_features(values, masks, feature_values, feature_set)
-        if not getattr(feature_set, 'form_names', ()):  # a planar feature set: the contour's form (4 columns always)
-            form = (contour_form(np.asarray(contacts.contour, dtype=float)[:, :2]) if contacts.contour is not None
-                    else np.full(4, np.nan))
-            masks['form'] = np.isfinite(form)
-            values['form'] = np.where(masks['form'], form, 0.0)
+    if 'form' in groups and planar:
+        form = (contour_form(np.asarray(contacts.contour, dtype=float)[:, :2]) if contacts.contour is not None
+                else np.full(4, np.nan))
+        masks['form'] = np.isfinite(form)
+        values['form'] = np.where(masks['form'], form, 0.0)
     return Descriptors(values, masks)
 
 
@@ -163,6 +162,7 @@ def _paper_features(values: dict, masks: dict, feature_values, feature_set) -> N
 
 #: A contour's turn sharper than this (rad) is a corner (:func:`contour_form`'s sharpness).
 CORNER_TURN = math.radians(20.0)
+_NAN4 = (math.nan,) * 4
 
 
 def contour_form(contour: np.ndarray) -> np.ndarray:
@@ -175,38 +175,45 @@ def contour_form(contour: np.ndarray) -> np.ndarray:
       1 for a polygon, 0 for a smooth outline, however finely either is sampled.
     """
     c = np.asarray(contour, dtype=float)
-    out = np.full(4, np.nan)
     if len(c) < 3:
-        return out
-    signed = polygon_signed_area(c)
-    area = abs(signed)
-    edges = np.roll(c, -1, axis=0) - c
-    lengths = np.linalg.norm(edges, axis=1)
-    perimeter = float(lengths.sum())
-    if area <= 1e-12 or perimeter <= 0.0:
-        return out
-    # second moments of the area (a polygon's exact ones, by its triangles from the origin)
-    x, y = c[:, 0] - c[:, 0].mean(), c[:, 1] - c[:, 1].mean()
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
+        return np.array(_NAN4)
+    p = c - c.sum(axis=0) / len(c)  # (translation-free: the area's moments about the vertices' mean)
+    pn = np.concatenate((p[1:], p[:1]))  # the next vertex
+    x, y, xn, yn = p[:, 0], p[:, 1], pn[:, 0], pn[:, 1]
     cross = x * yn - xn * y
-    a = cross.sum() / 2.0
-    cx = ((x + xn) * cross).sum() / (6.0 * a)
-    cy = ((y + yn) * cross).sum() / (6.0 * a)
-    ixx = ((x * x + x * xn + xn * xn) * cross).sum() / (12.0 * a) - cx * cx
-    iyy = ((y * y + y * yn + yn * yn) * cross).sum() / (12.0 * a) - cy * cy
-    ixy = ((x * yn + 2 * x * y + 2 * xn * yn + xn * y) * cross).sum() / (24.0 * a) - cx * cy
-    low, high = np.linalg.eigvalsh(np.array([[ixx, ixy], [ixy, iyy]]))
-    out[0] = math.sqrt(max(low, 0.0) / high) if high > 0 else np.nan
-    out[2] = 4.0 * math.pi * area / (perimeter * perimeter)
+    e = pn - p
+    ex, ey = e[:, 0], e[:, 1]
+    lengths = np.sqrt(ex * ex + ey * ey)
+    s = p + pn
+    # the second moments' sums in one product (the polygon's exact ones, by its triangles from the mean)
+    terms = np.column_stack((s, p * p + p * pn + pn * pn, s[:, 0] * s[:, 1] + x * y + xn * yn))
+    sx, sy, qx, qy, qxy = (cross @ terms).tolist()
+    perimeter = float(lengths.sum())
+    a = float(cross.sum()) / 2.0  # the signed area
+    area = abs(a)
+    if area <= 1e-12 or perimeter <= 0.0:
+        return np.array(_NAN4)
+    cx, cy = sx / (6.0 * a), sy / (6.0 * a)
+    ixx = qx / (12.0 * a) - cx * cx
+    iyy = qy / (12.0 * a) - cy * cy
+    ixy = qxy / (24.0 * a) - cx * cy
+    mid, half = 0.5 * (ixx + iyy), math.hypot(0.5 * (ixx - iyy), ixy)
+    low, high = mid - half, mid + half  # the eigenvalues of the symmetric 2 x 2
+    elongation = math.sqrt(max(low, 0.0) / high) if high > 0 else math.nan
+    compact = 4.0 * math.pi * area / (perimeter * perimeter)
     keep = lengths > 1e-12
-    heading = np.arctan2(edges[keep, 1], edges[keep, 0])
-    turn = ((np.roll(heading, -1) - heading + math.pi) % (2.0 * math.pi) - math.pi) * math.copysign(1.0, signed)
+    heading = np.arctan2(ey[keep], ex[keep]) if not keep.all() else np.arctan2(ey, ex)
+    turn = (np.concatenate((heading[1:], heading[:1])) - heading + math.pi) % (2.0 * math.pi) - math.pi
+    if a < 0:
+        turn = -turn
     size = np.abs(turn)
     total = float(size.sum())
     if total > 0:
-        out[1] = float(size[turn < 0].sum()) / total
-        out[3] = float(size[size > CORNER_TURN].sum()) / total
-    return out
+        concave = float(size[turn < 0].sum()) / total
+        sharp = float(size[size > CORNER_TURN].sum()) / total
+    else:
+        concave = sharp = math.nan
+    return np.array((elongation, concave, compact, sharp))
 
 
 def side_directions(points, orderings: np.ndarray) -> np.ndarray:
@@ -216,7 +223,7 @@ def side_directions(points, orderings: np.ndarray) -> np.ndarray:
     the contacts coincide.
     """
     p = _points3(points)
-    centre = p.mean(axis=0)
+    centre = p.sum(axis=0) / len(p)
     d = (p - centre) @ egocentric(centre).T
     rms = math.sqrt(float((d * d).sum()) / len(d))
     d = d / rms if rms > 1e-12 else np.zeros_like(d)

@@ -260,6 +260,7 @@ class PreferenceModel:
         self._home: str | None = None
         self._paper_hits = 0
         self._needed: tuple[str, ...] = ()
+        self._plan_groups: tuple[str, ...] = ()
         self._paper_norm = 1.0
         self._selected_on = 0
 
@@ -340,6 +341,7 @@ class PreferenceModel:
         if self._classes:
             self._class_onehot = np.eye(len(self._classes))[self._class_codes]
             self._class_prior = self._class_sel.prior * self._class_onehot.mean(axis=0)
+        self._plan()
 
     def _extends_to(self, database) -> bool:
         old = self.database
@@ -464,34 +466,64 @@ class PreferenceModel:
         db = self.database
         if db is None or len(db) == 0:
             return Preferences({self._home: 1.0})
-        needed = self._needed
-        dist = {}
-        if any(g in self._groups.z for g in needed):
-            d = describe(query.contacts, (query.local, query.global_, query.local_mask, query.global_mask),
-                         db.features, needed)
-            keep = self._groups.keep
-            dist = {g: self._groups.query_distance(g, d.values[g][keep[g]], d.masks[g][keep[g]])
-                    for g in needed if g in self._groups.z}
-        if 'paper' in needed:
-            dist['paper'] = (_paper_distance(db, query) / self._paper_norm)[None, :]
+        dist = self._query_distances(query)
+        if 'paper' in self._needed:
+            dist['paper'] = _paper_distance(db, query) / self._paper_norm
         classes = None
         if self._classes and 'class' in self._needed:
-            onehot = self._class_onehot
-            s = self._vote(self._class_sel, dist) @ onehot + self._class_prior
+            s = self._vote(self._class_sel, dist) @ self._class_onehot + self._class_prior
             shares = s / s.sum()
-            dist['class'] = ((1.0 - shares[self._class_codes]) / self._groups.norm['class'])[None, :]
+            dist['class'] = (1.0 - shares[self._class_codes]) / self._groups.norm['class']
             classes = {c: float(p) for c, p in zip(self._classes, shares.tolist()) if c}
         postures = self._posture(dist)
         assignments = self._assignments(query.contacts.points, dist)
         return Preferences(postures, assignments, classes)
 
+    def _query_distances(self, query) -> dict[str, np.ndarray]:
+        """The query's distance to every example in each needed descriptor group: group -> ``(N,)``.
+
+        :meth:`_Groups.query_distance` of each group; when the query knows every value (as a query
+        usually does), all the groups at once (:meth:`_plan`'s stacked examples).
+        """
+        groups = self._plan_groups
+        if not groups:
+            return {}
+        d = describe(query.contacts, (query.local, query.global_, query.local_mask, query.global_mask),
+                     self.database.features, self._needed)
+        keep = self._groups.keep
+        values = [d.values[g][keep[g]] for g in groups]
+        known = [d.masks[g][keep[g]] for g in groups]
+        if len(groups) > 1:
+            v, k = np.concatenate(values), np.concatenate(known)
+        else:
+            v, k = values[0], known[0]
+        if not k.all():
+            return {g: self._groups.query_distance(g, vg, kg)[0] for g, vg, kg in zip(groups, values, known)}
+        diff = self._plan_z - (v - self._plan_mean) / self._plan_scale
+        per = np.add.reduceat(diff * diff, self._plan_starts, axis=1) / self._plan_unit  # (N, G)
+        return {g: per[:, i] for i, g in enumerate(groups)}
+
+    def _plan(self) -> None:
+        """The needed groups' standardized examples side by side, for :meth:`_query_distances`."""
+        gr = self._groups
+        groups = tuple(g for g in self._needed if gr is not None and g in gr.z)
+        self._plan_groups = groups
+        if not groups:
+            return
+        widths = [gr.z[g].shape[1] for g in groups]
+        self._plan_z = np.hstack([gr.z[g] for g in groups])
+        self._plan_mean = np.concatenate([gr.mean[g] for g in groups])
+        self._plan_scale = np.concatenate([gr.scale[g] for g in groups])
+        self._plan_starts = np.cumsum([0] + widths[:-1])
+        self._plan_unit = np.array([w * gr.norm.get(g, 1.0) for g, w in zip(groups, widths)])
+
     def _vote(self, sel: Selection, dist: dict) -> np.ndarray:
         """``(N,)`` one query's kernel weights (:func:`~grasp_ik_ros.core.preferences.kernel.weights`, one row)."""
         if sel.width == math.inf or not sel.groups:
             return np.ones(len(self.database))
-        total = dist[sel.groups[0]][0]
+        total = dist[sel.groups[0]]
         for g in sel.groups[1:]:
-            total = total + dist[g][0]
+            total = total + dist[g]
         return np.exp((total.min() - total) * (0.5 / (sel.width * sel.width)))
 
     def _posture(self, dist: dict) -> dict[str, float]:
