@@ -42,40 +42,44 @@ if numba is not None:
     _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 
     @_jit
-    def _residual(q, free_idx, col_of, targets, inward, cos_mu, model, weight, margin, rot, pos, r, jac):
-        """Residual r and Jacobian jac (rows: x of every contact, y, z, then friction) of one row.
+    def _forward(q, targets, inward, cos_mu, model, weight, margin, rot, pos, pts, dirs, r, moving, every, local,
+                 shift):
+        """The frames, contact points, pad directions and residual r (rows: x of every contact, y, z, friction).
 
         ``model``: the model's arrays (:attr:`CompiledCompletion.model`). Returns (pos_err, cone_ok).
-        ``rot`` (F + 1, 3, 3) and ``pos`` (F + 1, 3) are work arrays (slot F: the base frame).
+        ``rot`` (F + 1, 3, 3) and ``pos`` (F + 1, 3) are work arrays (slot F: the base frame), ``pts`` and
+        ``dirs`` (n, 3) too (:func:`_jacobian` reads them); ``local`` (3, 3) and ``shift`` (3,) are scratch.
+        Unless ``every``, only the frames flagged ``moving`` (a free joint at or above them) are computed: the
+        others keep the values of the row's last call.
         """
         (parent, leader, gain, offset, rot_a, rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
          padded, pair_tip, pair_frame) = model
         nf = parent.shape[0]
         n = tip_slot.shape[0]
         for f in range(nf):
+            if not (every or moving[f]):
+                continue
             theta = gain[f] * q[leader[f]] + offset[f]
             s = np.sin(theta)
             c1 = 1.0 - np.cos(theta)
             p = parent[f]
+            for k in range(3):
+                for j in range(3):
+                    local[k, j] = rot_a[f, k, j] + s * rot_s[f, k, j] + c1 * rot_c[f, k, j]
+                shift[k] = trans[f, k] + theta * slide[f, k]
             # pose[f] = pose[p] @ local
             for i in range(3):
                 for j in range(3):
                     acc = 0.0
                     for k in range(3):
-                        acc += rot[p, i, k] * (rot_a[f, k, j] + s * rot_s[f, k, j] + c1 * rot_c[f, k, j])
+                        acc += rot[p, i, k] * local[k, j]
                     rot[f, i, j] = acc
             for i in range(3):
                 acc = pos[p, i]
                 for k in range(3):
-                    acc += rot[p, i, k] * (trans[f, k] + theta * slide[f, k])
+                    acc += rot[p, i, k] * shift[k]
                 pos[f, i] = acc
-        rows = r.shape[0]
-        for a in range(rows):
-            for b in range(jac.shape[1]):
-                jac[a, b] = 0.0
         pos_err = 0.0
-        pts = np.empty((n, 3))
-        dirs = np.empty((n, 3))
         for t in range(n):
             sl = tip_slot[t]
             for i in range(3):
@@ -90,6 +94,24 @@ if numba is not None:
                 r[i * n + t] = d
                 if abs(d) > pos_err:
                     pos_err = abs(d)
+        cone_ok = True
+        for a in range(padded.shape[0]):
+            t = padded[a]
+            gval = dirs[t, 0] * inward[t, 0] + dirs[t, 1] * inward[t, 1] + dirs[t, 2] * inward[t, 2] - cos_mu
+            if gval < 0.0:
+                cone_ok = False
+            r[3 * n + a] = weight * (gval - margin) if gval < margin else 0.0
+        return pos_err, cone_ok
+
+    @_jit
+    def _jacobian(col_of, inward, cos_mu, model, weight, margin, rot, pos, pts, dirs, jac):
+        """The Jacobian jac of the residual :func:`_forward` computed last into ``rot``, ``pos``, ``pts``, ``dirs``."""
+        (parent, leader, gain, offset, rot_a, rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
+         padded, pair_tip, pair_frame) = model
+        n = tip_slot.shape[0]
+        for a in range(jac.shape[0]):
+            for b in range(jac.shape[1]):
+                jac[a, b] = 0.0
         # position Jacobian, (contact, moving ancestor) pairs summed into the free joints
         for e in range(pair_tip.shape[0]):
             t = pair_tip[e]
@@ -112,16 +134,11 @@ if numba is not None:
                 jac[t, col] += g * zx
                 jac[n + t, col] += g * zy
                 jac[2 * n + t, col] += g * zz
-        cone_ok = True
-        kp = padded.shape[0]
-        for a in range(kp):
+        for a in range(padded.shape[0]):
             t = padded[a]
             gval = dirs[t, 0] * inward[t, 0] + dirs[t, 1] * inward[t, 1] + dirs[t, 2] * inward[t, 2] - cos_mu
-            if gval < 0.0:
-                cone_ok = False
-            row = 3 * n + a
             if gval < margin:
-                r[row] = weight * (gval - margin)
+                row = 3 * n + a
                 # d (d . w) / dq = z . (d x w) for revolute ancestors
                 cx = dirs[t, 1] * inward[t, 2] - dirs[t, 2] * inward[t, 1]
                 cy = dirs[t, 2] * inward[t, 0] - dirs[t, 0] * inward[t, 2]
@@ -137,9 +154,6 @@ if numba is not None:
                     zy = rot[f, 1, 0] * axis[f, 0] + rot[f, 1, 1] * axis[f, 1] + rot[f, 1, 2] * axis[f, 2]
                     zz = rot[f, 2, 0] * axis[f, 0] + rot[f, 2, 1] * axis[f, 1] + rot[f, 2, 2] * axis[f, 2]
                     jac[row, col] += weight * gain[f] * (zx * cx + zy * cy + zz * cz)
-            else:
-                r[row] = 0.0
-        return pos_err, cone_ok
 
     @_jit
     def _dls(jac, r, lam, blocked, use_blocked, a, y, step):
@@ -199,16 +213,27 @@ if numba is not None:
         col_of = np.full(m, -1, dtype=np.int64)
         for j in range(nfree):
             col_of[free_idx[j]] = j
+        leader = model[1]
+        moving = np.zeros(nf, dtype=np.bool_)  # a free joint moves the frame (frames come after their parents)
+        for f in range(nf):
+            moving[f] = col_of[leader[f]] >= 0 or (parent[f] < nf and moving[parent[f]])
         rot = np.zeros((nf + 1, 3, 3))
         pos = np.zeros((nf + 1, 3))
         for i in range(3):
             rot[nf, i, i] = 1.0
+        pts = np.empty((n, 3))
+        dirs = np.empty((n, 3))
+        local = np.empty((3, 3))
+        shift = np.empty(3)
+        # the frames of the best trial of an iteration when it was not the last one tried (several damping factors)
+        rot_best = np.empty((nf + 1, 3, 3))
+        pos_best = np.empty((nf + 1, 3))
+        pts_best = np.empty((n, 3))
+        dirs_best = np.empty((n, 3))
         r = np.empty(rows)
         jac = np.empty((rows, nfree))
         r_t = np.empty(rows)
-        jac_t = np.empty((rows, nfree))
         r_best = np.empty(rows)
-        jac_best = np.empty((rows, nfree))
         q_t = np.empty(m)
         q_best = np.empty(m)
         a = np.empty((rows, rows))
@@ -222,8 +247,12 @@ if numba is not None:
                 qb[j] = min(max(qb[j], lower[j]), upper[j])
             tg = targets[b]
             inw = inward[b]
-            pos_err, cone_ok = _residual(qb, free_idx, col_of, tg, inw, cos_mu, model, weight, margin, rot, pos, r, jac)
+            pos_err, cone_ok = _forward(qb, tg, inw, cos_mu, model, weight, margin, rot, pos, pts, dirs, r, moving,
+                                        True, local, shift)
             evaluations += 1
+            # the Jacobian of the current row is computed when a step needs it (not for the last accepted one, nor for
+            # rejected trials): the frames of the current row are in rot, pos, pts, dirs until then
+            stale = True
             err = 0.0
             for i in range(rows):
                 err += r[i] * r[i]
@@ -236,8 +265,12 @@ if numba is not None:
                     break
                 if since >= stall_iterations or scale > 1e6:
                     break
+                if stale:
+                    _jacobian(col_of, inw, cos_mu, model, weight, margin, rot, pos, pts, dirs, jac)
+                    stale = False
                 base = scale * (err + damping)
                 best_err = np.inf
+                best_copied = False
                 pick = -1
                 best_pe = 0.0
                 best_co = False
@@ -260,8 +293,8 @@ if numba is not None:
                     for j in range(nfree):
                         jj = free_idx[j]
                         q_t[jj] = min(max(qb[jj] + step[j], lower[jj]), upper[jj])
-                    pe, co = _residual(q_t, free_idx, col_of, tg, inw, cos_mu, model, weight, margin, rot, pos, r_t,
-                                       jac_t)
+                    pe, co = _forward(q_t, tg, inw, cos_mu, model, weight, margin, rot, pos, pts, dirs, r_t, moving,
+                                      False, local, shift)
                     evaluations += 1
                     e = 0.0
                     for i in range(rows):
@@ -270,11 +303,21 @@ if numba is not None:
                         best_err, pick, best_pe, best_co = e, fi, pe, co
                         q_best[:] = q_t
                         r_best[:] = r_t
-                        jac_best[:, :] = jac_t
+                        best_copied = fi < tries - 1
+                        if best_copied:
+                            rot_best[:] = rot
+                            pos_best[:] = pos
+                            pts_best[:] = pts
+                            dirs_best[:] = dirs
                 if best_err < err:
                     qb[:] = q_best
                     r[:] = r_best
-                    jac[:, :] = jac_best
+                    if best_copied:
+                        rot[:] = rot_best
+                        pos[:] = pos_best
+                        pts[:] = pts_best
+                        dirs[:] = dirs_best
+                    stale = True
                     pos_err, cone_ok, err = best_pe, best_co, best_err
                     scale = max(scale * factors[pick] * 0.1, 1.0)
                 else:
@@ -296,7 +339,7 @@ class CompiledCompletion:
 
         nf = len(model.frame_names)
         self.lower, self.upper = arr(model.lower), arr(model.upper)
-        #: the arrays ``_residual`` unpacks: parent slots, leaders, gains, offsets, the rotation terms,
+        #: the arrays ``_forward`` and ``_jacobian`` unpack: parent slots, leaders, gains, offsets, the rotation terms,
         #: translations, slides, axes, revolute flags, tip slots, offsets and normals, padded contacts, pairs
         self.model = (
             arr(np.where(model.frame_parent < 0, nf, model.frame_parent), np.int64), arr(model.frame_leader, np.int64),
