@@ -37,6 +37,7 @@ comparison. Cost: ``python -m grasp_ik_ros.bench.surface_features``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -156,11 +157,21 @@ class MeshPatches:
         gap += np.square(near[:, 2, None] - near[None, :, 2])
         joined = gap <= np.float32(NEIGHBOUR_SPACINGS ** 2)
         np.fill_diagonal(joined, False)
-        dst, src = np.nonzero(joined)
-        keep = np.einsum('ij,ij->i', n[dst], n[src]) >= MIN_NORMAL_DOT
-        dst, src = dst[keep], src[keep]
-        weight = np.linalg.norm(x[dst] - x[src], axis=1)
-        targets, starts = np.unique(dst, return_index=True)
+        # the normals' dot products summed in einsum's order, (x + z) + y: the same edges as einsum on the pairs
+        dot = n[:, 0, None] * n[None, :, 0]
+        dot += n[:, 2, None] * n[None, :, 2]
+        dot += n[:, 1, None] * n[None, :, 1]
+        joined &= dot >= MIN_NORMAL_DOT
+        dst, src = np.nonzero(joined)  # row-major: dst ascending
+        cols = x.T.copy()
+        weight = np.square(cols[0, dst] - cols[0, src])
+        weight += np.square(cols[1, dst] - cols[1, src])
+        weight += np.square(cols[2, dst] - cols[2, src])
+        np.sqrt(weight, out=weight)  # the edges' lengths, as np.linalg.norm sums them
+        first = np.ones(dst.shape[0], dtype=bool)
+        first[1:] = dst[1:] != dst[:-1]
+        starts = np.flatnonzero(first)
+        targets = dst[starts]
         d = np.full(x.shape[0], np.inf)
         d[0] = 0.0
         for _ in range(x.shape[0]):
@@ -183,11 +194,14 @@ class MeshPatches:
         return x[far], normal * float(np.sum(inside)) * h * h
 
 
+@functools.lru_cache(maxsize=256)
 def _lattice(divisions: int) -> np.ndarray:
-    """``(P, 3)`` barycentric weights of the points (i, j) / divisions, i + j <= divisions, of a triangle."""
+    """``(P, 3)`` barycentric weights of the points (i, j) / divisions, i + j <= divisions (read-only, cached)."""
     i, j = np.nonzero(np.add.outer(np.arange(divisions + 1), np.arange(divisions + 1)) <= divisions)
     w1, w2 = i / divisions, j / divisions
-    return np.stack([1.0 - w1 - w2, w1, w2], axis=1)
+    out = np.stack([1.0 - w1 - w2, w1, w2], axis=1)
+    out.setflags(write=False)
+    return out
 
 
 def _samples(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: float, radius: float
