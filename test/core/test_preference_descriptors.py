@@ -53,6 +53,23 @@ def test_contour_form_ignores_size_place_turn_direction_and_sampling(outline):
         np.testing.assert_allclose(contour_form(_resampled(outline, 16)), form, rtol=1e-9, atol=1e-12)
 
 
+def test_contour_form_in_plain_floats_is_the_array_paths(monkeypatch):
+    """A contour of a few vertices is described in plain floats: the same numbers as the array path's."""
+    from grasp_ik_ros.core.preferences import descriptors
+
+    rng = np.random.default_rng(4)
+    outlines = [SQUARE, L_SHAPE, L_SHAPE[::-1], _disc(7, 2.0, 1.0), np.vstack([SQUARE, SQUARE[:1]])]
+    for _ in range(40):  # star-shaped outlines, some with collinear and repeated vertices (rounded)
+        m = int(rng.integers(3, descriptors.SMALL_CONTOUR + 1))
+        t = np.sort(rng.uniform(0.0, 2.0 * math.pi, m))
+        c = rng.uniform(0.2, 1.0, m)[:, None] * np.c_[np.cos(t), np.sin(t)]
+        outlines.append(np.round(c * 8.0) / 8.0 if len(outlines) % 3 == 0 else c)
+    small = [contour_form(c) for c in outlines]
+    monkeypatch.setattr(descriptors, 'SMALL_CONTOUR', 0)
+    for c, form in zip(outlines, small):
+        np.testing.assert_allclose(form, contour_form(c), rtol=1e-9, atol=1e-12)
+
+
 def test_a_degenerate_contour_has_no_form():
     assert np.isnan(contour_form(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]))).all()
     contacts = ContactSet(np.array([[0.3, 0.0], [0.35, 0.0]]), np.array([[-1.0, 0.0], [1.0, 0.0]]))

@@ -74,6 +74,8 @@ class SideMatch:
     def _cache(self) -> None:
         self._ex = self.option.transform(self.examples)  # (N, D)
         self._ex_sq = np.einsum('nd,nd->n', self._ex, self._ex)[:, None]
+        self._ex2 = 2.0 * self._ex  # (match's product, made once)
+        self._axes = np.asarray(self.option.axes)
 
     def matches(self, queries: np.ndarray, option: SideOption | None = None) -> np.ndarray:
         """``(R, N, P)`` the match of each row's P assignments (``queries`` ``(R, P, n, 3)``) with each example."""
@@ -86,9 +88,15 @@ class SideMatch:
 
     def match(self, query: np.ndarray) -> np.ndarray:
         """``(N, P)`` the chosen option's match of one query's P assignments (``(P, n, 3)``) with each example."""
-        q = self.option.transform(query)
-        sq = np.einsum('pd,pd->p', q, q)[None, :] + self._ex_sq - 2.0 * self._ex @ q.T
-        return np.exp(-np.maximum(sq, 0.0) / (2.0 * self.option.width * self.option.width))
+        opt = self.option
+        q = query if opt.scale == math.inf else np.tanh(query / opt.scale)  # opt.transform, its arrays made once
+        q = (q * self._axes).reshape(len(q), -1)
+        sq = self._ex2 @ q.T  # (N, P); then |q|^2 + |e|^2 - 2 e.q, clipped at 0, in place
+        np.subtract(self._ex_sq, sq, out=sq)
+        sq += np.einsum('pd,pd->p', q, q)
+        np.maximum(sq, 0.0, out=sq)
+        sq /= -2.0 * opt.width * opt.width
+        return np.exp(sq, out=sq)
 
     def choose(self, queries: np.ndarray, w: np.ndarray, score, widths_only: bool = False) -> tuple[SideOption, tuple]:
         """The option whose vote with kernel weights ``w`` (R, N) scores best, and its score's result (kept).

@@ -71,6 +71,18 @@ def _points3(points) -> np.ndarray:
     return p
 
 
+def _known(size: int) -> np.ndarray:
+    """``(size,)`` True (a read-only array shared by the calls: a mask of values always known)."""
+    mask = _KNOWN.get(size)
+    if mask is None:
+        mask = _KNOWN[size] = np.ones(size, dtype=bool)
+        mask.flags.writeable = False
+    return mask
+
+
+_KNOWN: dict[int, np.ndarray] = {}
+
+
 def egocentric(centre) -> np.ndarray:
     """``(3, 3)`` rows: radial (from the base's z axis towards ``centre``, horizontal), left, up."""
     x, y = float(centre[0]), float(centre[1])
@@ -110,24 +122,25 @@ def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups
     """
     points = _points3(contacts.points)
     centre = points.sum(axis=0) / len(points)  # (the mean)
+    cx, cy, cz = centre.tolist()
     values: dict[str, np.ndarray] = {}
     masks: dict[str, np.ndarray] = {}
     if 'place' in groups:
         values['place'] = centre
-        masks['place'] = np.ones(3, dtype=bool)
+        masks['place'] = _known(3)
     if 'bearing' in groups:
-        radial = math.hypot(centre[0], centre[1])
-        az = math.atan2(centre[1], centre[0])
-        values['bearing'] = np.array([math.cos(az), math.sin(az), math.atan2(centre[2], max(radial, 1e-9))])
-        masks['bearing'] = np.ones(3, dtype=bool)
+        radial = math.hypot(cx, cy)
+        az = math.atan2(cy, cx)
+        values['bearing'] = np.array([math.cos(az), math.sin(az), math.atan2(cz, max(radial, 1e-9))])
+        masks['bearing'] = _known(3)
     if 'reach' in groups:
-        values['reach'] = np.array([math.hypot(centre[0], centre[1]), float(np.linalg.norm(centre))])
-        masks['reach'] = np.ones(2, dtype=bool)
+        values['reach'] = np.array([math.hypot(cx, cy), math.sqrt(float(centre.dot(centre)))])  # (np.linalg.norm's)
+        masks['reach'] = _known(2)
     if 'size' in groups:
         values['size'], masks['size'] = _size(contacts, points)
     if 'normals' in groups:
         values['normals'] = np.sort(_points3(contacts.normals) @ egocentric(centre).T, axis=0).T.reshape(-1)
-        masks['normals'] = np.ones(values['normals'].shape, dtype=bool)
+        masks['normals'] = _known(len(values['normals']))
     planar = not getattr(feature_set, 'form_names', ())  # a planar feature set: the contour's form (4 columns always)
     if 'features' in groups or ('form' in groups and not planar):
         _paper_features(values, masks, feature_values, feature_set)
@@ -163,6 +176,8 @@ def _paper_features(values: dict, masks: dict, feature_values, feature_set) -> N
 #: A contour's turn sharper than this (rad) is a corner (:func:`contour_form`'s sharpness).
 CORNER_TURN = math.radians(20.0)
 _NAN4 = (math.nan,) * 4
+#: Contours of at most this many vertices are described in plain floats (numpy's per-call cost dominates).
+SMALL_CONTOUR = 24
 
 
 def contour_form(contour: np.ndarray) -> np.ndarray:
@@ -177,12 +192,14 @@ def contour_form(contour: np.ndarray) -> np.ndarray:
     c = np.asarray(contour, dtype=float)
     if len(c) < 3:
         return np.array(_NAN4)
+    if len(c) <= SMALL_CONTOUR:
+        return np.array(_contour_form_small(c.tolist()))
+    e = np.concatenate((c[1:], c[:1])) - c  # the edges, of the coordinates given (the turns' signs are theirs)
+    ex, ey = e[:, 0], e[:, 1]
     p = c - c.sum(axis=0) / len(c)  # (translation-free: the area's moments about the vertices' mean)
     pn = np.concatenate((p[1:], p[:1]))  # the next vertex
     x, y, xn, yn = p[:, 0], p[:, 1], pn[:, 0], pn[:, 1]
     cross = x * yn - xn * y
-    e = pn - p
-    ex, ey = e[:, 0], e[:, 1]
     lengths = np.sqrt(ex * ex + ey * ey)
     s = p + pn
     # the second moments' sums in one product (the polygon's exact ones, by its triangles from the mean)
@@ -214,6 +231,63 @@ def contour_form(contour: np.ndarray) -> np.ndarray:
     else:
         concave = sharp = math.nan
     return np.array((elongation, concave, compact, sharp))
+
+
+def _contour_form_small(c):
+    """:func:`contour_form` of a few vertices (a list of pairs) in plain floats: the same operations."""
+    m = len(c)
+    mx = sum(p[0] for p in c) / m
+    my = sum(p[1] for p in c) / m
+    xs = [p[0] - mx for p in c]
+    ys = [p[1] - my for p in c]
+    ox = [p[0] for p in c]
+    oy = [p[1] for p in c]
+    a2 = sx = sy = qx = qy = qxy = perimeter = 0.0
+    headings = []
+    for i in range(m):
+        x, y = xs[i], ys[i]
+        xn, yn = xs[(i + 1) % m], ys[(i + 1) % m]
+        cross = x * yn - xn * y
+        a2 += cross
+        s0, s1 = x + xn, y + yn
+        sx += s0 * cross
+        sy += s1 * cross
+        qx += (x * x + x * xn + xn * xn) * cross
+        qy += (y * y + y * yn + yn * yn) * cross
+        qxy += (s0 * s1 + x * y + xn * yn) * cross
+        j = (i + 1) % m
+        ex, ey = ox[j] - ox[i], oy[j] - oy[i]  # (the edges of the given coordinates, as the headings' test needs)
+        length = math.sqrt(ex * ex + ey * ey)
+        perimeter += length
+        if length > 1e-12:
+            headings.append(math.atan2(ey, ex))
+    a = a2 / 2.0
+    area = abs(a)
+    if area <= 1e-12 or perimeter <= 0.0:
+        return _NAN4
+    cx, cy = sx / (6.0 * a), sy / (6.0 * a)
+    ixx = qx / (12.0 * a) - cx * cx
+    iyy = qy / (12.0 * a) - cy * cy
+    ixy = qxy / (24.0 * a) - cx * cy
+    mid, half = 0.5 * (ixx + iyy), math.hypot(0.5 * (ixx - iyy), ixy)
+    low, high = mid - half, mid + half
+    elongation = math.sqrt(max(low, 0.0) / high) if high > 0 else math.nan
+    compact = 4.0 * math.pi * area / (perimeter * perimeter)
+    k = len(headings)
+    total = concave = sharp = 0.0
+    for i in range(k):
+        turn = (headings[(i + 1) % k] - headings[i] + math.pi) % (2.0 * math.pi) - math.pi
+        if a < 0:
+            turn = -turn
+        size = abs(turn)
+        total += size
+        if turn < 0:
+            concave += size
+        if size > CORNER_TURN:
+            sharp += size
+    if total > 0:
+        return (elongation, concave / total, compact, sharp / total)
+    return (elongation, math.nan, compact, math.nan)
 
 
 def side_directions(points, orderings: np.ndarray) -> np.ndarray:

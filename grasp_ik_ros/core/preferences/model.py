@@ -490,18 +490,18 @@ class PreferenceModel:
             return {}
         d = describe(query.contacts, (query.local, query.global_, query.local_mask, query.global_mask),
                      self.database.features, self._needed)
-        keep = self._groups.keep
-        values = [d.values[g][keep[g]] for g in groups]
-        known = [d.masks[g][keep[g]] for g in groups]
         if len(groups) > 1:
-            v, k = np.concatenate(values), np.concatenate(known)
+            v = np.concatenate([d.values[g] for g in groups])[self._plan_keep]
+            k = np.concatenate([d.masks[g] for g in groups])[self._plan_keep]
         else:
-            v, k = values[0], known[0]
+            v, k = d.values[groups[0]][self._plan_keep], d.masks[groups[0]][self._plan_keep]
         if not k.all():
-            return {g: self._groups.query_distance(g, vg, kg)[0] for g, vg, kg in zip(groups, values, known)}
+            keep = self._groups.keep
+            return {g: self._groups.query_distance(g, d.values[g][keep[g]], d.masks[g][keep[g]])[0] for g in groups}
         diff = self._plan_z - (v - self._plan_mean) / self._plan_scale
-        per = np.add.reduceat(diff * diff, self._plan_starts, axis=1) / self._plan_unit  # (N, G)
-        return {g: per[:, i] for i, g in enumerate(groups)}
+        per = self._plan_sum @ (diff * diff).T  # (G, N) each group's sum of squares
+        per /= self._plan_unit
+        return dict(zip(groups, per))
 
     def _plan(self) -> None:
         """The needed groups' standardized examples side by side, for :meth:`_query_distances`."""
@@ -511,11 +511,13 @@ class PreferenceModel:
         if not groups:
             return
         widths = [gr.z[g].shape[1] for g in groups]
+        raw = np.cumsum([0] + [len(gr.keep[g]) for g in groups])  # where each group starts among describe's columns
+        self._plan_keep = np.concatenate([start + np.flatnonzero(gr.keep[g]) for start, g in zip(raw, groups)])
         self._plan_z = np.hstack([gr.z[g] for g in groups])
         self._plan_mean = np.concatenate([gr.mean[g] for g in groups])
         self._plan_scale = np.concatenate([gr.scale[g] for g in groups])
-        self._plan_starts = np.cumsum([0] + widths[:-1])
-        self._plan_unit = np.array([w * gr.norm.get(g, 1.0) for g, w in zip(groups, widths)])
+        self._plan_sum = np.repeat(np.eye(len(groups)), widths, axis=1)  # (G, D) which columns are the group's
+        self._plan_unit = np.array([w * gr.norm.get(g, 1.0) for g, w in zip(groups, widths)])[:, None]
 
     def _vote(self, sel: Selection, dist: dict) -> np.ndarray:
         """``(N,)`` one query's kernel weights (:func:`~grasp_ik_ros.core.preferences.kernel.weights`, one row)."""
