@@ -9,9 +9,13 @@ gets it as ``previous``:
 
 * the joints of the answer where the stream took its choice (else the last joints) are put onto the
   new contacts (below a closed form's first level, the exact leaf at that joint's value nearest them; else
-  minimum-norm Gauss-Newton steps, refined too with ``refine: 1``, :mod:`grasp_ik_ros.core.refine`): the
-  search's first leaf, in the last assignment;
-* that leaf stays the answer unless another (of any assignment or posture) is cheaper by
+  minimum-norm Gauss-Newton steps, refined too with ``refine: 1``, :mod:`grasp_ik_ros.core.refine`; when that
+  leaf fails the check, the numeric partial IK's own completion from it, which holds the friction cones: an
+  answer on a cone's edge leaves the cone when a normal turns by a degree): the search's first leaf, in the
+  last assignment;
+* that leaf, or any leaf the search finds in the last assignment and posture (they count the margin too, so a
+  failed warm start does not hand the choice to whichever basin the search finds first), stays the answer
+  unless another (of any assignment or posture) is cheaper by
   ``coherence_margin`` (hysteresis), so the joints follow the contacts continuously; the search's
   branch and bound starts from that bar, which prunes more than a fresh search does, and the last
   assignment itself is not searched when none of its other postures can come under the bar (its leaves in

@@ -28,6 +28,9 @@ REFINE_ITERATIONS = 40
 MAX_STEP = 0.15
 #: The Gauss-Newton steps onto the contacts stop when every fingertip is this close to its contact (m).
 ONTO_ERROR = 1e-10
+#: Most Gauss-Newton steps of the last projection onto the contacts (they stop once every leaf is within the error):
+#: a coherent solve's warm start on the UR5 + Allegro needed 10-20 from the last answer's joints (6 left 1e-5 m).
+ONTO_ITERATIONS = 20
 #: IRLS floor of |q_j - e_j|, as a fraction of the joint's span (a joint at its reference stays there).
 FLOOR = 1e-5
 
@@ -85,7 +88,7 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         q[idx] = np.clip(qa + x, lower, upper)
         active[idx[big < 1e-9]] = False
-    q, errors = onto_contacts(robot, q, points, lower, upper, error=error)
+    q, errors = onto_contacts(robot, q, points, lower, upper, ONTO_ITERATIONS, error=error)
     return (q, errors) if with_error else q
 
 

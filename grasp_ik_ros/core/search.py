@@ -7,7 +7,9 @@ See :mod:`grasp_ik_ros.core.solver` for the rules and the cost; :class:`SearchCo
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -96,6 +98,8 @@ class SearchContext:
         self.pruned = False
         #: A coherent solve's warm leaf (:meth:`_warm_start`), or None.
         self._warm: Candidate | None = None
+        #: id of a candidate -> whether it passed the answer's check (:meth:`_verified_bar`).
+        self._verdicts: dict[int, bool] = {}
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -270,7 +274,8 @@ class SearchContext:
         search scores it) plus the discrete-choice term: ``posture_weight (1 - P(posture) / max P)`` of its
         posture and the same of its assignment (:meth:`_assignment_votes`, in its fixed terms). Kept:
         the cheapest few and the cheapest of each posture (the answer, alternatives, and spares
-        should the check of the answer fail).
+        should the check of the answer fail). In a coherent solve, the leaves of the last answer's assignment and
+        posture are marked ``warm``: they count ``coherence_margin`` less (:meth:`_effective`, the hysteresis).
         """
         robot = self.solver.robot
         total = self._totals(assignment, qs)
@@ -278,6 +283,8 @@ class SearchContext:
         postures = robot.postures_of(qs)
         off = self.preferences.posture_costs(postures)
         cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * off
+        prev = self.previous
+        last = prev is not None and tuple(assignment) == tuple(prev.assignment)
         order = np.argsort(cost, kind='stable').tolist()
         keep = order[: 2 * self.params.k_best + 2]
         for p in set(postures):
@@ -297,7 +304,7 @@ class SearchContext:
             terms = {'features': f_term, 'assignment': a_terms[t], 'joints': j_term, 'd_T': float(d_t[t]),
                      'posture': posture, 'assignment_vote': vote}
             out.append(Candidate(assignment, qs[i].copy(), t, f_term + a_terms[t] + j_term + posture + vote, terms,
-                                 None))
+                                 None, bool(last and postures[i] == prev.posture)))
         return out
 
     def _imitate(self) -> list[Candidate]:
@@ -320,11 +327,14 @@ class SearchContext:
         fixed = self.every_fixed_terms(assignments) + self._assignment_votes(assignments)[:, None]
         self._fixed = dict(zip(assignments, fixed))
         bounds = fixed.min(axis=1).tolist()
+        if self.previous is not None:  # the last choice's leaves count the margin less (hysteresis): so does its bound
+            last = tuple(self.previous.assignment)
+            bounds = [b - self.params.coherence_margin * (a == last) for b, a in zip(bounds, assignments)]
         bounded = sorted(zip(bounds, assignments))
         tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
         cands: list[Candidate] = self._warm_start()
         # another leaf replaces a coherent solve's warm one only when cheaper by the margin: the bound starts there
-        best = min([math.inf] + [c.cost - self.params.coherence_margin for c in cands])
+        best = min([math.inf] + [self._effective(c) for c in cands])
         spread = max(1, IMITATE_SPREAD // len(assignments))
         pending = list(bounded)
         first_round = True
@@ -337,6 +347,8 @@ class SearchContext:
             while pending and len(batch) < size:
                 bound, assignment = pending.pop(0)
                 if self.params.k_best == 1 and self.bounded and bound >= best:
+                    best = self._verified_bar(cands)  # a bound set by leaves that fail the check prunes nothing
+                if self.params.k_best == 1 and self.bounded and bound >= best:
                     self.pruned = True
                     pending = []
                     break
@@ -347,20 +359,48 @@ class SearchContext:
                 if leaf is None:
                     continue
                 qs = self._first_level_leaves(leaf, best if self.bounded else math.inf)
+                if qs is not None and not len(qs) and self.bounded and best < math.inf:
+                    bar = self._verified_bar(cands)
+                    if bar > best:  # bounded out by leaves that fail the check: with the verified bar instead
+                        best = bar
+                        qs = self._first_level_leaves(leaf, best)
                 if qs is not None:
                     self.pruned |= not len(qs) and best < math.inf
                     if len(qs):  # (none: bounded out)
                         found = self._ranked(assignment, qs)
                         cands.extend(found)
-                        best = min([best] + [c.cost for c in found])
+                        best = min([best] + [self._effective(c) for c in found])
                 else:
                     batch.append((assignment, leaf, self._descent_targets(assignment)))
             for found in self._descend_batch(batch, spread):
                 cands.extend(found)
-                best = min([best] + [c.cost for c in found])
+                best = min([best] + [self._effective(c) for c in found])
         cands.extend(self._posture_retry(cands))
         cands.extend(self._refined(cands))
         return cands
+
+    def _effective(self, c: Candidate) -> float:
+        """A leaf's cost in the choice of the answer: less the margin for the last answer's choice (hysteresis)."""
+        return c.cost - (self.params.coherence_margin if c.warm else 0.0)
+
+    def _verified_bar(self, cands: list[Candidate]) -> float:
+        """The branch and bound's bar: the effective cost of the cheapest leaf that passes the answer's check.
+
+        The answer's check (:meth:`~grasp_ik_ros.core.robot.Robot.violations`: contacts, limits, friction cones,
+        collisions) is made in that order, only as far as the first leaf that passes (its verdicts kept for the next
+        call); the solver checks the answer again. A bar set by leaves that fail it (a hand's links in the object)
+        pruned the assignment of the cheapest answer in some solves and not in others: a noisy copy of a set could
+        change the answer's assignment while its optimum stayed (UR5 + Allegro stream, ``bench.stability``).
+        """
+        robot, contacts, params = self.solver.robot, self.tree.contacts, self.params
+        for c in sorted(cands, key=lambda c: (self._effective(c), c.assignment)):
+            ok = self._verdicts.get(id(c))
+            if ok is None:
+                ok = self._verdicts[id(c)] = not robot.violations(c.q, contacts, c.assignment, params.friction,
+                                                                  params.tolerance)
+            if ok:
+                return self._effective(c)
+        return math.inf
 
     def _warm_kept(self, assignment, bound: float, best: float) -> bool:
         """Whether a coherent solve need not search the warm leaf's assignment: no leaf of it can replace the warm one.
@@ -375,7 +415,8 @@ class SearchContext:
         robot = self.solver.robot
         others = [p for p in robot.postures if p != robot.posture(warm.q)]
         floor = float(np.min(self.preferences.posture_costs(others))) if others else math.inf
-        return bound + self.params.posture_weight * floor >= best
+        # (the bound is the assignment's less the margin, as its leaves of the kept posture count: the others do not)
+        return bound + self.params.coherence_margin + self.params.posture_weight * floor >= best
 
     def _warm_start(self) -> list[Candidate]:
         """A coherent solve's first leaf: the last answer's joints put onto the new contacts, scored.
@@ -404,13 +445,33 @@ class SearchContext:
                                       error=0.1 * self.params.tolerance)
             qs = [q for q, e in zip(qs, error) if e <= self.params.tolerance]
         contacts, params = self.tree.contacts, self.params
-        for q in qs:  # the anchor's first: a warm leaf that fails the check must not set the bar (it would prune)
+        for q in itertools.chain(qs, self._warm_completions(prev.assignment, qs[:1] if len(qs) else q0[:1])):
+            # the anchor's first: a warm leaf that fails the check must not set the bar (it would prune)
             if not robot.violations(q, contacts, prev.assignment, params.friction, params.tolerance):
                 warm = self._ranked(prev.assignment, q[None])[:1]
                 warm[0].warm = True
                 self._warm = warm[0]
                 return warm
         return []  # the joints did not reach the new contacts: a fresh search decides
+
+    def _warm_completions(self, assignment, starts) -> Iterator[np.ndarray]:
+        """The partial IK's own completion (``complete``: contacts, limits, friction cones) from ``starts``, lazily.
+
+        For a warm start whose projection fails the check: an answer on the edge of a friction cone (the cost pulls
+        the fingers there) leaves the cone when a normal turns by a degree, and the minimum-norm projection does not
+        look at the cones (UR5 + Allegro stream: 2 of 12 copies switched so). The completion of the numeric partial
+        IK (``tree.ctx.complete`` and ``targets``, when it has them) starts from the projection and keeps the leaf
+        only when it lands within a tenth of every joint's span (the same branch).
+        """
+        ctx = self.tree.ctx
+        complete, targets = getattr(ctx, 'complete', None), getattr(ctx, 'targets', None)
+        if complete is None or targets is None or not len(starts):
+            return
+        start = np.array(starts, dtype=float)
+        q, ok = complete(start, np.ones(start.shape[1], dtype=bool), targets(tuple(assignment), len(start)))
+        for row, good, s in zip(q, ok, start):
+            if good and np.max(np.abs(row - s) / self.solver._spans) <= 0.1:
+                yield row
 
     def _warm_leaves(self, assignment, q0: np.ndarray) -> list[np.ndarray] | None:
         """The closed form's leaf nearest each row at its first-level value (None: no closed form, or no leaf).
@@ -449,8 +510,7 @@ class SearchContext:
         """
         if not cands or not np.any(self.w_j > 0):
             return []
-        margin = self.params.coherence_margin
-        if min(cands, key=lambda c: (c.cost - (margin if c.warm else 0.0), c.assignment)).warm:
+        if self._warm is not None and min(cands, key=lambda c: (self._effective(c), c.assignment)) is self._warm:
             return []  # a coherent solve keeps its warm leaf: refining would move it off the stream's joints
         if not self.params.refine:
             return self._winner(cands)
@@ -474,7 +534,7 @@ class SearchContext:
         :data:`WINNER_ITERATIONS` steps). Scored as any leaf; the answer's check comes after. Measured by
         ``bench.stability`` (one-shot stability, time a solve).
         """
-        best = min(cands, key=lambda c: (c.cost, c.assignment))
+        best = min(cands, key=lambda c: (self._effective(c), c.assignment))
         leaf = self.tree.assignment_leaf(best.assignment)
         complete = getattr(self.tree.assignment_ik(best.assignment), 'first_level_leaves', None)
         if leaf is None or complete is None:

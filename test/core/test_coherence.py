@@ -104,3 +104,37 @@ def test_an_answer_of_another_robot_is_never_close(solver):
     tracker = Coherence()
     tracker.last = prev
     assert tracker.solve(c, solver=solver).coherence == ''
+
+
+def test_the_last_choice_keeps_the_margin_when_its_warm_leaf_fails(solver):
+    # joints that reach no contact (NaN): no warm leaf; the searched leaves of the last choice still count the margin
+    c = grasp(solver, 5)
+    fresh = solver.solve(c, k_best=2)
+    assert fresh.success and fresh.alternatives, 'the set needs a second distinct choice'
+    alt = fresh.alternatives[0]
+    prev = Previous(c, tuple(alt['assignment']), alt['posture'], np.full(len(solver.robot.joints), np.nan))
+    held = solver.solve(c, previous=prev, coherence_margin=1000.0)
+    assert held.success and held.coherence == 'kept'
+    assert (held.assignment, solver.robot.posture(held.positions)) == (prev.assignment, prev.posture)
+    assert not solver.robot.violations(np.array(held.positions), c, held.assignment, solver.params.friction,
+                                       solver.params.tolerance)
+
+
+def test_the_bound_is_the_cheapest_leaf_that_passes_the_check(solver):
+    from grasp_ik_ros.core.result import Candidate
+    from grasp_ik_ros.core.search import SearchContext
+    from grasp_ik_ros.core.solver import _References
+    from grasp_ik_ros.core.tree import IKTree
+
+    c = grasp(solver, 4)
+    good = solver.solve(c)
+    refs = _References.nearest(solver.database, c, solver.params.examples_count)
+    ctx = SearchContext(solver, refs, solver.params, IKTree(solver.ik, c, solver.params.resolution,
+                                                            seeds=refs.joints), solver.preferences(c))
+    q = np.array(good.positions)
+    off = q + 0.3  # its fingertips are off the contacts: it fails the check
+    assert solver.robot.violations(off, c, good.assignment, solver.params.friction, solver.params.tolerance)
+    cheap_bad = Candidate(good.assignment, off, 0, good.cost / 2, {})
+    ok = Candidate(good.assignment, q, 0, good.cost, {})
+    assert ctx._verified_bar([ok, cheap_bad]) == good.cost
+    assert ctx._verified_bar([cheap_bad]) == float('inf')
