@@ -86,12 +86,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag2 import Reader
 
 from grasp_ik_ros import messages
+from grasp_ik_ros.bags import bag_cache
+from grasp_ik_ros.bags import topics as bag_topics
 from grasp_ik_ros.bags.files import find_bags
 from grasp_ik_ros.bags.info import apply_exact, decode_info
-from grasp_ik_ros.bags.topics import BASE_FRAME, TYPESTORE, BagTopics, format_time, ns_to_stamp, stamp_to_ns
+from grasp_ik_ros.bags.topics import BASE_FRAME, BagTopics, format_time, ns_to_stamp, stamp_to_ns
 from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.robot import Robot
@@ -133,15 +134,16 @@ class LoadReport:
 
 def _deserialize(raw: bytes, msgtype: str):
     """CDR bytes to a rosbags message; tolerates up to 8 bytes of trailing padding (rclpy/Fast-DDS)."""
+    store = bag_topics.TYPESTORE
     try:
-        return TYPESTORE.deserialize_cdr(raw, msgtype)
+        return store.deserialize_cdr(raw, msgtype)
     except Exception as exc:
         if 'size mismatch' not in str(exc):
             raise
-        msgdef = TYPESTORE.get_msgdef(msgtype)
+        msgdef = store.get_msgdef(msgtype)
         little = bool(raw[1])
         func = msgdef.deserialize_cdr_le if little else msgdef.deserialize_cdr_be
-        message, pos = func(memoryview(raw)[4:], 0, msgdef.cls, TYPESTORE)
+        message, pos = func(memoryview(raw)[4:], 0, msgdef.cls, store)
         if len(raw) - (pos + 4) > MAX_TRAILING_BYTES:
             raise
         return message
@@ -249,11 +251,14 @@ class _BagLoader:
         self.skipped: list[tuple[str, float]] = []
         self.warnings: list[str] = []
         self.notes: list[str] = []
+        self.derived = 0  # examples whose assignment was derived by the robot's forward kinematics
 
     def fail(self, message: str) -> BagError:
         return BagError(f'bag {self.bag}: {message}')
 
-    def _open(self) -> Reader:
+    def _open(self):
+        from rosbags.rosbag2 import Reader
+
         try:
             reader = Reader(self.bag)
             reader.open()
@@ -262,7 +267,7 @@ class _BagLoader:
                             'or not a rosbag2 bag') from exc
         return reader
 
-    def _resolve(self, reader: Reader) -> dict[str, tuple[str, list]]:
+    def _resolve(self, reader) -> dict[str, tuple[str, list]]:
         by_topic: dict[str, list] = {}
         for conn in reader.connections:
             by_topic.setdefault(conn.topic, []).append(conn)
@@ -492,6 +497,7 @@ class _BagLoader:
                                    bag=str(self.bag.absolute()), stamp=ns_to_stamp(t))
             examples.append(Example(cs, tuple(assignment), dict(joints), source, dict(info.get('extra', {}))))
 
+        self.derived = derived
         if derived:
             self.notes.append(f'bag {self.bag}: the assignment of {derived} example(s) was derived by '
                               'forward kinematics (no assignment message)')
@@ -570,7 +576,7 @@ def load_examples(path, robot, topics: BagTopics | None = None, tolerance: float
     seen: dict[str, Path] = {}
     for bag in find_bags(path):
         loader = _BagLoader(bag, robot, topics, stamp_to_ns(tolerance), base_frame)
-        examples = loader.load()
+        examples = bag_cache.load(loader)  # the bag's examples as read before, or read now
         report.bags.append(bag)
         duplicates = []
         for example in examples:

@@ -28,6 +28,13 @@ class BagRobot:
 @cache
 def bag_robot(path: str) -> BagRobot | None:
     """The joint names of a bag's first joint state and whether it carries shapes; None when unreadable."""
+    from grasp_ik_ros.bags import bag_cache
+
+    found = bag_cache.joint_names_and_shapes(Path(path), _read_bag_robot)
+    return None if found is None else BagRobot(frozenset(found[0]), found[1])
+
+
+def _read_bag_robot(path: Path) -> tuple[tuple[str, ...], bool] | None:
     from rosbags.rosbag2 import Reader
 
     from grasp_ik_ros.bags.topics import TYPESTORE, BagTopics
@@ -35,12 +42,12 @@ def bag_robot(path: str) -> BagRobot | None:
 
     topics = BagTopics()
     try:
-        with Reader(Path(path)) as reader:
+        with Reader(path) as reader:
             spatial = any(c.topic == topics.shape for c in reader.connections)
             conns = [c for c in reader.connections if c.topic == topics.joint_states and c.msgtype == JOINT_STATE]
             for _conn, _log, raw in reader.messages(connections=conns):
                 msg = TYPESTORE.deserialize_cdr(bytes(raw), JOINT_STATE)
-                return BagRobot(frozenset(str(n) for n in msg.name), spatial)
+                return tuple(str(n) for n in msg.name), spatial
     except Exception:  # a missing or unreadable shipped bag fits no robot
         return None
     return None

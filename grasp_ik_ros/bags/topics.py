@@ -1,12 +1,14 @@
-"""The bag convention's topics, message types, storages and times (see :mod:`grasp_ik_ros.bags.reader`)."""
+"""The bag convention's topics, message types, storages and times (see :mod:`grasp_ik_ros.bags.reader`).
+
+``STORAGES``, ``TYPESTORE`` and ``ROSBAGS`` are made on first use (importing rosbags and building the
+type store is ~0.3 s): a process whose examples come from the cache (:mod:`grasp_ik_ros.bags.bag_cache`)
+never imports rosbags.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from fractions import Fraction
-
-from rosbags.rosbag2 import StoragePlugin
-from rosbags.typesys import Stores, get_typestore
 
 from grasp_ik_ros.errors import InvalidParameterError
 from grasp_ik_ros.messages import (
@@ -24,14 +26,31 @@ from grasp_ik_ros.messages import (
 BASE_FRAME = 'base_link'
 #: rosbag2 metadata version written (9 is what ROS 2 Jazzy's rosbag2 writes).
 BAG_VERSION = 9
-#: Storage plugins by name.
-STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 #: Suffixes of the storage files inside a bag directory.
 STORAGE_SUFFIXES = ('.mcap', '.db3')
-#: The message definitions of ROS 2 Jazzy.
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-#: rosbags' message classes for :mod:`grasp_ik_ros.messages`; sequences as numpy arrays.
-ROSBAGS = MessageTypes(TYPESTORE.types.__getitem__, lambda array: array)
+
+
+def __getattr__(name: str):
+    """The rosbags objects, made on first use.
+
+    ``STORAGES``: storage plugins by name; ``TYPESTORE``: the message definitions of ROS 2 Jazzy; ``ROSBAGS``:
+    rosbags' message classes for :mod:`grasp_ik_ros.messages`, sequences as numpy arrays.
+    """
+    if name == 'STORAGES':
+        from rosbags.rosbag2 import StoragePlugin
+
+        value = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+    elif name == 'TYPESTORE':
+        from rosbags.typesys import Stores, get_typestore
+
+        value = get_typestore(Stores.ROS2_JAZZY)
+    elif name == 'ROSBAGS':
+        store = __getattr__('TYPESTORE')
+        value = MessageTypes(store.types.__getitem__, lambda array: array)
+    else:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    globals()[name] = value
+    return value
 
 
 @dataclass(frozen=True)

@@ -187,17 +187,21 @@ def answer_chunk(robot, solver, source: str, chunk: Chunk) -> Answers:
 
 
 def read_chunks(handle: Iterable[str], after: int = 0, size: int = CHUNK_LINES) -> Iterator[Chunk]:
-    """Chunks of the non-empty lines of ``handle`` numbered above ``after``, read as they are needed."""
+    """Chunks of the non-empty lines of ``handle`` numbered above ``after``, read as they are needed.
+
+    The first chunks are smaller (1, 2, 4, ... lines, up to ``size``): the first answer is written after one
+    solve, not after a whole chunk's (a Panda chunk of 8 is ~0.3 s), and each worker gets work at once.
+    """
     lines: list[tuple[int, str]] = []
-    number = 0
+    number, want, sent = 0, 1, after
     for number, line in enumerate(handle, 1):
         if number <= after or not line.strip():
             continue
         lines.append((number, line))
-        if len(lines) == size:
+        if len(lines) >= min(want, size):
             yield Chunk(tuple(lines), number)
-            lines = []
-    if lines or number > after:
+            lines, want, sent = [], want * 2, number
+    if lines or number > sent:  # the rest, or trailing blank lines: the last line number is said
         yield Chunk(tuple(lines), number)
 
 

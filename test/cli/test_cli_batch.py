@@ -249,3 +249,20 @@ def test_ray_is_imported_by_the_ray_engine_alone_and_its_absence_is_said(monkeyp
     monkeypatch.setitem(sys.modules, 'ray', None)  # as if the extra were not installed
     with pytest.raises(InvalidParameterError, match=r'pip install "grasp_ik_ros\[ray\]"'):
         workers.RayWorkers('local', 2, None, 'sets.jsonl')
+
+
+def test_chunks_start_small_and_keep_every_line_in_order_once():
+    """The first chunks are 1, 2, 4 lines (the first answer after one solve), then ``size``.
+
+    Blank and already-answered lines are left out; the last chunk carries the last line number.
+    """
+    from grasp_ik_ros.cli.batch import read_chunks
+
+    lines = [f'{{"n": {i}}}\n' if i % 7 else '\n' for i in range(1, 41)]
+    chunks = list(read_chunks(lines, after=3, size=8))
+    sizes = [len(c.lines) for c in chunks]
+    assert sizes[:4] == [1, 2, 4, 8] and all(s <= 8 for s in sizes)
+    numbers = [n for c in chunks for n, _ in c.lines]
+    assert numbers == [i for i in range(4, 41) if i % 7]
+    assert chunks[-1].last == 40
+    assert [len(c.lines) for c in read_chunks(['{}\n'] * 3, size=8)] == [1, 2]
