@@ -321,7 +321,7 @@ class PlanarAssignmentIK:
             return None
         vals = np.asarray(values, dtype=float).reshape(-1)
         m = len(self.robot.joints)
-        out = [np.zeros((0, m)) for _ in vals]
+        out = [np.zeros((0, m))] * len(vals)  # (one empty array for every value without a leaf: nothing to write)
         if self.pruned or not len(vals):
             return out
         ev = self.spread.evaluate(vals)

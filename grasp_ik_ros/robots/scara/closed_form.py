@@ -366,7 +366,9 @@ class BatchEvaluation:
             kernel = compiled_kernel(self.ik)
             if kernel is not None:
                 self.evaluations += 1
-                q, margin, ok, theta = kernel(lam, np.broadcast_to(rows, lam.shape), self._CX, self._CY, self._NX,
+                if type(rows) is not np.ndarray or rows.shape != lam.shape:  # (the kernel only reads them)
+                    rows = np.broadcast_to(rows, lam.shape)
+                q, margin, ok, theta = kernel(lam, rows, self._CX, self._CY, self._NX,
                                               self._NY, self.ik._packed_hand, self._ox, self._oy, self.hand.lower,
                                               self.hand.upper, self._poly, want_q)
                 return Evaluation(q, margin, ok, theta)
