@@ -182,12 +182,17 @@ class NumericContactIK:
         self.evaluations = 0
         self.refusals: dict[tuple[int, ...], Refusal] = {}
         self._made: dict[tuple[int, ...], NumericAssignmentIK] = {}
+        self._targets: dict[tuple[tuple[int, ...], int], CompletionTargets] = {}
 
     # ------------------------------------------------------------------ helpers for the assignments
     def targets(self, assignment: tuple[int, ...], rows: int) -> CompletionTargets:
-        """The completion targets of ``rows`` rows of one assignment."""
-        a = list(assignment)
-        return CompletionTargets.repeat(self.points[a], self.inward[a], self.cos_mu, rows)
+        """The completion targets of ``rows`` rows of one assignment (read-only views, made once per size)."""
+        key = (tuple(assignment), int(rows))
+        made = self._targets.get(key)
+        if made is None:
+            a = list(assignment)
+            made = self._targets[key] = CompletionTargets.repeat(self.points[a], self.inward[a], self.cos_mu, rows)
+        return made
 
     def random_configurations(self, count: int) -> np.ndarray:
         """(count, m) uniform joint vectors within the limits."""
