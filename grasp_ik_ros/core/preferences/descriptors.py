@@ -88,7 +88,7 @@ def egocentric(centre) -> np.ndarray:
     x, y = float(centre[0]), float(centre[1])
     length = math.hypot(x, y)
     x, y = (x / length, y / length) if length > MIN_RADIAL else (1.0, 0.0)
-    return np.array([[x, y, 0.0], [-y, x, 0.0], [0.0, 0.0, 1.0]])
+    return np.array((x, y, 0.0, -y, x, 0.0, 0.0, 0.0, 1.0)).reshape(3, 3)
 
 
 def _size(contacts: ContactSet, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -121,7 +121,12 @@ def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups
         groups: the groups to compute (names of :data:`GROUPS`; others are ignored).
     """
     points = _points3(contacts.points)
-    centre = points.sum(axis=0) / len(points)  # (the mean)
+    return _describe(contacts, points, points.sum(axis=0) / len(points), None, feature_values, feature_set, groups)
+
+
+def _describe(contacts: ContactSet, points: np.ndarray, centre: np.ndarray, frame, feature_values, feature_set,
+              groups) -> Descriptors:
+    """:func:`describe` of the contacts' points as ``(n, 3)``, their mean and (or None) its :func:`egocentric` frame."""
     cx, cy, cz = centre.tolist()
     values: dict[str, np.ndarray] = {}
     masks: dict[str, np.ndarray] = {}
@@ -139,7 +144,8 @@ def describe(contacts: ContactSet, feature_values=None, feature_set=None, groups
     if 'size' in groups:
         values['size'], masks['size'] = _size(contacts, points)
     if 'normals' in groups:
-        values['normals'] = np.sort(_points3(contacts.normals) @ egocentric(centre).T, axis=0).T.reshape(-1)
+        frame = egocentric(centre) if frame is None else frame
+        values['normals'] = np.sort(_points3(contacts.normals) @ frame.T, axis=0).T.reshape(-1)
         masks['normals'] = _known(len(values['normals']))
     planar = not getattr(feature_set, 'form_names', ())  # a planar feature set: the contour's form (4 columns always)
     if 'features' in groups or ('form' in groups and not planar):
@@ -176,6 +182,8 @@ def _paper_features(values: dict, masks: dict, feature_values, feature_set) -> N
 #: A contour's turn sharper than this (rad) is a corner (:func:`contour_form`'s sharpness).
 CORNER_TURN = math.radians(20.0)
 _NAN4 = (math.nan,) * 4
+#: ``x.sum()`` without ndarray's wrapper (the same reduction).
+_SUM = np.add.reduce
 #: Contours of at most this many vertices are described in plain floats (numpy's per-call cost dominates).
 SMALL_CONTOUR = 24
 
@@ -196,7 +204,7 @@ def contour_form(contour: np.ndarray) -> np.ndarray:
         return np.array(_contour_form_small(c.tolist()))
     e = np.concatenate((c[1:], c[:1])) - c  # the edges, of the coordinates given (the turns' signs are theirs)
     ex, ey = e[:, 0], e[:, 1]
-    p = c - c.sum(axis=0) / len(c)  # (translation-free: the area's moments about the vertices' mean)
+    p = c - _SUM(c, 0) / len(c)  # (translation-free: the area's moments about the vertices' mean)
     pn = np.concatenate((p[1:], p[:1]))  # the next vertex
     x, y, xn, yn = p[:, 0], p[:, 1], pn[:, 0], pn[:, 1]
     cross = x * yn - xn * y
@@ -205,8 +213,8 @@ def contour_form(contour: np.ndarray) -> np.ndarray:
     # the second moments' sums in one product (the polygon's exact ones, by its triangles from the mean)
     terms = np.column_stack((s, p * p + p * pn + pn * pn, s[:, 0] * s[:, 1] + x * y + xn * yn))
     sx, sy, qx, qy, qxy = (cross @ terms).tolist()
-    perimeter = float(lengths.sum())
-    a = float(cross.sum()) / 2.0  # the signed area
+    perimeter = float(_SUM(lengths))
+    a = float(_SUM(cross)) / 2.0  # the signed area
     area = abs(a)
     if area <= 1e-12 or perimeter <= 0.0:
         return np.array(_NAN4)
@@ -224,10 +232,10 @@ def contour_form(contour: np.ndarray) -> np.ndarray:
     if a < 0:
         turn = -turn
     size = np.abs(turn)
-    total = float(size.sum())
+    total = float(_SUM(size))
     if total > 0:
-        concave = float(size[turn < 0].sum()) / total
-        sharp = float(size[size > CORNER_TURN].sum()) / total
+        concave = float(_SUM(size[turn < 0])) / total
+        sharp = float(_SUM(size[size > CORNER_TURN])) / total
     else:
         concave = sharp = math.nan
     return np.array((elongation, concave, compact, sharp))
@@ -298,7 +306,12 @@ def side_directions(points, orderings: np.ndarray) -> np.ndarray:
     """
     p = _points3(points)
     centre = p.sum(axis=0) / len(p)
-    d = (p - centre) @ egocentric(centre).T
+    return _side_directions(p, centre, egocentric(centre), orderings)
+
+
+def _side_directions(p: np.ndarray, centre: np.ndarray, frame: np.ndarray, orderings: np.ndarray) -> np.ndarray:
+    """:func:`side_directions` of ``(n, 3)`` points, their mean and its :func:`egocentric` frame."""
+    d = (p - centre) @ frame.T
     rms = math.sqrt(float((d * d).sum()) / len(d))
     d = d / rms if rms > 1e-12 else np.zeros_like(d)
     return d[np.asarray(orderings, dtype=int)]

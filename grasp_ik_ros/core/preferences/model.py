@@ -34,7 +34,15 @@ import numpy as np
 
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.preferences.assignment import SideMatch
-from grasp_ik_ros.core.preferences.descriptors import GROUPS, describe, side_directions
+from grasp_ik_ros.core.preferences.descriptors import (
+    GROUPS,
+    _describe,
+    _points3,
+    _side_directions,
+    describe,
+    egocentric,
+    side_directions,
+)
 from grasp_ik_ros.core.preferences.kernel import Selection, left_out_rows, select, weights
 
 __all__ = ['POOLING', 'PRIORS', 'PreferenceModel', 'Preferences']
@@ -50,6 +58,8 @@ SELECTION_EXAMPLES = 500
 POOLING = (0.0, 1.0)
 #: A hit is a truth more probable than every other choice by this much (ties are misses).
 TIE = 1e-12
+#: ``x.sum()`` and ``x.min()`` of a prediction's small arrays without ndarray's wrappers (the same reductions).
+_SUM, _MIN = np.add.reduce, np.minimum.reduce
 
 
 @dataclass(frozen=True)
@@ -466,20 +476,23 @@ class PreferenceModel:
         db = self.database
         if db is None or len(db) == 0:
             return Preferences({self._home: 1.0})
-        dist = self._query_distances(query)
+        points = _points3(query.contacts.points)  # the contacts' geometry, once for the descriptors and the sides
+        centre = _SUM(points, 0) / len(points)
+        frame = egocentric(centre) if self._assign_sel is not None or 'normals' in self._plan_groups else None
+        dist = self._query_distances(query, points, centre, frame)
         if 'paper' in self._needed:
             dist['paper'] = _paper_distance(db, query) / self._paper_norm
         classes = None
         if self._classes and 'class' in self._needed:
             s = self._vote(self._class_sel, dist) @ self._class_onehot + self._class_prior
-            shares = s / s.sum()
+            shares = s / _SUM(s)
             dist['class'] = (1.0 - shares[self._class_codes]) / self._groups.norm['class']
             classes = {c: float(p) for c, p in zip(self._classes, shares.tolist()) if c}
         postures = self._posture(dist)
-        assignments = self._assignments(query.contacts.points, dist)
+        assignments = self._assignments(points, centre, frame, dist)
         return Preferences(postures, assignments, classes)
 
-    def _query_distances(self, query) -> dict[str, np.ndarray]:
+    def _query_distances(self, query, points=None, centre=None, frame=None) -> dict[str, np.ndarray]:
         """The query's distance to every example in each needed descriptor group: group -> ``(N,)``.
 
         :meth:`_Groups.query_distance` of each group; when the query knows every value (as a query
@@ -488,8 +501,11 @@ class PreferenceModel:
         groups = self._plan_groups
         if not groups:
             return {}
-        d = describe(query.contacts, (query.local, query.global_, query.local_mask, query.global_mask),
-                     self.database.features, self._needed)
+        feats = (query.local, query.global_, query.local_mask, query.global_mask)
+        if points is None:
+            d = describe(query.contacts, feats, self.database.features, self._needed)
+        else:  # (the contacts' points as (n, 3), their mean and its egocentric frame or None: predict's)
+            d = _describe(query.contacts, points, centre, frame, feats, self.database.features, self._needed)
         if len(groups) > 1:
             v = np.concatenate([d.values[g] for g in groups])[self._plan_keep]
             k = np.concatenate([d.masks[g] for g in groups])[self._plan_keep]
@@ -526,23 +542,23 @@ class PreferenceModel:
         total = dist[sel.groups[0]]
         for g in sel.groups[1:]:
             total = total + dist[g]
-        return np.exp((total.min() - total) * (0.5 / (sel.width * sel.width)))
+        return np.exp((_MIN(total) - total) * (0.5 / (sel.width * sel.width)))
 
     def _posture(self, dist: dict) -> dict[str, float]:
         labels = self._labels
         if len(labels) == 1:
             return {labels[0]: 1.0}
         s = self._vote(self._posture_sel, dist) @ self._posture_targets + self._posture_prior
-        p = (s / s.sum()).tolist()
+        p = (s / _SUM(s)).tolist()
         return dict(zip(labels, p))
 
-    def _assignments(self, points, dist: dict) -> dict[tuple[int, ...], float] | None:
+    def _assignments(self, points, centre, frame, dist: dict) -> dict[tuple[int, ...], float] | None:
         if self._assign_sel is None:
             return None
         orders = self.database.orderings
-        match = self._sides.match(side_directions(points, orders))  # (N, P)
+        match = self._sides.match(_side_directions(points, centre, frame, orders))  # (N, P)
         t = self._vote(self._assign_sel, dist) @ match + self._assign_sel.prior / len(orders)
-        return dict(zip(self._order_keys, (t / t.sum()).tolist()))
+        return dict(zip(self._order_keys, (t / _SUM(t)).tolist()))
 
 
 def _describe_selection(sel: Selection) -> dict:
