@@ -23,7 +23,8 @@ from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 
 __all__ = ['FINITE_BRANCHING', 'IMITATE_BEAM', 'IMITATE_FIRST_ROUND', 'IMITATE_ROUND', 'IMITATE_SPREAD',
-           'REFINE_COUNT', 'RETRY_SPREAD', 'SearchContext', 'WINNER_ITERATIONS', 'ZOOM_ROUNDS', 'ZOOM_VALUES']
+           'REFERENCE_ASSIGNMENTS', 'REFINE_COUNT', 'RETRY_SPREAD', 'SearchContext', 'WINNER_ITERATIONS', 'ZOOM_ROUNDS',
+           'ZOOM_VALUES']
 
 #: A finite domain with at most this many values is searched exhaustively by the imitate mode.
 FINITE_BRANCHING = 8
@@ -58,6 +59,9 @@ REFINE_COUNT = 4
 #: many values a round, :data:`ZOOM_ROUNDS` rounds, each round's interval the two steps around the last round's best.
 ZOOM_VALUES = 33
 ZOOM_ROUNDS = 1
+#: The assignments (of the cheapest leaves) whose references are completed onto the contacts from their own joints
+#: (:meth:`SearchContext._from_references`, a numeric partial IK).
+REFERENCE_ASSIGNMENTS = 2
 #: IRLS steps refining the winner of a descended tree (``refine: 0``; ``refine: 1`` makes up to REFINE_ITERATIONS).
 WINNER_ITERATIONS = 12
 
@@ -376,8 +380,42 @@ class SearchContext:
                 cands.extend(found)
                 best = min([best] + [self._effective(c) for c in found])
         cands.extend(self._posture_retry(cands))
+        cands.extend(self._from_references(cands))
         cands.extend(self._refined(cands))
         return cands
+
+    def _from_references(self, cands: list[Candidate]) -> list[Candidate]:
+        """Leaves started from the references' own joints: each of the T examples completed onto the contacts, refined.
+
+        Where the tree is descended (a numeric partial IK with ``complete`` and ``targets``: contacts, limits, friction
+        cones), in the :data:`REFERENCE_ASSIGNMENTS` assignments of the cheapest leaves so far: every reference's joint
+        vector completed onto the contacts from itself (one batch), each completion moved down the joint term towards
+        its reference (:func:`~grasp_ik_ros.core.refine.refine_leaves`, :data:`WINNER_ITERATIONS` steps), both scored as
+        any leaf. Deterministic starts whose completions move continuously with the contacts: the descents' leaves
+        depend on which basin a chain of numeric completions falls in, and a noisy copy of a set found another basin
+        than the set in 23 of 31 unstable Panda answers (``bench.stability``'s ``missed``).
+        """
+        ctx = self.tree.ctx
+        complete, targets = getattr(ctx, 'complete', None), getattr(ctx, 'targets', None)
+        if not cands or complete is None or targets is None or not np.any(self.w_j > 0):
+            return []
+        cheapest: dict = {}
+        for c in cands:
+            cheapest[c.assignment] = min(cheapest.get(c.assignment, math.inf), self._effective(c))
+        chosen = sorted(cheapest, key=lambda a: (cheapest[a], a))[:REFERENCE_ASSIGNMENTS]
+        robot, tol = self.solver.robot, self.params.tolerance
+        out = []
+        for assignment in chosen:
+            start = np.array(self.ex_q, dtype=float)
+            q, ok = complete(start, np.ones(start.shape[1], dtype=bool), targets(tuple(assignment), len(start)))
+            rows = np.flatnonzero(ok)
+            if not len(rows):
+                continue
+            pts = np.repeat(self.tree.contacts.points[list(assignment)][None], len(rows), axis=0)
+            refined, error = refine_leaves(robot, q[rows], self.ex_q[rows], pts, self.w_j, with_error=True,
+                                           iterations=WINNER_ITERATIONS, error=0.1 * tol)
+            out.extend(self._ranked(assignment, np.concatenate([q[rows], refined[error <= tol]])))
+        return out
 
     def _effective(self, c: Candidate) -> float:
         """A leaf's cost in the choice of the answer: less the margin for the last answer's choice (hysteresis)."""

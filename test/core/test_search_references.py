@@ -1,0 +1,55 @@
+"""The imitate search's leaves started from the references' own joints (SearchContext._from_references)."""
+
+import numpy as np
+import pytest
+
+from grasp_ik_ros.bags.solver import load_solver
+from grasp_ik_ros.core.search import SearchContext
+from grasp_ik_ros.core.solver import _References
+from grasp_ik_ros.core.tree import IKTree
+from grasp_ik_ros.sim.random_grasps import random_grasp
+
+
+@pytest.fixture(scope='module')
+def panda():
+    from grasp_ik_ros.robots.urdf.examples import example_robot
+
+    return load_solver(robot=example_robot('panda'))[0]
+
+
+def context(solver, contacts):
+    refs = _References.nearest(solver.database, contacts, solver.params.examples_count)
+    return SearchContext(solver, refs, solver.params, IKTree(solver.ik, contacts, solver.params.resolution,
+                                                             seeds=refs.joints), solver.preferences(contacts))
+
+
+def test_the_references_completed_onto_the_contacts_are_leaves_and_the_same_each_time(panda):
+    robot = panda.robot
+    _q, c = random_grasp(robot, np.random.default_rng(0))
+    runs = []
+    for _ in range(2):
+        ctx = context(panda, c)
+        cands = ctx.search()
+        runs.append(ctx._from_references(cands))
+    assert runs[0], 'the references complete onto a reachable set'
+    for leaf in runs[0]:
+        tips = robot.fingertips(leaf.q).points
+        err = np.max(np.linalg.norm(tips - c.points[list(leaf.assignment)], axis=1))
+        assert err <= panda.params.tolerance
+    assert [(a.assignment, a.cost) for a in runs[0]] == [(b.assignment, b.cost) for b in runs[1]]
+    assert all(np.array_equal(a.q, b.q) for a, b in zip(*runs))
+
+
+def test_the_leaves_from_the_references_make_no_answer_dearer(panda, monkeypatch):
+    robot = panda.robot
+    rng = np.random.default_rng(3)
+    sets = [random_grasp(robot, rng)[1] for _ in range(4)]
+    with_refs = [panda.solve(c) for c in sets]
+    monkeypatch.setattr(SearchContext, '_from_references', lambda self, cands: [])
+    without = [panda.solve(c) for c in sets]
+    for c, a, b in zip(sets, with_refs, without):
+        assert a.success == b.success
+        if a.success:
+            assert a.cost <= b.cost + 1e-9 * max(1.0, abs(b.cost))
+            assert not robot.violations(np.array(a.positions), c, a.assignment, panda.params.friction,
+                                        panda.params.tolerance)
