@@ -649,8 +649,15 @@ def pose_collides(palm_half_width: float, bases: np.ndarray, tips: np.ndarray, d
     """:func:`~.feasibility.collisions` of one hand pose (``bases, tips, dirs`` (n, 2), ``palm`` (3,)), compiled."""
     cols, box = pack_polygon(poly)
 
-    return bool(_pose_hits(_writable(bases), _writable(tips), _writable(dirs), _writable(palm), float(palm_half_width),
+    return bool(_pose_hits(_owned(bases), _owned(tips), _owned(dirs), _owned(palm), float(palm_half_width),
                            cols, box, float(eps)))
+
+
+def _owned(x) -> np.ndarray:
+    """:func:`~grasp_ik_ros.robots.arrays.writable`, a read-only float array (the model's kept FK) copied directly."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and not x.flags.writeable:
+        return x.copy()  # (C order)
+    return _writable(x)
 
 
 def warm_up(ik) -> None:
