@@ -64,6 +64,9 @@ class Previous:
         database: the example database those indices are of.
         preferences: the anchor answer's posture and assignment probabilities (the preference model's vote
             can flip between noisy copies of a set that lies between its examples), kept with the references.
+        before: the previous answer the stream held before it switched to this choice (None for a fresh one): a
+            solve whose last choice no longer passes the check tries it (:meth:`SearchContext._warm_start
+            <grasp_ik_ros.core.search.SearchContext._warm_start>`) while the set is close to its anchor's.
     """
 
     contacts: ContactSet
@@ -76,6 +79,7 @@ class Previous:
     references: tuple[int, ...] = ()
     database: object = None
     preferences: object = None
+    before: Previous | None = None
 
     @classmethod
     def of(cls, robot, contacts: ContactSet, result, before: Previous | None = None,
@@ -94,9 +98,10 @@ class Previous:
         if kept:
             return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names),
                        before.anchor, before.anchor_contacts, before.references or refs, before.database,
-                       before.preferences if before.preferences is not None else result.preferences)
+                       before.preferences if before.preferences is not None else result.preferences, before.before)
+        held = replace(before, before=None) if before is not None and result.coherence == 'switched' else None
         return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names), q, contacts,
-                   refs, database, result.preferences)
+                   refs, database, result.preferences, held)
 
 
 def close_to(previous: Previous | None, contacts: ContactSet, tolerance: float,
@@ -154,6 +159,9 @@ class Coherence:
                                          and _close_sets(previous.anchor_contacts, contacts,
                                                          params.coherence_tolerance)):
             previous = replace(previous, anchor=None, anchor_contacts=None, references=(), preferences=None)
+        if previous is not None and previous.before is not None and not _close_sets(
+                previous.before.anchor_contacts or previous.before.contacts, contacts, params.coherence_tolerance):
+            previous = replace(previous, before=None)  # the choice before the switch: only while its set is near
         result = solver.solve(contacts, previous=previous, **overrides)
         if previous is not None and not result.success:
             result = solver.solve(contacts, **overrides)  # fresh: the stream's choice no longer fits

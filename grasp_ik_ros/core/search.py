@@ -464,7 +464,11 @@ class SearchContext:
         not reach the new contacts or fail the check. Below a closed form's first level (``first_level_leaves``) the
         projection is the exact leaf at the anchor's value of that joint nearest the anchor (one batched evaluation);
         elsewhere, or when that value has no leaf near it, minimum-norm Gauss-Newton steps (refined too with
-        ``refine: 1``). Empty without a last answer, or when neither reaches the contacts and passes the check.
+        ``refine: 1``); when that fails the check, the partial IK's completion from it (:meth:`_warm_completions`).
+        When none passes, the choice the stream held before its last switch (``previous.before``, while the set is
+        close to its anchor's) projected the same way, as a plain leaf (not marked: a switch to an answer whose joints
+        fail on the next copy, a self-collision 0.3 mm deep, then goes back to where the stream was, not to whatever
+        the search finds first). Empty without a last answer, or when nothing reaches the contacts and passes.
         The leaf keeps the last assignment; its posture is whatever the joints moved to. It is marked ``warm``:
         another leaf (of any choice) replaces it only when cheaper by ``coherence_margin``, so the joints follow the
         contacts continuously while no leaf is clearly better (the solver's hysteresis, ``GraspSolver._result``).
@@ -472,25 +476,40 @@ class SearchContext:
         prev = self.previous
         if prev is None:
             return []
+        q = self._projected(prev.assignment, [prev.q if prev.anchor is None else prev.anchor, prev.q])
+        if q is not None:
+            warm = self._ranked(prev.assignment, q[None])[:1]
+            warm[0].warm = True
+            self._warm = warm[0]
+            return warm
+        before = getattr(prev, 'before', None)
+        if before is not None:  # the last choice's joints fail here: the choice the stream held before it, unmarked
+            q = self._projected(before.assignment, [before.q if before.anchor is None else before.anchor])
+            if q is not None:
+                return self._ranked(before.assignment, q[None])[:1]
+        return []  # the joints did not reach the new contacts: a fresh search decides
+
+    def _projected(self, assignment, starts: list) -> np.ndarray | None:
+        """The first of ``starts`` (joint vectors) put onto the contacts in ``assignment`` that passes the check.
+
+        See :meth:`_warm_start` (the closed form's leaf, else Gauss-Newton steps, else the partial IK's completion).
+        """
         robot = self.solver.robot
-        q0 = np.array([prev.q if prev.anchor is None else prev.anchor, prev.q], dtype=float)
-        qs = self._warm_leaves(prev.assignment, q0)
+        q0 = np.array(starts, dtype=float)
+        qs = self._warm_leaves(assignment, q0)
         if qs is None:
-            pts = np.repeat(self.tree.contacts.points[list(prev.assignment)][None], 2, axis=0)
-            t = int(np.argmin(self.fixed_terms(prev.assignment) + np.abs(q0[:1] - self.ex_q) @ self.w_j))
-            qs, error = refine_leaves(robot, q0, self.ex_q[[t, t]], pts, self.w_j, with_error=True,
+            pts = np.repeat(self.tree.contacts.points[list(assignment)][None], len(q0), axis=0)
+            t = int(np.argmin(self.fixed_terms(assignment) + np.abs(q0[:1] - self.ex_q) @ self.w_j))
+            qs, error = refine_leaves(robot, q0, self.ex_q[[t] * len(q0)], pts, self.w_j, with_error=True,
                                       iterations=REFINE_ITERATIONS if self.params.refine else 0,
                                       error=0.1 * self.params.tolerance)
             qs = [q for q, e in zip(qs, error) if e <= self.params.tolerance]
         contacts, params = self.tree.contacts, self.params
-        for q in itertools.chain(qs, self._warm_completions(prev.assignment, qs[:1] if len(qs) else q0[:1])):
+        for q in itertools.chain(qs, self._warm_completions(assignment, qs[:1] if len(qs) else q0[:1])):
             # the anchor's first: a warm leaf that fails the check must not set the bar (it would prune)
-            if not robot.violations(q, contacts, prev.assignment, params.friction, params.tolerance):
-                warm = self._ranked(prev.assignment, q[None])[:1]
-                warm[0].warm = True
-                self._warm = warm[0]
-                return warm
-        return []  # the joints did not reach the new contacts: a fresh search decides
+            if not robot.violations(q, contacts, assignment, params.friction, params.tolerance):
+                return q
+        return None
 
     def _warm_completions(self, assignment, starts) -> Iterator[np.ndarray]:
         """The partial IK's own completion (``complete``: contacts, limits, friction cones) from ``starts``, lazily.

@@ -138,3 +138,30 @@ def test_the_bound_is_the_cheapest_leaf_that_passes_the_check(solver):
     ok = Candidate(good.assignment, q, 0, good.cost, {})
     assert ctx._verified_bar([ok, cheap_bad]) == good.cost
     assert ctx._verified_bar([cheap_bad]) == float('inf')
+
+
+def test_a_last_choice_that_no_longer_fits_falls_back_to_the_choice_before_it(solver):
+    from grasp_ik_ros.core.search import SearchContext
+    from grasp_ik_ros.core.solver import _References
+    from grasp_ik_ros.core.tree import IKTree
+
+    c = grasp(solver, 5)
+    fresh = solver.solve(c, k_best=2)
+    assert fresh.success and fresh.alternatives, 'the set needs a second distinct choice'
+    alt = fresh.alternatives[0]
+    q_alt = np.array([alt['joints'][n] for n in solver.robot.joint_names])
+    before = Previous(c, tuple(alt['assignment']), alt['posture'], q_alt)
+    nowhere = np.full(len(solver.robot.joints), np.nan)  # the last choice's joints reach nothing
+    prev = Previous(c, tuple(fresh.assignment), solver.robot.posture(fresh.positions), nowhere, before=before)
+    refs = _References.nearest(solver.database, c, solver.params.examples_count)
+    made = []
+    for p in (prev, Previous(c, prev.assignment, prev.posture, nowhere)):
+        ctx = SearchContext(solver, refs, solver.params, IKTree(solver.ik, c, solver.params.resolution,
+                                                                seeds=refs.joints), solver.preferences(c), p)
+        ctx.tree.prepare()
+        made.append(ctx._warm_start())
+    assert made[1] == [], 'without a choice before, nothing'
+    (leaf,) = made[0]
+    assert leaf.assignment == before.assignment and not leaf.warm
+    assert solver.robot.posture(leaf.q) == before.posture
+    assert not solver.robot.violations(leaf.q, c, leaf.assignment, solver.params.friction, solver.params.tolerance)
