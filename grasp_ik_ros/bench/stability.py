@@ -166,17 +166,26 @@ def missed(solver, one, other) -> bool:
     return False
 
 
-def stream(solver, copies: int, seed: int) -> dict:
-    """``copies`` noisy copies of one random set, solved with coherence off, on, and by plain solves."""
+def stream(solver, copies: int, seed: int, budget: float | None = None, only_on: bool = False) -> dict:
+    """``copies`` noisy copies of one random set, solved with coherence off, on, and by plain solves.
+
+    The set: the first of ``random_grasp(robot, default_rng(seed))``'s sets that a fresh solve answers (within
+    ``budget`` seconds when given: the UR5 + Allegro's solves take 1-20 s); ``rows['set']`` is its index in that
+    sequence. ``only_on``: coherence on alone (no interleaved off solves; the plain median from every tenth copy).
+    """
     robot = solver.robot
     rng = np.random.default_rng(seed)
+    index = -1
     while True:
         _q, base = random_grasp(robot, rng)
-        if solver.solve(base).success:
+        index += 1
+        t0 = time.perf_counter()
+        ok = solver.solve(base).success
+        if ok and (budget is None or time.perf_counter() - t0 <= budget):
             break
     sets = [noisy_copy(base, rng) for _ in range(copies)]
     rows = {}
-    labels = (('off', 0.0), ('on', solver.params.coherence_tolerance or 0.005))
+    labels = (('off', 0.0), ('on', solver.params.coherence_tolerance or 0.005))[1 if only_on else 0:]
     trackers = {label: Coherence(solver.with_params(coherence_tolerance=tol)) for label, tol in labels}
     timed = {label: ([], []) for label, _tol in labels}
     for c in sets:  # interleaved, so that both see the same load of a shared machine
@@ -193,12 +202,14 @@ def stream(solver, copies: int, seed: int) -> dict:
                      for r in results if r.success and q0 is not None), default=float('nan'))
         qs = [np.array(r.positions) for r in results if r.success]
         step = max((float(np.max(np.abs(a - b))) for a, b in zip(qs, qs[1:])), default=float('nan'))
-        rows[label] = {'changes': sum(a != b for a, b in zip(choices, choices[1:])), 'distinct': len(set(choices)),
+        at = [i + 1 for i, (a, b) in enumerate(zip(choices, choices[1:])) if a != b]
+        rows[label] = {'changes': len(at), 'at': at, 'distinct': len(set(choices)),
                        'failed': sum(not r.success for r in results),
                        'kept': sum(r.coherence == 'kept' for r in results),
                        'max_move': moved, 'max_step': step, 'median_ms': float(np.median(times)) * 1e3}
+    rows['set'] = index
     times = []
-    for c in sets[: max(1, copies // 3)]:  # after the stream: plain solves, for coherence off to match
+    for c in (sets[::10] if only_on else sets[: max(1, copies // 3)]):  # after the stream: plain solves
         t0 = time.perf_counter()
         solver.solve(c)
         times.append(time.perf_counter() - t0)
@@ -230,6 +241,10 @@ def main(argv=None) -> int:
                     choices=['scara', 'panda', 'ur5_allegro'], help='robots of the one-shot table')
     ap.add_argument('--refine', nargs='+', type=int, default=[0, 1], choices=[0, 1], help='refine settings compared')
     ap.add_argument('--copies', type=int, default=300, help='noisy copies of the stream')
+    ap.add_argument('--stream-budget', type=float, default=None,
+                    help='the stream set: the first random set a fresh solve answers within this many seconds')
+    ap.add_argument('--stream-on-only', action='store_true',
+                    help='the stream with coherence on alone (the plain median from every tenth copy)')
     ap.add_argument('--seed', type=int, default=0)
     args = ap.parse_args(argv)
     print(f'noise: {NOISE_M * 1e3:g} mm on every point, {NOISE_DEG:g} degree on every normal; stable: same '
@@ -271,14 +286,17 @@ def main(argv=None) -> int:
     print(f'{"robot":12s} {"coherence":>9s} {"changes":>8s} {"distinct":>9s} {"kept":>5s} {"failed":>7s} '
           f'{"max joint move":>15s} {"max step":>9s} {"ms a solve":>10s}')
     for name, solver in solvers.items():
-        rows = stream(solver, args.copies, args.seed + 1)
-        for label in ('off', 'on'):
+        rows = stream(solver, args.copies, args.seed + 1, args.stream_budget, args.stream_on_only)
+        print(f'{name:12s} (set {rows["set"]} of random_grasp seed {args.seed + 1})')
+        for label in ('on',) if args.stream_on_only else ('off', 'on'):
             r = rows[label]
             print(f'{name:12s} {label:>9s} {r["changes"]:8d} {r["distinct"]:9d} {r["kept"]:5d} {r["failed"]:7d} '
-                  f'{r["max_move"]:15.4f} {r["max_step"]:9.4f} {r["median_ms"]:10.2f}', flush=True)
+                  f'{r["max_move"]:15.4f} {r["max_step"]:9.4f} {r["median_ms"]:10.2f}'
+                  + (f'   (changes at copies {r["at"][:10]})' if r['at'] else ''), flush=True)
+        ratio = rows['on']['median_ms'] / (rows['plain_median_ms'] if args.stream_on_only else rows['off']['median_ms'])
         print(f'{name:12s} {"plain":>9s} {"":8s} {"":9s} {"":5s} {"":7s} {"":15s} {"":9s} '
               f'{rows["plain_median_ms"]:10.2f}'
-              f'   (solver.solve; coherence on / off = {rows["on"]["median_ms"] / rows["off"]["median_ms"]:.2f})')
+              f'   (solver.solve; coherence on / {"plain" if args.stream_on_only else "off"} = {ratio:.2f})')
     print('\nchanges: answers whose (assignment, posture) differs from the one before; kept: answers that kept the '
           'last choice (SolveResult.coherence); max joint move: the largest joint difference from the first answer '
           '(rad or m); max step: the largest between consecutive answers; ms: medians of one run')
