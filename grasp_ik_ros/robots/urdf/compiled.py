@@ -330,6 +330,83 @@ if numba is not None:
         return evaluations
 
 
+    @_jit
+    def _contact_kinematics(q, model, col_of, jacobian, points, dirs, jac, z):
+        """Contact points, pad directions and (when ``jacobian``) the points' Jacobian of every row of ``q``.
+
+        ``points``, ``dirs`` (B, n, 3); ``jac`` (B, 3, n, f) component-major, columns ``col_of`` (-1: not a free
+        joint); ``z`` (B, P, 3) the world axes of the (contact, moving ancestor) pairs' frames. Filled in place.
+        """
+        (parent, leader, gain, offset, rot_a, rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
+         padded, pair_tip, pair_frame) = model
+        nf = parent.shape[0]
+        n = tip_slot.shape[0]
+        nb = q.shape[0]
+        rot = np.zeros((nf + 1, 3, 3))
+        pos = np.zeros((nf + 1, 3))
+        for i in range(3):
+            rot[nf, i, i] = 1.0
+        local = np.empty((3, 3))
+        shift = np.empty(3)
+        for b in range(nb):
+            for f in range(nf):
+                theta = gain[f] * q[b, leader[f]] + offset[f]
+                s = np.sin(theta)
+                c1 = 1.0 - np.cos(theta)
+                p = parent[f]
+                for k in range(3):
+                    for j in range(3):
+                        local[k, j] = rot_a[f, k, j] + s * rot_s[f, k, j] + c1 * rot_c[f, k, j]
+                    shift[k] = trans[f, k] + theta * slide[f, k]
+                for i in range(3):
+                    for j in range(3):
+                        acc = 0.0
+                        for k in range(3):
+                            acc += rot[p, i, k] * local[k, j]
+                        rot[f, i, j] = acc
+                for i in range(3):
+                    acc = pos[p, i]
+                    for k in range(3):
+                        acc += rot[p, i, k] * shift[k]
+                    pos[f, i] = acc
+            for t in range(n):
+                sl = tip_slot[t]
+                for i in range(3):
+                    acc = pos[sl, i]
+                    accd = 0.0
+                    for k in range(3):
+                        acc += rot[sl, i, k] * tip_off[t, k]
+                        accd += rot[sl, i, k] * tip_nrm[t, k]
+                    points[b, t, i] = acc
+                    dirs[b, t, i] = accd
+            if not jacobian:
+                continue
+            for e in range(pair_tip.shape[0]):
+                t = pair_tip[e]
+                f = pair_frame[e]
+                zx = rot[f, 0, 0] * axis[f, 0] + rot[f, 0, 1] * axis[f, 1] + rot[f, 0, 2] * axis[f, 2]
+                zy = rot[f, 1, 0] * axis[f, 0] + rot[f, 1, 1] * axis[f, 1] + rot[f, 1, 2] * axis[f, 2]
+                zz = rot[f, 2, 0] * axis[f, 0] + rot[f, 2, 1] * axis[f, 1] + rot[f, 2, 2] * axis[f, 2]
+                z[b, e, 0] = zx
+                z[b, e, 1] = zy
+                z[b, e, 2] = zz
+                col = col_of[leader[f]]
+                if col < 0:
+                    continue
+                g = gain[f]
+                if revolute[f]:
+                    lx = points[b, t, 0] - pos[f, 0]
+                    ly = points[b, t, 1] - pos[f, 1]
+                    lz = points[b, t, 2] - pos[f, 2]
+                    jac[b, 0, t, col] += g * (zy * lz - zz * ly)
+                    jac[b, 1, t, col] += g * (zz * lx - zx * lz)
+                    jac[b, 2, t, col] += g * (zx * ly - zy * lx)
+                else:
+                    jac[b, 0, t, col] += g * zx
+                    jac[b, 1, t, col] += g * zy
+                    jac[b, 2, t, col] += g * zz
+
+
 class CompiledCompletion:
     """The compiled completion of one :class:`~grasp_ik_ros.robots.urdf.kinematics.KinematicModel`."""
 
@@ -363,6 +440,27 @@ class CompiledCompletion:
             float(s.friction_margin), int(s.stall_iterations), float(s.stall_ratio),
             np.asarray(s.damping_factors, dtype=float), converged)
         return q, converged, int(evaluations)
+
+    def contact_kinematics(self, q, jacobian: bool, free) -> tuple:
+        """``(points, directions, jacobian_cm or None, pair axes or None)`` of (B, m) rows, compiled.
+
+        What :meth:`~grasp_ik_ros.robots.urdf.kinematics.KinematicModel.evaluate` computes in numpy, to rounding
+        (the same products summed in another order).
+        """
+        q = np.ascontiguousarray(q, dtype=float)
+        b, m = q.shape
+        n = self.model[11].shape[0]
+        if free is None:
+            col_of = np.arange(m, dtype=np.int64)
+        else:
+            free = np.asarray(free, dtype=bool)
+            col_of = np.where(free, np.cumsum(free) - 1, -1).astype(np.int64)
+        nfree = int(col_of.max()) + 1 if m else 0
+        points, dirs = np.empty((b, n, 3)), np.empty((b, n, 3))
+        jac = np.zeros((b, 3, n, nfree) if jacobian else (0, 3, n, nfree))
+        z = np.empty((b, self.model[15].shape[0], 3) if jacobian else (0, 0, 3))
+        _contact_kinematics(q, self.model, col_of, bool(jacobian), points, dirs, jac, z)
+        return points, dirs, (jac if jacobian else None), (z if jacobian else None)
 
 
 def kernel_for(model) -> CompiledCompletion | None:

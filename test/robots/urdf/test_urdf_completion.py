@@ -92,3 +92,32 @@ def test_the_solver_of_a_numeric_robot_loads_its_compiled_completion_before_the_
     assert getattr(robot.kinematics, '_compiled_completion', None) is None
     GraspSolver(robot, None)  # what the node and the CLI make before they answer
     assert getattr(robot.kinematics, '_compiled_completion', None) is not None
+
+
+@pytest.mark.parametrize('name', ['panda', 'ur5_allegro'])
+def test_compiled_contact_kinematics_match_numpys(monkeypatch, name):
+    robot = example_robot(name)
+    km = robot.kinematics
+    rng = np.random.default_rng(4)
+    q = km.lower + rng.random((9, len(km.lower))) * (km.upper - km.lower)
+    free = rng.random(len(km.lower)) < 0.6
+    inward = rng.normal(size=(9, km.n_contacts, 3))
+    robot.warm_up()
+    assert km._compiled_completion is not None
+
+    def evaluate():
+        return km.evaluate(q), km.evaluate(q, free=free), km.evaluate(q[:1], jacobian=False)
+
+    fast = evaluate()
+    monkeypatch.setenv(compiled.NUMPY_SWITCH, '1')
+    plain = evaluate()
+    for a, b in zip(fast, plain):
+        assert a.points.shape == b.points.shape
+        scale = float(np.max(np.abs(b.points)))
+        assert np.max(np.abs(a.points - b.points)) <= 1e-12 * scale
+        assert np.max(np.abs(a.directions - b.directions)) <= 1e-12
+        if b.jacobian_cm is not None:
+            assert a.jacobian_cm.shape == b.jacobian_cm.shape
+            assert np.max(np.abs(a.jacobian_cm - b.jacobian_cm)) <= 1e-12 * float(np.max(np.abs(b.jacobian_cm)))
+            assert np.allclose(a.alignment_gradient(inward), b.alignment_gradient(inward), rtol=0, atol=1e-12)
+            assert np.allclose(a.direction_jacobian_cm(), b.direction_jacobian_cm(), rtol=0, atol=1e-12)
