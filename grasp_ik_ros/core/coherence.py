@@ -21,6 +21,11 @@ gets it as ``previous``:
   assignment itself is not searched when none of its other postures can come under the bar (its leaves in
   the kept posture are the same choice); a kept leaf is not refined further. So a coherent solve costs
   less than a fresh one (measured by ``bench.stability``);
+* a switch is made only when two consecutive sets find the other choice cheaper by the margin: the first time,
+  the set is solved again holding the last choice (its answer says so in ``stats['notes']``) and the other
+  choice is remembered (``Previous.before``) and projected onto the next set as a leaf of its search; after a
+  switch, ``before`` remembers the choice left, so an answer whose joints fail on the next copy goes back to it
+  (UR5 + Allegro, 300 copies: 3 changes without this, ``bench.stability``). A switch costs a second solve;
 * the answer says what happened: ``SolveResult.coherence`` is ``'kept'`` or ``'switched'``
   (``''`` for a fresh solve: coherence off, no last answer, or a set not close to it).
 
@@ -128,6 +133,16 @@ def _close_sets(last: ContactSet, contacts: ContactSet, tolerance: float, angle_
     return bool(np.all(cos >= math.cos(math.radians(angle_deg))))
 
 
+#: The margin of the solve that holds the last choice when another was cheaper on one set alone (the largest allowed).
+MARGIN_HOLD = 1000.0
+
+
+def _confirms(seen: Previous | None, robot, result) -> bool:
+    """Whether ``result``'s choice is the one ``seen`` before (a switch to it is confirmed)."""
+    return seen is not None and seen.assignment == tuple(result.assignment) and seen.posture == robot.posture(
+        np.asarray(result.positions, dtype=float))
+
+
 class Coherence:
     """The last answer of a stream, and coherent solves with it (see the module docstring).
 
@@ -165,6 +180,19 @@ class Coherence:
         result = solver.solve(contacts, previous=previous, **overrides)
         if previous is not None and not result.success:
             result = solver.solve(contacts, **overrides)  # fresh: the stream's choice no longer fits
-        self.last = (Previous.of(solver.robot, contacts, result, previous, solver.database)
+        robot, db = solver.robot, solver.database
+        if previous is not None and result.success and result.coherence == 'switched' and not _confirms(
+                previous.before, robot, result):
+            # a choice cheaper by the margin, seen once: kept only if the next copy finds it again
+            held = solver.solve(contacts, previous=replace(previous, before=None),
+                                **{**overrides, 'coherence_margin': MARGIN_HOLD})
+            if held.success and held.coherence == 'kept':
+                seen = Previous.of(robot, contacts, result, None, db)
+                self.last = replace(Previous.of(robot, contacts, held, previous, db), before=seen)
+                held.stats.setdefault('notes', []).append(
+                    'coherence: another choice was cheaper by the margin on this set alone; kept the last one '
+                    'until the next set confirms it')
+                return held
+        self.last = (Previous.of(robot, contacts, result, previous, db)
                      if params.coherence_tolerance > 0 else None)
         return result

@@ -465,10 +465,12 @@ class SearchContext:
         projection is the exact leaf at the anchor's value of that joint nearest the anchor (one batched evaluation);
         elsewhere, or when that value has no leaf near it, minimum-norm Gauss-Newton steps (refined too with
         ``refine: 1``); when that fails the check, the partial IK's completion from it (:meth:`_warm_completions`).
-        When none passes, the choice the stream held before its last switch (``previous.before``, while the set is
-        close to its anchor's) projected the same way, as a plain leaf (not marked: a switch to an answer whose joints
-        fail on the next copy, a self-collision 0.3 mm deep, then goes back to where the stream was, not to whatever
-        the search finds first). Empty without a last answer, or when nothing reaches the contacts and passes.
+        And the other choice the stream remembers (``previous.before``: the one it held before its last switch, or one
+        a solve found cheaper once and that waits for confirmation, :class:`~grasp_ik_ros.core.coherence.Coherence`)
+        projected the same way, as a plain leaf (not marked): a switch to an answer whose joints fail on the next copy
+        (a self-collision 0.3 mm deep) goes back to where the stream was, not to whatever the search finds first; a
+        cheaper choice seen once is found again on the next copy. Empty without a last answer, or when nothing
+        reaches the contacts and passes.
         The leaf keeps the last assignment; its posture is whatever the joints moved to. It is marked ``warm``:
         another leaf (of any choice) replaces it only when cheaper by ``coherence_margin``, so the joints follow the
         contacts continuously while no leaf is clearly better (the solver's hysteresis, ``GraspSolver._result``).
@@ -476,18 +478,18 @@ class SearchContext:
         prev = self.previous
         if prev is None:
             return []
+        out = []
         q = self._projected(prev.assignment, [prev.q if prev.anchor is None else prev.anchor, prev.q])
         if q is not None:
-            warm = self._ranked(prev.assignment, q[None])[:1]
-            warm[0].warm = True
-            self._warm = warm[0]
-            return warm
-        before = getattr(prev, 'before', None)
-        if before is not None:  # the last choice's joints fail here: the choice the stream held before it, unmarked
-            q = self._projected(before.assignment, [before.q if before.anchor is None else before.anchor])
+            out = self._ranked(prev.assignment, q[None])[:1]
+            out[0].warm = True
+            self._warm = out[0]
+        other = getattr(prev, 'before', None)
+        if other is not None:  # the other choice the stream remembers, unmarked
+            q = self._projected(other.assignment, [other.q if other.anchor is None else other.anchor])
             if q is not None:
-                return self._ranked(before.assignment, q[None])[:1]
-        return []  # the joints did not reach the new contacts: a fresh search decides
+                out.extend(self._ranked(other.assignment, q[None])[:1])
+        return out  # empty: the joints did not reach the new contacts, a fresh search decides
 
     def _projected(self, assignment, starts: list) -> np.ndarray | None:
         """The first of ``starts`` (joint vectors) put onto the contacts in ``assignment`` that passes the check.

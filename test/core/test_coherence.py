@@ -165,3 +165,20 @@ def test_a_last_choice_that_no_longer_fits_falls_back_to_the_choice_before_it(so
     assert leaf.assignment == before.assignment and not leaf.warm
     assert solver.robot.posture(leaf.q) == before.posture
     assert not solver.robot.violations(leaf.q, c, leaf.assignment, solver.params.friction, solver.params.tolerance)
+
+
+def test_a_switch_waits_for_the_next_set_to_find_the_other_choice_again(solver):
+    c = grasp(solver, 5)
+    fresh = solver.solve(c, k_best=2)
+    assert fresh.success and fresh.alternatives, 'the set needs a second distinct choice'
+    alt = fresh.alternatives[0]
+    q_alt = np.array([alt['joints'][n] for n in solver.robot.joint_names])
+    tracker = Coherence(solver)
+    tracker.last = Previous(c, tuple(alt['assignment']), alt['posture'], q_alt, tuple(solver.robot.joint_names))
+    first, second = (tracker.solve(c, coherence_margin=0.0) for _ in range(2))
+    assert first.coherence == 'kept' and any('confirms' in n for n in first.stats.get('notes', []))
+    assert (first.assignment, solver.robot.posture(first.positions)) == (tuple(alt['assignment']), alt['posture'])
+    assert second.coherence == 'switched'
+    assert (second.assignment, solver.robot.posture(second.positions)) == (
+        fresh.assignment, solver.robot.posture(fresh.positions))
+    assert np.allclose(second.positions, fresh.positions, atol=1e-6)
