@@ -429,10 +429,11 @@ class RobotModel(Robot):
     def polygon_edges(self, contour: np.ndarray) -> PolygonEdges:
         """The collision tests' edges of a contour; the last contour's are kept (the scan and the check share them)."""
         last = self._memo.get('polygon')
-        if last is not None and last[0] is contour and last[1].e0 is contour:
-            return last[1]  # (its edges are the contour's own array: the same contour, nothing to compare)
-        if last is None or last[0] is not contour or not np.array_equal(last[1].e0, contour):
-            last = self._memo['polygon'] = (contour, PolygonEdges(contour))
+        key = contour.tobytes() if type(contour) is np.ndarray else None  # (its values: a cheaper test than theirs)
+        if last is not None and last[0] is contour and (
+                last[2] == key if key is not None else np.array_equal(last[1].e0, contour)):
+            return last[1]
+        last = self._memo['polygon'] = (contour, PolygonEdges(contour), key)
         return last[1]
 
     # ------------------------------------------------------------------ hand geometry
