@@ -416,6 +416,7 @@ class CompiledCompletion:
 
         nf = len(model.frame_names)
         self.lower, self.upper = arr(model.lower), arr(model.upper)
+        self._columns: dict = {}
         #: the arrays ``_forward`` and ``_jacobian`` unpack: parent slots, leaders, gains, offsets, the rotation terms,
         #: translations, slides, axes, revolute flags, tip slots, offsets and normals, padded contacts, pairs
         self.model = (
@@ -450,12 +451,13 @@ class CompiledCompletion:
         q = np.ascontiguousarray(q, dtype=float)
         b, m = q.shape
         n = self.model[11].shape[0]
-        if free is None:
-            col_of = np.arange(m, dtype=np.int64)
-        else:
-            free = np.asarray(free, dtype=bool)
+        key = None if free is None else np.asarray(free, dtype=bool).tobytes()
+        columns = self._columns.get(key)
+        if columns is None:  # each joint's Jacobian column (-1: not differentiated), per mask
+            free = np.ones(m, dtype=bool) if free is None else np.asarray(free, dtype=bool)
             col_of = np.where(free, np.cumsum(free) - 1, -1).astype(np.int64)
-        nfree = int(col_of.max()) + 1 if m else 0
+            columns = self._columns[key] = (col_of, int(free.sum()))
+        col_of, nfree = columns
         points, dirs = np.empty((b, n, 3)), np.empty((b, n, 3))
         jac = np.zeros((b, 3, n, nfree) if jacobian else (0, 3, n, nfree))
         z = np.empty((b, self.model[15].shape[0], 3) if jacobian else (0, 0, 3))

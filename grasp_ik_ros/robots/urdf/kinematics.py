@@ -170,13 +170,6 @@ class ContactKinematics:
 _EYE4 = np.eye(4)
 
 
-def _compiled_enabled() -> bool:
-    """The compiled module's switch (imported only once a model has its compiled completion, so loaded)."""
-    from grasp_ik_ros.robots.urdf.compiled import enabled
-
-    return enabled()
-
-
 def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
@@ -435,24 +428,29 @@ class KinematicModel:
             hit = self._scatters[key] = PairScatter(slots, self.frame_gain[self._pair_frame], len(self.contacts) * f)
         return hit
 
-    def evaluate(self, q, jacobian: bool = True, free: np.ndarray | None = None) -> ContactKinematics:
+    def evaluate(self, q, jacobian: bool = True, free: np.ndarray | None = None,
+                 compiled: bool = False) -> ContactKinematics:
         """Contact points, pad directions and (optionally) their Jacobians.
 
         Args:
             q: (B, m) joint vectors.
             jacobian: compute the Jacobian of the points (the directions' on demand).
             free: (m,) bool, the joints to differentiate by (default all).
-
-        Once the model's compiled completion is built (:func:`~grasp_ik_ros.robots.urdf.compiled.kernel_for`,
-        the partial IK's creation; not with ``GRASP_IK_NUMPY_COMPLETION`` set), the same quantities come from its
-        compiled forward kinematics (to rounding: 1 ulp on the Panda and the UR5 + Allegro, 4-9x faster per call).
+            compiled: compute them with the model's compiled kernel
+                (:func:`~grasp_ik_ros.robots.urdf.compiled.kernel_for`, made on first use; numpy where it is
+                not enabled): the same quantities to rounding (1 ulp on the Panda and the UR5 + Allegro), 4-9x
+                faster per call. A caller asks for it always or never, so its results do not depend on what
+                ran before in the process.
         """
-        kernel = getattr(self, '_compiled_completion', None)
-        if kernel is not None and _compiled_enabled():
-            points, dirs, jac, z = kernel.contact_kinematics(np.asarray(q, dtype=float), jacobian, free)
-            if not jacobian:
-                return ContactKinematics(points, dirs)
-            return ContactKinematics(points, dirs, jac, z, self, self._free_scatter(free))
+        if compiled:
+            from grasp_ik_ros.robots.urdf.compiled import kernel_for
+
+            kernel = kernel_for(self)
+            if kernel is not None:
+                points, dirs, jac, z = kernel.contact_kinematics(np.asarray(q, dtype=float), jacobian, free)
+                if not jacobian:
+                    return ContactKinematics(points, dirs)
+                return ContactKinematics(points, dirs, jac, z, self, self._free_scatter(free))
         if not jacobian:
             q = np.asarray(q, dtype=float)
             rows = max(1, POSE_CHUNK_BYTES // (128 * (len(self.frame_names) + 1)))

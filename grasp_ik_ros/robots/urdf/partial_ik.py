@@ -528,7 +528,7 @@ class NumericAssignmentIK:
     def _analyse(self, known: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per known completion: (every free joint determined, joint ``hierarchy[k]`` determined, nullity)."""
         free = self.free_joints(k)
-        ev = self.robot.kinematics.evaluate(known, jacobian=True, free=free)
+        ev = self.robot.kinematics.evaluate(known, jacobian=True, free=free, compiled=True)
         jac = ev.jacobian_cm.reshape(len(known), -1, int(free.sum()))
         _u, sv, vt = np.linalg.svd(jac)
         rank = np.sum(sv > self.ctx.settings.rank_tolerance * np.maximum(sv[:, :1], 1e-300), axis=1)

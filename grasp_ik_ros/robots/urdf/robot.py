@@ -223,6 +223,8 @@ class UrdfRobot(Robot):
     def fingertip_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Contact points and their analytic Jacobian (the kinematics', not the base class's differences).
 
+        Always from the compiled kernel where it is enabled (``KinematicModel.evaluate(compiled=True)``).
+
         Args:
             q: (..., m) joint vectors.
 
@@ -232,7 +234,7 @@ class UrdfRobot(Robot):
         q = np.asarray(q, dtype=float)
         if q.shape[-1] != len(self.joints):
             raise RobotDescriptionError(f'a joint vector has {len(self.joints)} values, got shape {q.shape}')
-        ev = self.kinematics.evaluate(q.reshape(-1, q.shape[-1]))
+        ev = self.kinematics.evaluate(q.reshape(-1, q.shape[-1]), compiled=True)  # the search's refinements' hot path
         lead = q.shape[:-1]
         n = self.n_fingers
         return (ev.points.reshape(lead + (n, 3)), ev.jacobian.reshape(lead + (3 * n, len(self.joints))))

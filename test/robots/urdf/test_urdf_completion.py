@@ -96,25 +96,24 @@ def test_the_solver_of_a_numeric_robot_loads_its_compiled_completion_before_the_
 
 @pytest.mark.parametrize('name', ['panda', 'ur5_allegro'])
 def test_compiled_contact_kinematics_match_numpys(monkeypatch, name):
-    robot = example_robot(name)
-    km = robot.kinematics
+    km = example_robot(name).kinematics
     rng = np.random.default_rng(4)
     q = km.lower + rng.random((9, len(km.lower))) * (km.upper - km.lower)
     free = rng.random(len(km.lower)) < 0.6
     inward = rng.normal(size=(9, km.n_contacts, 3))
-    robot.warm_up()
-    assert km._compiled_completion is not None
 
-    def evaluate():
-        return km.evaluate(q), km.evaluate(q, free=free), km.evaluate(q[:1], jacobian=False)
+    def evaluate(compiled):
+        return (km.evaluate(q, compiled=compiled), km.evaluate(q, free=free, compiled=compiled),
+                km.evaluate(q[:1], jacobian=False, compiled=compiled))
 
-    fast = evaluate()
+    fast, plain = evaluate(True), evaluate(False)
+    assert km._compiled_completion is not None  # the compiled kernel was made and used
     monkeypatch.setenv(compiled.NUMPY_SWITCH, '1')
-    plain = evaluate()
-    for a, b in zip(fast, plain):
+    switched = evaluate(True)
+    for a, b, c in zip(fast, plain, switched):
+        assert np.array_equal(c.points, b.points)  # the switch: numpy's
         assert a.points.shape == b.points.shape
-        scale = float(np.max(np.abs(b.points)))
-        assert np.max(np.abs(a.points - b.points)) <= 1e-12 * scale
+        assert np.max(np.abs(a.points - b.points)) <= 1e-12 * float(np.max(np.abs(b.points)))
         assert np.max(np.abs(a.directions - b.directions)) <= 1e-12
         if b.jacobian_cm is not None:
             assert a.jacobian_cm.shape == b.jacobian_cm.shape
