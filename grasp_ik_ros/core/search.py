@@ -104,6 +104,7 @@ class SearchContext:
         self._warm: Candidate | None = None
         #: id of a candidate -> whether it passed the answer's check (:meth:`_verified_bar`).
         self._verdicts: dict[int, bool] = {}
+        self._bar: tuple | None = None  # ((list, length) seen, the bar) of the last _verified_bar
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -279,7 +280,8 @@ class SearchContext:
         posture and the same of its assignment (:meth:`_assignment_votes`, in its fixed terms). Kept:
         the cheapest few and the cheapest of each posture (the answer, alternatives, and spares
         should the check of the answer fail). In a coherent solve, the leaves of the last answer's assignment and
-        posture are marked ``warm``: they count ``coherence_margin`` less (:meth:`_effective`, the hysteresis).
+        posture are marked ``warm`` when the last choice has no warm leaf (:meth:`_warm_start`): they count
+        ``coherence_margin`` less (:meth:`_effective`, the hysteresis).
         """
         robot = self.solver.robot
         total = self._totals(assignment, qs)
@@ -288,7 +290,8 @@ class SearchContext:
         off = self.preferences.posture_costs(postures)
         cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * off
         prev = self.previous
-        last = prev is not None and tuple(assignment) == tuple(prev.assignment)
+        # (only when the last choice has no warm leaf: that one follows the contacts continuously, a grid leaf does not)
+        last = prev is not None and self._warm is None and tuple(assignment) == tuple(prev.assignment)
         order = np.argsort(cost, kind='stable').tolist()
         keep = order[: 2 * self.params.k_best + 2]
         for p in set(postures):
@@ -430,15 +433,20 @@ class SearchContext:
         pruned the assignment of the cheapest answer in some solves and not in others: a noisy copy of a set could
         change the answer's assignment while its optimum stayed (UR5 + Allegro stream, ``bench.stability``).
         """
+        if self._bar is not None and self._bar[0] == (id(cands), len(cands)):  # the list only grows: none new
+            return self._bar[1]
         robot, contacts, params = self.solver.robot, self.tree.contacts, self.params
+        bar = math.inf
         for c in sorted(cands, key=lambda c: (self._effective(c), c.assignment)):
             ok = self._verdicts.get(id(c))
             if ok is None:
                 ok = self._verdicts[id(c)] = not robot.violations(c.q, contacts, c.assignment, params.friction,
                                                                   params.tolerance)
             if ok:
-                return self._effective(c)
-        return math.inf
+                bar = self._effective(c)
+                break
+        self._bar = ((id(cands), len(cands)), bar)
+        return bar
 
     def _warm_kept(self, assignment, bound: float, best: float) -> bool:
         """Whether a coherent solve need not search the warm leaf's assignment: no leaf of it can replace the warm one.
@@ -489,6 +497,7 @@ class SearchContext:
             q = self._projected(other.assignment, [other.q if other.anchor is None else other.anchor])
             if q is not None:
                 out.extend(self._ranked(other.assignment, q[None])[:1])
+        self._verdicts.update((id(c), True) for c in out)  # (_projected checked them)
         return out  # empty: the joints did not reach the new contacts, a fresh search decides
 
     def _projected(self, assignment, starts: list) -> np.ndarray | None:
