@@ -510,8 +510,8 @@ class NumericAssignmentIK:
         ctx = self.ctx
         k = len(prefix)
         free = self.free_joints(k)
-        flips = [self.robot.flip_posture(known, name) for name in self.robot.posture_joints
-                 if free[self.robot.index(name)] and len(known)]
+        flips = self.robot.flip_postures(known, [name for name in self.robot.posture_joints
+                                                 if free[self.robot.index(name)] and len(known)])
         above = [self.known[prefix[:i]][:2] for i in range(k) if prefix[:i] in self.known]
         starts = np.vstack(flips + above + [ctx.seeds, self.robot.home_vector[None],
                                             self.random_configurations(ctx.settings.inner_random_starts)])

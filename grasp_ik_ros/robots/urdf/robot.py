@@ -328,7 +328,12 @@ class UrdfRobot(Robot):
         elbows = elbow_like_joints(self.kinematics)
         return tuple(n for n in self.posture_joints if n in elbows)
 
-    def flip_posture(self, q, joint: str) -> np.ndarray:
+    def flip_postures(self, q, joints) -> list[np.ndarray]:
+        """:meth:`flip_posture` of the same joint vectors for each of several joints (their poses computed once)."""
+        shared: dict = {}
+        return [self.flip_posture(q, joint, shared) for joint in joints]
+
+    def flip_posture(self, q, joint: str, _shared: dict | None = None) -> np.ndarray:
         """Joint vectors with one posture joint in its other posture, the contacts (nearly) kept.
 
         For an elbow-like joint e (its axis parallel to the previous arm joint p's): the elbow
@@ -356,9 +361,14 @@ class UrdfRobot(Robot):
             return np.clip(out, self.lower, self.upper)
         fe, fp = path[here[0]], path[here[0] - 1]
         fw = path[here[0] + 1] if here[0] + 1 < len(path) else None
-        poses = km.poses(q)
+        if _shared is not None and 'poses' in _shared:
+            poses, axes = _shared['poses'], _shared['axes']
+        else:
+            poses = km.poses(q)
+            axes = km.axes(poses[..., :3, :3])
+            if _shared is not None:
+                _shared['poses'], _shared['axes'] = poses, axes
         origin = poses[:, :-1, :3, 3]
-        axes = km.axes(poses[..., :3, :3])
         u = axes[:, fp]
         parallel = np.all(np.abs(np.sum(axes[:, fe] * u, -1)) > 1 - 1e-9)
         if not (km.frame_revolute[fp] and km.frame_revolute[fe] and parallel):

@@ -62,8 +62,8 @@ def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.nd
     starts = pool[near].reshape(-1, pool.shape[1]).copy()
     owner = np.repeat(todo, near.shape[1])
     free = aik.free_joints(k + 1)
-    flips = [aik.robot.flip_posture(starts, n) for n in aik.robot.flippable_joints
-             if branches and free[aik.robot.index(n)]]
+    flips = aik.robot.flip_postures(starts, [n for n in aik.robot.flippable_joints
+                                             if branches and free[aik.robot.index(n)]])
     starts = np.vstack([starts] + flips)
     owner = np.tile(owner, 1 + len(flips))
     starts[:, j] = samples[owner]

@@ -78,7 +78,8 @@ def test_fingertip_jacobian_is_analytic_and_agrees_with_central_differences(name
     points, jac = r.fingertip_jacobian(qs)
     assert points.shape == (2, 3, r.n_fingers, 3) and jac.shape == (2, 3, 3 * r.n_fingers, m)
     numeric_points, numeric_jac = super(UrdfRobot, r).fingertip_jacobian(qs)  # the base class's differences
-    np.testing.assert_array_equal(points, numeric_points)
+    # the compiled kinematics (fingertip_jacobian's) and numpy's (fingertips') differ by rounding only
+    np.testing.assert_allclose(points, numeric_points, rtol=0, atol=1e-12 * float(np.max(np.abs(numeric_points))))
     np.testing.assert_allclose(jac, numeric_jac, atol=1e-7)
     with pytest.raises(RobotDescriptionError, match=f'{m} values'):
         r.fingertip_jacobian(np.zeros(m - 1))
