@@ -98,11 +98,12 @@ def run(name: str, count: int, seed: int = 1, names=None) -> dict:
         if names and method not in names:
             continue
         t0 = time.perf_counter()
-        ev = evaluate(robot, solve, queries, method, robot.friction, keep_results=True)
+        cpu: list[float] = []
+        ev = evaluate(robot, _cpu_timed(solve, cpu), queries, method, robot.friction, keep_results=True)
         arm = [demo.arm_posture(res.positions) == demo.arm_posture(qr.q)
                for res, qr, rec in zip(ev.results, queries, ev.records) if rec['success']]
         rows[method] = dict(ev.summary, arm_posture_match=float(np.mean(arm)) if arm else None,
-                            wall_s=time.perf_counter() - t0,
+                            wall_s=time.perf_counter() - t0, cpu_ms_median=float(np.median(cpu)) if cpu else None,
                             assignment_all=_matches(ev.records, 'assignment_match'),
                             posture_all=_matches(ev.records, 'posture_match'))
     _paired(rows)
@@ -113,6 +114,21 @@ def run(name: str, count: int, seed: int = 1, names=None) -> dict:
             'held_out_side_consistency': side_consistency([h.example for h in held]),
             'held_out_preferred': float(np.mean([bool(h.example.extra.get('preferred_posture')) for h in held])),
             'held_out_examples': [h.example for h in held], 'rows': rows}
+
+
+def _cpu_timed(solve, out: list):
+    """``solve`` that appends each call's CPU time (ms, this thread's) to ``out``.
+
+    Its median is inflated less than the wall time's by the load of a shared machine.
+    """
+
+    def call(contacts):
+        t0 = time.thread_time()
+        result = solve(contacts)
+        out.append((time.thread_time() - t0) * 1e3)
+        return result
+
+    return call
 
 
 def _matches(records, key: str) -> list[bool]:
@@ -154,15 +170,18 @@ def print_table(result: dict) -> None:
           f'{_pct(result["held_out_consistency"]["posture"])}, assignment seen from the robot '
           f'{_pct(result["held_out_side_consistency"]["assignment"])}')
     head = f'{"method":<22}{"success":>9}{"assign":>8}{"posture":>9}{"arm post.":>10}{"joint d.":>9}' \
-           f'{"median ms":>11}{"p95 ms":>9}{"assign/all":>12}{"posture/all":>13}{"vs imitate":>18}'
+           f'{"median ms":>11}{"p95 ms":>9}{"cpu ms":>8}{"assign/all":>12}{"posture/all":>13}{"vs imitate":>18}'
     print(head)
     for method, s in result['rows'].items():
         jd = '-' if s['joint_distance_median'] is None else f'{s["joint_distance_median"]:.3f}'
         med = '-' if s['time_ms_median'] is None else f'{s["time_ms_median"]:.0f}'
         p95 = '-' if s['time_ms_p95'] is None else f'{s["time_ms_p95"]:.0f}'
+        cpu = '-' if s.get('cpu_ms_median') is None else f'{s["cpu_ms_median"]:.0f}'
         print(f'{method:<22}{_pct(s["success_rate"]):>9}{_pct(s["assignment_match"]):>8}'
-              f'{_pct(s["posture_match"]):>9}{_pct(s["arm_posture_match"]):>10}{jd:>9}{med:>11}{p95:>9}'
+              f'{_pct(s["posture_match"]):>9}{_pct(s["arm_posture_match"]):>10}{jd:>9}{med:>11}{p95:>9}{cpu:>8}'
               f'{_share(s["assignment_all"]):>12}{_share(s["posture_all"]):>13}{_vs(s["paired"]):>18}')
+    print('median ms, p95 ms: wall times of a solve; cpu ms: the median CPU time of a solve (the load of a shared '
+          'machine inflates it less)')
     print('assign/all, posture/all: matches over all the queries (unsolved = miss); vs imitate: a +b -c '
           'p +d -e = on b queries the method matches the assignment where imitate does not, on c the other '
           'way round; d, e the same for the posture')
