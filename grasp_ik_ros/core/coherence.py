@@ -23,9 +23,11 @@ gets it as ``previous``:
   less than a fresh one (measured by ``bench.stability``);
 * a switch is made only when two consecutive sets find the other choice cheaper by the margin: the first time,
   the set is solved again holding the last choice (its answer says so in ``stats['notes']``) and the other
-  choice is remembered (``Previous.before``) and projected onto the next set as a leaf of its search; after a
-  switch, ``before`` remembers the choice left, so an answer whose joints fail on the next copy goes back to it
-  (UR5 + Allegro, 300 copies: 3 changes without this, ``bench.stability``). A switch costs a second solve;
+  choice is remembered (``Previous.seen``) and projected onto the next set as a leaf of its search; after a
+  switch, ``before`` remembers the choice left, so an answer whose joints fail on the next copy goes back to it,
+  and ``left`` lists the choices left: the stream does not switch back to one by cost alone (an answer that
+  passes the check on some copies, fails it on others, UR5 + Allegro: a self-collision 0.3 mm deep, would make
+  it flicker). A switch not taken costs a second solve;
 * the answer says what happened: ``SolveResult.coherence`` is ``'kept'`` or ``'switched'``
   (``''`` for a fresh solve: coherence off, no last answer, or a set not close to it).
 
@@ -72,6 +74,11 @@ class Previous:
         before: the previous answer the stream held before it switched to this choice (None for a fresh one): a
             solve whose last choice no longer passes the check tries it (:meth:`SearchContext._warm_start
             <grasp_ik_ros.core.search.SearchContext._warm_start>`) while the set is close to its anchor's.
+        seen: an answer of another choice a solve found cheaper by the margin once (it was not taken): projected
+            onto the next set, a switch to it is confirmed when that set finds it cheaper too.
+        left: the (assignment, posture) choices the stream has switched away from while its sets stayed close to
+            the anchor's: no switch back to one of them by cost alone (only when the last choice fails), so an
+            answer that passes the check on some copies and fails on others does not make the stream flicker.
     """
 
     contacts: ContactSet
@@ -85,6 +92,8 @@ class Previous:
     database: object = None
     preferences: object = None
     before: Previous | None = None
+    seen: Previous | None = None
+    left: tuple = ()
 
     @classmethod
     def of(cls, robot, contacts: ContactSet, result, before: Previous | None = None,
@@ -103,10 +112,14 @@ class Previous:
         if kept:
             return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names),
                        before.anchor, before.anchor_contacts, before.references or refs, before.database,
-                       before.preferences if before.preferences is not None else result.preferences, before.before)
-        held = replace(before, before=None) if before is not None and result.coherence == 'switched' else None
+                       before.preferences if before.preferences is not None else result.preferences, before.before,
+                       before.seen, before.left)
+        switched = before is not None and result.coherence == 'switched'
+        held = replace(before, before=None, seen=None, left=()) if switched else None
+        left = (before.left + ((before.assignment, before.posture),) if switched
+                else before.left if before is not None and result.coherence == 'kept' else ())
         return cls(contacts, tuple(result.assignment), robot.posture(q), q, tuple(robot.joint_names), q, contacts,
-                   refs, database, result.preferences, held)
+                   refs, database, result.preferences, held, None, left)
 
 
 def close_to(previous: Previous | None, contacts: ContactSet, tolerance: float,
@@ -137,10 +150,15 @@ def _close_sets(last: ContactSet, contacts: ContactSet, tolerance: float, angle_
 MARGIN_HOLD = 1000.0
 
 
-def _confirms(seen: Previous | None, robot, result) -> bool:
-    """Whether ``result``'s choice is the one ``seen`` before (a switch to it is confirmed)."""
-    return seen is not None and seen.assignment == tuple(result.assignment) and seen.posture == robot.posture(
-        np.asarray(result.positions, dtype=float))
+def _choice(robot, result) -> tuple:
+    return tuple(result.assignment), robot.posture(np.asarray(result.positions, dtype=float))
+
+
+def _confirms(previous: Previous, robot, result) -> bool:
+    """Whether a switch to ``result``'s choice is confirmed: the one seen on the set before, not one the stream left."""
+    choice = _choice(robot, result)
+    seen = previous.seen
+    return seen is not None and (seen.assignment, seen.posture) == choice and choice not in previous.left
 
 
 class Coherence:
@@ -173,22 +191,25 @@ class Coherence:
         if previous is not None and not (previous.anchor_contacts is not None and previous.database is solver.database
                                          and _close_sets(previous.anchor_contacts, contacts,
                                                          params.coherence_tolerance)):
-            previous = replace(previous, anchor=None, anchor_contacts=None, references=(), preferences=None)
-        if previous is not None and previous.before is not None and not _close_sets(
-                previous.before.anchor_contacts or previous.before.contacts, contacts, params.coherence_tolerance):
-            previous = replace(previous, before=None)  # the choice before the switch: only while its set is near
+            previous = replace(previous, anchor=None, anchor_contacts=None, references=(), preferences=None, left=())
+        for name in ('before', 'seen'):  # the other choices remembered: only while their sets are near
+            other = getattr(previous, name, None)
+            if other is not None and not _close_sets(other.anchor_contacts or other.contacts, contacts,
+                                                     params.coherence_tolerance):
+                previous = replace(previous, **{name: None})
         result = solver.solve(contacts, previous=previous, **overrides)
         if previous is not None and not result.success:
             result = solver.solve(contacts, **overrides)  # fresh: the stream's choice no longer fits
         robot, db = solver.robot, solver.database
         if previous is not None and result.success and result.coherence == 'switched' and not _confirms(
-                previous.before, robot, result):
-            # a choice cheaper by the margin, seen once: kept only if the next copy finds it again
-            held = solver.solve(contacts, previous=replace(previous, before=None),
+                previous, robot, result):
+            # a choice cheaper by the margin, seen once (or one the stream left): the last one held if it is found
+            held = solver.solve(contacts, previous=replace(previous, before=None, seen=None),
                                 **{**overrides, 'coherence_margin': MARGIN_HOLD})
             if held.success and held.coherence == 'kept':
-                seen = Previous.of(robot, contacts, result, None, db)
-                self.last = replace(Previous.of(robot, contacts, held, previous, db), before=seen)
+                seen = (None if _choice(robot, result) in previous.left
+                        else Previous.of(robot, contacts, result, None, db))
+                self.last = replace(Previous.of(robot, contacts, held, previous, db), seen=seen)
                 held.stats.setdefault('notes', []).append(
                     'coherence: another choice was cheaper by the margin on this set alone; kept the last one '
                     'until the next set confirms it')

@@ -473,12 +473,12 @@ class SearchContext:
         projection is the exact leaf at the anchor's value of that joint nearest the anchor (one batched evaluation);
         elsewhere, or when that value has no leaf near it, minimum-norm Gauss-Newton steps (refined too with
         ``refine: 1``); when that fails the check, the partial IK's completion from it (:meth:`_warm_completions`).
-        And the other choice the stream remembers (``previous.before``: the one it held before its last switch, or one
-        a solve found cheaper once and that waits for confirmation, :class:`~grasp_ik_ros.core.coherence.Coherence`)
-        projected the same way, as a plain leaf (not marked): a switch to an answer whose joints fail on the next copy
-        (a self-collision 0.3 mm deep) goes back to where the stream was, not to whatever the search finds first; a
-        cheaper choice seen once is found again on the next copy. Empty without a last answer, or when nothing
-        reaches the contacts and passes.
+        And the other choices the stream remembers (:class:`~grasp_ik_ros.core.coherence.Previous`: ``before``, the one
+        it held before its last switch, when the last choice's projection fails; ``seen``, one a solve found cheaper
+        once, waiting for confirmation) projected the same way, as plain leaves (not marked): a switch to an answer
+        whose joints fail on the next copy (a self-collision 0.3 mm deep) goes back to where the stream was, not to
+        whatever the search finds first; a cheaper choice seen once is found again on the next copy. Empty without a
+        last answer, or when nothing reaches the contacts and passes.
         The leaf keeps the last assignment; its posture is whatever the joints moved to. It is marked ``warm``:
         another leaf (of any choice) replaces it only when cheaper by ``coherence_margin``, so the joints follow the
         contacts continuously while no leaf is clearly better (the solver's hysteresis, ``GraspSolver._result``).
@@ -492,11 +492,12 @@ class SearchContext:
             out = self._ranked(prev.assignment, q[None])[:1]
             out[0].warm = True
             self._warm = out[0]
-        other = getattr(prev, 'before', None)
-        if other is not None:  # the other choice the stream remembers, unmarked
-            q = self._projected(other.assignment, [other.q if other.anchor is None else other.anchor])
-            if q is not None:
-                out.extend(self._ranked(other.assignment, q[None])[:1])
+        # the other choices the stream remembers, unmarked: the one it left (when the last one fails), one seen once
+        for other in (getattr(prev, 'before', None) if not out else None, getattr(prev, 'seen', None)):
+            if other is not None:
+                q = self._projected(other.assignment, [other.q if other.anchor is None else other.anchor])
+                if q is not None:
+                    out.extend(self._ranked(other.assignment, q[None])[:1])
         self._verdicts.update((id(c), True) for c in out)  # (_projected checked them)
         return out  # empty: the joints did not reach the new contacts, a fresh search decides
 

@@ -182,3 +182,20 @@ def test_a_switch_waits_for_the_next_set_to_find_the_other_choice_again(solver):
     assert (second.assignment, solver.robot.posture(second.positions)) == (
         fresh.assignment, solver.robot.posture(fresh.positions))
     assert np.allclose(second.positions, fresh.positions, atol=1e-6)
+
+
+def test_a_stream_does_not_switch_back_by_cost_to_a_choice_it_left(solver):
+    c = grasp(solver, 5)
+    fresh = solver.solve(c, k_best=2)
+    assert fresh.success and fresh.alternatives, 'the set needs a second distinct choice'
+    alt = fresh.alternatives[0]
+    q_alt = np.array([alt['joints'][n] for n in solver.robot.joint_names])
+    left = ((tuple(fresh.assignment), solver.robot.posture(fresh.positions)),)
+    tracker = Coherence(solver)
+    tracker.last = Previous(c, tuple(alt['assignment']), alt['posture'], q_alt, tuple(solver.robot.joint_names),
+                            anchor=q_alt, anchor_contacts=c, database=solver.database, left=left)
+    answers = [tracker.solve(c, coherence_margin=0.0) for _ in range(3)]
+    assert [a.coherence for a in answers] == ['kept'] * 3
+    assert {(a.assignment, solver.robot.posture(a.positions)) for a in answers} == {
+        (tuple(alt['assignment']), alt['posture'])}
+    assert tracker.last.seen is None and tracker.last.left == left
