@@ -21,9 +21,9 @@ gets it as ``previous``:
   assignment itself is not searched when none of its other postures can come under the bar (its leaves in
   the kept posture are the same choice); a kept leaf is not refined further. So a coherent solve costs
   less than a fresh one (measured by ``bench.stability``);
-* a switch is made only when two consecutive sets find the other choice cheaper by the margin: the first time,
-  the set is solved again holding the last choice (its answer says so in ``stats['notes']``) and the other
-  choice is remembered (``Previous.seen``) and projected onto the next set as a leaf of its search; after a
+* a switch is made only when :data:`CONFIRM_SETS` consecutive sets find the other choice cheaper by the margin:
+  until then, each set is solved again holding the last choice (its answer says so in ``stats['notes']``) and
+  the other choice is remembered (``Previous.seen``) and projected onto the next set as a leaf of its search; after a
   switch, ``before`` remembers the choice left, so an answer whose joints fail on the next copy goes back to it,
   and ``left`` lists the choices left: the stream does not switch back to one by cost alone (an answer that
   passes the check on some copies, fails it on others, UR5 + Allegro: a self-collision 0.3 mm deep, would make
@@ -44,7 +44,7 @@ import numpy as np
 
 from grasp_ik_ros.core.contacts import ContactSet
 
-__all__ = ['COHERENCE_ANGLE_DEG', 'Coherence', 'Previous', 'close_to']
+__all__ = ['COHERENCE_ANGLE_DEG', 'CONFIRM_SETS', 'Coherence', 'Previous', 'close_to']
 
 #: Largest angle (degrees) between a normal and its counterpart in the last set for the sets to be close.
 COHERENCE_ANGLE_DEG = 5.0
@@ -74,8 +74,9 @@ class Previous:
         before: the previous answer the stream held before it switched to this choice (None for a fresh one): a
             solve whose last choice no longer passes the check tries it (:meth:`SearchContext._warm_start
             <grasp_ik_ros.core.search.SearchContext._warm_start>`) while the set is close to its anchor's.
-        seen: an answer of another choice a solve found cheaper by the margin once (it was not taken): projected
-            onto the next set, a switch to it is confirmed when that set finds it cheaper too.
+        seen: an answer of another choice solves found cheaper by the margin (it was not taken): projected onto
+            the next set, a switch to it is confirmed when :data:`CONFIRM_SETS` consecutive sets found it cheaper.
+        sightings: of a ``seen`` answer, on how many consecutive sets it was found cheaper.
         left: the (assignment, posture) choices the stream has switched away from while its sets stayed close to
             the anchor's: no switch back to one of them by cost alone (only when the last choice fails), so an
             answer that passes the check on some copies and fails on others does not make the stream flicker.
@@ -94,6 +95,7 @@ class Previous:
     before: Previous | None = None
     seen: Previous | None = None
     left: tuple = ()
+    sightings: int = 1
 
     @classmethod
     def of(cls, robot, contacts: ContactSet, result, before: Previous | None = None,
@@ -146,6 +148,9 @@ def _close_sets(last: ContactSet, contacts: ContactSet, tolerance: float, angle_
     return bool(np.all(cos >= math.cos(math.radians(angle_deg))))
 
 
+#: A switch to another choice is made when this many consecutive sets find it cheaper by the margin (UR5 + Allegro:
+#: with 2, an answer found on two copies in a row switched the stream and failed the check on the third).
+CONFIRM_SETS = 3
 #: The margin of the solve that holds the last choice when another was cheaper on one set alone (the largest allowed).
 MARGIN_HOLD = 1000.0
 
@@ -158,7 +163,8 @@ def _confirms(previous: Previous, robot, result) -> bool:
     """Whether a switch to ``result``'s choice is confirmed: the one seen on the set before, not one the stream left."""
     choice = _choice(robot, result)
     seen = previous.seen
-    return seen is not None and (seen.assignment, seen.posture) == choice and choice not in previous.left
+    return (seen is not None and (seen.assignment, seen.posture) == choice and choice not in previous.left
+            and seen.sightings + 1 >= CONFIRM_SETS)
 
 
 class Coherence:
@@ -207,8 +213,10 @@ class Coherence:
             held = solver.solve(contacts, previous=replace(previous, before=None, seen=None),
                                 **{**overrides, 'coherence_margin': MARGIN_HOLD})
             if held.success and held.coherence == 'kept':
-                seen = (None if _choice(robot, result) in previous.left
-                        else Previous.of(robot, contacts, result, None, db))
+                choice, before = _choice(robot, result), previous.seen
+                seen = None if choice in previous.left else Previous.of(robot, contacts, result, None, db)
+                if seen is not None and before is not None and (before.assignment, before.posture) == choice:
+                    seen = replace(seen, sightings=before.sightings + 1)
                 self.last = replace(Previous.of(robot, contacts, held, previous, db), seen=seen)
                 held.stats.setdefault('notes', []).append(
                     'coherence: another choice was cheaper by the margin on this set alone; kept the last one '

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from grasp_ik_ros.bags.solver import load_solver
-from grasp_ik_ros.core.coherence import Coherence, Previous, close_to
+from grasp_ik_ros.core.coherence import CONFIRM_SETS, Coherence, Previous, close_to
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.sim.random_grasps import random_grasp
 
@@ -175,10 +175,11 @@ def test_a_switch_waits_for_the_next_set_to_find_the_other_choice_again(solver):
     q_alt = np.array([alt['joints'][n] for n in solver.robot.joint_names])
     tracker = Coherence(solver)
     tracker.last = Previous(c, tuple(alt['assignment']), alt['posture'], q_alt, tuple(solver.robot.joint_names))
-    first, second = (tracker.solve(c, coherence_margin=0.0) for _ in range(2))
-    assert first.coherence == 'kept' and any('confirms' in n for n in first.stats.get('notes', []))
-    assert (first.assignment, solver.robot.posture(first.positions)) == (tuple(alt['assignment']), alt['posture'])
-    assert second.coherence == 'switched'
+    *held, second = (tracker.solve(c, coherence_margin=0.0) for _ in range(CONFIRM_SETS))
+    for first in held:
+        assert first.coherence == 'kept' and any('confirms' in n for n in first.stats.get('notes', []))
+        assert (first.assignment, solver.robot.posture(first.positions)) == (tuple(alt['assignment']), alt['posture'])
+    assert len(held) == CONFIRM_SETS - 1 >= 1 and second.coherence == 'switched'
     assert (second.assignment, solver.robot.posture(second.positions)) == (
         fresh.assignment, solver.robot.posture(fresh.positions))
     assert np.allclose(second.positions, fresh.positions, atol=1e-6)
