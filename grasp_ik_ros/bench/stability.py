@@ -171,7 +171,7 @@ def stream(solver, copies: int, seed: int, budget: float | None = None, only_on:
 
     The set: the first of ``random_grasp(robot, default_rng(seed))``'s sets that a fresh solve answers (within
     ``budget`` seconds when given: the UR5 + Allegro's solves take 1-20 s); ``rows['set']`` is its index in that
-    sequence. ``only_on``: coherence on alone (no interleaved off solves; the plain median from every tenth copy).
+    sequence. ``only_on``: coherence on alone (no off solves; a plain solve of every tenth copy beside its coherent).
     """
     robot = solver.robot
     rng = np.random.default_rng(seed)
@@ -188,12 +188,17 @@ def stream(solver, copies: int, seed: int, budget: float | None = None, only_on:
     labels = (('off', 0.0), ('on', solver.params.coherence_tolerance or 0.005))[1 if only_on else 0:]
     trackers = {label: Coherence(solver.with_params(coherence_tolerance=tol)) for label, tol in labels}
     timed = {label: ([], []) for label, _tol in labels}
-    for c in sets:  # interleaved, so that both see the same load of a shared machine
+    plain = []
+    for i, c in enumerate(sets):  # interleaved, so that both see the same load of a shared machine
         for label, _tol in labels:
             times, results = timed[label]
             t0 = time.perf_counter()
             results.append(trackers[label].solve(c))
             times.append(time.perf_counter() - t0)
+        if only_on and i % 10 == 0:  # the plain solves beside the coherent ones, the same load
+            t0 = time.perf_counter()
+            solver.solve(c)
+            plain.append(time.perf_counter() - t0)
     for label, _tol in labels:
         times, results = timed[label]
         choices = [choice(robot, r) for r in results]
@@ -208,8 +213,8 @@ def stream(solver, copies: int, seed: int, budget: float | None = None, only_on:
                        'kept': sum(r.coherence == 'kept' for r in results),
                        'max_move': moved, 'max_step': step, 'median_ms': float(np.median(times)) * 1e3}
     rows['set'] = index
-    times = []
-    for c in (sets[::10] if only_on else sets[: max(1, copies // 3)]):  # after the stream: plain solves
+    times = plain
+    for c in ([] if only_on else sets[: max(1, copies // 3)]):  # after the stream: plain solves, for off to match
         t0 = time.perf_counter()
         solver.solve(c)
         times.append(time.perf_counter() - t0)
@@ -244,7 +249,7 @@ def main(argv=None) -> int:
     ap.add_argument('--stream-budget', type=float, default=None,
                     help='the stream set: the first random set a fresh solve answers within this many seconds')
     ap.add_argument('--stream-on-only', action='store_true',
-                    help='the stream with coherence on alone (the plain median from every tenth copy)')
+                    help='the stream with coherence on alone (a plain solve of every tenth copy beside it)')
     ap.add_argument('--seed', type=int, default=0)
     args = ap.parse_args(argv)
     print(f'noise: {NOISE_M * 1e3:g} mm on every point, {NOISE_DEG:g} degree on every normal; stable: same '
