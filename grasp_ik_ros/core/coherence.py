@@ -26,8 +26,8 @@ gets it as ``previous``:
   the other choice is remembered (``Previous.seen``) and projected onto the next set as a leaf of its search; after a
   switch, ``before`` remembers the choice left, so an answer whose joints fail on the next copy goes back to it,
   and ``left`` lists the choices left: the stream does not switch back to one by cost alone (an answer that
-  passes the check on some copies, fails it on others, UR5 + Allegro: a self-collision 0.3 mm deep, would make
-  it flicker). A switch not taken costs a second solve;
+  passes the check on some copies and fails it on others, such as a self-collision a fraction of a millimetre
+  deep, would make it flicker). A switch not taken costs a second solve;
 * the answer says what happened: ``SolveResult.coherence`` is ``'kept'`` or ``'switched'``
   (``''`` for a fresh solve: coherence off, no last answer, or a set not close to it).
 

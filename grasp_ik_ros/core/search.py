@@ -476,7 +476,7 @@ class SearchContext:
         And the other choices the stream remembers (:class:`~grasp_ik_ros.core.coherence.Previous`: ``before``, the one
         it held before its last switch, when the last choice's projection fails; ``seen``, one a solve found cheaper
         once, waiting for confirmation) projected the same way, as plain leaves (not marked): a switch to an answer
-        whose joints fail on the next copy (a self-collision 0.3 mm deep) goes back to where the stream was, not to
+        whose joints fail on the next copy (a shallow self-collision) goes back to where the stream was, not to
         whatever the search finds first; a cheaper choice seen once is found again on the next copy. Empty without a
         last answer, or when nothing reaches the contacts and passes.
         The leaf keeps the last assignment; its posture is whatever the joints moved to. It is marked ``warm``:
