@@ -39,8 +39,9 @@ TARGET_WORKERS_RATIO = 1.8
 TARGET_RAY_RATIO = 1.7
 TARGET_FIRST_S = 2.0
 TARGET_MEMORY_MB = 500.0
-#: Contact sets per robot (a SCARA solve is ~2 ms, a Panda's ~20 ms: each run lasts several seconds).
-SETS = {'scara': 2000, 'panda': 300}
+#: Contact sets per robot: each run lasts several seconds (at ~440 SCARA sets/s a run of 2000 gave 2 workers' rate
+#: from ~2 s of answers, ratios swinging 1.5-2.5x between rounds; a Panda set is ~40 ms).
+SETS = {'scara': 4000, 'panda': 400}
 #: The engines compared, as options of grasp-ik solve.
 ENGINES = {'1 worker': ['--workers', '1'], '2 workers': ['--workers', '2'], 'ray 2 CPUs': ['--ray', '--workers', '2']}
 
