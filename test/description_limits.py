@@ -28,3 +28,21 @@ def over_limit_urdf(what: str) -> str:
     if what == 'joints':
         return chain_urdf(MAX_URDF_JOINTS + 1)
     return chain_urdf(3, links=MAX_URDF_LINKS + 1) if what == 'links' else chain_urdf(3, padding=MAX_URDF_BYTES)
+
+
+def peak_kb() -> int:
+    """This process's peak resident memory (kB) since it started its program.
+
+    ``/proc/self/status`` VmHWM on Linux: ``ru_maxrss`` keeps the maximum across ``execve``, so a child started
+    from a large test process (``subprocess`` forks or vforks it) would report its parent's resident memory.
+    """
+    try:
+        with open('/proc/self/status', encoding='ascii') as status:
+            for line in status:
+                if line.startswith('VmHWM:'):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,11 +28,13 @@ SCARA_SET = {'frame_id': 'base_link', 'points': [[0.44, -0.017, 0.0], [0.41, -0.
              'normals': [[0.23, 0.97, 0.0], [0.23, 0.97, 0.0], [-0.14, -0.99, 0.0]]}
 
 #: Runs ``grasp-ik solve`` in a fresh process and writes its peak resident memory (kB) to argv[1].
-PEAK = """
-import resource, sys
+PEAK = f"""
+import sys
+sys.path.insert(0, {str(Path(__file__).resolve().parents[1])!r})
+from description_limits import peak_kb
 from grasp_ik_ros.cli.main import main
 code = main(sys.argv[2:])
-open(sys.argv[1], 'w').write(str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))
+open(sys.argv[1], 'w').write(str(peak_kb()))
 sys.exit(code)
 """
 
@@ -150,3 +153,13 @@ def test_a_mesh_over_the_triangle_limit_is_ignored_naming_the_limit(tmp_path, pa
     message = f'the shape has {len(faces)} triangles; at most {MAX_TRIANGLES} are accepted (MAX_TRIANGLES)'
     assert message in err and err.count(message) == 1
     assert message in json.loads(_out)['shape']
+
+
+def test_the_peak_memory_measure_is_the_childs_own():
+    """``peak_kb`` of a child started from this (here made larger) process is the child's, not this one's."""
+    ballast = np.ones(40_000_000)  # 320 MB resident here
+    code = (f'import sys; sys.path.insert(0, {str(Path(__file__).resolve().parents[1])!r}); '
+            'from description_limits import peak_kb; print(peak_kb())')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout) < 200_000 < ballast.nbytes // 1024

@@ -141,20 +141,20 @@ def test_a_hand_descriptions_misplaced_or_unknown_key_says_where_it_belongs(tmp_
 
 
 MEMORY_SCRIPT = """
-import json, resource, sys
+import json, sys
 from pathlib import Path
 sys.path.insert(0, {here!r})
-from description_limits import chain_urdf, hand_yaml
+from description_limits import chain_urdf, hand_yaml, peak_kb
 import grasp_ik_ros.robots.urdf.compiled  # numba loaded before the baseline
 from grasp_ik_ros.robots.loading import load_robot
 folder, joints = Path(sys.argv[1]), int(sys.argv[2])
 (folder / 'r.urdf').write_text(chain_urdf(joints))
 (folder / 'h.yaml').write_text(hand_yaml([f'l{{joints}}', f'l{{joints - 1}}']))
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+before = peak_kb()
 robot = load_robot(folder / 'r.urdf', folder / 'h.yaml')
 robot.partial_ik(0.5)  # its pruning bounds sample 4 098 configurations; the compiled completion warmed up
 print(json.dumps({{'joints': len(robot.joints), 'before_kb': before,
-                   'peak_kb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}}))
+                   'peak_kb': peak_kb()}}))
 """
 
 
