@@ -34,8 +34,10 @@ CHUNK_LINES = 8
 #: Lines sent to a Ray actor at a time: a Ray call costs more (2000 SCARA sets on 2 loaded cores, chunks of 8 -> 32
 #: lines: 86 -> 106 sets/s; the local workers 100 -> 106, within the noise).
 RAY_CHUNK_LINES = 32
-#: Chunks in flight per worker: each worker has the next chunk queued while it solves one.
-WINDOW_PER_WORKER = 3
+#: Chunks in flight per worker: each worker has chunks queued while it solves one, and a slow chunk (answers are
+#: written in input order) does not leave the others idle (4000 SCARA sets, 2 workers: 3 -> 8: 683 -> 745 sets/s,
+#: medians of 3 alternating runs).
+WINDOW_PER_WORKER = 8
 #: How an answer line of a failed set starts (``json.dumps`` of the answer dict, ``success`` first).
 _FAILED = '{"success": false'
 
