@@ -34,10 +34,11 @@ CHUNK_LINES = 8
 #: Lines sent to a Ray actor at a time: a Ray call costs more (2000 SCARA sets on 2 loaded cores, chunks of 8 -> 32
 #: lines: 86 -> 106 sets/s; the local workers 100 -> 106, within the noise).
 RAY_CHUNK_LINES = 32
-#: Chunks in flight per worker: each worker has chunks queued while it solves one, and a slow chunk (answers are
-#: written in input order) does not leave the others idle (4000 SCARA sets, 2 workers: 3 -> 8: 683 -> 745 sets/s,
-#: medians of 3 alternating runs).
-WINDOW_PER_WORKER = 8
+#: Chunks in flight per worker: each worker has the next chunk queued while it solves one. Answers are written when
+#: the window is full or the input ends, so a bigger window holds more answers back while a slow input (a pipe, a
+#: FIFO) is read: 8 held 120 of 200 lines (test_a_run_killed_half_way...); its gain, 683 -> 745 SCARA sets/s in one
+#: A/B, was not seen in bench.throughput (1.65x).
+WINDOW_PER_WORKER = 3
 #: How an answer line of a failed set starts (``json.dumps`` of the answer dict, ``success`` first).
 _FAILED = '{"success": false'
 
