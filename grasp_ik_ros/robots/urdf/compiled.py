@@ -42,6 +42,31 @@ if numba is not None:
     _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 
     @_jit
+    def _frame_pose(f, value, model, rot, pos, local, shift):
+        """Frame f's pose from its parent's (``pose[f] = pose[parent] @ local``), its joint at ``value``."""
+        parent, gain, offset, rot_a, rot_s, rot_c, trans, slide = (model[0], model[2], model[3], model[4], model[5],
+                                                                    model[6], model[7], model[8])
+        theta = gain[f] * value + offset[f]
+        s = np.sin(theta)
+        c1 = 1.0 - np.cos(theta)
+        p = parent[f]
+        for k in range(3):
+            for j in range(3):
+                local[k, j] = rot_a[f, k, j] + s * rot_s[f, k, j] + c1 * rot_c[f, k, j]
+            shift[k] = trans[f, k] + theta * slide[f, k]
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += rot[p, i, k] * local[k, j]
+                rot[f, i, j] = acc
+        for i in range(3):
+            acc = pos[p, i]
+            for k in range(3):
+                acc += rot[p, i, k] * shift[k]
+            pos[f, i] = acc
+
+    @_jit
     def _forward(q, targets, inward, cos_mu, model, weight, margin, rot, pos, pts, dirs, r, moving, every, local,
                  shift):
         """The frames, contact points, pad directions and residual r (rows: x of every contact, y, z, friction).
@@ -57,28 +82,8 @@ if numba is not None:
         nf = parent.shape[0]
         n = tip_slot.shape[0]
         for f in range(nf):
-            if not (every or moving[f]):
-                continue
-            theta = gain[f] * q[leader[f]] + offset[f]
-            s = np.sin(theta)
-            c1 = 1.0 - np.cos(theta)
-            p = parent[f]
-            for k in range(3):
-                for j in range(3):
-                    local[k, j] = rot_a[f, k, j] + s * rot_s[f, k, j] + c1 * rot_c[f, k, j]
-                shift[k] = trans[f, k] + theta * slide[f, k]
-            # pose[f] = pose[p] @ local
-            for i in range(3):
-                for j in range(3):
-                    acc = 0.0
-                    for k in range(3):
-                        acc += rot[p, i, k] * local[k, j]
-                    rot[f, i, j] = acc
-            for i in range(3):
-                acc = pos[p, i]
-                for k in range(3):
-                    acc += rot[p, i, k] * shift[k]
-                pos[f, i] = acc
+            if every or moving[f]:
+                _frame_pose(f, q[leader[f]], model, rot, pos, local, shift)
         pos_err = 0.0
         for t in range(n):
             sl = tip_slot[t]
@@ -350,25 +355,7 @@ if numba is not None:
         shift = np.empty(3)
         for b in range(nb):
             for f in range(nf):
-                theta = gain[f] * q[b, leader[f]] + offset[f]
-                s = np.sin(theta)
-                c1 = 1.0 - np.cos(theta)
-                p = parent[f]
-                for k in range(3):
-                    for j in range(3):
-                        local[k, j] = rot_a[f, k, j] + s * rot_s[f, k, j] + c1 * rot_c[f, k, j]
-                    shift[k] = trans[f, k] + theta * slide[f, k]
-                for i in range(3):
-                    for j in range(3):
-                        acc = 0.0
-                        for k in range(3):
-                            acc += rot[p, i, k] * local[k, j]
-                        rot[f, i, j] = acc
-                for i in range(3):
-                    acc = pos[p, i]
-                    for k in range(3):
-                        acc += rot[p, i, k] * shift[k]
-                    pos[f, i] = acc
+                _frame_pose(f, q[b, leader[f]], model, rot, pos, local, shift)
             for t in range(n):
                 sl = tip_slot[t]
                 for i in range(3):
