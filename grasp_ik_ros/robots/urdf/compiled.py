@@ -40,8 +40,11 @@ def enabled() -> bool:
 
 if numba is not None:
     _jit = numba.njit(cache=True, nogil=True, fastmath=False)
+    #: the helpers of the loops below, inlined into them in numba's IR: called as functions, each call passed the
+    #: model's tuple of 17 arrays (their reference counts taken and dropped), ~45 % of a completion's time
+    _inline = numba.njit(cache=True, nogil=True, fastmath=False, inline='always')
 
-    @_jit
+    @_inline
     def _frame_pose(f, value, model, rot, pos, local, shift):
         """Frame f's pose from its parent's (``pose[f] = pose[parent] @ local``), its joint at ``value``."""
         parent, gain, offset, rot_a, rot_s, rot_c, trans, slide = (model[0], model[2], model[3], model[4], model[5],
@@ -66,7 +69,7 @@ if numba is not None:
                 acc += rot[p, i, k] * shift[k]
             pos[f, i] = acc
 
-    @_jit
+    @_inline
     def _forward(q, targets, inward, cos_mu, model, weight, margin, rot, pos, pts, dirs, r, moving, every, local,
                  shift):
         """The frames, contact points, pad directions and residual r (rows: x of every contact, y, z, friction).
@@ -108,7 +111,7 @@ if numba is not None:
             r[3 * n + a] = weight * (gval - margin) if gval < margin else 0.0
         return pos_err, cone_ok
 
-    @_jit
+    @_inline
     def _jacobian(col_of, inward, cos_mu, model, weight, margin, rot, pos, pts, dirs, jac):
         """The Jacobian jac of the residual :func:`_forward` computed last into ``rot``, ``pos``, ``pts``, ``dirs``."""
         (parent, leader, gain, offset, rot_a, rot_s, rot_c, trans, slide, axis, revolute, tip_slot, tip_off, tip_nrm,
@@ -160,7 +163,7 @@ if numba is not None:
                     zz = rot[f, 2, 0] * axis[f, 0] + rot[f, 2, 1] * axis[f, 1] + rot[f, 2, 2] * axis[f, 2]
                     jac[row, col] += weight * gain[f] * (zx * cx + zy * cy + zz * cz)
 
-    @_jit
+    @_inline
     def _dls(jac, r, lam, blocked, use_blocked, a, y, step):
         """``step = J^T (J J^T + lam I)^-1 (-r)`` by Cholesky (columns in ``blocked`` left out when asked)."""
         rows, nfree = jac.shape
