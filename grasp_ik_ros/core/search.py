@@ -338,7 +338,10 @@ class SearchContext:
             last = tuple(self.previous.assignment)
             bounds = [b - self.params.coherence_margin * (a == last) for b, a in zip(bounds, assignments)]
         bounded = sorted(zip(bounds, assignments))
-        tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
+        if not getattr(tree.ctx, 'lazy_assignments', False):
+            tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
+        # (a partial IK with ``lazy_assignments`` makes each when the bound does not rule it out: a closed form's
+        # first scan of one assignment costs a sixth of the six's, and most are bounded out)
         cands: list[Candidate] = self._warm_start()
         # another leaf replaces a coherent solve's warm one only when cheaper by the margin: the bound starts there
         best = min([math.inf] + [self._effective(c) for c in cands])

@@ -110,6 +110,11 @@ class ContactIK(BatchEvaluation, PointEvaluation, BranchScan, ExtraFingerScan, P
         evaluations: closed-form evaluations made so far (statistics).
     """
 
+    #: The imitate search makes the partial IKs one by one, as it asks for them (``SearchContext._imitate``): its
+    #: bound leaves most assignments undecided, and one assignment's first scan costs a sixth of the six's batched
+    #: (0.07 against 0.45 ms a contact set), so the batch is made only where every assignment is decided.
+    lazy_assignments = True
+
     def __init__(self, ik: PlanarHandIK, contacts: ContactSet):
         """Store the contact set; nothing is computed until asked."""
         self.ik = ik
