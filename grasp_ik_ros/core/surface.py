@@ -151,18 +151,25 @@ class MeshPatches:
         pts, nrm = _samples(q, corners, face_normals, h, r + BALL_MARGIN * h)
         x = np.vstack([q, pts])
         n = np.vstack([normal, nrm])
-        near = (x - q).astype(np.float32) / np.float32(h)  # the neighbour search in single precision
-        gap = np.square(near[:, 0, None] - near[None, :, 0])
-        gap += np.square(near[:, 1, None] - near[None, :, 1])
-        gap += np.square(near[:, 2, None] - near[None, :, 2])
+        near = ((x - q).astype(np.float32) / np.float32(h)).T.copy()  # the neighbour search in single precision
+        gap = np.subtract.outer(near[0], near[0])
+        np.square(gap, out=gap)
+        term = np.subtract.outer(near[1], near[1])
+        np.square(term, out=term)
+        gap += term
+        np.subtract.outer(near[2], near[2], out=term)
+        np.square(term, out=term)
+        gap += term
         joined = gap <= np.float32(NEIGHBOUR_SPACINGS ** 2)
         np.fill_diagonal(joined, False)
-        # the normals' dot products summed in einsum's order, (x + z) + y: the same edges as einsum on the pairs
-        dot = n[:, 0, None] * n[None, :, 0]
-        dot += n[:, 2, None] * n[None, :, 2]
-        dot += n[:, 1, None] * n[None, :, 1]
-        joined &= dot >= MIN_NORMAL_DOT
         dst, src = np.nonzero(joined)  # row-major: dst ascending
+        # the normals' dot products of the close pairs alone, summed in einsum's order, (x + z) + y
+        cols = n.T.copy()
+        dot = cols[0, dst] * cols[0, src]
+        dot += cols[2, dst] * cols[2, src]
+        dot += cols[1, dst] * cols[1, src]
+        facing = dot >= MIN_NORMAL_DOT
+        dst, src = dst[facing], src[facing]
         cols = x.T.copy()
         weight = np.square(cols[0, dst] - cols[0, src])
         weight += np.square(cols[1, dst] - cols[1, src])
