@@ -7,7 +7,8 @@ and the reason when the line is not a valid set or has no solution: a bad line n
 The lines are read, solved and written as they go, in chunks of :data:`CHUNK_LINES`: in this
 process (the default), by ``--workers N`` local processes (:mod:`grasp_ik_ros.cli.workers`) or by
 the actors of a Ray cluster (``--ray``). At most a few chunks per worker are in flight, so the memory
-does not grow with the file; the answers are written in input order whoever solved them, and are
+does not grow with the file; the answers are written in input order whoever solved them (a local
+worker's as soon as those of the lines before them are written), and are
 those of the serial run (a solve depends on its contact set alone, not on what was solved before).
 ``--output FILE --resume`` continues an interrupted run: the answers already in FILE are kept
 (a line cut short by the interruption is dropped) and the input is solved from the next line on.
@@ -34,10 +35,11 @@ CHUNK_LINES = 8
 #: Lines sent to a Ray actor at a time: a Ray call costs more (2000 SCARA sets on 2 loaded cores, chunks of 8 -> 32
 #: lines: 86 -> 106 sets/s; the local workers 100 -> 106, within the noise).
 RAY_CHUNK_LINES = 32
-#: Chunks in flight per worker: each worker has the next chunk queued while it solves one. Answers are written when
-#: the window is full or the input ends, so a bigger window holds more answers back while a slow input (a pipe, a
-#: FIFO) is read: 8 held 120 of 200 lines (test_a_run_killed_half_way...); its gain, 683 -> 745 SCARA sets/s in one
-#: A/B, was not seen in bench.throughput (1.65x).
+#: Chunks a local worker has at a time: one it solves and the next, waiting in its pipe (no idle gap between two).
+QUEUED_PER_WORKER = 2
+#: Chunks sent and not yet written, per worker: the answers back before an older chunk's wait for it (memory bound).
+#: The Ray engine writes the oldest chunk's answers only when the window is full or the input ends, so a bigger
+#: window there holds more answers back while a slow input (a pipe, a FIFO) is read.
 WINDOW_PER_WORKER = 3
 #: How an answer line of a failed set starts (``json.dumps`` of the answer dict, ``success`` first).
 _FAILED = '{"success": false'
@@ -222,7 +224,6 @@ def in_order(chunks: Iterable[Chunk], submit: Callable[[Chunk], Future], window:
 class Serial:
     """The chunks solved in this process, one after the other (the reference every engine must match)."""
 
-    window = 1
     chunk = CHUNK_LINES
     description = 'in this process'
     lost = ()
@@ -230,11 +231,10 @@ class Serial:
     def __init__(self, robot, solver, source: str):
         self.robot, self.solver, self.source = robot, solver, source
 
-    def submit(self, chunk: Chunk) -> Future:
-        """Solve the chunk now; its answers in a done future."""
-        future: Future = Future()
-        future.set_result(answer_chunk(self.robot, self.solver, self.source, chunk))
-        return future
+    def answers(self, chunks: Iterable[Chunk]) -> Iterator[Answers]:
+        """Each chunk's answers, solved here as it is read."""
+        for chunk in chunks:
+            yield answer_chunk(self.robot, self.solver, self.source, chunk)
 
     def close(self) -> None:
         """Nothing to stop."""
@@ -304,7 +304,7 @@ def run(args: argparse.Namespace, spec: SolverSpec, robot, solver) -> int:
     started, solved, count = time.perf_counter(), 0, 0
     try:
         with handle:
-            for answers in in_order(read_chunks(handle, after, engine.chunk), engine.submit, engine.window):
+            for answers in engine.answers(read_chunks(handle, after, engine.chunk)):
                 out.write(answers.text)
                 out.flush()
                 failed += answers.failed

@@ -1,13 +1,14 @@
 """Who solves a batch's chunks: this process, N local worker processes, or the actors of a Ray cluster.
 
-Each engine has ``submit(chunk) -> Future`` of the chunk's :class:`~grasp_ik_ros.cli.batch.Answers`,
-``chunk`` (lines a chunk), ``window`` (chunks in flight), ``lost`` (the errors of a worker lost),
-``description`` and ``close()``. Every worker holds one solver, loaded
-once, the model fitted and warmed as the serial run's (``GraspSolver.prepare``); a solve depends on
-its contact set alone, so the answers are the serial run's, bit for bit.
+Each engine has ``answers(chunks)``: the chunks' :class:`~grasp_ik_ros.cli.batch.Answers` in input
+order, ``chunk`` (lines a chunk), ``lost`` (the errors of a worker lost), ``description`` and
+``close()``. Every worker holds one solver, loaded once, the model fitted and warmed as the serial
+run's (``GraspSolver.prepare``); a solve depends on its contact set alone, so the answers are the
+serial run's, bit for bit.
 
 Local workers are forked from this process after it has loaded the solver (Linux: no second load,
-the memory shared copy-on-write until written; elsewhere they are spawned and load it themselves).
+the memory shared copy-on-write until written; elsewhere they are spawned and load it themselves),
+each fed through its own pipe by this process's one thread.
 Ray is imported only here and only for ``--ray`` (the optional extra ``grasp_ik_ros[ray]``): one
 actor per worker, each loading the solver from the :class:`~grasp_ik_ros.cli.batch.SolverSpec`
 (robot, hand and examples paths must exist on every node: the shipped ones always do), the input
@@ -16,13 +17,18 @@ streamed to them from here, each chunk to the actor with the fewest chunks in fl
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
+import queue
 import signal
 import sys
+import threading
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from collections import deque
+from collections.abc import Iterable, Iterator
+from concurrent.futures import Future
+from multiprocessing import connection
 
 from grasp_ik_ros.cli import batch
 from grasp_ik_ros.errors import InvalidParameterError
@@ -42,6 +48,10 @@ def engine(workers: int | None, ray: str | None, spec: batch.SolverSpec, robot, 
 
 
 # ---------------------------------------------------------------------------------------------- local processes
+class WorkerLost(RuntimeError):
+    """A local worker process ended (killed, out of memory) or failed outside a contact set's solve."""
+
+
 def _init_worker(spec: batch.SolverSpec | None, source: str) -> None:
     """A worker process's start: Ctrl-C is the parent's to handle; load the solver unless it was forked with it."""
     global _STATE
@@ -69,8 +79,50 @@ def _solve_chunk(chunk: batch.Chunk):
     return batch.answer_chunk(robot, solver, source, chunk)
 
 
+def _serve(conn, spec: batch.SolverSpec | None, source: str) -> None:
+    """A worker process: say it is ready, then answer each chunk received, in order, until None or the pipe closes.
+
+    Every message back is ``(True, answers)`` or ``(False, why)``: a chunk's sets never raise (each failure is
+    an answer), so ``False`` is a fault of the worker itself (the solver not loaded, an answer not sent). A thread
+    takes the chunks off the pipe as they come, so the parent's send of a large chunk never waits for a solve
+    (nor this worker's send of a large answer for the parent's send: no deadlock whatever the lines' sizes).
+    """
+    try:
+        _init_worker(spec, source)
+    except Exception as exc:  # noqa: BLE001 - said to the parent, which ends the run in one line
+        conn.send((False, f'could not load the solver: {type(exc).__name__}: {exc}'))
+        return
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    threading.Thread(target=_receive_all, args=(conn, inbox), daemon=True).start()
+    conn.send((True, None))
+    while (chunk := inbox.get()) is not None:
+        try:
+            reply = (True, _solve_chunk(chunk))
+        except Exception as exc:  # noqa: BLE001
+            reply = (False, f'{type(exc).__name__}: {exc}')
+        conn.send(reply)
+
+
+def _receive_all(conn, inbox: queue.SimpleQueue) -> None:
+    """A worker's receiving thread: each chunk into the inbox; None at the end (told, or the parent gone)."""
+    while True:
+        try:
+            chunk = conn.recv()
+        except (EOFError, OSError):
+            chunk = None
+        inbox.put(chunk)
+        if chunk is None:
+            return
+
+
 class LocalWorkers:
-    """``--workers N``: N processes of this machine (a process pool fed chunks in order)."""
+    """``--workers N``: N processes of this machine, each fed chunks through its own pipe.
+
+    This process only reads the input, sends each chunk (a few lines of text) to the worker with the fewest
+    chunks in flight (at most :data:`~grasp_ik_ros.cli.batch.QUEUED_PER_WORKER` each: one solved, the next
+    waiting in the pipe), and writes the answers in input order as soon as the oldest chunk's are back: no thread,
+    no pool, so the parent's share of the CPU stays small beside the workers' solves.
+    """
 
     def __init__(self, count: int, spec: batch.SolverSpec, robot, solver, source: str):
         global _STATE
@@ -78,23 +130,104 @@ class LocalWorkers:
         context = multiprocessing.get_context('fork' if fork else 'spawn')
         if fork:
             _STATE = (robot, solver, source)  # inherited by the forked workers
-        self.window = batch.WINDOW_PER_WORKER * count
         self.chunk = batch.CHUNK_LINES
+        self.queued = batch.QUEUED_PER_WORKER
+        self.window = batch.WINDOW_PER_WORKER * count  # chunks sent and not yet written, answered ones included
         self.description = f'{count} local worker processes'
-        self.lost = (BrokenProcessPool,)  # a worker died (killed, out of memory)
+        self.lost = (WorkerLost,)
         sys.stdout.flush()  # a forked worker flushes its copy of the buffers when it exits
         sys.stderr.flush()
-        self._pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker,
-                                         initargs=(None if fork else spec, source))
-        self._pool.submit(int).result()  # every worker started now, before this process starts any thread
+        self._workers: list[_Worker] = []
+        try:
+            for _ in range(count):
+                ours, theirs = context.Pipe()
+                process = context.Process(target=_serve, args=(theirs, None if fork else spec, source), daemon=True)
+                process.start()
+                theirs.close()
+                self._workers.append(_Worker(process, ours))
+            for worker in self._workers:
+                worker.receive()  # ready: loaded (spawned) or forked with the solver
+        except WorkerLost as exc:
+            self.close()
+            raise InvalidParameterError(f'a local worker could not start: {exc}') from None
 
-    def submit(self, chunk: batch.Chunk) -> Future:
-        """Queue the chunk for the next free worker."""
-        return self._pool.submit(_solve_chunk, chunk)
+    def answers(self, chunks: Iterable[batch.Chunk]) -> Iterator[batch.Answers]:
+        """Each chunk's answers, in input order, written as soon as they and those before them are back."""
+        chunks = iter(chunks)
+        back: dict[int, batch.Answers] = {}  # answers that came back before an older chunk's
+        sent = written = 0
+        more = True
+        while True:
+            while more and sent - written < self.window:
+                worker = min(self._workers, key=lambda w: len(w.inflight))
+                if len(worker.inflight) >= self.queued:
+                    break
+                chunk = next(chunks, None)
+                if chunk is None:
+                    more = False
+                    break
+                worker.send(sent, chunk)
+                sent += 1
+            if written == sent:
+                return
+            busy = {w.conn: w for w in self._workers if w.inflight}
+            for conn in connection.wait(list(busy)):
+                sequence, answers = busy[conn].receive()
+                back[sequence] = answers
+            while written in back:
+                yield back.pop(written)
+                written += 1
 
     def close(self) -> None:
-        """Cancel what is queued, let the workers finish their chunk and exit."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        """Stop the workers: idle ones are told to exit, one still solving is terminated (its answers not needed)."""
+        for worker in self._workers:
+            worker.stop()
+        for worker in self._workers:
+            worker.process.join(timeout=5)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
+        self._workers = []
+
+
+class _Worker:
+    """A local worker process, the parent's end of its pipe and the sequence numbers of its chunks in flight."""
+
+    def __init__(self, process, conn):
+        self.process, self.conn = process, conn
+        self.inflight: deque[int] = deque()
+
+    def send(self, sequence: int, chunk: batch.Chunk) -> None:
+        try:
+            self.conn.send(chunk)
+        except OSError as exc:  # BrokenPipeError: the worker is gone
+            raise WorkerLost(self._why(exc)) from None
+        self.inflight.append(sequence)
+
+    def receive(self):
+        """(sequence, answers) of this worker's oldest chunk in flight, or None for its ready message."""
+        try:
+            ok, value = self.conn.recv()
+        except (EOFError, OSError) as exc:
+            raise WorkerLost(self._why(exc)) from None
+        if not ok:
+            raise WorkerLost(f'worker process {self.process.pid}: {value}')
+        return (self.inflight.popleft(), value) if value is not None else None
+
+    def stop(self) -> None:
+        if self.inflight:
+            self.process.terminate()
+        else:
+            with contextlib.suppress(OSError):
+                self.conn.send(None)
+        self.conn.close()
+
+    def _why(self, exc: BaseException) -> str:
+        self.process.join(timeout=1)
+        code = self.process.exitcode
+        how = (f'killed by signal {-code}' if code is not None and code < 0 else
+               f'exited with status {code}' if code is not None else f'{type(exc).__name__}')
+        return f'worker process {self.process.pid} {how}'
 
 
 # ---------------------------------------------------------------------------------------------- Ray
@@ -147,6 +280,10 @@ class RayWorkers:
         if not quiet:
             print(f'ray: {count} actors on {where} ready in {self.startup_s:.1f} s (cluster {cluster_s:.1f} s, '
                   f'actors loading the solver {self.startup_s - cluster_s:.1f} s)', file=sys.stderr)
+
+    def answers(self, chunks: Iterable[batch.Chunk]) -> Iterator[batch.Answers]:
+        """Each chunk's answers, in input order (at most ``window`` chunks sent and not yet written)."""
+        return batch.in_order(chunks, self.submit, self.window)
 
     def submit(self, chunk: batch.Chunk) -> Future:
         """Send the chunk to the actor with the fewest chunks in flight."""

@@ -266,3 +266,50 @@ def test_chunks_start_small_and_keep_every_line_in_order_once():
     assert numbers == [i for i in range(4, 41) if i % 7]
     assert chunks[-1].last == 40
     assert [len(c.lines) for c in read_chunks(['{}\n'] * 3, size=8)] == [1, 2]
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='forked workers (the stand-in solve is inherited)')
+def test_local_workers_pass_large_lines_and_answers_in_order_without_deadlock(monkeypatch):
+    """Chunks and answers far above a pipe's buffer (64 KiB) both ways, solves of uneven length: all in order.
+
+    A worker that did not take its next chunk off the pipe while it solves would block the parent's send while
+    its own send of a large answer waits for the parent: the alarm ends such a hang as a failure. When a chunk is
+    read, fewer than the window's chunks were sent and not yet written, whatever order they came back in.
+    """
+    import signal
+
+    from grasp_ik_ros.cli import batch, workers
+
+    def stand_in(robot, solver, source, chunk):  # inherited by the forked workers: no robot needed
+        first = chunk.lines[0][0]
+        time.sleep(0.02 * (first % 3))  # uneven: later chunks come back before earlier ones
+        text = ''.join(f'{{"line": {n}, "echo": "{len(t)}", "pad": "{"x" * 150_000}"}}\n' for n, t in chunk.lines)
+        return batch.Answers(text, 0, chunk.last)
+
+    monkeypatch.setattr(batch, 'answer_chunk', stand_in)
+    lines = [f'{"y" * 200_000}{i}\n' for i in range(1, 61)]
+
+    def hung(*_):
+        raise TimeoutError('the local workers hung on large lines')
+
+    written, behind = [], []
+
+    def chunks():
+        for index, chunk in enumerate(batch.read_chunks(lines, size=4)):
+            behind.append(index - len(written))  # chunks sent before this one and not yet written
+            yield chunk
+
+    previous = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(60)
+    engine = workers.LocalWorkers(2, None, None, None, 'big.jsonl')
+    try:
+        for answers in engine.answers(chunks()):
+            written.append(answers)
+        got = [json.loads(row) for answers in written for row in answers.text.splitlines()]
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+        engine.close()
+    assert [g['line'] for g in got] == list(range(1, 61))
+    assert all(g['echo'] == str(len(lines[g['line'] - 1])) for g in got)
+    assert max(behind) < 2 * batch.WINDOW_PER_WORKER, behind  # the memory bound: answers wait only for older ones
