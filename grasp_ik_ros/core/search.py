@@ -67,6 +67,21 @@ WINNER_ITERATIONS = 12
 
 
 
+#: ``np.arange(ZOOM_VALUES)`` as floats (:func:`_zoom_values`).
+_ZOOM_INDEX = np.arange(ZOOM_VALUES, dtype=float)
+
+
+def _zoom_values(lo: float, hi: float) -> np.ndarray:
+    """``np.linspace(lo, hi, ZOOM_VALUES)`` for ``lo < hi``: its operations (``i * step + lo``, the end ``hi``)."""
+    step = (hi - lo) / (ZOOM_VALUES - 1)
+    if not step > 0.0:  # (a denormal range: numpy's own special case)
+        return np.linspace(lo, hi, ZOOM_VALUES)
+    y = _ZOOM_INDEX * step
+    y += lo
+    y[-1] = hi
+    return y
+
+
 class SearchContext:
     """One search: the references (the T examples or the home posture), the tree and the query's preferences.
 
@@ -95,6 +110,7 @@ class SearchContext:
         self.posture = preferences.posture
         self._ref_postures = robot.postures_of(refs.joints)
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
+        self._votes: dict = {}  # assignment -> its :meth:`_assignment_votes` term (the preferences do not change)
         #: Branch and bound on (k_best 1): assignments whose bound reaches the best leaf are not searched.
         self.bounded = True
         #: Whether the bound left an assignment or a first level's leaves unsearched (the solver searches them
@@ -253,12 +269,24 @@ class SearchContext:
         values = [k.value for k in self.tree.children(leaf)]
         if self.params.k_best == 1 and values and self._first_level_bound(leaf, values) >= best:
             return np.zeros((0, len(self.solver.robot.joints)))
-        sols = complete(values, self.params.resolution)
-        if sols is None:
+        qs = self._batch_leaves(aik, values)
+        if qs is None:
             return None
-        qs = np.concatenate(sols) if sols else np.zeros((0, len(self.solver.robot.joints)))
         self.tree.count_batch_leaves(len(qs))
         return qs if len(qs) else None
+
+    def _batch_leaves(self, aik, values) -> np.ndarray | None:
+        """``(k, m)`` the leaves ``aik.first_level_leaves`` gives below ``values``, concatenated (None: none batched).
+
+        From its ``first_level_rows`` when it has one (the same leaves as one array).
+        """
+        rows = getattr(aik, 'first_level_rows', None)
+        if rows is not None:
+            return rows(values, self.params.resolution)
+        sols = aik.first_level_leaves(values, self.params.resolution)
+        if sols is None:
+            return None
+        return np.concatenate(sols) if sols else np.zeros((0, len(self.solver.robot.joints)))
 
     def _first_level_bound(self, leaf: Node, values: list) -> float:
         """A lower bound of the cost of every leaf below ``leaf`` whose first joint takes one of ``values``.
@@ -288,7 +316,7 @@ class SearchContext:
         ts = np.argmin(total, axis=1)
         postures = robot.postures_of(qs)
         off = self.preferences.posture_costs(postures)
-        cost = total[np.arange(len(qs)), ts] + self.params.posture_weight * off
+        cost = total.min(axis=1) + self.params.posture_weight * off  # (the values at ts)
         prev = self.previous
         # (only when the last choice has no warm leaf: that one follows the contacts continuously, a grid leaf does not)
         last = prev is not None and self._warm is None and tuple(assignment) == tuple(prev.assignment)
@@ -299,7 +327,9 @@ class SearchContext:
             if first not in keep:
                 keep.append(first)
         # the kept leaves' terms as :meth:`total` gives them (the same operations), the per-example ones once
-        vote = float(self._assignment_votes([assignment])[0])
+        vote = self._votes.get(assignment)
+        if vote is None:
+            vote = self._votes[assignment] = float(self._assignment_votes([assignment])[0])
         d_t = self.d_t(assignment[0])
         kept_ts = ts[keep].tolist()
         a_terms = {t: self.a_term(assignment, t) for t in set(kept_ts)}
@@ -608,8 +638,8 @@ class SearchContext:
         """
         best = min(cands, key=lambda c: (self._effective(c), c.assignment))
         leaf = self.tree.assignment_leaf(best.assignment)
-        complete = getattr(self.tree.assignment_ik(best.assignment), 'first_level_leaves', None)
-        if leaf is None or complete is None:
+        aik = self.tree.assignment_ik(best.assignment)
+        if leaf is None or getattr(aik, 'first_level_leaves', None) is None:
             pts = self.tree.contacts.points[list(best.assignment)][None]
             q = refine_leaves(self.solver.robot, best.q[None], self.ex_q[[best.example_index]], pts, self.w_j,
                               iterations=WINNER_ITERATIONS)
@@ -626,9 +656,8 @@ class SearchContext:
         for _ in range(ZOOM_ROUNDS):
             if not hi > lo:
                 break
-            sols = complete(np.linspace(lo, hi, ZOOM_VALUES), self.params.resolution)
-            qs = np.concatenate(sols) if sols else np.zeros((0, len(self.solver.robot.joints)))
-            if not len(qs):
+            qs = self._batch_leaves(aik, _zoom_values(lo, hi))
+            if qs is None or not len(qs):
                 break
             self.tree.count_batch_leaves(len(qs))
             costs = self._costs(best.assignment, qs)

@@ -96,7 +96,8 @@ class Preferences:
         if not self.postures:
             return np.zeros(len(postures))
         top = max(self.postures.values())
-        return np.array([1.0 - self.postures.get(p, 0.0) / top for p in postures])
+        per = {p: 1.0 - self.postures.get(p, 0.0) / top for p in set(postures)}  # (a robot has few postures)
+        return np.array([per[p] for p in postures])
 
     def assignment_costs(self, assignments) -> np.ndarray:
         """``(N,)`` ``1 - P(a) / max P`` of each assignment (0 for all when the model says nothing)."""

@@ -319,16 +319,41 @@ class PlanarAssignmentIK:
         """
         if self.robot.index(self.robot.hierarchy[0]) != self.spread.param_joint:
             return None
-        vals = np.asarray(values, dtype=float).reshape(-1)
+        return self._per_value(*self._first_level(values, resolution))
+
+    def _per_value(self, vals, ev, extras) -> list[np.ndarray]:
         m = len(self.robot.joints)
         out = [np.zeros((0, m))] * len(vals)  # (one empty array for every value without a leaf: nothing to write)
-        if self.pruned or not len(vals):
-            return out
-        ev = self.spread.evaluate(vals)
-        if ev.ok.any():  # each value's feasible rows in branch order: one gather, split per value
+        if ev is not None and ev.ok.any():  # each value's feasible rows in branch order: one gather, split per value
             rows = ev.q[ev.ok]
             ends = np.cumsum(ev.ok.sum(axis=1)).tolist()
             out = [rows[lo:hi] for lo, hi in zip([0] + ends[:-1], ends)]
+        for at, extra in extras:
+            for k in at:
+                out[k] = np.concatenate([out[k], extra])
+        return out
+
+    def first_level_rows(self, values, resolution: int = 20) -> np.ndarray | None:
+        """:meth:`first_level_leaves` as one ``(k, m)`` array: each value's leaves in turn (the lists concatenated).
+
+        The search's batches take them so (the per-value split and its concatenation are not made); None as there.
+        """
+        if self.robot.index(self.robot.hierarchy[0]) != self.spread.param_joint:
+            return None
+        vals, ev, extras = self._first_level(values, resolution)
+        if ev is None:
+            return np.zeros((0, len(self.robot.joints)))
+        if not extras:
+            return ev.q[ev.ok]  # (value-major, branch order: the per-value rows one after the other)
+        return np.concatenate(self._per_value(vals, ev, extras))
+
+    def _first_level(self, values, resolution: int):
+        """``(values, spread evaluation or None, [(value indices, leaves)] of the sliding families at them)``."""
+        vals = np.asarray(values, dtype=float).reshape(-1)
+        if self.pruned or not len(vals):
+            return vals, None, []
+        ev = self.spread.evaluate(vals)
+        extras = []
         for fam in self.families[1:]:
             at = np.nonzero(np.abs(vals - fam.abduction) <= 1e-12)[0] if fam.abduction is not None else []
             if not len(at):
@@ -339,10 +364,8 @@ class PlanarAssignmentIK:
                 continue
             lam = merge_domain('slide', pts, ivs).discretize(resolution)
             fev = fam.evaluate(lam)
-            extra = fev.q[fev.ok]
-            for k in at:
-                out[k] = np.concatenate([out[k], extra])
-        return out
+            extras.append((at, fev.q[fev.ok]))
+        return vals, ev, extras
 
     def all_solutions(self, resolution: int = 20) -> np.ndarray:
         """Every leaf of the full tree at ``resolution``: (L, m) joint vectors (for tests, statistics)."""

@@ -48,6 +48,10 @@ SMALL_BATCH = 4
 SPREAD_BRANCHES = 4
 
 
+#: :mod:`~grasp_ik_ros.robots.scara.compiled` once :func:`compiled_kernel` has imported it.
+_COMPILED = None
+
+
 def compiled_kernel(ik, name: str = 'spread3'):
     """A compiled function of :mod:`~grasp_ik_ros.robots.scara.compiled` (``spread3``, ``slide3``, ...), or None.
 
@@ -56,8 +60,12 @@ def compiled_kernel(ik, name: str = 'spread3'):
     call; the hand's constants are packed once per partial IK of a three-finger hand
     (``ik._packed_hand``; ``ik`` None: no hand needed).
     """
-    from grasp_ik_ros.robots.scara import compiled
+    global _COMPILED
+    compiled = _COMPILED
+    if compiled is None:  # (the import statement's lookup costs a microsecond a call: ~10 calls a solve)
+        from grasp_ik_ros.robots.scara import compiled
 
+        _COMPILED = compiled
     if not compiled.enabled():
         return None
     if ik is not None and ik.hand.n_fingers == 3 and getattr(ik, '_packed_hand', None) is None:
