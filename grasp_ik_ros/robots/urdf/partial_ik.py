@@ -225,11 +225,14 @@ class NumericContactIK:
         resolution completed as the tree will ask for them. The answers are those
         :meth:`NumericAssignmentIK.domain` gives one by one.
         """
-        todo = []
+        todo, asked = [], set()
         for assignment, prefix in requests:
             aik = self.assignment(assignment)
             prefix = tuple(float(v) for v in prefix)
-            if aik.feasible() and len(prefix) < len(aik.order) and prefix not in aik.domains:
+            # a node the frontier holds for several descents (towards several references) is asked for once
+            if (aik.feasible() and len(prefix) < len(aik.order) and prefix not in aik.domains
+                    and (aik.assignment, prefix) not in asked):
+                asked.add((aik.assignment, prefix))
                 todo.append(aik._prefetch(prefix, int(resolution)))
         if todo:
             self.run(together(todo))
