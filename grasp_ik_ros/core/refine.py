@@ -63,14 +63,16 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
     floor = FLOOR * spans
     eps = 1e-9 * max(float(w.max()), 1e-12) / spans  # joints of no weight move freely, but not without bound
     active = np.ones(k, dtype=bool)
+    ridge = None
     for _ in range(iterations):
         if not active.any():
             break
         idx = np.flatnonzero(active)
+        every = len(idx) == k  # no row left yet: the arrays themselves, not copies
         qa = q[idx]
         tips, jac = robot.fingertip_jacobian(qa)
-        r = (tips - points[idx]).reshape(len(idx), -1)
-        d = qa - targets[idx]
+        r = (tips - (points if every else points[idx])).reshape(len(idx), -1)
+        d = qa - (targets if every else targets[idx])
         h = w / np.maximum(np.abs(d), floor) + eps  # (K, m) the IRLS weights of the L1 term
         hinv = 1.0 / h
         # joints on a limit whose unconstrained pull goes past it are held there
@@ -80,13 +82,15 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         # x = -d + Hinv J^T mu with J x = -r: (J Hinv J^T) mu = J d - r
         jh = jac * hinv[:, None, :]
         a = jh @ np.swapaxes(jac, 1, 2)
-        a += 1e-12 * np.eye(a.shape[-1]) * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
+        if ridge is None:
+            ridge = 1e-12 * np.eye(a.shape[-1])
+        a += ridge * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
         rhs = np.einsum('kij,kj->ki', jac, dfree) - r
         mu = np.linalg.solve(a, rhs[..., None])[..., 0]
         x = np.einsum('kij,ki->kj', jh, mu) - dfree
         big = np.max(np.abs(x), axis=1)
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
-        q[idx] = np.clip(qa + x, lower, upper)
+        q[idx] = np.minimum(np.maximum(qa + x, lower), upper)  # np.clip's values, without its overhead
         active[idx[big < 1e-9]] = False
     q, errors = onto_contacts(robot, q, points, lower, upper, ONTO_ITERATIONS, error=error)
     return (q, errors) if with_error else q
@@ -100,6 +104,7 @@ def onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, u
     ``scale`` (m,): the steps are of minimum norm in ``q / scale`` (a joint of a larger scale moves more; default 1).
     """
     s = np.ones(q.shape[-1]) if scale is None else np.asarray(scale, dtype=float)
+    ridge = 1e-9 * np.eye(points.shape[-2] * points.shape[-1])  # (n d, n d): the rows of the contacts
     for step in range(iterations + 1):
         tips, jac = robot.fingertip_jacobian(q)
         errors = np.max(np.linalg.norm(tips - points, axis=-1), axis=-1)
@@ -108,9 +113,9 @@ def onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, u
         r = (tips - points).reshape(len(q), -1)
         js = jac * s
         a = js @ np.swapaxes(js, 1, 2)
-        a += 1e-9 * np.eye(a.shape[-1]) * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
+        a += ridge * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
         x = -s * np.einsum('kji,kj->ki', js, np.linalg.solve(a, r[..., None])[..., 0])  # S (JS)^T (JS (JS)^T)^-1 r
         big = np.max(np.abs(x), axis=1)  # near a singular arm a full step would leave for another branch
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
-        q = np.clip(q + x, lower, upper)
+        q = np.minimum(np.maximum(q + x, lower), upper)
     return q, errors
