@@ -8,6 +8,7 @@ can still put every fingertip on its contact.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
@@ -67,6 +68,11 @@ class JointDomain:
         parts = [self.values]
         lengths = self.intervals[:, 1] - self.intervals[:, 0]
         total = float(lengths.sum())
+        if len(lengths) == 1 and not len(self.values):  # one range (the common case): its grid, when increasing
+            k = max(2, int(round(resolution * lengths[0] / total)))
+            grid = _linspace(float(self.intervals[0, 0]), float(self.intervals[0, 1]), k)
+            if (grid[1:] > grid[:-1]).all():
+                return grid  # (sorted and distinct: what the general lines below leave of it)
         for (lo, hi), ln in zip(self.intervals, lengths):
             k = max(2, int(round(resolution * ln / total)))
             parts.append(np.linspace(lo, hi, k))
@@ -78,6 +84,17 @@ class JointDomain:
         if len(self.values) and np.min(np.abs(self.values - value)) <= tol:
             return True
         return bool(np.any((self.intervals[:, 0] - tol <= value) & (value <= self.intervals[:, 1] + tol)))
+
+
+def _linspace(lo: float, hi: float, k: int) -> np.ndarray:
+    """``np.linspace(lo, hi, k)`` (k >= 2) by its own operations (``i * step + lo``, the end ``hi``), less Python."""
+    step = (hi - lo) / (k - 1)
+    if not step != 0.0 or not math.isfinite(step):  # (numpy's special case of a zero step; NaN and inf: numpy's)
+        return np.linspace(lo, hi, k)
+    y = np.arange(k, dtype=float) * step
+    y += lo
+    y[-1] = hi
+    return y
 
 
 def merge_domain(joint: str, values: list[float], intervals: list[tuple[float, float]],
