@@ -404,15 +404,27 @@ class ScanRecord:
 VERIFY_FOLLOW_STEPS = 5
 #: Most completions kept per value (a family of solutions, near a singular configuration, has no end).
 MAX_COMPLETIONS = 12
+#: Up to this many rows :func:`distinct` compares every pair in one array (above: row by row).
+DISTINCT_MATRIX_ROWS = 256
 
 
 def distinct(q: np.ndarray, tol: float = 1e-6, limit: int = MAX_COMPLETIONS) -> np.ndarray:
     """The first ``limit`` rows of q that differ from every earlier kept row by more than ``tol`` in some joint."""
     if len(q) <= 1:
         return q
-    keep: list[int] = []
-    for i in range(len(q)):
-        if not any(np.max(np.abs(q[i] - q[k])) <= tol for k in keep):
+    if len(q) > DISTINCT_MATRIX_ROWS:  # bounded memory: each row against the kept ones
+        keep = [0]
+        for i in range(1, len(q)):
+            if len(keep) == limit:
+                break
+            if not np.any(np.max(np.abs(q[i] - q[keep]), axis=1) <= tol):
+                keep.append(i)
+        return q[keep]
+    # every pair's largest joint difference at once (the same numbers as pair by pair), then the greedy pass
+    close = (np.max(np.abs(q[:, None, :] - q[None, :, :]), axis=2) <= tol).tolist()
+    keep = []
+    for i, row in enumerate(close):
+        if not any(row[k] for k in keep):
             keep.append(i)
             if len(keep) == limit:
                 break
