@@ -67,6 +67,8 @@ WINNER_ITERATIONS = 12
 
 
 
+#: ``x.sum(axis)`` without np.sum's wrapper (the same reduction).
+_SUM = np.add.reduce
 #: ``np.arange(ZOOM_VALUES)`` as floats (:func:`_zoom_values`).
 _ZOOM_INDEX = np.arange(ZOOM_VALUES, dtype=float)
 
@@ -111,6 +113,8 @@ class SearchContext:
         self._ref_postures = robot.postures_of(refs.joints)
         self._fixed: dict | None = None  # assignment -> fixed_terms, when computed for every assignment at once
         self._votes: dict = {}  # assignment -> its :meth:`_assignment_votes` term (the preferences do not change)
+        self._d_ts: dict = {}  # contact -> :meth:`d_t` as floats; assignment -> {t: :meth:`a_term`} (_ranked's)
+        self._a_terms: dict = {}
         #: Branch and bound on (k_best 1): assignments whose bound reaches the best leaf are not searched.
         self.bounded = True
         #: Whether the bound left an assignment or a first level's leaves unsearched (the solver searches them
@@ -330,15 +334,20 @@ class SearchContext:
         vote = self._votes.get(assignment)
         if vote is None:
             vote = self._votes[assignment] = float(self._assignment_votes([assignment])[0])
-        d_t = self.d_t(assignment[0])
+        d_t = self._d_ts.get(assignment[0])
+        if d_t is None:
+            d_t = self._d_ts[assignment[0]] = self.d_t(assignment[0]).tolist()
         kept_ts = ts[keep].tolist()
-        a_terms = {t: self.a_term(assignment, t) for t in set(kept_ts)}
-        j_terms = np.sum(self.w_j * np.abs(qs[keep] - self.ex_q[kept_ts]), axis=1).tolist()
+        a_terms = self._a_terms.setdefault(assignment, {})
+        for t in kept_ts:
+            if t not in a_terms:
+                a_terms[t] = self.a_term(assignment, t)
+        j_terms = _SUM(self.w_j * np.abs(qs[keep] - self.ex_q[kept_ts]), axis=1).tolist()  # (np.sum's reduction)
         out = []
         for i, t, j_term in zip(keep, kept_ts, j_terms):
             f_term = self.w_f * float(self.d_f[t])
             posture = self.params.posture_weight * float(off[i])
-            terms = {'features': f_term, 'assignment': a_terms[t], 'joints': j_term, 'd_T': float(d_t[t]),
+            terms = {'features': f_term, 'assignment': a_terms[t], 'joints': j_term, 'd_T': d_t[t],
                      'posture': posture, 'assignment_vote': vote}
             out.append(Candidate(assignment, qs[i].copy(), t, f_term + a_terms[t] + j_term + posture + vote, terms,
                                  None, bool(last and postures[i] == prev.posture)))

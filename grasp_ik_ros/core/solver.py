@@ -260,8 +260,10 @@ class GraspSolver:
         alts = []
         seen = set()
         first_violations: list[str] = []
+        passed = ctx._verdicts  # candidates the search's bar already checked (the same check): id -> passed
         for c in cands:
-            found = r.violations(c.q, tree.contacts, c.assignment, params.friction, params.tolerance)
+            found = [] if passed.get(id(c)) else r.violations(c.q, tree.contacts, c.assignment, params.friction,
+                                                              params.tolerance)
             if found:
                 first_violations = first_violations or found
                 continue
