@@ -38,8 +38,6 @@ RAY_CHUNK_LINES = 32
 #: Chunks a local worker has at a time: one it solves and the next, waiting in its pipe (no idle gap between two).
 QUEUED_PER_WORKER = 2
 #: Chunks sent and not yet written, per worker: the answers back before an older chunk's wait for it (memory bound).
-#: The Ray engine writes the oldest chunk's answers only when the window is full or the input ends, so a bigger
-#: window there holds more answers back while a slow input (a pipe, a FIFO) is read.
 WINDOW_PER_WORKER = 3
 #: How an answer line of a failed set starts (``json.dumps`` of the answer dict, ``success`` first).
 _FAILED = '{"success": false'
@@ -211,11 +209,17 @@ def read_chunks(handle: Iterable[str], after: int = 0, size: int = CHUNK_LINES) 
 
 
 def in_order(chunks: Iterable[Chunk], submit: Callable[[Chunk], Future], window: int) -> Iterator[Answers]:
-    """Each chunk's answers in input order, at most ``window`` chunks submitted and not yet yielded."""
+    """Each chunk's answers in input order, at most ``window`` chunks submitted and not yet yielded.
+
+    The answers done are yielded before the next chunk is read (a slow input holds back only those still
+    being solved); when the window is full, the oldest chunk's are waited for.
+    """
     pending: deque[Future] = deque()
     for chunk in chunks:
         pending.append(submit(chunk))
         if len(pending) >= window:
+            yield pending.popleft().result()
+        while pending and pending[0].done():
             yield pending.popleft().result()
     while pending:
         yield pending.popleft().result()

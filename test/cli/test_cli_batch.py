@@ -313,3 +313,34 @@ def test_local_workers_pass_large_lines_and_answers_in_order_without_deadlock(mo
     assert [g['line'] for g in got] == list(range(1, 61))
     assert all(g['echo'] == str(len(lines[g['line'] - 1])) for g in got)
     assert max(behind) < 2 * batch.WINDOW_PER_WORKER, behind  # the memory bound: answers wait only for older ones
+
+
+def test_in_order_yields_the_answers_done_before_reading_on():
+    """The Ray engine's ordering: chunks whose answers are done are yielded before the next chunk is read."""
+    from concurrent.futures import Future
+
+    from grasp_ik_ros.cli.batch import Answers, Chunk, in_order
+
+    futures: list[Future] = []
+    read_when = []  # for each chunk read: how many answers were yielded before it
+
+    def submit(chunk):
+        futures.append(Future())
+        if chunk.last % 2 or chunk.last == 10:  # odd chunks (and the last) are done at once, even ones when the next
+            # is submitted
+            futures[-1].set_result(Answers(f'{chunk.last}\n', 0, chunk.last))
+        if len(futures) > 1 and not futures[-2].done():
+            futures[-2].set_result(Answers(f'{chunk.last - 1}\n', 0, chunk.last - 1))
+        return futures[-1]
+
+    yielded = []
+
+    def chunks():
+        for n in range(1, 11):
+            read_when.append(len(yielded))
+            yield Chunk(((n, '{}'),), n)
+
+    for answers in in_order(chunks(), submit, window=6):
+        yielded.append(answers.last)
+    assert yielded == list(range(1, 11))
+    assert read_when == [0, 1, 1, 3, 3, 5, 5, 7, 7, 9]  # never more than the one chunk in flight held back
