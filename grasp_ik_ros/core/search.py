@@ -125,6 +125,16 @@ class SearchContext:
         #: id of a candidate -> whether it passed the answer's check (:meth:`_verified_bar`).
         self._verdicts: dict[int, bool] = {}
         self._bar: tuple | None = None  # ((list, length) seen, the bar) of the last _verified_bar
+        #: The unchecked bar (set by the solver: k_best 1, a fresh imitate solve): :meth:`_verified_bar` is the cheapest
+        #: leaf so far, checked or not (``unchecked`` when it was asked). It prunes at least as much as the checked
+        #: bar, and only assignments whose every leaf costs at least as much as the cheapest leaf kept, so when the
+        #: cheapest candidate passes the answer's check and no tree was descended (``descended``: the descents
+        #: and their retries start from the candidates), it is the answer the checked bar gives: the solver keeps it
+        #: then, and else searches again with the checked bar (one check fewer a solve, the same answers).
+        self.unchecked_bar = False
+        self.unchecked = False
+        self.descended = False
+        self.first_passed = False  # (the solver's: whether the answer was the cheapest candidate)
 
     # -- costs
     def d_t(self, contact: int) -> np.ndarray:
@@ -421,11 +431,14 @@ class SearchContext:
                         best = min([best] + [self._effective(c) for c in found])
                 else:
                     batch.append((assignment, leaf, self._descent_targets(assignment)))
+            self.descended |= bool(batch)
             for found in self._descend_batch(batch, spread):
                 cands.extend(found)
                 best = min([best] + [self._effective(c) for c in found])
-        cands.extend(self._posture_retry(cands))
-        cands.extend(self._from_references(cands))
+        for more in (self._posture_retry, self._from_references):
+            found = more(cands)
+            self.descended |= bool(found)
+            cands.extend(found)
         cands.extend(self._refined(cands))
         return cands
 
@@ -475,6 +488,9 @@ class SearchContext:
         pruned the assignment of the cheapest answer in some solves and not in others: a noisy copy of a set could
         change the answer's assignment while its optimum stayed (UR5 + Allegro stream, ``bench.stability``).
         """
+        if self.unchecked_bar:
+            self.unchecked = True
+            return min([math.inf] + [self._effective(c) for c in cands])
         if self._bar is not None and self._bar[0] == (id(cands), len(cands)):  # the list only grows: none new
             return self._bar[1]
         robot, contacts, params = self.solver.robot, self.tree.contacts, self.params

@@ -207,6 +207,9 @@ class GraspSolver:
         else:
             prefs = self.preference_model().predict(refs.query)
         ctx = SearchContext(self, refs, params, tree, prefs, previous)
+        # a partial IK whose leaves all come batched (``batched_leaves``, no tree descended): the unchecked bar first
+        ctx.unchecked_bar = (params.mode is SearchMode.IMITATE and params.k_best == 1 and previous is None
+                             and getattr(tree.ctx, 'batched_leaves', False))
         cands = ctx.search() if params.mode is SearchMode.IMITATE or tree.feasible_assignments else []
         if not cands:  # every assignment was decided infeasible
             res = self._fail(tree.ctx.infeasible_reason(), params, t0, tree)
@@ -214,6 +217,10 @@ class GraspSolver:
             return res
         search_ms = (time.perf_counter() - ts) * 1e3
         res = self._result(ctx, cands, params, t0, feat_ms, search_ms)
+        if ctx.unchecked and (ctx.descended or not res.success or not ctx.first_passed):
+            # the unchecked bar pruned and its answer is not surely the checked bar's (SearchContext.unchecked_bar)
+            ctx = SearchContext(self, refs, params, tree, prefs, previous)
+            res = self._result(ctx, ctx.search(), params, t0, feat_ms, (time.perf_counter() - ts) * 1e3)
         if not res.success and res.reason.startswith(CHECK_FAILED) and ctx.pruned:
             # the bound that left assignments unsearched came from leaves that failed the check: search them all
             ctx = SearchContext(self, refs, params, tree, prefs, previous)
@@ -279,6 +286,7 @@ class GraspSolver:
                              'posture': key[1], 'example': ctx.refs.example_id(c.example_index)})
             if len(alts) >= params.k_best - 1:
                 break
+        ctx.first_passed = best is not None and best is cands[0]
         if best is None:
             stats['time_ms'] = (time.perf_counter() - t0) * 1e3
             why = ('; '.join(first_violations[:3]) if first_violations else 'no candidate')

@@ -149,3 +149,43 @@ def test_the_assignment_term_orders_the_assignments_search(panda):
         ctx = context(psolver, contacts, prefs)
         fixed = ctx.every_fixed_terms([preferred, other]) + ctx._assignment_votes([preferred, other])[:, None]
         assert fixed[0].min() < fixed[1].min()
+
+
+
+def test_the_unchecked_bar_gives_the_checked_bars_answers(solver, monkeypatch):
+    # the SCARA's batched leaves are searched with the unchecked bar first (one check fewer); with the checked one
+    # (the flag off) the same answers. Also when the answer's assignment passes the check only above the best leaf of
+    # another assignment, which the unchecked bar left out: the solver then searches again with the checked bar.
+    from grasp_ik_ros.robots.scara.partial_ik import ContactIK
+
+    sets = [ContactSet.from_dict(e['contacts']) for e in GOLDEN['held_out']]
+    sets = [c for c in sets if {tuple(a['assignment']) for a in solver.solve(c, k_best=4).alternatives}
+            - {solver.solve(c).assignment}][:3]
+    assert sets, 'the sets need a second feasible assignment'
+    robot = type(solver.robot)
+    check = robot.violations
+    floor = {}
+    for c in sets:
+        res = solver.solve(c, k_best=4)
+        other = min(a['cost'] for a in res.alternatives if tuple(a['assignment']) != res.assignment)
+        floor[id(c)] = (res.assignment, other + 0.05)
+
+    def picky(self, q, contacts, assignment, *args, **kwargs):  # the answer's assignment below that floor fails
+        found = check(self, q, contacts, assignment, *args, **kwargs)
+        a, cost = floor.get(id(contacts), (None, 0.0))
+        if a == tuple(assignment) and solver.leaf_cost(contacts, assignment, q) < cost:
+            return found + ['refused']
+        return found
+
+    def answers():
+        return [(r.success, r.assignment, r.positions, r.cost) for r in (solver.solve(c) for c in sets)]
+
+    for refuse in (False, True):
+        if refuse:
+            monkeypatch.setattr(robot, 'violations', picky)
+        unchecked = answers()
+        with monkeypatch.context() as m:
+            m.setattr(ContactIK, 'batched_leaves', False)
+            checked = answers()
+        assert unchecked == checked
+    assert all(ok and a != floor[id(c)][0] for c, (ok, a, _q, _cost) in zip(sets, unchecked))

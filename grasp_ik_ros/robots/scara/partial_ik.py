@@ -114,6 +114,9 @@ class ContactIK(BatchEvaluation, PointEvaluation, BranchScan, ExtraFingerScan, P
     #: bound leaves most assignments undecided, and one assignment's first scan costs a sixth of the six's batched
     #: (0.07 against 0.45 ms a contact set), so the batch is made only where every assignment is decided.
     lazy_assignments = True
+    #: Every assignment's leaves come batched from ``first_level_leaves`` (no tree is descended): the solver may search
+    #: with the unchecked bar first (``SearchContext.unchecked_bar``: the same answers, one check fewer a solve).
+    batched_leaves = True
 
     def __init__(self, ik: PlanarHandIK, contacts: ContactSet):
         """Store the contact set; nothing is computed until asked."""
