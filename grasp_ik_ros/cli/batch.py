@@ -19,6 +19,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import select
+import stat
 import sys
 import time
 from collections import deque
@@ -30,8 +32,15 @@ from pathlib import Path
 from grasp_ik_ros.cli import inputs
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
 
-#: Contact set lines sent to a local worker at a time (a SCARA solve is ~2 ms, a Panda's ~20: tens of ms a chunk).
+#: Contact set lines sent at a time until a local worker's solve time is known, and by this process.
 CHUNK_LINES = 8
+#: A local worker's chunk lasts about this long once its solve time is known (its lines: this over the seconds a set,
+#: 1 to CHUNK_MAX_LINES): each chunk costs both processes wake-ups (a SCARA set is ~2.5 ms: 40 lines, a Panda's ~40 ms:
+#: 2), and the last chunks leave a worker idle for about as long.
+CHUNK_SECONDS = 0.1
+CHUNK_MAX_LINES = 64
+#: In the lines :func:`read_chunks` reads: nothing more has arrived yet (a pipe's writer is slower than the solves).
+STALL = None
 #: Lines sent to a Ray actor at a time: a Ray call costs more (2000 SCARA sets on 2 loaded cores, chunks of 8 -> 32
 #: lines: 86 -> 106 sets/s; the local workers 100 -> 106, within the noise).
 RAY_CHUNK_LINES = 32
@@ -189,19 +198,57 @@ def answer_chunk(robot, solver, source: str, chunk: Chunk) -> Answers:
                    chunk.last)
 
 
-def read_chunks(handle: Iterable[str], after: int = 0, size: int = CHUNK_LINES) -> Iterator[Chunk]:
+def input_lines(handle) -> Iterator[str | None]:
+    """The lines of an input; from a pipe, a FIFO or a terminal also :data:`STALL` whenever no more has arrived yet.
+
+    A regular file is read as it is (it never stalls). Another input is read from its descriptor as the bytes
+    come, split at newlines (each line decoded alone, bad bytes replaced), so that the lines read so far can be
+    sent to be solved while its writer is slower than the solves.
+    """
+    try:
+        regular = stat.S_ISREG(os.fstat(handle.fileno()).st_mode) or sys.platform == 'win32'
+    except (AttributeError, OSError, ValueError):  # not a file of the system (a list, a StringIO)
+        regular = True
+    if regular:
+        yield from handle
+        return
+    fd, rest = handle.fileno(), b''
+    while True:
+        if not select.select([fd], [], [], 0)[0]:
+            yield STALL
+        block = os.read(fd, 1 << 16)  # waits for the next bytes, b'' at the end
+        if not block:
+            break
+        *rows, rest = (rest + block).split(b'\n')
+        for row in rows:
+            yield row.decode('utf-8', errors='replace') + '\n'
+    if rest:
+        yield rest.decode('utf-8', errors='replace')
+
+
+def read_chunks(handle: Iterable[str | None], after: int = 0,
+                size: int | Callable[[], int] = CHUNK_LINES) -> Iterator[Chunk]:
     """Chunks of the non-empty lines of ``handle`` numbered above ``after``, read as they are needed.
 
-    The first chunks are smaller (1, 2, 4, ... lines, up to ``size``): the first answer is written after one
-    solve, not after a whole chunk's (a Panda chunk of 8 is ~0.3 s), and each worker gets work at once.
+    The first chunks are smaller (1, 2, 4, ... lines, up to ``size``, a number or a function giving the current
+    one): the first answer is written after one solve, not after a whole chunk's (a Panda chunk of 8 is ~0.3 s),
+    and each worker gets work at once. A :data:`STALL` in the lines (:func:`input_lines`: nothing more has
+    arrived yet) sends the lines read so far as a chunk, whatever its size.
     """
+    size_now = size if callable(size) else (lambda: size)
     lines: list[tuple[int, str]] = []
     number, want, sent = 0, 1, after
-    for number, line in enumerate(handle, 1):
+    for line in handle:
+        if line is STALL:
+            if lines:
+                yield Chunk(tuple(lines), number)
+                lines, sent = [], number
+            continue
+        number += 1
         if number <= after or not line.strip():
             continue
         lines.append((number, line))
-        if len(lines) >= min(want, size):
+        if len(lines) >= min(want, size_now()):
             yield Chunk(tuple(lines), number)
             lines, want, sent = [], want * 2, number
     if lines or number > sent:  # the rest, or trailing blank lines: the last line number is said
@@ -308,7 +355,7 @@ def run(args: argparse.Namespace, spec: SolverSpec, robot, solver) -> int:
     started, solved, count = time.perf_counter(), 0, 0
     try:
         with handle:
-            for answers in engine.answers(read_chunks(handle, after, engine.chunk)):
+            for answers in engine.answers(read_chunks(input_lines(handle), after, engine.chunk)):
                 out.write(answers.text)
                 out.flush()
                 failed += answers.failed

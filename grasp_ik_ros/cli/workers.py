@@ -82,8 +82,9 @@ def _solve_chunk(chunk: batch.Chunk):
 def _serve(conn, spec: batch.SolverSpec | None, source: str) -> None:
     """A worker process: say it is ready, then answer each chunk received, in order, until None or the pipe closes.
 
-    Every message back is ``(True, answers)`` or ``(False, why)``: a chunk's sets never raise (each failure is
-    an answer), so ``False`` is a fault of the worker itself (the solver not loaded, an answer not sent). A thread
+    Every message back is ``(True, (answers, seconds a line))`` or ``(False, why)``: a chunk's sets never raise
+    (each failure is an answer), so ``False`` is a fault of the worker itself (the solver not loaded, an answer
+    not sent). A thread
     takes the chunks off the pipe as they come, so the parent's send of a large chunk never waits for a solve
     (nor this worker's send of a large answer for the parent's send: no deadlock whatever the lines' sizes).
     """
@@ -96,8 +97,9 @@ def _serve(conn, spec: batch.SolverSpec | None, source: str) -> None:
     threading.Thread(target=_receive_all, args=(conn, inbox), daemon=True).start()
     conn.send((True, None))
     while (chunk := inbox.get()) is not None:
+        started = time.perf_counter()
         try:
-            reply = (True, _solve_chunk(chunk))
+            reply = (True, (_solve_chunk(chunk), (time.perf_counter() - started) / max(1, len(chunk.lines))))
         except Exception as exc:  # noqa: BLE001
             reply = (False, f'{type(exc).__name__}: {exc}')
         conn.send(reply)
@@ -118,10 +120,11 @@ def _receive_all(conn, inbox: queue.SimpleQueue) -> None:
 class LocalWorkers:
     """``--workers N``: N processes of this machine, each fed chunks through its own pipe.
 
-    This process only reads the input, sends each chunk (a few lines of text) to the worker with the fewest
-    chunks in flight (at most :data:`~grasp_ik_ros.cli.batch.QUEUED_PER_WORKER` each: one solved, the next
-    waiting in the pipe), and writes the answers in input order as soon as the oldest chunk's are back: no thread,
-    no pool, so the parent's share of the CPU stays small beside the workers' solves.
+    This process only reads the input, sends each chunk (about :data:`~grasp_ik_ros.cli.batch.CHUNK_SECONDS`
+    of solves: its lines follow the solve time the workers measure) to the worker with the fewest chunks in
+    flight (at most :data:`~grasp_ik_ros.cli.batch.QUEUED_PER_WORKER` each: one solved, the next waiting in the
+    pipe), and writes the answers in input order as soon as the oldest chunk's are back: no thread, no pool, few
+    wake-ups, so the parent's share of the CPU stays small beside the workers' solves.
     """
 
     def __init__(self, count: int, spec: batch.SolverSpec, robot, solver, source: str):
@@ -130,7 +133,8 @@ class LocalWorkers:
         context = multiprocessing.get_context('fork' if fork else 'spawn')
         if fork:
             _STATE = (robot, solver, source)  # inherited by the forked workers
-        self.chunk = batch.CHUNK_LINES
+        self.chunk = self._chunk_lines
+        self._per_line: float | None = None  # seconds a line, a running mean of the chunks answered
         self.queued = batch.QUEUED_PER_WORKER
         self.window = batch.WINDOW_PER_WORKER * count  # chunks sent and not yet written, answered ones included
         self.description = f'{count} local worker processes'
@@ -172,11 +176,18 @@ class LocalWorkers:
                 return
             busy = {w.conn: w for w in self._workers if w.inflight}
             for conn in connection.wait(list(busy)):
-                sequence, answers = busy[conn].receive()
+                sequence, (answers, per_line) = busy[conn].receive()
                 back[sequence] = answers
+                self._per_line = per_line if self._per_line is None else 0.7 * self._per_line + 0.3 * per_line
             while written in back:
                 yield back.pop(written)
                 written += 1
+
+    def _chunk_lines(self) -> int:
+        """Lines of the next chunk: about :data:`~grasp_ik_ros.cli.batch.CHUNK_SECONDS` of a worker's solves."""
+        if self._per_line is None:
+            return batch.CHUNK_LINES
+        return max(1, min(batch.CHUNK_MAX_LINES, round(batch.CHUNK_SECONDS / max(self._per_line, 1e-6))))
 
     def close(self) -> None:
         """Stop the workers: idle ones are told to exit, one still solving is terminated (its answers not needed)."""

@@ -344,3 +344,41 @@ def test_in_order_yields_the_answers_done_before_reading_on():
         yielded.append(answers.last)
     assert yielded == list(range(1, 11))
     assert read_when == [0, 1, 1, 3, 3, 5, 5, 7, 7, 9]  # never more than the one chunk in flight held back
+
+
+def test_a_pipe_input_says_when_nothing_more_has_arrived():
+    """``input_lines`` on a pipe: the lines as they come, a STALL when the writer has sent nothing more yet."""
+    from grasp_ik_ros.cli.batch import STALL, input_lines
+
+    read_end, write_end = os.pipe()
+    with os.fdopen(read_end, 'r') as handle:
+        lines = input_lines(handle)
+        os.write(write_end, b'{"a": 1}\n{"b": 2}\n{"c"')
+        assert [next(lines), next(lines), next(lines)] == ['{"a": 1}\n', '{"b": 2}\n', STALL]
+        os.write(write_end, b': 3}\n\xff\n{"d": 4}')  # the rest of a line, a bad byte, a last line without newline
+        os.close(write_end)
+        assert list(lines) == ['{"c": 3}\n', '\ufffd\n', '{"d": 4}']
+    assert list(input_lines(['{}\n', '{}\n'])) == ['{}\n', '{}\n']  # not a file: read as it is, no STALL
+
+
+def test_the_lines_of_a_slow_pipe_are_answered_before_more_arrive(scara, tmp_path):
+    """Ten lines into a FIFO that stays open: all ten answered (not only the first chunks' 1 + 2 + 4)."""
+    lines, _path, _reference, _err = scara
+    fifo, out = tmp_path / 'slow.jsonl', tmp_path / 'answers.jsonl'
+    os.mkfifo(fifo)
+    proc = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--contacts', fifo.name,
+                             '--output', str(out), '--quiet'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        with os.fdopen(_open_writer(fifo, proc), 'w') as handle:
+            handle.write(''.join(lines[:10]))
+            handle.flush()
+            deadline = time.monotonic() + 60
+            while _count(out) < 10 and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.05)
+            answered = _count(out)
+            assert proc.poll() is None  # still reading the open FIFO
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    assert answered == 10
