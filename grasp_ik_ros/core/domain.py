@@ -70,7 +70,7 @@ class JointDomain:
         total = float(lengths.sum())
         if len(lengths) == 1 and not len(self.values):  # one range (the common case): its grid, when increasing
             k = max(2, int(round(resolution * lengths[0] / total)))
-            grid = _linspace(float(self.intervals[0, 0]), float(self.intervals[0, 1]), k)
+            grid = linspace(float(self.intervals[0, 0]), float(self.intervals[0, 1]), k)
             if (grid[1:] > grid[:-1]).all():
                 return grid  # (sorted and distinct: what the general lines below leave of it)
         for (lo, hi), ln in zip(self.intervals, lengths):
@@ -86,7 +86,7 @@ class JointDomain:
         return bool(np.any((self.intervals[:, 0] - tol <= value) & (value <= self.intervals[:, 1] + tol)))
 
 
-def _linspace(lo: float, hi: float, k: int) -> np.ndarray:
+def linspace(lo: float, hi: float, k: int) -> np.ndarray:
     """``np.linspace(lo, hi, k)`` (k >= 2) by its own operations (``i * step + lo``, the end ``hi``), less Python."""
     step = (hi - lo) / (k - 1)
     if not step != 0.0 or not math.isfinite(step):  # (numpy's special case of a zero step; NaN and inf: numpy's)

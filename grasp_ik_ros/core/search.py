@@ -14,7 +14,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from grasp_ik_ros.core.config import SearchMode, SolverParams
-from grasp_ik_ros.core.domain import DomainKind
+from grasp_ik_ros.core.domain import DomainKind, linspace
 from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
 from grasp_ik_ros.core.preferences import Preferences
 from grasp_ik_ros.core.refine import REFINE_ITERATIONS, refine_leaves
@@ -64,24 +64,8 @@ ZOOM_ROUNDS = 1
 REFERENCE_ASSIGNMENTS = 2
 #: IRLS steps refining the winner of a descended tree (``refine: 0``; ``refine: 1`` makes up to REFINE_ITERATIONS).
 WINNER_ITERATIONS = 12
-
-
-
 #: ``x.sum(axis)`` without np.sum's wrapper (the same reduction).
 _SUM = np.add.reduce
-#: ``np.arange(ZOOM_VALUES)`` as floats (:func:`_zoom_values`).
-_ZOOM_INDEX = np.arange(ZOOM_VALUES, dtype=float)
-
-
-def _zoom_values(lo: float, hi: float) -> np.ndarray:
-    """``np.linspace(lo, hi, ZOOM_VALUES)`` for ``lo < hi``: its operations (``i * step + lo``, the end ``hi``)."""
-    step = (hi - lo) / (ZOOM_VALUES - 1)
-    if not step > 0.0:  # (a denormal range: numpy's own special case)
-        return np.linspace(lo, hi, ZOOM_VALUES)
-    y = _ZOOM_INDEX * step
-    y += lo
-    y[-1] = hi
-    return y
 
 
 class SearchContext:
@@ -125,12 +109,9 @@ class SearchContext:
         #: id of a candidate -> whether it passed the answer's check (:meth:`_verified_bar`).
         self._verdicts: dict[int, bool] = {}
         self._bar: tuple | None = None  # ((list, length) seen, the bar) of the last _verified_bar
-        #: The unchecked bar (set by the solver: k_best 1, a fresh imitate solve): :meth:`_verified_bar` is the cheapest
-        #: leaf so far, checked or not (``unchecked`` when it was asked). It prunes at least as much as the checked
-        #: bar, and only assignments whose every leaf costs at least as much as the cheapest leaf kept, so when the
-        #: cheapest candidate passes the answer's check and no tree was descended (``descended``: the descents
-        #: and their retries start from the candidates), it is the answer the checked bar gives: the solver keeps it
-        #: then, and else searches again with the checked bar (one check fewer a solve, the same answers).
+        #: The unchecked bar (the solver's choice): :meth:`_verified_bar` is the cheapest leaf so far (``unchecked``:
+        #: it pruned). It prunes only assignments whose every leaf costs at least the cheapest kept: when that one is
+        #: the answer and no tree was ``descended``, the checked bar's answer too (else the solver searches again).
         self.unchecked_bar = False
         self.unchecked = False
         self.descended = False
@@ -387,10 +368,8 @@ class SearchContext:
             last = tuple(self.previous.assignment)
             bounds = [b - self.params.coherence_margin * (a == last) for b, a in zip(bounds, assignments)]
         bounded = sorted(zip(bounds, assignments))
-        if not getattr(tree.ctx, 'lazy_assignments', False):
+        if not getattr(tree.ctx, 'lazy_assignments', False):  # (else each is made when the bound does not rule it out)
             tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
-        # (a partial IK with ``lazy_assignments`` makes each when the bound does not rule it out: a closed form's
-        # first scan of one assignment costs a sixth of the six's, and most are bounded out)
         cands: list[Candidate] = self._warm_start()
         # another leaf replaces a coherent solve's warm one only when cheaper by the margin: the bound starts there
         best = min([math.inf] + [self._effective(c) for c in cands])
@@ -681,7 +660,7 @@ class SearchContext:
         for _ in range(ZOOM_ROUNDS):
             if not hi > lo:
                 break
-            qs = self._batch_leaves(aik, _zoom_values(lo, hi))
+            qs = self._batch_leaves(aik, linspace(lo, hi, ZOOM_VALUES))  # (np.linspace, less Python)
             if qs is None or not len(qs):
                 break
             self.tree.count_batch_leaves(len(qs))
