@@ -262,7 +262,7 @@ class SearchContext:
         if complete is None:
             return None
         values = [k.value for k in self.tree.children(leaf)]
-        if self.params.k_best == 1 and values and self._first_level_bound(leaf, values) >= best:
+        if self.params.k_best == 1 and values and best < math.inf and self._first_level_bound(leaf, values) >= best:
             return np.zeros((0, len(self.solver.robot.joints)))
         qs = self._batch_leaves(aik, values)
         if qs is None:

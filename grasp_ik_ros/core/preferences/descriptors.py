@@ -312,7 +312,7 @@ def side_directions(points, orderings: np.ndarray) -> np.ndarray:
 def _side_directions(p: np.ndarray, centre: np.ndarray, frame: np.ndarray, orderings: np.ndarray) -> np.ndarray:
     """:func:`side_directions` of ``(n, 3)`` points, their mean and its :func:`egocentric` frame."""
     d = (p - centre) @ frame.T
-    rms = math.sqrt(float((d * d).sum()) / len(d))
+    rms = math.sqrt(float(_SUM(d * d, None)) / len(d))  # (ndarray.sum's reduction)
     d = d / rms if rms > 1e-12 else np.zeros_like(d)
     return d[np.asarray(orderings, dtype=int)]
 

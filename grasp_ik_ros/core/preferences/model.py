@@ -543,7 +543,9 @@ class PreferenceModel:
         total = dist[sel.groups[0]]
         for g in sel.groups[1:]:
             total = total + dist[g]
-        return np.exp((_MIN(total) - total) * (0.5 / (sel.width * sel.width)))
+        t = _MIN(total) - total
+        t *= 0.5 / (sel.width * sel.width)
+        return np.exp(t, out=t)  # (exp((min - total) / (2 w^2)), in place)
 
     def _posture(self, dist: dict) -> dict[str, float]:
         labels = self._labels
