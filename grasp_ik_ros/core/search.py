@@ -368,7 +368,8 @@ class SearchContext:
             last = tuple(self.previous.assignment)
             bounds = [b - self.params.coherence_margin * (a == last) for b, a in zip(bounds, assignments)]
         bounded = sorted(zip(bounds, assignments))
-        if not getattr(tree.ctx, 'lazy_assignments', False):  # (else each is made when the bound does not rule it out)
+        lazy = getattr(tree.ctx, 'lazy_assignments', False)  # (the first searched alone, then the rest at once)
+        if not lazy:
             tree.prepare()  # every assignment's partial IK at once; feasibility is asked below, in bound order
         cands: list[Candidate] = self._warm_start()
         # another leaf replaces a coherent solve's warm one only when cheaper by the margin: the bound starts there
@@ -376,6 +377,7 @@ class SearchContext:
         spread = max(1, IMITATE_SPREAD // len(assignments))
         pending = list(bounded)
         first_round = True
+        searched = 0
         while pending:
             # the next IMITATE_ROUND feasible assignments (bound order) are descended together: a
             # numeric IK makes one level of all of them at once
@@ -393,6 +395,9 @@ class SearchContext:
                 if self.params.k_best == 1 and self.bounded and self._warm_kept(assignment, bound, best):
                     self.pruned = True
                     continue
+                if lazy and searched == 1:  # a second assignment is searched: the rest in one batch
+                    tree.prepare([assignment] + [a for _b, a in pending])
+                searched += 1
                 leaf = tree.assignment_leaf(assignment)
                 if leaf is None:
                     continue

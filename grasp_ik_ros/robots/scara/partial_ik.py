@@ -110,10 +110,17 @@ class ContactIK(BatchEvaluation, PointEvaluation, BranchScan, ExtraFingerScan, P
         evaluations: closed-form evaluations made so far (statistics).
     """
 
-    #: The imitate search makes the partial IKs one by one, as it asks for them (``SearchContext._imitate``): its
-    #: bound leaves most assignments undecided, and one assignment's first scan costs a sixth of the six's batched
-    #: (0.07 against 0.45 ms a contact set), so the batch is made only where every assignment is decided.
-    lazy_assignments = True
+    @property
+    def lazy_assignments(self) -> bool:
+        """Whether the imitate search makes the first assignment's partial IK alone (``SearchContext._imitate``).
+
+        A three-finger hand's: the bound usually leaves the other five undecided, and one assignment's first scan
+        costs a third of the six's batched (0.14 against 0.46 ms a contact set); when a second one is searched the
+        rest are made in one batch. Not a hand of more fingers (24 or 120 assignments: one by one, 5 fingers took 36
+        against 24 ms a solve; not measured with the batch after the first).
+        """
+        return self.hand.n_fingers <= 3
+
     #: Every assignment's leaves come batched from ``first_level_leaves`` (no tree is descended): the solver may search
     #: with the unchecked bar first (``SearchContext.unchecked_bar``: the same answers, one check fewer a solve).
     batched_leaves = True
