@@ -32,18 +32,20 @@ from pathlib import Path
 from grasp_ik_ros.cli import inputs
 from grasp_ik_ros.errors import GraspIKError, InvalidContactsError, InvalidParameterError
 
-#: Contact set lines sent at a time until a local worker's solve time is known, and by this process.
+#: Contact set lines sent at a time until the solve time is known, and by this process.
 CHUNK_LINES = 8
-#: A local worker's chunk lasts about this long once its solve time is known (its lines: this over the seconds a set,
-#: 1 to CHUNK_MAX_LINES): each chunk costs both processes wake-ups (a SCARA set is ~2.5 ms: 40 lines, a Panda's ~40 ms:
-#: 2), and the last chunks leave a worker idle for about as long.
+#: Once the solve time is known, a local worker's chunk lasts about this long (its lines: this over the seconds a
+#: set, 1 to CHUNK_MAX_LINES): each chunk costs both processes wake-ups (a SCARA set is ~2.5 ms: 40 lines, a Panda's
+#: ~40 ms: 2), and the last chunks leave a worker idle for about as long.
 CHUNK_SECONDS = 0.1
 CHUNK_MAX_LINES = 64
-#: In the lines :func:`read_chunks` reads: nothing more has arrived yet (a pipe's writer is slower than the solves).
+#: A Ray actor's chunk: a Ray call costs more (2000 SCARA sets on 2 loaded cores, chunks of 8 -> 32 lines: 86 -> 106
+#: sets/s), so about 0.25 s of solves (~100 SCARA lines, 6 Panda lines).
+RAY_CHUNK_SECONDS = 0.25
+RAY_CHUNK_MAX_LINES = 128
+#: In the lines :func:`read_chunks` reads, and in the chunks it yields: nothing more has arrived yet (a pipe's
+#: writer is slower than the solves); the chunks sent are answered before the next read, which may wait.
 STALL = None
-#: Lines sent to a Ray actor at a time: a Ray call costs more (2000 SCARA sets on 2 loaded cores, chunks of 8 -> 32
-#: lines: 86 -> 106 sets/s; the local workers 100 -> 106, within the noise).
-RAY_CHUNK_LINES = 32
 #: Chunks a local worker has at a time: one it solves and the next, waiting in its pipe (no idle gap between two).
 QUEUED_PER_WORKER = 2
 #: Chunks sent and not yet written, per worker: the answers back before an older chunk's wait for it (memory bound).
@@ -158,11 +160,37 @@ class Chunk:
 
 @dataclass(frozen=True)
 class Answers:
-    """A chunk's answer lines (each ending with a newline), how many failed, and its last input line number."""
+    """A chunk's answer lines (each ending with a newline), how many failed, its last input line number.
+
+    ``per_line``: the seconds its solves took a line (what sizes the next chunks, :class:`ChunkSize`).
+    """
 
     text: str
     failed: int
     last: int
+    per_line: float = 0.0
+
+
+class ChunkSize:
+    """The lines of the next chunk: about ``seconds`` of solves at the measured seconds a line (1 to ``most``).
+
+    ``observe`` each chunk's answers as they come back; until the first, :data:`CHUNK_LINES`.
+    """
+
+    def __init__(self, seconds: float, most: int):
+        self.seconds, self.most = seconds, most
+        self.per_line: float | None = None  # a running mean of the chunks' seconds a line
+
+    def observe(self, answers: Answers) -> None:
+        """Take a chunk's seconds a line into the running mean."""
+        per = answers.per_line
+        self.per_line = per if self.per_line is None else 0.7 * self.per_line + 0.3 * per
+
+    def __call__(self) -> int:
+        """The lines of the next chunk."""
+        if self.per_line is None:
+            return CHUNK_LINES
+        return max(1, min(self.most, round(self.seconds / max(self.per_line, 1e-6))))
 
 
 def answer_of(result, contacts) -> dict:
@@ -193,9 +221,10 @@ def answer_line(robot, solver, source: str, number: int, text: str) -> str:
 
 def answer_chunk(robot, solver, source: str, chunk: Chunk) -> Answers:
     """The answers of a chunk's lines, in order."""
+    started = time.perf_counter()
     lines = [answer_line(robot, solver, source, number, text) for number, text in chunk.lines]
     return Answers(''.join(f'{line}\n' for line in lines), sum(line.startswith(_FAILED) for line in lines),
-                   chunk.last)
+                   chunk.last, (time.perf_counter() - started) / max(1, len(lines)))
 
 
 def input_lines(handle) -> Iterator[str | None]:
@@ -227,13 +256,14 @@ def input_lines(handle) -> Iterator[str | None]:
 
 
 def read_chunks(handle: Iterable[str | None], after: int = 0,
-                size: int | Callable[[], int] = CHUNK_LINES) -> Iterator[Chunk]:
+                size: int | Callable[[], int] = CHUNK_LINES) -> Iterator[Chunk | None]:
     """Chunks of the non-empty lines of ``handle`` numbered above ``after``, read as they are needed.
 
     The first chunks are smaller (1, 2, 4, ... lines, up to ``size``, a number or a function giving the current
     one): the first answer is written after one solve, not after a whole chunk's (a Panda chunk of 8 is ~0.3 s),
     and each worker gets work at once. A :data:`STALL` in the lines (:func:`input_lines`: nothing more has
-    arrived yet) sends the lines read so far as a chunk, whatever its size.
+    arrived yet) sends the lines read so far as a chunk, whatever its size, and is passed on: an engine answers
+    what it was sent before it reads on (the next read may wait for the writer).
     """
     size_now = size if callable(size) else (lambda: size)
     lines: list[tuple[int, str]] = []
@@ -243,6 +273,7 @@ def read_chunks(handle: Iterable[str | None], after: int = 0,
             if lines:
                 yield Chunk(tuple(lines), number)
                 lines, sent = [], number
+            yield STALL
             continue
         number += 1
         if number <= after or not line.strip():
@@ -263,6 +294,10 @@ def in_order(chunks: Iterable[Chunk], submit: Callable[[Chunk], Future], window:
     """
     pending: deque[Future] = deque()
     for chunk in chunks:
+        if chunk is STALL:  # nothing more has arrived: every chunk sent is answered before the next read waits
+            while pending:
+                yield pending.popleft().result()
+            continue
         pending.append(submit(chunk))
         if len(pending) >= window:
             yield pending.popleft().result()
@@ -285,7 +320,8 @@ class Serial:
     def answers(self, chunks: Iterable[Chunk]) -> Iterator[Answers]:
         """Each chunk's answers, solved here as it is read."""
         for chunk in chunks:
-            yield answer_chunk(self.robot, self.solver, self.source, chunk)
+            if chunk is not STALL:
+                yield answer_chunk(self.robot, self.solver, self.source, chunk)
 
     def close(self) -> None:
         """Nothing to stop."""

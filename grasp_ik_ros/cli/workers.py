@@ -33,6 +33,8 @@ from multiprocessing import connection
 from grasp_ik_ros.cli import batch
 from grasp_ik_ros.errors import InvalidParameterError
 
+#: The end of the chunks (None is batch.STALL, a pause of the input).
+_END = object()
 #: The solver of this worker process: (robot, solver, source name), set before the fork or by the initializer.
 _STATE: tuple | None = None
 
@@ -82,7 +84,7 @@ def _solve_chunk(chunk: batch.Chunk):
 def _serve(conn, spec: batch.SolverSpec | None, source: str) -> None:
     """A worker process: say it is ready, then answer each chunk received, in order, until None or the pipe closes.
 
-    Every message back is ``(True, (answers, seconds a line))`` or ``(False, why)``: a chunk's sets never raise
+    Every message back is ``(True, answers)`` or ``(False, why)``: a chunk's sets never raise
     (each failure is an answer), so ``False`` is a fault of the worker itself (the solver not loaded, an answer
     not sent). A thread
     takes the chunks off the pipe as they come, so the parent's send of a large chunk never waits for a solve
@@ -97,9 +99,8 @@ def _serve(conn, spec: batch.SolverSpec | None, source: str) -> None:
     threading.Thread(target=_receive_all, args=(conn, inbox), daemon=True).start()
     conn.send((True, None))
     while (chunk := inbox.get()) is not None:
-        started = time.perf_counter()
         try:
-            reply = (True, (_solve_chunk(chunk), (time.perf_counter() - started) / max(1, len(chunk.lines))))
+            reply = (True, _solve_chunk(chunk))
         except Exception as exc:  # noqa: BLE001
             reply = (False, f'{type(exc).__name__}: {exc}')
         conn.send(reply)
@@ -133,8 +134,7 @@ class LocalWorkers:
         context = multiprocessing.get_context('fork' if fork else 'spawn')
         if fork:
             _STATE = (robot, solver, source)  # inherited by the forked workers
-        self.chunk = self._chunk_lines
-        self._per_line: float | None = None  # seconds a line, a running mean of the chunks answered
+        self.chunk = batch.ChunkSize(batch.CHUNK_SECONDS, batch.CHUNK_MAX_LINES)
         self.queued = batch.QUEUED_PER_WORKER
         self.window = batch.WINDOW_PER_WORKER * count  # chunks sent and not yet written, answered ones included
         self.description = f'{count} local worker processes'
@@ -160,34 +160,34 @@ class LocalWorkers:
         chunks = iter(chunks)
         back: dict[int, batch.Answers] = {}  # answers that came back before an older chunk's
         sent = written = 0
-        more = True
+        more = True  # the input has more lines
+        drain = False  # the input stalled: the chunks sent are answered and written before it is read on
         while True:
-            while more and sent - written < self.window:
+            while more and not drain and sent - written < self.window:
                 worker = min(self._workers, key=lambda w: len(w.inflight))
                 if len(worker.inflight) >= self.queued:
                     break
-                chunk = next(chunks, None)
-                if chunk is None:
+                chunk = next(chunks, _END)
+                if chunk is _END:
                     more = False
-                    break
-                worker.send(sent, chunk)
-                sent += 1
+                elif chunk is batch.STALL:
+                    drain = sent > written
+                else:
+                    worker.send(sent, chunk)
+                    sent += 1
             if written == sent:
-                return
+                if not more:
+                    return
+                drain = False
+                continue
             busy = {w.conn: w for w in self._workers if w.inflight}
             for conn in connection.wait(list(busy)):
-                sequence, (answers, per_line) = busy[conn].receive()
+                sequence, answers = busy[conn].receive()
                 back[sequence] = answers
-                self._per_line = per_line if self._per_line is None else 0.7 * self._per_line + 0.3 * per_line
+                self.chunk.observe(answers)
             while written in back:
                 yield back.pop(written)
                 written += 1
-
-    def _chunk_lines(self) -> int:
-        """Lines of the next chunk: about :data:`~grasp_ik_ros.cli.batch.CHUNK_SECONDS` of a worker's solves."""
-        if self._per_line is None:
-            return batch.CHUNK_LINES
-        return max(1, min(batch.CHUNK_MAX_LINES, round(batch.CHUNK_SECONDS / max(self._per_line, 1e-6))))
 
     def close(self) -> None:
         """Stop the workers: idle ones are told to exit, one still solving is terminated (its answers not needed)."""
@@ -283,7 +283,7 @@ class RayWorkers:
             raise InvalidParameterError(f'a Ray worker could not load the solver: {_cause(exc)}') from None
         self.startup_s = time.perf_counter() - started
         self.window = batch.WINDOW_PER_WORKER * count
-        self.chunk = batch.RAY_CHUNK_LINES
+        self.chunk = batch.ChunkSize(batch.RAY_CHUNK_SECONDS, batch.RAY_CHUNK_MAX_LINES)
         self.lost = (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError)
         where = 'a local Ray cluster' if address == 'local' and self._owns else f'the Ray cluster {address}'
         self.description = f'{count} Ray actors on {where}'
@@ -294,7 +294,9 @@ class RayWorkers:
 
     def answers(self, chunks: Iterable[batch.Chunk]) -> Iterator[batch.Answers]:
         """Each chunk's answers, in input order (at most ``window`` chunks sent and not yet written)."""
-        return batch.in_order(chunks, self.submit, self.window)
+        for answers in batch.in_order(chunks, self.submit, self.window):
+            self.chunk.observe(answers)
+            yield answers
 
     def submit(self, chunk: batch.Chunk) -> Future:
         """Send the chunk to the actor with the fewest chunks in flight."""

@@ -125,17 +125,17 @@ def test_a_lost_worker_ends_the_run_in_one_line_and_resume_goes_on(scara, tmp_pa
                              '--workers', '2', '--output', str(out), '--quiet'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
-        with os.fdopen(_open_writer(fifo, proc), 'w') as handle:
-            handle.write(''.join(lines[:SETS // 2]))
-            handle.flush()
-            deadline = time.monotonic() + 120
-            while _count(out) < SETS // 4 and time.monotonic() < deadline and proc.poll() is None:
-                time.sleep(0.05)
-            psutil.Process(proc.pid).children()[0].kill()  # a worker killed (out of memory, say)
-            with contextlib.suppress(BrokenPipeError):  # more input, unless the run has already ended
-                handle.write(''.join(lines[SETS // 2:]))
-                handle.flush()
-            err = proc.communicate(timeout=120)[1]
+        handle = os.fdopen(_open_writer(fifo, proc), 'w')
+        handle.write(''.join(lines[:SETS // 2]))
+        handle.flush()
+        deadline = time.monotonic() + 120
+        while _count(out) < SETS // 4 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        psutil.Process(proc.pid).children()[0].kill()  # a worker killed (out of memory, say)
+        with contextlib.suppress(BrokenPipeError):  # more input, unless the run has already ended (and the FIFO
+            handle.write(''.join(lines[SETS // 2:]))  # with it: then closing it fails too)
+            handle.close()
+        err = proc.communicate(timeout=120)[1]
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -361,24 +361,28 @@ def test_a_pipe_input_says_when_nothing_more_has_arrived():
     assert list(input_lines(['{}\n', '{}\n'])) == ['{}\n', '{}\n']  # not a file: read as it is, no STALL
 
 
-def test_the_lines_of_a_slow_pipe_are_answered_before_more_arrive(scara, tmp_path):
-    """Ten lines into a FIFO that stays open: all ten answered (not only the first chunks' 1 + 2 + 4)."""
+@pytest.mark.parametrize('options', [[], ['--workers', '2']], ids=['serial', 'workers'])
+def test_the_lines_of_a_slow_pipe_are_answered_before_more_arrive(scara, tmp_path, options):
+    """Lines into a FIFO that stays open: all answered while it is open.
+
+    Not only the first chunks' 1 + 2 + 4, nor only those the workers had answered when the read began to wait.
+    """
     lines, _path, _reference, _err = scara
     fifo, out = tmp_path / 'slow.jsonl', tmp_path / 'answers.jsonl'
     os.mkfifo(fifo)
     proc = subprocess.Popen([sys.executable, '-m', 'grasp_ik_ros.cli.main', 'solve', '--contacts', fifo.name,
-                             '--output', str(out), '--quiet'],
+                             '--output', str(out), '--quiet', *options],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
         with os.fdopen(_open_writer(fifo, proc), 'w') as handle:
-            handle.write(''.join(lines[:10]))
-            handle.flush()
-            deadline = time.monotonic() + 60
-            while _count(out) < 10 and time.monotonic() < deadline and proc.poll() is None:
-                time.sleep(0.05)
-            answered = _count(out)
+            for start, end in ((0, 10), (10, 140)):  # then the workers know the solve time: chunks of ~40 lines
+                handle.write(''.join(lines[start:end]))
+                handle.flush()
+                deadline = time.monotonic() + 60
+                while _count(out) < end and time.monotonic() < deadline and proc.poll() is None:
+                    time.sleep(0.05)
+                assert _count(out) == end
             assert proc.poll() is None  # still reading the open FIFO
     finally:
         proc.kill()
         proc.wait(timeout=30)
-    assert answered == 10
