@@ -48,8 +48,11 @@ RAY_CHUNK_MAX_LINES = 128
 STALL = None
 #: Chunks a local worker has at a time: one it solves and the next, waiting in its pipe (no idle gap between two).
 QUEUED_PER_WORKER = 2
-#: Chunks sent and not yet written, per worker: the answers back before an older chunk's wait for it (memory bound).
+#: Chunks sent to a Ray actor and not yet written (the answers back before an older chunk's wait for it).
 WINDOW_PER_WORKER = 3
+#: Lines sent to a local worker and not yet written (memory bound): while one worker solves a slow set, the other
+#: goes on up to this far ahead (3 chunks of 8 lines were ~1 s of Panda sets, and the other worker then waited).
+WINDOW_LINES_PER_WORKER = 128
 #: How an answer line of a failed set starts (``json.dumps`` of the answer dict, ``success`` first).
 _FAILED = '{"success": false'
 

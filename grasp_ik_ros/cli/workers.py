@@ -136,7 +136,7 @@ class LocalWorkers:
             _STATE = (robot, solver, source)  # inherited by the forked workers
         self.chunk = batch.ChunkSize(batch.CHUNK_SECONDS, batch.CHUNK_MAX_LINES)
         self.queued = batch.QUEUED_PER_WORKER
-        self.window = batch.WINDOW_PER_WORKER * count  # chunks sent and not yet written, answered ones included
+        self.window_lines = batch.WINDOW_LINES_PER_WORKER * count  # lines sent and not yet written
         self.description = f'{count} local worker processes'
         self.lost = (WorkerLost,)
         sys.stdout.flush()  # a forked worker flushes its copy of the buffers when it exits
@@ -159,11 +159,12 @@ class LocalWorkers:
         """Each chunk's answers, in input order, written as soon as they and those before them are back."""
         chunks = iter(chunks)
         back: dict[int, batch.Answers] = {}  # answers that came back before an older chunk's
-        sent = written = 0
+        sent = written = 0  # chunks
+        lines: deque[int] = deque()  # the lines of each chunk sent and not yet written
         more = True  # the input has more lines
         drain = False  # the input stalled: the chunks sent are answered and written before it is read on
         while True:
-            while more and not drain and sent - written < self.window:
+            while more and not drain and sum(lines) < self.window_lines:
                 worker = min(self._workers, key=lambda w: len(w.inflight))
                 if len(worker.inflight) >= self.queued:
                     break
@@ -175,6 +176,7 @@ class LocalWorkers:
                 else:
                     worker.send(sent, chunk)
                     sent += 1
+                    lines.append(len(chunk.lines))
             if written == sent:
                 if not more:
                     return
@@ -188,6 +190,7 @@ class LocalWorkers:
             while written in back:
                 yield back.pop(written)
                 written += 1
+                lines.popleft()
 
     def close(self) -> None:
         """Stop the workers: idle ones are told to exit, one still solving is terminated (its answers not needed)."""

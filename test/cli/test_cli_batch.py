@@ -274,7 +274,8 @@ def test_local_workers_pass_large_lines_and_answers_in_order_without_deadlock(mo
 
     A worker that did not take its next chunk off the pipe while it solves would block the parent's send while
     its own send of a large answer waits for the parent: the alarm ends such a hang as a failure. When a chunk is
-    read, fewer than the window's chunks were sent and not yet written, whatever order they came back in.
+    read, fewer than the window's lines (here 10 a worker) were sent and not yet written, whatever order they came
+    back in.
     """
     import signal
 
@@ -287,6 +288,7 @@ def test_local_workers_pass_large_lines_and_answers_in_order_without_deadlock(mo
         return batch.Answers(text, 0, chunk.last)
 
     monkeypatch.setattr(batch, 'answer_chunk', stand_in)
+    monkeypatch.setattr(batch, 'WINDOW_LINES_PER_WORKER', 10)
     lines = [f'{"y" * 200_000}{i}\n' for i in range(1, 61)]
 
     def hung(*_):
@@ -295,8 +297,10 @@ def test_local_workers_pass_large_lines_and_answers_in_order_without_deadlock(mo
     written, behind = [], []
 
     def chunks():
-        for index, chunk in enumerate(batch.read_chunks(lines, size=4)):
-            behind.append(index - len(written))  # chunks sent before this one and not yet written
+        read = 0
+        for chunk in batch.read_chunks(lines, size=4):
+            behind.append(read - sum(len(a.text.splitlines()) for a in written))  # lines sent, not yet written
+            read += len(chunk.lines)
             yield chunk
 
     previous = signal.signal(signal.SIGALRM, hung)
@@ -312,7 +316,7 @@ def test_local_workers_pass_large_lines_and_answers_in_order_without_deadlock(mo
         engine.close()
     assert [g['line'] for g in got] == list(range(1, 61))
     assert all(g['echo'] == str(len(lines[g['line'] - 1])) for g in got)
-    assert max(behind) < 2 * batch.WINDOW_PER_WORKER, behind  # the memory bound: answers wait only for older ones
+    assert 4 <= max(behind) < 2 * 10, behind  # the memory bound: answers wait only for older ones
 
 
 def test_in_order_yields_the_answers_done_before_reading_on():
