@@ -31,7 +31,7 @@ from concurrent.futures import Future
 from multiprocessing import connection
 
 from grasp_ik_ros.cli import batch
-from grasp_ik_ros.errors import InvalidParameterError
+from grasp_ik_ros.errors import GraspIKError, InvalidParameterError
 
 #: The end of the chunks (None is batch.STALL, a pause of the input).
 _END = object()
@@ -50,7 +50,7 @@ def engine(workers: int | None, ray: str | None, spec: batch.SolverSpec, robot, 
 
 
 # ---------------------------------------------------------------------------------------------- local processes
-class WorkerLost(RuntimeError):
+class WorkerLost(GraspIKError):
     """A local worker process ended (killed, out of memory) or failed outside a contact set's solve."""
 
 
