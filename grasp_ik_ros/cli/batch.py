@@ -244,18 +244,23 @@ def input_lines(handle) -> Iterator[str | None]:
     if regular:
         yield from handle
         return
-    fd, rest = handle.fileno(), b''
+    fd, pending = handle.fileno(), []  # the blocks of a line not yet ended (a long line: joined once)
     while True:
         if not select.select([fd], [], [], 0)[0]:
             yield STALL
         block = os.read(fd, 1 << 16)  # waits for the next bytes, b'' at the end
         if not block:
             break
-        *rows, rest = (rest + block).split(b'\n')
+        if b'\n' not in block:
+            pending.append(block)
+            continue
+        *rows, rest = block.split(b'\n')
+        rows[0] = b''.join([*pending, rows[0]])
+        pending = [rest] if rest else []
         for row in rows:
             yield row.decode('utf-8', errors='replace') + '\n'
-    if rest:
-        yield rest.decode('utf-8', errors='replace')
+    if pending:
+        yield b''.join(pending).decode('utf-8', errors='replace')
 
 
 def read_chunks(handle: Iterable[str | None], after: int = 0,

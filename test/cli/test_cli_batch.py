@@ -363,6 +363,17 @@ def test_a_pipe_input_says_when_nothing_more_has_arrived():
         os.close(write_end)
         assert list(lines) == ['{"c": 3}\n', '\ufffd\n', '{"d": 4}']
     assert list(input_lines(['{}\n', '{}\n'])) == ['{}\n', '{}\n']  # not a file: read as it is, no STALL
+    import threading
+
+    long = '{"pad": "' + 'x' * 300_000 + '"}'  # a line of several of the pipe's blocks
+    read_end, write_end = os.pipe()
+    writer = threading.Thread(target=lambda: (os.write(write_end, f'{long}\n{{}}\n{long}'.encode()),
+                                              os.close(write_end)))
+    writer.start()
+    with os.fdopen(read_end, 'r') as handle:
+        got = [line for line in input_lines(handle) if line is not STALL]
+    writer.join()
+    assert got == [long + '\n', '{}\n', long]
 
 
 @pytest.mark.parametrize('options', [[], ['--workers', '2']], ids=['serial', 'workers'])
