@@ -327,6 +327,7 @@ class ExampleDatabase:
         self._uniform = bool(np.all(self._local_weight == self._local_used)
                              and np.all(self._global_weight == self._global_used))
         self._fast_blocks = self._blocks(self._fast_columns()) if self._uniform else None
+        self._used_bytes = (self._local_used.tobytes(), self._global_used.tobytes())
         self._general_blocks = None
 
     def _fast_columns(self) -> np.ndarray:
@@ -473,20 +474,25 @@ class ExampleDatabase:
         """``(Q (n!, K), blocks)``: ``Q @ column`` is the squared d_F of each ordering (expanded)."""
         lq, g = q.local_hat, q.global_hat
         ordered = lq[self.orderings]
-        if self._uniform and np.array_equal(q.local_mask, self._local_used) and np.array_equal(
-                q.global_mask, self._global_used):
-            per = np.concatenate((-2.0 * ordered, (ordered * ordered).sum(axis=2, keepdims=True),
-                                  np.ones(ordered.shape[:2] + (1,))), axis=2)
-            tail = np.concatenate((-2.0 * g, [1.0, float(g @ g)]))
-            blocks = self._fast_blocks
-        else:
-            if self._general_blocks is None:
-                self._general_blocks = self._blocks(self._general_columns())
-            lm, gm = q.local_mask.astype(float), q.global_mask.astype(float)
-            per = np.concatenate((-2.0 * ordered, np.broadcast_to(lm, ordered.shape), lm * ordered * ordered),
-                                 axis=2)
-            tail = np.concatenate((-2.0 * g, gm, gm * g * g))
-            blocks = self._general_blocks
+        if self._uniform and q.local_mask.tobytes() == self._used_bytes[0] and q.global_mask.tobytes() == \
+                self._used_bytes[1]:  # (the masks as bytes: np.array_equal costs ~7 us a call)
+            p, n, d = ordered.shape
+            per = np.empty((p, n, d + 2))  # (filled in place: these arrays are tiny, numpy's calls are the cost)
+            np.multiply(ordered, -2.0, out=per[:, :, :d])
+            np.sum(ordered * ordered, axis=2, out=per[:, :, d])
+            per[:, :, d + 1] = 1.0
+            rows = np.empty((p, n * (d + 2) + len(g) + 2))
+            rows[:, :n * (d + 2)] = per.reshape(p, -1)
+            rows[:, n * (d + 2):-2] = -2.0 * g
+            rows[:, -2] = 1.0
+            rows[:, -1] = g @ g
+            return rows, self._fast_blocks
+        if self._general_blocks is None:
+            self._general_blocks = self._blocks(self._general_columns())
+        lm, gm = q.local_mask.astype(float), q.global_mask.astype(float)
+        per = np.concatenate((-2.0 * ordered, np.broadcast_to(lm, ordered.shape), lm * ordered * ordered), axis=2)
+        tail = np.concatenate((-2.0 * g, gm, gm * g * g))
+        blocks = self._general_blocks
         rows = np.concatenate((per.reshape(per.shape[0], -1),
                                np.broadcast_to(tail, (per.shape[0], tail.shape[0]))), axis=1)
         return rows, blocks
