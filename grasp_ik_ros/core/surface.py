@@ -162,18 +162,18 @@ class MeshPatches:
         gap += term
         joined = gap <= np.float32(NEIGHBOUR_SPACINGS ** 2)
         np.fill_diagonal(joined, False)
-        dst, src = np.nonzero(joined)  # row-major: dst ascending
+        dst, src = np.divmod(np.flatnonzero(joined), x.shape[0])  # row-major: dst ascending (np.nonzero's pairs)
         # the normals' dot products of the close pairs alone, summed in einsum's order, (x + z) + y
-        cols = n.T.copy()
-        dot = cols[0, dst] * cols[0, src]
-        dot += cols[2, dst] * cols[2, src]
-        dot += cols[1, dst] * cols[1, src]
+        c0, c1, c2 = n.T.copy()
+        dot = c0[dst] * c0[src]
+        dot += c2[dst] * c2[src]
+        dot += c1[dst] * c1[src]
         facing = dot >= MIN_NORMAL_DOT
         dst, src = dst[facing], src[facing]
-        cols = x.T.copy()
-        weight = np.square(cols[0, dst] - cols[0, src])
-        weight += np.square(cols[1, dst] - cols[1, src])
-        weight += np.square(cols[2, dst] - cols[2, src])
+        c0, c1, c2 = x.T.copy()
+        weight = np.square(c0[dst] - c0[src])
+        weight += np.square(c1[dst] - c1[src])
+        weight += np.square(c2[dst] - c2[src])
         np.sqrt(weight, out=weight)  # the edges' lengths, as np.linalg.norm sums them
         first = np.ones(dst.shape[0], dtype=bool)
         first[1:] = dst[1:] != dst[:-1]
@@ -181,12 +181,12 @@ class MeshPatches:
         targets = dst[starts]
         d = np.full(x.shape[0], np.inf)
         d[0] = 0.0
-        for _ in range(x.shape[0]):
-            relaxed = d.copy()
-            relaxed[targets] = np.minimum(d[targets], np.minimum.reduceat(d[src] + weight, starts))
-            if np.array_equal(relaxed, d):
+        for _ in range(x.shape[0]):  # Jacobi steps: every target's new distance from the last step's distances
+            old = d[targets]
+            relaxed = np.minimum(old, np.minimum.reduceat(d[src] + weight, starts))
+            if (relaxed == old).all():
                 break
-            d = relaxed
+            d[targets] = relaxed
         inside = d < r
         vector_area = n[inside].sum(axis=0) * h * h
         cross = inside[src] & (d[dst] >= r) & np.isfinite(d[dst])
@@ -220,7 +220,8 @@ def _samples(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: fl
     square grid of spacing h in its plane around q. The points are then thinned to one per cube
     of edge ``0.75 h``.
     """
-    longest = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
+    side = corners - corners[:, [2, 0, 1]]  # np.roll(corners, 1, axis=1)'s edges, np.linalg.norm's sum
+    longest = np.maximum.reduce(np.sqrt(np.add.reduce(side * side, axis=2)), axis=1)
     divisions = np.maximum(1, np.ceil(longest / h)).astype(int)
     small = longest <= 4.0 * radius
     out_p, out_n = [np.zeros((0, 3))], [np.zeros((0, 3))]
@@ -233,10 +234,15 @@ def _samples(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: fl
         out_p.append(big_p)
         out_n.append(big_n)
     pts, nrm = np.vstack(out_p), np.vstack(out_n)
-    keep = np.sum((pts - q) ** 2, axis=1) <= radius * radius
+    keep = np.add.reduce(np.square(pts - q), axis=1) <= radius * radius
     pts, nrm = pts[keep], nrm[keep]
     cell = np.floor((pts - q) / (THINNING_SPACINGS * h)).astype(np.int64) + (1 << 20)
-    _, first = np.unique((cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2], return_index=True)
+    key = (cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2]
+    order = key.argsort(kind='stable')  # np.unique's return_index (its stable sort), without its wrapper
+    key = key[order]
+    first = np.ones(key.shape[0], dtype=bool)
+    first[1:] = key[1:] != key[:-1]
+    first = order[first]
     return pts[first], nrm[first]
 
 
