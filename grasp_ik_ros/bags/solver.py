@@ -79,7 +79,7 @@ def shipped_examples_fit(robot: Robot) -> bool:
 
 
 def load_solver(examples: str | Path | None = None, robot: Robot | None = None, params: SolverParams | None = None,
-                **load_kwargs) -> tuple[GraspSolver, LoadReport]:
+                warm: bool = True, **load_kwargs) -> tuple[GraspSolver, LoadReport]:
     """Build a solver from an examples bag (or folder of bags) and the robot.
 
     With no bag given, the shipped examples bag of this robot is used (:func:`shipped_bag_for`:
@@ -90,6 +90,8 @@ def load_solver(examples: str | Path | None = None, robot: Robot | None = None, 
         examples: bag, bag file or folder of bags; None for the shipped default examples.
         robot: the robot; None for the shipped SCARA gripper.
         params: search parameters; None for the defaults.
+        warm: fit the preference model and warm the solve path up now (:meth:`GraspSolver.prepare`), so the
+            first solve costs what the others do (about 0.1 s here on the SCARA; False: at the first solve).
         **load_kwargs: passed to :func:`~grasp_ik_ros.bags.reader.load_examples`.
 
     Returns:
@@ -114,4 +116,7 @@ def load_solver(examples: str | Path | None = None, robot: Robot | None = None, 
     if not report.examples:
         raise ExampleError(f'no usable examples in {path}')
     db = feature_cache.database(report.examples, robot.joint_names)  # the features cached on disk
-    return GraspSolver(robot, db, params), report
+    solver = GraspSolver(robot, db, params)
+    if warm:
+        solver.prepare()
+    return solver, report

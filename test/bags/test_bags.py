@@ -698,3 +698,14 @@ def test_module_imports_no_rclpy():
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == '[]'
+
+
+def test_load_solver_is_warm_unless_asked_not_to_be(robot):
+    from grasp_ik_ros.bags.solver import load_solver
+
+    solver, _report = load_solver(robot=robot)
+    assert solver.warm and solver._model is not None  # the model fitted, one solve made (GraspSolver.prepare)
+    lazy, _report = load_solver(robot=robot, warm=False)
+    assert not lazy.warm and lazy._model is None
+    contacts = lazy.database.examples[3].contacts
+    assert lazy.solve(contacts).positions == solver.solve(contacts).positions  # warming up changes no answer
