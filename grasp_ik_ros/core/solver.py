@@ -268,11 +268,16 @@ class GraspSolver:
         seen = set()
         first_violations: list[str] = []
         passed = ctx._verdicts  # candidates the search's bar already checked (the same check): id -> passed
+        failed = None  # the first candidate the bar saw fail, while no other failed before it
         for c in cands:
-            found = [] if passed.get(id(c)) else r.violations(c.q, tree.contacts, c.assignment, params.friction,
-                                                              params.tolerance)
+            verdict = passed.get(id(c))
+            if verdict is False:  # its violations only for the reason, and only if it is the first and none passes
+                failed = failed or (None if first_violations else c)
+                continue
+            found = [] if verdict else r.violations(c.q, tree.contacts, c.assignment, params.friction,
+                                                    params.tolerance)
             if found:
-                first_violations = first_violations or found
+                first_violations = first_violations or ([] if failed else found)
                 continue
             key = (c.assignment, r.posture(c.q))
             if best is None:
@@ -288,6 +293,9 @@ class GraspSolver:
                 break
         ctx.first_passed = best is not None and best is cands[0]
         if best is None:
+            if failed is not None:
+                first_violations = r.violations(failed.q, tree.contacts, failed.assignment, params.friction,
+                                                params.tolerance)
             stats['time_ms'] = (time.perf_counter() - t0) * 1e3
             why = ('; '.join(first_violations[:3]) if first_violations else 'no candidate')
             return SolveResult(False, f'{CHECK_FAILED} (the best: {why})',

@@ -189,3 +189,30 @@ def test_the_unchecked_bar_gives_the_checked_bars_answers(solver, monkeypatch):
             checked = answers()
         assert unchecked == checked
     assert all(ok and a != floor[id(c)][0] for c, (ok, a, _q, _cost) in zip(sets, unchecked))
+
+
+def test_when_every_candidate_fails_the_reason_is_the_cheapest_ones_violations(solver, panda, monkeypatch):
+    # the answer's check skips the candidates the search's bar saw fail; when none passes, the reason still names the
+    # cheapest candidate's violations (each candidate refused with a sentence of its own joints). Without the winner's
+    # refinement (a candidate the bar has not seen) the cheapest candidate is one the bar refused.
+    psolver, examples = panda
+    monkeypatch.setattr(SearchContext, '_refined', lambda self, cands: [])
+    sets = [(solver, c) for c in QUERIES[:2]] + [(psolver, e.contacts) for e in examples[:2]]
+    last = []
+    search = SearchContext.search
+
+    def kept(self):
+        cands = search(self)
+        last.append(cands)
+        return cands
+
+    def refused(self, q, contacts, assignment, *args, **kwargs):
+        return [f'refused {np.asarray(q, dtype=float).tobytes().hex()}']
+
+    monkeypatch.setattr(SearchContext, 'search', kept)
+    for s, contacts in sets:
+        monkeypatch.setattr(type(s.robot), 'violations', refused)
+        last.clear()
+        res = s.solve(contacts, examples_count=s.params.examples_count)  # (no wider retry: the last search is it)
+        assert not res.success and last[-1]
+        assert res.reason.endswith(f'(the best: refused {last[-1][0].q.tobytes().hex()})')
