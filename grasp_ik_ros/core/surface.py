@@ -227,7 +227,7 @@ def _samples(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: fl
     out_p, out_n = [np.zeros((0, 3))], [np.zeros((0, 3))]
     for count in np.unique(divisions[small]):
         t = np.nonzero(small & (divisions == count))[0]
-        out_p.append(np.einsum('pc,tcd->tpd', _lattice(int(count)), corners[t]).reshape(-1, 3))
+        out_p.append(_lattice_points(_lattice(int(count)), corners[t]).reshape(-1, 3))
         out_n.append(np.repeat(face_normals[t], out_p[-1].shape[0] // t.shape[0], axis=0))
     if not small.all():
         big_p, big_n = _plane_grid(q, corners[~small], face_normals[~small], h, radius)
@@ -244,6 +244,14 @@ def _samples(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: fl
     first[1:] = key[1:] != key[:-1]
     first = order[first]
     return pts[first], nrm[first]
+
+
+def _lattice_points(weights: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """``(T, P, 3)`` ``np.einsum('pc,tcd->tpd', weights, corners)``: the same products summed in its order, faster."""
+    out = weights[None, :, 0, None] * corners[:, None, 0, :]
+    out += weights[None, :, 1, None] * corners[:, None, 1, :]
+    out += weights[None, :, 2, None] * corners[:, None, 2, :]
+    return out
 
 
 def _plane_grid(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: float, radius: float

@@ -191,3 +191,15 @@ def test_a_spatial_database_and_query_use_the_shapes():
     alone = solver.solve(ContactSet.create(query.points, query.normals, frame_id=query.frame_id, spatial=True))
     assert alone.success
     assert set(alone.missing_features) >= {'convexity_r0.01', 'convexity_r0.02', 'convexity_r0.04'}
+
+
+def test_the_lattice_points_are_einsums_bit_for_bit():
+    # the triangles' barycentric lattices are summed in np.einsum's order (the patches' samples, hence the features,
+    # unchanged by the faster products)
+    from grasp_ik_ros.core.surface import _lattice, _lattice_points
+
+    rng = np.random.default_rng(7)
+    for divisions in (1, 2, 3, 6, 7, 13):
+        corners = rng.normal(scale=rng.choice([1e-3, 0.05, 3.0]), size=(int(rng.integers(1, 40)), 3, 3))
+        weights = _lattice(divisions)
+        assert np.array_equal(_lattice_points(weights, corners), np.einsum('pc,tcd->tpd', weights, corners))
