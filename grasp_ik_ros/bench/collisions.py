@@ -9,7 +9,8 @@ same with the collision check off (``UrdfRobot.without_collision``: what the ans
 before it). The independent check (:class:`MeshReference`) reads the URDF's ``<collision>``
 elements again (meshes as they are, not their hulls; primitives as trimesh makes them), places
 them by yourdfpy's forward kinematics, samples their surfaces and measures depths against the
-table box analytically, the object with ``Shape.contains`` / ``Shape.closest``, and other links
+table box analytically, the object with ``Shape.contains`` / ``Shape.closest`` (a pad's geometry
+sampled densely there: :data:`PAD_SAMPLES`), and other links
 with trimesh's ``contains`` (links on one rigid body, adjacent bodies and SRDF pairs skipped as
 the check does). It uses neither python-fcl nor :mod:`grasp_ik_ros.robots.urdf.collision`.
 """
@@ -27,6 +28,9 @@ import numpy as np
 
 #: Surface samples per collision geometry of the reference.
 SAMPLES = 300
+#: Further samples of a pad's geometry (``dense`` links): the part of its touch just beyond PAD_REACH can be a
+#: strip a few mm wide along an edge (a distal box tilted, deep near its contact), which 300 samples miss.
+PAD_SAMPLES = 4000
 #: Depth (m) beyond which a link counts as inside (the target's 1 mm).
 DEPTH = 1e-3
 #: Distance (m) from its contact within which a pad's points are its contact (not counted).
@@ -36,7 +40,7 @@ PAD_REACH = 0.02
 class MeshReference:
     """The URDF's collision geometry, sampled, placed by yourdfpy (see the module docstring)."""
 
-    def __init__(self, urdf_text: str, share: Path, base: str, base_dir: Path | None = None):
+    def __init__(self, urdf_text: str, share: Path, base: str, base_dir: Path | None = None, dense=()):
         import trimesh
         import yourdfpy
 
@@ -46,6 +50,7 @@ class MeshReference:
         self.urdf = yourdfpy.URDF.load(io.StringIO(urdf_text), build_scene_graph=True, load_meshes=False)
         rng = np.random.default_rng(0)
         self.parts: list[tuple[str, np.ndarray, np.ndarray, object]] = []  # (link, T_link_geom, points, mesh)
+        self.dense: list[np.ndarray | None] = []  # a pad geometry's further samples (its frame): for the object
         for link in ET.fromstring(urdf_text).findall('link'):
             for col in link.findall('collision'):
                 origin = col.find('origin')
@@ -66,6 +71,10 @@ class MeshReference:
                     c = g.find('cylinder')
                     mesh = trimesh.creation.cylinder(float(c.get('radius')), float(c.get('length')), sections=48)
                 pts, _ = trimesh.sample.sample_surface(mesh, SAMPLES, seed=int(rng.integers(1 << 30)))
+                more = None
+                if link.get('name') in dense:  # (its own seed: the other links' samples stay as they were)
+                    more, _ = trimesh.sample.sample_surface(mesh, PAD_SAMPLES, seed=len(self.parts) + 1)
+                self.dense.append(more)
                 self.parts.append((link.get('name'), transform(xyz, rpy), np.vstack([mesh.vertices, pts]), mesh))
 
     def placed(self, joints: dict) -> list[tuple[str, np.ndarray, np.ndarray, object]]:
@@ -110,14 +119,14 @@ def inside(robot, ref: MeshReference, q, contacts, assignment, obj, skip: set) -
     pads = {robot.fingers[i].tip_link: contacts.points[assignment[i]] for i in range(robot.n_fingers)}
     bodies = robot.collision.pad_bodies() if robot.collision is not None else {}
     out = []
-    for link, _t, pts, _mesh in placed:
+    for (link, t, pts, _mesh), more in zip(placed, ref.dense):
         d = box_depth(pts, size, pose)
         if d > DEPTH:
             out.append(f'{link} {d * 1e3:.1f} mm inside the table')
         tip = bodies.get(link)
-        keep = pts
+        keep = pts if more is None else np.vstack([pts, more @ t[:3, :3].T + t[:3, 3]])
         if tip is not None and tip in pads:  # a pad at its contact: its points near the contact are the touch
-            keep = pts[np.linalg.norm(pts - pads[tip], axis=1) > PAD_REACH]
+            keep = keep[np.linalg.norm(keep - pads[tip], axis=1) > PAD_REACH]
         d = shape_depth(keep, contacts.shape) if len(keep) else 0.0
         if d > DEPTH:
             out.append(f'{link} {d * 1e3:.1f} mm inside the object')
@@ -151,7 +160,8 @@ def run(name: str, count: int, seed: int, check: bool) -> dict:
     robot = example_robot(name)
     urdf, _hand = example_files(name)
     text = urdf if isinstance(urdf, str) else Path(urdf).read_text()
-    ref = MeshReference(text, example_robot_data_dir().parents[1], robot.base_frame)
+    ref = MeshReference(text, example_robot_data_dir().parents[1], robot.base_frame,
+                        dense=robot.collision.pad_bodies())
     skip = skipped_pairs(robot)
     held = Demonstrator3D(robot, seed=0).held_out_queries(count, seed=seed)
     out = {'robot': name, 'queries': len(held)}

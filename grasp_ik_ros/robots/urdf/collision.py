@@ -13,7 +13,10 @@ What a grasp ``q`` must keep clear (signed distances by python-fcl's GJK/EPA; ne
   fixed to them) may be up to :data:`PAD_TOLERANCE` inside it (they touch it at their contacts), and the geometry
   whose bounding sphere holds its contact point also what its tilt in the friction cone presses in: its bounding
   radius times the sine of the angle between the pad's direction and the inward normal (a flat pad
-  tilted by 15 degrees on a face has its edge 0.26 half-widths inside it);
+  tilted by 15 degrees on a face has its edge 0.26 half-widths inside it); that geometry's surface points
+  farther than :data:`PAD_REACH` from the contact keep to PAD_TOLERANCE (the touch is at the contact, not
+  along the finger: the Allegro's distal box is wider than its tip sphere, and tilted its far end went in),
+  decided exactly by :func:`depth_beyond`;
 * **obstacles** (``contacts.meta['obstacles']``: :class:`~grasp_ik_ros.core.shapes.Shape` s in the
   base frame, e.g. a table): every link;
 * **itself**: every pair of links on different rigid bodies, except adjacent bodies (one moving
@@ -48,6 +51,18 @@ from grasp_ik_ros.robots.urdf.srdf import disabled_pairs
 PAD_TOLERANCE = 1e-3
 #: How far (m) anything else may be inside: the numerical noise of GJK/EPA.
 TOLERANCE = 1e-6
+#: A pad's surface points farther than this (m) from its contact are no part of its touch: they keep to PAD_TOLERANCE
+#: (the definition of bench.collisions's independent check).
+PAD_REACH = 0.02
+#: :func:`depth_beyond` decides to this (m): a pad is refused when its points beyond the reach may be deeper than
+#: PAD_TOLERANCE by its bound and its cells are this small (or too many): at most this much stricter than exact.
+REACH_RESOLUTION = 5e-5
+#: Most cells :func:`depth_beyond` refines at once (then it decides by its bound: conservative).
+REACH_CELLS = 4096
+#: :func:`depth_beyond` reports a refused pad's deepest point beyond the reach to this (m).
+REACH_DEEPEST = 2.5e-4
+#: :func:`depth_beyond` starts from squares of 1 / 2 ** this of a face's side (a sphere's: of a cube's).
+REACH_START = 2
 #: The object's name in the messages.
 OBJECT = 'the object'
 
@@ -68,6 +83,8 @@ class CollisionHit:
 
     #: True when ``second`` is the object or an obstacle (not a link)
     obstacle: bool = False
+    #: where on the link, when not the whole of it (a pad's part away from its contact)
+    where: str = ''
 
     @property
     def colliding(self) -> bool:
@@ -79,7 +96,7 @@ class CollisionHit:
         depth = -self.distance * 1e3
         if self.obstacle:
             allowed = f' (a pad may touch it {self.allowed * 1e3:.1f} mm deep)' if self.allowed >= PAD_TOLERANCE else ''
-            return f'{self.first} is {depth:.1f} mm inside {self.second}{allowed}'
+            return f'{self.first} is {depth:.1f} mm inside {self.second}{self.where}{allowed}'
         return f'{self.first} and {self.second} collide ({depth:.1f} mm deep)'
 
 
@@ -174,6 +191,104 @@ def _is_convex(vertices: np.ndarray, faces: np.ndarray, planes: np.ndarray) -> b
         return None
     size = float(np.max(np.ptp(vertices, axis=0)))
     return bool(np.max(vertices @ planes[:, :3].T - planes[:, 3]) <= CONVEX_RTOL * size)
+
+
+def _surface_cells(drawing: tuple, level: int = REACH_START):
+    """A box's or a sphere's surface as squares for :func:`depth_beyond`: ``(cells, spread, radius)``, or None.
+
+    ``cells`` (C, 3, 3): each square's centre, half side vectors ``u`` and ``v`` (a box's face split in
+    ``2 ** level`` a side; its points ``centre + s u + t v``, ``s, t`` in [-1, 1]); a sphere's are a cube's faces
+    pushed onto the sphere of ``radius`` from its centre (a cell's sides are great circles). ``spread`` (C,):
+    how far a square's points may be from its centre's (a box: its half diagonal; a sphere: ``radius`` times the
+    cube square's, the projection from outside the unit ball shrinking distances), halved with each split.
+    """
+    kind, value = drawing
+    if kind == 'box':
+        h, r = 0.5 * np.asarray(value, dtype=float), 0.0
+    elif kind == 'sphere':
+        h, r = np.ones(3), float(value)
+    else:
+        return None
+    n = 2 ** level
+    offsets = (2.0 * np.arange(n) + 1.0) / n - 1.0  # the squares' centres in [-1, 1]
+    s, t = (a.ravel() for a in np.meshgrid(offsets, offsets, indexing='ij'))
+    cells = []
+    for axis in range(3):
+        a, b = (k for k in range(3) if k != axis)
+        for sign in (-1.0, 1.0):
+            c = np.zeros((n * n, 3))
+            c[:, axis], c[:, a], c[:, b] = sign * h[axis], s * h[a], t * h[b]
+            u, v = np.zeros((n * n, 3)), np.zeros((n * n, 3))
+            u[:, a], v[:, b] = h[a] / n, h[b] / n
+            cells.append(np.stack([c, u, v], axis=1))
+    cells = np.concatenate(cells)
+    spread = np.linalg.norm(cells[:, 1] + cells[:, 2], axis=1) * (r if r else 1.0)
+    return cells, spread, r
+
+
+def _cap_depth(centre: np.ndarray, radius: float, contact: np.ndarray, reach: float, planes: np.ndarray) -> float:
+    """A bound (m) of how deep a sphere's points farther than ``reach`` from ``contact`` are in a convex object.
+
+    Those points are the cap ``u . w >= cos0`` (``w`` from the contact to the centre); over it each face plane's
+    depth ``d - n . x`` is largest at ``-n`` when that is in the cap, else on its rim (``cos0 n.w - sin0 |n x w|``
+    the least ``n . u``); the least over the faces bounds the depth of every cap point.
+    """
+    v = centre - contact
+    length = float(np.linalg.norm(v))
+    if length <= 0.0:
+        return math.inf
+    cos0 = (reach * reach - length * length - radius * radius) / (2.0 * radius * length)
+    if cos0 > 1.0:
+        return -math.inf  # no point of it is that far
+    cos0 = max(cos0, -1.0)
+    sin0 = math.sqrt(max(0.0, 1.0 - cos0 * cos0))
+    nw = planes[:, :3] @ (v / length)
+    least = np.where(-nw >= cos0, -1.0, cos0 * nw - sin0 * np.sqrt(np.maximum(0.0, 1.0 - nw * nw)))
+    return float(np.min(planes[:, 3] - planes[:, :3] @ centre - radius * least))
+
+
+#: The four quarters of a square: (s, t) of their centres, in half sides.
+_QUARTERS = np.array([[-0.5, -0.5], [-0.5, 0.5], [0.5, -0.5], [0.5, 0.5]])
+
+
+def depth_beyond(cells, pose: np.ndarray, contact: np.ndarray, reach: float, limit: float, depth) -> float:
+    """How deep (m) a geometry's surface points farther than ``reach`` from ``contact`` are, decided against ``limit``.
+
+    ``cells``: :func:`_surface_cells`; ``depth(points (n, 3))``: their signed depth in the object (m, > 0 inside,
+    1-Lipschitz: a convex object's least face-plane distance, or the distance to its surface). A branch and
+    bound over the surface's squares: each is bounded by its centre's depth plus its spread (no point of it is
+    farther from the centre), and split in four while it may hold a point beyond the reach deeper than
+    ``limit`` (once one is found: deeper than the deepest found by :data:`REACH_DEEPEST`). Returns that deepest
+    point's depth when it is deeper than ``limit`` (a point of the surface: exact to REACH_DEEPEST), else a
+    bound at most ``limit``, or, when the squares open are :data:`REACH_RESOLUTION` small or more than
+    :data:`REACH_CELLS`, their bound (conservative: refused though at most that much from ``limit``).
+    """
+    cells, spread, radius = cells
+    rot, shift = pose[:3, :3], pose[:3, 3]
+    best = -np.inf
+    while True:
+        local = cells[:, 0]
+        if radius:
+            local = local * (radius / np.linalg.norm(local, axis=1))[:, None]
+        centre = local @ rot.T + shift
+        far = np.linalg.norm(centre - contact, axis=1)
+        d = depth(centre)
+        real = far > reach
+        if np.any(real):
+            best = max(best, float(np.max(d[real])))
+        reaching = far + spread > reach
+        open_ = reaching & (d + spread > (limit if best <= limit else best + REACH_DEEPEST))
+        if not np.any(open_):
+            return best if best > limit else float(np.max(np.where(reaching, d + spread, best)))
+        if np.max(spread[open_]) <= REACH_RESOLUTION or np.count_nonzero(open_) * 4 > REACH_CELLS:
+            return best if best > limit else float(np.max((d + spread)[open_]))
+        kept = cells[open_]
+        half_u, half_v = 0.5 * kept[:, 1], 0.5 * kept[:, 2]
+        centres = kept[:, None, 0] + _QUARTERS[:, 0, None] * 2.0 * half_u[:, None] \
+            + _QUARTERS[:, 1, None] * 2.0 * half_v[:, None]
+        cells = np.stack([centres, np.repeat(half_u[:, None], 4, axis=1), np.repeat(half_v[:, None], 4, axis=1)],
+                         axis=2).reshape(-1, 3, 3)
+        spread = np.repeat(0.5 * spread[open_], 4)
 
 
 #: Pairs whose bounding spheres are closer than this (m) are also bounded by their boxes: against a convex shape's
@@ -277,6 +392,12 @@ class CollisionModel:
         self.notes = tuple(notes)
         self._scene: dict[int, tuple] = {}  # by the shape's identity: (shape, entry)
         self._content: dict[tuple[bytes, bytes], tuple] = {}  # by its vertices and faces: entry
+        self._cells = [_surface_cells(g.drawing) if t is not None else None  # the pads' surfaces: depth_beyond
+                       for g, t in zip(geometries, self.pad_tip)]
+        self._ruled = np.array([c is not None for c in self._cells], dtype=bool)  # a box or sphere pad
+        self._sphere_radius = np.array([c[2] if c is not None else 0.0 for c in self._cells], dtype=float)
+        self._box_half_sizes = np.array([0.5 * np.asarray(g.drawing[1], dtype=float) if g.drawing[0] == 'box'
+                                         else np.zeros(3) for g in geometries]).reshape(-1, 3)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -500,12 +621,22 @@ class CollisionModel:
         placed = self.placements(q)
         centers = (placed[:, :3, :3] @ self.centers[:, :, None])[:, :, 0] + placed[:, :3, 3]
         pad_allowed = np.where(self.pad, PAD_TOLERANCE, TOLERANCE)
+        held, held_at = [], []  # the geometries of a pad at its contact, and the contact
         for g in np.flatnonzero(self.pad) if pads else ():
             hold = pads.get(self.pad_tip[g])
             if hold is not None and np.linalg.norm(centers[g] - hold[0]) <= self.radii[g] + PAD_TOLERANCE:
                 pad_allowed[g] = PAD_TOLERANCE + self.radii[g] * max(0.0, float(hold[1]))
+                held.append(g)
+                held_at.append(hold[0])
+        strict = pad_allowed.copy()  # the object's skip: what a pad's points beyond PAD_REACH are allowed
+        pad_at: dict[int, np.ndarray] = {}  # those of them reaching beyond PAD_REACH: their contact
+        if held:
+            gs, at = np.array(held), np.asarray(held_at, dtype=float)
+            for k in np.flatnonzero(self._farthest(placed[gs], gs, at) > PAD_REACH).tolist():
+                pad_at[int(gs[k])] = at[k]
+                strict[gs[k]] = PAD_TOLERANCE
         # candidate pairs: (lower bound, allowed depth, geometry i, other j (>= 0) or scene entry (< 0))
-        bounds, allowed, first, second = [], [], [], []
+        bounds, allowed, skips, first, second = [], [], [], [], []
         if len(self.self_pairs):
             i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
             gap = np.linalg.norm(centers[i] - centers[j], axis=1) - self.radii[i] - self.radii[j]
@@ -514,6 +645,7 @@ class CollisionModel:
                 gap[near] = np.maximum(gap[near], self._box_gaps(placed, i[near], j[near]))
             bounds.append(gap)
             allowed.append(np.full(len(gap), TOLERANCE))
+            skips.append(allowed[-1])
             first.append(i)
             second.append(j)
         scene = []
@@ -524,18 +656,19 @@ class CollisionModel:
         entries = []
         for s, (name, sh, is_object) in enumerate(scene):
             obj, convex, c, r, planes = self._shape_entry(sh)
-            entries.append((name, obj, convex, sh))
+            entries.append((name, obj, convex, sh, is_object, planes))
             gap = np.linalg.norm(centers - c, axis=1) - self.radii - r
             near = np.flatnonzero(gap < SAT_REACH) if planes is not None else ()
             if len(near):
                 gap[near] = np.maximum(gap[near], self._plane_gaps(placed[near], planes, near))
             bounds.append(gap)
             allowed.append(pad_allowed if is_object else np.full(len(gap), TOLERANCE))
+            skips.append(strict if is_object else allowed[-1])
             first.append(np.arange(len(gap)))
             second.append(np.full(len(gap), -1 - s))
         if not bounds:
             return CollisionReport([], None, '', self.notes)
-        bound, allow = np.concatenate(bounds), np.concatenate(allowed)
+        bound, allow, skip = np.concatenate(bounds), np.concatenate(allowed), np.concatenate(skips)
         fi, se = np.concatenate(first), np.concatenate(second)
         order = np.argsort(bound)
         placed_ids: set[int] = set()
@@ -554,16 +687,22 @@ class CollisionModel:
             lb = float(bound[k])
             if lb > 0.0 and (not clearance or (best is not None and lb >= best.distance)):
                 break
-            if not clearance and lb >= -allow[k]:
+            if not clearance and lb >= -skip[k]:
                 continue  # the pair is at least this far apart: no collision (no clearance asked)
             g, o = int(fi[k]), int(se[k])
             if o >= 0:
                 d = fcl.distance(place(g), place(o), request, fcl.DistanceResult())
                 hit = CollisionHit(float(d), float(allow[k]), self.geometries[g].link, self.geometries[o].link)
             else:
-                name, obj, convex, sh = entries[-1 - o]
+                name, obj, convex, sh, is_object, planes = entries[-1 - o]
                 d = self._shape_distance(place(g), obj, convex, sh, placed[g])
                 hit = CollisionHit(d, float(allow[k]), self.geometries[g].link, name, True)
+                if is_object and g in pad_at and -d > PAD_TOLERANCE and not hit.colliding:
+                    # a pad at its contact deeper than PAD_TOLERANCE within its allowance: only near the contact
+                    far = self._depth_beyond_reach(g, placed[g], pad_at[g], sh, planes)
+                    if far > PAD_TOLERANCE:
+                        hit = CollisionHit(-far, PAD_TOLERANCE, hit.first, name, True,
+                                           f' {PAD_REACH * 1e3:.0f} mm or more from its contact')
             if hit.colliding:
                 hits.append(hit)
             pad_touch = allow[k] >= PAD_TOLERANCE
@@ -576,6 +715,38 @@ class CollisionModel:
                 merged[key] = h
         return CollisionReport(sorted(merged.values(), key=lambda h: h.distance),
                                None if best is None else best.distance, '' if best is None else best.pair, self.notes)
+
+    def _farthest(self, placed: np.ndarray, gs: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+        """(k,) how far (m) the farthest point of each pad geometry ``gs`` (placed) is from its contact.
+
+        A box's is the corner opposite the contact (``|(|c| + half)|``, ``c`` the contact in the box's frame), a
+        sphere's its centre's distance plus its radius; a mesh pad's -inf (no rule: its tilt allowance alone, as
+        before the rule).
+        """
+        local = np.einsum('gji,gj->gi', placed[:, :3, :3], contacts - placed[:, :3, 3])
+        far = np.linalg.norm(np.abs(local) + self._box_half_sizes[gs], axis=1) + self._sphere_radius[gs]
+        return np.where(self._ruled[gs], far, -np.inf)
+
+    def _depth_beyond_reach(self, g: int, pose: np.ndarray, contact: np.ndarray, shape, planes) -> float:
+        """:func:`depth_beyond` of a box or sphere ``g`` in the object (a convex one by its face planes).
+
+        A sphere against a convex object is first bounded whole: its points beyond the reach are a cap, and each
+        face plane's depth over the cap has a closed form (their least bounds the depth; enough when at most
+        PAD_TOLERANCE, as on the far side of a tip pressed at its contact).
+        """
+        cells = self._cells[g]
+        if planes is not None and cells[2]:
+            bound = _cap_depth(pose[:3, 3], cells[2], contact, PAD_REACH, planes)
+            if bound <= PAD_TOLERANCE:
+                return bound
+        if planes is not None:
+            def depth(points):
+                return -np.max(points @ planes[:, :3].T - planes[:, 3], axis=1)
+        else:
+            def depth(points):
+                dist = shape.closest(points)[2]
+                return np.where(shape.contains(points), dist, -dist)
+        return depth_beyond(cells, pose, contact, PAD_REACH, PAD_TOLERANCE, depth)
 
     def _shape_distance(self, link_obj, obj, convex: bool, shape, pose: np.ndarray) -> float:
         """Signed distance of a placed link geometry to a scene shape (a non-convex one: through its triangles)."""

@@ -346,3 +346,128 @@ def test_the_broad_phase_skips_no_pair_the_distances_find(name):
     b = Shape.box([1.0, 1.0, 0.02], pose_matrix([0.4, 0, -0.01]), frame_id=robot.base_frame)
     assert model._shape_entry(a)[0] is model._shape_entry(b)[0]
 
+
+
+def test_a_pad_touches_at_its_contact_only_beyond_that_it_keeps_to_the_tolerance(monkeypatch):
+    """The Allegro's distal box (the ring finger's pad with its tip sphere) against a face tilted about the pad.
+
+    (The answer of bench.collisions's UR5 + Allegro with the ring finger's distal box 1.2 mm inside.)
+
+    Tilted by 8 degrees the box's far end is 1.5 mm inside the object 20 mm or more from the contact: the pad's
+    tilt allowance (1 mm + its bounding radius times the tilt's sine) alone would pass it, the rule does not, and
+    the independent mesh check (its pads' dense samples beyond PAD_REACH) agrees. At 3 degrees, the face even
+    pressed 1.5 mm further in (the pad deeper than 1 mm near its contact, within its allowance), it passes: the
+    reference finds its points beyond the reach at most 0.7 mm inside.
+    """
+    from grasp_ik_ros.robots.urdf import collision
+
+    robot = example_robot('ur5_allegro')
+    urdf, _hand = example_files('ur5_allegro')
+    text = urdf if isinstance(urdf, str) else urdf.read_text()
+    ref = MeshReference(text, SHARE, robot.base_frame, dense=robot.collision.pad_bodies())
+    q = robot.home().copy()
+    q[robot.index('joint_11.0')] = robot.lower[robot.index('joint_11.0')]  # the middle phalanx away from the face
+    tips = robot.fingertips(q)
+    k = [f.tip_link for f in robot.fingers].index('link_11.0_tip')
+    model = robot.collision
+    box = next(i for i, g in enumerate(model.geometries) if g.link == 'link_11.0')
+    axes = model.placements(q)[box][:3, :3]  # the pad presses along the box's x
+    assert np.allclose(axes[:, 0], tips.pressing[k], atol=1e-9)
+    verdicts = {}
+    for degrees, push in ((3.0, 0.0), (3.0, 1.5e-3), (8.0, 0.0)):
+        a = np.radians(degrees)
+        inward = np.cos(a) * axes[:, 0] - np.sin(a) * axes[:, 2]  # the box's far end (its -z) comes closer
+        rot = np.column_stack([inward, axes[:, 1], np.cross(inward, axes[:, 1])])
+        pose = cube_pose(rot, tips.points[k] + (0.05 - push) * inward)  # the object's -x face through the contact
+        obj = Shape.box([0.1, 0.034, 0.1], pose, frame_id=robot.base_frame)  # no wider than the finger
+        normals = -tips.pressing
+        normals[k] = -inward
+        contacts = ContactSet.create(tips.points, normals, frame_id=robot.base_frame, spatial=True)
+        contacts = contacts.with_shape(obj.to_dict())  # (the other fingers' contacts are not on it)
+        found = [v for v in robot.extra_violations(q, contacts, tuple(range(robot.n_fingers)))
+                 if v.startswith('link_11.0 ')]
+        parts = [np.vstack([pts, more @ t[:3, :3].T + t[:3, 3]])  # the pad: the distal box and its tip sphere
+                 for (link, t, pts, _mesh), more in zip(ref.placed(robot.as_dict(q)), ref.dense)
+                 if link in ('link_11.0', 'link_11.0_tip')]
+        pts = np.vstack(parts)
+        near = np.linalg.norm(pts - tips.points[k], axis=1) <= collision.PAD_REACH
+        verdicts[degrees, push] = (found, shape_depth(pts[~near], obj), shape_depth(pts[near], obj))
+        with monkeypatch.context() as m:
+            m.setattr(collision, 'PAD_REACH', 1.0)  # the tilt allowance alone
+            verdicts[degrees, push] += ([v for v in robot.extra_violations(q, contacts, tuple(range(robot.n_fingers)))
+                                         if v.startswith('link_11.0 ')],)
+    for key in ((3.0, 0.0), (3.0, 1.5e-3)):
+        found, far, _near, alone = verdicts[key]
+        assert found == [] and alone == [] and far <= 0.8e-3, (key, verdicts[key])
+    assert verdicts[3.0, 1.5e-3][2] > 1.5e-3  # near its contact the pad is deeper than PAD_TOLERANCE
+    tilted, far, _near, alone = verdicts[8.0, 0.0]
+    assert far > 1.3e-3 and alone == [], verdicts[8.0, 0.0]
+    assert len(tilted) == 1 and tilted[0].startswith('link_11.0 is 1.5 mm inside the object 20 mm or more from '
+                                                     'its contact'), tilted
+
+
+def _dense_box_surface(size, spacing):
+    half, out = 0.5 * np.asarray(size, dtype=float), []
+    for axis in range(3):
+        u, v = (a for a in range(3) if a != axis)
+        gu, gv = np.meshgrid(np.linspace(-half[u], half[u], int(2 * half[u] / spacing) + 2),
+                             np.linspace(-half[v], half[v], int(2 * half[v] / spacing) + 2), indexing='ij')
+        for sign in (-1.0, 1.0):
+            p = np.zeros((gu.size, 3))
+            p[:, axis], p[:, u], p[:, v] = sign * half[axis], gu.ravel(), gv.ravel()
+            out.append(p)
+    return np.vstack(out)
+
+
+def _dense_sphere_surface(radius, spacing):
+    count = int(4 * np.pi * radius ** 2 / spacing ** 2)
+    k = np.arange(count) + 0.5
+    z = 1.0 - 2.0 * k / count
+    phi = np.pi * (1.0 + 5 ** 0.5) * k
+    rho = np.sqrt(1.0 - z * z)
+    return radius * np.column_stack([rho * np.cos(phi), rho * np.sin(phi), z])
+
+
+def test_the_depth_beyond_the_reach_is_exact_where_dense_samples_can_tell():
+    """depth_beyond against 0.2 mm samples of the surface: the same verdicts, a refusal's depth a surface point's.
+
+    (Wherever the samples' deepest point beyond the reach is more than their spacing from the limit.)
+
+    The Allegro's distal box and tip sphere near a box's face, random poses, the contact a point of the pad's
+    surface: d2f8ea4's case, a pad deep near its contact whose deepest point beyond the reach is on the reach's
+    sphere (on a strip there 300 random samples may miss), is among the refusals (13 of 54 here).
+    """
+    from grasp_ik_ros.robots.urdf.collision import _planes, _surface_cells, depth_beyond
+
+    rng = np.random.default_rng(5)
+    obj = Shape.box([0.1, 0.08, 0.06], np.eye(4))
+    planes = _planes(np.asarray(obj.vertices, dtype=float), np.asarray(obj.faces))
+
+    def depth(points):
+        return -np.max(points @ planes[:, :3].T - planes[:, 3], axis=1)
+
+    spacing, limit, counts = 2e-4, 1e-3, {'refused': 0, 'passed': 0, 'close': 0, 'at the reach': 0}
+    for trial in range(90):
+        drawing = ('sphere', 0.012) if trial % 3 == 0 else ('box', (0.0196, 0.0275, 0.0267))
+        local = _dense_box_surface(drawing[1], spacing) if drawing[0] == 'box' else \
+            _dense_sphere_surface(drawing[1], spacing)
+        rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        pose = cube_pose(rot, np.array([0.05 + rng.uniform(0.004, 0.02), rng.uniform(-0.03, 0.03),
+                                        rng.uniform(-0.02, 0.02)]))
+        contact = pose[:3, :3] @ local[rng.integers(len(local))] + pose[:3, 3]  # on its surface
+        reach = 0.02 if drawing[0] == 'box' else 0.015
+        got = depth_beyond(_surface_cells(drawing), pose, contact, reach, limit, depth)
+        pts = local @ rot.T + pose[:3, 3]
+        far = np.linalg.norm(pts - contact, axis=1)
+        beyond = pts[far > reach]
+        dense = float(np.max(depth(beyond))) if len(beyond) else -np.inf
+        if dense > limit + spacing:  # refused: where its points beyond the reach deeper than the limit start
+            counts['at the reach'] += np.min(far[far > reach][depth(beyond) > limit]) < reach + 5e-4
+        if abs(dense - limit) <= spacing:
+            counts['close'] += 1
+            continue
+        assert (got > limit) == (dense > limit), (trial, got, dense)
+        if got > limit:
+            assert abs(got - dense) <= 2 * spacing, (trial, got, dense)
+        counts['refused' if got > limit else 'passed'] += 1
+    assert counts['refused'] >= 15 and counts['passed'] >= 15 and counts['at the reach'] >= 5, counts
