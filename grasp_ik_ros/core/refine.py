@@ -33,6 +33,8 @@ ONTO_ERROR = 1e-10
 ONTO_ITERATIONS = 20
 #: IRLS floor of |q_j - e_j|, as a fraction of the joint's span (a joint at its reference stays there).
 FLOOR = 1e-5
+#: ``np.max`` and ``np.sum``'s reductions without their wrappers (the same ufunc reductions).
+_MAX, _SUM = np.maximum.reduce, np.add.reduce
 
 
 def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray, weights: np.ndarray,
@@ -64,6 +66,7 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
     eps = 1e-9 * max(float(w.max()), 1e-12) / spans  # joints of no weight move freely, but not without bound
     active = np.ones(k, dtype=bool)
     ridge = None
+    low_end, high_end = lower + 1e-12, upper - 1e-12
     for _ in range(iterations):
         if not active.any():
             break
@@ -76,7 +79,7 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         h = w / np.maximum(np.abs(d), floor) + eps  # (K, m) the IRLS weights of the L1 term
         hinv = 1.0 / h
         # joints on a limit whose unconstrained pull goes past it are held there
-        held = ((qa <= lower + 1e-12) & (d > 0)) | ((qa >= upper - 1e-12) & (d < 0))
+        held = ((qa <= low_end) & (d > 0)) | ((qa >= high_end) & (d < 0))
         hinv = np.where(held, 0.0, hinv)
         dfree = np.where(held, 0.0, d)
         # x = -d + Hinv J^T mu with J x = -r: (J Hinv J^T) mu = J d - r
@@ -84,11 +87,11 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         a = jh @ np.swapaxes(jac, 1, 2)
         if ridge is None:
             ridge = 1e-12 * np.eye(a.shape[-1])
-        a += ridge * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
+        a += ridge * np.maximum(a.trace(axis1=1, axis2=2), 1e-12)[:, None, None]
         rhs = np.einsum('kij,kj->ki', jac, dfree) - r
         mu = np.linalg.solve(a, rhs[..., None])[..., 0]
         x = np.einsum('kij,ki->kj', jh, mu) - dfree
-        big = np.max(np.abs(x), axis=1)
+        big = _MAX(np.abs(x), axis=1)
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         q[idx] = np.minimum(np.maximum(qa + x, lower), upper)  # np.clip's values, without its overhead
         active[idx[big < 1e-9]] = False
@@ -107,15 +110,16 @@ def onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, u
     ridge = 1e-9 * np.eye(points.shape[-2] * points.shape[-1])  # (n d, n d): the rows of the contacts
     for step in range(iterations + 1):
         tips, jac = robot.fingertip_jacobian(q)
-        errors = np.max(np.linalg.norm(tips - points, axis=-1), axis=-1)
-        if float(np.max(errors)) <= error or step == iterations:
+        gap = tips - points
+        errors = _MAX(np.sqrt(_SUM(gap * gap, axis=-1)), axis=-1)  # np.linalg.norm's sum, without its wrapper
+        if float(_MAX(errors)) <= error or step == iterations:
             break
-        r = (tips - points).reshape(len(q), -1)
+        r = gap.reshape(len(q), -1)
         js = jac * s
         a = js @ np.swapaxes(js, 1, 2)
-        a += ridge * np.maximum(np.trace(a, axis1=1, axis2=2), 1e-12)[:, None, None]
+        a += ridge * np.maximum(a.trace(axis1=1, axis2=2), 1e-12)[:, None, None]
         x = -s * np.einsum('kji,kj->ki', js, np.linalg.solve(a, r[..., None])[..., 0])  # S (JS)^T (JS (JS)^T)^-1 r
-        big = np.max(np.abs(x), axis=1)  # near a singular arm a full step would leave for another branch
+        big = _MAX(np.abs(x), axis=1)  # near a singular arm a full step would leave for another branch
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         q = np.minimum(np.maximum(q + x, lower), upper)
     return q, errors
