@@ -119,10 +119,19 @@ def demonstrator(robot, profile: HabitProfile):
     return spatial_demo.Demonstrator3D(robot, DEMO_SEED, profile=profile)
 
 
-def _code_version() -> str:
-    code = b''.join(
-        Path(m.__file__).read_bytes() for m in (planar_demo, spatial_demo, profiles_module)
-    )
+def _code_version(spatial: bool = False) -> str:
+    """A hash of the code a recording depends on (the cache's key).
+
+    The demonstrators and the profiles; for a 3-D robot also its objects, hand poses and the collision
+    check the demonstrator keeps its grasps clear by.
+    """
+    modules = [planar_demo, spatial_demo, profiles_module]
+    if spatial:
+        from grasp_ik_ros.robots.urdf import collision
+        from grasp_ik_ros.sim import hand_pose, objects3d
+
+        modules += [collision, hand_pose, objects3d]
+    code = b''.join(Path(m.__file__).read_bytes() for m in modules)
     return hashlib.sha1(code).hexdigest()[:10]
 
 
@@ -136,7 +145,7 @@ def recorded(robot, profile: HabitProfile, counts: tuple[int, int], cache: Path 
     key = hashlib.sha1(
         repr((profile, counts, DEMO_SEED, RECORD_SEED, QUERY_SEED)).encode()
     ).hexdigest()
-    path = None if cache is None else cache / f'{profile.name}_{key[:10]}_{_code_version()}.pkl'
+    path = None if cache is None else cache / f'{profile.name}_{key[:10]}_{_code_version(robot.spatial)}.pkl'
     if path is not None and path.is_file():
         try:
             with path.open('rb') as fh:
