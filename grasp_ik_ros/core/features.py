@@ -97,6 +97,7 @@ from grasp_ik_ros.core.surface import (
     ContourPatches,
     MeshPatches,
     Patches,
+    cross3,
     egocentric_frame,
     hull_centre_3d,
     shape_descriptors,
@@ -498,5 +499,5 @@ def _angles(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     if u.shape[-1] == 2:
         cross = np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])
     else:
-        cross = np.linalg.norm(np.cross(u, v), axis=-1)
+        cross = np.linalg.norm(cross3(u, v), axis=-1)
     return np.arctan2(cross, np.sum(u * v, axis=-1))

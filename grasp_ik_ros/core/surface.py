@@ -47,8 +47,8 @@ from grasp_ik_ros.core.geometry import ContourGeometry, convex_hull, hull_centre
 from grasp_ik_ros.core.shapes import Shape, closest_on_triangles
 from grasp_ik_ros.errors import InvalidParameterError
 
-__all__ = ['ContourPatches', 'MeshPatches', 'Patches', 'egocentric_frame', 'hull_centre_3d', 'shape_descriptors',
-           'sharp_edges']
+__all__ = ['ContourPatches', 'MeshPatches', 'Patches', 'cross3', 'egocentric_frame', 'hull_centre_3d',
+           'shape_descriptors', 'sharp_edges']
 
 #: Sample points closer than this many grid spacings are neighbours in the geodesic graph.
 NEIGHBOUR_SPACINGS = 2.3
@@ -246,6 +246,19 @@ def _samples(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h: fl
     return pts[first], nrm[first]
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of float (..., 3) vectors: its products and differences in its order, without its overhead."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2, b0, b1, b2 = a[..., 0], a[..., 1], a[..., 2], b[..., 0], b[..., 1], b[..., 2]
+    np.multiply(a1, b2, out=out[..., 0])
+    out[..., 0] -= a2 * b1
+    np.multiply(a2, b0, out=out[..., 1])
+    out[..., 1] -= a0 * b2
+    np.multiply(a0, b1, out=out[..., 2])
+    out[..., 2] -= a1 * b0
+    return out
+
+
 def _lattice_points(weights: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """``(T, P, 3)`` ``np.einsum('pc,tcd->tpd', weights, corners)``: the same products summed in its order, faster."""
     out = weights[None, :, 0, None] * corners[:, None, 0, :]
@@ -259,7 +272,7 @@ def _plane_grid(q: np.ndarray, corners: np.ndarray, face_normals: np.ndarray, h:
     """Points of a square grid of spacing h in each (large) triangle's plane, around q, inside the triangle."""
     a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
     e1 = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
-    e2 = np.cross(face_normals, e1)
+    e2 = cross3(face_normals, e1)
     centre = q - np.einsum('td,td->t', q - a, face_normals)[:, None] * face_normals
     m = int(np.ceil(radius / h))
     steps = h * np.arange(-m, m + 1)
@@ -385,7 +398,7 @@ def shape_descriptors(shape: Shape) -> np.ndarray:
     o = shape.centroid
     corners = v[shape.faces] - o
     a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
-    vol = np.einsum('ij,ij->i', a, np.cross(b, c)) / 6.0  # signed tetrahedra from the centroid
+    vol = np.einsum('ij,ij->i', a, cross3(b, c)) / 6.0  # signed tetrahedra from the centroid
     s = a + b + c
     # the second moment of a tetrahedron (0, a, b, c): vol / 20 (a a' + b b' + c c' + s s')
     moment = sum(np.einsum('i,ij,ik->jk', vol, x, x) for x in (a, b, c, s)) / 20.0
@@ -420,7 +433,7 @@ def sharp_edges(shape: Shape) -> float:
     and 94 = 94.
     """
     v, f = shape.vertices, shape.faces
-    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    cross = cross3(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     double_area = np.linalg.norm(cross, axis=1)
     total = float(double_area.sum())
     if not len(f) or total <= 0.0:

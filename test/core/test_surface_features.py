@@ -203,3 +203,15 @@ def test_the_lattice_points_are_einsums_bit_for_bit():
         corners = rng.normal(scale=rng.choice([1e-3, 0.05, 3.0]), size=(int(rng.integers(1, 40)), 3, 3))
         weights = _lattice(divisions)
         assert np.array_equal(_lattice_points(weights, corners), np.einsum('pc,tcd->tpd', weights, corners))
+
+
+def test_cross3_is_np_cross_bit_for_bit():
+    # the features' cross products (shape descriptors, sharp edges, large triangles' grids, angles) without np.cross's
+    # overhead: the same products and differences, so the same bits
+    from grasp_ik_ros.core.surface import cross3
+
+    rng = np.random.default_rng(11)
+    for shape_a, shape_b in (((50, 3), (50, 3)), ((3,), (20, 3)), ((7, 4, 3), (4, 3)), ((3,), (3,))):
+        a = rng.normal(scale=rng.choice([1e-4, 1.0, 1e3]), size=shape_a)
+        b = rng.normal(size=shape_b)
+        assert np.array_equal(cross3(a, b), np.cross(a, b))
