@@ -435,7 +435,7 @@ def test_the_depth_beyond_the_reach_is_exact_where_dense_samples_can_tell():
 
     The Allegro's distal box and tip sphere near a box's face, random poses, the contact a point of the pad's
     surface: d2f8ea4's case, a pad deep near its contact whose deepest point beyond the reach is on the reach's
-    sphere (on a strip there 300 random samples may miss), is among the refusals (13 of 54 here).
+    sphere (within 0.5 mm of it; on a strip there 300 random samples may miss), is 13 of the 54 refusals.
     """
     from grasp_ik_ros.robots.urdf.collision import _planes, _surface_cells, depth_beyond
 
@@ -461,8 +461,8 @@ def test_the_depth_beyond_the_reach_is_exact_where_dense_samples_can_tell():
         far = np.linalg.norm(pts - contact, axis=1)
         beyond = pts[far > reach]
         dense = float(np.max(depth(beyond))) if len(beyond) else -np.inf
-        if dense > limit + spacing:  # refused: where its points beyond the reach deeper than the limit start
-            counts['at the reach'] += np.min(far[far > reach][depth(beyond) > limit]) < reach + 5e-4
+        if dense > limit + spacing:  # refused: is its deepest point beyond the reach on the reach's sphere?
+            counts['at the reach'] += far[far > reach][np.argmax(depth(beyond))] < reach + 5e-4
         if abs(dense - limit) <= spacing:
             counts['close'] += 1
             continue
