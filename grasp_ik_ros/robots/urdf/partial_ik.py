@@ -382,12 +382,12 @@ class NumericAssignmentIK:
         if prefix in self._finite:
             return self._values(prefix, known)
         fully, alone, nullity = self._analyse(known, k)
-        if np.all(fully):
+        if fully.all():
             solutions = yield from self._multistart(prefix, known)
             self.known[prefix] = solutions
             self._finite.add(prefix)
             return self._values(prefix, solutions)
-        if np.all(alone):
+        if alone.all():
             found = known if k == 0 else (yield from self._multistart(prefix, known))
             return self._values(prefix, found)
         return (yield from scan_level(self, prefix, known, known[alone | fully], branches=bool(np.any(nullity == 1))))

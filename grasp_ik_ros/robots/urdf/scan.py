@@ -51,10 +51,13 @@ def scan_level(aik: NumericAssignmentIK, prefix: tuple[float, ...], known: np.nd
     # the known completions' own values are valid samples: a range that shrank to them is not lost
     samples = np.unique(np.concatenate([grid, known[:, j]]))
     found: list[np.ndarray | None] = [None] * len(samples)
-    for i, v in enumerate(samples):
-        mine = known[known[:, j] == v]
-        if len(mine):
-            found[i] = mine
+    rows_at: dict[float, list[int]] = {}  # each known value's rows, in order (the rows of known[:, j] == v)
+    for r, v in enumerate(known[:, j].tolist()):
+        rows_at.setdefault(v, []).append(r)
+    for i, v in enumerate(samples.tolist()):
+        mine = rows_at.get(v)
+        if mine:
+            found[i] = known[mine]
     todo = np.array([i for i, f in enumerate(found) if f is None], dtype=int)
     pool = np.vstack([known, aik.with_prefix(ctx.seeds, prefix)])
     # round 1: each sample from its nearest known completions
@@ -209,13 +212,14 @@ def _walk_edges(aik: NumericAssignmentIK, prefix, samples, found, scan: ScanReco
             tried.update((values_at[a], values_at[b]) for a, b in left)
             q, ok = q[:len(starts)], ok[:len(starts)]
         row, added = 0, []
+        flags, values = ok.tolist(), grid.tolist()  # plain bools and floats: a few per edge
         for e, (g, d) in enumerate(edges):
             reached, best = 0, None
             for _b in range(len(branches[e])):
-                good = ok[row:row + parts]
-                got = parts if np.all(good) else int(np.argmin(good))
+                good = flags[row:row + parts]
+                got = parts if all(good) else good.index(False)  # (np.argmin's first False)
                 for i in range(got):
-                    scan.add(float(grid[e, i]), q[row + i][None])
+                    scan.add(values[e][i], q[row + i:row + i + 1])
                 if got > reached:
                     reached, best = got, q[row:row + parts]
                 row += parts
@@ -315,10 +319,11 @@ def _check_jumps(aik: NumericAssignmentIK, k: int, values_at: list[float], compl
     q, ok = yield ctx.need(starts, aik.free_joints(k + 1), ctx.targets(aik.assignment, len(starts)),
                            ctx.scan_settings)
     q, ok = q.reshape(len(walks), parts, -1), ok.reshape(len(walks), parts)
-    reached = [parts if np.all(ok[w]) else int(np.argmin(ok[w])) for w in range(len(walks))]
+    flags, values = ok.tolist(), grid.tolist()
+    reached = [parts if all(f) else f.index(False) for f in flags]  # (np.argmin's first False)
     for w in range(len(walks)):
         for i in range(reached[w]):
-            scan.add(float(grid[w, i]), q[w, i][None])
+            scan.add(values[w][i], q[w, i:i + 1])
     added = []
     for p, (a, b) in enumerate(pairs):
         up, down = reached[p], reached[p + len(pairs)]
