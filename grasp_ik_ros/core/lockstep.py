@@ -72,14 +72,19 @@ def branch_level(tree: IKTree, frontier: list, targets: Sequence[np.ndarray], br
     """
     robot = tree.robot
     made: dict[int, list] = {}
+    joints: dict[int, int] = {}  # level -> its joint's index
     for node, i, cost in frontier:
         kids = tree.children(node)
         if not kids:
             continue
-        j = robot.index(tree.level_joint(node.level + 1))
+        level = node.level + 1
+        j = joints.get(level)
+        if j is None:
+            j = joints[level] = robot.index(tree.level_joint(level))
         target = float(targets[i][j])
         if node.children_domain is DomainKind.RANGE or len(kids) > branching:
-            kids = [kids[int(np.argmin([abs(k.value - target) for k in kids]))]]
+            gaps = [abs(k.value - target) for k in kids]
+            kids = [kids[gaps.index(min(gaps))]]  # np.argmin's first least gap (finite values)
         made.setdefault(i, []).extend((kid, i, cost + float(weights[j]) * abs(kid.value - target)) for kid in kids)
     deeper, leaves = [], []
     for items in made.values():
