@@ -54,6 +54,8 @@ bench: $(STAMP)
 	ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) $(VENV_PYTHON) -m grasp_ik_ros.bench.report $(BENCH_ARGS)
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.spatial | tee bench_results/spatial.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.imitation3d | tee bench_results/imitation3d.txt
+	$(VENV_PYTHON) -m grasp_ik_ros.bench.collisions | tee bench_results/collisions.txt
+	$(VENV_PYTHON) -m grasp_ik_ros.bench.stability | tee bench_results/stability.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.preferences | tee bench_results/preferences.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.throughput | tee bench_results/throughput.txt
 

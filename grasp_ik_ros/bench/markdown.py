@@ -331,6 +331,9 @@ def render_markdown(results: dict) -> str:
 SPATIAL_OUTPUTS = (
     ('spatial.txt', 'Spatial robots: speed and success', 'python -m grasp_ik_ros.bench.spatial'),
     ('imitation3d.txt', 'Imitation on the 3-D robots', 'python -m grasp_ik_ros.bench.imitation3d'),
+    ('collisions.txt', 'Clear of the object, the table and the robot itself',
+     'python -m grasp_ik_ros.bench.collisions'),
+    ('stability.txt', 'Stability under sensor noise', 'python -m grasp_ik_ros.bench.stability'),
 )
 
 
