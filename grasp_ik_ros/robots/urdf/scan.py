@@ -121,8 +121,9 @@ def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: Join
     """
     scan = aik.scans[prefix]
     k = len(prefix)
-    todo = [float(v) for v in values if scan.completions_at(float(v)) is None and prefix + (float(v),) not in aik.known
-            and prefix + (float(v),) not in aik.unverified]
+    floats = np.asarray(values, dtype=float).tolist()  # (plain floats: the keys and comparisons below)
+    todo = [v for v in floats if scan.completions_at(v) is None and prefix + (v,) not in aik.known
+            and prefix + (v,) not in aik.unverified]
     if todo:
         starts = [aik.with_prefix(scan.neighbours(v, per_side=1)[:1], prefix) for v in todo]
         owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(starts)])
@@ -145,7 +146,7 @@ def verify_values(aik: NumericAssignmentIK, prefix: tuple[float, ...], dom: Join
                 else:
                     aik.unverified.add(prefix + (v,))
     out = []
-    for v in (float(x) for x in values):
+    for v in floats:
         if scan.completions_at(v) is not None or len(aik.known.get(prefix + (v,), ())):
             out.append(v)
             continue
