@@ -112,11 +112,18 @@ def make_robot(name: str):
     return example_robot(name)
 
 
+#: Objects of the same class a 3-D profile's demonstrator draws for one it cannot grasp (its budget per slot is four
+#: times this, plus four): since the pad-reach rule (b59c969) the UR5 + Allegro grasps about one object in five, and
+#: the default 6 (28 tries) ran out on a slot of a UR5 + Allegro profile. (Part of the cache's key: a slot that
+#: needed more than 6 draws another object than with the default.)
+SPATIAL_REPLACEMENTS = 12
+
+
 def demonstrator(robot, profile: HabitProfile):
     """The profile's demonstrator."""
     if profile.kind == 'planar':
         return planar_demo.Demonstrator(robot, DEMO_SEED, profile=profile)
-    return spatial_demo.Demonstrator3D(robot, DEMO_SEED, profile=profile)
+    return spatial_demo.Demonstrator3D(robot, DEMO_SEED, profile=profile, replacements=SPATIAL_REPLACEMENTS)
 
 
 def _code_version(spatial: bool = False) -> str:
@@ -143,7 +150,8 @@ def recorded(robot, profile: HabitProfile, counts: tuple[int, int], cache: Path 
         'cached': bool}``.
     """
     key = hashlib.sha1(
-        repr((profile, counts, DEMO_SEED, RECORD_SEED, QUERY_SEED)).encode()
+        repr((profile, counts, DEMO_SEED, RECORD_SEED, QUERY_SEED)
+             + ((SPATIAL_REPLACEMENTS,) if profile.kind != 'planar' else ())).encode()
     ).hexdigest()
     path = None if cache is None else cache / f'{profile.name}_{key[:10]}_{_code_version(robot.spatial)}.pkl'
     if path is not None and path.is_file():
