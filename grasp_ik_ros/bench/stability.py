@@ -246,8 +246,9 @@ def main(argv=None) -> int:
                     choices=['scara', 'panda', 'ur5_allegro'], help='robots of the one-shot table')
     ap.add_argument('--refine', nargs='+', type=int, default=[0, 1], choices=[0, 1], help='refine settings compared')
     ap.add_argument('--copies', type=int, default=300, help='noisy copies of the stream')
-    ap.add_argument('--stream-budget', type=float, default=None,
-                    help='the stream set: the first random set a fresh solve answers within this many seconds')
+    ap.add_argument('--stream-budget', type=float, default=5.0,
+                    help='the stream set: the first random set a fresh solve answers within this many seconds '
+                         '(0: the first it answers; a UR5 + Allegro set can take 20 s a solve)')
     ap.add_argument('--stream-on-only', action='store_true',
                     help='the stream with coherence on alone (a plain solve of every tenth copy beside it)')
     ap.add_argument('--seed', type=int, default=0)
@@ -291,7 +292,7 @@ def main(argv=None) -> int:
     print(f'{"robot":12s} {"coherence":>9s} {"changes":>8s} {"distinct":>9s} {"kept":>5s} {"failed":>7s} '
           f'{"max joint move":>15s} {"max step":>9s} {"ms a solve":>10s}')
     for name, solver in solvers.items():
-        rows = stream(solver, args.copies, args.seed + 1, args.stream_budget, args.stream_on_only)
+        rows = stream(solver, args.copies, args.seed + 1, args.stream_budget or None, args.stream_on_only)
         print(f'{name:12s} (set {rows["set"]} of random_grasp seed {args.seed + 1})')
         for label in ('on',) if args.stream_on_only else ('off', 'on'):
             r = rows[label]
