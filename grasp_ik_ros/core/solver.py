@@ -266,18 +266,14 @@ class GraspSolver:
         best = None
         alts = []
         seen = set()
-        first_violations: list[str] = []
         passed = ctx._verdicts  # candidates the search's bar already checked (the same check): id -> passed
-        failed = None  # the first candidate the bar saw fail, while no other failed before it
+        first_failed = None  # (the cheapest failing candidate, its violations; None: the bar's verdict alone)
         for c in cands:
             verdict = passed.get(id(c))
-            if verdict is False:  # its violations only for the reason, and only if it is the first and none passes
-                failed = failed or (None if first_violations else c)
-                continue
-            found = [] if verdict else r.violations(c.q, tree.contacts, c.assignment, params.friction,
-                                                    params.tolerance)
-            if found:
-                first_violations = first_violations or ([] if failed else found)
+            found = [] if verdict else None if verdict is False else r.violations(
+                c.q, tree.contacts, c.assignment, params.friction, params.tolerance)
+            if found is None or found:
+                first_failed = first_failed or (c, found)
                 continue
             key = (c.assignment, r.posture(c.q))
             if best is None:
@@ -293,7 +289,8 @@ class GraspSolver:
                 break
         ctx.first_passed = best is not None and best is cands[0]
         if best is None:
-            if failed is not None:
+            failed, first_violations = first_failed or (None, [])
+            if first_violations is None:  # (its violations only now, for the reason)
                 first_violations = r.violations(failed.q, tree.contacts, failed.assignment, params.friction,
                                                 params.tolerance)
             stats['time_ms'] = (time.perf_counter() - t0) * 1e3
