@@ -18,13 +18,15 @@ spread, so a selection costs O(rows x examples x candidates) whatever the databa
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['LEFT_OUT_ROWS', 'MAX_GROUPS', 'WIDTHS', 'Selection', 'left_out_rows', 'select', 'weights']
+__all__ = ['GROUP_PENALTY', 'LEFT_OUT_ROWS', 'MAX_GROUPS', 'MAX_MEMBERS', 'MIN_SHARE', 'WIDTHS', 'Ensemble',
+           'Selection', 'average', 'left_out_rows', 'select', 'weights']
 
 #: The widths h a selection tries (in units of the root of the summed, mean-1 group distances), and inf.
 WIDTHS = (0.05, 0.1, 0.2, 0.4, 0.8)
@@ -36,6 +38,14 @@ BEAM = 3
 LEFT_OUT_ROWS = 100
 #: A selection step must improve the left-out score by at least this much a row (and by one standard error).
 MIN_GAIN = 1e-3
+#: :func:`average`: each group a candidate uses costs it this much of its summed left-out score (an Akaike-like
+#: price of the group's width; a group must predict this many rows' worth better to weigh as much).
+GROUP_PENALTY = 2.0
+#: :func:`average`: candidates weighing less than this fraction of the best are dropped.
+MIN_SHARE = 1e-3
+#: :func:`average` keeps at most this many candidates, the heaviest (a prediction computes each member's groups
+#: and vote: the bound of its cost; on the design profiles 4 predicted as many queries as 32 did, within one).
+MAX_MEMBERS = 4
 
 
 @dataclass(frozen=True)
@@ -80,6 +90,29 @@ class Selection:
             return False
         spread = float(np.std(gain, ddof=1)) / math.sqrt(len(gain))
         return float(np.mean(gain)) > max(spread, MIN_GAIN)
+
+
+@dataclass(frozen=True)
+class Ensemble:
+    """Candidate votes averaged with weights from their left-out scores (:func:`average`).
+
+    Attributes:
+        members: the candidates kept, best first (each with its groups, width, prior and pooling).
+        weights: ``(K,)`` their weights, summing to 1.
+    """
+
+    members: tuple[Selection, ...] = (Selection(),)
+    weights: np.ndarray = field(default_factory=lambda: np.ones(1))
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        """Every group a member uses."""
+        return tuple(dict.fromkeys(g for m in self.members for g in m.groups))
+
+    @property
+    def best(self) -> Selection:
+        """The heaviest member."""
+        return self.members[0]
 
 
 def left_out_rows(count: int) -> np.ndarray:
@@ -149,3 +182,31 @@ def select(distances: dict[str, np.ndarray], own: np.ndarray,
         best = ranked[0]
         beam = [c.groups for c in ranked[:BEAM]]
     return best
+
+
+def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[np.ndarray], tuple],
+            max_groups: int = 2) -> Ensemble:
+    """Every subset of up to ``max_groups`` groups at every width, averaged by their left-out scores.
+
+    Candidate k (its groups S_k and width h_k, its prior and pooling the caller's best) weighs
+    ``exp(score_k - GROUP_PENALTY |S_k|)`` (``score_k`` the summed left-out score, minus the Brier score:
+    a pseudo Bayesian model average over the candidates, each group's width priced as one parameter).
+    Where one candidate predicts the left-out examples clearly best it decides alone; where several
+    predict them about as well (a habit nested in two things, few examples of each case, a little
+    inconsistency) their votes are averaged rather than one of them picked by chance (:func:`select`'s
+    best of dozens). The :data:`MAX_MEMBERS` heaviest are kept, none under :data:`MIN_SHARE` of the best.
+    """
+    if not distances:
+        return Ensemble((Selection(scores=np.zeros(len(own))),))
+    zero = np.zeros((len(own), next(iter(distances.values())).shape[1]))
+    cands = [Selection((), math.inf, *score(weights(zero, math.inf, own)))]
+    names = list(distances)
+    for size in range(1, min(max_groups, len(names)) + 1):
+        for groups in itertools.combinations(names, size):
+            shifted = _shifted(sum((distances[k] for k in groups), zero), own)
+            cands += [Selection(groups, h, *score(np.exp(shifted * (-0.5 / (h * h))))) for h in WIDTHS]
+    value = np.array([c.score - GROUP_PENALTY * len(c.groups) for c in cands])
+    order = np.argsort(-value, kind='stable')
+    w = np.exp(value[order] - value[order[0]])
+    keep = (w >= MIN_SHARE) & (np.arange(len(w)) < MAX_MEMBERS)
+    return Ensemble(tuple(cands[i] for i in order[keep]), w[keep] / w[keep].sum())

@@ -43,7 +43,7 @@ from grasp_ik_ros.core.preferences.descriptors import (
     egocentric,
     side_directions,
 )
-from grasp_ik_ros.core.preferences.kernel import Selection, left_out_rows, select, weights
+from grasp_ik_ros.core.preferences.kernel import Ensemble, Selection, average, left_out_rows, select, weights
 
 __all__ = ['POOLING', 'PRIORS', 'PreferenceModel', 'Preferences']
 
@@ -265,7 +265,7 @@ class PreferenceModel:
         self._classes: list[str] = []
         self._class_codes = np.zeros(0, dtype=int)
         self._class_sel = Selection()
-        self._posture_sel = Selection()
+        self._posture_sel = Ensemble()  # the posture votes averaged (kernel.average)
         self._assign_sel: Selection | None = None
         self._sides: SideMatch | None = None
         self._home: str | None = None
@@ -319,7 +319,7 @@ class PreferenceModel:
         model._fit_classes(database, rows, dist)
         if len(model._labels) > 1 and count > 1:
             pooled = model._class_codes if model._classes and '' not in model._classes else None
-            model._posture_sel = select(dist, rows, _label_score(model._codes, len(model._labels), rows, pooled))
+            model._posture_sel = average(dist, rows, _label_score(model._codes, len(model._labels), rows, pooled))
         model._fit_assignments(database, rows, dist)
         sels = [model._posture_sel] + ([model._assign_sel] if model._assign_sel is not None else [])
         used = {g for sel in sels for g in sel.groups}
@@ -330,7 +330,7 @@ class PreferenceModel:
         model.report = {
             'examples': count, 'selected_on': count, 'left_out': len(rows),
             'classes': model._classes, 'class': _describe_selection(model._class_sel),
-            'postures': model._labels, 'posture': _describe_selection(model._posture_sel),
+            'postures': model._labels, 'posture': _describe_ensemble(model._posture_sel),
             'assignment': (None if model._assign_sel is None
                            else dict(_describe_selection(model._assign_sel), **model._sides.option.describe())),
             'assignment_paper_hits': model._paper_hits,
@@ -341,14 +341,22 @@ class PreferenceModel:
     def _finish(self) -> None:
         """The votes' targets and priors from the examples' labels (after a fit or an extension)."""
         onehot = np.eye(len(self._labels))[self._codes]
-        self._posture_prior = self._posture_sel.prior * onehot.mean(axis=0)
-        beta = self._posture_sel.pooling
-        if beta:
+        mix = self._posture_sel
+        sets = list(dict.fromkeys(m.groups for m in mix.members))  # the members by their groups (one sum each)
+        order = [k for u in sets for k, m in enumerate(mix.members) if m.groups == u]
+        members = [mix.members[k] for k in order]
+        self._posture_weights = mix.weights[order]
+        self._posture_sets = [(u, np.array([[-0.5 / (m.width * m.width)] for m in members if m.groups == u]))
+                              for u in sets]
+        self._posture_prior = np.array([m.prior for m in members])[:, None] * onehot.mean(axis=0)  # (K, L)
+        self._posture_pooling = np.array([m.pooling for m in members])[:, None]  # (K, 1)
+        self._posture_targets = onehot
+        self._posture_pooled = None
+        if self._posture_pooling.any():
             member = np.eye(len(self._classes))[self._class_codes]
             per_class = member.T @ onehot
             shares = per_class / np.maximum(per_class.sum(axis=1, keepdims=True), 1.0)
-            onehot = (1.0 - beta) * onehot + beta * shares[self._class_codes]
-        self._posture_targets = onehot
+            self._posture_pooled = shares[self._class_codes]  # (N, L) each example's class's shares
         if self._classes:
             self._class_onehot = np.eye(len(self._classes))[self._class_codes]
             self._class_prior = self._class_sel.prior * self._class_onehot.mean(axis=0)
@@ -548,12 +556,31 @@ class PreferenceModel:
         return np.exp(t, out=t)  # (exp((min - total) / (2 w^2)), in place)
 
     def _posture(self, dist: dict) -> dict[str, float]:
+        """The posture shares: the members' votes averaged by their weights.
+
+        Member k's kernel weights are ``exp(-(D_k - min D_k) / (2 h_k^2))`` (D_k its groups' summed distances),
+        each with its prior and pooling.
+        """
         labels = self._labels
         if len(labels) == 1:
             return {labels[0]: 1.0}
-        s = self._vote(self._posture_sel, dist) @ self._posture_targets + self._posture_prior
-        p = (s / _SUM(s)).tolist()
-        return dict(zip(labels, p))
+        rows = []
+        for groups, coef in self._posture_sets:  # coef: (k, 1) each member's -1 / (2 h^2)
+            if not groups:  # every example alike
+                rows.append(np.zeros((1, len(self.database))))
+                continue
+            total = dist[groups[0]]
+            for g in groups[1:]:
+                total = total + dist[g]
+            rows.append(coef * (total - _MIN(total)))
+        t = rows[0] if len(rows) == 1 else np.concatenate(rows)
+        w = np.exp(t, out=t)  # (K, N)
+        s = w @ self._posture_targets
+        if self._posture_pooled is not None:
+            s += self._posture_pooling * (w @ self._posture_pooled - s)
+        s += self._posture_prior
+        p = (self._posture_weights / np.add.reduce(s, 1)) @ s
+        return dict(zip(labels, p.tolist()))
 
     def _assignments(self, points, centre, frame, dist: dict) -> dict[tuple[int, ...], float] | None:
         if self._assign_sel is None:
@@ -562,6 +589,13 @@ class PreferenceModel:
         match = self._sides.match(_side_directions(points, centre, frame, orders))  # (N, P)
         t = self._vote(self._assign_sel, dist) @ match + self._assign_sel.prior / len(orders)
         return dict(zip(self._order_keys, (t / _SUM(t)).tolist()))
+
+
+def _describe_ensemble(mix: Ensemble) -> dict:
+    """The heaviest member's description, and every member's groups, width and weight."""
+    members = [{'groups': list(m.groups), 'width': None if m.width == math.inf else m.width,
+                'weight': round(float(w), 4)} for m, w in zip(mix.members, mix.weights)]
+    return dict(_describe_selection(mix.best), weight=members[0]['weight'], members=members)
 
 
 def _describe_selection(sel: Selection) -> dict:
