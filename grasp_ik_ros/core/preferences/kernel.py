@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ['GROUP_PENALTY', 'LEFT_OUT_ROWS', 'MAX_GROUPS', 'MAX_MEMBERS', 'MIN_SHARE', 'WIDTHS', 'Ensemble',
-           'Selection', 'average', 'left_out_rows', 'select', 'weights']
+           'Mixture', 'Selection', 'average', 'left_out_rows', 'select', 'weights']
 
 #: The widths h a selection tries (in units of the root of the summed, mean-1 group distances), and inf.
 WIDTHS = (0.05, 0.1, 0.2, 0.4, 0.8)
@@ -210,3 +210,51 @@ def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[
     w = np.exp(value[order] - value[order[0]])
     keep = (w >= MIN_SHARE) & (np.arange(len(w)) < MAX_MEMBERS)
     return Ensemble(tuple(cands[i] for i in order[keep]), w[keep] / w[keep].sum())
+
+
+class Mixture:
+    """An :class:`Ensemble` laid out for one query's votes: every member's kernel weights at once.
+
+    The members are ordered by their groups (each distinct set of groups summed once); ``weights`` and
+    ``priors`` follow that order.
+    """
+
+    def __init__(self, ensemble: Ensemble):
+        """Lay out ``ensemble``'s members."""
+        sets = list(dict.fromkeys(m.groups for m in ensemble.members))
+        order = [k for u in sets for k, m in enumerate(ensemble.members) if m.groups == u]
+        self.members = tuple(ensemble.members[k] for k in order)
+        self.weights = np.asarray(ensemble.weights)[order]
+        self.priors = np.array([m.prior for m in self.members])[:, None]  # (K, 1)
+        self.pooling = np.array([m.pooling for m in self.members])[:, None]  # (K, 1)
+        # each set's groups and its members' -1 / (2 h^2) as (k, 1)
+        self._sets = [(u, np.array([[-0.5 / (m.width * m.width)] for m in self.members if m.groups == u]))
+                      for u in sets]
+
+    def kernel(self, distances: dict[str, np.ndarray], count: int) -> np.ndarray:
+        """``(K, N)`` each member's weights of the ``count`` examples, ``distances`` one query's group -> ``(N,)``."""
+        rows = []
+        for groups, coef in self._sets:
+            if not groups:  # every example alike
+                rows.append(np.zeros((1, count)))
+                continue
+            total = distances[groups[0]]
+            for g in groups[1:]:
+                total = total + distances[g]
+            rows.append(coef * (total - np.minimum.reduce(total)))
+        t = rows[0] if len(rows) == 1 else np.concatenate(rows)
+        return np.exp(t, out=t)
+
+    def average(self, votes: np.ndarray) -> np.ndarray:
+        """``(C,)`` the members' ``(K, C)`` votes, each normalized, averaged by their weights."""
+        return (self.weights / np.add.reduce(votes, 1)) @ votes
+
+    def left_out(self, distances: dict[str, np.ndarray], own: np.ndarray, vote: Callable[[Selection, np.ndarray],
+                 np.ndarray]) -> np.ndarray:
+        """``(R, C)`` the averaged votes of left-out rows: ``vote(member, weights (R, N)) -> (R, C)`` unnormalized."""
+        out = 0.0
+        for m, wk in zip(self.members, self.weights):
+            total = sum((distances[g] for g in m.groups), np.zeros_like(next(iter(distances.values()))))
+            v = vote(m, weights(total, m.width, own))
+            out = out + wk * v / v.sum(axis=1, keepdims=True)
+        return out

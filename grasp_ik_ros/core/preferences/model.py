@@ -43,7 +43,15 @@ from grasp_ik_ros.core.preferences.descriptors import (
     egocentric,
     side_directions,
 )
-from grasp_ik_ros.core.preferences.kernel import Ensemble, Selection, average, left_out_rows, select, weights
+from grasp_ik_ros.core.preferences.kernel import (
+    Ensemble,
+    Mixture,
+    Selection,
+    average,
+    left_out_rows,
+    select,
+    weights,
+)
 
 __all__ = ['POOLING', 'PRIORS', 'PreferenceModel', 'Preferences']
 
@@ -266,10 +274,11 @@ class PreferenceModel:
         self._class_codes = np.zeros(0, dtype=int)
         self._class_sel = Selection()
         self._posture_sel = Ensemble()  # the posture votes averaged (kernel.average)
-        self._assign_sel: Selection | None = None
+        self._assign_sel: Ensemble | None = None  # the assignment votes averaged; None: the search's costs decide
         self._sides: SideMatch | None = None
         self._home: str | None = None
         self._paper_hits = 0
+        self._assign_hits = 0
         self._needed: tuple[str, ...] = ()
         self._plan_groups: tuple[str, ...] = ()
         self._paper_norm = 1.0
@@ -332,7 +341,8 @@ class PreferenceModel:
             'classes': model._classes, 'class': _describe_selection(model._class_sel),
             'postures': model._labels, 'posture': _describe_ensemble(model._posture_sel),
             'assignment': (None if model._assign_sel is None
-                           else dict(_describe_selection(model._assign_sel), **model._sides.option.describe())),
+                           else dict(_describe_ensemble(model._assign_sel), hits=model._assign_hits,
+                                     **model._sides.option.describe())),
             'assignment_paper_hits': model._paper_hits,
         }
         model._finish()
@@ -341,18 +351,11 @@ class PreferenceModel:
     def _finish(self) -> None:
         """The votes' targets and priors from the examples' labels (after a fit or an extension)."""
         onehot = np.eye(len(self._labels))[self._codes]
-        mix = self._posture_sel
-        sets = list(dict.fromkeys(m.groups for m in mix.members))  # the members by their groups (one sum each)
-        order = [k for u in sets for k, m in enumerate(mix.members) if m.groups == u]
-        members = [mix.members[k] for k in order]
-        self._posture_weights = mix.weights[order]
-        self._posture_sets = [(u, np.array([[-0.5 / (m.width * m.width)] for m in members if m.groups == u]))
-                              for u in sets]
-        self._posture_prior = np.array([m.prior for m in members])[:, None] * onehot.mean(axis=0)  # (K, L)
-        self._posture_pooling = np.array([m.pooling for m in members])[:, None]  # (K, 1)
+        mix = self._posture_mix = Mixture(self._posture_sel)
+        self._posture_prior = mix.priors * onehot.mean(axis=0)  # (K, L)
         self._posture_targets = onehot
         self._posture_pooled = None
-        if self._posture_pooling.any():
+        if mix.pooling.any():
             member = np.eye(len(self._classes))[self._class_codes]
             per_class = member.T @ onehot
             shares = per_class / np.maximum(per_class.sum(axis=1, keepdims=True), 1.0)
@@ -360,6 +363,7 @@ class PreferenceModel:
         if self._classes:
             self._class_onehot = np.eye(len(self._classes))[self._class_codes]
             self._class_prior = self._class_sel.prior * self._class_onehot.mean(axis=0)
+        self._assign_mix = None if self._assign_sel is None else Mixture(self._assign_sel)
         self._plan()
 
     def _extends_to(self, database) -> bool:
@@ -468,13 +472,17 @@ class PreferenceModel:
         flat = weights(np.zeros((len(rows), len(db))), math.inf, rows)
         self._sides.choose(queries, flat, vote_score)
         match = self._sides.matches(queries)
-        sel = select(dist, rows, lambda w: vote_score(np.einsum('rj,rjk->rk', w, match)), max_groups=2)
-        total = sum((dist[g] for g in sel.groups), np.zeros((len(rows), len(db))))
-        w = weights(total, sel.width, rows)
-        _option, result = self._sides.choose(queries, w, vote_score, widths_only=True)
-        sel = Selection(sel.groups, sel.width, *result)
+        mix = average(dist, rows, lambda w: vote_score(np.einsum('rj,rjk->rk', w, match)))
+        total = sum((dist[g] for g in mix.best.groups), np.zeros((len(rows), len(db))))
+        option = self._sides.option
+        self._sides.choose(queries, weights(total, mix.best.width, rows), vote_score, widths_only=True)
+        if self._sides.option != option:  # the members scored again with the side width chosen with the best
+            match = self._sides.matches(queries)
+            mix = average(dist, rows, lambda w: vote_score(np.einsum('rj,rjk->rk', w, match)))
+        votes = Mixture(mix).left_out(dist, rows, lambda m, w: np.einsum('rj,rjk->rk', w, match) + m.prior / count)
+        self._assign_hits = int(_hits(votes[None], truth)[0][0])
         self._paper_hits = _paper_hits(db, rows, identity)
-        self._assign_sel = sel if sel.hits > self._paper_hits else None
+        self._assign_sel = mix if self._assign_hits > self._paper_hits else None
 
     # ------------------------------------------------------------------ predicting
     def predict(self, query) -> Preferences:
@@ -564,31 +572,22 @@ class PreferenceModel:
         labels = self._labels
         if len(labels) == 1:
             return {labels[0]: 1.0}
-        rows = []
-        for groups, coef in self._posture_sets:  # coef: (k, 1) each member's -1 / (2 h^2)
-            if not groups:  # every example alike
-                rows.append(np.zeros((1, len(self.database))))
-                continue
-            total = dist[groups[0]]
-            for g in groups[1:]:
-                total = total + dist[g]
-            rows.append(coef * (total - _MIN(total)))
-        t = rows[0] if len(rows) == 1 else np.concatenate(rows)
-        w = np.exp(t, out=t)  # (K, N)
+        mix = self._posture_mix
+        w = mix.kernel(dist, len(self.database))  # (K, N)
         s = w @ self._posture_targets
         if self._posture_pooled is not None:
-            s += self._posture_pooling * (w @ self._posture_pooled - s)
+            s += mix.pooling * (w @ self._posture_pooled - s)
         s += self._posture_prior
-        p = (self._posture_weights / np.add.reduce(s, 1)) @ s
-        return dict(zip(labels, p.tolist()))
+        return dict(zip(labels, mix.average(s).tolist()))
 
     def _assignments(self, points, centre, frame, dist: dict) -> dict[tuple[int, ...], float] | None:
         if self._assign_sel is None:
             return None
         orders = self.database.orderings
         match = self._sides.match(_side_directions(points, centre, frame, orders))  # (N, P)
-        t = self._vote(self._assign_sel, dist) @ match + self._assign_sel.prior / len(orders)
-        return dict(zip(self._order_keys, (t / _SUM(t)).tolist()))
+        mix = self._assign_mix
+        t = mix.kernel(dist, len(self.database)) @ match + mix.priors / len(orders)  # (K, P)
+        return dict(zip(self._order_keys, mix.average(t).tolist()))
 
 
 def _describe_ensemble(mix: Ensemble) -> dict:
