@@ -16,7 +16,10 @@ gets it as ``previous``:
 * that leaf, or any leaf the search finds in the last assignment and posture (they count the margin too, so a
   failed warm start does not hand the choice to whichever basin the search finds first), stays the answer
   unless another (of any assignment or posture) is cheaper by
-  ``coherence_margin`` (hysteresis), so the joints follow the contacts continuously; the search's
+  ``coherence_margin`` (hysteresis), so the joints follow the contacts continuously; a leaf of the last assignment
+  and posture in another branch of the arm (:func:`same_branch`: a joint beyond a tenth of its span from the warm
+  start's) is another choice: it counts no margin and is a switch (a redundant arm's cost can be cheaper in
+  another basin by more than the margin: the joints would jump 3 rad within a kept choice); the search's
   branch and bound starts from that bar, which prunes more than a fresh search does, and the last
   assignment itself is not searched when none of its other postures can come under the bar (its leaves in
   the kept posture are the same choice); a kept leaf is not refined further. So a coherent solve costs
@@ -44,10 +47,21 @@ import numpy as np
 
 from grasp_ik_ros.core.contacts import ContactSet
 
-__all__ = ['COHERENCE_ANGLE_DEG', 'CONFIRM_SETS', 'Coherence', 'Previous', 'close_to']
+__all__ = ['BRANCH_SPAN', 'COHERENCE_ANGLE_DEG', 'CONFIRM_SETS', 'Coherence', 'Previous', 'close_to', 'same_branch']
 
 #: Largest angle (degrees) between a normal and its counterpart in the last set for the sets to be close.
 COHERENCE_ANGLE_DEG = 5.0
+#: A leaf with a joint farther than this share of the joint's span from another's is of another branch of the arm:
+#: the warm start's own rule for its projections (``SearchContext._warm_leaves``, ``_warm_completions``), one rule.
+BRANCH_SPAN = 0.1
+
+
+def same_branch(q: np.ndarray, ref: np.ndarray, spans: np.ndarray) -> bool | np.ndarray:
+    """Whether joints ``q`` ((m,), or (N, m): one a row) are in the branch of ``ref`` (a bool, or one a row).
+
+    In it: every joint within :data:`BRANCH_SPAN` of its span (``spans``, (m,)) of ``ref``'s.
+    """
+    return np.all(np.abs(np.asarray(q, dtype=float) - ref) <= BRANCH_SPAN * spans, axis=-1)
 
 
 @dataclass(frozen=True)

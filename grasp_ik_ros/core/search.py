@@ -13,6 +13,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from grasp_ik_ros.core.coherence import BRANCH_SPAN, same_branch
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.domain import DomainKind, linspace
 from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
@@ -34,11 +35,8 @@ FINITE_BRANCHING = 8
 IMITATE_BEAM = 16
 #: The imitate mode's descents start from at most this many values of the first ranges of all the hand's
 #: assignments together: each assignment gets ``IMITATE_SPREAD // n!`` of its first range's values (at least one,
-#: its ends included, evenly spaced). The first range's choice shapes the whole arm (a redundant arm's hand roll
-#: decides its swivel): a gripper's two assignments get 4 values each (held-out seeds 3, 7, 11 of a gripper on a
-#: redundant arm: the same matches as with 8 each, in 60 ms against 100 ms), a three-finger hand's 6 one, a four-finger
-#: hand's 24 one (a four-finger hand on a 6-joint arm, 24 queries: 8 each measured assignment match 92 % against
-#: 88 %, 6.9 s against 0.8 s a solve).
+#: its ends included, evenly spaced): a gripper's two assignments 4 each, a three- or four-finger hand's one. The
+#: first range's choice shapes the whole arm (a redundant arm's hand roll decides its swivel).
 IMITATE_SPREAD = 8
 #: The imitate mode descends up to this many feasible assignments (in bound order) together, each level of all of
 #: them in one batch of the numeric IK (a four-finger hand's 24 in one round: 1.6-1.7 s against 1.9-2.0 s one by one).
@@ -90,7 +88,10 @@ class SearchContext:
         self.w_f = params.alpha / (self.n * f_l + f_g) if (f_l or f_g) else 0.0
         self.w_c = (1.0 - params.alpha) / max(f_l, 1)
         self.ex_q = refs.joints
-        self.w_j = params.joint_weight * params.decay ** solver._rank / solver._spans
+        imitate = params.mode is SearchMode.IMITATE and not refs.cold  # (the paper's modes: its hierarchy)
+        self.weights = solver.joint_weights() if imitate else None  # (the imitate mode's, chosen on the examples)
+        rel = self.weights.relevance if imitate else params.decay ** solver._rank
+        self.w_j = params.joint_weight * rel / solver._spans
         self.preferences = preferences
         #: The most probable posture: the descents also go towards a reference in it (:meth:`_descent_targets`).
         self.posture = preferences.posture
@@ -315,6 +316,7 @@ class SearchContext:
         prev = self.previous
         # (only when the last choice has no warm leaf: that one follows the contacts continuously, a grid leaf does not)
         last = prev is not None and self._warm is None and tuple(assignment) == tuple(prev.assignment)
+        near = same_branch(qs, prev.q, self.solver._spans) if last else None  # (another branch's: a switch)
         order = np.argsort(cost, kind='stable').tolist()
         keep = order[: 2 * self.params.k_best + 2]
         for p in set(postures):
@@ -341,7 +343,7 @@ class SearchContext:
             terms = {'features': f_term, 'assignment': a_terms[t], 'joints': j_term, 'd_T': d_t[t],
                      'posture': posture, 'assignment_vote': vote}
             out.append(Candidate(assignment, qs[i].copy(), t, f_term + a_terms[t] + j_term + posture + vote, terms,
-                                 None, bool(last and postures[i] == prev.posture)))
+                                 None, bool(last and near[i] and postures[i] == prev.posture)))
         return out
 
     def _imitate(self) -> list[Candidate]:
@@ -364,9 +366,8 @@ class SearchContext:
         fixed = self.every_fixed_terms(assignments) + self._assignment_votes(assignments)[:, None]
         self._fixed = dict(zip(assignments, fixed))
         bounds = fixed.min(axis=1).tolist()
-        if self.previous is not None:  # the last choice's leaves count the margin less (hysteresis): so does its bound
-            last = tuple(self.previous.assignment)
-            bounds = [b - self.params.coherence_margin * (a == last) for b, a in zip(bounds, assignments)]
+        last = tuple(self.previous.assignment) if self.previous is not None else None  # (a coherent solve's)
+        bounds = [b - self.params.coherence_margin * (a == last) for b, a in zip(bounds, assignments)]  # (hysteresis)
         bounded = sorted(zip(bounds, assignments))
         lazy = getattr(tree.ctx, 'lazy_assignments', False)  # (the first searched alone, then the rest at once)
         if not lazy:
@@ -376,8 +377,7 @@ class SearchContext:
         best = min([math.inf] + [self._effective(c) for c in cands])
         spread = max(1, IMITATE_SPREAD // len(assignments))
         pending = list(bounded)
-        first_round = True
-        searched = 0
+        first_round, searched = True, 0
         while pending:
             # the next IMITATE_ROUND feasible assignments (bound order) are descended together: a
             # numeric IK makes one level of all of them at once
@@ -581,7 +581,7 @@ class SearchContext:
         start = np.array(starts, dtype=float)
         q, ok = complete(start, np.ones(start.shape[1], dtype=bool), targets(tuple(assignment), len(start)))
         for row, good, s in zip(q, ok, start):
-            if good and np.max(np.abs(row - s) / self.solver._spans) <= 0.1:
+            if good and np.max(np.abs(row - s) / self.solver._spans) <= BRANCH_SPAN:
                 yield row
 
     def _warm_leaves(self, assignment, q0: np.ndarray) -> list[np.ndarray] | None:
@@ -607,7 +607,7 @@ class SearchContext:
         for i, q in enumerate(q0):
             for found in sols[2 * i: 2 * i + 2]:
                 gap = np.max(np.abs(found - q) / spans, axis=1) if len(found) else np.zeros(0)
-                if len(gap) and gap.min() <= 0.1:
+                if len(gap) and gap.min() <= BRANCH_SPAN:
                     out.append(found[int(np.argmin(gap))])
                     break
         return out or None

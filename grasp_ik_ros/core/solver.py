@@ -28,7 +28,9 @@ the example at level 1 for that leaf's first node; ``full`` is exhaustive.
 ``imitate`` (the default, not the paper's) adds the demonstrator's discrete choices to that cost:
 the preference model (:mod:`grasp_ik_ros.core.preferences`, learnt from the examples) gives the
 query a probability P for each posture class and each finger assignment, and a leaf pays
-``posture_weight * (1 - P / max P)`` for its posture and for its assignment. The search
+``posture_weight * (1 - P / max P)`` for its posture and for its assignment; its joint term weighs the
+joints by the paper's hierarchy or by the examples' spread, whichever the examples choose
+(:mod:`grasp_ik_ros.core.joint_weights`). The search
 (:class:`~grasp_ik_ros.core.search.SearchContext`) visits the assignments in the order of a lower
 bound of their cost and stops when the bound reaches the best leaf found (branch and bound); below
 an assignment it scores every leaf under the first joint level's values against every one of the T
@@ -42,10 +44,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grasp_ik_ros.core.coherence import Previous
+from grasp_ik_ros.core.coherence import Previous, same_branch
 from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.contacts import ContactSet
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour, QueryFeatures
+from grasp_ik_ros.core.joint_weights import JointWeights
 from grasp_ik_ros.core.preferences import PreferenceModel, Preferences
 from grasp_ik_ros.core.result import Candidate, SolveResult
 from grasp_ik_ros.core.robot import Robot
@@ -73,6 +76,7 @@ class GraspSolver:
         self.ik = robot.partial_ik(self.params.friction)
         self.database = None
         self._model: PreferenceModel | None = None  # of self.database, fitted when first needed
+        self._weights: JointWeights | None = None  # the imitate mode's joint weights of self.database, chosen once
         #: True once :meth:`prepare` has solved once (the warm-up).
         self.warm = False
         if database is not None:
@@ -102,6 +106,7 @@ class GraspSolver:
         to 1.8x the warm median). Answers do not change.
         """
         self.preference_model()
+        self.joint_weights()
         if not self.warm and self.database is not None and len(self.database):
             self.warm = True
             self.solve(self.database.examples[0].contacts)
@@ -111,6 +116,14 @@ class GraspSolver:
         if self._model is None or self._model.database is not self.database:
             self._model = PreferenceModel.fit(self.robot, self.database, previous=self._model)
         return self._model
+
+    def joint_weights(self) -> JointWeights:
+        """The imitate mode's joint relevance of the current examples (:mod:`grasp_ik_ros.core.joint_weights`)."""
+        w = self._weights
+        if w is None or w.database is not self.database:
+            w = self._weights = JointWeights.fit(self.robot, self.database, self.params.decay ** self._rank,
+                                                 self._spans, self.params.examples_count, previous=w)
+        return w
 
     def preferences(self, contacts: ContactSet | QueryFeatures) -> Preferences:
         """The preference model's probabilities of each posture and assignment for a query (no IK).
@@ -146,6 +159,8 @@ class GraspSolver:
         """
         other = GraspSolver(self.robot, self.database, self.params.replaced(**changes))
         other._model = self._model
+        if (other.params.decay, other.params.examples_count) == (self.params.decay, self.params.examples_count):
+            other._weights = self._weights  # (they depend on the hierarchy's decay and on T)
         return other
 
     # ------------------------------------------------------------------ solving
@@ -256,7 +271,8 @@ class GraspSolver:
         stats.update(references=[int(nb.index) for nb in ctx.refs.neighbours])
         stats.update(features_ms=feat_ms, search_ms=search_ms, examples=ctx.refs.database_size,
                      T=len(ctx.refs.joints), resolution=params.resolution, alpha=params.alpha,
-                     cold_start=ctx.refs.cold)
+                     cold_start=ctx.refs.cold,
+                     joint_weights=ctx.weights.choice if ctx.weights is not None else 'hierarchy')
         kept = None
         if ctx.previous is not None:  # hysteresis: the last answer's choice wins unless another is cheaper by margin
             last = (ctx.previous.assignment, ctx.previous.posture)
@@ -279,8 +295,9 @@ class GraspSolver:
             if best is None:
                 best = c
                 seen.add(key)
-                if ctx.previous is not None:
-                    kept = key == last
+                if ctx.previous is not None:  # (the last choice in another branch than the warm start: a switch)
+                    ref = ctx._warm.q if ctx._warm is not None else ctx.previous.q
+                    kept = key == last and bool(c.warm or same_branch(c.q, ref, self._spans))
             elif key not in seen:
                 seen.add(key)
                 alts.append({'assignment': list(c.assignment), 'joints': r.as_dict(c.q), 'cost': float(c.cost),

@@ -106,18 +106,41 @@ def test_an_answer_of_another_robot_is_never_close(solver):
     assert tracker.solve(c, solver=solver).coherence == ''
 
 
-def test_the_last_choice_keeps_the_margin_when_its_warm_leaf_fails(solver):
-    # joints that reach no contact (NaN): no warm leaf; the searched leaves of the last choice still count the margin
+def test_the_last_choice_keeps_the_margin_when_its_warm_leaf_fails(solver, monkeypatch):
+    # no warm leaf (its projection fails): the searched leaves of the last choice in its branch still count the margin
+    from grasp_ik_ros.core.search import SearchContext
+
+    monkeypatch.setattr(SearchContext, '_projected', lambda self, assignment, starts: None)
     c = grasp(solver, 5)
     fresh = solver.solve(c, k_best=2)
     assert fresh.success and fresh.alternatives, 'the set needs a second distinct choice'
     alt = fresh.alternatives[0]
-    prev = Previous(c, tuple(alt['assignment']), alt['posture'], np.full(len(solver.robot.joints), np.nan))
+    prev = Previous(c, tuple(alt['assignment']), alt['posture'], solver.robot.vector(alt['joints']))
     held = solver.solve(c, previous=prev, coherence_margin=1000.0)
     assert held.success and held.coherence == 'kept'
     assert (held.assignment, solver.robot.posture(held.positions)) == (prev.assignment, prev.posture)
     assert not solver.robot.violations(np.array(held.positions), c, held.assignment, solver.params.friction,
                                        solver.params.tolerance)
+
+
+def test_a_leaf_of_the_last_choice_in_another_branch_is_a_switch(solver, monkeypatch):
+    # the warm leaf fails: the search finds the last assignment and posture again, in the last joints' branch or not
+    from grasp_ik_ros.core.coherence import BRANCH_SPAN, same_branch
+    from grasp_ik_ros.core.search import SearchContext
+
+    monkeypatch.setattr(SearchContext, '_projected', lambda self, assignment, starts: None)
+    c = grasp(solver, 5)
+    fresh = solver.solve(c)
+    q = np.array(fresh.positions)
+    spans = solver.robot.upper - solver.robot.lower
+    far = q.copy()
+    far[0] += 2 * BRANCH_SPAN * spans[0]  # (the last joints of another branch: its first joint a fifth of its span off)
+    assert same_branch(q, q, spans) and not same_branch(far, q, spans)
+    for joints, expected in ((q, 'kept'), (far, 'switched')):
+        prev = Previous(c, tuple(fresh.assignment), solver.robot.posture(q), joints)
+        again = solver.solve(c, previous=prev)
+        assert again.success and np.allclose(again.positions, q, rtol=0, atol=1e-9 * float(np.max(spans)))
+        assert again.coherence == expected
 
 
 def test_the_bound_is_the_cheapest_leaf_that_passes_the_check(solver):
