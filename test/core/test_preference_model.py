@@ -1,5 +1,6 @@
 """The preference model: learnt from the examples, chosen on them by leave-one-out, order-free, with fallbacks."""
 
+import copy
 import dataclasses
 import math
 
@@ -10,7 +11,16 @@ from grasp_ik_ros.bags.solver import load_solver
 from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.preferences import PreferenceModel, Preferences, describe, side_patterns
-from grasp_ik_ros.core.preferences.kernel import LEFT_OUT_ROWS, left_out_rows, weights
+from grasp_ik_ros.core.preferences.kernel import (
+    LEFT_OUT_ROWS,
+    MAX_GROUPS,
+    MAX_MEMBERS,
+    Ensemble,
+    Mixture,
+    average,
+    left_out_rows,
+    weights,
+)
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.sim.random_grasps import random_grasp
 
@@ -211,3 +221,81 @@ def test_the_stacked_query_distances_are_each_groups_own(scara):
         bare = dataclasses.replace(db.examples[0].contacts, contour=None)
         dist = model._query_distances(db.prepare(bare))
         assert not dist['form'].any() and set(dist) == set(groups)
+
+
+def _label_vote(labels: np.ndarray, rows: np.ndarray):
+    """A plain left-out score of a kernel vote for ``labels`` (minus the Brier score, a prior of 0.5 examples)."""
+    onehot = np.eye(int(labels.max()) + 1)[labels]
+
+    def score(w):
+        p = w @ onehot + 0.5 * onehot.mean(axis=0)
+        p = p / p.sum(axis=1, keepdims=True)
+        brier = ((p - onehot[rows]) ** 2).sum(axis=1)
+        return int((p.argmax(axis=1) == labels[rows]).sum()), -brier, 0.5, 0.0
+
+    return score
+
+
+def test_average_weighs_the_candidates_by_their_left_out_scores_and_bounds_what_it_keeps():
+    rng = np.random.default_rng(4)
+    n = 60
+    x = rng.uniform(-1, 1, (n, 4))  # four 1-D "groups"; the labels follow the first
+    labels = (x[:, 0] > 0).astype(int)
+    rows = np.arange(n)
+    dist = {f'g{k}': (x[:, k][:, None] - x[:, k][None, :]) ** 2 / (2.0 / 3.0) for k in range(4)}
+    mix = average(dist, rows, _label_vote(labels, rows))
+    assert mix.best.groups == ('g0',)
+    assert math.isclose(float(mix.weights.sum()), 1.0) and np.all(np.diff(mix.weights) <= 1e-12)
+    assert len(mix.members) <= MAX_MEMBERS and len(mix.groups) <= MAX_GROUPS
+    assert all('g0' in m.groups for m in mix.members)  # none without the group that predicts
+    tied = dict(dist, g1=dist['g0'].copy())  # two groups that predict exactly alike: both weigh alike
+    both = average(tied, rows, _label_vote(labels, rows))
+    assert {m.groups for m in both.members[:2]} == {('g0',), ('g1',)}
+    assert both.weights[0] == pytest.approx(both.weights[1])
+
+
+def test_a_mixture_votes_each_member_as_its_own_kernel_weights():
+    rng = np.random.default_rng(6)
+    n = 30
+    x = rng.uniform(-1, 1, (n, 3))
+    labels = (x[:, 0] * x[:, 1] > 0).astype(int)
+    rows = np.arange(n)
+    dist = {f'g{k}': (x[:, k][:, None] - x[:, k][None, :]) ** 2 for k in range(3)}
+    mix = Mixture(average(dist, rows, _label_vote(labels, rows)))
+    query = {g: d[0] for g, d in dist.items()}  # example 0's distances, as one query's
+    got = mix.kernel(query, n)
+    for k, m in enumerate(mix.members):
+        total = sum((query[g][None, :] for g in m.groups), np.zeros((1, n)))
+        np.testing.assert_allclose(got[k], weights(total, m.width)[0], rtol=1e-12)
+    votes = rng.uniform(0.1, 1.0, (len(mix.members), 2))
+    expected = sum(w * v / v.sum() for w, v in zip(mix.weights, votes))
+    np.testing.assert_allclose(mix.average(votes), expected, rtol=1e-12)
+
+
+def test_a_nested_habit_is_predicted_better_by_the_average_than_by_its_best_candidate_alone():
+    """The SCARA's design profile scara_mixed_090: by class, and for most classes by the side of the base.
+
+    50 examples of 10 classes, 10 % of them off the habit: the left-out scores of many candidates are
+    close, the best of them is best by chance (the paper's features at a narrow width), and alone it
+    predicted 15 of 30 new objects' postures; the average 23 (the examples' majority 11).
+    """
+    from grasp_ik_ros.robots.scara.model import RobotModel
+    from grasp_ik_ros.sim.demonstrator import Demonstrator
+    from grasp_ik_ros.sim.profiles import profile
+
+    robot = RobotModel.from_urdf()
+    demo = Demonstrator(robot, 0, profile=profile('scara_mixed_090'))
+    db = ExampleDatabase(demo.record(50, seed=0), joint_names=robot.joint_names)
+    held = demo.held_out_queries(30, seed=31)
+    truth = [robot.posture(h.example.joint_vector(robot.joint_names)) for h in held]
+    queries = [db.prepare(h.contacts) for h in held]
+    model = PreferenceModel.fit(robot, db)
+    alone = copy.copy(model)
+    alone._posture_sel = Ensemble((model._posture_sel.best,), np.ones(1))
+    alone._finish()
+    averaged = sum(model.predict(q).posture == t for q, t in zip(queries, truth))
+    single = sum(alone.predict(q).posture == t for q, t in zip(queries, truth))
+    postures = robot.postures_of(db.joints)
+    majority = truth.count(max(set(postures), key=postures.count))  # the examples' majority posture's hits
+    assert len(model._posture_sel.members) > 1
+    assert averaged >= single + 4 and averaged >= majority + 8

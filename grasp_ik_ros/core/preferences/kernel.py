@@ -194,7 +194,8 @@ def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[
     Where one candidate predicts the left-out examples clearly best it decides alone; where several
     predict them about as well (a habit nested in two things, few examples of each case, a little
     inconsistency) their votes are averaged rather than one of them picked by chance (:func:`select`'s
-    best of dozens). The :data:`MAX_MEMBERS` heaviest are kept, none under :data:`MIN_SHARE` of the best.
+    best of dozens). The :data:`MAX_MEMBERS` heaviest are kept whose groups together are at most
+    :data:`MAX_GROUPS` (a prediction computes each of them), none under :data:`MIN_SHARE` of the best.
     """
     if not distances:
         return Ensemble((Selection(scores=np.zeros(len(own))),))
@@ -208,8 +209,16 @@ def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[
     value = np.array([c.score - GROUP_PENALTY * len(c.groups) for c in cands])
     order = np.argsort(-value, kind='stable')
     w = np.exp(value[order] - value[order[0]])
-    keep = (w >= MIN_SHARE) & (np.arange(len(w)) < MAX_MEMBERS)
-    return Ensemble(tuple(cands[i] for i in order[keep]), w[keep] / w[keep].sum())
+    kept: list[int] = []
+    used: set[str] = set()
+    for i, wi in zip(order, w):
+        if wi < MIN_SHARE or len(kept) == MAX_MEMBERS:
+            break
+        if len(used | set(cands[i].groups)) <= MAX_GROUPS:
+            kept.append(i)
+            used |= set(cands[i].groups)
+    share = np.exp(value[kept] - value[kept[0]])
+    return Ensemble(tuple(cands[i] for i in kept), share / share.sum())
 
 
 class Mixture:
