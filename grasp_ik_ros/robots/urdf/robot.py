@@ -239,6 +239,22 @@ class UrdfRobot(Robot):
         n = self.n_fingers
         return (ev.points.reshape(lead + (n, 3)), ev.jacobian.reshape(lead + (3 * n, len(self.joints))))
 
+    def pressing_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Pad directions and their analytic Jacobian (a refinement that keeps the friction cones needs them).
+
+        Args:
+            q: (..., m) joint vectors.
+
+        Returns:
+            ``(pressing (..., n, 3), J (..., n, 3, m))``; zero rows for the fingers without a pad normal.
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape[-1] != len(self.joints):
+            raise RobotDescriptionError(f'a joint vector has {len(self.joints)} values, got shape {q.shape}')
+        ev = self.kinematics.evaluate(q.reshape(-1, q.shape[-1]), compiled=True)
+        lead, n, m = q.shape[:-1], self.n_fingers, len(self.joints)
+        return ev.directions.reshape(lead + (n, 3)), ev.direction_jacobian.reshape(lead + (n, 3, m))
+
     def partial_ik(self, friction: float) -> PartialIK:
         """The numeric partial IK at ``friction`` (made once per friction and kept)."""
         key = float(friction)

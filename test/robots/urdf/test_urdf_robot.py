@@ -85,6 +85,23 @@ def test_fingertip_jacobian_is_analytic_and_agrees_with_central_differences(name
         r.fingertip_jacobian(np.zeros(m - 1))
 
 
+@pytest.mark.parametrize('name', ['panda', 'ur5_allegro'])
+def test_pressing_jacobian_is_the_pads_directions_and_their_derivative(name):
+    r = example_robot(name)
+    m = len(r.joints)
+    qs = in_limits(r, 6, seed=4)[:6].reshape(2, 3, m)
+    pressing, jac = r.pressing_jacobian(qs)
+    assert pressing.shape == (2, 3, r.n_fingers, 3) and jac.shape == (2, 3, r.n_fingers, 3, m)
+    np.testing.assert_allclose(pressing, r.fingertips(qs).pressing, rtol=0, atol=1e-12)
+    step = 1e-6
+    numeric = np.stack([(r.fingertips(qs + step * e).pressing - r.fingertips(qs - step * e).pressing) / (2 * step)
+                        for e in np.eye(m)], axis=-1)
+    assert np.max(np.abs(numeric)) > 0.1  # the directions turn with the joints
+    np.testing.assert_allclose(jac, numeric, rtol=0, atol=1e-6 * float(np.max(np.abs(numeric))))
+    with pytest.raises(RobotDescriptionError, match=f'{m} values'):
+        r.pressing_jacobian(np.zeros(m - 1))
+
+
 def test_panda_pads_face_each_other():
     r = example_robot('panda')
     tips = r.fingertips(in_limits(r, 20, seed=3))
