@@ -15,6 +15,7 @@ from grasp_ik_ros.core.preferences.kernel import (
     LEFT_OUT_ROWS,
     MAX_GROUPS,
     MAX_MEMBERS,
+    MIN_SHARE,
     Ensemble,
     Mixture,
     average,
@@ -246,12 +247,14 @@ def test_average_weighs_the_candidates_by_their_left_out_scores_and_bounds_what_
     mix = average(dist, rows, _label_vote(labels, rows))
     assert mix.best.groups == ('g0',)
     assert math.isclose(float(mix.weights.sum()), 1.0) and np.all(np.diff(mix.weights) <= 1e-12)
-    assert len(mix.members) <= MAX_MEMBERS and len(mix.groups) <= MAX_GROUPS
-    assert all('g0' in m.groups for m in mix.members)  # none without the group that predicts
+    sets = {m.groups for m in mix.members}
+    assert len(sets) <= MAX_MEMBERS and len(mix.groups) <= MAX_GROUPS
+    assert all('g0' in u for u in sets)  # none without the group that predicts
+    assert mix.weights.min() >= MIN_SHARE * mix.weights.max()
     tied = dict(dist, g1=dist['g0'].copy())  # two groups that predict exactly alike: both weigh alike
     both = average(tied, rows, _label_vote(labels, rows))
-    assert {m.groups for m in both.members[:2]} == {('g0',), ('g1',)}
-    assert both.weights[0] == pytest.approx(both.weights[1])
+    mass = {u: sum(w for m, w in zip(both.members, both.weights) if m.groups == u) for u in (('g0',), ('g1',))}
+    assert mass[('g0',)] == pytest.approx(mass[('g1',)]) and mass[('g0',)] > 0.25
 
 
 def test_a_mixture_votes_each_member_as_its_own_kernel_weights():
@@ -277,7 +280,7 @@ def test_a_nested_habit_is_predicted_better_by_the_average_than_by_its_best_cand
 
     50 examples of 10 classes, 10 % of them off the habit: the left-out scores of many candidates are
     close, the best of them is best by chance (the paper's features at a narrow width), and alone it
-    predicted 15 of 30 new objects' postures; the average 23 (the examples' majority 11).
+    predicted 15 of 30 new objects' postures; the average 22 (the examples' majority 11).
     """
     from grasp_ik_ros.robots.scara.model import RobotModel
     from grasp_ik_ros.sim.demonstrator import Demonstrator

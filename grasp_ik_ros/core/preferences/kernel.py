@@ -14,6 +14,11 @@ one by more than one standard error (the one-standard-error rule of cross-valida
 dozens of candidates, and the best of them gains a little by chance). Each left-out example is a query against all the
 others (its own weight 0). The left-out rows are at most :data:`LEFT_OUT_ROWS` examples, evenly
 spread, so a selection costs O(rows x examples x candidates) whatever the database's size.
+
+:func:`average` scores every subset of up to two groups at every width the same way (three by the beam)
+and keeps the heaviest few sets of groups, each width weighing ``exp(score - GROUP_PENALTY |S|)`` (an
+:class:`Ensemble`; :class:`Mixture` votes all of them for one query): the posture and assignment votes
+use it, the class vote :func:`select`.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ['GROUP_PENALTY', 'LEFT_OUT_ROWS', 'MAX_GROUPS', 'MAX_MEMBERS', 'MIN_SHARE', 'WIDTHS', 'Ensemble',
-           'Mixture', 'Selection', 'average', 'left_out_rows', 'select', 'weights']
+           'FULL_GROUPS', 'Mixture', 'Selection', 'average', 'left_out_rows', 'select', 'weights']
 
 #: The widths h a selection tries (in units of the root of the summed, mean-1 group distances), and inf.
 WIDTHS = (0.05, 0.1, 0.2, 0.4, 0.8)
@@ -38,12 +43,15 @@ BEAM = 3
 LEFT_OUT_ROWS = 100
 #: A selection step must improve the left-out score by at least this much a row (and by one standard error).
 MIN_GAIN = 1e-3
-#: :func:`average`: each group a candidate uses costs it this much of its summed left-out score (an Akaike-like
-#: price of the group's width; a group must predict this many rows' worth better to weigh as much).
-GROUP_PENALTY = 2.0
+#: :func:`average`: each group a candidate uses costs it this much of its summed left-out score (a group must
+#: predict this many rows' Brier score better to weigh as much; chosen on the design profiles and the shipped
+#: examples' leave-one-out: 2 gave the nested scara_mixed_090 40 of 53 (3: 38) and the shipped 43 of 50 (3: 45)).
+GROUP_PENALTY = 3.0
+#: :func:`average` tries every subset of up to this many groups (larger ones by the beam).
+FULL_GROUPS = 2
 #: :func:`average`: candidates weighing less than this fraction of the best are dropped.
 MIN_SHARE = 1e-3
-#: :func:`average` keeps at most this many candidates, the heaviest (a prediction computes each member's groups
+#: :func:`average` keeps at most this many sets of groups, the heaviest (a prediction computes each member's groups
 #: and vote: the bound of its cost; on the design profiles 4 predicted as many queries as 32 did, within one).
 MAX_MEMBERS = 4
 
@@ -185,8 +193,11 @@ def select(distances: dict[str, np.ndarray], own: np.ndarray,
 
 
 def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[np.ndarray], tuple],
-            max_groups: int = 2) -> Ensemble:
-    """Every subset of up to ``max_groups`` groups at every width, averaged by their left-out scores.
+            max_groups: int = MAX_GROUPS) -> Ensemble:
+    """Subsets of up to ``max_groups`` groups at every width, averaged by their left-out scores.
+
+    Every subset of up to :data:`FULL_GROUPS` groups; larger ones extend the :data:`BEAM` best of the size
+    before by one group.
 
     Candidate k (its groups S_k and width h_k, its prior and pooling the caller's best) weighs
     ``exp(score_k - GROUP_PENALTY |S_k|)`` (``score_k`` the summed left-out score, minus the Brier score:
@@ -194,31 +205,48 @@ def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[
     Where one candidate predicts the left-out examples clearly best it decides alone; where several
     predict them about as well (a habit nested in two things, few examples of each case, a little
     inconsistency) their votes are averaged rather than one of them picked by chance (:func:`select`'s
-    best of dozens). The :data:`MAX_MEMBERS` heaviest are kept whose groups together are at most
-    :data:`MAX_GROUPS` (a prediction computes each of them), none under :data:`MIN_SHARE` of the best.
+    best of dozens). A set of groups weighs what its widths weigh together (the width marginalized);
+    the :data:`MAX_MEMBERS` heaviest sets are kept whose groups together are at most :data:`MAX_GROUPS`
+    (a prediction computes each of them), each with its widths, none under :data:`MIN_SHARE` of the best.
     """
     if not distances:
         return Ensemble((Selection(scores=np.zeros(len(own))),))
     zero = np.zeros((len(own), next(iter(distances.values())).shape[1]))
     cands = [Selection((), math.inf, *score(weights(zero, math.inf, own)))]
     names = list(distances)
+
+    def scored(groups: tuple[str, ...]) -> list[Selection]:
+        shifted = _shifted(sum((distances[k] for k in groups), zero), own)
+        return [Selection(groups, h, *score(np.exp(shifted * (-0.5 / (h * h))))) for h in WIDTHS]
+
     for size in range(1, min(max_groups, len(names)) + 1):
-        for groups in itertools.combinations(names, size):
-            shifted = _shifted(sum((distances[k] for k in groups), zero), own)
-            cands += [Selection(groups, h, *score(np.exp(shifted * (-0.5 / (h * h))))) for h in WIDTHS]
+        if size <= FULL_GROUPS:
+            sets = list(itertools.combinations(names, size))
+        else:  # the BEAM best sets of the size before, each extended by one group
+            ranked = sorted((c for c in cands if len(c.groups) == size - 1), key=lambda c: -c.score)
+            beam = list(dict.fromkeys(c.groups for c in ranked))[:BEAM]
+            sets = list(dict.fromkeys(tuple(sorted(b + (g,), key=names.index)) for b in beam for g in names
+                                      if g not in b))
+        for groups in sets:
+            cands += scored(groups)
     value = np.array([c.score - GROUP_PENALTY * len(c.groups) for c in cands])
-    order = np.argsort(-value, kind='stable')
-    w = np.exp(value[order] - value[order[0]])
-    kept: list[int] = []
+    top = float(value.max())
+    mass: dict[tuple[str, ...], float] = {}  # each set of groups: what all its widths weigh (the width marginal)
+    for i, c in enumerate(cands):
+        mass[c.groups] = mass.get(c.groups, 0.0) + math.exp(value[i] - top)
+    kept: set[tuple[str, ...]] = set()
     used: set[str] = set()
-    for i, wi in zip(order, w):
-        if wi < MIN_SHARE or len(kept) == MAX_MEMBERS:
+    for groups in sorted(mass, key=lambda u: -mass[u]):
+        if len(kept) == MAX_MEMBERS:
             break
-        if len(used | set(cands[i].groups)) <= MAX_GROUPS:
-            kept.append(i)
-            used |= set(cands[i].groups)
-    share = np.exp(value[kept] - value[kept[0]])
-    return Ensemble(tuple(cands[i] for i in kept), share / share.sum())
+        if len(used | set(groups)) <= MAX_GROUPS:
+            kept.add(groups)
+            used |= set(groups)
+    idx = sorted((i for i, c in enumerate(cands) if c.groups in kept), key=lambda i: -value[i])
+    share = np.exp(value[idx] - value[idx[0]])
+    idx = [i for i, w in zip(idx, share) if w >= MIN_SHARE]
+    share = share[:len(idx)]
+    return Ensemble(tuple(cands[i] for i in idx), share / share.sum())
 
 
 class Mixture:

@@ -11,12 +11,16 @@ compares them with each example's class). Everything the votes use is chosen on 
 leave-one-out when the model is fitted:
 
 * **class**: which groups and width predict the examples' classes best (when at least two classes).
-* **posture**: which groups (the class among them) and width predict the examples' postures best.
+* **posture**: every subset of up to two groups (the class among them) at every width is scored on
+  the left-out examples and the candidates are averaged by their scores
+  (:func:`~grasp_ik_ros.core.preferences.kernel.average`: one that predicts clearly best decides alone;
+  close ones, as a habit nested in two things with few examples of each case leaves them, share).
   An example votes for its own posture; a few examples' worth of the examples' overall shares is
   added (how many: chosen too, :data:`PRIORS`), so with few examples (or none near) the shares decide.
 * **assignment**: an example votes for each assignment of the query's contacts by how alike its side
   pattern is to the example's own (:mod:`~grasp_ik_ros.core.preferences.assignment`: which axes, how
-  sharp, how wide: chosen), then the groups and width; the side comparison is chosen again with them.
+  sharp, how wide: chosen), then the groups and widths averaged as the posture's; the side comparison's
+  width is chosen again with the heaviest of them.
   When the paper's own evidence (the nearest example by d_F and its best ordering of the contacts,
   eq. 8) predicts at least as many left-out examples, the model says nothing about assignments
   (``assignments`` None) and the search's costs decide, as in the paper.
@@ -472,13 +476,13 @@ class PreferenceModel:
         flat = weights(np.zeros((len(rows), len(db))), math.inf, rows)
         self._sides.choose(queries, flat, vote_score)
         match = self._sides.matches(queries)
-        mix = average(dist, rows, lambda w: vote_score(np.einsum('rj,rjk->rk', w, match)))
+        mix = average(dist, rows, lambda w: vote_score(np.einsum('rj,rjk->rk', w, match)), max_groups=2)
         total = sum((dist[g] for g in mix.best.groups), np.zeros((len(rows), len(db))))
         option = self._sides.option
         self._sides.choose(queries, weights(total, mix.best.width, rows), vote_score, widths_only=True)
         if self._sides.option != option:  # the members scored again with the side width chosen with the best
             match = self._sides.matches(queries)
-            mix = average(dist, rows, lambda w: vote_score(np.einsum('rj,rjk->rk', w, match)))
+            mix = average(dist, rows, lambda w: vote_score(np.einsum('rj,rjk->rk', w, match)), max_groups=2)
         votes = Mixture(mix).left_out(dist, rows, lambda m, w: np.einsum('rj,rjk->rk', w, match) + m.prior / count)
         self._assign_hits = int(_hits(votes[None], truth)[0][0])
         self._paper_hits = _paper_hits(db, rows, identity)
