@@ -60,8 +60,8 @@ ZOOM_ROUNDS = 1
 #: The assignments (of the cheapest leaves) whose references are completed onto the contacts from their own joints
 #: (:meth:`SearchContext._from_references`, a numeric partial IK).
 REFERENCE_ASSIGNMENTS = 2
-#: IRLS steps refining the winner of a descended tree (``refine: 0``; ``refine: 1`` makes up to REFINE_ITERATIONS).
-WINNER_ITERATIONS = 12
+#: IRLS steps refining a descended tree's winner (``refine: 0``) and the references' completions: refine.py's own.
+WINNER_ITERATIONS = REFINE_ITERATIONS
 #: ``x.sum(axis)`` without np.sum's wrapper (the same reduction).
 _SUM = np.add.reduce
 
