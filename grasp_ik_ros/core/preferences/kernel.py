@@ -16,9 +16,9 @@ others (its own weight 0). The left-out rows are at most :data:`LEFT_OUT_ROWS` e
 spread, so a selection costs O(rows x examples x candidates) whatever the database's size.
 
 :func:`average` scores every subset of up to two groups at every width the same way (three by the beam)
-and keeps the heaviest few sets of groups, each width weighing ``exp(score - GROUP_PENALTY |S|)`` (an
-:class:`Ensemble`; :class:`Mixture` votes all of them for one query): the posture and assignment votes
-use it, the class vote :func:`select`.
+and keeps the heaviest few sets of groups, each width weighing ``exp(score - GROUP_PENALTY |S|)``, each set
+voting at its best width (an :class:`Ensemble`; :class:`Mixture` votes them for one query): the posture
+and assignment votes use it, the class vote :func:`select`.
 """
 
 from __future__ import annotations
@@ -45,11 +45,12 @@ LEFT_OUT_ROWS = 100
 MIN_GAIN = 1e-3
 #: :func:`average`: each group a candidate uses costs it this much of its summed left-out score (a group must
 #: predict this many rows' Brier score better to weigh as much; chosen on the design profiles and the shipped
-#: examples' leave-one-out: 2 gave the nested scara_mixed_090 40 of 53 (3: 38) and the shipped 43 of 50 (3: 45)).
+#: SCARA examples' leave-one-out of the model: 2 gave the nested scara_mixed_090 40 of 53 (3: 38) and the shipped
+#: 43 of 50 (3: 45), with every width voting; see docs/DESIGN.md).
 GROUP_PENALTY = 3.0
 #: :func:`average` tries every subset of up to this many groups (larger ones by the beam).
 FULL_GROUPS = 2
-#: :func:`average`: candidates weighing less than this fraction of the best are dropped.
+#: :func:`average`: sets of groups weighing less than this fraction of the heaviest are dropped.
 MIN_SHARE = 1e-3
 #: :func:`average` keeps at most this many sets of groups, the heaviest (a prediction computes each member's groups
 #: and vote: the bound of its cost; on the design profiles 4 predicted as many queries as 32 did, within one).
@@ -205,9 +206,9 @@ def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[
     Where one candidate predicts the left-out examples clearly best it decides alone; where several
     predict them about as well (a habit nested in two things, few examples of each case, a little
     inconsistency) their votes are averaged rather than one of them picked by chance (:func:`select`'s
-    best of dozens). A set of groups weighs what its widths weigh together (the width marginalized);
-    the :data:`MAX_MEMBERS` heaviest sets are kept whose groups together are at most :data:`MAX_GROUPS`
-    (a prediction computes each of them), each with its widths, none under :data:`MIN_SHARE` of the best.
+    best of dozens). A set of groups weighs what its widths weigh together (the width marginalized) and
+    votes at its best width; the :data:`MAX_MEMBERS` heaviest sets are kept whose groups together are at
+    most :data:`MAX_GROUPS` (a prediction computes each of them), none under :data:`MIN_SHARE` of the best.
     """
     if not distances:
         return Ensemble((Selection(scores=np.zeros(len(own))),))
@@ -232,21 +233,22 @@ def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[
     value = np.array([c.score - GROUP_PENALTY * len(c.groups) for c in cands])
     top = float(value.max())
     mass: dict[tuple[str, ...], float] = {}  # each set of groups: what all its widths weigh (the width marginal)
+    best: dict[tuple[str, ...], int] = {}  # ... and its best width, which votes for it
     for i, c in enumerate(cands):
         mass[c.groups] = mass.get(c.groups, 0.0) + math.exp(value[i] - top)
-    kept: set[tuple[str, ...]] = set()
+        if c.groups not in best or value[i] > value[best[c.groups]]:
+            best[c.groups] = i
+    kept: list[tuple[str, ...]] = []
     used: set[str] = set()
+    heaviest = max(mass.values())
     for groups in sorted(mass, key=lambda u: -mass[u]):
-        if len(kept) == MAX_MEMBERS:
+        if len(kept) == MAX_MEMBERS or mass[groups] < MIN_SHARE * heaviest:
             break
         if len(used | set(groups)) <= MAX_GROUPS:
-            kept.add(groups)
+            kept.append(groups)
             used |= set(groups)
-    idx = sorted((i for i, c in enumerate(cands) if c.groups in kept), key=lambda i: -value[i])
-    share = np.exp(value[idx] - value[idx[0]])
-    idx = [i for i, w in zip(idx, share) if w >= MIN_SHARE]
-    share = share[:len(idx)]
-    return Ensemble(tuple(cands[i] for i in idx), share / share.sum())
+    share = np.array([mass[u] for u in kept])
+    return Ensemble(tuple(cands[best[u]] for u in kept), share / share.sum())
 
 
 class Mixture:

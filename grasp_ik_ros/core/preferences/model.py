@@ -11,7 +11,7 @@ compares them with each example's class). Everything the votes use is chosen on 
 leave-one-out when the model is fitted:
 
 * **class**: which groups and width predict the examples' classes best (when at least two classes).
-* **posture**: every subset of up to two groups (the class among them) at every width is scored on
+* **posture**: every subset of up to two groups (three by a beam; the class among them) at every width is scored on
   the left-out examples and the candidates are averaged by their scores
   (:func:`~grasp_ik_ros.core.preferences.kernel.average`: one that predicts clearly best decides alone;
   close ones, as a habit nested in two things with few examples of each case leaves them, share).
