@@ -24,8 +24,8 @@ from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 
 __all__ = ['FINITE_BRANCHING', 'IMITATE_BEAM', 'IMITATE_FIRST_ROUND', 'IMITATE_ROUND', 'IMITATE_SPREAD',
-           'REFERENCE_ASSIGNMENTS', 'REFINE_COUNT', 'RETRY_SPREAD', 'SearchContext', 'WINNER_ITERATIONS', 'ZOOM_ROUNDS',
-           'ZOOM_VALUES']
+           'REFERENCE_ASSIGNMENTS', 'REFERENCE_ITERATIONS', 'REFINE_COUNT', 'RETRY_SPREAD', 'SearchContext',
+           'WINNER_ITERATIONS', 'ZOOM_ROUNDS', 'ZOOM_VALUES']
 
 #: A finite domain with at most this many values is searched exhaustively by the imitate mode.
 FINITE_BRANCHING = 8
@@ -58,9 +58,9 @@ REFINE_COUNT = 4
 ZOOM_VALUES = 33
 ZOOM_ROUNDS = 1
 #: The assignments (of the cheapest leaves) whose references are completed onto the contacts from their own joints
-#: (:meth:`SearchContext._from_references`, a numeric partial IK).
-REFERENCE_ASSIGNMENTS = 2
-#: IRLS steps refining a descended tree's winner (``refine: 0``) and the references' completions: refine.py's own.
+#: (:meth:`SearchContext._from_references`, a numeric partial IK), and the IRLS steps refining each completion.
+REFERENCE_ASSIGNMENTS, REFERENCE_ITERATIONS = 2, 12
+#: IRLS steps refining a descended tree's winner (``refine: 0``): refine.py's own (they stop once no joint moves).
 WINNER_ITERATIONS = REFINE_ITERATIONS
 #: ``x.sum(axis)`` without np.sum's wrapper (the same reduction).
 _SUM = np.add.reduce
@@ -432,7 +432,7 @@ class SearchContext:
         Where the tree is descended (a numeric partial IK with ``complete`` and ``targets``: contacts, limits, friction
         cones), in the :data:`REFERENCE_ASSIGNMENTS` assignments of the cheapest leaves so far: every reference's joint
         vector completed onto the contacts from itself (one batch), each completion moved down the joint term towards
-        its reference (:func:`~grasp_ik_ros.core.refine.refine_leaves`, :data:`WINNER_ITERATIONS` steps), both scored as
+        its reference (:func:`~grasp_ik_ros.core.refine.refine_leaves`, :data:`REFERENCE_ITERATIONS` steps), scored as
         any leaf. Deterministic starts whose completions move continuously with the contacts: the descents' leaves
         depend on which basin a chain of numeric completions falls in, and a noisy copy of a set found another basin
         than the set in 23 of 31 unstable Panda answers (``bench.stability``'s ``missed``).
@@ -455,7 +455,7 @@ class SearchContext:
                 continue
             pts = np.repeat(self.tree.contacts.points[list(assignment)][None], len(rows), axis=0)
             refined, error = refine_leaves(robot, q[rows], self.ex_q[rows], pts, self.w_j, with_error=True,
-                                           iterations=WINNER_ITERATIONS, error=0.1 * tol)
+                                           iterations=REFERENCE_ITERATIONS, error=0.1 * tol)
             out.extend(self._ranked(assignment, np.concatenate([q[rows], refined[error <= tol]])))
         return out
 
