@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['GROUP_PENALTY', 'LEFT_OUT_ROWS', 'MAX_GROUPS', 'MAX_MEMBERS', 'MIN_SHARE', 'WIDTHS', 'Ensemble',
-           'FULL_GROUPS', 'Mixture', 'Selection', 'average', 'left_out_rows', 'select', 'weights']
+__all__ = ['FULL_GROUPS', 'GROUP_PENALTY', 'LEFT_OUT_ROWS', 'MAX_GROUPS', 'MAX_MEMBERS', 'MIN_SHARE', 'WIDTHS',
+           'Ensemble', 'Mixture', 'Selection', 'average', 'left_out_rows', 'select', 'stacked_kernel', 'weights']
 
 #: The widths h a selection tries (in units of the root of the summed, mean-1 group distances), and inf.
 WIDTHS = (0.05, 0.1, 0.2, 0.4, 0.8)
@@ -254,35 +254,35 @@ def average(distances: dict[str, np.ndarray], own: np.ndarray, score: Callable[[
 class Mixture:
     """An :class:`Ensemble` laid out for one query's votes: every member's kernel weights at once.
 
-    The members are ordered by their groups (each distinct set of groups summed once); ``weights`` and
-    ``priors`` follow that order.
+    ``coef`` ``(K, G)`` holds ``-1 / (2 h_k^2)`` where member k uses group g of ``columns`` (0 elsewhere): the
+    members' exponents are one product with the query's ``(G, N)`` distances.
     """
 
     def __init__(self, ensemble: Ensemble):
         """Lay out ``ensemble``'s members."""
-        sets = list(dict.fromkeys(m.groups for m in ensemble.members))
-        order = [k for u in sets for k, m in enumerate(ensemble.members) if m.groups == u]
-        self.members = tuple(ensemble.members[k] for k in order)
-        self.weights = np.asarray(ensemble.weights)[order]
+        self.members = tuple(ensemble.members)
+        self.weights = np.asarray(ensemble.weights, dtype=float)
         self.priors = np.array([m.prior for m in self.members])[:, None]  # (K, 1)
         self.pooling = np.array([m.pooling for m in self.members])[:, None]  # (K, 1)
-        # each set's groups and its members' -1 / (2 h^2) as (k, 1)
-        self._sets = [(u, np.array([[-0.5 / (m.width * m.width)] for m in self.members if m.groups == u]))
-                      for u in sets]
+        self.columns = ensemble.groups
+        self.coef = np.array([[-0.5 / (m.width * m.width) if g in m.groups else 0.0 for g in self.columns]
+                              for m in self.members]).reshape(len(self.members), len(self.columns))
 
     def kernel(self, distances: dict[str, np.ndarray], count: int) -> np.ndarray:
         """``(K, N)`` each member's weights of the ``count`` examples, ``distances`` one query's group -> ``(N,)``."""
-        rows = []
-        for groups, coef in self._sets:
-            if not groups:  # every example alike
-                rows.append(np.zeros((1, count)))
-                continue
-            total = distances[groups[0]]
-            for g in groups[1:]:
-                total = total + distances[g]
-            rows.append(coef * (total - np.minimum.reduce(total)))
-        t = rows[0] if len(rows) == 1 else np.concatenate(rows)
-        return np.exp(t, out=t)
+        return stacked_kernel(self.columns, self.coef, distances, count)
+
+    @staticmethod
+    def stacked(mixtures) -> tuple[tuple[str, ...], np.ndarray]:
+        """``(columns, coef)`` of several mixtures' members one after the other (one :func:`stacked_kernel`)."""
+        columns = tuple(dict.fromkeys(g for m in mixtures for g in m.columns))
+        coef = np.zeros((sum(len(m.members) for m in mixtures), len(columns)))
+        row = 0
+        for m in mixtures:
+            for j, g in enumerate(m.columns):
+                coef[row:row + len(m.members), columns.index(g)] = m.coef[:, j]
+            row += len(m.members)
+        return columns, coef
 
     def average(self, votes: np.ndarray) -> np.ndarray:
         """``(C,)`` the members' ``(K, C)`` votes, each normalized, averaged by their weights."""
@@ -297,3 +297,13 @@ class Mixture:
             v = vote(m, weights(total, m.width, own))
             out = out + wk * v / v.sum(axis=1, keepdims=True)
         return out
+
+
+def stacked_kernel(columns: tuple[str, ...], coef: np.ndarray, distances: dict[str, np.ndarray],
+                   count: int) -> np.ndarray:
+    """``(K, N)`` the weights ``exp(t - max t)``, ``t = coef @ D`` (D: a query's ``(G, N)`` ``columns`` distances)."""
+    if not columns:  # every example alike
+        return np.ones((len(coef), count))
+    t = coef @ np.array([distances[g] for g in columns])
+    t -= np.maximum.reduce(t, 1)[:, None]  # (each row's nearest example weighs 1)
+    return np.exp(t, out=t)

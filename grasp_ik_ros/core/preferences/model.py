@@ -54,6 +54,7 @@ from grasp_ik_ros.core.preferences.kernel import (
     average,
     left_out_rows,
     select,
+    stacked_kernel,
     weights,
 )
 
@@ -368,6 +369,8 @@ class PreferenceModel:
             self._class_onehot = np.eye(len(self._classes))[self._class_codes]
             self._class_prior = self._class_sel.prior * self._class_onehot.mean(axis=0)
         self._assign_mix = None if self._assign_sel is None else Mixture(self._assign_sel)
+        mixes = [mix] + ([self._assign_mix] if self._assign_mix is not None else [])
+        self._kernel_columns, self._kernel_coef = Mixture.stacked(mixes)  # both votes' kernels in one product
         self._plan()
 
     def _extends_to(self, database) -> bool:
@@ -509,8 +512,10 @@ class PreferenceModel:
             shares = s / _SUM(s)
             dist['class'] = (1.0 - shares[self._class_codes]) / self._groups.norm['class']
             classes = {c: float(p) for c, p in zip(self._classes, shares.tolist()) if c}
-        postures = self._posture(dist)
-        assignments = self._assignments(points, centre, frame, dist)
+        w = stacked_kernel(self._kernel_columns, self._kernel_coef, dist, len(db))  # (K, N) every member's
+        k = len(self._posture_mix.members)
+        postures = self._posture(w[:k])
+        assignments = self._assignments(points, centre, frame, w[k:])
         return Preferences(postures, assignments, classes)
 
     def _query_distances(self, query, points=None, centre=None, frame=None) -> dict[str, np.ndarray]:
@@ -567,30 +572,29 @@ class PreferenceModel:
         t *= 0.5 / (sel.width * sel.width)
         return np.exp(t, out=t)  # (exp((min - total) / (2 w^2)), in place)
 
-    def _posture(self, dist: dict) -> dict[str, float]:
+    def _posture(self, w: np.ndarray) -> dict[str, float]:
         """The posture shares: the members' votes averaged by their weights.
 
-        Member k's kernel weights are ``exp(-(D_k - min D_k) / (2 h_k^2))`` (D_k its groups' summed distances),
-        each with its prior and pooling.
+        ``w`` ``(K, N)``: member k's kernel weights ``exp(-(D_k - min D_k) / (2 h_k^2))`` (D_k its groups' summed
+        distances); each member votes with its prior and pooling.
         """
         labels = self._labels
         if len(labels) == 1:
             return {labels[0]: 1.0}
         mix = self._posture_mix
-        w = mix.kernel(dist, len(self.database))  # (K, N)
-        s = w @ self._posture_targets
+        s = w @ self._posture_targets  # (w: (K, N) the members' kernel weights)
         if self._posture_pooled is not None:
             s += mix.pooling * (w @ self._posture_pooled - s)
         s += self._posture_prior
         return dict(zip(labels, mix.average(s).tolist()))
 
-    def _assignments(self, points, centre, frame, dist: dict) -> dict[tuple[int, ...], float] | None:
+    def _assignments(self, points, centre, frame, w: np.ndarray) -> dict[tuple[int, ...], float] | None:
         if self._assign_sel is None:
             return None
         orders = self.database.orderings
         match = self._sides.match(_side_directions(points, centre, frame, orders))  # (N, P)
         mix = self._assign_mix
-        t = mix.kernel(dist, len(self.database)) @ match + mix.priors / len(orders)  # (K, P)
+        t = w @ match + mix.priors / len(orders)  # (K, P)
         return dict(zip(self._order_keys, mix.average(t).tolist()))
 
 
