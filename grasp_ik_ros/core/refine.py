@@ -13,17 +13,27 @@ constraints linearized (a weighted minimum-norm step, one small linear solve per
 on a limit held there; the steps of every leaf are made together (one batched Jacobian per step).
 The refined leaves are only proposals: the search scores them as it scores any leaf, and the solver
 verifies every answer by forward kinematics (limits, friction cones, contacts) before returning it.
-Plain numpy; the robot is seen only through ``fingertip_jacobian`` and its limits.
+A leaf stops once no joint moves, or (``settle``) once the rest of its steps, a geometric series at the rate of
+its last steps, would move its joints less than a 25th of what ``bench.stability`` calls the same answer: the
+slow tail of the IRLS steps (rates 0.9-0.96 a step on the Panda) is not walked to 1e-9.
+Plain numpy; the robot is seen only through ``fingertip_jacobian`` and its limits (its joints' kinds for the
+settle tolerances).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ['REFINE_ITERATIONS', 'onto_contacts', 'refine_leaves']
+from grasp_ik_ros.core.robot import JointKind
 
-#: Most IRLS steps a refinement makes (it stops earlier when no joint moves more than 1e-9).
+__all__ = ['REFINE_ITERATIONS', 'SETTLE_M', 'SETTLE_RAD', 'onto_contacts', 'refine_leaves', 'settle_tolerances']
+
+#: Most IRLS steps a refinement makes (it stops earlier when no joint moves more than 1e-9, or once settled).
 REFINE_ITERATIONS = 40
+#: A refinement whose remaining steps would move no joint further than this (rad, m) has settled: a 25th of what
+#: ``bench.stability`` calls the same answer (0.05 rad / 5 mm), so a set and its copy, each stopped on its own side
+#: of its optimum, differ by at most a twelfth of it by where they stopped (a tenth, 0.005 rad, lost a Panda pair).
+SETTLE_RAD, SETTLE_M = 0.002, 0.0002
 #: The largest move of a joint in one step (rad or m): the linearization's trust region.
 MAX_STEP = 0.15
 #: The Gauss-Newton steps onto the contacts stop when every fingertip is this close to its contact (m).
@@ -38,7 +48,8 @@ _MAX, _SUM = np.maximum.reduce, np.add.reduce
 
 
 def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray, weights: np.ndarray,
-                  iterations: int = REFINE_ITERATIONS, with_error: bool = False, error: float = ONTO_ERROR):
+                  iterations: int = REFINE_ITERATIONS, with_error: bool = False, error: float = ONTO_ERROR,
+                  settle: np.ndarray | None = None):
     """Leaves moved along their contact manifolds down the weighted L1 distance to their references.
 
     Args:
@@ -50,6 +61,8 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         iterations: most steps (0: the leaves only put onto their contacts, as a coherent solve's warm start).
         with_error: also return each leaf's largest fingertip-to-contact distance.
         error: the last Gauss-Newton steps stop when every fingertip is this close to its contact (m).
+        settle: (m,) or None: a leaf also stops once the rest of its steps, a geometric series at the rate of its
+            last two, would move no joint j by more than ``settle[j]`` (None: only the 1e-9 rule).
 
     Returns:
         (K, m) the refined leaves (the fingertips put back on the contacts to about 1e-12 m; a leaf
@@ -67,6 +80,9 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
     active = np.ones(k, dtype=bool)
     ridge = None
     low_end, high_end = lower + 1e-12, upper - 1e-12
+    inv_settle = None if settle is None else 1.0 / np.broadcast_to(np.asarray(settle, dtype=float), (m,))
+    last = np.zeros(k)  # each leaf's last step, in units of ``settle`` (no rate before two steps)
+    rate = np.full(k, np.inf)
     for _ in range(iterations):
         if not active.any():
             break
@@ -93,10 +109,24 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         x = np.einsum('kij,ki->kj', jh, mu) - dfree
         big = _MAX(np.abs(x), axis=1)
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
-        q[idx] = np.minimum(np.maximum(qa + x, lower), upper)  # np.clip's values, without its overhead
-        active[idx[big < 1e-9]] = False
+        qn = np.minimum(np.maximum(qa + x, lower), upper)  # np.clip's values, without its overhead
+        q[idx] = qn
+        x = np.abs(qn - qa)  # the move made: a step pushing a joint past its limit moves less (or not at all)
+        done = _MAX(x, axis=1) < 1e-9
+        if inv_settle is not None:
+            size = _MAX(x * inv_settle, axis=1)
+            ratio = size / np.maximum(last[idx], 1e-300)
+            slow = np.maximum(ratio, rate[idx])  # the slower of the last two rates
+            done |= (slow < 1.0) & (size * slow <= 1.0 - slow)  # size * slow / (1 - slow): the tail's length
+            last[idx], rate[idx] = size, ratio
+        active[idx[done]] = False
     q, errors = onto_contacts(robot, q, points, lower, upper, ONTO_ITERATIONS, error=error)
     return (q, errors) if with_error else q
+
+
+def settle_tolerances(robot) -> np.ndarray:
+    """(m,) :data:`SETTLE_M` for a prismatic joint, :data:`SETTLE_RAD` for the others (``refine_leaves``' settle)."""
+    return np.array([SETTLE_M if j.kind is JointKind.PRISMATIC else SETTLE_RAD for j in robot.joints])
 
 
 def onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, upper: np.ndarray,

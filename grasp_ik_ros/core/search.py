@@ -18,7 +18,7 @@ from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.domain import DomainKind, linspace
 from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
 from grasp_ik_ros.core.preferences import Preferences
-from grasp_ik_ros.core.refine import REFINE_ITERATIONS, refine_leaves
+from grasp_ik_ros.core.refine import REFINE_ITERATIONS, refine_leaves, settle_tolerances
 from grasp_ik_ros.core.result import Candidate
 from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
@@ -651,7 +651,7 @@ class SearchContext:
         if leaf is None or getattr(aik, 'first_level_leaves', None) is None:
             pts = self.tree.contacts.points[list(best.assignment)][None]
             q = refine_leaves(self.solver.robot, best.q[None], self.ex_q[[best.example_index]], pts, self.w_j,
-                              iterations=WINNER_ITERATIONS)
+                              iterations=WINNER_ITERATIONS, settle=settle_tolerances(self.solver.robot))
             return self._ranked(best.assignment, q)
         kids = self.tree.children(leaf)
         if leaf.children_domain is not DomainKind.RANGE:
