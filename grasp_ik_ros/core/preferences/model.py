@@ -503,20 +503,64 @@ class PreferenceModel:
         points = _points3(query.contacts.points)  # the contacts' geometry, once for the descriptors and the sides
         centre = _SUM(points, 0) / len(points)
         frame = egocentric(centre) if self._assign_sel is not None or 'normals' in self._plan_groups else None
-        dist = self._query_distances(query, points, centre, frame)
-        if 'paper' in self._needed:
-            dist['paper'] = _paper_distance(db, query) / self._paper_norm
         classes = None
-        if self._classes and 'class' in self._needed:
-            s = self._vote(self._class_sel, dist) @ self._class_onehot + self._class_prior
-            shares = s / _SUM(s)
-            dist['class'] = (1.0 - shares[self._class_codes]) / self._groups.norm['class']
-            classes = {c: float(p) for c, p in zip(self._classes, shares.tolist()) if c}
-        w = stacked_kernel(self._kernel_columns, self._kernel_coef, dist, len(db))  # (K, N) every member's
+        t = self._exponents(query, points, centre, frame)
+        if t is None:  # a descriptor the query lacks: each group's distances over the columns it has
+            dist = self._query_distances(query, points, centre, frame)
+            if 'paper' in self._needed:
+                dist['paper'] = _paper_distance(db, query) / self._paper_norm
+            if self._class_row:
+                shares = self._class_vote(self._vote(self._class_sel, dist))
+                dist['class'] = (1.0 - shares[self._class_codes]) / self._groups.norm['class']
+                classes = {c: float(p) for c, p in zip(self._classes, shares.tolist()) if c}
+            w = stacked_kernel(self._kernel_columns, self._kernel_coef, dist, len(db))  # (K, N) every member's
+        else:
+            if self._class_row:  # the last row: the class vote's exponents
+                row = t[-1]
+                row -= np.maximum.reduce(row)
+                shares = self._class_vote(np.exp(row, out=row))
+                classes = {c: float(p) for c, p in zip(self._classes, shares.tolist()) if c}
+                t = t[:-1]
+                t += self._class_coef * ((1.0 - shares[self._class_codes]) / self._groups.norm['class'])
+            t -= np.maximum.reduce(t, 1)[:, None]  # (each row's nearest example weighs 1)
+            w = np.exp(t, out=t)
         k = len(self._posture_mix.members)
         postures = self._posture(w[:k])
         assignments = self._assignments(points, centre, frame, w[k:])
         return Preferences(postures, assignments, classes)
+
+    def _class_vote(self, w: np.ndarray) -> np.ndarray:
+        """``(C,)`` the query's class shares from the class vote's ``(N,)`` kernel weights."""
+        s = w @ self._class_onehot + self._class_prior
+        return s / _SUM(s)
+
+    def _exponents(self, query, points, centre, frame) -> np.ndarray | None:
+        """``(R, N)`` every member's kernel exponent ``coef @ D`` (and last the class vote's), but the class group's.
+
+        The needed groups' squared differences weighed column by column (:meth:`_plan`'s ``coef / unit``): one
+        product for every member, whichever groups it uses. None when the query lacks a value (then
+        :meth:`_query_distances` compares each group over the columns it has).
+        """
+        n = len(self.database)
+        groups = self._plan_groups
+        if groups:
+            feats = (query.local, query.global_, query.local_mask, query.global_mask)
+            d = _describe(query.contacts, points, centre, frame, feats, self.database.features, self._needed)
+            if len(groups) > 1:
+                v = np.concatenate([d.values[g] for g in groups])[self._plan_keep]
+                k = np.concatenate([d.masks[g] for g in groups])[self._plan_keep]
+            else:
+                v, k = d.values[groups[0]][self._plan_keep], d.masks[groups[0]][self._plan_keep]
+            if not np.logical_and.reduce(k):
+                return None
+            diff = self._plan_z - (v - self._plan_mean) / self._plan_scale
+            diff *= diff
+            t = self._plan_coef @ diff.T  # (R, N)
+        else:
+            t = np.zeros((len(self._plan_coef), n))
+        if self._paper_coef is not None:
+            t += self._paper_coef * (_paper_distance(self.database, query) / self._paper_norm)
+        return t
 
     def _query_distances(self, query, points=None, centre=None, frame=None) -> dict[str, np.ndarray]:
         """The query's distance to every example in each needed descriptor group: group -> ``(N,)``.
@@ -550,7 +594,19 @@ class PreferenceModel:
         gr = self._groups
         groups = tuple(g for g in self._needed if gr is not None and g in gr.z)
         self._plan_groups = groups
+        self._class_row = bool(self._classes) and 'class' in self._needed
+        # every kernel's coefficient of each group (:meth:`_exponents`' rows): the members', then the class vote's
+        rows = {g: self._kernel_coef[:, j] for j, g in enumerate(self._kernel_columns)}
+        if self._class_row:
+            sel = self._class_sel
+            cls = -0.5 / (sel.width * sel.width) if sel.groups else 0.0
+            rows = {g: np.append(rows.get(g, np.zeros(len(self._kernel_coef))), cls if g in sel.groups else 0.0)
+                    for g in dict.fromkeys(tuple(rows) + sel.groups)}
+            self._class_coef = rows.pop('class')[:-1, None]  # (K, 1)
+        count = len(self._kernel_coef) + self._class_row
+        self._paper_coef = rows['paper'][:, None] if 'paper' in rows and rows['paper'].any() else None
         if not groups:
+            self._plan_coef = np.zeros((count, 0))
             return
         widths = [gr.z[g].shape[1] for g in groups]
         raw = np.cumsum([0] + [len(gr.keep[g]) for g in groups])  # where each group starts among describe's columns
@@ -560,6 +616,8 @@ class PreferenceModel:
         self._plan_scale = np.concatenate([gr.scale[g] for g in groups])
         self._plan_sum = np.repeat(np.eye(len(groups)), widths, axis=1)  # (G, D) which columns are the group's
         self._plan_unit = np.array([w * gr.norm.get(g, 1.0) for g, w in zip(groups, widths)])[:, None]
+        self._plan_coef = np.hstack([np.repeat((rows[g] / u)[:, None] if g in rows else np.zeros((count, 1)), w, axis=1)
+                                     for g, w, u in zip(groups, widths, self._plan_unit[:, 0])])  # (R, D)
 
     def _vote(self, sel: Selection, dist: dict) -> np.ndarray:
         """``(N,)`` one query's kernel weights (:func:`~grasp_ik_ros.core.preferences.kernel.weights`, one row)."""
