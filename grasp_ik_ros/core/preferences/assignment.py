@@ -76,6 +76,7 @@ class SideMatch:
         self._ex_sq = np.einsum('nd,nd->n', self._ex, self._ex)[:, None]
         self._ex2 = 2.0 * self._ex  # (match's product, made once)
         self._axes = np.asarray(self.option.axes)
+        self._scale = -0.5 / (self.option.width * self.option.width)  # (match's exponent a squared distance)
 
     def matches(self, queries: np.ndarray, option: SideOption | None = None) -> np.ndarray:
         """``(R, N, P)`` the match of each row's P assignments (``queries`` ``(R, P, n, 3)``) with each example."""
@@ -93,9 +94,9 @@ class SideMatch:
         q = (q * self._axes).reshape(len(q), -1)
         sq = self._ex2 @ q.T  # (N, P); then |q|^2 + |e|^2 - 2 e.q, clipped at 0, in place
         np.subtract(self._ex_sq, sq, out=sq)
-        sq += np.einsum('pd,pd->p', q, q)
+        sq += np.add.reduce(q * q, 1)
         np.maximum(sq, 0.0, out=sq)
-        sq /= -2.0 * opt.width * opt.width
+        sq *= self._scale
         return np.exp(sq, out=sq)
 
     def choose(self, queries: np.ndarray, w: np.ndarray, score, widths_only: bool = False) -> tuple[SideOption, tuple]:

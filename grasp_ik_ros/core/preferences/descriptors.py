@@ -99,9 +99,10 @@ def _size(contacts: ContactSet, points: np.ndarray) -> tuple[np.ndarray, np.ndar
     values[0], mask[0] = np.log(max(spread, 1e-6)), True
     if contacts.shape is not None:
         v = np.asarray(contacts.shape.vertices, dtype=float)
-        centred = v - v.mean(axis=0)
+        centred = v - _SUM(v, 0) / len(v)  # (v.mean(axis=0) and np.ptp without their wrappers: the same values)
         _, _, axes = np.linalg.svd(centred, full_matrices=False)
-        extents = np.sort(np.ptp(centred @ axes.T, axis=0))[::-1]
+        along = centred @ axes.T
+        extents = np.sort(np.maximum.reduce(along, 0) - np.minimum.reduce(along, 0))[::-1]
         values[1:4] = np.log(np.maximum(extents, 1e-6))
         mask[1:4] = True
     elif contacts.contour is not None:
@@ -162,10 +163,8 @@ def _paper_features(values: dict, masks: dict, feature_values, feature_set) -> N
     """The ``features`` and ``form`` groups from the paper's features (empty without them)."""
     if feature_values is not None:
         local, glob, local_mask, global_mask = feature_values
-        names = tuple(getattr(feature_set, 'global_names', ()))
-        form_names = tuple(getattr(feature_set, 'form_names', ()))
-        form_cols = [names.index(f) for f in form_names if f in names]
-        other = [c for c in range(len(glob)) if c not in form_cols]
+        form_cols, other = _form_columns(tuple(getattr(feature_set, 'global_names', ())),
+                                         tuple(getattr(feature_set, 'form_names', ())), len(glob))
         sorted_local = np.sort(np.asarray(local, dtype=float), axis=0).T.reshape(-1)
         local_known = np.repeat(np.asarray(local_mask, dtype=bool), local.shape[0])
         values['features'] = np.concatenate([np.asarray(glob, dtype=float)[other], sorted_local])
@@ -178,6 +177,19 @@ def _paper_features(values: dict, masks: dict, feature_values, feature_set) -> N
         values['form'] = np.zeros(0)
         masks['form'] = np.zeros(0, dtype=bool)
 
+
+def _form_columns(names: tuple, form_names: tuple, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Which of ``count`` global features are the form's, and the others (indices; made once a feature set)."""
+    key = (names, form_names, count)
+    cols = _FORM_COLUMNS.get(key)
+    if cols is None:
+        form = [names.index(f) for f in form_names if f in names]
+        cols = _FORM_COLUMNS[key] = (np.array(form, dtype=int), np.array([c for c in range(count) if c not in form],
+                                                                         dtype=int))
+    return cols
+
+
+_FORM_COLUMNS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
 #: A contour's turn sharper than this (rad) is a corner (:func:`contour_form`'s sharpness).
 CORNER_TURN = math.radians(20.0)
@@ -211,7 +223,10 @@ def contour_form(contour: np.ndarray) -> np.ndarray:
     lengths = np.sqrt(ex * ex + ey * ey)
     s = p + pn
     # the second moments' sums in one product (the polygon's exact ones, by its triangles from the mean)
-    terms = np.column_stack((s, p * p + p * pn + pn * pn, s[:, 0] * s[:, 1] + x * y + xn * yn))
+    terms = np.empty((len(c), 5))  # (np.column_stack's columns, filled in place)
+    terms[:, :2] = s
+    terms[:, 2:4] = p * p + p * pn + pn * pn
+    terms[:, 4] = s[:, 0] * s[:, 1] + x * y + xn * yn
     sx, sy, qx, qy, qxy = (cross @ terms).tolist()
     perimeter = float(_SUM(lengths))
     a = float(_SUM(cross)) / 2.0  # the signed area
