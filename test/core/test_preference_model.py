@@ -302,3 +302,24 @@ def test_a_nested_habit_is_predicted_better_by_the_average_than_by_its_best_cand
     majority = truth.count(max(set(postures), key=postures.count))  # the examples' majority posture's hits
     assert len(model._posture_sel.members) > 1
     assert averaged >= single + 4 and averaged >= majority + 8
+
+
+@pytest.mark.parametrize('name', ['scara', 'panda'])
+def test_the_one_product_prediction_is_each_groups_distances_voted(name, scara, monkeypatch):
+    """The prediction's column-weighed exponents (one product, the class vote a row) vs each group's distances."""
+    from grasp_ik_ros.robots.urdf.examples import example_robot
+
+    solver = scara if name == 'scara' else load_solver(robot=example_robot('panda'))[0]
+    model = solver.preference_model()
+    db = model.database
+    queries = [db.prepare(random_grasp(solver.robot, np.random.default_rng(s))[1]) for s in range(3)]
+    queries += [db.prepare(ex.contacts) for ex in db.examples[:5]]
+    fast = [model.predict(q) for q in queries]
+    monkeypatch.setattr(model, '_exponents', lambda *a: None)  # the path of a query that lacks a value
+    for q, got in zip(queries, fast):
+        want = model.predict(q)
+        for a, b in ((got.postures, want.postures), (got.assignments, want.assignments), (got.classes, want.classes)):
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert a.keys() == b.keys()
+                np.testing.assert_allclose(list(a.values()), list(b.values()), rtol=1e-12, atol=1e-15)

@@ -369,6 +369,8 @@ class PreferenceModel:
             self._class_onehot = np.eye(len(self._classes))[self._class_codes]
             self._class_prior = self._class_sel.prior * self._class_onehot.mean(axis=0)
         self._assign_mix = None if self._assign_sel is None else Mixture(self._assign_sel)
+        if self._assign_mix is not None:
+            self._assign_prior = self._assign_mix.priors / len(self.database.orderings)
         mixes = [mix] + ([self._assign_mix] if self._assign_mix is not None else [])
         self._kernel_columns, self._kernel_coef = Mixture.stacked(mixes)  # both votes' kernels in one product
         self._plan()
@@ -521,7 +523,8 @@ class PreferenceModel:
                 shares = self._class_vote(np.exp(row, out=row))
                 classes = {c: float(p) for c, p in zip(self._classes, shares.tolist()) if c}
                 t = t[:-1]
-                t += self._class_coef * ((1.0 - shares[self._class_codes]) / self._groups.norm['class'])
+                t -= self._class_coef * shares[self._class_codes]  # (the class distance's 1 - share: each row's
+                # constant, gone with its max)
             t -= np.maximum.reduce(t, 1)[:, None]  # (each row's nearest example weighs 1)
             w = np.exp(t, out=t)
         k = len(self._posture_mix.members)
@@ -559,7 +562,7 @@ class PreferenceModel:
         else:
             t = np.zeros((len(self._plan_coef), n))
         if self._paper_coef is not None:
-            t += self._paper_coef * (_paper_distance(self.database, query) / self._paper_norm)
+            t += self._paper_coef * _paper_distance(self.database, query)
         return t
 
     def _query_distances(self, query, points=None, centre=None, frame=None) -> dict[str, np.ndarray]:
@@ -602,9 +605,10 @@ class PreferenceModel:
             cls = -0.5 / (sel.width * sel.width) if sel.groups else 0.0
             rows = {g: np.append(rows.get(g, np.zeros(len(self._kernel_coef))), cls if g in sel.groups else 0.0)
                     for g in dict.fromkeys(tuple(rows) + sel.groups)}
-            self._class_coef = rows.pop('class')[:-1, None]  # (K, 1)
+            self._class_coef = rows.pop('class')[:-1, None] / gr.norm['class']  # (K, 1), per the class group's unit
         count = len(self._kernel_coef) + self._class_row
-        self._paper_coef = rows['paper'][:, None] if 'paper' in rows and rows['paper'].any() else None
+        paper = rows.get('paper')
+        self._paper_coef = None if paper is None or not paper.any() else paper[:, None] / self._paper_norm
         if not groups:
             self._plan_coef = np.zeros((count, 0))
             return
@@ -652,7 +656,8 @@ class PreferenceModel:
         orders = self.database.orderings
         match = self._sides.match(_side_directions(points, centre, frame, orders))  # (N, P)
         mix = self._assign_mix
-        t = w @ match + mix.priors / len(orders)  # (K, P)
+        t = w @ match  # (K, P)
+        t += self._assign_prior
         return dict(zip(self._order_keys, mix.average(t).tolist()))
 
 
