@@ -10,7 +10,8 @@ by their grid value end at the same optimum.
 
 Each step is an iteratively reweighted least-squares (IRLS) step of the L1 term with the contact
 constraints linearized (a weighted minimum-norm step, one small linear solve per leaf), the joints
-on a limit held there; the steps of every leaf are made together (one batched Jacobian per step).
+on a limit held there where the pull or the step would push them past it (a clipped step leaves the contacts);
+the steps of every leaf are made together (one batched Jacobian per step).
 The refined leaves are only proposals: the search scores them as it scores any leaf, and the solver
 verifies every answer by forward kinematics (limits, friction cones, contacts) before returning it.
 A leaf stops once no joint moves, or (``settle``) once the rest of its steps, a geometric series at the rate of
@@ -95,18 +96,26 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         h = w / np.maximum(np.abs(d), floor) + eps  # (K, m) the IRLS weights of the L1 term
         hinv = 1.0 / h
         # joints on a limit whose unconstrained pull goes past it are held there
-        held = ((qa <= low_end) & (d > 0)) | ((qa >= high_end) & (d < 0))
-        hinv = np.where(held, 0.0, hinv)
-        dfree = np.where(held, 0.0, d)
-        # x = -d + Hinv J^T mu with J x = -r: (J Hinv J^T) mu = J d - r
-        jh = jac * hinv[:, None, :]
-        a = jh @ np.swapaxes(jac, 1, 2)
-        if ridge is None:
-            ridge = 1e-12 * np.eye(a.shape[-1])
-        a += ridge * np.maximum(a.trace(axis1=1, axis2=2), 1e-12)[:, None, None]
-        rhs = np.einsum('kij,kj->ki', jac, dfree) - r
-        mu = np.linalg.solve(a, rhs[..., None])[..., 0]
-        x = np.einsum('kij,ki->kj', jh, mu) - dfree
+        low, high = qa <= low_end, qa >= high_end
+        held = (low & (d > 0)) | (high & (d < 0))
+        for again in (True, False):
+            hinv_f = np.where(held, 0.0, hinv)
+            dfree = np.where(held, 0.0, d)
+            # x = -d + Hinv J^T mu with J x = -r: (J Hinv J^T) mu = J d - r
+            jh = jac * hinv_f[:, None, :]
+            a = jh @ np.swapaxes(jac, 1, 2)
+            if ridge is None:
+                ridge = 1e-12 * np.eye(a.shape[-1])
+            a += ridge * np.maximum(a.trace(axis1=1, axis2=2), 1e-12)[:, None, None]
+            rhs = np.einsum('kij,kj->ki', jac, dfree) - r
+            mu = np.linalg.solve(a, rhs[..., None])[..., 0]
+            x = np.einsum('kij,ki->kj', jh, mu) - dfree
+            # a joint on a limit the step pushes past (to put the tips back on the contacts) is held too, once:
+            # clipped, the step would leave the contacts
+            past = ((low & (x < 0)) | (high & (x > 0))) & ~held
+            if not again or not past.any():
+                break
+            held |= past
         big = _MAX(np.abs(x), axis=1)
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         qn = np.minimum(np.maximum(qa + x, lower), upper)  # np.clip's values, without its overhead

@@ -56,3 +56,18 @@ def test_a_settled_refinement_stops_sooner_near_the_converged_one(panda):
     assert saved > 0  # some leaves walked a slow tail the settle rule cuts
     assert nearest and max(nearest) <= 1.0  # within the settle tolerance of the converged leaf
 
+
+
+def test_a_joint_on_its_limit_is_held_where_the_step_would_push_it_past(panda):
+    # leaves with panda_joint3 on its upper limit: a step clipped there would leave the contacts (the IRLS steps
+    # drifted up to 0.3 m off them, and the last projection did not always bring them back)
+    rng = np.random.default_rng(5)
+    span = panda.upper - panda.lower
+    w = 1.0 / span
+    for _ in range(10):
+        q, contacts = random_grasp(panda, rng, fixed={'panda_joint3': float(panda.upper[2])})
+        ref = np.clip(q + rng.normal(scale=0.1, size=q.shape) * span, panda.lower, panda.upper)
+        qr, error = refine_leaves(panda, q[None], ref[None], contacts.points[None], w, with_error=True)
+        assert error[0] <= 1e-9
+        assert np.all(qr[0] >= panda.lower) and np.all(qr[0] <= panda.upper)
+        assert np.abs(qr[0] - ref) @ w <= np.abs(q - ref) @ w * (1 + 1e-9)
