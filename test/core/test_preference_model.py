@@ -315,7 +315,7 @@ def test_the_one_product_prediction_is_each_groups_distances_voted(name, scara, 
     queries = [db.prepare(random_grasp(solver.robot, np.random.default_rng(s))[1]) for s in range(3)]
     queries += [db.prepare(ex.contacts) for ex in db.examples[:5]]
     fast = [model.predict(q) for q in queries]
-    monkeypatch.setattr(model, '_exponents', lambda *a: None)  # the path of a query that lacks a value
+    monkeypatch.setattr(model, '_exponents', lambda *a: (None, None))  # the path of a query that lacks a value
     for q, got in zip(queries, fast):
         want = model.predict(q)
         for a, b in ((got.postures, want.postures), (got.assignments, want.assignments), (got.classes, want.classes)):

@@ -40,6 +40,7 @@ from grasp_ik_ros.core.database import ExampleDatabase
 from grasp_ik_ros.core.preferences.assignment import SideMatch
 from grasp_ik_ros.core.preferences.descriptors import (
     GROUPS,
+    Descriptors,
     _describe,
     _points3,
     _side_directions,
@@ -506,9 +507,9 @@ class PreferenceModel:
         centre = _SUM(points, 0) / len(points)
         frame = egocentric(centre) if self._assign_sel is not None or 'normals' in self._plan_groups else None
         classes = None
-        t = self._exponents(query, points, centre, frame)
+        t, described = self._exponents(query, points, centre, frame)
         if t is None:  # a descriptor the query lacks: each group's distances over the columns it has
-            dist = self._query_distances(query, points, centre, frame)
+            dist = self._query_distances(query, points, centre, frame, described)
             if 'paper' in self._needed:
                 dist['paper'] = _paper_distance(db, query) / self._paper_norm
             if self._class_row:
@@ -537,15 +538,16 @@ class PreferenceModel:
         s = w @ self._class_onehot + self._class_prior
         return s / _SUM(s)
 
-    def _exponents(self, query, points, centre, frame) -> np.ndarray | None:
+    def _exponents(self, query, points, centre, frame) -> tuple[np.ndarray | None, Descriptors | None]:
         """``(R, N)`` every member's kernel exponent ``coef @ D`` (and last the class vote's), but the class group's.
 
         The needed groups' squared differences weighed column by column (:meth:`_plan`'s ``coef / unit``): one
         product for every member, whichever groups it uses. None when the query lacks a value (then
-        :meth:`_query_distances` compares each group over the columns it has).
+        :meth:`_query_distances` compares each group over the columns it has); and the query's descriptors.
         """
         n = len(self.database)
         groups = self._plan_groups
+        d = None
         if groups:
             feats = (query.local, query.global_, query.local_mask, query.global_mask)
             d = _describe(query.contacts, points, centre, frame, feats, self.database.features, self._needed)
@@ -555,7 +557,7 @@ class PreferenceModel:
             else:
                 v, k = d.values[groups[0]][self._plan_keep], d.masks[groups[0]][self._plan_keep]
             if not np.logical_and.reduce(k):
-                return None
+                return None, d
             diff = self._plan_z - (v - self._plan_mean) / self._plan_scale
             diff *= diff
             t = self._plan_coef @ diff.T  # (R, N)
@@ -563,19 +565,23 @@ class PreferenceModel:
             t = np.zeros((len(self._plan_coef), n))
         if self._paper_coef is not None:
             t += self._paper_coef * _paper_distance(self.database, query)
-        return t
+        return t, d
 
-    def _query_distances(self, query, points=None, centre=None, frame=None) -> dict[str, np.ndarray]:
+    def _query_distances(self, query, points=None, centre=None, frame=None,
+                         described: Descriptors | None = None) -> dict[str, np.ndarray]:
         """The query's distance to every example in each needed descriptor group: group -> ``(N,)``.
 
         :meth:`_Groups.query_distance` of each group; when the query knows every value (as a query
-        usually does), all the groups at once (:meth:`_plan`'s stacked examples).
+        usually does), all the groups at once (:meth:`_plan`'s stacked examples). ``described``: the
+        query's descriptors when made already.
         """
         groups = self._plan_groups
         if not groups:
             return {}
         feats = (query.local, query.global_, query.local_mask, query.global_mask)
-        if points is None:
+        if described is not None:
+            d = described
+        elif points is None:
             d = describe(query.contacts, feats, self.database.features, self._needed)
         else:  # (the contacts' points as (n, 3), their mean and its egocentric frame or None: predict's)
             d = _describe(query.contacts, points, centre, frame, feats, self.database.features, self._needed)
