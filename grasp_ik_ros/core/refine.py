@@ -12,13 +12,19 @@ Each step is an iteratively reweighted least-squares (IRLS) step of the L1 term 
 constraints linearized (a weighted minimum-norm step, one small linear solve per leaf), the joints
 on a limit held there where the pull or the step would push them past it (a clipped step leaves the contacts);
 the steps of every leaf are made together (one batched Jacobian per step).
+Given the contacts' cones (``cones``: inward normals and ``cos(atan(mu))``), a step also keeps each pad in its
+friction cone: a pad whose linearized step would leave the cone (``d . n_in < cos_mu + CONE_MARGIN``) holds it at
+the margin (a constraint row of the same linear solve, an active set made in up to CONE_ROUNDS passes). Without it the
+joint term pulls the pads towards the references' own orientations, out of the cones of an object shaped otherwise
+(UR5 + Allegro, bench.collisions seed 1, sets 24 and 30: every refined leaf 1-5 degrees outside a cone, and the
+completions they came from, inside, crowded out of the kept candidates by them).
 The refined leaves are only proposals: the search scores them as it scores any leaf, and the solver
 verifies every answer by forward kinematics (limits, friction cones, contacts) before returning it.
 A leaf stops once no joint moves, or (``settle``) once the rest of its steps, a geometric series at the rate of
 its last steps, would move its joints less than a 25th of what ``bench.stability`` calls the same answer: the
 slow tail of the IRLS steps (rates 0.9-0.96 a step on the Panda) is not walked to 1e-9.
-Plain numpy; the robot is seen only through ``fingertip_jacobian`` and its limits (its joints' kinds for the
-settle tolerances).
+Plain numpy; the robot is seen only through ``fingertip_jacobian``, ``pressing_jacobian`` (with cones) and its
+limits (its joints' kinds for the settle tolerances).
 """
 
 from __future__ import annotations
@@ -27,7 +33,8 @@ import numpy as np
 
 from grasp_ik_ros.core.robot import JointKind
 
-__all__ = ['REFINE_ITERATIONS', 'SETTLE_M', 'SETTLE_RAD', 'onto_contacts', 'refine_leaves', 'settle_tolerances']
+__all__ = ['REFINE_ITERATIONS', 'SETTLE_M', 'SETTLE_RAD', 'friction_cones', 'onto_contacts', 'refine_leaves',
+           'settle_tolerances']
 
 #: Most IRLS steps a refinement makes (it stops earlier when no joint moves more than 1e-9, or once settled).
 REFINE_ITERATIONS = 40
@@ -44,13 +51,20 @@ ONTO_ERROR = 1e-10
 ONTO_ITERATIONS = 20
 #: IRLS floor of |q_j - e_j|, as a fraction of the joint's span (a joint at its reference stays there).
 FLOOR = 1e-5
+#: How far inside its friction cone (in cosine) a pad held by the cone constraint is kept (about 0.01 degree at 26.6).
+CONE_MARGIN = 1e-4
+#: Passes of the cone constraints' active set per step (each adds the pads its last step would take out).
+CONE_ROUNDS = 3
+#: Most minimum-norm steps onto the contacts and into the cones after the last IRLS step (whose linearization a long
+#: step leaves: up to 0.002 in cosine on random UR5 + Allegro leaves refined towards far references).
+CONE_PROJECTIONS = 4
 #: ``np.max`` and ``np.sum``'s reductions without their wrappers (the same ufunc reductions).
 _MAX, _SUM = np.maximum.reduce, np.add.reduce
 
 
 def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray, weights: np.ndarray,
                   iterations: int = REFINE_ITERATIONS, with_error: bool = False, error: float = ONTO_ERROR,
-                  settle: np.ndarray | None = None):
+                  settle: np.ndarray | None = None, cones: tuple[np.ndarray, float] | None = None):
     """Leaves moved along their contact manifolds down the weighted L1 distance to their references.
 
     Args:
@@ -64,6 +78,9 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
         error: the last Gauss-Newton steps stop when every fingertip is this close to its contact (m).
         settle: (m,) or None: a leaf also stops once the rest of its steps, a geometric series at the rate of its
             last two, would move no joint j by more than ``settle[j]`` (None: only the 1e-9 rule).
+        cones: ``(inward (K, n, d), cos_mu)``: each leaf's inward contact normals in finger order and the cosine of
+            the friction cone's half-angle; the steps keep the pads (fingers with a pressing direction) in their
+            cones (see the module docstring). None: the cones are not looked at.
 
     Returns:
         (K, m) the refined leaves (the fingertips put back on the contacts to about 1e-12 m; a leaf
@@ -116,6 +133,8 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
             if not again or not past.any():
                 break
             held |= past
+        if cones is not None:
+            x = _in_cones(robot, qa, x, jac, r, dfree, hinv_f, cones[0] if every else cones[0][idx], cones[1])
         big = _MAX(np.abs(x), axis=1)
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         qn = np.minimum(np.maximum(qa + x, lower), upper)  # np.clip's values, without its overhead
@@ -130,7 +149,76 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
             last[idx], rate[idx] = size, ratio
         active[idx[done]] = False
     q, errors = onto_contacts(robot, q, points, lower, upper, ONTO_ITERATIONS, error=error)
+    if cones is not None:  # (then polished: the contacts' last steps move a pad by far less than the margin)
+        q = _onto_cones(robot, q, points, cones, lower, upper)
+        q, errors = onto_contacts(robot, q, points, lower, upper, ONTO_ITERATIONS, error=error)
     return (q, errors) if with_error else q
+
+
+def friction_cones(normals: np.ndarray, leaves, friction: float) -> tuple[np.ndarray, float]:
+    """:func:`refine_leaves`'s ``cones`` of K leaves (or their assignments) on contacts of outward ``normals``."""
+    assignments = [getattr(c, 'assignment', c) for c in leaves]
+    return -np.asarray(normals)[np.array(assignments, dtype=int)], 1.0 / np.sqrt(1.0 + friction * friction)
+
+
+def _in_cones(robot, qa, x, jac, r, dfree, hinv, inward, cos_mu):
+    """The IRLS steps ``x`` with the pads that they would take out of their cones held at :data:`CONE_MARGIN`.
+
+    The same weighted minimum-norm step with rows ``G x = cos_mu + CONE_MARGIN - g`` added for the active pads
+    (``g = d . n_in``, ``G`` its gradient); the inactive rows are zero with a unit diagonal, so every leaf's system
+    keeps its size (one batched solve a pass).
+    """
+    press, djac = robot.pressing_jacobian(qa)  # (K, n, d), (K, n, d, m)
+    pads = _SUM(press * press, axis=-1) > 1e-24
+    if not pads.any():
+        return x
+    g = _SUM(press * inward, axis=-1) - (cos_mu + CONE_MARGIN)  # (K, n): >= 0 inside by the margin
+    grad = np.einsum('knim,kni->knm', djac, inward)
+    active = np.zeros(g.shape, dtype=bool)
+    n3 = jac.shape[1]
+    for _ in range(CONE_ROUNDS):
+        new = pads & ~active & (g + np.einsum('knm,km->kn', grad, x) < -1e-12)
+        if not new.any():
+            break
+        active |= new
+        rows = np.flatnonzero(active.any(axis=1))
+        gr = grad[rows] * active[rows][..., None]
+        big = np.concatenate([jac[rows], gr], axis=1)  # (R, 3n + n, m)
+        bh = big * hinv[rows][:, None, :]
+        a = bh @ np.swapaxes(big, 1, 2)
+        a += 1e-12 * np.eye(a.shape[-1]) * np.maximum(a.trace(axis1=1, axis2=2), 1e-12)[:, None, None]
+        cone = n3 + np.arange(active.shape[1])
+        a[:, cone, cone] += ~active[rows]  # (the inactive cone rows: mu = 0)
+        rhs = np.concatenate([np.einsum('kij,kj->ki', jac[rows], dfree[rows]) - r[rows],
+                              np.where(active[rows], np.einsum('knm,km->kn', gr, dfree[rows]) - g[rows], 0.0)],
+                             axis=1)
+        mu = np.linalg.solve(a, rhs[..., None])[..., 0]
+        x = x.copy()
+        x[rows] = np.einsum('kij,ki->kj', bh, mu) - dfree[rows]
+    return x
+
+
+def _onto_cones(robot, q, points, cones, lower, upper):
+    """Leaves with a pad outside its cone moved onto their contacts and to the cone's margin (minimum-norm steps)."""
+    inward, cos_mu = cones
+    for _ in range(CONE_PROJECTIONS):
+        press = robot.fingertips(q).pressing
+        pads = _SUM(press * press, axis=-1) > 1e-24
+        rows = np.flatnonzero(np.any(pads & (_SUM(press * inward, axis=-1) < cos_mu + 0.5 * CONE_MARGIN), axis=1))
+        if not len(rows):
+            break
+        tips, jac = robot.fingertip_jacobian(q[rows])
+        r = (tips - points[rows]).reshape(len(rows), -1)
+        a = jac @ np.swapaxes(jac, 1, 2)
+        a += 1e-12 * np.eye(a.shape[-1]) * np.maximum(a.trace(axis1=1, axis2=2), 1e-12)[:, None, None]
+        x = np.einsum('kij,ki->kj', jac, np.linalg.solve(a, -r[..., None])[..., 0])
+        zero = np.zeros_like(x)
+        x = _in_cones(robot, q[rows], x, jac, r, zero, np.ones_like(x), inward[rows], cos_mu)
+        big = _MAX(np.abs(x), axis=1)
+        x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
+        q = q.copy()
+        q[rows] = np.minimum(np.maximum(q[rows] + x, lower), upper)
+    return q
 
 
 def settle_tolerances(robot) -> np.ndarray:

@@ -234,6 +234,28 @@ class Robot(ABC):
             cols.append(diff.reshape(q.shape[:-1] + (-1,)) / (2.0 * step))
         return points, np.stack(cols, axis=-1)
 
+    def pressing_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Pressing directions and their Jacobian (a refinement that keeps the friction cones needs them).
+
+        The default differentiates :meth:`fingertips` by central differences; robots with an
+        analytic Jacobian override it.
+
+        Args:
+            q: (..., m) joint vectors.
+
+        Returns:
+            ``(pressing (..., n, d), J (..., n, d, m))``; zero rows for the fingers without a pad.
+        """
+        q = np.asarray(q, dtype=float)
+        m = q.shape[-1]
+        step = 1e-6
+        cols = []
+        for j in range(m):
+            dq = np.zeros(m)
+            dq[j] = step
+            cols.append((self.fingertips(q + dq).pressing - self.fingertips(q - dq).pressing) / (2.0 * step))
+        return self.fingertips(q).pressing, np.stack(cols, axis=-1)
+
     def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
         """The robot drawn as named polylines ``(name, (k, d) points)`` in the base frame (markers, plots).
 

@@ -18,7 +18,7 @@ from grasp_ik_ros.core.config import SearchMode, SolverParams
 from grasp_ik_ros.core.domain import DomainKind, linspace
 from grasp_ik_ros.core.lockstep import branch_level, descend_together, expand_together
 from grasp_ik_ros.core.preferences import Preferences
-from grasp_ik_ros.core.refine import REFINE_ITERATIONS, refine_leaves, settle_tolerances
+from grasp_ik_ros.core.refine import REFINE_ITERATIONS, friction_cones, refine_leaves, settle_tolerances
 from grasp_ik_ros.core.result import Candidate
 from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
@@ -429,13 +429,10 @@ class SearchContext:
     def _from_references(self, cands: list[Candidate]) -> list[Candidate]:
         """Leaves started from the references' own joints: each of the T examples completed onto the contacts, refined.
 
-        Where the tree is descended (a numeric partial IK with ``complete`` and ``targets``: contacts, limits, friction
-        cones), in the :data:`REFERENCE_ASSIGNMENTS` assignments of the cheapest leaves so far: every reference's joint
-        vector completed onto the contacts from itself (one batch), each completion moved down the joint term towards
-        its reference (:func:`~grasp_ik_ros.core.refine.refine_leaves`, :data:`REFERENCE_ITERATIONS` steps), scored as
-        any leaf. Deterministic starts whose completions move continuously with the contacts: the descents' leaves
-        depend on which basin a chain of numeric completions falls in, and a noisy copy of a set found another basin
-        than the set in 23 of 31 unstable Panda answers (``bench.stability``'s ``missed``).
+        Where the tree is descended (a numeric partial IK's ``complete``, ``targets``), in the REFERENCE_ASSIGNMENTS
+        assignments of the cheapest leaves: each reference completed from itself (contacts, limits, cones), moved down
+        the joint term within the cones (``refine_leaves``, REFERENCE_ITERATIONS steps), both scored: starts that move
+        with the contacts (a descent's basin did not: 23 of 31 unstable Panda answers, bench.stability's ``missed``).
         """
         ctx = self.tree.ctx
         complete, targets = getattr(ctx, 'complete', None), getattr(ctx, 'targets', None)
@@ -455,9 +452,13 @@ class SearchContext:
                 continue
             pts = np.repeat(self.tree.contacts.points[list(assignment)][None], len(rows), axis=0)
             refined, error = refine_leaves(robot, q[rows], self.ex_q[rows], pts, self.w_j, with_error=True,
-                                           iterations=REFERENCE_ITERATIONS, error=0.1 * tol)
+                                           iterations=REFERENCE_ITERATIONS, error=0.1 * tol,
+                                           cones=self._cones([assignment] * len(rows)))
             out.extend(self._ranked(assignment, np.concatenate([q[rows], refined[error <= tol]])))
         return out
+
+    def _cones(self, leaves: list):  # refine_leaves' friction cones of leaves (or assignments)
+        return friction_cones(self.tree.contacts.normals, leaves, self.params.friction)
 
     def _effective(self, c: Candidate) -> float:
         """A leaf's cost in the choice of the answer: less the margin for the last answer's choice (hysteresis)."""
@@ -556,7 +557,7 @@ class SearchContext:
             t = int(np.argmin(self.fixed_terms(assignment) + np.abs(q0[:1] - self.ex_q) @ self.w_j))
             qs, error = refine_leaves(robot, q0, self.ex_q[[t] * len(q0)], pts, self.w_j, with_error=True,
                                       iterations=REFINE_ITERATIONS if self.params.refine else 0,
-                                      error=0.1 * self.params.tolerance)
+                                      error=0.1 * self.params.tolerance, cones=self._cones([assignment] * len(q0)))
             qs = [q for q, e in zip(qs, error) if e <= self.params.tolerance]
         contacts, params = self.tree.contacts, self.params
         for q in itertools.chain(qs, self._warm_completions(assignment, qs[:1] if len(qs) else q0[:1])):
@@ -628,7 +629,7 @@ class SearchContext:
         top = sorted(cands, key=lambda c: (c.cost, c.assignment))[:REFINE_COUNT]
         pts = self.tree.contacts.points
         qs = refine_leaves(self.solver.robot, np.array([c.q for c in top]), self.ex_q[[c.example_index for c in top]],
-                           np.array([pts[list(c.assignment)] for c in top]), self.w_j)
+                           np.array([pts[list(c.assignment)] for c in top]), self.w_j, cones=self._cones(top))
         out = []
         for assignment in dict.fromkeys(c.assignment for c in top):
             rows = [i for i, c in enumerate(top) if c.assignment == assignment]
@@ -638,12 +639,10 @@ class SearchContext:
     def _winner(self, cands: list[Candidate]) -> list[Candidate]:
         """``refine: 0``: the cheapest leaf refined alone, so the answer is not left on a grid value of a range.
 
-        Below a closed form's first level (``first_level_leaves``): that range searched between the winner's two
-        grid neighbours, :data:`ZOOM_VALUES` exact leaves in one batched evaluation (a sixteenth of the grid's
-        step; :data:`ZOOM_ROUNDS` rounds, each around the last one's best). Elsewhere (a descended tree): the leaf
-        moved along its contact manifold down the joint term (:func:`~grasp_ik_ros.core.refine.refine_leaves`,
-        :data:`WINNER_ITERATIONS` steps). Scored as any leaf; the answer's check comes after. Measured by
-        ``bench.stability`` (one-shot stability, time a solve).
+        Below a closed form's first level (``first_level_leaves``): that range between the winner's grid neighbours,
+        ZOOM_VALUES exact leaves in one batch (a sixteenth of the grid's step; ZOOM_ROUNDS rounds, each around the last
+        one's best). Elsewhere (a descended tree): the leaf moved along its contact manifold down the joint term within
+        the cones (``refine_leaves``, WINNER_ITERATIONS steps). Scored as any leaf (``bench.stability``: one-shot).
         """
         best = min(cands, key=lambda c: (self._effective(c), c.assignment))
         leaf = self.tree.assignment_leaf(best.assignment)
@@ -651,7 +650,8 @@ class SearchContext:
         if leaf is None or getattr(aik, 'first_level_leaves', None) is None:
             pts = self.tree.contacts.points[list(best.assignment)][None]
             q = refine_leaves(self.solver.robot, best.q[None], self.ex_q[[best.example_index]], pts, self.w_j,
-                              iterations=WINNER_ITERATIONS, settle=settle_tolerances(self.solver.robot))
+                              iterations=WINNER_ITERATIONS, settle=settle_tolerances(self.solver.robot),
+                              cones=self._cones([best.assignment]))
             return self._ranked(best.assignment, q)
         kids = self.tree.children(leaf)
         if leaf.children_domain is not DomainKind.RANGE:
