@@ -242,10 +242,16 @@ def onto_contacts(robot, q: np.ndarray, points: np.ndarray, lower: np.ndarray, u
         if float(_MAX(errors)) <= error or step == iterations:
             break
         r = gap.reshape(len(q), -1)
-        js = jac * s
-        a = js @ np.swapaxes(js, 1, 2)
-        a += ridge * np.maximum(a.trace(axis1=1, axis2=2), 1e-12)[:, None, None]
-        x = -s * np.einsum('kji,kj->ki', js, np.linalg.solve(a, r[..., None])[..., 0])  # S (JS)^T (JS (JS)^T)^-1 r
+        sk = s
+        for again in (True, False):  # a joint on a limit the step pushes past is held there (clipped, it stays off)
+            js = jac * sk[..., None, :]
+            a = js @ np.swapaxes(js, 1, 2)
+            a += ridge * np.maximum(a.trace(axis1=1, axis2=2), 1e-12)[:, None, None]
+            x = -sk * np.einsum('kji,kj->ki', js, np.linalg.solve(a, r[..., None])[..., 0])  # S (JS)^T (JS (JS)^T)^-1 r
+            past = ((q <= lower + 1e-12) & (x < 0)) | ((q >= upper - 1e-12) & (x > 0))
+            if not again or not past.any():
+                break
+            sk = np.where(past, 0.0, np.broadcast_to(s, q.shape))
         big = _MAX(np.abs(x), axis=1)  # near a singular arm a full step would leave for another branch
         x *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))[:, None]
         q = np.minimum(np.maximum(q + x, lower), upper)
