@@ -719,8 +719,8 @@ class SearchContext:
             return []
         best = min(cands, key=lambda c: (c.cost, c.assignment))
         robot = self.solver.robot
-        if robot.posture(best.q) == self.posture:
-            return []
+        if robot.posture(best.q) == self.posture or min(cands, key=self._effective).warm:
+            return []  # (a coherent solve holding the last answer's posture: the stream keeps it)
         leaf = self.tree.assignment_leaf(best.assignment)
         if leaf is None or getattr(self.tree.assignment_ik(best.assignment), 'first_level_leaves', None) is not None:
             return []
