@@ -56,6 +56,7 @@ bench: $(STAMP)
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.imitation3d | tee bench_results/imitation3d.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.collisions | tee bench_results/collisions.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.stability | tee bench_results/stability.txt
+	$(VENV_PYTHON) -m grasp_ik_ros.bench.first_solve | tee bench_results/first_solve.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.preferences | tee bench_results/preferences.txt
 	$(VENV_PYTHON) -m grasp_ik_ros.bench.throughput | tee bench_results/throughput.txt
 

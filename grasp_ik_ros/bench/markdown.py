@@ -334,6 +334,7 @@ SPATIAL_OUTPUTS = (
     ('collisions.txt', 'Clear of the object, the table and the robot itself',
      'python -m grasp_ik_ros.bench.collisions'),
     ('stability.txt', 'Stability under sensor noise', 'python -m grasp_ik_ros.bench.stability'),
+    ('first_solve.txt', 'The first solve of a process', 'python -m grasp_ik_ros.bench.first_solve'),
 )
 
 
