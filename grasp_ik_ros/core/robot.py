@@ -223,16 +223,8 @@ class Robot(ABC):
             ``(points (..., n, d), J (..., n d, m))``, rows ``(x_1, y_1[, z_1], x_2, ...)``.
         """
         q = np.asarray(q, dtype=float)
-        m = q.shape[-1]
-        points = self.fingertips(q).points
-        step = 1e-6
-        cols = []
-        for j in range(m):
-            dq = np.zeros(m)
-            dq[j] = step
-            diff = self.fingertips(q + dq).points - self.fingertips(q - dq).points
-            cols.append(diff.reshape(q.shape[:-1] + (-1,)) / (2.0 * step))
-        return points, np.stack(cols, axis=-1)
+        flat = q.shape[:-1] + (-1,)
+        return self.fingertips(q).points, central_differences(lambda x: self.fingertips(x).points.reshape(flat), q)
 
     def pressing_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Pressing directions and their Jacobian (a refinement that keeps the friction cones needs them).
@@ -247,14 +239,7 @@ class Robot(ABC):
             ``(pressing (..., n, d), J (..., n, d, m))``; zero rows for the fingers without a pad.
         """
         q = np.asarray(q, dtype=float)
-        m = q.shape[-1]
-        step = 1e-6
-        cols = []
-        for j in range(m):
-            dq = np.zeros(m)
-            dq[j] = step
-            cols.append((self.fingertips(q + dq).pressing - self.fingertips(q - dq).pressing) / (2.0 * step))
-        return self.fingertips(q).pressing, np.stack(cols, axis=-1)
+        return self.fingertips(q).pressing, central_differences(lambda x: self.fingertips(x).pressing, q)
 
     def skeleton(self, q) -> list[tuple[str, np.ndarray]]:
         """The robot drawn as named polylines ``(name, (k, d) points)`` in the base frame (markers, plots).
@@ -382,3 +367,18 @@ class Robot(ABC):
 def all_assignments(n: int) -> list[tuple[int, ...]]:
     """All n! finger assignments in the tree's order (finger 1's contact varies slowest)."""
     return list(permutations(range(n)))
+
+
+#: The step of :func:`central_differences` (rad or m).
+DIFFERENCE_STEP = 1e-6
+
+
+def central_differences(f, q: np.ndarray) -> np.ndarray:
+    """``(..., *shape, m)``: the derivatives of ``f(q)`` ``(..., *shape)`` by each joint, by central differences."""
+    m = q.shape[-1]
+    cols = []
+    for j in range(m):
+        dq = np.zeros(m)
+        dq[j] = DIFFERENCE_STEP
+        cols.append((f(q + dq) - f(q - dq)) / (2.0 * DIFFERENCE_STEP))
+    return np.stack(cols, axis=-1)

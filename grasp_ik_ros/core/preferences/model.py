@@ -551,11 +551,7 @@ class PreferenceModel:
         if groups:
             feats = (query.local, query.global_, query.local_mask, query.global_mask)
             d = _describe(query.contacts, points, centre, frame, feats, self.database.features, self._needed)
-            if len(groups) > 1:
-                v = np.concatenate([d.values[g] for g in groups])[self._plan_keep]
-                k = np.concatenate([d.masks[g] for g in groups])[self._plan_keep]
-            else:
-                v, k = d.values[groups[0]][self._plan_keep], d.masks[groups[0]][self._plan_keep]
+            v, k = self._plan_values(d)
             if not np.logical_and.reduce(k):
                 return None, d
             diff = self._plan_z - (v - self._plan_mean) / self._plan_scale
@@ -566,6 +562,14 @@ class PreferenceModel:
         if self._paper_coef is not None:
             t += self._paper_coef * _paper_distance(self.database, query)
         return t, d
+
+    def _plan_values(self, d: Descriptors) -> tuple[np.ndarray, np.ndarray]:
+        """The query's values and masks of :meth:`_plan`'s columns (the needed groups' kept ones, side by side)."""
+        groups = self._plan_groups
+        if len(groups) > 1:
+            return (np.concatenate([d.values[g] for g in groups])[self._plan_keep],
+                    np.concatenate([d.masks[g] for g in groups])[self._plan_keep])
+        return d.values[groups[0]][self._plan_keep], d.masks[groups[0]][self._plan_keep]
 
     def _query_distances(self, query, points=None, centre=None, frame=None,
                          described: Descriptors | None = None) -> dict[str, np.ndarray]:
@@ -585,11 +589,7 @@ class PreferenceModel:
             d = describe(query.contacts, feats, self.database.features, self._needed)
         else:  # (the contacts' points as (n, 3), their mean and its egocentric frame or None: predict's)
             d = _describe(query.contacts, points, centre, frame, feats, self.database.features, self._needed)
-        if len(groups) > 1:
-            v = np.concatenate([d.values[g] for g in groups])[self._plan_keep]
-            k = np.concatenate([d.masks[g] for g in groups])[self._plan_keep]
-        else:
-            v, k = d.values[groups[0]][self._plan_keep], d.masks[groups[0]][self._plan_keep]
+        v, k = self._plan_values(d)
         if not k.all():
             keep = self._groups.keep
             return {g: self._groups.query_distance(g, d.values[g][keep[g]], d.masks[g][keep[g]])[0] for g in groups}
