@@ -61,21 +61,14 @@ def measure(name: str, first: int, sets: int) -> dict:
             'warm_ms': [t for t, _ok in warm], 'solved': sum(ok for _t, ok in warm)}
 
 
-def _child_env() -> dict:
-    """This environment for a child Python (the ROS wheels' bootstrap redone there, DDS on loopback)."""
-    env = {k: v for k, v in os.environ.items() if k not in ('_ROS_WHEELS_BOOTSTRAP_COMPLETE', 'LD_LIBRARY_PATH')}
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return env
-
-
 def run(name: str, processes: int, sets: int) -> list[dict]:
     """``processes`` fresh processes' :func:`measure` of one robot."""
     out = []
     for p in range(processes):
         code = (f'import json; from grasp_ik_ros.bench.first_solve import measure; '
                 f'print(json.dumps(measure({name!r}, {p % sets}, {sets})))')
-        done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, env=_child_env(),
-                              check=False, timeout=1800)
+        done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=False,
+                              timeout=1800)
         if done.returncode != 0:
             raise RuntimeError(f'{name}: process {p} failed:\n{done.stderr[-2000:]}')
         out.append(json.loads(done.stdout.strip().splitlines()[-1]))
