@@ -2,17 +2,18 @@
 
 ``python -m grasp_ik_ros.bench.collisions [--robots panda ur5_allegro] [--queries N] [--no-check]``
 solves the 3-D demonstrator's held-out objects (each on its table, :attr:`GraspObject3D.table`)
-against the shipped examples and prints per robot: the sets solved (of those the demonstrator
-grasped), the answers with a link more than 1 mm inside the object (a pad at its contact aside),
-the table or another link by an **independent** check, the median and p95 solve time, and the
-same with the collision check off (``UrdfRobot.without_collision``: what the answers were
-before it). The independent check (:class:`MeshReference`) reads the URDF's ``<collision>``
-elements again (meshes as they are, not their hulls; primitives as trimesh makes them), places
-them by yourdfpy's forward kinematics, samples their surfaces and measures depths against the
-table box analytically, the object with ``Shape.contains`` / ``Shape.closest`` (a pad's geometry
-sampled densely there: :data:`PAD_SAMPLES`), and other links
-with trimesh's ``contains`` (links on one rigid body, adjacent bodies and SRDF pairs skipped as
-the check does). It uses neither python-fcl nor :mod:`grasp_ik_ros.robots.urdf.collision`.
+against the shipped examples (after :data:`WARM_UP` solves of other objects) and prints per robot:
+the sets solved (of those the demonstrator grasped), the answers with a link more than 1 mm inside
+the object (a pad at its contact aside), the table or another link by an **independent** check, the
+median and p95 solve time, and the same with the collision check off
+(``UrdfRobot.without_collision``: what the answers were before it). The independent check
+(:class:`MeshReference`) reads the URDF's ``<collision>`` elements again (meshes as they are, not
+their hulls; primitives as trimesh makes them), places them by yourdfpy's forward kinematics,
+samples their surfaces and measures depths against the table box analytically, the object with
+``Shape.contains`` / ``Shape.closest`` (a pad's geometry sampled densely there:
+:data:`PAD_SAMPLES`), and other links with trimesh's ``contains`` (links on one rigid body, adjacent
+bodies and SRDF pairs skipped as the check does). It uses neither python-fcl nor
+:mod:`grasp_ik_ros.robots.urdf.collision`.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from grasp_ik_ros.bench.machine import speed_probe
+
 #: Surface samples per collision geometry of the reference.
 SAMPLES = 300
 #: Further samples of a pad's geometry (``dense`` links): the part of its touch just beyond PAD_REACH can be a
@@ -35,6 +38,8 @@ PAD_SAMPLES = 4000
 DEPTH = 1e-3
 #: Distance (m) from its contact within which a pad's points are its contact (not counted).
 PAD_REACH = 0.02
+#: Solves of other objects (query seed + WARM_SEED) before the timed ones: the target's times are warm.
+WARM_UP, WARM_SEED = 3, 1000
 
 
 class MeshReference:
@@ -163,11 +168,15 @@ def run(name: str, count: int, seed: int, check: bool) -> dict:
     ref = MeshReference(text, example_robot_data_dir().parents[1], robot.base_frame,
                         dense=robot.collision.pad_bodies())
     skip = skipped_pairs(robot)
-    held = Demonstrator3D(robot, seed=0).held_out_queries(count, seed=seed)
-    out = {'robot': name, 'queries': len(held)}
+    demo = Demonstrator3D(robot, seed=0)
+    held = demo.held_out_queries(count, seed=seed)
+    warm = demo.held_out_queries(WARM_UP, seed=seed + WARM_SEED)  # other objects: the timed ones are new to it
+    out = {'robot': name, 'queries': len(held), 'speed_probe_ms': [speed_probe()]}
     for label, r in (('with the check', robot), ('without', robot.without_collision())):
         solver, _report = load_solver(robot=r)
         solver.prepare()
+        for h in warm:  # "warm": the target's times are a running solver's, not its first answers'
+            solver.solve(h.contacts)
         times, cpu, solved, bad, reasons = [], [], 0, [], []
         for h in held:
             t0, c0 = time.perf_counter(), time.process_time()
@@ -185,6 +194,7 @@ def run(name: str, count: int, seed: int, check: bool) -> dict:
         out[label] = {'solved': solved, 'inside': len(bad), 'examples_inside': bad[:3], 'reasons': reasons[:3],
                       'median_ms': float(np.median(times)), 'p95_ms': float(np.percentile(times, 95)),
                       'cpu_ms': float(np.median(cpu))}
+    out['speed_probe_ms'].append(speed_probe())
     return out
 
 
@@ -218,8 +228,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     rows = [run(name, args.queries, args.seed, not args.no_check) for name in args.robots]
     print_table(rows)
+    probes = ', '.join(f'{r["robot"]} {r["speed_probe_ms"][0]:.2f} / {r["speed_probe_ms"][1]:.2f}' for r in rows)
     print(f'load average (1 min, {os.cpu_count()} cores): {os.getloadavg()[0]:.2f} at the end; cpu ms: this '
-          "process's CPU time of a solve (what a loaded machine inflates less)")
+          "process's CPU time of a solve (what a loaded machine inflates less); "
+          f'each robot after {WARM_UP} solves of other objects; machine speed before / after '
+          f"(bench.machine.speed_probe, ms, about 1.8 at this VM's usual speed): {probes}")
     return 0
 
 

@@ -43,10 +43,10 @@
    be predictable from the examples too.
 
 Profiles marked ``held-out`` are used for nothing but the final report. Per robot a summary line:
-the mean over the held-out profiles of each column's share, and the mean over the held-out
-profiles whose consistency is 1.0. The recorded examples and queries are cached under
-``--cache`` (default ``bench_results/cache/preferences``) keyed by the profile, the counts, the
-seeds and the demonstrators' code; results go to ``bench_results/preferences.json`` and a section
+the mean over the held-out profiles of each column's share, and the mean over the held-out profiles
+whose consistency is 1.0. The recorded examples and queries are cached under ``--cache`` (default
+``bench_results/cache/preferences``) keyed by the profile, the counts, the seeds, the code and the
+robot files the recordings come from; results go to ``bench_results/preferences.json`` and a section
 of docs/benchmarks.md (:mod:`grasp_ik_ros.bench.preferences_report`). ``--quick``: one SCARA
 profile, few examples and queries (a smoke run). No ROS processes.
 """
@@ -73,9 +73,9 @@ from grasp_ik_ros.core.example import Example
 from grasp_ik_ros.core.solver import GraspSolver
 from grasp_ik_ros.evaluation.baselines import NearestCopyBaseline
 from grasp_ik_ros.evaluation.imitation import make_query, save_pickle
+from grasp_ik_ros.resources import ResourceNotFoundError, share_file
 from grasp_ik_ros.sim import demonstrator as planar_demo
 from grasp_ik_ros.sim import demonstrator3d as spatial_demo
-from grasp_ik_ros.sim import profiles as profiles_module
 from grasp_ik_ros.sim.profiles import PROFILES, HabitProfile
 
 __all__ = ['COLUMNS', 'COUNTS', 'ROBOTS', 'main', 'run', 'run_profile']
@@ -127,19 +127,29 @@ def demonstrator(robot, profile: HabitProfile):
 
 
 def _code_version(spatial: bool = False) -> str:
-    """A hash of the code a recording depends on (the cache's key).
+    """A hash of the code and the robot files a recording depends on (the cache's key).
 
-    The demonstrators and the profiles; for a 3-D robot also its objects, hand poses and the collision
-    check the demonstrator keeps its grasps clear by.
+    Every module of ``sim/`` and ``core/``, the shared ``robots/*.py`` and the robot family's own (``robots/urdf/``
+    for a 3-D robot, ``robots/scara/``), and the shipped descriptions (``urdf/``, ``config/hands/``): a change
+    anywhere a demonstrator's grasps may come from records them again (a hand-picked list of modules missed some).
     """
-    modules = [planar_demo, spatial_demo, profiles_module]
-    if spatial:
-        from grasp_ik_ros.robots.urdf import collision
-        from grasp_ik_ros.sim import hand_pose, objects3d
-
-        modules += [collision, hand_pose, objects3d]
-    code = b''.join(Path(m.__file__).read_bytes() for m in modules)
-    return hashlib.sha1(code).hexdigest()[:10]
+    package = Path(__file__).resolve().parents[1]
+    robots = package / 'robots'
+    files = [*sorted((package / 'sim').rglob('*.py')), *sorted((package / 'core').rglob('*.py')),
+             *sorted(robots.glob('*.py')), *sorted((robots / ('urdf' if spatial else 'scara')).rglob('*.py'))]
+    h = hashlib.sha1()
+    for path in files:
+        h.update(path.relative_to(package).as_posix().encode())
+        h.update(path.read_bytes())
+    for folder in ('urdf', 'config/hands'):
+        try:
+            root = share_file(folder)
+        except ResourceNotFoundError:  # (an installed package without them: the modules alone)
+            continue
+        for path in sorted(p for p in root.rglob('*') if p.is_file()):
+            h.update(path.relative_to(root).as_posix().encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:10]
 
 
 def recorded(robot, profile: HabitProfile, counts: tuple[int, int], cache: Path | None) -> dict:
