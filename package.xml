@@ -23,6 +23,10 @@
     pip dependencies without a rosdep key, installed from PyPI (pins in requirements.txt):
       rosbags     reading and writing the rosbag2 example bags (MCAP and sqlite3)
       matplotlib  plots of `grasp-ik show`, `make demo` and `make bench`
+      python-fcl  the collision check of URDF robots (signed distances)
+      trimesh     reading their collision meshes (STL, OBJ; DAE with pycollada)
+      pycollada   DAE meshes for trimesh
+      tqdm        the progress bar of long `grasp-ik solve` batches
   -->
 
   <test_depend>python3-pytest</test_depend>

@@ -29,6 +29,10 @@ class RobotDescriptionError(GraspIKError):
     """The robot description (URDF) is missing, malformed or unsupported."""
 
 
+class MissingDependencyError(GraspIKError):
+    """A library a requested feature needs is not installed (the message says which and how to install it)."""
+
+
 class ExampleError(GraspIKError):
     """An example or example database is unusable (empty, wrong joint names, ...)."""
 

@@ -134,6 +134,26 @@ def test_make_block_names_real_targets(text):
         assert out.returncode == 0, f'make -n {words[1]}: {out.stderr}'
 
 
+def test_a_ros_install_gets_every_runtime_dependency():
+    """Each of setup.py's install_requires: a package.xml exec_depend, or in the README's pip line and package.xml.
+
+    colcon does not install install_requires: a workspace user installs what rosdep cannot by the README's line.
+    """
+    setup = (REPO / 'setup.py').read_text()
+    needed = re.findall(r"'([\w.-]+)'", re.search(r'install_requires=\[([^]]*)\]', setup).group(1))
+    package = (REPO / 'package.xml').read_text()
+    rosdep = set(re.findall(r'<exec_depend>python3-([\w.-]+)</exec_depend>', package))
+    listed = set(re.findall(r'^\s+([\w.-]+)\s{2,}', package.split('pip dependencies', 1)[1].split('-->')[0], re.M))
+    pip = set()
+    for text in (text for _name, kind, text, _line in BLOCKS if kind == 'bash ros-install'):
+        for command in _commands(text):
+            if command.startswith('pip install '):
+                pip |= set(command.split()[2:])
+    for name in needed:
+        assert name in rosdep or name in pip, f'{name}: neither a rosdep key in package.xml nor in the README pip line'
+        assert name in rosdep or name in listed, f"{name}: not in package.xml's list of pip dependencies"
+
+
 @pytest.mark.parametrize('text', _of('bash ros-install'))
 def test_ros_install_block_is_valid(text):
     assert subprocess.run(['bash', '-n', '-c', text], capture_output=True).returncode == 0, text

@@ -129,9 +129,7 @@ class CollisionReport:
 
 
 def _fcl():
-    import fcl  # python-fcl: imported when a robot with collision geometry is made
-
-    return fcl
+    return mesh_hulls.collision_library('fcl')  # python-fcl: imported when a robot with collision geometry is made
 
 
 def _convex(vertices: np.ndarray, faces: np.ndarray):

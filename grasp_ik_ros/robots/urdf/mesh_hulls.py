@@ -10,12 +10,13 @@ bytes, the scale and :data:`VERSION`, so a process that loads the same robot aga
 from __future__ import annotations
 
 import hashlib
+import importlib
 from pathlib import Path
 
 import numpy as np
 
 from grasp_ik_ros import cache
-from grasp_ik_ros.errors import RobotDescriptionError
+from grasp_ik_ros.errors import MissingDependencyError, RobotDescriptionError
 
 __all__ = ['hull', 'mesh_hull']
 
@@ -27,9 +28,28 @@ VERSION = b'hull-1'
 MAX_FILES = 256
 
 
+def collision_library(module: str):
+    """The collision check's library ``module`` (``fcl``, ``trimesh``) imported, or one clear error.
+
+    Raises:
+        MissingDependencyError: it is not installed (a ROS workspace installs the pip dependencies by hand).
+    """
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise MissingDependencyError(
+            f'the collision check of a URDF robot with <collision> elements needs {PYPI_NAMES.get(module, module)}, '
+            f'which cannot be imported ({exc}): pip install python-fcl trimesh pycollada (the pins are in '
+            'requirements.txt), or give the robot a URDF without <collision> elements (no collision check)') from None
+
+
+#: The PyPI names of the collision check's modules.
+PYPI_NAMES = {'fcl': 'python-fcl', 'trimesh': 'trimesh'}
+
+
 def hull(vertices: np.ndarray, where: str):
     """The trimesh convex hull of ``vertices`` (at least a tetrahedron); RobotDescriptionError when it is flat."""
-    import trimesh
+    trimesh = collision_library('trimesh')
 
     try:
         out = trimesh.Trimesh(vertices=vertices, process=False).convex_hull
@@ -56,7 +76,7 @@ def mesh_hull(path: Path, uri: str, scale, where: str) -> tuple[np.ndarray, np.n
     cached = cache.load(KIND, key)
     if cached is not None and {'vertices', 'faces'} <= set(cached):
         return np.asarray(cached['vertices'], dtype=float), np.asarray(cached['faces'], dtype=np.int64)
-    import trimesh
+    trimesh = collision_library('trimesh')
 
     try:
         loaded = trimesh.load(str(path), force='mesh')

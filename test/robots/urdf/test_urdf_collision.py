@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 from urdf_helpers import example_robot, write
@@ -471,3 +473,14 @@ def test_the_depth_beyond_the_reach_is_exact_where_dense_samples_can_tell():
             assert abs(got - dense) <= 2 * spacing, (trial, got, dense)
         counts['refused' if got > limit else 'passed'] += 1
     assert counts['refused'] >= 15 and counts['passed'] >= 15 and counts['at the reach'] >= 5, counts
+
+
+@pytest.mark.parametrize('module, pypi', [('fcl', 'python-fcl'), ('trimesh', 'trimesh')])
+def test_a_missing_collision_library_is_one_clear_error(monkeypatch, module, pypi):
+    """A workspace without python-fcl or trimesh (colcon installs no pip dependency): what to install, no traceback."""
+    from grasp_ik_ros.errors import MissingDependencyError
+    from grasp_ik_ros.robots.urdf import collision, mesh_hulls
+
+    monkeypatch.setitem(sys.modules, module, None)  # (an import of it fails)
+    with pytest.raises(MissingDependencyError, match=f'needs {pypi}.*pip install python-fcl trimesh'):
+        collision._fcl() if module == 'fcl' else mesh_hulls.hull(np.eye(4)[:, :3], 'link')
