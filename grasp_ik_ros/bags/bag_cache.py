@@ -106,10 +106,11 @@ def load(loader) -> list:
     return examples
 
 
-def joint_names_and_shapes(bag: Path, read) -> tuple[tuple[str, ...], bool] | None:
+def joint_names_and_shapes(bag: Path, read) -> tuple[tuple[str, ...], bool, str] | None:
     """``read(bag)``, from the cache when it holds this bag (the shipped bags are opened to find the robot's).
 
-    ``read`` gives the joint names of a bag's first joint state and whether it has a shape topic, or None.
+    ``read`` gives the joint names of a bag's first joint state, whether it has a shape topic and its first contact
+    set's frame, or None.
     """
     if cache.cache_dir() is None:
         return read(bag)
@@ -118,10 +119,10 @@ def joint_names_and_shapes(bag: Path, read) -> tuple[tuple[str, ...], bool] | No
     except OSError:
         return read(bag)
     data = cache.load(KIND + '_robot', name)
-    if data is not None and {'names', 'spatial'} <= set(data):
-        return tuple(str(n) for n in data['names']), bool(data['spatial'])
+    if data is not None and {'names', 'spatial', 'frame'} <= set(data):
+        return tuple(str(n) for n in data['names']), bool(data['spatial']), str(data['frame'])
     found = read(bag)
     if found is not None:
         cache.store(KIND + '_robot', name, MAX_FILES, names=np.array(found[0], dtype=str),
-                    spatial=np.array(found[1]))
+                    spatial=np.array(found[1]), frame=np.array(found[2]))
     return found

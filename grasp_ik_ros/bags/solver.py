@@ -19,45 +19,56 @@ SHIPPED_BAGS = ('examples/default_examples', 'examples/panda_examples', 'example
 
 @dataclass(frozen=True)
 class BagRobot:
-    """What robot a bag is for: its joint-state names and whether its examples are 3-D (a shape topic)."""
+    """What robot a bag is for: its joint-state names, whether its examples are 3-D (a shape topic), their frame."""
 
     joint_names: frozenset
     spatial: bool
+    frame: str = ''  # the first contact set's header.frame_id ('' when it has none)
 
 
 @cache
 def bag_robot(path: str) -> BagRobot | None:
-    """The joint names of a bag's first joint state and whether it carries shapes; None when unreadable."""
+    """A bag's first joint state's names, whether it carries shapes, its contacts' frame; None: unreadable."""
     from grasp_ik_ros.bags import bag_cache
 
     found = bag_cache.joint_names_and_shapes(Path(path), _read_bag_robot)
-    return None if found is None else BagRobot(frozenset(found[0]), found[1])
+    return None if found is None else BagRobot(frozenset(found[0]), found[1], found[2])
 
 
-def _read_bag_robot(path: Path) -> tuple[tuple[str, ...], bool] | None:
+def _read_bag_robot(path: Path) -> tuple[tuple[str, ...], bool, str] | None:
     from rosbags.rosbag2 import Reader
 
     from grasp_ik_ros.bags.topics import TYPESTORE, BagTopics
-    from grasp_ik_ros.messages import JOINT_STATE
+    from grasp_ik_ros.messages import JOINT_STATE, POSE_ARRAY
 
     topics = BagTopics()
     try:
         with Reader(path) as reader:
             spatial = any(c.topic == topics.shape for c in reader.connections)
-            conns = [c for c in reader.connections if c.topic == topics.joint_states and c.msgtype == JOINT_STATE]
-            for _conn, _log, raw in reader.messages(connections=conns):
-                msg = TYPESTORE.deserialize_cdr(bytes(raw), JOINT_STATE)
-                return tuple(str(n) for n in msg.name), spatial
+            names = frame = None
+            for kind, conns in ((JOINT_STATE, [c for c in reader.connections if c.topic == topics.joint_states
+                                                and c.msgtype == JOINT_STATE]),
+                                (POSE_ARRAY, [c for c in reader.connections if c.topic == topics.contacts
+                                              and c.msgtype == POSE_ARRAY])):
+                for _conn, _log, raw in reader.messages(connections=conns):
+                    msg = TYPESTORE.deserialize_cdr(bytes(raw), kind)
+                    if kind == JOINT_STATE:
+                        names = tuple(str(n) for n in msg.name)
+                    else:
+                        frame = str(msg.header.frame_id).removeprefix('/')
+                    break
+            return None if names is None else (names, spatial, frame or '')
     except Exception:  # a missing or unreadable shipped bag fits no robot
         return None
-    return None
 
 
 def shipped_bag_for(robot: Robot) -> Path | None:
     """The shipped examples bag of this robot, or None.
 
-    A bag fits when its examples are 3-D exactly when the robot is spatial and its joint states
-    name every actuated joint of the robot (the planar SCARA's bag also names the mimic joint).
+    A bag fits when its examples are 3-D exactly when the robot is spatial, its joint states
+    name every actuated joint of the robot (the planar SCARA's bag also names the mimic joint) and
+    its contact sets are in the robot's base frame (an Allegro hand alone is not the UR5 + Allegro:
+    the hand's joints are the same, the frame is not).
     """
     from grasp_ik_ros.resources import share_file
 
@@ -68,7 +79,8 @@ def shipped_bag_for(robot: Robot) -> Path | None:
         except Exception:  # not installed
             continue
         info = bag_robot(str(path))
-        if info is not None and info.spatial == bool(robot.spatial) and wanted <= info.joint_names:
+        if (info is not None and info.spatial == bool(robot.spatial) and wanted <= info.joint_names
+                and info.frame in ('', robot.base_frame)):
             return path
     return None
 

@@ -81,7 +81,9 @@ class SolveResult:
         names = self.finger_names or tuple(f'finger {i + 1}' for i in range(len(self.assignment)))
         asg = ', '.join(f'{name}->contact {c}' for name, c in zip(names, self.assignment))
         kept = {'kept': '; kept the previous choice', 'switched': '; switched from the previous choice'}
-        return (f'solved: {asg}; like example {ex.get("id", "?")} ({ex.get("object_class") or "?"}); '
+        like = ('like the home posture (cold start: no examples)' if ex.get('cold_start') else
+                f'like example {ex.get("id", "?")} ({ex.get("object_class") or "no class"})')
+        return (f'solved: {asg}; {like}; '
                 f'cost {self.cost:.4f}; max error {self.max_error:.1e} m; {t:.1f} ms ({self.mode})'
                 f'{kept.get(self.coherence, "")}')
 
