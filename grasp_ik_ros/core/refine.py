@@ -145,7 +145,8 @@ def refine_leaves(robot, qs: np.ndarray, targets: np.ndarray, points: np.ndarray
             size = _MAX(x * inv_settle, axis=1)
             ratio = size / np.maximum(last[idx], 1e-300)
             slow = np.maximum(ratio, rate[idx])  # the slower of the last two rates
-            done |= (slow < 1.0) & (size * slow <= 1.0 - slow)  # size * slow / (1 - slow): the tail's length
+            # size * slow / (1 - slow): the tail's length (slow capped at 1 where the test is False anyway: no 0 * inf)
+            done |= (slow < 1.0) & (size * np.minimum(slow, 1.0) <= 1.0 - slow)
             last[idx], rate[idx] = size, ratio
         active[idx[done]] = False
     q, errors = onto_contacts(robot, q, points, lower, upper, ONTO_ITERATIONS, error=error)

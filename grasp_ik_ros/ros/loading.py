@@ -90,8 +90,9 @@ def load_all(robot: Robot, path: Path | None, folder: Path | None,
     """
     if path is None:
         examples, seen, loaded_bags, warnings = [], set(), set(), []
-        parts = [f"cold start: no examples of {robot.name} (the shipped ones are the SCARA's); the solver imitates "
-                 'the home posture until examples are recorded or the examples parameter names a bag']
+        parts = [f"cold start: no examples of {robot.name} (the shipped ones are the SCARA's, the Panda's and the "
+                 "UR5 + Allegro's); the solver imitates the home posture until examples are recorded or the examples "
+                 'parameter names a bag']
     else:
         report = load_examples(path, robot, base_frame=robot.base_frame)
         examples = list(report.examples)

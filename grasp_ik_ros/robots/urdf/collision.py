@@ -67,6 +67,11 @@ REACH_START = 2
 OBJECT = 'the object'
 
 
+#: Added to the first collision of two links in a violation list.
+SELF_PAIR_HINT = (" (if these links never touch on the real robot, disable the pair: an SRDF's <disable_collisions>, "
+                  '--srdf or the semantic_description parameter)')
+
+
 @dataclass(frozen=True)
 class CollisionHit:
     """One checked pair: its signed distance (m, negative inside) and how much depth it is allowed."""
@@ -763,8 +768,19 @@ class CollisionModel:
 
     def violations(self, q, shape=None, obstacles: Sequence = (), pads: dict | None = None,
                    names: Sequence[str] = ()) -> list[str]:
-        """The collisions of a grasp as sentences (empty: collision-free)."""
-        return [h.sentence() for h in self.check(q, shape, obstacles, False, pads, names).collisions]
+        """The collisions of a grasp as sentences (empty: collision-free); the first of two links says what to do.
+
+        Two links whose collision geometry overlaps where the real ones do not touch (a hull over a concave palm)
+        fail every answer near them: the pair belongs in the SRDF's ``<disable_collisions>``.
+        """
+        out = []
+        hint = True
+        for h in self.check(q, shape, obstacles, False, pads, names).collisions:
+            out.append(h.sentence())
+            if hint and not h.obstacle:
+                out[-1] += SELF_PAIR_HINT
+                hint = False
+        return out
 
 
 def read_urdf_text(urdf: str | Path) -> tuple[str, Path | None]:
