@@ -231,6 +231,25 @@ def ignored_inputs(contacts: ContactSet) -> list[str]:
             if str(contacts.meta.get(name, '')).startswith(IGNORED)]
 
 
+#: Appended to the reason of a set no assignment reaches when its normals all point towards the contacts' centre.
+INWARD_HINT = ("; the contact normals all point towards the contacts' centre: the convention is the object surface's "
+               'outward normals (away from the object); unless the fingers press outwards from inside it, flip them')
+
+
+def normals_face_inward(contacts: ContactSet) -> bool:
+    """True when every contact's normal points towards the contacts' centroid (two contacts or more).
+
+    Outward surface normals of an object held from outside point away from it, so away from the
+    centroid of the contacts on it: a set whose normals all point towards it was most likely given
+    the inward normals (or is held from inside, the fingers pressing outwards).
+    """
+    pts = np.asarray(contacts.points, dtype=float)
+    if len(pts) < 2:
+        return False
+    towards = np.sum(np.asarray(contacts.normals, dtype=float) * (pts.mean(axis=0) - pts), axis=1)
+    return bool(np.all(towards > 0.0))
+
+
 def _check_separation(pts: np.ndarray) -> None:
     """Refuse two contacts closer than :data:`MIN_CONTACT_SEPARATION`."""
     if pts.shape[0] > 1:

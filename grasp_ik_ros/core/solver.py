@@ -46,7 +46,7 @@ import numpy as np
 
 from grasp_ik_ros.core.coherence import Previous, same_branch
 from grasp_ik_ros.core.config import SearchMode, SolverParams
-from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.core.contacts import INWARD_HINT, ContactSet, normals_face_inward
 from grasp_ik_ros.core.database import ExampleDatabase, Neighbour, QueryFeatures
 from grasp_ik_ros.core.joint_weights import JointWeights
 from grasp_ik_ros.core.preferences import PreferenceModel, Preferences
@@ -227,7 +227,8 @@ class GraspSolver:
                              and getattr(tree.ctx, 'batched_leaves', False))
         cands = ctx.search() if params.mode is SearchMode.IMITATE or tree.feasible_assignments else []
         if not cands:  # every assignment was decided infeasible
-            res = self._fail(tree.ctx.infeasible_reason(), params, t0, tree)
+            reason = tree.ctx.infeasible_reason() + (INWARD_HINT if normals_face_inward(contacts) else '')
+            res = self._fail(reason, params, t0, tree)
             res.missing_features = refs.missing
             return res
         search_ms = (time.perf_counter() - ts) * 1e3
