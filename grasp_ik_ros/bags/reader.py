@@ -8,7 +8,9 @@ Bag convention
 --------------
 One example is a group of messages that share the same ``header.stamp`` (our writer also logs
 every message of an example at that time, in nanoseconds). Topic names are the defaults of
-:class:`~grasp_ik_ros.bags.topics.BagTopics`; each can be renamed (the node maps its ROS parameters onto them):
+:class:`~grasp_ik_ros.bags.topics.BagTopics`; each can be renamed there. Where a bag lacks one, the name the
+node listens on is read instead (``/contact_points``, ``/object_contour``, ``/joint_states``,
+``/grasp_ik_node/shape``): ``ros2 bag record`` of a teaching session's inputs loads as it is.
 
 ``/grasp_examples/contacts`` -- ``geometry_msgs/msg/PoseArray`` (required)
     The contact set, one pose per contact, in contact-index order. ``header.frame_id`` is
@@ -92,7 +94,7 @@ from grasp_ik_ros.bags import bag_cache
 from grasp_ik_ros.bags import topics as bag_topics
 from grasp_ik_ros.bags.files import find_bags
 from grasp_ik_ros.bags.info import apply_exact, decode_info
-from grasp_ik_ros.bags.topics import BASE_FRAME, BagTopics, format_time, ns_to_stamp, stamp_to_ns
+from grasp_ik_ros.bags.topics import BASE_FRAME, FALLBACK_KEYS, BagTopics, format_time, ns_to_stamp, stamp_to_ns
 from grasp_ik_ros.core.contacts import CONTOUR_CONTACT_TOLERANCE, ContactSet
 from grasp_ik_ros.core.example import Example, ExampleSource
 from grasp_ik_ros.core.robot import Robot
@@ -273,27 +275,31 @@ class _BagLoader:
             by_topic.setdefault(conn.topic, []).append(conn)
         listing = ', '.join(f'{t} ({by_topic[t][0].msgtype})' for t in sorted(by_topic)) or 'no topics'
         expected = self.topics.expected()
-        js_topic = self.topics.joint_states
-        if js_topic not in by_topic:
-            js_topic = next((t for t in self.topics.joint_states_fallbacks if t in by_topic), js_topic)
-            if js_topic != self.topics.joint_states:
-                expected[js_topic] = expected.pop(self.topics.joint_states)
+        named = {}  # each topic of the convention as the bag names it (a fallback name when it lacks its own)
+        for key in FALLBACK_KEYS:
+            own = getattr(self.topics, key)
+            named[key] = own
+            if own and own not in by_topic:
+                named[key] = next((t for t in self.topics.fallbacks(key) if t in by_topic and t not in expected),
+                                  own)
+                if named[key] != own:
+                    expected[named[key]] = expected.pop(own)
+        js_topic = named['joint_states']
         if not any(t in by_topic for t in expected):
             raise self.fail(f'it has none of the expected topics ({", ".join(expected)}); it has {listing}. '
-                            'If the topics are named differently, map them (BagTopics / node parameters)')
+                            'If the topics are named differently, map them (BagTopics)')
         chosen: dict[str, tuple[str, list]] = {}
         for topic, msgtype in expected.items():
             conns = by_topic.get(topic, [])
             wrong = sorted({c.msgtype for c in conns if c.msgtype != msgtype})
             if wrong:
                 raise self.fail(f'topic {topic} has messages of type {", ".join(wrong)}, but the convention '
-                                f'expects {msgtype}; map the topic names (BagTopics / node parameters) if '
-                                'this is another topic')
+                                f'expects {msgtype}; map the topic names (BagTopics) if this is another topic')
             if conns:
                 chosen[msgtype] = (topic, conns)
         for msgtype, name in ((POSE_ARRAY, 'contacts'), (JOINT_STATE, 'joint_states')):
             if msgtype not in chosen:
-                topic = js_topic if msgtype == JOINT_STATE else self.topics.contacts
+                topic = js_topic if msgtype == JOINT_STATE else named['contacts']
                 raise self.fail(f'it has no {name} topic {topic} ({msgtype}); it has {listing}')
         return chosen
 

@@ -53,6 +53,10 @@ def __getattr__(name: str):
     return value
 
 
+#: The topics that have fallback names (:meth:`BagTopics.fallbacks`).
+FALLBACK_KEYS = ('contacts', 'contour', 'joint_states', 'shape')
+
+
 @dataclass(frozen=True)
 class BagTopics:
     """Topic names of the bag convention (see :mod:`grasp_ik_ros.bags.reader`).
@@ -67,6 +71,9 @@ class BagTopics:
             ('' = not used; :func:`grasp_ik_ros.messages.marker_from_shape`).
         joint_states_fallbacks: topics tried, in order, when the bag has no ``joint_states`` topic
             (reading only).
+        contacts_fallbacks, contour_fallbacks, shape_fallbacks: the same for the contacts, the contour and the
+            shape: by default the names the node listens on (``contact_points``, ``object_contour``,
+            ``/grasp_ik_node/shape``), so ``ros2 bag record`` of a teaching session's inputs reads as it is.
     """
 
     contacts: str = '/grasp_examples/contacts'
@@ -76,6 +83,9 @@ class BagTopics:
     info: str = '/grasp_examples/info'
     shape: str = '/grasp_examples/shape'
     joint_states_fallbacks: tuple[str, ...] = ('/joint_states',)
+    contacts_fallbacks: tuple[str, ...] = ('/contact_points',)
+    contour_fallbacks: tuple[str, ...] = ('/object_contour',)
+    shape_fallbacks: tuple[str, ...] = ('/grasp_ik_node/shape',)
 
     def __post_init__(self):
         """Refuse a missing required topic, a non-string name and two uses of one name."""
@@ -93,9 +103,13 @@ class BagTopics:
                 raise InvalidParameterError(f'topics {names[value]} and {key} are both {value!r}: '
                                             'give each a different topic name')
             names[value] = key
-        if isinstance(self.joint_states_fallbacks, str):
-            object.__setattr__(self, 'joint_states_fallbacks', (self.joint_states_fallbacks,))
-        object.__setattr__(self, 'joint_states_fallbacks', tuple(self.joint_states_fallbacks))
+        for key in FALLBACK_KEYS:
+            value = getattr(self, f'{key}_fallbacks')
+            object.__setattr__(self, f'{key}_fallbacks', (value,) if isinstance(value, str) else tuple(value))
+
+    def fallbacks(self, key: str) -> tuple[str, ...]:
+        """The topics read for ``key`` (``'contacts'``, ...) when the bag lacks its own name ('' = not used: none)."""
+        return getattr(self, f'{key}_fallbacks') if getattr(self, key) else ()
 
     def expected(self) -> dict[str, str]:
         """Topic name to message type of every topic in use."""

@@ -141,6 +141,23 @@ def test_hand_built_bag_of_the_convention_loads(tmp_path, robot, storage):
         assert got.source.stamp == exp.contacts.stamp
 
 
+def test_a_recording_of_the_nodes_input_topics_loads(tmp_path, robot, storage):
+    """``ros2 bag record /contact_points /object_contour /joint_states`` of a teaching session: no convention names."""
+    examples = make_examples(robot, 4)
+    rename = {CONTACTS: '/contact_points', CONTOUR: '/object_contour', JOINTS: '/joint_states'}
+    entries = [(rename[topic], *rest) for ex in examples
+               for topic, *rest in example_entries(ex, assignment=False, info=False)]
+    bag = write_raw_bag(tmp_path / 'session', storage, entries)
+    report = load_examples(bag, robot)
+    for exp, got in zip(examples, report.examples, strict=True):
+        assert np.array_equal(exp.contacts.points, got.contacts.points)
+        assert np.allclose(exp.contacts.contour, got.contacts.contour, atol=1e-6, rtol=0)
+        assert exp.assignment == got.assignment and exp.joints == got.joints  # (the assignment by FK)
+    renamed = [(('/other_contacts' if topic == '/contact_points' else topic), *rest) for topic, *rest in entries]
+    with pytest.raises(BagError, match='no contacts topic /grasp_examples/contacts'):
+        load_examples(write_raw_bag(tmp_path / 'other', storage, renamed), robot)
+
+
 def test_examples_without_stamps_get_one_second_apart(tmp_path, robot):
     rng = np.random.default_rng(3)
     examples = [make_example(robot, rng, k, stamp=None) for k in range(3)]
