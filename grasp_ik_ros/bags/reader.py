@@ -57,7 +57,9 @@ Pairing (reading). Contact sets are read in stamp order; for each contact set at
   message logged at the same time as the contact set, else the nearest within
   ``tolerance``. A missing assignment is derived by forward kinematics: the fingertips
   (:meth:`Robot.fingertips`) are matched to the contacts with the least total distance (each
-  finger the contact nearest its tip when that is a one-to-one choice).
+  finger the contact nearest its tip when that is a one-to-one choice); a contact set whose
+  fingertips are then farther than :data:`FK_WARN_DISTANCE` from it is skipped with the reason
+  (the hand did not hold it: a recording of a perception pipeline's contacts between grasps).
 
 A header stamp of zero means "not stamped" and the log time is used instead. Stamps are
 quantized to nanoseconds (``builtin_interfaces/Time``); an example's id is the info
@@ -103,7 +105,8 @@ from grasp_ik_ros.messages import INT32_MULTI_ARRAY, JOINT_STATE, MARKER, NS, PO
 
 #: Default pairing tolerance (s) between a contact set and a streamed joint state / contour.
 DEFAULT_TOLERANCE = 0.05
-#: An FK-derived assignment whose fingertip is farther than this (m) from its contact is reported.
+#: A contact set without an assignment whose paired joint state puts a fingertip farther than this (m) from its
+#: contact is no example (the hand does not hold it; the node's teach_tolerance default too).
 FK_WARN_DISTANCE = 0.005
 #: Padding after a CDR payload that is ignored (rclpy's serialize_message emits some).
 MAX_TRAILING_BYTES = 8
@@ -494,9 +497,12 @@ class _BagLoader:
                 except Exception as exc:  # the robot's own error, reported with the example
                     skip(js_topic, f'forward kinematics failed: {exc}')
                     continue
-                derived += 1
-                if dmax > FK_WARN_DISTANCE:
+                if dmax > FK_WARN_DISTANCE:  # (a recording's contact set while the hand was elsewhere)
+                    skip(js_topic, f'the hand does not hold these contacts: at the paired joint state a fingertip '
+                                   f'is {dmax * 1e3:.3g} mm from its contact (more than {FK_WARN_DISTANCE * 1e3:g} mm)')
                     far.append(dmax)
+                    continue
+                derived += 1
             source = ExampleSource(id=info.get('id') or f'{self.label}:{index}',
                                    object_name=info.get('object_name', ''),
                                    object_class=info.get('object_class', ''),
@@ -508,10 +514,10 @@ class _BagLoader:
             self.notes.append(f'bag {self.bag}: the assignment of {derived} example(s) was derived by '
                               'forward kinematics (no assignment message)')
         if far:
-            self.warnings.append(f'bag {self.bag}: in {len(far)} example(s) with an FK-derived assignment a '
-                                 f'fingertip is farther than {FK_WARN_DISTANCE * 1000:g} mm from its contact '
-                                 f'(largest {max(far) * 1000:.3g} mm): check the joint-state pairing '
-                                 'tolerance')
+            self.warnings.append(f'bag {self.bag}: {len(far)} contact set(s) without an assignment skipped: at the '
+                                 f'paired joint state a fingertip is farther than {FK_WARN_DISTANCE * 1000:g} mm from '
+                                 f'its contact (closest {min(far) * 1000:.3g} mm; a recording of contacts while the '
+                                 'hand was elsewhere, or the joint-state pairing tolerance)')
         if disagree:
             self.warnings.append(f'bag {self.bag}: in {disagree} example(s) the float64 copies in '
                                  f'{topic_of.get(STRING, "the info topic")} disagree with the standard '

@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -153,6 +154,13 @@ def test_a_recording_of_the_nodes_input_topics_loads(tmp_path, robot, storage):
         assert np.array_equal(exp.contacts.points, got.contacts.points)
         assert np.allclose(exp.contacts.contour, got.contacts.contour, atol=1e-6, rtol=0)
         assert exp.assignment == got.assignment and exp.joints == got.joints  # (the assignment by FK)
+    # a contact set while the hand was 2 cm away (its joint state the first example's): no example, the reason said
+    first = examples[0]
+    away = replace(first, contacts=replace(first.contacts, points=first.contacts.points + 0.02,
+                                           stamp=examples[-1].contacts.stamp + 1.0))
+    extra = [(rename[t], *rest) for t, *rest in example_entries(away, assignment=False, info=False, contour=False)]
+    report = load_examples(write_raw_bag(tmp_path / 'away', storage, entries + extra), robot)
+    assert len(report.examples) == 4 and any('does not hold these contacts' in w for w, _t in report.skipped)
     renamed = [(('/other_contacts' if topic == '/contact_points' else topic), *rest) for topic, *rest in entries]
     with pytest.raises(BagError, match='no contacts topic /grasp_examples/contacts'):
         load_examples(write_raw_bag(tmp_path / 'other', storage, renamed), robot)
