@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from grasp_ik_ros.errors import RobotDescriptionError
 from grasp_ik_ros.robots.urdf.placement import arm_joints
 
 
@@ -56,6 +57,11 @@ class HandModel:
         self.arm = arm_joints(km)
         self.hand = ~self.arm
         shared = np.nonzero(np.all(km.ancestors, axis=0))[0]
+        if not len(shared) or not self.arm.any():
+            raise RobotDescriptionError(
+                f'the simulated demonstrator places a hand with an arm: {robot.name} has no joint that moves every '
+                "finger (a hand on a fixed base); record its examples by teaching (the node's ~/record_example) "
+                'or from a bag of your demonstrations')
         self.palm_frame = int(shared[-1])
         arm_index = np.nonzero(self.arm)[0]
         #: Index of the redundancy joint (None for an arm of 6 joints or fewer).

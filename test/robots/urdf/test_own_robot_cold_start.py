@@ -8,9 +8,11 @@ The shipped UR5 + Allegro bag names every joint of an Allegro hand, but its cont
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from grasp_ik_ros.bags.solver import load_solver, shipped_bag_for
 from grasp_ik_ros.core.contacts import ContactSet
+from grasp_ik_ros.errors import RobotDescriptionError
 from grasp_ik_ros.robots.urdf.examples import example_robot_data_dir
 from grasp_ik_ros.robots.urdf.robot import UrdfRobot
 
@@ -22,11 +24,15 @@ fingers:
 """
 
 
-def test_a_hand_alone_starts_cold_and_solves(tmp_path):
+def hand_alone(tmp_path) -> UrdfRobot:
     hand = tmp_path / 'allegro.yaml'
     hand.write_text(HAND)
-    urdf = example_robot_data_dir() / 'allegro_hand_description' / 'urdf' / 'allegro_right_hand.urdf'
-    robot = UrdfRobot.from_files(urdf, hand)
+    return UrdfRobot.from_files(example_robot_data_dir() / 'allegro_hand_description' / 'urdf' /
+                                'allegro_right_hand.urdf', hand)
+
+
+def test_a_hand_alone_starts_cold_and_solves(tmp_path):
+    robot = hand_alone(tmp_path)
     assert set(robot.joint_names) <= set(UrdfRobot.from_files(*_ur5_allegro()).joint_names)  # the bag names them
     assert shipped_bag_for(robot) is None
     solver, report = load_solver(robot=robot)
@@ -47,3 +53,11 @@ def _ur5_allegro():
     from grasp_ik_ros.robots.urdf.examples import example_files
 
     return example_files('ur5_allegro')
+
+
+def test_the_simulated_demonstrator_says_it_needs_an_arm(tmp_path):
+    """grasp-ik record of a hand on a fixed base: one line saying why and what to do (was an IndexError)."""
+    from grasp_ik_ros.sim.demonstrator3d import Demonstrator3D
+
+    with pytest.raises(RobotDescriptionError, match='no joint that moves every finger.*record its examples by'):
+        Demonstrator3D(hand_alone(tmp_path), seed=0)
