@@ -24,14 +24,14 @@ from grasp_ik_ros.core.robot import all_assignments
 from grasp_ik_ros.core.tree import IKTree, Node
 
 __all__ = ['FINITE_BRANCHING', 'IMITATE_BEAM', 'IMITATE_FIRST_ROUND', 'IMITATE_ROUND', 'IMITATE_SPREAD',
-           'REFERENCE_ASSIGNMENTS', 'REFERENCE_ITERATIONS', 'REFINE_COUNT', 'RETRY_SPREAD', 'SearchContext',
-           'WINNER_ITERATIONS', 'ZOOM_ROUNDS', 'ZOOM_VALUES']
+           'REFERENCE_ASSIGNMENTS', 'REFERENCE_ITERATIONS', 'REFINE_COUNT', 'RETRY_SPREAD', 'RETRY_TARGETS',
+           'SearchContext', 'WINNER_ITERATIONS', 'ZOOM_ROUNDS', 'ZOOM_VALUES']
 
 #: A finite domain with at most this many values is searched exhaustively by the imitate mode.
 FINITE_BRANCHING = 8
-#: The imitate mode's descents keep at most this many nodes per level below one assignment (the
-#: nearest to the example, by the cost's weighted joint distance): a four-finger hand on a numeric IK
-#: otherwise follows every combination of its fingers' small finite domains (hundreds of arm completions).
+#: The imitate mode's descents keep at most this many nodes per level below one assignment (the nearest to the
+#: example, by the cost's weighted joint distance): a four-finger hand on a numeric IK otherwise follows every
+#: combination of its fingers' small finite domains (hundreds of arm completions).
 IMITATE_BEAM = 16
 #: The imitate mode's descents start from at most this many values of the first ranges of all the hand's
 #: assignments together: each assignment gets ``IMITATE_SPREAD // n!`` of its first range's values (at least one,
@@ -47,16 +47,14 @@ IMITATE_ROUND = 24
 IMITATE_FIRST_ROUND = 1
 #: Values of the first range the imitate mode starts from when it searches the best leaf's assignment again because
 #: that leaf is not in the most probable posture (:meth:`SearchContext._posture_retry`): a posture held on one side
-#: of a range's value (a redundant arm's swivel) may lie between the values the first descents tried.
-RETRY_SPREAD = 8
-#: The imitate mode refines this many of its cheapest leaves continuously with ``refine: 1``
-#: (:meth:`SearchContext._refined`); with ``refine: 0`` (the default) the cheapest alone
-#: (:meth:`SearchContext._winner`).
+#: of a range's value (a redundant arm's swivel) may lie between the values the first descents tried; towards at most
+#: RETRY_TARGETS references (a search widened to 5 T after collisions made 88 descents: 6 s on a UR5 + Allegro set).
+RETRY_SPREAD, RETRY_TARGETS = 8, 5
+#: ``refine: 1``: this many of the cheapest leaves refined (:meth:`SearchContext._refined`); 0 (default): the winner.
 REFINE_COUNT = 4
 #: The winner's first range searched between its grid neighbours (a closed form's first level, ``refine: 0``): this
 #: many values a round, :data:`ZOOM_ROUNDS` rounds, each round's interval the two steps around the last round's best.
-ZOOM_VALUES = 33
-ZOOM_ROUNDS = 1
+ZOOM_VALUES, ZOOM_ROUNDS = 33, 1
 #: The assignments (of the cheapest leaves) whose references are completed onto the contacts from their own joints
 #: (:meth:`SearchContext._from_references`, a numeric partial IK), and the IRLS steps refining each completion.
 REFERENCE_ASSIGNMENTS, REFERENCE_ITERATIONS = 2, 12
@@ -709,11 +707,10 @@ class SearchContext:
     def _posture_retry(self, cands: list[Candidate]) -> list[Candidate]:
         """The best leaf's assignment searched again when that leaf is not in the most probable posture.
 
-        From :data:`RETRY_SPREAD` values of the assignment's first range, towards every reference in the
-        most probable posture (every reference when none is): the descents below one value of a range keep the
-        value nearest their reference's, and a posture held on one side of a range (a redundant arm's swivel)
-        may lie between the values tried. Only where the tree is descended (a numeric partial IK): a closed
-        form's first level leaves are every leaf already.
+        From :data:`RETRY_SPREAD` values of the assignment's first range, towards the references in the most probable
+        posture (every reference when none is; the :data:`RETRY_TARGETS` of least d_T): the descents below one value
+        of a range keep the value nearest their reference's, and a posture held on one side of a range (a redundant
+        arm's swivel) may lie between the values tried. Only where the tree is descended (a numeric partial IK).
         """
         if not cands:
             return []
@@ -725,6 +722,9 @@ class SearchContext:
         if leaf is None or getattr(self.tree.assignment_ik(best.assignment), 'first_level_leaves', None) is not None:
             return []
         targets = [t for t, p in enumerate(self._ref_postures) if p == self.posture] or list(range(len(self.ex_q)))
+        if len(targets) > RETRY_TARGETS:  # (the nearest, in their order)
+            d_t = self.d_t(best.assignment[0])
+            targets = sorted(sorted(targets, key=lambda t: (d_t[t], t))[:RETRY_TARGETS])
         return self._descend_batch([(best.assignment, leaf, targets)], RETRY_SPREAD)[0]
 
     def _assignment_votes(self, assignments: list) -> np.ndarray:

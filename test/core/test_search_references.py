@@ -55,3 +55,33 @@ def test_the_leaves_from_the_references_make_no_answer_dearer(panda, monkeypatch
             assert a.cost <= b.cost + 1e-3 * max(1.0, abs(b.cost))
             assert not robot.violations(np.array(a.positions), c, a.assignment, panda.params.friction,
                                         panda.params.tolerance)
+
+
+def test_the_posture_retry_of_a_widened_search_goes_towards_the_nearest_references(panda, monkeypatch):
+    """With T = 25 (a search widened after collisions) the retry descends towards RETRY_TARGETS references at most."""
+    from grasp_ik_ros.core import search
+
+    seen = []
+    retry, descend = SearchContext._posture_retry, SearchContext._descend_batch
+
+    def spy_retry(self, cands):
+        seen.append([sum(p == self.posture for p in self._ref_postures) or len(self.ex_q), None])
+        return retry(self, cands)
+
+    def spy_descend(self, batch, spread):
+        if spread == search.RETRY_SPREAD and seen and seen[-1][1] is None:
+            seen[-1][1] = list(batch[0][2])
+        return descend(self, batch, spread)
+
+    monkeypatch.setattr(SearchContext, '_posture_retry', spy_retry)
+    monkeypatch.setattr(SearchContext, '_descend_batch', spy_descend)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        res = panda.solve(random_grasp(panda.robot, rng)[1], examples_count=25)
+        if any(targets is not None and n > search.RETRY_TARGETS for n, targets in seen):
+            break
+    fired = [(n, targets) for n, targets in seen if targets is not None]
+    assert any(n > search.RETRY_TARGETS for n, _t in fired), f'no retry with more references to go to: {fired}'
+    for n, targets in fired:
+        assert len(targets) == min(n, search.RETRY_TARGETS) and targets == sorted(targets)
+    assert res.success
