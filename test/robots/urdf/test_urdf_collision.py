@@ -484,3 +484,24 @@ def test_a_missing_collision_library_is_one_clear_error(monkeypatch, module, pyp
     monkeypatch.setitem(sys.modules, module, None)  # (an import of it fails)
     with pytest.raises(MissingDependencyError, match=f'needs {pypi}.*pip install python-fcl trimesh'):
         collision._fcl() if module == 'fcl' else mesh_hulls.hull(np.eye(4)[:, :3], 'link')
+
+
+def test_two_links_in_collision_say_how_to_disable_the_pair(tmp_path):
+    """The first collision of two links says how to disable the pair, once; an SRDF pair then clears it.
+
+    The Allegro hand alone at mid-range: its palm's hull holds the thumb's link_13.0.
+    """
+    from grasp_ik_ros.robots.urdf.collision import SELF_PAIR_HINT
+
+    hand = tmp_path / 'hand.yaml'
+    hand.write_text('base_frame: palm_link\nfingers:\n'
+                    '  - {name: index, tip_link: link_3.0_tip, contact_offset: [0.012, 0, 0]}\n'
+                    '  - {name: thumb, tip_link: link_15.0_tip, contact_offset: [0.012, 0, 0]}\n')
+    urdf = example_robot_data_dir() / 'allegro_hand_description' / 'urdf' / 'allegro_right_hand.urdf'
+    robot = UrdfRobot.from_files(urdf, hand)
+    q = 0.5 * (robot.lower + robot.upper)
+    found = robot.collision.violations(q)
+    assert found and found[0].startswith('palm_link and link_13.0 collide') and found[0].endswith(SELF_PAIR_HINT)
+    assert sum(line.endswith(SELF_PAIR_HINT) for line in found) == 1
+    srdf = '<robot name="r"><disable_collisions link1="palm_link" link2="link_13.0" reason="Default"/></robot>'
+    assert UrdfRobot.from_files(urdf, hand, srdf=srdf).collision.violations(q) == []
