@@ -49,6 +49,9 @@ SEGMENTS = 32
 MAX_TRIANGLES = 200_000
 #: Most vertices a mesh may list: every vertex of a closed mesh of MAX_TRIANGLES triangles, three times over.
 MAX_VERTICES = 3 * MAX_TRIANGLES
+#: Largest vertex coordinate (m, in the base frame): a robot's objects and obstacles lie within metres; beyond this the
+#: welding of a triangle list (integers of ``p / weld``) and the distances overflow.
+MAX_COORDINATE = 1e4
 #: Query points x triangles handled at once by :meth:`Shape.closest` / :meth:`Shape.contains`.
 _CHUNK = 200_000
 
@@ -76,6 +79,10 @@ def _vertices(value) -> np.ndarray:
         bad = int(np.argwhere(~np.isfinite(v))[0][0])
         raise InvalidShapeError(f'shape vertex {bad} has a NaN or infinite coordinate: {v[bad].tolist()}; '
                                 'every vertex must be finite')
+    if v.size and float(np.max(np.abs(v))) > MAX_COORDINATE:
+        bad = int(np.argmax(np.max(np.abs(v), axis=1)))
+        raise InvalidShapeError(f'shape vertex {bad} is {v[bad].tolist()}: coordinates are metres in the base frame, '
+                                f'at most {MAX_COORDINATE:g} in size (MAX_COORDINATE)')
     return v
 
 

@@ -206,3 +206,22 @@ def test_contact_set_carries_the_shape():
         ContactSet.create([[0.55, 0, 0.2], [0.35, 0, 0.2]], normals, spatial=True, shape=box, contour_tolerance=5e-3)
     with pytest.raises(InvalidShapeError, match='planar set takes a contour'):
         ContactSet.create([[0.55, 0.0], [0.45, 0.0]], [[1, 0], [-1, 0]], shape=box)
+
+
+@pytest.mark.parametrize('make', [
+    lambda big: Shape.mesh([[0, 0, 0], [big, 0, 0], [0, 1, 0], [0, 0, 1]],
+                           [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]),
+    lambda big: Shape.from_triangle_list([[0, 0, 0], [0, 1, 0], [big, 0, 0], [0, 0, 0], [big, 0, 0], [0, 0, 1],
+                                          [0, 0, 0], [0, 0, 1], [0, 1, 0], [big, 0, 0], [0, 1, 0], [0, 0, 1]]),
+    lambda big: Shape.box([big, 1.0, 1.0]),
+])
+def test_a_vertex_beyond_the_coordinate_bound_is_refused_in_one_line(make):
+    """Finite but absurd coordinates (a fuzzed marker's 1e300) are refused before welding or distances overflow."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', RuntimeWarning)
+        for big in (1e300, 3e4):
+            with pytest.raises(InvalidShapeError, match='MAX_COORDINATE'):
+                make(big)
+    assert make(2.0).volume > 0  # (metres: a 2 m object is fine)
