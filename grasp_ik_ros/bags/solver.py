@@ -42,22 +42,21 @@ def _read_bag_robot(path: Path) -> tuple[tuple[str, ...], bool, str] | None:
     from grasp_ik_ros.messages import JOINT_STATE, POSE_ARRAY
 
     topics = BagTopics()
+
+    def first(reader, topic: str, msgtype: str):  # the topic's first message, or None
+        conns = [c for c in reader.connections if c.topic == topic and c.msgtype == msgtype]
+        for _conn, _log, raw in reader.messages(connections=conns):
+            return TYPESTORE.deserialize_cdr(bytes(raw), msgtype)
+        return None
+
     try:
         with Reader(path) as reader:
-            spatial = any(c.topic == topics.shape for c in reader.connections)
-            names = frame = None
-            for kind, conns in ((JOINT_STATE, [c for c in reader.connections if c.topic == topics.joint_states
-                                                and c.msgtype == JOINT_STATE]),
-                                (POSE_ARRAY, [c for c in reader.connections if c.topic == topics.contacts
-                                              and c.msgtype == POSE_ARRAY])):
-                for _conn, _log, raw in reader.messages(connections=conns):
-                    msg = TYPESTORE.deserialize_cdr(bytes(raw), kind)
-                    if kind == JOINT_STATE:
-                        names = tuple(str(n) for n in msg.name)
-                    else:
-                        frame = str(msg.header.frame_id).removeprefix('/')
-                    break
-            return None if names is None else (names, spatial, frame or '')
+            joints = first(reader, topics.joint_states, JOINT_STATE)
+            if joints is None:
+                return None
+            contacts = first(reader, topics.contacts, POSE_ARRAY)
+            frame = str(contacts.header.frame_id).removeprefix('/') if contacts is not None else ''
+            return tuple(str(n) for n in joints.name), any(c.topic == topics.shape for c in reader.connections), frame
     except Exception:  # a missing or unreadable shipped bag fits no robot
         return None
 
